@@ -1,0 +1,391 @@
+#include "sgbot/match.hpp"
+
+#include "sgbot/bucket_grid.hpp"
+#include "sgbot/filters.hpp"
+#include "sgbot/parallel.hpp"
+
+#include <Eigen/SVD>
+
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <atomic>
+#include <memory>
+#include <cmath>
+#include <numeric>
+#include <stdexcept>
+#include <string>
+
+namespace sgbot {
+
+std::vector<Eigen::Matrix3d> euler_grid_rotations(const std::vector<double>& values) {
+  std::vector<Eigen::Matrix3d> out;
+  out.reserve(values.size() * values.size() * values.size());
+  for (double a : values)
+    for (double b : values)
+      for (double c : values)
+        out.push_back((Eigen::AngleAxisd(c, Eigen::Vector3d::UnitZ()) * Eigen::AngleAxisd(b, Eigen::Vector3d::UnitY()) *
+                       Eigen::AngleAxisd(a, Eigen::Vector3d::UnitX()))
+                          .toRotationMatrix());
+  return out;
+}
+
+std::vector<Eigen::Matrix3d> yaw_rotations(int count, bool flip) {
+  if (count < 1) throw std::invalid_argument("yaw seed count must be >= 1");
+  std::vector<Eigen::Matrix3d> out;
+  const Eigen::Matrix3d half_turn_x = Eigen::AngleAxisd(M_PI, Eigen::Vector3d::UnitX()).toRotationMatrix();
+  for (int f = 0; f < (flip ? 2 : 1); ++f)
+    for (int k = 0; k < count; ++k) {
+      const Eigen::Matrix3d yaw = Eigen::AngleAxisd(2.0 * M_PI * k / count, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+      out.push_back(f == 0 ? yaw : Eigen::Matrix3d(yaw * half_turn_x));
+    }
+  return out;
+}
+
+std::vector<int> distinct_rotations(const std::vector<Eigen::Matrix3d>& rotations, double tol) {
+  std::vector<int> keep;
+  for (int i = 0; i < static_cast<int>(rotations.size()); ++i) {
+    bool seen = false;
+    for (int j : keep)
+      if ((rotations[static_cast<std::size_t>(i)] - rotations[static_cast<std::size_t>(j)]).norm() <= tol) {
+        seen = true;
+        break;
+      }
+    if (!seen) keep.push_back(i);
+  }
+  return keep;
+}
+
+void check_match_options(const MatchOptions& o) {
+  auto fail = [](const std::string& m) { throw std::invalid_argument(m); };
+  if (!(o.max_correspondence_distance > 0.0) || !std::isfinite(o.max_correspondence_distance))
+    fail("max_correspondence_distance must be a positive finite distance in metres");
+  if (o.max_iterations < 1) fail("max_iterations must be >= 1");
+  if (!(o.translation_tolerance >= 0.0) || !(o.rotation_tolerance >= 0.0))
+    fail("translation_tolerance and rotation_tolerance must be >= 0");
+  if (o.coarse_iterations < 0) fail("coarse_iterations must be >= 0");
+  if (!(o.relative_score_tolerance >= 0.0)) fail("relative_score_tolerance must be >= 0");
+  if (o.num_threads < 0) fail("num_threads must be >= 0 (0 = all hardware threads)");
+}
+
+namespace {
+
+// Approximate nearest neighbours for the early iterations: a grid over Q's box (grown by d_max) whose
+// cells remember the point of Q nearest to their centre. A lookup is one load and one distance, within
+// 2 * half-diagonal of the true neighbour. Cells are filled lazily -- an exact bounded search from the
+// centre, the first time a query lands there -- because ICP only ever visits a small band of cells, and
+// the fill is shared by all seeds. Racing threads compute the same value, so relaxed atomics suffice
+// and the result does not depend on the thread count.
+class NearestCellCache {
+ public:
+  NearestCellCache(const BucketGrid<3>& grid, double d_max) : grid_(grid), d_max_(d_max) {
+    const Eigen::Vector3d lo = grid.lower().array() - d_max, hi = grid.upper().array() + d_max;
+    const Eigen::Vector3d extent = hi - lo;
+    double cell = d_max / (std::getenv("SGBOT_CF") ? std::atof(std::getenv("SGBOT_CF")) : 4.0);
+    const std::int64_t budget = std::int64_t{1} << 18;
+    for (;;) {
+      std::int64_t cells = 1;
+      for (int d = 0; d < 3; ++d) {
+        dims_[d] = static_cast<std::int64_t>(std::ceil(extent[d] / cell));
+        cells *= dims_[d];
+      }
+      if (cells <= budget) break;
+      cell *= 1.2;
+    }
+    lo_ = lo;
+    inv_cell_ = 1.0 / cell;
+    cell_ = cell;
+    const double half_diagonal = 0.5 * std::sqrt(3.0) * cell;
+    fill_bound_sq_ = (d_max + half_diagonal) * (d_max + half_diagonal);
+    const std::int64_t cells = dims_[0] * dims_[1] * dims_[2];
+    slots_ = std::make_unique<std::atomic<std::int32_t>[]>(static_cast<std::size_t>(cells));
+    for (std::int64_t c = 0; c < cells; ++c) slots_[static_cast<std::size_t>(c)].store(kUnknown, std::memory_order_relaxed);
+  }
+
+  // Grid slot of an approximate neighbour of x, or -1 when Q is surely farther than d_max.
+  std::int32_t lookup(const Eigen::Vector3d& x) const {
+    std::int64_t c[3];
+    for (int d = 0; d < 3; ++d) {
+      const double g = std::floor((x[d] - lo_[d]) * inv_cell_);
+      if (!(g >= 0.0) || g >= static_cast<double>(dims_[d])) return -1;  // outside Q's box grown by d_max
+      c[d] = static_cast<std::int64_t>(g);
+    }
+    const std::size_t index = static_cast<std::size_t>(c[0] + dims_[0] * (c[1] + dims_[1] * c[2]));
+    std::int32_t slot = slots_[index].load(std::memory_order_relaxed);
+    if (slot == kUnknown) {
+      const Eigen::Vector3d centre = lo_ + (Eigen::Vector3d(c[0], c[1], c[2]).array() + 0.5).matrix() * cell_;
+      // A filled neighbour's answer is at most one cell farther than this cell's: a tight bound that
+      // keeps the exact search small. The answer is the same with or without it.
+      std::int32_t hint = -1;
+      double hint_d2 = fill_bound_sq_;
+      const std::int64_t step[3] = {1, dims_[0], dims_[0] * dims_[1]};
+      for (int d = 0; d < 3; ++d)
+        for (const int side : {-1, 1}) {
+          if (c[d] + side < 0 || c[d] + side >= dims_[d]) continue;
+          const std::int32_t s = slots_[static_cast<std::size_t>(static_cast<std::int64_t>(index) + side * step[d])].load(
+              std::memory_order_relaxed);
+          if (s < 0) continue;
+          const double d2 = (grid_.slot_point(s) - centre).squaredNorm();
+          if (d2 < hint_d2 || (d2 == hint_d2 && s < hint)) {
+            hint_d2 = d2;
+            hint = s;
+          }
+        }
+      slot = grid_.nearest_slot(centre, fill_bound_sq_, hint).index;
+      slots_[index].store(slot, std::memory_order_relaxed);
+    }
+    return slot;
+  }
+
+ private:
+  static constexpr std::int32_t kUnknown = -2;
+  const BucketGrid<3>& grid_;
+  double d_max_;
+  Eigen::Vector3d lo_;
+  double cell_ = 1.0, inv_cell_ = 1.0, fill_bound_sq_ = 0.0;
+  std::int64_t dims_[3] = {0, 0, 0};
+  std::unique_ptr<std::atomic<std::int32_t>[]> slots_;
+};
+
+// Pose and per-point correspondence hints of one ICP run.
+struct IcpState {
+  Eigen::Matrix3d R = Eigen::Matrix3d::Identity();
+  Eigen::Vector3d t = Eigen::Vector3d::Zero();
+  std::vector<std::int32_t> hint;  // per source point: grid slot of its last correspondence, -1 if none
+  int iterations = 0;
+  bool converged = false;
+};
+
+struct Evaluation {
+  double score = 0.0, residual = 0.0, inlier_fraction = 0.0;
+};
+
+enum class Search { kApproximate, kExact };
+
+// Approximate correspondences are piecewise constant and can flip between two sets forever, so their
+// stage stops at a looser tolerance or this cap; the exact stage then converges properly.
+constexpr int kApproximateIterations = 30;
+constexpr double kApproximateTranslationTolerance = 1e-4;  // metres
+constexpr double kApproximateRotationTolerance = 1e-3;     // radians
+
+class Aligner {
+ public:
+  Aligner(const BucketGrid<3>& grid, const NearestCellCache& cache, const MatchOptions& o)
+      : grid_(grid), cache_(cache), o_(o), d2_max_(o.max_correspondence_distance * o.max_correspondence_distance) {}
+
+  // Correspondence of x: exact (bounded by the hint, the cell's candidate and d_max) or approximate.
+  BucketGrid<3>::Hit correspondence(const Eigen::Vector3d& x, std::int32_t hint, Search search) const {
+    if (search == Search::kApproximate) {
+      BucketGrid<3>::Hit hit;
+      const std::int32_t candidate = cache_.lookup(x);
+      if (candidate >= 0) {
+        const double d2 = (grid_.slot_point(candidate) - x).squaredNorm();
+        if (d2 < d2_max_) hit = {candidate, d2};
+      }
+      return hit;
+    }
+    // Exact: the last correspondence usually bounds the search tightly; without one, the cell's
+    // candidate does (and a cell with none proves that Q is farther than d_max).
+    // (nearest_slot measures the hint itself and never loses it.)
+    if (hint >= 0 && (grid_.slot_point(hint) - x).squaredNorm() < d2_max_) return grid_.nearest_slot(x, d2_max_, hint);
+    const std::int32_t candidate = cache_.lookup(x);
+    if (candidate < 0) return {};
+    return grid_.nearest_slot(x, d2_max_, candidate);
+  }
+
+  // Point-to-point ICP of the rows of `source` for up to `iterations` steps.
+  void run(IcpState& s, const Points3& source, int iterations, Search search) const {
+    const Index n = source.rows();
+    if (static_cast<Index>(s.hint.size()) != n) s.hint.assign(static_cast<std::size_t>(n), -1);
+    s.converged = false;
+    double previous_score = 0.0;
+    for (int it = 0; it < iterations; ++it) {
+      // Accumulate the cross-covariance of the correspondences in one pass (sums, then centre).
+      Eigen::Vector3d sum_p = Eigen::Vector3d::Zero(), sum_q = Eigen::Vector3d::Zero();
+      Eigen::Matrix3d sum_pq = Eigen::Matrix3d::Zero();
+      Index pairs = 0;
+      double sum_d2 = 0.0;
+      bool changed = it == 0;
+      for (Index i = 0; i < n; ++i) {
+        const Eigen::Vector3d p = source.row(i).transpose();
+        const auto hit = correspondence(s.R * p + s.t, s.hint[static_cast<std::size_t>(i)], search);
+        changed |= s.hint[static_cast<std::size_t>(i)] != hit.index;
+        s.hint[static_cast<std::size_t>(i)] = hit.index;
+        if (hit.index < 0) continue;
+        const Eigen::Vector3d q = grid_.slot_point(hit.index);
+        sum_d2 += hit.distance_sq;
+        sum_p += p;
+        sum_q += q;
+        sum_pq.noalias() += p * q.transpose();
+        ++pairs;
+      }
+      ++s.iterations;
+      if (pairs < 3) return;
+      // Converged when the correspondences repeat (the solve would return the same pose) or the
+      // truncated score stalls: along a symmetry (a bowl's axis) ICP slides forever without gain.
+      const double score = (sum_d2 + static_cast<double>(n - pairs) * d2_max_) / static_cast<double>(n);
+      const bool stalled = it > 0 && previous_score - score <= o_.relative_score_tolerance * previous_score;
+      previous_score = score;
+      if (!changed || (search == Search::kExact && stalled)) {
+        s.converged = true;
+        return;
+      }  // nothing left to pull on: keep the pose, not converged
+      const double inv = 1.0 / static_cast<double>(pairs);
+      const Eigen::Vector3d mp = sum_p * inv, mq = sum_q * inv;
+      const Eigen::Matrix3d H = sum_pq * inv - mp * mq.transpose();
+      const Eigen::JacobiSVD<Eigen::Matrix3d> svd(H, Eigen::ComputeFullU | Eigen::ComputeFullV);
+      Eigen::Matrix3d D = Eigen::Matrix3d::Identity();
+      D(2, 2) = (svd.matrixV() * svd.matrixU().transpose()).determinant() < 0.0 ? -1.0 : 1.0;
+      const Eigen::Matrix3d R_new = svd.matrixV() * D * svd.matrixU().transpose();
+      const Eigen::Vector3d t_new = mq - R_new * mp;
+      const double turn = Eigen::AngleAxisd(R_new * s.R.transpose()).angle();
+      const double shift = (t_new - s.t).norm();
+      s.R = R_new;
+      s.t = t_new;
+      const bool exact = search == Search::kExact;
+      if (shift <= (exact ? o_.translation_tolerance : kApproximateTranslationTolerance) &&
+          turn <= (exact ? o_.rotation_tolerance : kApproximateRotationTolerance)) {
+        s.converged = true;
+        return;
+      }
+    }
+  }
+
+  Evaluation evaluate(const IcpState& s, const Points3& source, Search search) const {
+    const Index n = source.rows();
+    const bool hinted = static_cast<Index>(s.hint.size()) == n;
+    double inlier_sum = 0.0;
+    Index inliers = 0;
+    for (Index i = 0; i < n; ++i) {
+      const Eigen::Vector3d p = source.row(i).transpose();
+      const auto hit = correspondence(s.R * p + s.t, hinted ? s.hint[static_cast<std::size_t>(i)] : -1, search);
+      if (hit.index >= 0) {
+        inlier_sum += hit.distance_sq;
+        ++inliers;
+      }
+    }
+    Evaluation e;
+    e.score = (inlier_sum + static_cast<double>(n - inliers) * d2_max_) / static_cast<double>(n);
+    e.residual = inliers > 0 ? inlier_sum / static_cast<double>(inliers) : 0.0;
+    e.inlier_fraction = static_cast<double>(inliers) / static_cast<double>(n);
+    return e;
+  }
+
+ private:
+  const BucketGrid<3>& grid_;
+  const NearestCellCache& cache_;
+  const MatchOptions& o_;
+  double d2_max_;
+};
+
+struct Candidate {
+  int seed = -1;
+  IcpState state;
+  Evaluation eval;
+};
+
+bool better(const Candidate& a, const Candidate& b) {
+  if (a.eval.score != b.eval.score) return a.eval.score < b.eval.score;
+  return a.seed < b.seed;  // deterministic tie-break
+}
+
+MatchResult match_impl(const PointsView& P_in, const PointsView& Q_in, const std::vector<Eigen::Matrix3d>& seeds,
+                       const MatchOptions& o, int num_threads) {
+  if (P_in.rows() == 0) throw std::invalid_argument("P must hold at least one point, got an empty (0, 3) array");
+  if (Q_in.rows() == 0) throw std::invalid_argument("Q must hold at least one point, got an empty (0, 3) array");
+  if (Q_in.rows() > (Index{1} << 30)) throw std::invalid_argument("Q must hold fewer than 2^30 points");
+  if (seeds.empty()) throw std::invalid_argument("seeds must hold at least one rotation");
+  require_finite(P_in, "P");
+  require_finite(Q_in, "Q");
+  check_match_options(o);
+
+  // Work in centred coordinates: better conditioned, and seeds rotate about the centroids.
+  const Eigen::RowVector3d cP = P_in.colwise().mean(), cQ = Q_in.colwise().mean();
+  const Points3 P = P_in.rowwise() - cP;
+  const Points3 Q = Q_in.rowwise() - cQ;
+  const BucketGrid<3> grid(Q.data(), Q.rows(), 3);
+  const NearestCellCache cache(grid, o.max_correspondence_distance);
+  const Aligner aligner(grid, cache, o);
+
+  const std::vector<int> distinct = distinct_rotations(seeds);
+  std::vector<Candidate> candidates(distinct.size());
+  for (std::size_t c = 0; c < distinct.size(); ++c) {
+    candidates[c].seed = distinct[c];
+    candidates[c].state.R = seeds[static_cast<std::size_t>(distinct[c])];
+  }
+
+  auto T0 = std::chrono::steady_clock::now();
+  auto lap = [&](const char* what) { auto now = std::chrono::steady_clock::now(); if (std::getenv("SGBOT_DBG")) std::fprintf(stderr, "%s %.3f ms\n", what, std::chrono::duration<double, std::milli>(now - T0).count()); T0 = now; };
+  lap("setup");
+  // Coarse stage: approximate correspondences on farthest-point samples of P; keep the best few.
+  const bool coarse = o.coarse_iterations > 0 && o.refine_top > 0 &&
+                      static_cast<std::size_t>(o.refine_top) < candidates.size();
+  if (coarse) {
+    Points3 sample;
+    if (o.coarse_points > 0 && o.coarse_points < P.rows()) {
+      const std::vector<Index> pick = farthest_point_sampling(view_points(P.data(), P.rows()), o.coarse_points, 0);
+      sample.resize(static_cast<Index>(pick.size()), 3);
+      for (std::size_t k = 0; k < pick.size(); ++k) sample.row(static_cast<Index>(k)) = P.row(pick[k]);
+    } else {
+      sample = P;
+    }
+    parallel_for(candidates.size(), num_threads, [&](std::size_t c) {
+      aligner.run(candidates[c].state, sample, o.coarse_iterations, Search::kApproximate);
+      candidates[c].eval = aligner.evaluate(candidates[c].state, sample, Search::kApproximate);
+    });
+    lap("coarse");
+    std::sort(candidates.begin(), candidates.end(), better);
+    candidates.resize(static_cast<std::size_t>(o.refine_top));
+    for (auto& c : candidates) c.state.hint.clear();  // hints were per sample point
+  }
+
+  // Refinement on all of P: approximate correspondences until they settle, then exact ones.
+  parallel_for(candidates.size(), num_threads, [&](std::size_t c) {
+    IcpState& s = candidates[c].state;
+    aligner.run(s, P, std::min(o.max_iterations, kApproximateIterations), Search::kApproximate);
+    int a = s.iterations; lap("-"); aligner.run(s, P, o.max_iterations, Search::kExact); int b = s.iterations; lap("approx+exact");
+    if (std::getenv("SGBOT_DBG")) std::fprintf(stderr, "  its approx %d exact %d conv %d\n", a, b - a, (int)s.converged);
+    candidates[c].eval = aligner.evaluate(s, P, Search::kExact);
+  });
+  const Candidate& best = *std::min_element(candidates.begin(), candidates.end(), better);
+
+  MatchResult r;
+  // Undo the centring: q = R (p - cP) + t + cQ.
+  r.T.topLeftCorner<3, 3>() = best.state.R;
+  r.T.topRightCorner<3, 1>() = best.state.t + cQ.transpose() - best.state.R * cP.transpose();
+  r.score = best.eval.score;
+  r.residual = best.eval.residual;
+  r.inlier_fraction = best.eval.inlier_fraction;
+  r.seed_index = best.seed;
+  r.iterations = best.state.iterations;
+  r.converged = best.state.converged;
+  r.seeds_tried = static_cast<int>(distinct.size());
+  return r;
+}
+
+}  // namespace
+
+MatchResult match(const PointsView& P, const PointsView& Q, const std::vector<Eigen::Matrix3d>& seeds,
+                  const MatchOptions& options) {
+  return match_impl(P, Q, seeds, options, options.num_threads);
+}
+
+std::vector<MatchResult> match_batch(const std::vector<PointsView>& Ps, const std::vector<PointsView>& Qs,
+                                     const std::vector<Eigen::Matrix3d>& seeds, const MatchOptions& options) {
+  if (Ps.size() != Qs.size())
+    throw std::invalid_argument("Ps and Qs must have the same length, got " + std::to_string(Ps.size()) + " and " +
+                                std::to_string(Qs.size()));
+  check_match_options(options);
+  std::vector<MatchResult> out(Ps.size());
+  parallel_for(Ps.size(), options.num_threads, [&](std::size_t i) {
+    try {
+      out[i] = match_impl(Ps[i], Qs[i], seeds, options, 1);
+    } catch (const std::invalid_argument& e) {
+      throw std::invalid_argument("pair " + std::to_string(i) + ": " + e.what());
+    }
+  });
+  return out;
+}
+
+}  // namespace sgbot

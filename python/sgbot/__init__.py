@@ -1,0 +1,62 @@
+"""sgbot: SG-Bot object rearrangement with a fast native geometry core.
+
+The geometry kernels (back-projection, filters, KD-tree, multi-seed ICP matching, occupancy and
+collision checks) are C++ behind pybind11; this package owns their public names, defaults and docs::
+
+    import sgbot
+    result = sgbot.match(P, Q)          # T_goal_initial: maps P onto Q
+    P_goal = sgbot.transform_points(result.T, P)
+
+Names are loaded lazily, so ``import sgbot.graph`` does not load the compiled extension and nothing
+happens at import time beyond defining names.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
+__version__ = "0.1.0"
+
+# public name -> submodule that defines it
+_EXPORTS = {
+    "backproject": "geometry",
+    "voxel_downsample": "geometry",
+    "remove_statistical_outliers": "geometry",
+    "farthest_point_sample": "geometry",
+    "transform_points": "geometry",
+    "KDTree": "spatial",
+    "match": "registration",
+    "match_batch": "registration",
+    "MatchResult": "registration",
+    "seed_rotations": "registration",
+    "SEED_PRESETS": "registration",
+    "nearest_distances": "occupancy",
+    "occupancy": "occupancy",
+    "Occupancy": "occupancy",
+    "ConvexHull": "collision",
+}
+
+__all__ = sorted(_EXPORTS) + ["__version__"]
+
+
+def __getattr__(name: str) -> Any:
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module 'sgbot' has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"sgbot.{module}"), name)
+    globals()[name] = value  # cache: later lookups skip __getattr__
+    return value
+
+
+def __dir__() -> list[str]:
+    return __all__
+
+
+if TYPE_CHECKING:  # static checkers see the real names
+    from sgbot.collision import ConvexHull
+    from sgbot.geometry import (backproject, farthest_point_sample, remove_statistical_outliers,
+                                transform_points, voxel_downsample)
+    from sgbot.occupancy import Occupancy, nearest_distances, occupancy
+    from sgbot.registration import SEED_PRESETS, MatchResult, match, match_batch, seed_rotations
+    from sgbot.spatial import KDTree

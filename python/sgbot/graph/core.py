@@ -1,0 +1,639 @@
+"""The scene-graph type: nodes, directed relation edges, validation issues, model tensors.
+
+A :class:`SceneGraph` has object nodes (an integer id, a class of :mod:`sgbot.vocab`, optional
+JSON-serialisable attributes) and directed edges ``(subject, relation, object)`` read as
+"subject REL object" (``fork left plate``: the fork is left of the plate).  Several relations per
+ordered pair are allowed; the exact same edge twice is not.  The ``_scene_`` root of the authors'
+models is implicit: it is added by :meth:`SceneGraph.to_tensors` and never stored as a node.
+
+Construction and every edit are strict: bad ids, unknown classes or relations, dangling or self
+edges raise :class:`GraphError` (a ``ValueError``) listing *every* problem found, not just the
+first.  Semantic contradictions (``A left B`` and ``A right B``, cycles ...) are allowed in the
+object so that they can be loaded, shown and fixed; :func:`sgbot.graph.validate` reports them.
+"""
+
+from __future__ import annotations
+
+import copy as _copy
+import json
+import math
+from dataclasses import dataclass, field
+from typing import Any, Iterable, Iterator, Mapping, Sequence
+
+import numpy as np
+
+from .. import vocab
+
+__all__ = [
+    "Node",
+    "Edge",
+    "Issue",
+    "GraphError",
+    "SceneGraph",
+    "GraphTensors",
+    "ROOT_ID",
+]
+
+#: Node id given to the implicit ``_scene_`` root in :class:`GraphTensors`.
+ROOT_ID: int = -1
+
+
+def _check_id(value: object, argument: str) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        raise ValueError(f"{argument}: node ids are ints >= 0, got {value!r}")
+    if int(value) < 0:
+        raise ValueError(f"{argument}: node ids are ints >= 0, got {value!r}")
+    return int(value)
+
+
+def _check_json_value(value: Any, argument: str) -> None:
+    try:
+        json.dumps(value, allow_nan=False)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{argument}: must be JSON-serialisable, got {value!r} ({exc})") from None
+
+
+@dataclass(frozen=True)
+class Node:
+    """An object node.
+
+    Attributes:
+        id: integer id, unique in its graph (the authors' ``global_id``), >= 0.
+        cls: class name of :data:`sgbot.vocab.CLASSES` (never ``_scene_``).
+        attributes: free JSON-serialisable attributes (e.g. ``{"name": "fork_3"}``).
+    """
+
+    id: int
+    cls: str
+    attributes: Mapping[str, Any] = field(default_factory=dict, compare=True, hash=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "id", _check_id(self.id, "Node.id"))
+        cls = vocab.normalise_class(self.cls, argument=f"Node({self.id}).cls")
+        if cls == vocab.SCENE_CLASS:
+            raise ValueError(
+                f"Node({self.id}).cls: '_scene_' is the implicit root and cannot be a node"
+            )
+        object.__setattr__(self, "cls", cls)
+        if not isinstance(self.attributes, Mapping):
+            raise ValueError(f"Node({self.id}).attributes: expected a mapping, got {self.attributes!r}")
+        attrs = dict(self.attributes)
+        for k in attrs:
+            if not isinstance(k, str):
+                raise ValueError(f"Node({self.id}).attributes: keys must be str, got {k!r}")
+        _check_json_value(attrs, f"Node({self.id}).attributes")
+        object.__setattr__(self, "attributes", attrs)
+
+    @property
+    def class_id(self) -> int:
+        """Class id of :data:`sgbot.vocab.CLASSES`."""
+        return vocab.class_id(self.cls)
+
+    @property
+    def name(self) -> str:
+        """``attributes["name"]`` if set, else ``"{class}_{id}"`` (the authors' naming)."""
+        n = self.attributes.get("name")
+        return n if isinstance(n, str) and n else f"{self.cls}_{self.id}"
+
+
+@dataclass(frozen=True, order=True)
+class Edge:
+    """A directed relation edge "subject REL object".
+
+    ``relation`` is stored as the relation id of :data:`sgbot.vocab.RELATIONS`; the constructor
+    also accepts a name or spelling (``Edge(2, "left", 5) == Edge(2, 1, 5)``).
+    """
+
+    subject: int
+    relation: int
+    object: int
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "subject", _check_id(self.subject, "Edge.subject"))
+        object.__setattr__(self, "object", _check_id(self.object, "Edge.object"))
+        object.__setattr__(
+            self, "relation", vocab.relation_id(self.relation, argument="Edge.relation")
+        )
+
+    @property
+    def name(self) -> str:
+        """Relation name (``"left"``, ``"close by"`` ...)."""
+        return vocab.RELATIONS[self.relation]
+
+    def reversed_pair(self) -> tuple[int, int]:
+        return (self.object, self.subject)
+
+    def __str__(self) -> str:
+        return f"{self.subject} {self.name} {self.object}"
+
+    def as_triple(self) -> tuple[int, str, int]:
+        """``(subject, relation name, object)``."""
+        return (self.subject, self.name, self.object)
+
+
+@dataclass(frozen=True)
+class Issue:
+    """One validation finding.
+
+    Attributes:
+        kind: machine-readable kind, e.g. ``"opposite"``, ``"mutual"``, ``"cycle"``,
+            ``"dangling"``, ``"self_edge"``, ``"unknown_class"`` (see :mod:`sgbot.graph.validate`).
+        message: a human sentence naming the nodes and edges involved.
+        edges: the edges involved (in graph order), possibly empty.
+        nodes: the node ids involved, possibly empty.
+        severity: ``"error"`` or ``"warning"``.
+    """
+
+    kind: str
+    message: str
+    edges: tuple[Edge, ...] = ()
+    nodes: tuple[int, ...] = ()
+    severity: str = "error"
+
+    def __str__(self) -> str:
+        return f"{self.severity}: [{self.kind}] {self.message}"
+
+
+class GraphError(ValueError):
+    """A ``ValueError`` that carries every :class:`Issue` found."""
+
+    def __init__(self, issues: Sequence[Issue], prefix: str = "invalid scene graph") -> None:
+        self.issues: tuple[Issue, ...] = tuple(issues)
+        lines = "\n  ".join(str(i) for i in self.issues)
+        super().__init__(f"{prefix} ({len(self.issues)} problem(s)):\n  {lines}")
+
+
+def _coerce_node(item: Any, index: int) -> Node:
+    if isinstance(item, Node):
+        return item
+    if isinstance(item, Mapping):
+        unknown = set(item) - {"id", "class", "cls", "attributes"}
+        if unknown:
+            raise ValueError(f"nodes[{index}]: unknown keys {sorted(unknown)}")
+        cls = item.get("class", item.get("cls"))
+        return Node(item.get("id"), cls, item.get("attributes", {}))  # type: ignore[arg-type]
+    if isinstance(item, Sequence) and not isinstance(item, str) and len(item) in (2, 3):
+        return Node(*item)
+    raise ValueError(
+        f"nodes[{index}]: expected a Node, (id, class[, attributes]) or a mapping, got {item!r}"
+    )
+
+
+def _coerce_edge(item: Any, index: int) -> Edge:
+    if isinstance(item, Edge):
+        return item
+    if isinstance(item, Mapping):
+        unknown = set(item) - {"subject", "relation", "object"}
+        if unknown:
+            raise ValueError(f"edges[{index}]: unknown keys {sorted(unknown)}")
+        return Edge(item.get("subject"), item.get("relation"), item.get("object"))  # type: ignore[arg-type]
+    if isinstance(item, Sequence) and not isinstance(item, str) and len(item) == 3:
+        return Edge(*item)
+    raise ValueError(
+        f"edges[{index}]: expected an Edge, (subject, relation, object) or a mapping, got {item!r}"
+    )
+
+
+class SceneGraph:
+    """A scene graph: ordered object nodes and ordered directed edges.
+
+    Args:
+        nodes: :class:`Node` objects, ``(id, class[, attributes])`` tuples, mappings with
+            ``id``/``class``/``attributes``, or one mapping ``{id: class}``.
+        edges: :class:`Edge` objects, ``(subject, relation, object)`` triples or mappings.
+        scene_id: the scene's name (``scene_id`` in the 3DSSG-style JSON), optional.
+        meta: graph-level JSON-serialisable metadata (e.g. how the graph was made).
+
+    Raises:
+        GraphError: listing every structural problem (duplicate ids, unknown classes or
+            relations, dangling edges, self edges, duplicate edges).
+    """
+
+    __slots__ = ("_nodes", "_edges", "_edge_set", "scene_id", "meta", "extra")
+
+    def __init__(
+        self,
+        nodes: Iterable[Any] | Mapping[int, str] = (),
+        edges: Iterable[Any] = (),
+        *,
+        scene_id: str | None = None,
+        meta: Mapping[str, Any] | None = None,
+        extra: Mapping[str, Any] | None = None,
+    ) -> None:
+        if scene_id is not None and not isinstance(scene_id, str):
+            raise ValueError(f"scene_id: expected a str or None, got {scene_id!r}")
+        self.scene_id: str | None = scene_id
+        self.meta: dict[str, Any] = dict(meta or {})
+        _check_json_value(self.meta, "meta")
+        #: unknown top-level JSON keys, kept so that a load/save round trip is lossless.
+        self.extra: dict[str, Any] = dict(extra or {})
+        self._nodes: dict[int, Node] = {}
+        self._edges: list[Edge] = []
+        self._edge_set: set[Edge] = set()
+
+        issues: list[Issue] = []
+        if isinstance(nodes, Mapping):
+            node_items: list[Any] = [(k, v) for k, v in nodes.items()]
+        else:
+            node_items = list(nodes)
+        for i, item in enumerate(node_items):
+            try:
+                node = _coerce_node(item, i)
+            except ValueError as exc:
+                kind = "unknown_class" if "unknown class" in str(exc) else "bad_node"
+                issues.append(Issue(kind, f"nodes[{i}]: {exc}"))
+                continue
+            if node.id in self._nodes:
+                issues.append(
+                    Issue("duplicate_node", f"node id {node.id} appears twice", nodes=(node.id,))
+                )
+                continue
+            self._nodes[node.id] = node
+        for i, item in enumerate(edges):
+            try:
+                edge = _coerce_edge(item, i)
+            except ValueError as exc:
+                kind = "unknown_relation" if "unknown relation" in str(exc) else "bad_edge"
+                issues.append(Issue(kind, f"edges[{i}]: {exc}"))
+                continue
+            problem = self._edge_problem(edge)
+            if problem is not None:
+                issues.append(problem)
+                continue
+            self._edges.append(edge)
+            self._edge_set.add(edge)
+        if issues:
+            raise GraphError(issues)
+
+    # ------------------------------------------------------------------ queries
+    @property
+    def nodes(self) -> tuple[Node, ...]:
+        """Nodes in insertion order."""
+        return tuple(self._nodes.values())
+
+    @property
+    def edges(self) -> tuple[Edge, ...]:
+        """Edges in insertion order."""
+        return tuple(self._edges)
+
+    @property
+    def node_ids(self) -> list[int]:
+        return list(self._nodes)
+
+    @property
+    def classes(self) -> dict[int, str]:
+        """``{node id: class name}`` in node order."""
+        return {n.id: n.cls for n in self._nodes.values()}
+
+    def __len__(self) -> int:
+        return len(self._nodes)
+
+    def __contains__(self, node_id: object) -> bool:
+        return node_id in self._nodes
+
+    def __iter__(self) -> Iterator[Node]:
+        return iter(self._nodes.values())
+
+    def node(self, node_id: int) -> Node:
+        """The node with this id; ``ValueError`` naming the id if absent."""
+        try:
+            return self._nodes[node_id]
+        except (KeyError, TypeError):
+            raise ValueError(
+                f"node_id: no node {node_id!r} in the graph (ids: {self.node_ids})"
+            ) from None
+
+    def has_edge(self, subject: int, relation: str | int, obj: int) -> bool:
+        return Edge(subject, relation, obj) in self._edge_set
+
+    def edges_of(self, node_id: int) -> list[Edge]:
+        """Edges in which ``node_id`` is the subject or the object."""
+        return [e for e in self._edges if node_id in (e.subject, e.object)]
+
+    def edges_between(self, a: int, b: int, *, both_directions: bool = True) -> list[Edge]:
+        """Edges from ``a`` to ``b`` (and from ``b`` to ``a`` if ``both_directions``)."""
+        return [
+            e
+            for e in self._edges
+            if (e.subject, e.object) == (a, b)
+            or (both_directions and (e.subject, e.object) == (b, a))
+        ]
+
+    def nodes_of_class(self, cls: str) -> list[int]:
+        """Ids of the nodes of a class, in id order."""
+        c = vocab.normalise_class(cls)
+        return sorted(n.id for n in self._nodes.values() if n.cls == c)
+
+    def label(self, node_id: int) -> str:
+        """Short human label of a node: ``fork#2`` when several forks exist, else ``fork``,
+        followed by ``(id 7)``."""
+        n = self.node(node_id)
+        same = self.nodes_of_class(n.cls)
+        base = n.cls if len(same) == 1 else f"{n.cls}#{same.index(n.id) + 1}"
+        return f"{base}(id {n.id})"
+
+    def describe_edge(self, edge: Edge) -> str:
+        """``"fork(id 1) left plate(id 5)"``; uses raw ids for nodes not in the graph."""
+        s = self.label(edge.subject) if edge.subject in self._nodes else f"?(id {edge.subject})"
+        o = self.label(edge.object) if edge.object in self._nodes else f"?(id {edge.object})"
+        return f"{s} {edge.name} {o}"
+
+    def describe(self) -> str:
+        """Multi-line human summary: nodes then edges."""
+        lines = [f"scene graph {self.scene_id or '(unnamed)'}: {len(self)} nodes, {len(self._edges)} edges"]
+        lines += [f"  node {self.label(n.id)}" for n in self._nodes.values()]
+        lines += [f"  edge {self.describe_edge(e)}" for e in self._edges]
+        return "\n".join(lines)
+
+    # ------------------------------------------------------------------ edits
+    def _edge_problem(self, edge: Edge) -> Issue | None:
+        missing = [i for i in (edge.subject, edge.object) if i not in self._nodes]
+        if missing:
+            return Issue(
+                "dangling",
+                f"edge '{edge}' refers to missing node(s) {missing}",
+                edges=(edge,),
+                nodes=tuple(missing),
+            )
+        if edge.subject == edge.object:
+            return Issue(
+                "self_edge",
+                f"edge '{self.describe_edge(edge)}' relates a node to itself",
+                edges=(edge,),
+                nodes=(edge.subject,),
+            )
+        if edge in self._edge_set:
+            return Issue(
+                "duplicate_edge",
+                f"edge '{self.describe_edge(edge)}' appears twice",
+                edges=(edge,),
+            )
+        return None
+
+    def next_id(self) -> int:
+        """Smallest id larger than every node id (0 for an empty graph)."""
+        return max(self._nodes, default=-1) + 1
+
+    def add_node(
+        self, cls: str, node_id: int | None = None, attributes: Mapping[str, Any] | None = None
+    ) -> int:
+        """Add a node of class ``cls``; returns its id (``next_id()`` when not given)."""
+        nid = self.next_id() if node_id is None else _check_id(node_id, "node_id")
+        if nid in self._nodes:
+            raise ValueError(f"node_id: node {nid} already exists ({self.label(nid)})")
+        self._nodes[nid] = Node(nid, cls, attributes or {})
+        return nid
+
+    def remove_node(self, node_id: int) -> list[Edge]:
+        """Remove a node and its edges; returns the removed edges (in graph order)."""
+        self.node(node_id)
+        removed = self.edges_of(node_id)
+        for e in removed:
+            self._edge_set.discard(e)
+        self._edges = [e for e in self._edges if e not in set(removed)]
+        del self._nodes[node_id]
+        return removed
+
+    def set_class(self, node_id: int, cls: str) -> str:
+        """Change a node's class; returns the old class."""
+        old = self.node(node_id)
+        self._nodes[node_id] = Node(node_id, cls, old.attributes)
+        return old.cls
+
+    def set_attributes(self, node_id: int, attributes: Mapping[str, Any]) -> None:
+        """Replace a node's attributes."""
+        old = self.node(node_id)
+        self._nodes[node_id] = Node(node_id, old.cls, attributes)
+
+    def add_edge(self, subject: int, relation: str | int, obj: int) -> Edge:
+        """Add ``subject REL obj``; ``GraphError`` if dangling, a self edge or already present."""
+        edge = Edge(subject, relation, obj)
+        problem = self._edge_problem(edge)
+        if problem is not None:
+            raise GraphError([problem], prefix="cannot add edge")
+        self._edges.append(edge)
+        self._edge_set.add(edge)
+        return edge
+
+    def remove_edge(self, subject: int, relation: str | int, obj: int) -> Edge:
+        """Remove ``subject REL obj``; ``ValueError`` naming the edge when it is absent."""
+        edge = Edge(subject, relation, obj)
+        if edge not in self._edge_set:
+            between = self.edges_between(subject, obj, both_directions=False)
+            have = ", ".join(f"'{self.describe_edge(e)}'" for e in between) or "none"
+            raise ValueError(
+                f"edge: '{edge}' is not in the graph (edges from {subject} to {obj}: {have})"
+            )
+        self._edge_set.discard(edge)
+        self._edges.remove(edge)
+        return edge
+
+    def copy(self) -> "SceneGraph":
+        """A deep copy."""
+        g = SceneGraph.__new__(SceneGraph)
+        g._nodes = dict(self._nodes)
+        g._edges = list(self._edges)
+        g._edge_set = set(self._edge_set)
+        g.scene_id = self.scene_id
+        g.meta = _copy.deepcopy(self.meta)
+        g.extra = _copy.deepcopy(self.extra)
+        return g
+
+    def subgraph(self, node_ids: Iterable[int]) -> "SceneGraph":
+        """The graph induced by ``node_ids`` (edges among them only)."""
+        keep = set(node_ids)
+        for i in keep:
+            self.node(i)
+        g = SceneGraph(
+            [n for n in self._nodes.values() if n.id in keep],
+            [e for e in self._edges if e.subject in keep and e.object in keep],
+            scene_id=self.scene_id,
+            meta=self.meta,
+            extra=self.extra,
+        )
+        return g
+
+    # ------------------------------------------------------------------ comparison
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, SceneGraph):
+            return NotImplemented
+        return (
+            self.scene_id == other.scene_id
+            and list(self._nodes.values()) == list(other._nodes.values())
+            and self._edges == other._edges
+            and self.meta == other.meta
+            and self.extra == other.extra
+        )
+
+    __hash__ = None  # type: ignore[assignment]
+
+    def same_structure(self, other: "SceneGraph") -> bool:
+        """True when both graphs have the same nodes (id and class) and the same edge set,
+        ignoring order, attributes, ``scene_id`` and metadata."""
+        return self.classes == other.classes and set(self._edges) == set(other._edges)
+
+    def __repr__(self) -> str:
+        return (
+            f"SceneGraph(scene_id={self.scene_id!r}, nodes={len(self._nodes)}, "
+            f"edges={len(self._edges)})"
+        )
+
+    # ------------------------------------------------------------------ conversions
+    def to_dict(self) -> dict[str, Any]:
+        """The 3DSSG-style JSON object (see :mod:`sgbot.graph.io`)."""
+        from .io import graph_to_dict
+
+        return graph_to_dict(self)
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> "SceneGraph":
+        from .io import graph_from_dict
+
+        return graph_from_dict(data)
+
+    def to_json(self, *, indent: int | None = 2) -> str:
+        from .io import dumps
+
+        return dumps(self, indent=indent)
+
+    @classmethod
+    def from_json(cls, text: str) -> "SceneGraph":
+        from .io import loads
+
+        return loads(text)
+
+    def to_tensors(self, *, add_root: bool = True) -> "GraphTensors":
+        """Arrays a graph network needs; see :class:`GraphTensors`."""
+        return GraphTensors.from_graph(self, add_root=add_root)
+
+    @classmethod
+    def from_tensors(
+        cls,
+        classes: Any,
+        triples: Any,
+        node_ids: Any | None = None,
+        *,
+        scene_id: str | None = None,
+    ) -> "SceneGraph":
+        """Inverse of :meth:`to_tensors`; see :meth:`GraphTensors.to_graph`."""
+        return GraphTensors.make(classes, triples, node_ids).to_graph(scene_id=scene_id)
+
+
+@dataclass(frozen=True)
+class GraphTensors:
+    """A graph as integer arrays, in the Graph-to-3D layout.
+
+    Attributes:
+        node_ids: ``(N,)`` int64, the graph's node ids in node order; the ``_scene_`` root, when
+            present, is last with id :data:`ROOT_ID` (-1).
+        classes: ``(N,)`` int64 class ids (``objs`` in Graph-to-3D).
+        triples: ``(E, 3)`` int64 rows ``[subject index, relation id, object index]`` where the
+            indices point into ``node_ids`` (``triples`` in Graph-to-3D); the root's
+            ``_in_scene_`` edges (relation 0, one per object) come last.
+        root: index of the root node, or -1 when there is none.
+    """
+
+    node_ids: np.ndarray
+    classes: np.ndarray
+    triples: np.ndarray
+    root: int
+
+    @property
+    def edge_index(self) -> np.ndarray:
+        """``(2, E)`` int64 ``[subject indices; object indices]`` (PyG-style)."""
+        return np.ascontiguousarray(self.triples[:, [0, 2]].T)
+
+    @property
+    def relations(self) -> np.ndarray:
+        """``(E,)`` int64 relation ids."""
+        return np.ascontiguousarray(self.triples[:, 1])
+
+    @classmethod
+    def from_graph(cls, graph: SceneGraph, *, add_root: bool = True) -> "GraphTensors":
+        ids = graph.node_ids
+        index = {nid: i for i, nid in enumerate(ids)}
+        classes = [vocab.class_id(graph.node(i).cls) for i in ids]
+        triples = [[index[e.subject], e.relation, index[e.object]] for e in graph.edges]
+        root = -1
+        if add_root:
+            root = len(ids)
+            triples += [[i, vocab.IN_SCENE, root] for i in range(len(ids))]
+            ids = ids + [ROOT_ID]
+            classes.append(vocab.SCENE_CLASS_ID)
+        return cls(
+            np.asarray(ids, dtype=np.int64),
+            np.asarray(classes, dtype=np.int64),
+            np.asarray(triples, dtype=np.int64).reshape(-1, 3),
+            root,
+        )
+
+    @classmethod
+    def make(cls, classes: Any, triples: Any, node_ids: Any | None = None) -> "GraphTensors":
+        """Build from array-likes (numpy or torch tensors), checking shapes and ranges.
+
+        ``classes`` is ``(N,)``; ``triples`` is ``(E, 3)`` ``[s, rel, o]`` with indices into the
+        nodes; ``node_ids`` defaults to ``0..N-1`` for objects and -1 for a ``_scene_`` node.
+        """
+        c = np.asarray(_to_numpy(classes))
+        if c.ndim != 1 or (c.size and not np.issubdtype(c.dtype, np.integer)):
+            raise ValueError(f"classes: expected an (N,) integer array, got shape {c.shape} {c.dtype}")
+        c = c.astype(np.int64)
+        if c.size and (c.min() < 0 or c.max() >= vocab.NUM_CLASSES):
+            raise ValueError(f"classes: ids must lie in [0, {vocab.NUM_CLASSES - 1}], got {c.tolist()}")
+        t = np.asarray(_to_numpy(triples))
+        if t.size == 0:
+            t = np.zeros((0, 3), dtype=np.int64)
+        if t.ndim != 2 or t.shape[1] != 3 or not np.issubdtype(t.dtype, np.integer):
+            raise ValueError(f"triples: expected an (E, 3) integer array, got shape {t.shape} {t.dtype}")
+        t = t.astype(np.int64)
+        n = c.shape[0]
+        bad = np.nonzero((t[:, [0, 2]] < 0).any(1) | (t[:, [0, 2]] >= n).any(1))[0]
+        if bad.size:
+            raise ValueError(f"triples: rows {bad.tolist()} index nodes outside [0, {n - 1}]")
+        badr = np.nonzero((t[:, 1] < 0) | (t[:, 1] >= vocab.NUM_RELATIONS))[0]
+        if badr.size:
+            raise ValueError(
+                f"triples: rows {badr.tolist()} have relation ids outside [0, {vocab.NUM_RELATIONS - 1}]"
+            )
+        roots = np.nonzero(c == vocab.SCENE_CLASS_ID)[0]
+        if roots.size > 1:
+            raise ValueError(f"classes: at most one '_scene_' root, found at indices {roots.tolist()}")
+        root = int(roots[0]) if roots.size else -1
+        if node_ids is None:
+            ids = np.arange(n, dtype=np.int64)
+            if root >= 0:
+                ids[root] = ROOT_ID
+                ids[root + 1 :] -= 1
+        else:
+            ids = np.asarray(_to_numpy(node_ids)).astype(np.int64)
+            if ids.shape != (n,):
+                raise ValueError(f"node_ids: expected shape ({n},), got {ids.shape}")
+        return cls(ids, c, t, root)
+
+    def to_graph(self, *, scene_id: str | None = None) -> SceneGraph:
+        """The :class:`SceneGraph`; the root and its relation-0 edges are removed, and any
+        other edge touching the root raises ``ValueError`` (nothing is dropped silently)."""
+        nodes = []
+        for i, (nid, cid) in enumerate(zip(self.node_ids.tolist(), self.classes.tolist())):
+            if i == self.root:
+                continue
+            nodes.append(Node(int(nid), vocab.CLASSES[cid]))
+        edges = []
+        for row, (s, r, o) in enumerate(self.triples.tolist()):
+            if self.root >= 0 and o == self.root and r == vocab.IN_SCENE and s != self.root:
+                continue
+            if self.root >= 0 and self.root in (s, o):
+                raise ValueError(
+                    f"triples: row {row} {[s, r, o]} touches the '_scene_' root but is not an "
+                    "_in_scene_ edge (object -> root, relation 0)"
+                )
+            edges.append(Edge(int(self.node_ids[s]), r, int(self.node_ids[o])))
+        return SceneGraph(nodes, edges, scene_id=scene_id)
+
+
+def _to_numpy(x: Any) -> Any:
+    if hasattr(x, "detach") and hasattr(x, "cpu"):
+        return x.detach().cpu().numpy()
+    return x
+
+

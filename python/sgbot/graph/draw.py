@@ -1,0 +1,253 @@
+"""Drawings of scene graphs and layouts (PNG through matplotlib's Agg backend, no screen).
+
+:func:`draw_graph` draws nodes coloured by class (:data:`sgbot.vocab.CLASS_COLOURS`) and
+labelled edges coloured by relation.  With ``layout="spatial"`` (default) node positions come from
+the layout solver run on the graph's order and proximity relations, so "left of" is drawn to the
+left and "behind" up (the viewer sits below the picture); ``"circle"`` places nodes on a circle.
+:func:`draw_layout` draws a solved layout top-down: the table, each footprint, and the edges.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+
+from .. import vocab
+from .core import Edge, SceneGraph
+
+__all__ = ["draw_graph", "draw_layout", "RELATION_COLOURS"]
+
+#: Display colour per relation (hex sRGB).
+RELATION_COLOURS: Mapping[str, str] = {
+    "none": "#9e9e9e",
+    "left": "#1f77b4",
+    "right": "#d62728",
+    "front": "#2ca02c",
+    "behind": "#ff7f0e",
+    "close by": "#9467bd",
+    "standing on": "#8c564b",
+    "lying on": "#e377c2",
+    "lying in": "#17becf",
+    "symmetrical to": "#7f7f7f",
+}
+
+
+def _pyplot():
+    import matplotlib
+
+    if matplotlib.get_backend().lower() != "agg":
+        try:
+            matplotlib.use("Agg", force=True)
+        except Exception:  # pragma: no cover - backend already fixed by the host program
+            pass
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _text_colour(hex_colour: str) -> str:
+    h = hex_colour.lstrip("#")
+    r, g, b = (int(h[i : i + 2], 16) / 255 for i in (0, 2, 4))
+    return "black" if 0.299 * r + 0.587 * g + 0.114 * b > 0.55 else "white"
+
+
+def _spatial_positions(graph: SceneGraph) -> dict[int, np.ndarray]:
+    from .geometry import TableSpec
+    from .solver import solve_layout
+
+    objs = [n.id for n in graph.nodes if n.cls != vocab.SUPPORT_CLASS]
+    keep = {"left", "right", "front", "behind", "close by"}
+    sub = SceneGraph(
+        [(i, graph.node(i).cls) for i in objs],
+        [e for e in graph.edges if e.name in keep and e.subject in objs and e.object in objs],
+    )
+    side = max(1.0, 0.45 * math.sqrt(max(len(objs), 1)))
+    table = TableSpec(length=side * 1.4, width=side, margin=0.01)
+    sizes = {i: (0.2, 0.12, 0.05) for i in objs}
+    lay = solve_layout(sub, sizes, table, 0, anchor=None, gap=(0.2, 0.2), yaw_jitter=0.0,
+                       align_jitter=0.0, restarts=2, max_iter=150)
+    return {i: np.array([lay.poses[i].x, lay.poses[i].y]) for i in objs}
+
+
+def _circle_positions(graph: SceneGraph) -> dict[int, np.ndarray]:
+    objs = [n.id for n in graph.nodes if n.cls != vocab.SUPPORT_CLASS]
+    k = max(len(objs), 1)
+    return {i: np.array([math.cos(math.pi / 2 - 2 * math.pi * j / k), math.sin(math.pi / 2 - 2 * math.pi * j / k)])
+            for j, i in enumerate(objs)}
+
+
+def draw_graph(
+    graph: SceneGraph,
+    path: str | os.PathLike[str] | None = None,
+    *,
+    title: str | None = None,
+    layout: str = "spatial",
+    dpi: int = 120,
+    figsize: tuple[float, float] = (11.0, 8.5),
+):
+    """Draw ``graph``; write a PNG to ``path`` when given.  Returns the matplotlib Figure.
+
+    Nodes are rounded labels in their class colour; each edge is an arrow from subject to object
+    labelled with its relation.  Edges to a ``support_table`` node are shown as a caption under
+    the subject (``lying on table``) rather than as arrows, and the table as a bar at the bottom.
+    ``layout``: ``"spatial"`` (positions from the relations) or ``"circle"``.
+    """
+    if layout not in ("spatial", "circle"):
+        raise ValueError(f"layout: expected 'spatial' or 'circle', got {layout!r}")
+    plt = _pyplot()
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import FancyArrowPatch, FancyBboxPatch
+
+    pos = _spatial_positions(graph) if layout == "spatial" else _circle_positions(graph)
+    fig, ax = plt.subplots(figsize=figsize, dpi=dpi)
+    ax.axis("off")
+    objs = list(pos)
+    if objs:
+        P = np.array([pos[i] for i in objs])
+        c = (P.max(0) + P.min(0)) / 2
+        span = float(max(np.ptp(P[:, 0]), np.ptp(P[:, 1]), 1e-6))
+        for i in objs:
+            pos[i] = (pos[i] - c) / span * 2.0 if len(objs) > 1 else np.zeros(2)
+    tables = [n.id for n in graph.nodes if n.cls == vocab.SUPPORT_CLASS]
+    allp = np.array(list(pos.values())) if pos else np.zeros((1, 2))
+    x0, x1 = float(allp[:, 0].min()) - 0.45, float(allp[:, 0].max()) + 0.45
+    y0, y1 = float(allp[:, 1].min()) - 0.35, float(allp[:, 1].max()) + 0.3
+    used: set[str] = set()
+
+    # Nodes first: their label patches clip the arrows.
+    patches: dict[int, Any] = {}
+    captions: dict[int, list[tuple[str, str]]] = {}
+    for e in graph.edges:
+        if e.object in tables:
+            captions.setdefault(e.subject, []).append((f"{e.name} {graph.node(e.object).cls.replace('_', ' ')}"
+                                                       + (f" (id {e.object})" if len(tables) > 1 else ""),
+                                                       RELATION_COLOURS[e.name]))
+            used.add(e.name)
+    for nd in graph.nodes:
+        if nd.id in tables:
+            continue
+        p = pos[nd.id]
+        colour = vocab.CLASS_COLOURS[nd.cls]
+        same = graph.nodes_of_class(nd.cls)
+        name = nd.cls if len(same) == 1 else f"{nd.cls}#{same.index(nd.id) + 1}"
+        t = ax.text(p[0], p[1], f"{name}\nid {nd.id}", ha="center", va="center", fontsize=10,
+                    color=_text_colour(colour), fontweight="bold", zorder=4,
+                    bbox=dict(boxstyle="round,pad=0.45", fc=colour, ec="#333333", lw=1.2))
+        patches[nd.id] = t.get_bbox_patch()
+        for j, (cap, col) in enumerate(captions.get(nd.id, [])):
+            ax.text(p[0], p[1] - 0.115 - 0.05 * j, cap, ha="center", va="top", fontsize=7.5, color=col,
+                    zorder=4, style="italic")
+    fig.canvas.draw()  # size the label patches so that arrows clip at their borders
+
+    pair_count: dict[frozenset[int], int] = {}
+    for e in graph.edges:
+        if e.object in tables or e.subject in tables:
+            if e.subject in tables:  # invalid, but drawn: nothing is hidden
+                used.add(e.name)
+                ax.text(pos[e.object][0], pos[e.object][1] + 0.12, f"table {e.name} this!", fontsize=7,
+                        color="red", ha="center")
+            continue
+        key = frozenset((e.subject, e.object))
+        k = pair_count.get(key, 0)
+        pair_count[key] = k + 1
+        a, b = pos[e.subject], pos[e.object]
+        rad = 0.15 + 0.2 * k
+        colour = RELATION_COLOURS[e.name]
+        used.add(e.name)
+        ax.add_patch(FancyArrowPatch(
+            tuple(a), tuple(b), connectionstyle=f"arc3,rad={rad}", arrowstyle="-|>", mutation_scale=15,
+            patchA=patches.get(e.subject), patchB=patches.get(e.object), shrinkA=2, shrinkB=2,
+            color=colour, lw=1.5, zorder=1, linestyle="--" if e.relation == vocab.NONE_RELATION else "-",
+        ))
+        d = b - a
+        lab = (a + b) / 2 + np.array([d[1], -d[0]]) * rad / 2
+        ax.text(lab[0], lab[1], e.name, fontsize=8, color=colour, ha="center", va="center", zorder=3,
+                bbox=dict(boxstyle="round,pad=0.15", fc="white", ec=colour, lw=0.6, alpha=0.92))
+    for j, tid in enumerate(tables):
+        yb = y0 - 0.12 - 0.14 * j
+        n_on = sum(1 for e in graph.edges if e.object == tid)
+        ax.add_patch(FancyBboxPatch((x0 + 0.1, yb - 0.04), x1 - x0 - 0.2, 0.08, boxstyle="round,pad=0.01",
+                                    fc=vocab.CLASS_COLOURS[vocab.SUPPORT_CLASS], ec="#333333", lw=1.0, zorder=2))
+        ax.text((x0 + x1) / 2, yb, f"support table (id {tid}): {n_on} object(s) rest on it", ha="center",
+                va="center", fontsize=9, zorder=3)
+    ax.set_xlim(x0, x1)
+    ax.set_ylim(y0 - 0.2 - 0.14 * max(len(tables) - 1, 0) if tables else y0, y1)
+    ax.set_aspect("equal")
+    handles = [Line2D([0], [0], color=RELATION_COLOURS[r_], lw=2, label=r_) for r_ in vocab.RELATIONS if r_ in used]
+    if handles:
+        ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.0, 1.0), fontsize=9, title="relation",
+                  frameon=False)
+    head = title or graph.scene_id or "scene graph"
+    ax.set_title(f"{head}  ({len(graph)} nodes, {len(graph.edges)} edges)", fontsize=12)
+    if layout == "spatial":
+        fig.text(0.5, 0.015, "seen from the viewer: left is left, behind is up, front is down",
+                 ha="center", fontsize=8, color="#555555")
+    fig.tight_layout()
+    if path is not None:
+        _save(fig, path)
+    return fig
+
+
+def draw_layout(layout: Any, graph: SceneGraph | None = None, path: str | os.PathLike[str] | None = None, *,
+                title: str | None = None, dpi: int = 120):
+    """Top-down drawing of a :class:`~sgbot.graph.solver.Layout` (table, footprints, and the
+    graph's unsatisfied edges in red when ``graph`` is given).  Returns the Figure."""
+    plt = _pyplot()
+    from matplotlib.patches import Polygon, Rectangle
+
+    t = layout.table
+    fig, ax = plt.subplots(figsize=(8, 8 * (t.width + 0.2) / (t.length + 0.6)), dpi=dpi)
+    ax.add_patch(Rectangle((t.xmin, t.ymin), t.length, t.width, fc="#efe2c8", ec="#8b6d3f", lw=1.5))
+    classes = graph.classes if graph is not None else {}
+    order = sorted(layout.boxes, key=lambda i: layout.boxes[i][5])
+    for i in order:
+        b = layout.boxes[i]
+        cls = classes.get(i, "obstacle")
+        if cls == vocab.SUPPORT_CLASS:
+            continue
+        c, s = math.cos(b[6]), math.sin(b[6])
+        corners = np.array([[-b[0] / 2, -b[1] / 2], [b[0] / 2, -b[1] / 2], [b[0] / 2, b[1] / 2], [-b[0] / 2, b[1] / 2]])
+        world = corners @ np.array([[c, s], [-s, c]]) + b[3:5]
+        colour = vocab.CLASS_COLOURS.get(cls, "#4d4d4d")
+        ax.add_patch(Polygon(world, closed=True, fc=colour, ec="#333333", lw=1, alpha=0.9))
+        label = graph.label(i) if graph is not None and i in graph else f"id {i}"
+        ax.text(b[3], b[4], label.replace("(id ", "\n("), ha="center", va="center", fontsize=7,
+                color=_text_colour(colour))
+    if graph is not None:
+        for u in layout.unsatisfied:
+            e = u.edge
+            if e.subject in layout.boxes and e.object in layout.boxes:
+                a, bb = layout.boxes[e.subject][3:5], layout.boxes[e.object][3:5]
+                ax.annotate("", xy=bb, xytext=a, arrowprops=dict(arrowstyle="->", color="red", lw=1.5))
+    ax.set_aspect("equal")
+    allb = np.array([b[3:5] for b in layout.boxes.values()]) if layout.boxes else np.zeros((1, 2))
+    ax.set_xlim(min(t.xmin, allb[:, 0].min() - 0.15) - 0.05, max(t.xmax, allb[:, 0].max() + 0.15) + 0.05)
+    ax.set_ylim(min(t.ymin, allb[:, 1].min() - 0.15) - 0.05, max(t.ymax, allb[:, 1].max() + 0.15) + 0.05)
+    ax.set_xlabel("x (m), right")
+    ax.set_ylabel("y (m), away from the viewer")
+    status = "all edges hold" if not layout.unsatisfied else f"{len(layout.unsatisfied)} unsatisfied edge(s)"
+    ax.set_title(f"{title or 'layout'}: {status}", fontsize=11)
+    fig.tight_layout()
+    if path is not None:
+        _save(fig, path)
+    return fig
+
+
+def _save(fig: Any, path: str | os.PathLike[str]) -> None:
+    plt = _pyplot()
+    p = Path(path)
+    if not (p.parent if str(p.parent) else Path(".")).is_dir():
+        plt.close(fig)
+        raise ValueError(f"path: folder {str(p.parent)!r} does not exist")
+    tmp = p.with_name(f".{p.name}.tmp.png")
+    try:
+        fig.savefig(tmp, format="png")
+        os.replace(tmp, p)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+        plt.close(fig)
