@@ -59,8 +59,11 @@ void bind_match(py::module_& m) {
       .def_readwrite("rotation_tolerance", &MatchOptions::rotation_tolerance)
       .def_readwrite("coarse_points", &MatchOptions::coarse_points)
       .def_readwrite("coarse_iterations", &MatchOptions::coarse_iterations)
+      .def_readwrite("coarse_distance_factor", &MatchOptions::coarse_distance_factor)
+      .def_readwrite("relative_score_tolerance", &MatchOptions::relative_score_tolerance)
       .def_readwrite("refine_top", &MatchOptions::refine_top)
       .def_readwrite("num_threads", &MatchOptions::num_threads)
+      .def_readwrite("align_centroids", &MatchOptions::align_centroids)
       .def("check", [](const MatchOptions& o) { check_match_options(o); });
 
   m.def(

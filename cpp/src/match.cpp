@@ -7,9 +7,6 @@
 #include <Eigen/SVD>
 
 #include <algorithm>
-#include <chrono>
-#include <cstdio>
-#include <cstdlib>
 #include <atomic>
 #include <memory>
 #include <cmath>
@@ -66,6 +63,8 @@ void check_match_options(const MatchOptions& o) {
     fail("translation_tolerance and rotation_tolerance must be >= 0");
   if (o.coarse_iterations < 0) fail("coarse_iterations must be >= 0");
   if (!(o.relative_score_tolerance >= 0.0)) fail("relative_score_tolerance must be >= 0");
+  if (!(o.coarse_distance_factor >= 1.0) || !std::isfinite(o.coarse_distance_factor))
+    fail("coarse_distance_factor must be a finite number >= 1");
   if (o.num_threads < 0) fail("num_threads must be >= 0 (0 = all hardware threads)");
 }
 
@@ -82,7 +81,7 @@ class NearestCellCache {
   NearestCellCache(const BucketGrid<3>& grid, double d_max) : grid_(grid), d_max_(d_max) {
     const Eigen::Vector3d lo = grid.lower().array() - d_max, hi = grid.upper().array() + d_max;
     const Eigen::Vector3d extent = hi - lo;
-    double cell = d_max / (std::getenv("SGBOT_CF") ? std::atof(std::getenv("SGBOT_CF")) : 4.0);
+    double cell = d_max / 4.0;
     const std::int64_t budget = std::int64_t{1} << 18;
     for (;;) {
       std::int64_t cells = 1;
@@ -161,27 +160,29 @@ struct Evaluation {
   double score = 0.0, residual = 0.0, inlier_fraction = 0.0;
 };
 
-enum class Search { kApproximate, kExact };
+enum class Search { kCoarse, kApproximate, kExact };
 
 // Approximate correspondences are piecewise constant and can flip between two sets forever, so their
 // stage stops at a looser tolerance or this cap; the exact stage then converges properly.
 constexpr int kApproximateIterations = 30;
+
 constexpr double kApproximateTranslationTolerance = 1e-4;  // metres
 constexpr double kApproximateRotationTolerance = 1e-3;     // radians
 
 class Aligner {
  public:
   Aligner(const BucketGrid<3>& grid, const NearestCellCache& cache, const MatchOptions& o)
-      : grid_(grid), cache_(cache), o_(o), d2_max_(o.max_correspondence_distance * o.max_correspondence_distance) {}
+      : grid_(grid), cache_(cache), o_(o), d2_max_(o.max_correspondence_distance * o.max_correspondence_distance),
+        d2_coarse_(d2_max_ * o.coarse_distance_factor * o.coarse_distance_factor) {}
 
   // Correspondence of x: exact (bounded by the hint, the cell's candidate and d_max) or approximate.
   BucketGrid<3>::Hit correspondence(const Eigen::Vector3d& x, std::int32_t hint, Search search) const {
-    if (search == Search::kApproximate) {
+    if (search != Search::kExact) {
       BucketGrid<3>::Hit hit;
       const std::int32_t candidate = cache_.lookup(x);
       if (candidate >= 0) {
         const double d2 = (grid_.slot_point(candidate) - x).squaredNorm();
-        if (d2 < d2_max_) hit = {candidate, d2};
+        if (d2 < (search == Search::kCoarse ? d2_coarse_ : d2_max_)) hit = {candidate, d2};
       }
       return hit;
     }
@@ -224,7 +225,7 @@ class Aligner {
       if (pairs < 3) return;
       // Converged when the correspondences repeat (the solve would return the same pose) or the
       // truncated score stalls: along a symmetry (a bowl's axis) ICP slides forever without gain.
-      const double score = (sum_d2 + static_cast<double>(n - pairs) * d2_max_) / static_cast<double>(n);
+      const double score = (sum_d2 + static_cast<double>(n - pairs) * (search == Search::kCoarse ? d2_coarse_ : d2_max_)) / static_cast<double>(n);
       const bool stalled = it > 0 && previous_score - score <= o_.relative_score_tolerance * previous_score;
       previous_score = score;
       if (!changed || (search == Search::kExact && stalled)) {
@@ -266,7 +267,8 @@ class Aligner {
       }
     }
     Evaluation e;
-    e.score = (inlier_sum + static_cast<double>(n - inliers) * d2_max_) / static_cast<double>(n);
+    const double cap = search == Search::kCoarse ? d2_coarse_ : d2_max_;
+    e.score = (inlier_sum + static_cast<double>(n - inliers) * cap) / static_cast<double>(n);
     e.residual = inliers > 0 ? inlier_sum / static_cast<double>(inliers) : 0.0;
     e.inlier_fraction = static_cast<double>(inliers) / static_cast<double>(n);
     return e;
@@ -276,7 +278,7 @@ class Aligner {
   const BucketGrid<3>& grid_;
   const NearestCellCache& cache_;
   const MatchOptions& o_;
-  double d2_max_;
+  double d2_max_, d2_coarse_;
 };
 
 struct Candidate {
@@ -301,11 +303,15 @@ MatchResult match_impl(const PointsView& P_in, const PointsView& Q_in, const std
   check_match_options(o);
 
   // Work in centred coordinates: better conditioned, and seeds rotate about the centroids.
-  const Eigen::RowVector3d cP = P_in.colwise().mean(), cQ = Q_in.colwise().mean();
+  const Eigen::RowVector3d cP = P_in.colwise().mean();
+  // Without centroid alignment both clouds are centred on P's centroid, so an identity seed is the
+  // identity transform.
+  const Eigen::RowVector3d cQ = o.align_centroids ? Eigen::RowVector3d(Q_in.colwise().mean()) : cP;
   const Points3 P = P_in.rowwise() - cP;
   const Points3 Q = Q_in.rowwise() - cQ;
   const BucketGrid<3> grid(Q.data(), Q.rows(), 3);
-  const NearestCellCache cache(grid, o.max_correspondence_distance);
+  // The cache serves the coarse stage's wider pairing distance too.
+  const NearestCellCache cache(grid, o.max_correspondence_distance * std::max(1.0, o.coarse_distance_factor));
   const Aligner aligner(grid, cache, o);
 
   const std::vector<int> distinct = distinct_rotations(seeds);
@@ -315,9 +321,6 @@ MatchResult match_impl(const PointsView& P_in, const PointsView& Q_in, const std
     candidates[c].state.R = seeds[static_cast<std::size_t>(distinct[c])];
   }
 
-  auto T0 = std::chrono::steady_clock::now();
-  auto lap = [&](const char* what) { auto now = std::chrono::steady_clock::now(); if (std::getenv("SGBOT_DBG")) std::fprintf(stderr, "%s %.3f ms\n", what, std::chrono::duration<double, std::milli>(now - T0).count()); T0 = now; };
-  lap("setup");
   // Coarse stage: approximate correspondences on farthest-point samples of P; keep the best few.
   const bool coarse = o.coarse_iterations > 0 && o.refine_top > 0 &&
                       static_cast<std::size_t>(o.refine_top) < candidates.size();
@@ -331,10 +334,9 @@ MatchResult match_impl(const PointsView& P_in, const PointsView& Q_in, const std
       sample = P;
     }
     parallel_for(candidates.size(), num_threads, [&](std::size_t c) {
-      aligner.run(candidates[c].state, sample, o.coarse_iterations, Search::kApproximate);
-      candidates[c].eval = aligner.evaluate(candidates[c].state, sample, Search::kApproximate);
+      aligner.run(candidates[c].state, sample, o.coarse_iterations, Search::kCoarse);
+      candidates[c].eval = aligner.evaluate(candidates[c].state, sample, Search::kCoarse);
     });
-    lap("coarse");
     std::sort(candidates.begin(), candidates.end(), better);
     candidates.resize(static_cast<std::size_t>(o.refine_top));
     for (auto& c : candidates) c.state.hint.clear();  // hints were per sample point
@@ -344,8 +346,7 @@ MatchResult match_impl(const PointsView& P_in, const PointsView& Q_in, const std
   parallel_for(candidates.size(), num_threads, [&](std::size_t c) {
     IcpState& s = candidates[c].state;
     aligner.run(s, P, std::min(o.max_iterations, kApproximateIterations), Search::kApproximate);
-    int a = s.iterations; lap("-"); aligner.run(s, P, o.max_iterations, Search::kExact); int b = s.iterations; lap("approx+exact");
-    if (std::getenv("SGBOT_DBG")) std::fprintf(stderr, "  its approx %d exact %d conv %d\n", a, b - a, (int)s.converged);
+    aligner.run(s, P, o.max_iterations, Search::kExact);
     candidates[c].eval = aligner.evaluate(s, P, Search::kExact);
   });
   const Candidate& best = *std::min_element(candidates.begin(), candidates.end(), better);

@@ -32,7 +32,7 @@ _EXPORTS = {
     "seed_rotations": "registration",
     "SEED_PRESETS": "registration",
     "nearest_distances": "occupancy",
-    "occupancy": "occupancy",
+    "check_occupancy": "occupancy",
     "Occupancy": "occupancy",
     "ConvexHull": "collision",
 }
@@ -57,6 +57,6 @@ if TYPE_CHECKING:  # static checkers see the real names
     from sgbot.collision import ConvexHull
     from sgbot.geometry import (backproject, farthest_point_sample, remove_statistical_outliers,
                                 transform_points, voxel_downsample)
-    from sgbot.occupancy import Occupancy, nearest_distances, occupancy
+    from sgbot.occupancy import Occupancy, check_occupancy, nearest_distances
     from sgbot.registration import SEED_PRESETS, MatchResult, match, match_batch, seed_rotations
     from sgbot.spatial import KDTree

@@ -16,7 +16,7 @@ import numpy as np
 from sgbot import _core
 from sgbot._checks import as_points, as_positive, as_threads
 
-__all__ = ["nearest_distances", "occupancy", "Occupancy"]
+__all__ = ["nearest_distances", "check_occupancy", "Occupancy"]
 
 
 def _clouds(values: Sequence[np.ndarray], name: str) -> list[np.ndarray]:
@@ -60,7 +60,7 @@ def nearest_distances(goals: Sequence[np.ndarray], others: Sequence[np.ndarray],
 
 @dataclass(frozen=True)
 class Occupancy:
-    """The verdict of :func:`occupancy` for one goal cloud.
+    """The verdict of :func:`check_occupancy` for one goal cloud.
 
     Attributes:
         free: no other cloud comes closer than sigma.
@@ -75,7 +75,7 @@ class Occupancy:
     sigma: float
 
 
-def occupancy(goal: np.ndarray, others: Sequence[np.ndarray], sigma: float = 0.01, *, projected: bool = True,
+def check_occupancy(goal: np.ndarray, others: Sequence[np.ndarray], sigma: float = 0.01, *, projected: bool = True,
               max_distance: float | None = None, num_threads: int = 1) -> Occupancy:
     """Whether ``goal`` (an object's goal cloud) is free of ``others`` at threshold ``sigma``.
 

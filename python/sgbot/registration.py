@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 
 from sgbot import _core
-from sgbot._checks import as_int, as_points, as_positive, as_threads
+from sgbot._checks import as_int, as_points, as_positive, as_rigid, as_threads
 
 __all__ = ["match", "match_batch", "MatchResult", "seed_rotations", "SEED_PRESETS"]
 
@@ -119,9 +119,14 @@ class MatchResult:
 
 
 def _options(max_correspondence_distance: float, max_iterations: int, translation_tolerance: float,
-             rotation_tolerance: float, coarse_points: int, coarse_iterations: int, refine_top: int,
-             num_threads: int) -> Any:
+             rotation_tolerance: float, coarse_points: int, coarse_iterations: int, coarse_distance_factor: float,
+             refine_top: int, num_threads: int, align_centroids: bool = True) -> Any:
     o = _core._MatchOptions()
+    factor = as_positive(coarse_distance_factor, "coarse_distance_factor")
+    if factor < 1.0:
+        raise ValueError(f"coarse_distance_factor must be >= 1, got {coarse_distance_factor!r}")
+    o.coarse_distance_factor = factor
+    o.align_centroids = bool(align_centroids)
     o.max_correspondence_distance = as_positive(max_correspondence_distance, "max_correspondence_distance")
     o.max_iterations = as_int(max_iterations, "max_iterations", minimum=1)
     o.translation_tolerance = as_positive(translation_tolerance, "translation_tolerance", allow_zero=True)
@@ -142,8 +147,9 @@ def _result(raw: dict, seeds: np.ndarray) -> MatchResult:
 
 def match(P: np.ndarray, Q: np.ndarray, *, seeds: str | np.ndarray = "euler125",
           max_correspondence_distance: float = 0.02, max_iterations: int = 100,
-          translation_tolerance: float = 1e-6, rotation_tolerance: float = 1e-6, coarse_points: int = 200,
-          coarse_iterations: int = 10, refine_top: int = 3, num_threads: int = 1) -> MatchResult:
+          translation_tolerance: float = 1e-6, rotation_tolerance: float = 1e-6, coarse_points: int = 100,
+          coarse_iterations: int = 30, coarse_distance_factor: float = 3.0, refine_top: int = 3,
+          num_threads: int = 1, T_init: np.ndarray | None = None) -> MatchResult:
     """Aligns P onto Q by multi-seed point-to-point ICP; returns ``T_goal_initial``.
 
     Args:
@@ -155,10 +161,15 @@ def match(P: np.ndarray, Q: np.ndarray, *, seeds: str | np.ndarray = "euler125",
         translation_tolerance, rotation_tolerance: a seed has converged when an update moves less
             than this (metres) and turns less than this (radians).
         coarse_points, coarse_iterations: every seed first runs ``coarse_iterations`` on
-            ``coarse_points`` farthest-point samples of P (0 skips the coarse stage) ...
+            ``coarse_points`` farthest-point samples of P (0 skips the coarse stage), pairing points
+            up to ``coarse_distance_factor`` times the correspondence distance (a partial view's
+            centroid lies centimetres off the object's; the wider pairing pulls that in) ...
         refine_top: ... and the best ``refine_top`` of them run to convergence on all of P
             (0 refines every seed).
         num_threads: threads over seeds (0 = all hardware threads). Results do not depend on it.
+        T_init: optional (4, 4) initial guess of ``T_goal_initial``. P is moved by it first and the
+            seeds then turn it about its centroid *without* moving it onto Q's centroid, so
+            ``seeds="identity"`` refines the guess; the result still maps the original P onto Q.
 
     Returns:
         A :class:`MatchResult`; ``result.T`` maps P onto Q.
@@ -170,15 +181,23 @@ def match(P: np.ndarray, Q: np.ndarray, *, seeds: str | np.ndarray = "euler125",
     """
     seed_array = seed_rotations(seeds)
     options = _options(max_correspondence_distance, max_iterations, translation_tolerance, rotation_tolerance,
-                       coarse_points, coarse_iterations, refine_top, num_threads)
-    raw = _core._match(as_points(P, "P", min_points=1), as_points(Q, "Q", min_points=1), seed_array, options)
+                       coarse_points, coarse_iterations, coarse_distance_factor, refine_top, num_threads,
+                       align_centroids=T_init is None)
+    P = as_points(P, "P", min_points=1)
+    if T_init is not None:
+        T0 = as_rigid(T_init, "T_init")
+        raw = _core._match(P @ T0[:3, :3].T + T0[:3, 3], as_points(Q, "Q", min_points=1), seed_array, options)
+        raw["T"] = raw["T"] @ T0
+        return _result(raw, seed_array)
+    raw = _core._match(P, as_points(Q, "Q", min_points=1), seed_array, options)
     return _result(raw, seed_array)
 
 
 def match_batch(Ps: Sequence[np.ndarray], Qs: Sequence[np.ndarray], *, seeds: str | np.ndarray = "euler125",
                 max_correspondence_distance: float = 0.02, max_iterations: int = 100,
-                translation_tolerance: float = 1e-6, rotation_tolerance: float = 1e-6, coarse_points: int = 200,
-                coarse_iterations: int = 10, refine_top: int = 3, num_threads: int = 1) -> list[MatchResult]:
+                translation_tolerance: float = 1e-6, rotation_tolerance: float = 1e-6, coarse_points: int = 100,
+                coarse_iterations: int = 30, coarse_distance_factor: float = 3.0, refine_top: int = 3,
+                num_threads: int = 1) -> list[MatchResult]:
     """:func:`match` for every pair (Ps[i], Qs[i]) of a scene in one call, parallel over pairs.
 
     Results are in input order and identical to calling :func:`match` pair by pair.
@@ -187,7 +206,7 @@ def match_batch(Ps: Sequence[np.ndarray], Qs: Sequence[np.ndarray], *, seeds: st
         raise ValueError(f"Ps and Qs must have the same length, got {len(Ps)} and {len(Qs)}")
     seed_array = seed_rotations(seeds)
     options = _options(max_correspondence_distance, max_iterations, translation_tolerance, rotation_tolerance,
-                       coarse_points, coarse_iterations, refine_top, num_threads)
+                       coarse_points, coarse_iterations, coarse_distance_factor, refine_top, num_threads)
     P_list = [as_points(p, f"Ps[{i}]", min_points=1) for i, p in enumerate(Ps)]
     Q_list = [as_points(q, f"Qs[{i}]", min_points=1) for i, q in enumerate(Qs)]
     return [_result(raw, seed_array) for raw in _core._match_batch(P_list, Q_list, seed_array, options)]

@@ -11,7 +11,13 @@
 //  * nearest neighbours come from a bucket grid over Q, bounded by the distance to the previous
 //    iteration's correspondence, so a converging query touches a few cells;
 //  * coarse-to-fine: every seed runs `coarse_iterations` on `coarse_points` farthest-point samples of
-//    P, then the best `refine_top` seeds run to convergence on all of P.
+//    P with approximate neighbours (a lazily filled nearest-to-cell-centre grid) and a wider pairing
+//    distance, then the best `refine_top` seeds run on all of P: approximate neighbours until they
+//    settle, exact ones until convergence.
+//
+// Convergence: an update below the translation and rotation tolerances, correspondences that repeat,
+// or a truncated score that improves by less than relative_score_tolerance (ICP slides along a
+// symmetry forever without gaining anything).
 #pragma once
 
 #include "sgbot/types.hpp"
@@ -36,10 +42,16 @@ struct MatchOptions {
   double translation_tolerance = 1e-6;        ///< metres: stop when an update moves less ...
   double rotation_tolerance = 1e-6;           ///< ... and turns less than this (radians),
   double relative_score_tolerance = 1e-6;     ///< or when the truncated score improves by less than this share
-  int coarse_points = 200;      ///< P samples in the coarse stage; <= 0 or >= N uses all of P
-  int coarse_iterations = 10;   ///< iterations per seed in the coarse stage; 0 skips the coarse stage
+  int coarse_points = 100;      ///< P samples in the coarse stage; <= 0 or >= N uses all of P
+  int coarse_iterations = 30;   ///< iterations per seed in the coarse stage; 0 skips the coarse stage
+  /// The coarse stage pairs points up to this many times max_correspondence_distance: a partial view's
+  /// centroid sits centimetres off the object's, and a wider pairing lets seeds pull that offset in.
+  double coarse_distance_factor = 3.0;
   int refine_top = 3;           ///< seeds refined to convergence (all seeds when <= 0)
   int num_threads = 1;          ///< 0: all hardware threads
+  /// Seeds start with P's centroid moved onto Q's. When false they rotate P about its own centroid
+  /// and leave it in place, which refines a pose that is already close (e.g. a previous estimate).
+  bool align_centroids = true;
 };
 
 struct MatchResult {

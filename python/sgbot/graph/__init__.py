@@ -12,7 +12,7 @@
 * :func:`solve_layout`: graph-only placement of objects on a table.
 * :func:`draw_graph`, :func:`draw_layout`: PNG drawings.
 
-Importing this package is light: matplotlib and scipy load only when drawing or solving.
+Importing this package is light: matplotlib loads only when drawing.
 """
 
 from __future__ import annotations
@@ -59,7 +59,7 @@ _LAZY = {
 
 
 def __getattr__(name: str) -> Any:
-    """Load the solver (scipy) and drawing (matplotlib) only when first used."""
+    """Load the solver and the drawing code (matplotlib) only when first used."""
     if name in _LAZY:
         import importlib
 

@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import copy as _copy
 import json
-import math
 from dataclasses import dataclass, field
 from typing import Any, Iterable, Iterator, Mapping, Sequence
 

@@ -144,11 +144,12 @@ def draw_graph(
     fig.canvas.draw()  # size the label patches so that arrows clip at their borders
 
     pair_count: dict[frozenset[int], int] = {}
+    labels: list[list[Any]] = []
     for e in graph.edges:
         if e.object in tables or e.subject in tables:
             if e.subject in tables:  # invalid, but drawn: nothing is hidden
                 used.add(e.name)
-                ax.text(pos[e.object][0], pos[e.object][1] + 0.12, f"table {e.name} this!", fontsize=7,
+                ax.text(pos[e.object][0], pos[e.object][1] + 0.12, f"invalid: table {e.name} this", fontsize=7,
                         color="red", ha="center")
             continue
         key = frozenset((e.subject, e.object))
@@ -164,8 +165,14 @@ def draw_graph(
             color=colour, lw=1.5, zorder=1, linestyle="--" if e.relation == vocab.NONE_RELATION else "-",
         ))
         d = b - a
-        lab = (a + b) / 2 + np.array([d[1], -d[0]]) * rad / 2
-        ax.text(lab[0], lab[1], e.name, fontsize=8, color=colour, ha="center", va="center", zorder=3,
+        # a point on the curve (quadratic Bezier with control point mid + rad * normal)
+        t = 0.5
+        ctrl = (a + b) / 2 + np.array([d[1], -d[0]]) * rad
+        lab = (1 - t) ** 2 * a + 2 * (1 - t) * t * ctrl + t ** 2 * b
+        labels.append([lab, e.name, colour, a, ctrl, b])
+    _spread_labels(labels, [pos[i] for i in patches])
+    for lab, text, colour, *_ in labels:
+        ax.text(lab[0], lab[1], text, fontsize=8, color=colour, ha="center", va="center", zorder=3,
                 bbox=dict(boxstyle="round,pad=0.15", fc="white", ec=colour, lw=0.6, alpha=0.92))
     for j, tid in enumerate(tables):
         yb = y0 - 0.12 - 0.14 * j
@@ -190,6 +197,45 @@ def draw_graph(
     if path is not None:
         _save(fig, path)
     return fig
+
+
+def _spread_labels(labels: list[list[Any]], nodes: list[np.ndarray], rounds: int = 60) -> None:
+    """Slide edge labels along their curves so that they neither overlap each other nor sit on a
+    node (bounded: ``rounds`` sweeps over 15 candidate points per curve)."""
+    if not labels:
+        return
+    ts = np.linspace(0.2, 0.8, 15)
+    cands = []
+    for _, _, _, a, c, b in labels:
+        cands.append(np.array([(1 - t) ** 2 * a + 2 * (1 - t) * t * c + t ** 2 * b for t in ts]))
+    choice = [7] * len(labels)
+    half = np.array([0.13, 0.045])  # label half-size in drawing units
+    node_half = np.array([0.16, 0.1])
+
+    def clash(k: int, p: np.ndarray) -> float:
+        cost = 0.0
+        for j, other in enumerate(labels):
+            if j != k:
+                q = cands[j][choice[j]]
+                ov = np.clip(2 * half - np.abs(p - q), 0, None)
+                cost += float(ov[0] * ov[1])
+        for q in nodes:
+            ov = np.clip(half + node_half - np.abs(p - q), 0, None)
+            cost += 2 * float(ov[0] * ov[1])
+        return cost + 1e-4 * abs(float(np.linalg.norm(p - cands[k][7])))
+
+    for _ in range(rounds):
+        moved = False
+        for k in range(len(labels)):
+            costs = [clash(k, cands[k][m]) for m in range(len(ts))]
+            best = int(np.argmin(costs))
+            if best != choice[k] and costs[best] < costs[choice[k]] - 1e-12:
+                choice[k] = best
+                moved = True
+        if not moved:
+            break
+    for k in range(len(labels)):
+        labels[k][0] = cands[k][choice[k]]
 
 
 def draw_layout(layout: Any, graph: SceneGraph | None = None, path: str | os.PathLike[str] | None = None, *,

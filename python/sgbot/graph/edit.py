@@ -42,10 +42,10 @@ import os
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterable, Mapping, Sequence
+from typing import Any, Iterable, Mapping
 
 from .. import vocab
-from .core import Edge, GraphError, SceneGraph
+from .core import Edge, SceneGraph
 
 __all__ = [
     "EditOp",

@@ -19,7 +19,7 @@ How it works (all bounded, all seeded):
    relation tests (with ``margin`` to spare), of non-overlap (with a seeded ``gap``) and of the
    table bounds (as box bounds), plus weak springs for a tidy look (objects ordered along one
    axis are aligned on the other with a seeded offset and spaced by about the gap; everything is
-   pulled gently towards the anchor).  L-BFGS-B runs from ``restarts`` seeded starts (ordered
+   pulled gently towards the anchor).  A projected L-BFGS runs from ``restarts`` seeded starts (ordered
    by the relations, or uniform), with at most ``max_iter`` iterations each; the best result
    by (unsatisfied edges, overlaps, penalty) wins, and a perfect one stops the search.
 4. ``symmetrical to`` edges are snapped to equal centres; the layout is judged with
@@ -41,11 +41,10 @@ viewer), ``yaw`` in radians about +z.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
-from typing import Any, Iterable, Mapping
+from dataclasses import dataclass
+from typing import Any, Mapping
 
 import numpy as np
-from scipy.optimize import minimize
 
 from .. import vocab
 from .core import Edge, SceneGraph
@@ -54,7 +53,6 @@ from .geometry import (
     RelationTests,
     SatisfactionReport,
     TableSpec,
-    as_box,
     satisfied,
     world_aabb,
 )
@@ -225,7 +223,7 @@ def solve_layout(
         margin: slack kept beyond each relation test, metres (so small disturbances, such as
             physics settling, do not flip a relation).
         restarts: optimiser starts at most (>= 1).
-        max_iter: L-BFGS-B iterations per start at most (>= 1).
+        max_iter: optimiser iterations per start at most (>= 1).
         tests: relation thresholds used to judge the layout.
 
     Returns:
@@ -349,7 +347,7 @@ def solve_layout(
             apose = Pose2D(table.cx + float(off[0]), table.cy + float(off[1]), yaws[anchor_id])
         else:
             apose = Pose2D.coerce(anchor_pose, "anchor_pose")
-            if len(tuple(anchor_pose)) == 2 if not isinstance(anchor_pose, Pose2D) else False:
+            if not isinstance(anchor_pose, Pose2D) and len(tuple(anchor_pose)) == 2:
                 apose = Pose2D(apose.x, apose.y, yaws[anchor_id])
         yaws[anchor_id] = apose.yaw
 
@@ -529,8 +527,8 @@ def solve_layout(
                             changed = True
                     if not changed:
                         break
-                step = 2 * float(np.mean(H[:, k])) + g_gap if n else 0.1
-                ref = rank[idx[anchor_id]] if anchor_id is not None else float(np.mean(rank))
+                step = (2 * float(np.mean(H[:, k])) + g_gap) if n else 0.1
+                ref = rank[idx[anchor_id]] if anchor_id is not None else (float(np.mean(rank)) if n else 0.0)
                 P[:, k] = centre[k] + (rank - ref) * step
             P += gen.normal(0.0, 0.02, size=P.shape)
             return P
@@ -540,25 +538,15 @@ def solve_layout(
 
         bounds_lo, bounds_hi = lo[var], hi[var]
 
-        def finish(P: np.ndarray) -> np.ndarray:
-            for k in range(n):
-                if ids[k] in parent:
-                    P[k] = P[idx[parent[ids[k]][0]]]
-            return P
-
         best: tuple[tuple[int, int, int, float], np.ndarray] | None = None
         attempts = 0
 
         def run(P0: np.ndarray, soft: float) -> tuple[tuple[int, int, int, float], np.ndarray]:
             if var.size:
-                res = minimize(
-                    cost, P0[var].ravel(), args=(P0, soft), jac=True, method="L-BFGS-B",
-                    bounds=list(zip(bounds_lo.ravel(), bounds_hi.ravel())),
-                    options={"maxiter": max_iter, "maxfun": 4 * max_iter},
-                )
+                xr, pen = _minimize_box(lambda xv: cost(xv, P0, soft), P0[var].ravel(),
+                                        bounds_lo.ravel(), bounds_hi.ravel(), max_iter)
                 P = P0.copy()
-                P[var] = res.x.reshape(-1, 2)
-                pen = float(res.fun)
+                P[var] = xr.reshape(-1, 2)
             else:
                 P, pen = P0.copy(), 0.0
             # snap symmetry edges to equal centres along the closer axis
@@ -703,6 +691,70 @@ def solve_layout(
         boxes[k] = np.array([s[0], s[1], s[2], x, cy, table.height + s[2] / 2, yw])
         poses[k] = Pose2D(float(x), float(cy), yw)
     return Layout(poses, boxes, unsat, overlaps, list(off_ids), anchor_id, table, attempts)
+
+
+def _minimize_box(
+    fun: Any, x0: np.ndarray, lo: np.ndarray, hi: np.ndarray, max_iter: int, *, memory: int = 8,
+    max_step: float = 0.1, gtol: float = 1e-7, ftol: float = 1e-10,
+) -> tuple[np.ndarray, float]:
+    """Minimise ``fun(x) -> (f, grad)`` over the box ``lo <= x <= hi``: projected L-BFGS with a
+    backtracking (Armijo) line search, at most ``max_iter`` iterations and 20 line-search steps
+    each; steps are capped at ``max_step`` metres per coordinate.  Small and dependency-free
+    (for these tiny problems a BLAS-threaded optimiser spends most of its time in thread
+    start-up)."""
+    x = np.clip(x0, lo, hi)
+    f, g = fun(x)
+    S: list[np.ndarray] = []
+    Y: list[np.ndarray] = []
+    stall = 0
+    eps = 1e-12
+    for _ in range(max_iter):
+        pg = x - np.clip(x - g, lo, hi)
+        if float(np.max(np.abs(pg), initial=0.0)) < gtol:
+            break
+        free = ~(((x <= lo + eps) & (g > 0)) | ((x >= hi - eps) & (g < 0)))
+        q = g * free
+        alphas = []
+        for s_, y_ in zip(reversed(S), reversed(Y)):
+            a = float(s_ @ q) / float(y_ @ s_)
+            alphas.append(a)
+            q = q - a * y_ * free
+        if S:
+            q = q * (float(S[-1] @ Y[-1]) / float(Y[-1] @ Y[-1]))
+        for (s_, y_), a in zip(zip(S, Y), reversed(alphas)):
+            b = float(y_ @ q) / float(y_ @ s_)
+            q = q + (a - b) * s_ * free
+        d = -q * free
+        if float(d @ g) >= 0:
+            d = -g * free
+            S.clear()
+            Y.clear()
+        big = float(np.max(np.abs(d), initial=0.0))
+        if big == 0.0:
+            break
+        if big > max_step:
+            d = d * (max_step / big)
+        t = 1.0
+        for _ls in range(20):
+            xn = np.clip(x + t * d, lo, hi)
+            fn, gn = fun(xn)
+            if fn <= f + 1e-4 * float(g @ (xn - x)):
+                break
+            t *= 0.5
+        else:
+            break
+        s_, y_ = xn - x, gn - g
+        if float(s_ @ y_) > 1e-14:
+            S.append(s_)
+            Y.append(y_)
+            if len(S) > memory:
+                S.pop(0)
+                Y.pop(0)
+        stall = stall + 1 if f - fn <= ftol * max(1.0, abs(f)) else 0
+        x, f, g = xn, fn, gn
+        if stall >= 3:
+            break
+    return x, float(f)
 
 
 def _boxes(ids: list[int], size: Mapping[int, np.ndarray], P: np.ndarray, zc: np.ndarray,
