@@ -128,7 +128,7 @@ def main() -> int:
     parser.add_argument("--max-iterations", type=int, default=30, help="ICP cap of the reference tools")
     parser.add_argument("--reference-cases", type=int, default=None,
                         help="run the slow reference tools on only the first N cases (timings per match)")
-    parser.add_argument("--native-binary", default="build/cpp/benchmarks/sgbot_bench_cases",
+    parser.add_argument("--native-binary", default="build/cpp-bench/benchmarks/sgbot_bench_cases",
                         help="PCL runner (cmake -DSGBOT_BUILD_BENCHMARKS=ON)")
     parser.add_argument("--open3d-python", default=None, help="a Python that can import open3d and sgbot")
     parser.add_argument("--skip", nargs="*", default=[], help="tools to skip: small_gicp open3d pcl")
