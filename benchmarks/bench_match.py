@@ -63,26 +63,18 @@ def run_small_gicp(cases, seeds, max_iterations):
     return out
 
 
-def run_open3d(cases, seeds, max_iterations):
-    import open3d as o3d
-
-    reg = o3d.pipelines.registration
-    out = []
-    for case in cases:
-        start = time.perf_counter()
-        source = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(case.P))
-        target = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(case.Q))
-        criteria = reg.ICPConvergenceCriteria(max_iteration=max_iterations)
-        best, best_T = np.inf, np.eye(4)
-        for R0 in seeds:
-            result = reg.registration_icp(source, target, D_MAX, initial_guess(case.P, case.Q, R0),
-                                          reg.TransformationEstimationPointToPoint(), criteria)
-            # Open3D's own inlier RMSE and fitness give the same truncated score.
-            score = (result.fitness * result.inlier_rmse ** 2 + (1 - result.fitness) * D_MAX ** 2)
-            if score < best:
-                best, best_T = score, np.asarray(result.transformation)
-        out.append((time.perf_counter() - start, best_T))
-    return out
+def run_open3d(python, cases, seeds, max_iterations):
+    with tempfile.TemporaryDirectory() as tmp:
+        path = os.path.join(tmp, "cases.npz")
+        arrays = {"seeds": seeds, "count": np.array(len(cases))}
+        for k, case in enumerate(cases):
+            arrays[f"P{k}"], arrays[f"Q{k}"] = case.P, case.Q
+        np.savez(path, **arrays)
+        worker = os.path.join(os.path.dirname(os.path.abspath(__file__)), "open3d_worker.py")
+        proc = subprocess.run([python, worker, path, str(max_iterations), str(D_MAX)], capture_output=True, text=True)
+    if proc.returncode != 0:
+        raise RuntimeError(proc.stderr.strip().splitlines()[-1] if proc.stderr.strip() else "worker failed")
+    return [(s, np.array(T)) for s, T in json.loads(proc.stdout)]
 
 
 def write_cases_file(path, cases, seeds):
@@ -130,18 +122,12 @@ def main() -> int:
                         help="run the slow reference tools on only the first N cases (timings per match)")
     parser.add_argument("--native-binary", default="build/cpp-bench/benchmarks/sgbot_bench_cases",
                         help="PCL runner (cmake -DSGBOT_BUILD_BENCHMARKS=ON)")
-    parser.add_argument("--open3d-python", default=None, help="a Python that can import open3d and sgbot")
+    parser.add_argument("--open3d-python", default=None, help="a Python that can import open3d (default: this one)")
     parser.add_argument("--skip", nargs="*", default=[], help="tools to skip: small_gicp open3d pcl")
     parser.add_argument("--json", default=None, help="write the summary here")
-    parser.add_argument("--worker", default=None, help=argparse.SUPPRESS)
     args = parser.parse_args()
 
     seeds = sgbot.seed_rotations("euler125")  # the paper's 125 triples, duplicates included
-    if args.worker:  # run as `--worker open3d` from another interpreter
-        cases = make_cases(args.cases_per_mesh, seed=args.seed)[: args.reference_cases]
-        results = run_open3d(cases, seeds, args.max_iterations)
-        json.dump([[s, T.tolist()] for s, T in results], sys.stdout)
-        return 0
 
     t0 = time.perf_counter()
     cases = make_cases(args.cases_per_mesh, seed=args.seed)
@@ -153,6 +139,9 @@ def main() -> int:
     rows.append(summarise("sgbot euler125, 2 threads", run_sgbot(cases, "euler125", 2), cases))
     rows.append(summarise("sgbot euler125_open, 1 thread", run_sgbot(cases, "euler125_open", 1), cases))
     rows.append(summarise("sgbot yaw20_flip, 1 thread", run_sgbot(cases, "yaw20_flip", 1), cases))
+    if args.reference_cases:
+        rows.append(summarise(f"sgbot euler125, 1 thread, first {len(ref_cases)} cases",
+                              run_sgbot(ref_cases, "euler125", 1), ref_cases))
     for row in rows:
         print(json.dumps(row), flush=True)
     if "small_gicp" not in args.skip:
@@ -173,17 +162,12 @@ def main() -> int:
         else:
             print(f"{args.native_binary} not built: PCL skipped")
     if "open3d" not in args.skip:
-        python = args.open3d_python or sys.executable
-        proc = subprocess.run([python, __file__, "--worker", "open3d", "--cases-per-mesh", str(args.cases_per_mesh),
-                               "--seed", str(args.seed), "--max-iterations", str(args.max_iterations)]
-                              + (["--reference-cases", str(args.reference_cases)] if args.reference_cases else []),
-                              capture_output=True, text=True)
-        if proc.returncode == 0:
-            results = [(s, np.array(T)) for s, T in json.loads(proc.stdout)]
+        try:
+            results = run_open3d(args.open3d_python or sys.executable, ref_cases, seeds, args.max_iterations)
             rows.append(summarise("Open3D registration_icp x125", results, ref_cases))
             print(json.dumps(rows[-1]), flush=True)
-        else:
-            print("Open3D unavailable: skipped (" + proc.stderr.strip().splitlines()[-1] + ")")
+        except RuntimeError as exc:
+            print(f"Open3D unavailable: skipped ({exc})")
 
     base = rows[0]["mean_s"]
     print("\n| method | time per match | success (ADD-S < 1 cm) | median ADD-S | slower than sgbot (1 thread) |")

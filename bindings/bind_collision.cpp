@@ -26,18 +26,18 @@ void bind_collision(py::module_& m) {
       .def(
           "collide",
           [](const ConvexHull& a, const py::array& T_a, const ConvexHull& b, const py::array& T_b) {
-            const Transform ta = matrix_arg<4, 4>(T_a, "T_world_a"), tb = matrix_arg<4, 4>(T_b, "T_world_b");
-            require_rigid(ta, "T_world_a");
-            require_rigid(tb, "T_world_b");
+            const Transform ta = matrix_arg<4, 4>(T_a, "T_world_self"), tb = matrix_arg<4, 4>(T_b, "T_world_other");
+            require_rigid(ta, "T_world_self");
+            require_rigid(tb, "T_world_other");
             return a.collide(ta, b, tb);
           },
           py::arg("T_world_a"), py::arg("other"), py::arg("T_world_b"))
       .def(
           "distance",
           [](const ConvexHull& a, const py::array& T_a, const ConvexHull& b, const py::array& T_b) {
-            const Transform ta = matrix_arg<4, 4>(T_a, "T_world_a"), tb = matrix_arg<4, 4>(T_b, "T_world_b");
-            require_rigid(ta, "T_world_a");
-            require_rigid(tb, "T_world_b");
+            const Transform ta = matrix_arg<4, 4>(T_a, "T_world_self"), tb = matrix_arg<4, 4>(T_b, "T_world_other");
+            require_rigid(ta, "T_world_self");
+            require_rigid(tb, "T_world_other");
             return a.distance(ta, b, tb);
           },
           py::arg("T_world_a"), py::arg("other"), py::arg("T_world_b"))

@@ -70,14 +70,15 @@ void bind_geometry(py::module_& m) {
         require_c_contiguous(labels, "labels");
         const Eigen::Matrix3d k = matrix_arg<3, 3>(K, "K");
         const BackprojectOptions o = options_arg(T_world_camera, depth_min, depth_max, depth_scale, erode_pixels);
-        std::map<std::int32_t, Points3> clouds;
+        InstanceClouds clouds;
         {
           py::gil_scoped_release release;
           clouds = backproject_instances(view, static_cast<const std::int32_t*>(labels.data()), k, o, ignore_labels);
         }
-        py::dict out;
-        for (auto& [label, points] : clouds) out[py::int_(label)] = to_numpy(std::move(points));
-        return out;
+        const auto num_labels = static_cast<py::ssize_t>(clouds.labels.size());
+        const auto num_offsets = static_cast<py::ssize_t>(clouds.offsets.size());
+        return py::make_tuple(to_numpy(std::move(clouds.points)), to_numpy(std::move(clouds.labels), {num_labels}),
+                              to_numpy(std::move(clouds.offsets), {num_offsets}));
       },
       py::arg("depth"), py::arg("labels"), py::arg("K"), py::arg("T_world_camera"), py::arg("depth_min"),
       py::arg("depth_max"), py::arg("depth_scale"), py::arg("erode_pixels"), py::arg("ignore_labels"));

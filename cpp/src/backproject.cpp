@@ -4,6 +4,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include <algorithm>
+#include <numeric>
 #include <cmath>
 #include <sstream>
 #include <stdexcept>
@@ -97,18 +98,14 @@ Points3 backproject(const DepthView& depth, const Eigen::Matrix3d& K, const Back
   const Unprojector unproject(K, options);
   const DepthReader read{depth, options.depth_scale, options.depth_min, options.depth_max};
   const std::size_t n = static_cast<std::size_t>(depth.height) * static_cast<std::size_t>(depth.width);
-  std::vector<double> z(n);
   Index valid = 0;
-  for (std::size_t i = 0; i < n; ++i) {
-    z[i] = read(i);
-    valid += z[i] >= 0.0;
-  }
+  for (std::size_t i = 0; i < n; ++i) valid += read(i) >= 0.0;
   Points3 out(valid, 3);
   double* dst = out.data();
   for (int v = 0; v < depth.height; ++v) {
     const std::size_t row = static_cast<std::size_t>(v) * static_cast<std::size_t>(depth.width);
     for (int u = 0; u < depth.width; ++u) {
-      const double zi = z[row + static_cast<std::size_t>(u)];
+      const double zi = read(row + static_cast<std::size_t>(u));
       if (zi < 0.0) continue;
       unproject(u, v, zi, dst);
       dst += 3;
@@ -117,7 +114,7 @@ Points3 backproject(const DepthView& depth, const Eigen::Matrix3d& K, const Back
   return out;
 }
 
-std::map<std::int32_t, Points3> backproject_instances(const DepthView& depth, const std::int32_t* labels,
+InstanceClouds backproject_instances(const DepthView& depth, const std::int32_t* labels,
                                                       const Eigen::Matrix3d& K, const BackprojectOptions& options,
                                                       const std::vector<std::int32_t>& ignore_labels) {
   check_backproject_inputs(depth, K, options);
@@ -161,41 +158,49 @@ std::map<std::int32_t, Points3> backproject_instances(const DepthView& depth, co
   const float* lo_px = erode ? lo.ptr<float>() : nullptr;
   const float* hi_px = erode ? hi.ptr<float>() : nullptr;
 
-  // Pass 3: count the kept pixels of every id, remembering their depth.
+  // Pass 3: count the kept pixels of every id. Pass 4 reads the depth again rather than keeping a
+  // per-pixel copy: a second read is cheaper than allocating and touching another image.
   const DepthReader read{depth, options.depth_scale, options.depth_min, options.depth_max};
   const std::size_t num_ids = label_of_dense.size();
-  std::vector<Index> counts(num_ids, 0);
-  std::vector<double> z(n, -1.0);
-  for (std::size_t i = 0; i < n; ++i) {
+  auto kept_id = [&](std::size_t i) -> std::size_t {  // dense id of a kept pixel, 0 otherwise
     const float id = dense_px[i];
-    if (id == 0.0f) continue;
-    if (erode && (lo_px[i] != id || hi_px[i] != id)) continue;
-    const double zi = read(i);
-    if (zi < 0.0) continue;
-    z[i] = zi;
-    ++counts[static_cast<std::size_t>(id)];
+    if (id == 0.0f || (erode && (lo_px[i] != id || hi_px[i] != id))) return 0;
+    return static_cast<std::size_t>(id);
+  };
+  std::vector<Index> counts(num_ids, 0);
+  for (std::size_t i = 0; i < n; ++i) {
+    const std::size_t id = kept_id(i);
+    if (id != 0 && read(i) >= 0.0) ++counts[id];
   }
 
-  // Pass 4: fill each label's cloud in pixel order.
-  std::vector<Points3> clouds(num_ids);
-  std::vector<double*> cursor(num_ids, nullptr);
-  for (std::size_t id = 1; id < num_ids; ++id) {
-    clouds[id].resize(counts[id], 3);
-    cursor[id] = clouds[id].data();
+  // Pass 4: fill one buffer, grouped by label in ascending order, each group in pixel order.
+  std::vector<std::size_t> order(num_ids - 1);
+  std::iota(order.begin(), order.end(), std::size_t{1});
+  std::sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) { return label_of_dense[a] < label_of_dense[b]; });
+  InstanceClouds out;
+  out.offsets.push_back(0);
+  std::vector<Index> start(num_ids, 0);
+  for (const std::size_t id : order) {
+    if (counts[id] == 0) continue;
+    start[id] = out.offsets.back();
+    out.labels.push_back(label_of_dense[id]);
+    out.offsets.push_back(out.offsets.back() + counts[id]);
   }
+  out.points.resize(out.offsets.back(), 3);
+  std::vector<double*> cursor(num_ids, nullptr);
+  for (std::size_t id = 1; id < num_ids; ++id) cursor[id] = out.points.data() + 3 * start[id];
   const Unprojector unproject(K, options);
   for (int v = 0; v < H; ++v) {
     for (int u = 0; u < W; ++u) {
       const std::size_t i = static_cast<std::size_t>(v) * static_cast<std::size_t>(W) + static_cast<std::size_t>(u);
-      if (z[i] < 0.0) continue;
-      const std::size_t id = static_cast<std::size_t>(dense_px[i]);
-      unproject(u, v, z[i], cursor[id]);
+      const std::size_t id = kept_id(i);
+      if (id == 0) continue;
+      const double zi = read(i);
+      if (zi < 0.0) continue;
+      unproject(u, v, zi, cursor[id]);
       cursor[id] += 3;
     }
   }
-  std::map<std::int32_t, Points3> out;
-  for (std::size_t id = 1; id < num_ids; ++id)
-    if (counts[id] > 0) out.emplace(label_of_dense[id], std::move(clouds[id]));
   return out;
 }
 

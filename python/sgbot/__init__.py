@@ -1,6 +1,7 @@
 """sgbot: SG-Bot object rearrangement with a fast native geometry core.
 
-The geometry kernels (back-projection, filters, KD-tree, multi-seed ICP matching, occupancy and
+Scene graphs (the coarse stage: commonsense rules, edits, validation, labelling, a layout solver)
+live in :mod:`sgbot.graph`. The geometry kernels (back-projection, filters, KD-tree, multi-seed ICP matching, occupancy and
 collision checks) are C++ behind pybind11; this package owns their public names, defaults and docs::
 
     import sgbot
@@ -35,6 +36,16 @@ _EXPORTS = {
     "check_occupancy": "occupancy",
     "Occupancy": "occupancy",
     "ConvexHull": "collision",
+    "SceneGraph": "graph",
+    "load_graph": "graph",
+    "save_graph": "graph",
+    "commonsense_graph": "graph",
+    "apply_edits": "graph",
+    "validate": "graph",
+    "satisfied": "graph",
+    "label_graph": "graph",
+    "solve_layout": "graph",
+    "draw_graph": "graph",
 }
 
 __all__ = sorted(_EXPORTS) + ["__version__"]
@@ -55,6 +66,8 @@ def __dir__() -> list[str]:
 
 if TYPE_CHECKING:  # static checkers see the real names
     from sgbot.collision import ConvexHull
+    from sgbot.graph import (SceneGraph, apply_edits, commonsense_graph, draw_graph, label_graph, load_graph,
+                             satisfied, save_graph, solve_layout, validate)
     from sgbot.geometry import (backproject, farthest_point_sample, remove_statistical_outliers,
                                 transform_points, voxel_downsample)
     from sgbot.occupancy import Occupancy, check_occupancy, nearest_distances

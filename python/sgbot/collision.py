@@ -13,6 +13,13 @@ import numpy as np
 from sgbot import _core
 from sgbot._checks import as_points, as_rigid
 
+
+def _pose(T: np.ndarray, name: str) -> np.ndarray:
+    # Hot path: a float64 (4, 4) array goes straight to C++, which checks that it is rigid and finite.
+    if isinstance(T, np.ndarray) and T.dtype == np.float64 and T.shape == (4, 4):
+        return T
+    return as_rigid(T, name)
+
 __all__ = ["ConvexHull"]
 
 
@@ -55,13 +62,13 @@ class ConvexHull:
 
     def collide(self, T_world_self: np.ndarray, other: ConvexHull, T_world_other: np.ndarray) -> bool:
         """Whether the two hulls intersect at these poses."""
-        return bool(self._hull.collide(as_rigid(T_world_self, "T_world_self"), other._hull,
-                                       as_rigid(T_world_other, "T_world_other")))
+        return self._hull.collide(_pose(T_world_self, "T_world_self"), other._hull,
+                                  _pose(T_world_other, "T_world_other"))
 
     def distance(self, T_world_self: np.ndarray, other: ConvexHull, T_world_other: np.ndarray) -> float:
         """Separation distance in metres at these poses; 0.0 when they intersect."""
-        return float(self._hull.distance(as_rigid(T_world_self, "T_world_self"), other._hull,
-                                         as_rigid(T_world_other, "T_world_other")))
+        return self._hull.distance(_pose(T_world_self, "T_world_self"), other._hull,
+                                   _pose(T_world_other, "T_world_other"))
 
     def collide_many(self, T_world_self: np.ndarray, others: Sequence[ConvexHull],
                      T_world_others: np.ndarray) -> np.ndarray:

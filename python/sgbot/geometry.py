@@ -83,13 +83,16 @@ def backproject(depth: np.ndarray, K: np.ndarray, *, T_world_camera: np.ndarray 
         raise TypeError(f"labels must be an integer image, got dtype {labels_array.dtype}")
     if labels_array.shape != depth.shape:
         raise ValueError(f"labels must have the depth's shape {depth.shape}, got {labels_array.shape}")
-    info = np.iinfo(np.int32)
-    if labels_array.size and (labels_array.max() > info.max or labels_array.min() < info.min):
-        raise ValueError("labels must fit in int32")
+    if labels_array.dtype != np.int32:
+        info = np.iinfo(np.int32)
+        if labels_array.size and (labels_array.max() > info.max or labels_array.min() < info.min):
+            raise ValueError("labels must fit in int32")
     labels_array = np.ascontiguousarray(labels_array, dtype=np.int32)
     erode = as_int(erode_pixels, "erode_pixels", minimum=0)
     ignore = [int(label) for label in ignore_labels]
-    return _core._backproject_instances(depth, labels_array, K, T, lo, hi, scale, erode, ignore)
+    points, found, offsets = _core._backproject_instances(depth, labels_array, K, T, lo, hi, scale, erode, ignore)
+    # Views into one buffer: no copy per instance.
+    return {int(label): points[offsets[k]:offsets[k + 1]] for k, label in enumerate(found.tolist())}
 
 
 def voxel_downsample(points: np.ndarray, voxel_size: float) -> np.ndarray:

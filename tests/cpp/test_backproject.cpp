@@ -61,14 +61,14 @@ TEST(Backproject, InstancesSplitAndErode) {
   BackprojectOptions o;
   const DepthView view{depth.data(), nullptr, H, W};
   auto clouds = backproject_instances(view, labels.data(), intrinsics(), o, {9});
-  ASSERT_EQ(clouds.size(), 2u);
-  EXPECT_EQ(clouds.at(7).rows(), 100);
-  EXPECT_EQ(clouds.at(3).rows(), 30 * 15);
+  ASSERT_EQ(clouds.labels, (std::vector<std::int32_t>{3, 7}));  // ascending
+  EXPECT_EQ(clouds.offsets, (std::vector<Index>{0, 30 * 15, 30 * 15 + 100}));
+  EXPECT_EQ(clouds.points.rows(), 30 * 15 + 100);
   o.erode_pixels = 1;
   clouds = backproject_instances(view, labels.data(), intrinsics(), o, {9});
-  EXPECT_EQ(clouds.at(7).rows(), 64);  // one ring removed on all sides
-  // The image border does not count as another label: only the side facing the background erodes.
-  EXPECT_EQ(clouds.at(3).rows(), 30 * 14);
+  // One ring removed on all sides of the square; the image border does not count as another label,
+  // so the strip loses only the column facing the background.
+  EXPECT_EQ(clouds.offsets, (std::vector<Index>{0, 30 * 14, 30 * 14 + 64}));
 }
 
 TEST(Backproject, RejectsSingularIntrinsicsAndBadRange) {

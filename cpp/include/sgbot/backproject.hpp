@@ -9,7 +9,6 @@
 #include "sgbot/types.hpp"
 
 #include <cstdint>
-#include <map>
 #include <optional>
 #include <vector>
 
@@ -43,11 +42,19 @@ void check_backproject_inputs(const DepthView& depth, const Eigen::Matrix3d& K,
 /// All valid pixels of `depth` in row-major pixel order, (N, 3).
 Points3 backproject(const DepthView& depth, const Eigen::Matrix3d& K, const BackprojectOptions& options);
 
+/// Per-label clouds in one buffer: the points of labels[k] are rows offsets[k] .. offsets[k+1] of
+/// `points`. One allocation for all instances, so callers can hand out views without copying.
+struct InstanceClouds {
+  Points3 points;
+  std::vector<std::int32_t> labels;  ///< ascending
+  std::vector<Index> offsets;        ///< labels.size() + 1 row offsets
+};
+
 /// Per-label clouds from one pass over `depth` and `labels` (row-major int32, same size).
 /// Negative labels and those in `ignore_labels` are background: never returned, and they count as
-/// "another label" for erosion. Labels come back sorted ascending; a label whose pixels are all
-/// invalid or eroded is omitted.
-std::map<std::int32_t, Points3> backproject_instances(const DepthView& depth, const std::int32_t* labels,
+/// "another label" for erosion. Labels come back sorted ascending, each cloud in pixel order; a label
+/// whose pixels are all invalid or eroded is omitted.
+InstanceClouds backproject_instances(const DepthView& depth, const std::int32_t* labels,
                                                       const Eigen::Matrix3d& K,
                                                       const BackprojectOptions& options,
                                                       const std::vector<std::int32_t>& ignore_labels = {});
