@@ -125,6 +125,8 @@ def main() -> int:
     parser.add_argument("--open3d-python", default=None, help="a Python that can import open3d (default: this one)")
     parser.add_argument("--skip", nargs="*", default=[], help="tools to skip: small_gicp open3d pcl")
     parser.add_argument("--json", default=None, help="write the summary here")
+    parser.add_argument("--busy", action="store_true",
+                        help="also time sgbot while a busy loop occupies one core")
     args = parser.parse_args()
 
     seeds = sgbot.seed_rotations("euler125")  # the paper's 125 triples, duplicates included
@@ -139,6 +141,13 @@ def main() -> int:
     rows.append(summarise("sgbot euler125, 2 threads", run_sgbot(cases, "euler125", 2), cases))
     rows.append(summarise("sgbot euler125_open, 1 thread", run_sgbot(cases, "euler125_open", 1), cases))
     rows.append(summarise("sgbot yaw20_flip, 1 thread", run_sgbot(cases, "yaw20_flip", 1), cases))
+    if args.busy:
+        hog = subprocess.Popen([sys.executable, "-c", "while True: pass"])
+        try:
+            rows.append(summarise("sgbot euler125, 1 thread, other core busy", run_sgbot(cases, "euler125", 1), cases))
+            rows.append(summarise("sgbot euler125, 2 threads, other core busy", run_sgbot(cases, "euler125", 2), cases))
+        finally:
+            hog.kill()
     if args.reference_cases:
         rows.append(summarise(f"sgbot euler125, 1 thread, first {len(ref_cases)} cases",
                               run_sgbot(ref_cases, "euler125", 1), ref_cases))
