@@ -7,6 +7,16 @@
 
 namespace sgbot::bind {
 
+namespace {
+// The two poses of a pairwise check, converted and checked to be rigid.
+std::pair<Transform, Transform> pose_pair(const py::array& T_a, const py::array& T_b) {
+  const Transform ta = matrix_arg<4, 4>(T_a, "T_world_self"), tb = matrix_arg<4, 4>(T_b, "T_world_other");
+  require_rigid(ta, "T_world_self");
+  require_rigid(tb, "T_world_other");
+  return {ta, tb};
+}
+}  // namespace
+
 void bind_collision(py::module_& m) {
   py::class_<ConvexHull>(m, "_ConvexHull")
       .def(py::init([](const py::array& points) {
@@ -26,18 +36,14 @@ void bind_collision(py::module_& m) {
       .def(
           "collide",
           [](const ConvexHull& a, const py::array& T_a, const ConvexHull& b, const py::array& T_b) {
-            const Transform ta = matrix_arg<4, 4>(T_a, "T_world_self"), tb = matrix_arg<4, 4>(T_b, "T_world_other");
-            require_rigid(ta, "T_world_self");
-            require_rigid(tb, "T_world_other");
+            const auto [ta, tb] = pose_pair(T_a, T_b);
             return a.collide(ta, b, tb);
           },
           py::arg("T_world_a"), py::arg("other"), py::arg("T_world_b"))
       .def(
           "distance",
           [](const ConvexHull& a, const py::array& T_a, const ConvexHull& b, const py::array& T_b) {
-            const Transform ta = matrix_arg<4, 4>(T_a, "T_world_self"), tb = matrix_arg<4, 4>(T_b, "T_world_other");
-            require_rigid(ta, "T_world_self");
-            require_rigid(tb, "T_world_other");
+            const auto [ta, tb] = pose_pair(T_a, T_b);
             return a.distance(ta, b, tb);
           },
           py::arg("T_world_a"), py::arg("other"), py::arg("T_world_b"))
