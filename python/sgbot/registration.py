@@ -119,9 +119,10 @@ class MatchResult:
 
 
 def _options(max_correspondence_distance: float, max_iterations: int, translation_tolerance: float,
-             rotation_tolerance: float, coarse_points: int, coarse_iterations: int, coarse_distance_factor: float,
-             refine_top: int, num_threads: int, align_centroids: bool = True) -> Any:
+             rotation_tolerance: float, relative_score_tolerance: float, coarse_points: int, coarse_iterations: int,
+             coarse_distance_factor: float, refine_top: int, num_threads: int, align_centroids: bool = True) -> Any:
     o = _core._MatchOptions()
+    o.relative_score_tolerance = as_positive(relative_score_tolerance, "relative_score_tolerance", allow_zero=True)
     factor = as_positive(coarse_distance_factor, "coarse_distance_factor")
     if factor < 1.0:
         raise ValueError(f"coarse_distance_factor must be >= 1, got {coarse_distance_factor!r}")
@@ -147,8 +148,9 @@ def _result(raw: dict, seeds: np.ndarray) -> MatchResult:
 
 def match(P: np.ndarray, Q: np.ndarray, *, seeds: str | np.ndarray = "euler125",
           max_correspondence_distance: float = 0.02, max_iterations: int = 100,
-          translation_tolerance: float = 1e-6, rotation_tolerance: float = 1e-6, coarse_points: int = 100,
-          coarse_iterations: int = 30, coarse_distance_factor: float = 3.0, refine_top: int = 3,
+          translation_tolerance: float = 1e-6, rotation_tolerance: float = 1e-6,
+          relative_score_tolerance: float = 1e-3, coarse_points: int = 100, coarse_iterations: int = 30,
+          coarse_distance_factor: float = 3.0, refine_top: int = 3,
           num_threads: int = 1, T_init: np.ndarray | None = None) -> MatchResult:
     """Aligns P onto Q by multi-seed point-to-point ICP; returns ``T_goal_initial``.
 
@@ -159,7 +161,9 @@ def match(P: np.ndarray, Q: np.ndarray, *, seeds: str | np.ndarray = "euler125",
         max_correspondence_distance: pairs farther apart are ignored (metres; the authors use 0.02).
         max_iterations: ICP iteration cap per refined seed.
         translation_tolerance, rotation_tolerance: a seed has converged when an update moves less
-            than this (metres) and turns less than this (radians).
+            than this (metres) and turns less than this (radians), ...
+        relative_score_tolerance: ... or when an iteration improves the truncated score by less than
+            this share (ICP sliding along a symmetry gains nothing), or its correspondences repeat.
         coarse_points, coarse_iterations: every seed first runs ``coarse_iterations`` on
             ``coarse_points`` farthest-point samples of P (0 skips the coarse stage), pairing points
             up to ``coarse_distance_factor`` times the correspondence distance (a partial view's
@@ -181,7 +185,7 @@ def match(P: np.ndarray, Q: np.ndarray, *, seeds: str | np.ndarray = "euler125",
     """
     seed_array = seed_rotations(seeds)
     options = _options(max_correspondence_distance, max_iterations, translation_tolerance, rotation_tolerance,
-                       coarse_points, coarse_iterations, coarse_distance_factor, refine_top, num_threads,
+                       relative_score_tolerance, coarse_points, coarse_iterations, coarse_distance_factor, refine_top, num_threads,
                        align_centroids=T_init is None)
     P = as_points(P, "P", min_points=1)
     if T_init is not None:
@@ -195,8 +199,9 @@ def match(P: np.ndarray, Q: np.ndarray, *, seeds: str | np.ndarray = "euler125",
 
 def match_batch(Ps: Sequence[np.ndarray], Qs: Sequence[np.ndarray], *, seeds: str | np.ndarray = "euler125",
                 max_correspondence_distance: float = 0.02, max_iterations: int = 100,
-                translation_tolerance: float = 1e-6, rotation_tolerance: float = 1e-6, coarse_points: int = 100,
-                coarse_iterations: int = 30, coarse_distance_factor: float = 3.0, refine_top: int = 3,
+                translation_tolerance: float = 1e-6, rotation_tolerance: float = 1e-6,
+                relative_score_tolerance: float = 1e-3, coarse_points: int = 100, coarse_iterations: int = 30,
+          coarse_distance_factor: float = 3.0, refine_top: int = 3,
                 num_threads: int = 1) -> list[MatchResult]:
     """:func:`match` for every pair (Ps[i], Qs[i]) of a scene in one call, parallel over pairs.
 
@@ -206,7 +211,7 @@ def match_batch(Ps: Sequence[np.ndarray], Qs: Sequence[np.ndarray], *, seeds: st
         raise ValueError(f"Ps and Qs must have the same length, got {len(Ps)} and {len(Qs)}")
     seed_array = seed_rotations(seeds)
     options = _options(max_correspondence_distance, max_iterations, translation_tolerance, rotation_tolerance,
-                       coarse_points, coarse_iterations, coarse_distance_factor, refine_top, num_threads)
+                       relative_score_tolerance, coarse_points, coarse_iterations, coarse_distance_factor, refine_top, num_threads)
     P_list = [as_points(p, f"Ps[{i}]", min_points=1) for i, p in enumerate(Ps)]
     Q_list = [as_points(q, f"Qs[{i}]", min_points=1) for i, q in enumerate(Qs)]
     return [_result(raw, seed_array) for raw in _core._match_batch(P_list, Q_list, seed_array, options)]

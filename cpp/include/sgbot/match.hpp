@@ -41,7 +41,7 @@ struct MatchOptions {
   int max_iterations = 100;                   ///< cap per seed in the refinement stage
   double translation_tolerance = 1e-6;        ///< metres: stop when an update moves less ...
   double rotation_tolerance = 1e-6;           ///< ... and turns less than this (radians),
-  double relative_score_tolerance = 1e-6;     ///< or when the truncated score improves by less than this share
+  double relative_score_tolerance = 1e-3;     ///< or when the truncated score improves by less than this share
   int coarse_points = 100;      ///< P samples in the coarse stage; <= 0 or >= N uses all of P
   int coarse_iterations = 30;   ///< iterations per seed in the coarse stage; 0 skips the coarse stage
   /// The coarse stage pairs points up to this many times max_correspondence_distance: a partial view's
