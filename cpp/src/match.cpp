@@ -111,29 +111,32 @@ class NearestCellCache {
       c[d] = static_cast<std::int64_t>(g);
     }
     const std::size_t index = static_cast<std::size_t>(c[0] + dims_[0] * (c[1] + dims_[1] * c[2]));
-    std::int32_t slot = slots_[index].load(std::memory_order_relaxed);
-    if (slot == kUnknown) {
-      const Eigen::Vector3d centre = lo_ + (Eigen::Vector3d(c[0], c[1], c[2]).array() + 0.5).matrix() * cell_;
-      // A filled neighbour's answer is at most one cell farther than this cell's: a tight bound that
-      // keeps the exact search small. The answer is the same with or without it.
-      std::int32_t hint = -1;
-      double hint_d2 = fill_bound_sq_;
-      const std::int64_t step[3] = {1, dims_[0], dims_[0] * dims_[1]};
-      for (int d = 0; d < 3; ++d)
-        for (const int side : {-1, 1}) {
-          if (c[d] + side < 0 || c[d] + side >= dims_[d]) continue;
-          const std::int32_t s = slots_[static_cast<std::size_t>(static_cast<std::int64_t>(index) + side * step[d])].load(
-              std::memory_order_relaxed);
-          if (s < 0) continue;
-          const double d2 = (grid_.slot_point(s) - centre).squaredNorm();
-          if (d2 < hint_d2 || (d2 == hint_d2 && s < hint)) {
-            hint_d2 = d2;
-            hint = s;
-          }
+    const std::int32_t slot = slots_[index].load(std::memory_order_relaxed);
+    return slot == kUnknown ? fill(index, c) : slot;
+  }
+
+  // The exact nearest point to the centre of cell c (bounded by d_max + half-diagonal), stored.
+  std::int32_t fill(std::size_t index, const std::int64_t c[3]) const {
+    const Eigen::Vector3d centre = lo_ + (Eigen::Vector3d(c[0], c[1], c[2]).array() + 0.5).matrix() * cell_;
+    // A filled neighbour's answer is at most one cell farther than this cell's: a tight bound that
+    // keeps the exact search small. The answer is the same with or without it.
+    std::int32_t hint = -1;
+    double hint_d2 = fill_bound_sq_;
+    const std::int64_t step[3] = {1, dims_[0], dims_[0] * dims_[1]};
+    for (int d = 0; d < 3; ++d)
+      for (const int side : {-1, 1}) {
+        if (c[d] + side < 0 || c[d] + side >= dims_[d]) continue;
+        const std::int32_t s = slots_[static_cast<std::size_t>(static_cast<std::int64_t>(index) + side * step[d])].load(
+            std::memory_order_relaxed);
+        if (s < 0) continue;
+        const double d2 = (grid_.slot_point(s) - centre).squaredNorm();
+        if (d2 < hint_d2 || (d2 == hint_d2 && s < hint)) {
+          hint_d2 = d2;
+          hint = s;
         }
-      slot = grid_.nearest_slot(centre, fill_bound_sq_, hint).index;
-      slots_[index].store(slot, std::memory_order_relaxed);
-    }
+      }
+    const std::int32_t slot = grid_.nearest_slot(centre, fill_bound_sq_, hint).index;
+    slots_[index].store(slot, std::memory_order_relaxed);
     return slot;
   }
 
