@@ -165,6 +165,15 @@ struct Evaluation {
 
 enum class Search { kCoarse, kApproximate, kExact };
 
+// Sums of one correspondence pass: what the closed-form (Kabsch) solve and the convergence test need.
+struct Sums {
+  Eigen::Vector3d p = Eigen::Vector3d::Zero(), q = Eigen::Vector3d::Zero();
+  Eigen::Matrix3d pq = Eigen::Matrix3d::Zero();
+  double d2 = 0.0;
+  Index pairs = 0;
+  bool changed = false;
+};
+
 // Approximate correspondences are piecewise constant and can flip between two sets forever, so their
 // stage stops at a looser tolerance or this cap; the exact stage then converges properly.
 constexpr int kApproximateIterations = 30;
@@ -205,39 +214,38 @@ class Aligner {
     s.converged = false;
     double previous_score = 0.0;
     for (int it = 0; it < iterations; ++it) {
-      // Accumulate the cross-covariance of the correspondences in one pass (sums, then centre).
-      Eigen::Vector3d sum_p = Eigen::Vector3d::Zero(), sum_q = Eigen::Vector3d::Zero();
-      Eigen::Matrix3d sum_pq = Eigen::Matrix3d::Zero();
-      Index pairs = 0;
-      double sum_d2 = 0.0;
-      bool changed = it == 0;
+      // One pass: every point's correspondence, and the sums the closed-form solve needs.
+      Sums total;
+      total.changed = it == 0;
       for (Index i = 0; i < n; ++i) {
         const Eigen::Vector3d p = source.row(i).transpose();
         const auto hit = correspondence(s.R * p + s.t, s.hint[static_cast<std::size_t>(i)], search);
-        changed |= s.hint[static_cast<std::size_t>(i)] != hit.index;
+        total.changed |= s.hint[static_cast<std::size_t>(i)] != hit.index;
         s.hint[static_cast<std::size_t>(i)] = hit.index;
         if (hit.index < 0) continue;
         const Eigen::Vector3d q = grid_.slot_point(hit.index);
-        sum_d2 += hit.distance_sq;
-        sum_p += p;
-        sum_q += q;
-        sum_pq.noalias() += p * q.transpose();
-        ++pairs;
+        total.d2 += hit.distance_sq;
+        total.p += p;
+        total.q += q;
+        total.pq.noalias() += p * q.transpose();
+        ++total.pairs;
       }
+      const Index pairs = total.pairs;
       ++s.iterations;
-      if (pairs < 3) return;
+      if (pairs < 3) return;  // nothing left to pull on: keep the pose, not converged
       // Converged when the correspondences repeat (the solve would return the same pose) or the
       // truncated score stalls: along a symmetry (a bowl's axis) ICP slides forever without gain.
-      const double score = (sum_d2 + static_cast<double>(n - pairs) * (search == Search::kCoarse ? d2_coarse_ : d2_max_)) / static_cast<double>(n);
+      const double cap = search == Search::kCoarse ? d2_coarse_ : d2_max_;
+      const double score = (total.d2 + static_cast<double>(n - pairs) * cap) / static_cast<double>(n);
       const bool stalled = it > 0 && previous_score - score <= o_.relative_score_tolerance * previous_score;
       previous_score = score;
-      if (!changed || (search == Search::kExact && stalled)) {
+      if (!total.changed || (search == Search::kExact && stalled)) {
         s.converged = true;
         return;
-      }  // nothing left to pull on: keep the pose, not converged
+      }
       const double inv = 1.0 / static_cast<double>(pairs);
-      const Eigen::Vector3d mp = sum_p * inv, mq = sum_q * inv;
-      const Eigen::Matrix3d H = sum_pq * inv - mp * mq.transpose();
+      const Eigen::Vector3d mp = total.p * inv, mq = total.q * inv;
+      const Eigen::Matrix3d H = total.pq * inv - mp * mq.transpose();
       const Eigen::JacobiSVD<Eigen::Matrix3d> svd(H, Eigen::ComputeFullU | Eigen::ComputeFullV);
       Eigen::Matrix3d D = Eigen::Matrix3d::Identity();
       D(2, 2) = (svd.matrixV() * svd.matrixU().transpose()).determinant() < 0.0 ? -1.0 : 1.0;
@@ -345,7 +353,9 @@ MatchResult match_impl(const PointsView& P_in, const PointsView& Q_in, const std
     for (auto& c : candidates) c.state.hint.clear();  // hints were per sample point
   }
 
-  // Refinement on all of P: approximate correspondences until they settle, then exact ones.
+  // Refinement on all of P: approximate correspondences until they settle, then exact ones. (Sharing
+  // each iteration's points between threads instead was slower: one iteration is ~50 us of work, less
+  // than a hand-off between blocking threads costs here.)
   parallel_for(candidates.size(), num_threads, [&](std::size_t c) {
     IcpState& s = candidates[c].state;
     aligner.run(s, P, std::min(o.max_iterations, kApproximateIterations), Search::kApproximate);

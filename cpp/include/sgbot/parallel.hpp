@@ -55,3 +55,4 @@ void parallel_for(std::size_t n, int num_threads, Fn&& fn) {
 }
 
 }  // namespace sgbot
+
