@@ -1,0 +1,548 @@
+"""Rearrangement metrics of SG-Bot (Zhai et al., ICRA 2024, Sec. IV "Metrics"), made precise.
+
+Frames and units: world z-up, metres, radians; ``T_a_b`` maps b-frame points into frame a; an
+object's frame has its origin at the centre of its bounding box with z up (see
+:mod:`sgbot.world.objects`); boxes are ``[l, w, h, cx, cy, cz, yaw]`` (extents along the object's
+own x, y, z; world centre; rotation about world +z).
+
+Per object (``i`` an object that stays on the table; obstacles taken off are not evaluated):
+
+=========== =============================================================================================
+``R_e``     geodesic angle between the predicted relative rotation of the move and the true one,
+            ``R_true = R_world_goal @ R_world_initial.T`` (radians, in [0, pi]).
+``t_e``     distance between where the predicted move ``T_goal_initial`` sends the object's centre
+            and the true goal centre: ``|R_pred p_init + t_pred - p_goal|`` (metres; tables in cm).
+            This is the paper's "comparing final positions with ground truth" (following
+            StructFormer); unlike ``|t_pred - t_true|`` it does not depend on where the world
+            origin is.
+``R_f``     geodesic angle between the object's final rotation in the simulator and its true goal
+            rotation (radians).
+``t_f``     distance between the final and the true goal centre (metres; tables in cm).
+``R_e_sym`` ``R_e`` and ``R_f`` modulo the object's symmetry (:data:`SYMMETRY`); equal to the plain
+``R_f_sym`` error for objects without one.  The plain ``R_e``/``R_f`` are the paper's numbers.
+``iou``     a real 3-D IoU of the final and the true goal box: the intersection of the two yawed
+            footprints (shapely polygons) times the overlap of their z ranges, over the union
+            volume.  The authors' ``box3d_iou`` helper returns intersection over the *smaller*
+            volume instead; that quantity is :func:`box_iom` here (``iom`` in the results), never
+            called IoU.
+``success`` ``iou > 0.25`` and ``iou > 0.5`` (strict, as in the paper: "If IoU > sigma").
+``iou_sym`` for ``z``-symmetric classes the larger of ``iou`` and the IoU with the final box turned
+            to the goal box's yaw (the square box of a round object turns with it although the
+            object does not change); ``iou`` otherwise.  Success rates use the plain ``iou``.
+=========== =============================================================================================
+
+Per scene: goal-graph constraint accuracy of the final boxes (:func:`constraint_accuracy`, the
+relation tests of :mod:`sgbot.graph.geometry`), the number of moves the executor made, and means of
+the per-object metrics.  Aggregation over a split (:mod:`sgbot.evaluation.report`): mean over the
+objects of a scene, then mean over scenes.  The paper does not state its convention; the report
+can also pool all objects (``by="object"``).
+
+Symmetries (:data:`SYMMETRY`, judged from the procedural meshes of :mod:`sgbot.world.objects`):
+
+================================ ======== ====================================================================
+class                            kind     symmetry-aware rotation error
+================================ ======== ====================================================================
+plate, bowl, can                 ``z``    angle between the object z axes (any turn about the object's
+                                          own z is free): bodies of revolution without handle or spout
+box                              ``d2``   minimum over the box's rotation group {I, 180 deg about x, y, z}
+                                          (a cuboid with l != w; our boxes draw w <= l, never equal)
+fork, knife, tablespoon,         none     plain error: tines, blade edge, spoon bowl and bends make every
+teaspoon, cup, teapot, pitcher,           non-trivial rotation visible (cutlery is mirror-symmetric at
+obstacle                                  most, which is no rotation); handles and spouts break cups',
+                                          teapots' and pitchers' revolution symmetry
+================================ ======== ====================================================================
+
+A box is the same box after 180 deg about z, so IoU needs no handling of ``d2``; see ``iou_sym``
+for ``z``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from types import MappingProxyType
+from typing import TYPE_CHECKING, Any, Iterable, Mapping
+
+import numpy as np
+
+from .. import vocab
+
+if TYPE_CHECKING:  # pragma: no cover
+    from ..graph.core import SceneGraph
+    from ..graph.geometry import RelationTests, TableSpec
+    from .results import ObjectResult, SceneResult
+
+__all__ = [
+    "SYMMETRY",
+    "SYMMETRY_KINDS",
+    "IOU_THRESHOLDS",
+    "symmetry_of",
+    "rotation_error",
+    "translation_error",
+    "symmetric_rotation_error",
+    "PoseErrors",
+    "relative_pose_errors",
+    "final_pose_errors",
+    "yaw_of",
+    "box_from_pose",
+    "box_footprint",
+    "box_volume",
+    "box_intersection_volume",
+    "box_iou",
+    "box_iom",
+    "ConstraintResult",
+    "constraint_accuracy",
+    "ObjectOutcome",
+    "evaluate_object",
+    "evaluate_scene",
+]
+
+#: Symmetry kinds: ``"none"``; ``"z"`` continuous about the object's z axis; ``"d2"`` the
+#: rotations of a cuboid with three different extents (identity and 180 deg about x, y and z).
+SYMMETRY_KINDS: tuple[str, ...] = ("none", "z", "d2")
+
+#: Symmetry kind per class (classes not listed: ``"none"``).  See the module docstring.
+SYMMETRY: Mapping[str, str] = MappingProxyType({"plate": "z", "bowl": "z", "can": "z", "box": "d2"})
+
+#: IoU thresholds of the paper's success rates (success means ``iou > threshold``).
+IOU_THRESHOLDS: tuple[float, float] = (0.25, 0.5)
+
+_D2 = (np.eye(3), np.diag([1.0, -1.0, -1.0]), np.diag([-1.0, 1.0, -1.0]), np.diag([-1.0, -1.0, 1.0]))
+
+
+def symmetry_of(cls_or_kind: str | None) -> str:
+    """The symmetry kind of a class name (or a kind itself; ``None`` gives ``"none"``).
+
+    Raises ``ValueError`` for a string that is neither a class of :mod:`sgbot.vocab` nor a kind.
+    """
+    if cls_or_kind is None:
+        return "none"
+    if cls_or_kind in SYMMETRY_KINDS:
+        return cls_or_kind
+    cls = vocab.normalise_class(cls_or_kind, argument="cls")
+    return SYMMETRY.get(cls, "none")
+
+
+# ----------------------------------------------------------------------------- argument checks
+
+
+def _rotation(value: Any, name: str) -> np.ndarray:
+    """A 3x3 rotation from a 3x3 or a 4x4 (its rotation block); orthonormal to 1e-5, det +1."""
+    try:
+        a = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name}: expected a 3x3 rotation or a 4x4 rigid transform, got {value!r}") from None
+    if a.shape == (4, 4):
+        a = a[:3, :3]
+    if a.shape != (3, 3):
+        raise ValueError(f"{name}: expected a 3x3 rotation or a 4x4 rigid transform, got shape {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"{name}: values must be finite")
+    if not np.allclose(a.T @ a, np.eye(3), atol=1e-5) or np.linalg.det(a) < 0:
+        raise ValueError(f"{name}: the 3x3 block must be a rotation (orthonormal to 1e-5, det +1)")
+    return a
+
+
+def _rigid(value: Any, name: str) -> np.ndarray:
+    try:
+        T = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name}: expected a 4x4 rigid transform, got {value!r}") from None
+    if T.shape != (4, 4):
+        raise ValueError(f"{name}: expected a 4x4 rigid transform, got shape {T.shape}")
+    if not np.all(np.isfinite(T)):
+        raise ValueError(f"{name}: values must be finite")
+    if not np.allclose(T[3], [0.0, 0.0, 0.0, 1.0], atol=1e-9):
+        raise ValueError(f"{name}: the last row must be [0, 0, 0, 1], got {T[3].tolist()}")
+    _rotation(T[:3, :3], name)
+    return T
+
+
+def _vector3(value: Any, name: str) -> np.ndarray:
+    try:
+        v = np.asarray(value, dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name}: expected 3 numbers (metres), got {value!r}") from None
+    if v.shape != (3,) or not np.all(np.isfinite(v)):
+        raise ValueError(f"{name}: expected 3 finite numbers (metres), got {np.asarray(value).tolist()!r}")
+    return v
+
+
+def _box(value: Any, name: str) -> np.ndarray:
+    from ..graph.geometry import as_box
+
+    return as_box(value, argument=name)
+
+
+# ----------------------------------------------------------------------------- pose errors
+
+
+def _angle(Ra: np.ndarray, Rb: np.ndarray) -> float:
+    # theta = 2 atan2(sin(theta/2), cos(theta/2)) with sin(theta/2) = |Ra - Rb|_F / (2 sqrt 2) and
+    # cos(theta/2) = sqrt(1 + tr(Ra^T Rb)) / 2: accurate near 0 and near pi, unlike acos of the trace.
+    s = np.linalg.norm(Ra - Rb) / (2.0 * math.sqrt(2.0))
+    c = math.sqrt(max(0.0, 1.0 + float(np.trace(Ra.T @ Rb)))) / 2.0
+    return float(min(math.pi, 2.0 * math.atan2(s, c)))
+
+
+def rotation_error(R_a: Any, R_b: Any) -> float:
+    """Geodesic angle (radians, in [0, pi]) between two rotations: the angle of ``R_a^T R_b``.
+
+    Args:
+        R_a, R_b: 3x3 rotations, or 4x4 rigid transforms (their rotation blocks).
+    """
+    return _angle(_rotation(R_a, "R_a"), _rotation(R_b, "R_b"))
+
+
+def translation_error(t_a: Any, t_b: Any) -> float:
+    """Euclidean distance (metres) between two points; 4x4 transforms give their translations."""
+    a = np.asarray(t_a, dtype=np.float64)
+    b = np.asarray(t_b, dtype=np.float64)
+    a = a[:3, 3] if a.shape == (4, 4) else a
+    b = b[:3, 3] if b.shape == (4, 4) else b
+    return float(np.linalg.norm(_vector3(a, "t_a") - _vector3(b, "t_b")))
+
+
+def _symmetric_angle(Ra: np.ndarray, Rb: np.ndarray, kind: str) -> float:
+    if kind == "none":
+        return _angle(Ra, Rb)
+    if kind == "z":
+        za, zb = Ra[:, 2], Rb[:, 2]
+        return float(math.atan2(np.linalg.norm(np.cross(za, zb)), float(za @ zb)))
+    if kind == "d2":
+        return min(_angle(Ra @ S, Rb) for S in _D2)
+    raise ValueError(f"symmetry: expected one of {SYMMETRY_KINDS}, got {kind!r}")  # pragma: no cover
+
+
+def symmetric_rotation_error(R_pred: Any, R_true: Any, symmetry: str | None) -> float:
+    """Rotation error (radians) modulo an object's symmetry: ``min_S angle(R_pred S, R_true)`` over
+    the rotations ``S`` (in the object frame) that leave the object unchanged.
+
+    Args:
+        R_pred, R_true: the object's orientations in the world, ``R_world_object`` (3x3 or 4x4).
+        symmetry: a class name (looked up in :data:`SYMMETRY`) or a kind of :data:`SYMMETRY_KINDS`.
+            ``"z"`` gives the angle between the two object z axes (the minimum over all turns
+            about the object's z); ``"d2"`` the minimum over the four rotations of a cuboid.
+    """
+    return _symmetric_angle(_rotation(R_pred, "R_pred"), _rotation(R_true, "R_true"), symmetry_of(symmetry))
+
+
+@dataclass(frozen=True)
+class PoseErrors:
+    """Rotation and translation error of one object.
+
+    Attributes:
+        R: geodesic rotation error, radians.
+        t: centre distance, metres.
+        R_sym: rotation error modulo the object's symmetry (equal to ``R`` without one), radians.
+    """
+
+    R: float
+    t: float
+    R_sym: float
+
+
+def relative_pose_errors(
+    T_goal_initial_pred: Any, T_world_initial: Any, T_world_goal: Any, *, cls: str | None = None
+) -> PoseErrors:
+    """``R_e``, ``t_e`` (and ``R_e_sym``) of one object's predicted move.
+
+    Args:
+        T_goal_initial_pred: (4, 4) the predicted move in world coordinates (``p_goal = R p + t``).
+        T_world_initial: (4, 4) the object's true initial pose (object frame -> world).
+        T_world_goal: (4, 4) the object's true goal pose.
+        cls: the object's class, for ``R_sym`` (``None``: no symmetry).
+
+    The true move is ``T_world_goal @ inv(T_world_initial)``; ``R`` is the angle between the
+    predicted and the true relative rotations, ``t`` the distance between the centre the predicted
+    move produces (``T_goal_initial_pred @ T_world_initial`` applied to the object's origin) and
+    the true goal centre.  ``R_sym`` compares the implied goal orientation
+    ``R_pred @ R_world_initial`` with ``R_world_goal`` modulo the symmetry; note that the plain
+    ``R`` equals ``angle(R_pred @ R_world_initial, R_world_goal)`` too.
+    """
+    Tp = _rigid(T_goal_initial_pred, "T_goal_initial_pred")
+    Ti = _rigid(T_world_initial, "T_world_initial")
+    Tg = _rigid(T_world_goal, "T_world_goal")
+    R_true = Tg[:3, :3] @ Ti[:3, :3].T
+    implied = Tp @ Ti
+    R = _angle(Tp[:3, :3], R_true)
+    t = float(np.linalg.norm(implied[:3, 3] - Tg[:3, 3]))
+    R_sym = _symmetric_angle(implied[:3, :3], Tg[:3, :3], symmetry_of(cls))
+    return PoseErrors(R, t, min(R_sym, R))
+
+
+def final_pose_errors(T_world_final: Any, T_world_goal: Any, *, cls: str | None = None) -> PoseErrors:
+    """``R_f``, ``t_f`` (and ``R_f_sym``): the object's final pose in the simulator against its
+    true goal pose (both (4, 4) ``T_world_object``)."""
+    Tf = _rigid(T_world_final, "T_world_final")
+    Tg = _rigid(T_world_goal, "T_world_goal")
+    R = _angle(Tf[:3, :3], Tg[:3, :3])
+    R_sym = _symmetric_angle(Tf[:3, :3], Tg[:3, :3], symmetry_of(cls))
+    return PoseErrors(R, float(np.linalg.norm(Tf[:3, 3] - Tg[:3, 3])), min(R_sym, R))
+
+
+# ----------------------------------------------------------------------------- boxes and IoU
+
+
+def yaw_of(R: Any) -> float:
+    """Heading (radians) of a rotation's x axis projected on the xy-plane (its y axis minus 90 deg
+    when the x axis points nearly straight up): the convention of :func:`sgbot.world.scene.yaw_of`."""
+    R = _rotation(R, "R")
+    x = R[:, 0]
+    if math.hypot(x[0], x[1]) > 1e-6:
+        return math.atan2(x[1], x[0])
+    y = R[:, 1]
+    return math.atan2(y[1], y[0]) - math.pi / 2
+
+
+def box_from_pose(size: Any, T_world_object: Any) -> np.ndarray:
+    """The ``[l, w, h, cx, cy, cz, yaw]`` box of an object of canonical ``size`` (l, w, h metres,
+    origin at the box centre) at a pose.
+
+    ``yaw`` is :func:`yaw_of` the rotation and the extents are those of the 8 rotated corners in
+    that yawed frame, as :meth:`sgbot.world.scene.Scene.box` does with mesh vertices: exact for
+    an upright object (its canonical box), the enclosing yawed box of a tilted one.
+    """
+    s = _vector3(size, "size")
+    if np.any(s <= 0):
+        raise ValueError(f"size: extents must be > 0 metres, got {s.tolist()}")
+    T = _rigid(T_world_object, "T_world_object")
+    corners = np.array([[x, y, z] for x in (-0.5, 0.5) for y in (-0.5, 0.5) for z in (-0.5, 0.5)]) * s
+    world = corners @ T[:3, :3].T + T[:3, 3]
+    yaw = yaw_of(T[:3, :3])
+    c, sn = math.cos(yaw), math.sin(yaw)
+    local = world @ np.array([[c, -sn, 0.0], [sn, c, 0.0], [0.0, 0.0, 1.0]])
+    lo, hi = local.min(axis=0), local.max(axis=0)
+    mid = (lo + hi) / 2
+    centre = np.array([c * mid[0] - sn * mid[1], sn * mid[0] + c * mid[1], mid[2]])
+    return np.array([*(hi - lo), *centre, yaw])
+
+
+def box_footprint(box: Any) -> np.ndarray:
+    """(4, 2) the corners of a box's footprint on the xy-plane, counter-clockwise."""
+    b = _box(box, "box")
+    c, s = math.cos(b[6]), math.sin(b[6])
+    local = np.array([[-0.5, -0.5], [0.5, -0.5], [0.5, 0.5], [-0.5, 0.5]]) * b[:2]
+    return local @ np.array([[c, s], [-s, c]]) + b[3:5]
+
+
+def box_volume(box: Any) -> float:
+    """``l * w * h`` (cubic metres)."""
+    b = _box(box, "box")
+    return float(b[0] * b[1] * b[2])
+
+
+def _intersection(a: np.ndarray, b: np.ndarray) -> float:
+    from shapely.geometry import Polygon
+
+    dz = min(a[5] + a[2] / 2, b[5] + b[2] / 2) - max(a[5] - a[2] / 2, b[5] - b[2] / 2)
+    if dz <= 0:
+        return 0.0
+    # cheap rejection: footprints farther apart than their circumradii cannot meet
+    if math.hypot(a[3] - b[3], a[4] - b[4]) > (math.hypot(a[0], a[1]) + math.hypot(b[0], b[1])) / 2:
+        return 0.0
+    area = Polygon(box_footprint(a)).intersection(Polygon(box_footprint(b))).area
+    return float(area * dz)
+
+
+def box_intersection_volume(box_a: Any, box_b: Any) -> float:
+    """Volume (cubic metres) of the intersection of two yawed boxes: footprint polygon
+    intersection (shapely) times the overlap of the z ranges."""
+    return _intersection(_box(box_a, "box_a"), _box(box_b, "box_b"))
+
+
+def box_iou(box_a: Any, box_b: Any) -> float:
+    """3-D intersection over union of two ``[l, w, h, cx, cy, cz, yaw]`` boxes, in [0, 1]."""
+    a, b = _box(box_a, "box_a"), _box(box_b, "box_b")
+    inter = _intersection(a, b)
+    union = a[0] * a[1] * a[2] + b[0] * b[1] * b[2] - inter
+    return float(min(1.0, max(0.0, inter / union)))
+
+
+def box_iom(box_a: Any, box_b: Any) -> float:
+    """Intersection over the *smaller* volume, in [0, 1]: what the authors' ``box3d_iou`` helper
+    (graphto3d ``helpers/metrics.py``) returns.  Not an IoU: a box inside a larger one scores 1."""
+    a, b = _box(box_a, "box_a"), _box(box_b, "box_b")
+    inter = _intersection(a, b)
+    return float(min(1.0, max(0.0, inter / min(a[0] * a[1] * a[2], b[0] * b[1] * b[2]))))
+
+
+# ----------------------------------------------------------------------------- constraints
+
+
+@dataclass(frozen=True)
+class ConstraintResult:
+    """Goal-graph constraint accuracy of a scene.
+
+    Attributes:
+        accuracy: satisfied / evaluated edges; ``None`` when no edge is evaluated.
+        satisfied: edges whose relation holds on the boxes.
+        evaluated: edges judged (``none`` edges are not; edges of a node without a box are
+            judged unsatisfied: the object is not where the graph needs it).
+        missing: nodes the graph's edges need that had no box.
+        by_relation: ``{relation: (satisfied, evaluated)}``.
+    """
+
+    accuracy: float | None
+    satisfied: int
+    evaluated: int
+    missing: tuple[int, ...] = ()
+    by_relation: Mapping[str, tuple[int, int]] = field(default_factory=dict)
+
+
+def constraint_accuracy(
+    graph: "SceneGraph",
+    boxes: Mapping[int, Any],
+    *,
+    table: "TableSpec | None" = None,
+    tests: "RelationTests | None" = None,
+) -> ConstraintResult:
+    """How many edges of the goal ``graph`` hold on the final ``boxes`` ({node: box}), judged with
+    :func:`sgbot.graph.satisfied` (the authors' relation tests).
+
+    A ``support_table`` node takes ``table.box()``; a graph whose edges use the table needs
+    ``table`` (``ValueError`` otherwise).  Edges of other nodes that have no box (an object that
+    fell off the table) count as evaluated and unsatisfied.
+    """
+    from ..graph.core import SceneGraph
+    from ..graph.geometry import DEFAULT_TESTS, satisfied
+
+    if not isinstance(graph, SceneGraph):
+        raise ValueError(f"graph: expected a sgbot.graph.SceneGraph, got {type(graph).__name__}")
+    if not isinstance(boxes, Mapping):
+        raise ValueError(f"boxes: expected a mapping {{node id: box}}, got {type(boxes).__name__}")
+    cls = graph.classes
+    used = {i for e in graph.edges if e.relation != vocab.NONE_RELATION for i in (e.subject, e.object)}
+    tables = [i for i in used if cls.get(i) == vocab.SUPPORT_CLASS and i not in boxes]
+    if tables and table is None:
+        raise ValueError(f"table: the graph's edges use the support_table node(s) {sorted(tables)}; pass table=")
+    have = set(boxes) | set(tables)
+    missing = tuple(sorted(used - have))
+    kept = [e for e in graph.edges if e.subject not in missing and e.object not in missing]
+    dropped = [e for e in graph.edges if e.relation != vocab.NONE_RELATION and e not in kept]
+    sub = SceneGraph(graph.classes, kept, scene_id=graph.scene_id)
+    rep = satisfied(sub, {k: v for k, v in boxes.items()}, table=table, tests=tests or DEFAULT_TESTS)
+    by = {k: list(v) for k, v in rep.by_relation.items()}
+    for e in dropped:
+        by.setdefault(e.name, [0, 0])[1] += 1
+    evaluated = rep.evaluated + len(dropped)
+    return ConstraintResult(
+        accuracy=None if evaluated == 0 else rep.n_satisfied / evaluated,
+        satisfied=rep.n_satisfied,
+        evaluated=evaluated,
+        missing=missing,
+        by_relation={k: (v[0], v[1]) for k, v in by.items()},
+    )
+
+
+# ----------------------------------------------------------------------------- joining it up
+
+
+@dataclass
+class ObjectOutcome:
+    """What one object went through: the input of :func:`evaluate_object`.
+
+    Attributes:
+        node: node id.
+        cls: class name of :mod:`sgbot.vocab`.
+        size: (3,) canonical extents l, w, h (metres).
+        T_world_initial: (4, 4) true initial pose.
+        T_world_goal: (4, 4) true goal pose.
+        T_world_final: (4, 4) pose in the simulator after execution.
+        T_goal_initial_pred: (4, 4) the method's predicted move, or ``None`` when the method
+            predicts none (then ``R_e``, ``t_e`` are ``None``).
+        goal_box, final_box: (7,) boxes; ``None`` computes them with :func:`box_from_pose` (pass
+            the simulator's mesh boxes, :meth:`sgbot.world.scene.Scene.box`, where you have them).
+        moved: whether the executor moved the object (``None``: unknown).
+    """
+
+    node: int
+    cls: str
+    size: Any
+    T_world_initial: Any
+    T_world_goal: Any
+    T_world_final: Any
+    T_goal_initial_pred: Any = None
+    goal_box: Any = None
+    final_box: Any = None
+    moved: bool | None = None
+
+
+def evaluate_object(o: ObjectOutcome) -> "ObjectResult":
+    """Every per-object metric of one :class:`ObjectOutcome` (see the module docstring); success
+    at the paper's thresholds :data:`IOU_THRESHOLDS`."""
+    from .results import ObjectResult
+
+    thresholds = IOU_THRESHOLDS
+    cls = vocab.normalise_class(o.cls, argument=f"objects[{o.node}].cls")
+    size = _vector3(o.size, f"objects[{o.node}].size")
+    gb = box_from_pose(size, o.T_world_goal) if o.goal_box is None else _box(o.goal_box, f"objects[{o.node}].goal_box")
+    fb = box_from_pose(size, o.T_world_final) if o.final_box is None else _box(o.final_box, f"objects[{o.node}].final_box")
+    fin = final_pose_errors(o.T_world_final, o.T_world_goal, cls=cls)
+    rel = None
+    if o.T_goal_initial_pred is not None:
+        rel = relative_pose_errors(o.T_goal_initial_pred, o.T_world_initial, o.T_world_goal, cls=cls)
+    iou = box_iou(fb, gb)
+    iou_sym = iou
+    if symmetry_of(cls) == "z":  # a body of revolution's box turns with it: align the yaws
+        aligned = fb.copy()
+        aligned[6] = gb[6]
+        iou_sym = max(iou, box_iou(aligned, gb))
+    return ObjectResult(
+        node=int(o.node), cls=cls,
+        R_e=None if rel is None else rel.R, t_e=None if rel is None else rel.t,
+        R_e_sym=None if rel is None else rel.R_sym,
+        R_f=fin.R, t_f=fin.t, R_f_sym=fin.R_sym,
+        iou=iou, iom=box_iom(fb, gb), iou_sym=iou_sym,
+        success_25=bool(iou > thresholds[0]), success_50=bool(iou > thresholds[1]),
+        moved=o.moved, final_box=fb, goal_box=gb,
+    )
+
+
+def evaluate_scene(
+    scene_id: str,
+    method: str,
+    objects: Iterable[ObjectOutcome],
+    *,
+    goal_graph: "SceneGraph | None" = None,
+    table: "TableSpec | None" = None,
+    removed: Iterable[int] = (),
+    moves: int | None = None,
+    timings: Mapping[str, float] | None = None,
+    chamfer: float | None = None,
+    seed: int | None = None,
+    split: str | None = None,
+    status: str = "ok",
+    error: str | None = None,
+    extra: Mapping[str, Any] | None = None,
+) -> "SceneResult":
+    """One scene's :class:`~sgbot.evaluation.results.SceneResult` from plain arrays.
+
+    Args:
+        scene_id, method: names for the record.
+        objects: one :class:`ObjectOutcome` per object of the goal (obstacles taken off the table
+            go in ``removed`` instead).
+        goal_graph: the goal graph; its constraint accuracy is judged on the final boxes.
+        table: the table (for edges to the ``support_table`` node).
+        moves: how many moves the executor made.
+        timings: seconds per stage, e.g. ``{"observe": .., "imagine": .., "execute": .., "total": ..}``.
+        chamfer: the scene's chamfer distance to the true goal scene (metres,
+            :func:`sgbot.evaluation.fidelity.chamfer_distance`), if computed.
+    """
+    from .results import SceneResult
+
+    objs = [evaluate_object(o) for o in objects]
+    nodes = [o.node for o in objs]
+    if len(set(nodes)) != len(nodes):
+        raise ValueError(f"objects: node ids must be unique, got {nodes}")
+    acc = None
+    if goal_graph is not None:
+        acc = constraint_accuracy(goal_graph, {o.node: o.final_box for o in objs}, table=table)
+    return SceneResult(
+        scene_id=scene_id, method=method, objects=objs, removed=[int(r) for r in removed],
+        constraint_accuracy=None if acc is None else acc.accuracy,
+        constraints_satisfied=None if acc is None else acc.satisfied,
+        constraints_evaluated=None if acc is None else acc.evaluated,
+        moves=moves, timings=dict(timings or {}), chamfer=chamfer, seed=seed, split=split,
+        status=status, error=error, extra=dict(extra or {}),
+    )
