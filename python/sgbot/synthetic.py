@@ -192,8 +192,9 @@ def render_partial_view(mesh: Mesh, T_world_object: np.ndarray, *, width: int = 
     depth = far * near / (far - (far - near) * depth_buffer)
     depth = depth + rng.normal(scale=noise, size=depth.shape) if noise > 0 else depth
     fy = (height / 2) / np.tan(np.radians(fov) / 2)
-    # PyBullet puts pixel centres at (u + 0.5, v + 0.5) with cx = W/2; OpenCV's convention needs -0.5.
-    K = np.array([[fy, 0, width / 2 - 0.5], [0, fy, height / 2 - 0.5], [0, 0, 1]])
+    # TinyRenderer's principal point, measured by back-projecting rendered planes (sgbot.world.camera):
+    # cx = W/2, cy = H/2 - 1 in OpenCV's pixel convention.
+    K = np.array([[fy, 0, width / 2], [0, fy, height / 2 - 1.0], [0, 0, 1]])
     V = np.asarray(view).reshape(4, 4).T  # OpenGL camera: x right, y up, looking down -z
     T_world_gl = np.linalg.inv(V)
     T_world_camera = T_world_gl @ np.diag([1.0, -1.0, -1.0, 1.0])  # OpenCV camera: y down, z forward
