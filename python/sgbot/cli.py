@@ -1,7 +1,10 @@
 """The ``sgbot`` command line.
 
+    sgbot demo                 rearrange one cluttered table end to end and write a report folder
     sgbot core-demo            exercise the native core on generated data and print a short report
     sgbot graph ...            scene graphs: commonsense goals, checks, edits, drawings (sgbot graph -h)
+    sgbot dataset ...          tabletop datasets: generate, show, info (sgbot dataset -h)
+    sgbot report RESULTS/      a Markdown table (the paper's Table I) and plots from per-scene results
 """
 
 from __future__ import annotations
@@ -84,9 +87,16 @@ def build_parser() -> argparse.ArgumentParser:
                       help="exit non-zero when fewer cases than this share succeed")
     demo.set_defaults(func=_core_demo)
 
+    # Each area owns its sub-commands; importing them is cheap (heavy modules load inside the handlers).
+    from sgbot.data.cli import register as register_dataset
+    from sgbot.demo import register as register_demo
+    from sgbot.evaluation.cli import register as register_evaluation
     from sgbot.graph.cli import register as register_graph
 
+    register_demo(sub)
     register_graph(sub)
+    register_dataset(sub)
+    register_evaluation(sub)
     return parser
 
 

@@ -226,7 +226,9 @@ def random_problem(draw):
 def test_random_graphs_solve_or_are_reported(problem):
     g, sizes, seed = problem
     lay = solve_layout(g, sizes, TABLE, seed, restarts=3, max_iter=100)
-    assert lay.attempts <= 6  # bounded: at most `restarts` starts (+ one polish each) of at most `max_iter` steps
+    # bounded: `restarts` starts (+ one polish each), then at most 8 rounds that set one conflicting edge
+    # aside and re-optimise with max(2, restarts // 2) starts (+ polish), each of at most `max_iter` steps
+    assert lay.attempts <= 2 * 3 + 8 * 2 * 2
     assert_layout_realises(g, lay)
     # when the graph is consistent and small objects fit, edges that fail say why
     if validate(g).ok:

@@ -34,6 +34,7 @@ __all__ = [
     "shell_profile",
     "is_watertight",
     "signed_volume",
+    "volume_centroid",
     "sample_surface",
     "write_obj",
     "obj_text",
@@ -83,6 +84,26 @@ class MeshData:
         n = np.linalg.norm(vn, axis=1, keepdims=True)
         return vn / np.where(n > 0, n, 1.0)
 
+    def render_arrays(self, crease_deg: float = 40.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Vertices, flat indices and normals for a renderer: smooth normals, except that a face
+        corner whose face normal is more than ``crease_deg`` from the smooth normal gets its own
+        vertex with the face normal (sharp box edges stay sharp)."""
+        t = self.vertices[self.faces]
+        fn = np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0])
+        fn /= np.maximum(np.linalg.norm(fn, axis=1, keepdims=True), 1e-18)
+        vn = self.vertex_normals()
+        cos = np.einsum("fkj,fj->fk", vn[self.faces], fn)
+        sharp = cos < np.cos(np.radians(crease_deg))
+        verts = [self.vertices]
+        norms = [vn]
+        idx = self.faces.copy()
+        fi, ki = np.nonzero(sharp)
+        if len(fi):
+            verts.append(self.vertices[self.faces[fi, ki]])
+            norms.append(fn[fi])
+            idx[fi, ki] = len(self.vertices) + np.arange(len(fi))
+        return np.concatenate(verts), idx.reshape(-1), np.concatenate(norms)
+
     def digest(self) -> str:
         """SHA-256 of the vertex and face bytes (hex), a cache key."""
         h = hashlib.sha256()
@@ -95,6 +116,18 @@ def signed_volume(mesh: MeshData) -> float:
     """Signed enclosed volume, m^3 (positive for outward-facing triangles)."""
     t = mesh.vertices[mesh.faces]
     return float(np.einsum("ij,ij->i", t[:, 0], np.cross(t[:, 1], t[:, 2])).sum() / 6.0)
+
+
+def volume_centroid(mesh: MeshData) -> np.ndarray:
+    """(3,) centre of mass of the solid a closed mesh encloses (uniform density), in the mesh's frame.
+
+    Falls back to the vertex mean for a mesh that encloses no volume."""
+    t = mesh.vertices[mesh.faces]
+    vol = np.einsum("ij,ij->i", t[:, 0], np.cross(t[:, 1], t[:, 2])) / 6.0  # signed tetrahedra with the origin
+    total = float(vol.sum())
+    if abs(total) < 1e-15:
+        return mesh.vertices.mean(axis=0)
+    return (vol[:, None] * t.sum(axis=1)).sum(axis=0) / (4.0 * total)
 
 
 def _oriented(v: np.ndarray, f: np.ndarray) -> MeshData:

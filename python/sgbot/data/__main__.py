@@ -1,0 +1,8 @@
+"""``python -m sgbot.data COMMAND ...`` (the same commands as ``sgbot dataset COMMAND ...``)."""
+
+import sys
+
+from .cli import main
+
+if __name__ == "__main__":
+    sys.exit(main())

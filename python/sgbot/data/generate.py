@@ -1,0 +1,425 @@
+"""Scene generation: initial and goal tabletop states with renders and scene-graph labels.
+
+One scene (:func:`generate_scene`), all seeded by ``numpy.random.default_rng([seed, index])`` so
+that a scene depends only on the dataset seed and its index (not on workers or order):
+
+1. Classes (:func:`sample_classes`): 3-8 objects drawn with the authors' pairing rules (a plate
+   brings a fork and a knife, a bowl a tablespoon, a cup a teaspoon), plus random others
+   (teapot, pitcher, can, box) and obstacles; instances from the :class:`ObjectLibrary`.
+2. Initial state: random collision-free positions and yaw on the table, settled
+   (:meth:`Scene.scatter`; objects that fall are re-placed; if any is dropped the whole draw is
+   retried, at most :data:`MAX_SCENE_TRIES` times).
+3. Goal graph: the commonsense graph (:func:`sgbot.graph.commonsense_graph`) for most scenes;
+   a *variant* (one to three relations changed, e.g. fork right of the plate, spoon behind the
+   bowl) for the rest (``1 - commonsense_fraction``).  Obstacles are not in it.
+4. Goal state: :func:`sgbot.graph.solve_layout` places the graph's objects, keeping the anchor
+   (the plate, else the largest) at its initial pose; cutlery points away from the viewer,
+   handles to the right.  The objects are set there in a fresh physics scene (obstacles on
+   the floor beside the table) and settled; the layout is retried with another seed (at most
+   :data:`MAX_GOAL_TRIES`) until every relation of the goal graph holds on the settled boxes.
+5. Labels: the scene graph of each state from its settled boxes with the authors' relation
+   tests (:func:`sgbot.graph.label_graph`); renders of ``views`` cameras per state (the same
+   cameras for both states), with optional sensor noise.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import asdict, dataclass, field
+from typing import Any, Mapping
+
+import numpy as np
+
+from .. import vocab
+from ..graph import SceneGraph, TableSpec, commonsense_graph, label_graph, satisfied
+from ..graph.edit import set_relation
+from ..world.camera import Camera, Frame, add_noise, table_cameras
+from ..world.objects import DEFAULT_INSTANCES_PER_CLASS, ObjectLibrary, ObjectModel
+from ..world.scene import DEFAULT_TABLE, TABLE_NODE, Scene, pose_matrix
+
+__all__ = ["GenerationConfig", "GeneratedState", "GeneratedScene", "sample_classes", "generate_scene", "make_library",
+           "scene_name", "split_of", "MAX_SCENE_TRIES", "MAX_GOAL_TRIES", "OTHER_CLASSES"]
+
+MAX_SCENE_TRIES = 4
+MAX_GOAL_TRIES = 5
+#: Classes that fill a scene beyond the plate/bowl/cup groups (with their weights).
+OTHER_CLASSES: Mapping[str, float] = {"teapot": 1.0, "pitcher": 1.0, "can": 1.2, "box": 1.2, "obstacle": 1.3}
+_GOAL_YAW = {"fork": math.pi / 2, "knife": math.pi / 2, "tablespoon": math.pi / 2, "teaspoon": math.pi / 2}
+_VARIANT_RELATIONS = ("left", "right", "front", "behind", "close by")
+_ANCHOR_PULL = (0.0, 0.0, 0.35, 0.7, 1.0)
+
+
+def _fix_support(graph: SceneGraph, objects: Mapping[int, ObjectModel]) -> SceneGraph:
+    """Make each object-on-table edge match the object's shape: ``lying on`` for flat objects
+    (``h < flat_ratio * max(l, w)``, the labelling test), ``standing on`` otherwise."""
+    from ..graph.geometry import DEFAULT_TESTS
+
+    g = graph.copy()
+    for e in list(g.edges):
+        if e.name in ("standing on", "lying on") and g.node(e.object).cls == vocab.SUPPORT_CLASS:
+            size = objects[e.subject].size
+            want = "lying on" if size[2] < DEFAULT_TESTS.flat_ratio * max(size[0], size[1]) else "standing on"
+            if want != e.name:
+                g.remove_edge(e.subject, e.relation, e.object)
+                g.add_edge(e.subject, want, e.object)
+    return g
+
+
+@dataclass(frozen=True)
+class GenerationConfig:
+    """Settings of a dataset (recorded in its manifest; a resumed run must use the same).
+
+    Attributes:
+        seed: dataset seed.
+        scenes: number of scenes (>= 1); test: how many of them form the test split.
+        width, height: image size, pixels; views: cameras per state; fov_y: degrees.
+        noise: add sensor noise (depth ``depth_sigma`` metres, RGB ``rgb_sigma`` levels).
+        shadow: render shadows.
+        min_objects, max_objects: objects per scene (3..8 by default).
+        instances: procedural instances per class; library_seed: their seed.
+        commonsense_fraction: share of scenes whose goal graph is the commonsense one.
+        points: dense canonical points stored per object instance.
+        settle_steps: bound on the settling steps of each state (1/240 s each).
+        table: the table top.
+        objects: an external-mesh manifest (:mod:`sgbot.world.external`) whose models are
+            offered besides the procedural ones; prefer_external: classes it covers use only
+            its models; vhacd_resolution: V-HACD voxels for its concave meshes.
+    """
+
+    seed: int = 0
+    scenes: int = 1042
+    test: int = 90
+    width: int = 640
+    height: int = 480
+    views: int = 2
+    fov_y: float = 50.0
+    noise: bool = True
+    depth_sigma: float = 0.003
+    rgb_sigma: float = 3.0
+    shadow: bool = True
+    min_objects: int = 3
+    max_objects: int = 8
+    instances: int = DEFAULT_INSTANCES_PER_CLASS
+    library_seed: int = 0
+    commonsense_fraction: float = 0.7
+    points: int = 5625
+    settle_steps: int = 1200
+    table: TableSpec = DEFAULT_TABLE
+    objects: str | None = None
+    prefer_external: bool = False
+    vhacd_resolution: int = 50_000
+
+    def __post_init__(self) -> None:
+        ints = {"seed": 0, "scenes": 1, "test": 0, "width": 8, "height": 8, "views": 1, "min_objects": 1,
+                "max_objects": 1, "instances": 1, "library_seed": 0, "points": 16, "settle_steps": 0}
+        for name, lo in ints.items():
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < lo:
+                raise ValueError(f"{name}: expected an int >= {lo}, got {v!r}")
+        if self.test > self.scenes:
+            raise ValueError(f"test: expected at most scenes ({self.scenes}), got {self.test!r}")
+        if self.min_objects > self.max_objects or self.max_objects > 12:
+            raise ValueError(f"min_objects, max_objects: expected 1 <= min <= max <= 12, got "
+                             f"{self.min_objects!r}, {self.max_objects!r}")
+        if not 0.0 <= self.commonsense_fraction <= 1.0:
+            raise ValueError(f"commonsense_fraction: expected a number in [0, 1], got {self.commonsense_fraction!r}")
+        if self.depth_sigma < 0 or self.rgb_sigma < 0:
+            raise ValueError(f"depth_sigma, rgb_sigma: expected >= 0, got {self.depth_sigma!r}, {self.rgb_sigma!r}")
+        if self.objects is not None and not isinstance(self.objects, str):
+            raise ValueError(f"objects: expected a manifest path (str) or None, got {self.objects!r}")
+        from ..world.external import VHACD_RESOLUTION_RANGE
+
+        lo, hi = VHACD_RESOLUTION_RANGE
+        if isinstance(self.vhacd_resolution, bool) or not isinstance(self.vhacd_resolution, int) or \
+                not lo <= self.vhacd_resolution <= hi:
+            raise ValueError(f"vhacd_resolution: expected an int in [{lo}, {hi}], got {self.vhacd_resolution!r}")
+        if not isinstance(self.table, TableSpec):
+            raise ValueError(f"table: expected a TableSpec, got {type(self.table).__name__}")
+
+    def to_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["table"] = self.table.to_dict()
+        return d
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> "GenerationConfig":
+        unknown = set(d) - set(cls.__dataclass_fields__)
+        if unknown:
+            raise ValueError(f"config: unknown keys {sorted(unknown)}")
+        kw = dict(d)
+        if "table" in kw:
+            kw["table"] = TableSpec.from_dict(kw["table"])
+        return cls(**kw)
+
+
+@dataclass
+class GeneratedState:
+    """One state of a generated scene (``initial`` or ``goal``).
+
+    Attributes:
+        poses: ``{node: T_world_object (4, 4)}``.
+        boxes: ``{node: [l, w, h, cx, cy, cz, yaw]}`` (metres, radians).
+        param6: ``{node: [l, w, h, cx, cy, cz]}`` world axis-aligned (the authors' boxes).
+        on_table: ``{node: bool}``.
+        frames: rendered views.
+        graph: scene graph labelled from the boxes of the objects on the table (and the table).
+    """
+
+    poses: dict[int, np.ndarray]
+    boxes: dict[int, np.ndarray]
+    param6: dict[int, np.ndarray]
+    on_table: dict[int, bool]
+    frames: list[Frame]
+    graph: SceneGraph
+
+
+@dataclass
+class GeneratedScene:
+    """A generated scene in memory (see :mod:`sgbot.data.format` for how it is written)."""
+
+    scene_id: str
+    index: int
+    split: str
+    tag: str
+    objects: dict[int, ObjectModel]
+    initial: GeneratedState
+    goal: GeneratedState
+    goal_spec: SceneGraph
+    cameras: list[Camera]
+    report: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def classes(self) -> dict[int, str]:
+        """``{node: class}`` including the table node."""
+        return {TABLE_NODE: vocab.SUPPORT_CLASS, **{n: m.cls for n, m in self.objects.items()}}
+
+
+def make_library(config: GenerationConfig) -> ObjectLibrary:
+    """The object library a config describes: its procedural instances, plus the models of its
+    external manifest (``config.objects``) when given."""
+    lib = ObjectLibrary(config.instances, library_seed=config.library_seed, prefer_external=config.prefer_external)
+    if config.objects is not None:
+        from ..world.external import load_manifest
+
+        lib.add_external(load_manifest(config.objects, resolution=config.vhacd_resolution))
+    return lib
+
+
+def scene_name(index: int) -> str:
+    """Scene id of an index: ``scene_00042``."""
+    return f"scene_{int(index):05d}"
+
+
+def split_of(config: GenerationConfig) -> dict[int, str]:
+    """``{index: "train" | "test"}``: ``config.test`` indices drawn with the dataset seed."""
+    rng = np.random.default_rng([config.seed, 0x5E5])
+    test = set(rng.permutation(config.scenes)[: config.test].tolist())
+    return {i: ("test" if i in test else "train") for i in range(config.scenes)}
+
+
+def sample_classes(rng: np.random.Generator, min_objects: int = 3, max_objects: int = 8) -> tuple[list[str], str]:
+    """Classes of one scene and its tag ``scene-{bowl|X}-{plate|X}-{cup|X}``.
+
+    The count is uniform in ``[min_objects, max_objects]``; the plate group (plate, fork,
+    knife), the bowl group (bowl and, 85 %, a tablespoon) and the cup group (cup and, 85 %, a
+    teaspoon) each join with probability 0.6 while they fit (at least one group when any fits);
+    the rest are drawn from :data:`OTHER_CLASSES` (at most two obstacles).
+    """
+    if not 1 <= min_objects <= max_objects:
+        raise ValueError(f"min_objects, max_objects: expected 1 <= min <= max, got {min_objects!r}, {max_objects!r}")
+    n = int(rng.integers(min_objects, max_objects + 1))
+    groups = {"plate": ["plate", "fork", "knife"],
+              "bowl": ["bowl"] + (["tablespoon"] if rng.random() < 0.85 else []),
+              "cup": ["cup"] + (["teaspoon"] if rng.random() < 0.85 else [])}
+    order = [str(g) for g in rng.permutation(list(groups))]
+    chosen: list[str] = []
+    present: set[str] = set()
+    for g in order:
+        if rng.random() < 0.6 and len(chosen) + len(groups[g]) <= n:
+            chosen += groups[g]
+            present.add(g)
+    if not present:
+        for g in order:
+            if len(groups[g]) <= n:
+                chosen += groups[g]
+                present.add(g)
+                break
+    names = list(OTHER_CLASSES)
+    w = np.array([OTHER_CLASSES[c] for c in names])
+    while len(chosen) < n:
+        c = names[int(rng.choice(len(names), p=w / w.sum()))]
+        if c == "obstacle" and chosen.count("obstacle") >= 2:
+            continue
+        chosen.append(c)
+    tag = "scene-" + "-".join(g if g in present else "X" for g in ("bowl", "plate", "cup"))
+    return chosen, tag
+
+
+def _variant_graph(base: SceneGraph, rng: np.random.Generator) -> tuple[SceneGraph, list[str]]:
+    """A user-style goal: one to three relations between objects changed (no table edges)."""
+    g = base.copy()
+    objs = [n.id for n in g.nodes if n.cls != vocab.SUPPORT_CLASS]
+    changes: list[str] = []
+    order_edges = [e for e in g.edges if e.name in _VARIANT_RELATIONS]
+    k = int(rng.integers(1, 4))
+    for _ in range(k):
+        if order_edges and rng.random() < 0.75:
+            e = order_edges[int(rng.integers(len(order_edges)))]
+            s, o = e.subject, e.object
+        elif len(objs) >= 2:
+            s, o = (int(v) for v in rng.choice(objs, size=2, replace=False))
+        else:
+            break
+        old = [x.name for x in g.edges_between(s, o, both_directions=False)]
+        new = str(rng.choice([r for r in _VARIANT_RELATIONS if r not in old]))
+        set_relation(g, s, new, o)
+        changes.append(f"{g.label(s)} {new} {g.label(o)}" + (f" (was {', '.join(old)})" if old else ""))
+        order_edges = [e for e in g.edges if e.name in _VARIANT_RELATIONS]
+    g.meta = {**dict(base.meta), "source": "variant", "changes": changes}
+    return g, changes
+
+
+def _state(scene: Scene, frames: list[Frame], classes: Mapping[int, str], table: TableSpec,
+           scene_id: str) -> GeneratedState:
+    nodes = sorted(scene.objects)
+    poses = {n: scene.pose(n) for n in nodes}
+    boxes = {n: scene.box(n) for n in nodes}
+    param6 = {n: scene.aabb(n) for n in nodes}
+    on_table = {n: scene.on_table(n) for n in nodes}
+    keep = {TABLE_NODE: vocab.SUPPORT_CLASS, **{n: classes[n] for n in nodes if on_table[n]}}
+    graph = label_graph({n: boxes[n] for n in keep if n != TABLE_NODE}, keep, table=table, scene_id=scene_id)
+    return GeneratedState(poses, boxes, param6, on_table, frames, graph)
+
+
+def _render(scene: Scene, cameras: list[Camera], config: GenerationConfig, rng: np.random.Generator) -> list[Frame]:
+    frames = []
+    for cam in cameras:
+        f = scene.render(cam, shadow=config.shadow)
+        if config.noise:
+            f = add_noise(f, rng, depth_sigma=config.depth_sigma, rgb_sigma=config.rgb_sigma)
+        frames.append(f)
+    return frames
+
+
+def generate_scene(config: GenerationConfig, index: int, *, library: ObjectLibrary | None = None,
+                   split: str | None = None, cache_dir: str | None = None) -> GeneratedScene:
+    """Generate scene ``index`` of the dataset described by ``config`` (see the module docstring).
+
+    Raises:
+        ValueError: for an index outside ``[0, config.scenes)``.
+        RuntimeError: when no draw of the scene could be placed in :data:`MAX_SCENE_TRIES` tries.
+    """
+    from ..graph import solve_layout
+
+    if isinstance(index, bool) or not isinstance(index, (int, np.integer)) or not 0 <= index < config.scenes:
+        raise ValueError(f"index: expected an int in [0, {config.scenes}), got {index!r}")
+    t0 = time.perf_counter()
+    lib = library or make_library(config)
+    table = config.table
+    sid = scene_name(index)
+    rng = np.random.default_rng([config.seed, int(index)])
+    report: dict[str, Any] = {"scene_tries": 0, "dropped": [], "replaced": 0}
+
+    # ---- initial state
+    scene: Scene | None = None
+    for attempt in range(MAX_SCENE_TRIES):
+        report["scene_tries"] = attempt + 1
+        classes, tag = sample_classes(rng, config.min_objects, config.max_objects)
+        models = [lib.choose(c, rng) for c in classes]
+        # big objects first: they are the hardest to fit
+        order = sorted(range(len(models)), key=lambda k: -float(models[k].size[0] * models[k].size[1]))
+        s = Scene(table, cache_dir=cache_dir)
+        rep = s.scatter([models[k] for k in order], rng, nodes=[k + 1 for k in order], max_steps=config.settle_steps)
+        report["replaced"] += rep.replaced
+        report["initial_steps"] = rep.steps
+        if not rep.dropped:
+            scene = s
+            break
+        report["dropped"].append([list(d) for d in rep.dropped])
+        s.close()
+    if scene is None:
+        raise RuntimeError(f"scene {sid}: could not place the objects in {MAX_SCENE_TRIES} draws "
+                           f"(last problems: {report['dropped'][-1]})")
+    objects = {n: scene.objects[n].model for n in sorted(scene.objects)}
+    cls_of = {n: m.cls for n, m in objects.items()}
+    cameras = table_cameras(rng, views=config.views, table_centre=(table.cx, table.cy, table.height),
+                            width=config.width, height=config.height, fov_y=config.fov_y)
+    try:
+        initial = _state(scene, _render(scene, cameras, config, rng), cls_of, table, sid)
+    finally:
+        scene.close()
+
+    # ---- goal graph
+    all_classes = {TABLE_NODE: vocab.SUPPORT_CLASS, **cls_of}
+    base = _fix_support(commonsense_graph(all_classes, scene_id=f"{sid}_goal"), objects)
+    use_variant = rng.random() >= config.commonsense_fraction
+
+    # ---- goal layout + physics
+    sizes = {n: m.size for n, m in objects.items()}
+    yaw = {n: _GOAL_YAW.get(c, 0.0) for n, c in cls_of.items()}
+    best: tuple[tuple[int, float], Any] | None = None
+    goal_tries = 0
+    for attempt in range(MAX_GOAL_TRIES):
+        goal_tries += 1
+        spec = base
+        if use_variant and attempt < MAX_GOAL_TRIES - 1:
+            spec, _ = _variant_graph(base, rng)
+        elif use_variant:
+            spec = base.copy()
+            spec.meta = {**dict(base.meta), "source": "commonsense", "note": "variant fell back to commonsense"}
+        anchor_pose = None
+        from ..graph.solver import choose_anchor
+
+        anchor = choose_anchor(spec, sizes)
+        if anchor is not None:
+            ab = initial.boxes[anchor]
+            # the anchor keeps its initial pose; later tries pull it towards the table centre
+            # (a plate at the front edge leaves no room for "front of the plate")
+            pull = _ANCHOR_PULL[min(attempt, len(_ANCHOR_PULL) - 1)]
+            ax = (1 - pull) * float(ab[3]) + pull * table.cx
+            ay = (1 - pull) * float(ab[4]) + pull * table.cy
+            anchor_pose = (ax, ay, float(ab[6]))
+            yaw = {**yaw, anchor: float(ab[6])}
+        layout = solve_layout(spec, {n: sizes[n] for n in sizes}, table, rng, anchor=anchor,
+                              anchor_pose=anchor_pose, yaw=yaw)
+        g = Scene(table, cache_dir=cache_dir)
+        try:
+            for n, m in objects.items():
+                b = layout.boxes[n]
+                if n in layout.off_table:
+                    T = pose_matrix(b[3], b[4], g.floor_z + m.size[2] / 2 + 0.002, b[6])
+                else:
+                    T = pose_matrix(b[3], b[4], table.height + m.size[2] / 2 + 0.002, b[6])
+                g.add(m, T, node=n)
+            res = g.settle(config.settle_steps)
+            boxes_now = {n: g.box(n) for n in g.objects if n in spec}
+            sat = satisfied(spec, boxes_now, table=table)
+            on_ok = all(g.on_table(n) for n in spec.node_ids if n != TABLE_NODE)
+            score = (len(sat.unsatisfied) + (0 if on_ok else 100) + len(layout.overlaps), -float(sat.accuracy))
+            moved = float(np.hypot(ax - float(ab[3]), ay - float(ab[4]))) if anchor is not None else 0.0
+            if best is None or score < best[0]:
+                if best is not None:
+                    best[1][2].close()
+                best = (score, (spec, layout, g, res, sat, moved))
+                g = None  # kept
+            if score[0] == 0:
+                break
+        finally:
+            if g is not None:
+                g.close()
+    assert best is not None
+    spec, layout, gscene, res, sat, moved = best[1]
+    try:
+        goal = _state(gscene, _render(gscene, cameras, config, rng), cls_of, table, f"{sid}_goal")
+    finally:
+        gscene.close()
+    spec.meta = {**dict(spec.meta), "anchor": layout.anchor}
+    report.update({
+        "goal_tries": goal_tries, "goal_source": spec.meta.get("source"), "goal_steps": res.steps,
+        "goal_settled": res.settled, "goal_unsatisfied": [str(e) for e in sat.unsatisfied],
+        "goal_accuracy": float(sat.accuracy), "layout_unsatisfied": [u.reason for u in layout.unsatisfied],
+        "off_table": list(layout.off_table), "anchor_moved": round(moved, 6), "seconds": round(time.perf_counter() - t0, 3),
+    })
+    return GeneratedScene(sid, int(index), split or split_of(config)[int(index)], tag, objects, initial, goal,
+                          spec, cameras, report)

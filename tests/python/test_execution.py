@@ -1,0 +1,279 @@
+"""Execution: matching, the occupancy-ordered move loop on hand-made layouts, and the executors."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+
+@pytest.fixture(scope="module")
+def library():
+    from sgbot.world.objects import ObjectLibrary
+
+    return ObjectLibrary(4)
+
+
+@pytest.fixture(scope="module")
+def cameras():
+    from sgbot.world.camera import table_cameras
+
+    return table_cameras(np.random.default_rng(5), views=2, width=320, height=240)
+
+
+def _model(library, cls, index=0):
+    return library.get(library.keys(cls)[index])
+
+
+def _pose(model, x, y, yaw=0.0):
+    from sgbot.world.scene import pose_matrix
+
+    return pose_matrix(x, y, model.size[2] / 2 + 0.002, yaw)
+
+
+def _goal(models, goal_poses, removed=()):
+    from sgbot.goalscene import GoalObject, GoalScene
+    from sgbot.world.scene import yaw_of
+
+    objects = {}
+    for n, T in goal_poses.items():
+        m = models[n]
+        pts = m.sample_surface(1500, n) @ T[:3, :3].T + T[:3, 3]
+        box = np.r_[m.size, T[:3, 3], yaw_of(T[:3, :3])]
+        objects[n] = GoalObject(n, m.cls, box, pts)
+    return GoalScene(objects, tuple(removed), None, "test")
+
+
+def _world(models, poses, cameras):
+    from sgbot.execution import SimWorld
+
+    return SimWorld.from_state(models, poses, cameras, settle_steps=120)
+
+
+def _xy_error(world, node, T):
+    return float(np.linalg.norm(world.pose(node)[:2, 3] - T[:2, 3]))
+
+
+# ----------------------------------------------------------------------------- matching
+
+def test_matching_an_oracle_goal_recovers_the_true_motion():
+    import sgbot
+    from sgbot.data.generate import GenerationConfig, generate_scene
+    from sgbot.execution import ExecutionConfig, SimWorld, match_objects
+    from sgbot.pipeline import goalscene_from_state
+    from sgbot.spatial import KDTree
+
+    config = GenerationConfig(seed=1, scenes=3, test=0, width=160, height=120, min_objects=6, max_objects=8,
+                              instances=4, points=1024)
+    g = generate_scene(config, 2)
+    goal = goalscene_from_state(g)
+    with SimWorld.from_generated(g, noise=True, settle_steps=0) as world:
+        obs = world.observe()
+        matches = match_objects(obs, goal, ExecutionConfig())
+        errors = []
+        for n, r in matches.items():
+            m = g.objects[n]
+            Ti = world.pose(n)
+            V = m.sample_surface(500, 1) @ Ti[:3, :3].T + Ti[:3, 3]
+            true = g.goal.poses[n] @ np.linalg.inv(Ti)
+            # ADD-S: symmetric objects (bowls, cans, plates) have many right answers
+            d, _ = KDTree(sgbot.transform_points(true, V)).query(sgbot.transform_points(r.T, V))
+            errors.append(float(d.mean()))
+    assert len(errors) >= 4
+    assert np.mean(np.array(errors) < 0.015) >= 0.8, errors
+    assert all(abs(r.T[2, 0]) < 1e-9 and abs(r.T[2, 1]) < 1e-9 for r in matches.values())  # upright projection
+
+
+# ----------------------------------------------------------------------------- the planner on hand-made layouts
+
+def test_a_blocked_goal_waits_for_its_blocker(library, cameras):
+    from sgbot.execution import rearrange
+
+    # the box (13 x 7 cm) is the anchor (the largest object; no graph): it moves last unless it blocks
+    can, box = _model(library, "can"), _model(library, "box", 0)
+    models = {1: can, 2: box}
+    start = {1: _pose(can, -0.25, 0.0), 2: _pose(box, 0.1, 0.05, 0.3)}
+    goals = {1: _pose(can, 0.1, 0.05), 2: _pose(box, 0.3, -0.15, 0.3)}
+    with _world(models, start, cameras) as world:
+        result = rearrange(world, _goal(models, goals))
+        assert result.complete, result.log
+        assert [s.node for s in result.steps] == [2, 1]
+        first = result.steps[0]
+        assert first.skipped and first.skipped[0].node == 1 and first.skipped[0].blocked_by == (2,)
+        assert "the can's goal is occupied by the box" in result.log
+        assert result.steps[1].verdict.free
+        for n in models:
+            assert _xy_error(world, n, goals[n]) < 0.015
+
+
+def test_a_swap_deadlock_is_broken_by_a_temporary_move(library, cameras):
+    from sgbot.execution import rearrange
+
+    can, box = _model(library, "can"), _model(library, "box", 0)
+    models = {1: can, 2: box}
+    start = {1: _pose(can, -0.1, 0.0), 2: _pose(box, 0.15, 0.0)}
+    goals = {1: _pose(can, 0.15, 0.0), 2: _pose(box, -0.1, 0.0)}
+    with _world(models, start, cameras) as world:
+        result = rearrange(world, _goal(models, goals))
+        assert result.complete, result.log
+        actions = [(s.node, s.action) for s in result.steps]
+        assert actions[0][1] == "temporary" and len(actions) == 3, actions
+        assert "out of the way" in result.steps[0].sentence
+        for n in models:
+            assert _xy_error(world, n, goals[n]) < 0.015
+
+
+def test_an_obstacle_is_parked_off_the_table(library, cameras):
+    from sgbot.execution import rearrange
+
+    can, obstacle = _model(library, "can"), _model(library, "obstacle")
+    models = {1: can, 2: obstacle}
+    start = {1: _pose(can, -0.25, 0.1), 2: _pose(obstacle, 0.1, 0.0)}
+    goals = {1: _pose(can, 0.1, 0.0)}
+    with _world(models, start, cameras) as world:
+        result = rearrange(world, _goal(models, goals, removed=(2,)))
+        assert result.complete, result.log
+        assert result.status[2].state == "parked" and result.status[1].state == "placed"
+        assert world.pose(2)[0, 3] > world.table.xmax  # on the parking shelf
+        assert any("off the table" in line for line in result.log)
+        assert _xy_error(world, 1, goals[1]) < 0.015
+
+
+def test_a_goal_taken_by_a_placed_object_is_reported(library, cameras):
+    from sgbot.execution import rearrange
+
+    can, box = _model(library, "can"), _model(library, "box", 1)
+    models = {1: can, 2: box}
+    start = {1: _pose(can, -0.25, 0.0), 2: _pose(box, 0.1, 0.05)}
+    goals = {1: _pose(can, 0.1, 0.05), 2: start[2]}  # the box is already at its goal, on the can's
+    with _world(models, start, cameras) as world:
+        result = rearrange(world, _goal(models, goals))
+        assert not result.complete and result.moves == 0
+        assert result.blocked == {1: (2,)}
+        assert "would collide with the box" in result.reason
+        assert result.status[2].state == "placed"
+
+
+def test_errors_for_an_empty_table_an_unknown_object_and_an_unreachable_goal(library, cameras):
+    from sgbot.execution import ExecutionConfig, rearrange
+
+    can, box = _model(library, "can"), _model(library, "box", 1)
+    models = {1: can, 2: box}
+    start = {1: _pose(can, -0.2, 0.0), 2: _pose(box, 0.2, 0.0)}
+    with _world(models, start, cameras) as world:
+        with pytest.raises(ValueError, match="no goal"):
+            rearrange(world, _goal(models, {1: _pose(can, 0.0, 0.2)}))
+        with pytest.raises(ValueError, match="unreachable"):
+            rearrange(world, _goal(models, {1: _pose(can, 0.9, 0.2), 2: start[2]}))
+        obs = world.observe()
+        result = rearrange(world, _goal(models, {1: _pose(can, 0.0, 0.2)}), config=ExecutionConfig(unknown="park"))
+        assert result.status[2].state == "parked"
+        obs.objects.clear()
+        with pytest.raises(ValueError, match="no objects were observed"):
+            rearrange(world, _goal(models, {1: start[1]}), observation=obs)
+    with pytest.raises(ValueError, match="sigma"):
+        ExecutionConfig(sigma=0.0)
+
+
+# ----------------------------------------------------------------------------- executors
+
+def test_oracle_executor_puts_an_object_within_1cm_of_its_target(library, cameras):
+    from sgbot.executors import OracleExecutor
+    from sgbot.world.scene import pose_matrix
+
+    box = _model(library, "box", 1)
+    with _world({1: box}, {1: _pose(box, -0.1, 0.0)}, cameras) as world:
+        ex = OracleExecutor()
+        assert (ex.lift, ex.steps, ex.timestep) == (0.05, 1000, 1.0 / 480.0)
+        T = pose_matrix(0.2, 0.1, 0.0, 0.5)
+        T[:3, 3] -= T[:3, :3] @ world.pose(1)[:3, 3] - world.pose(1)[:3, 3]  # turn about the object
+        target = T @ world.pose(1)
+        out = ex.move(world, 1, T)
+        assert out.success and out.steps == 1000
+        assert np.linalg.norm(world.pose(1)[:3, 3] - target[:3, 3]) < 0.01
+        assert out.rotation_error < math.radians(5)
+        assert world.scene.timestep == pytest.approx(1.0 / 240.0)
+    with pytest.raises(ValueError, match="steps"):
+        OracleExecutor(steps=-1)
+
+
+def test_oracle_executor_refuses_a_target_inside_another_object(library, cameras):
+    from sgbot.executors import OracleExecutor
+
+    can, box = _model(library, "can"), _model(library, "box", 1)
+    with _world({1: can, 2: box}, {1: _pose(can, -0.2, 0.0), 2: _pose(box, 0.1, 0.0)}, cameras) as world:
+        before = world.pose(1)
+        T = np.eye(4)
+        T[:2, 3] = world.pose(2)[:2, 3] - before[:2, 3]
+        out = OracleExecutor().move(world, 1, T)
+        assert not out.success and out.blocked_by == (2,)
+        assert np.allclose(world.pose(1), before)
+
+
+def test_pick_place_moves_an_easy_object(library, cameras):
+    from sgbot.executors import PickPlaceExecutor
+
+    box = _model(library, "box", 1)  # 6.5 x 5.6 x 9.4 cm: fits the gripper
+    with _world({1: box}, {1: _pose(box, 0.0, 0.05, 0.3)}, cameras) as world:
+        goal = _pose(box, -0.09, 0.18, 1.4)
+        T = goal @ np.linalg.inv(world.pose(1))
+        obs = world.observe()
+        ex = PickPlaceExecutor()
+        out = ex.move(world, 1, T, observation=obs.objects[1])
+        assert out.steps <= ex.max_steps
+        assert out.success, out.message
+        assert np.linalg.norm(world.pose(1)[:2, 3] - goal[:2, 3]) < 0.03
+
+
+def test_pick_place_reports_an_object_too_wide_for_the_gripper(library, cameras):
+    from sgbot.executors import PickPlaceExecutor
+
+    plate = _model(library, "plate")
+    with _world({1: plate}, {1: _pose(plate, 0.0, 0.05)}, cameras) as world:
+        before = world.pose(1)
+        obs = world.observe()
+        T = np.eye(4)
+        T[0, 3] = 0.1
+        out = PickPlaceExecutor().move(world, 1, T, observation=obs.objects[1])
+        assert not out.success and "too wide" in out.message
+        assert np.linalg.norm(world.pose(1)[:3, 3] - before[:3, 3]) < 0.005
+
+
+def test_a_placed_object_that_is_pushed_away_is_moved_again(library, cameras):
+    from sgbot.execution import rearrange
+    from sgbot.executors import Executor, OracleExecutor
+
+    class Clumsy:
+        """The oracle, but its second move knocks the first object it moved 10 cm aside."""
+
+        name = "clumsy"
+
+        def __init__(self):
+            self.inner, self.calls, self.first = OracleExecutor(), 0, None
+
+        def move(self, world, node, T_delta, **kwargs):
+            self.calls += 1
+            out = self.inner.move(world, node, T_delta, **kwargs)
+            if self.calls == 1:
+                self.first = node
+            elif self.calls == 2:
+                T = world.pose(self.first)
+                T[0, 3] += 0.1
+                world.set_pose(self.first, T)
+                world.scene.settle(240)
+            return out
+
+    can, box = _model(library, "can"), _model(library, "box", 1)
+    models = {1: can, 2: box}
+    start = {1: _pose(can, -0.3, -0.1), 2: _pose(box, 0.3, 0.2)}
+    goals = {1: _pose(can, -0.1, 0.1), 2: _pose(box, 0.1, -0.15)}
+    clumsy = Clumsy()
+    assert isinstance(clumsy, Executor)
+    with _world(models, start, cameras) as world:
+        result = rearrange(world, _goal(models, goals), executor=clumsy)
+        assert result.complete, result.log
+        assert any("pushed away" in line for line in result.log)
+        assert result.moves == 3 and result.steps[2].node == clumsy.first
+        for n in models:
+            assert _xy_error(world, n, goals[n]) < 0.015

@@ -1,0 +1,129 @@
+"""The SG-Bot loop end to end (sgbot.pipeline) and the demo (sgbot.demo)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+
+@pytest.fixture(scope="module")
+def small():
+    from sgbot.data.generate import GenerationConfig, generate_scene
+
+    config = GenerationConfig(seed=0, scenes=4, test=0, width=160, height=120, min_objects=3, max_objects=5,
+                              instances=4, points=1024)
+    return generate_scene(config, 0)
+
+
+def test_goalscene_from_state_is_the_true_goal(small):
+    from sgbot.pipeline import goalscene_from_state
+    from sgbot.spatial import KDTree
+
+    goal = goalscene_from_state(small, points=500)
+    assert goal.source == "oracle-goal" and goal.graph is small.goal_spec
+    assert set(goal.removed) == {n for n, on in small.goal.on_table.items() if not on}
+    assert set(goal.objects) | set(goal.removed) == set(small.objects)
+    for n, g in goal.objects.items():
+        T = small.goal.poses[n]
+        assert g.points.shape == (500, 3) and g.cls == small.objects[n].cls
+        surface = small.objects[n].sample_surface(20000, 1) @ T[:3, :3].T + T[:3, 3]
+        assert np.median(KDTree(surface).query(g.points)[0]) < 0.003
+        assert np.allclose(g.box, small.goal.boxes[n])
+    # a state with its models gives the same objects
+    again = goalscene_from_state(small.goal, small.objects, points=500)
+    assert set(again.objects) == set(goal.objects)
+    with pytest.raises(ValueError, match="models"):
+        goalscene_from_state(small.goal)
+
+
+def test_full_loop_with_the_oracle_goal_places_every_object(small):
+    from sgbot.execution import SimWorld
+    from sgbot.executors import OracleExecutor
+    from sgbot.pipeline import OracleGoalSource, SGBot
+
+    # The library's cups tip over when dropped from the authors' 5 cm (measured: 7 of 8 cups), so
+    # this test of the loop drops from 2 cm; the 5 cm default is tested on a box in test_execution.
+    bot = SGBot(goal_source=OracleGoalSource(small), executor=OracleExecutor(lift=0.02), seed=0)
+    with SimWorld.from_generated(small, noise=True) as world:
+        run = bot.run(world)
+        result = run.execution
+        assert run.complete, result.log
+        assert result.log[-1].startswith("done: ")
+        assert set(result.placed) == set(run.goal.objects)
+        assert set(result.parked) == set(run.goal.removed)
+        for n in run.goal.objects:
+            assert np.linalg.norm(world.pose(n)[:2, 3] - small.goal.poses[n][:2, 3]) < 0.03
+        t = world.table
+        for n in run.goal.removed:
+            x, y = world.pose(n)[:2, 3]
+            assert not (t.xmin <= x <= t.xmax and t.ymin <= y <= t.ymax)
+    assert 1 <= result.moves <= bot.config.max_moves
+    for step in result.steps:
+        assert step.sentence and step.action in ("move", "park", "temporary")
+        assert set(step.seconds) == {"match", "decide", "execute", "observe", "image"}
+        assert step.target.shape == (4, 4) and step.verdict is not None
+    as_json = json.dumps(result.to_dict())
+    assert "steps" in json.loads(as_json)
+    assert set(run.seconds) == {"observe", "imagine", "execute", "total"}
+
+
+def test_imagination_without_weights_says_what_to_do(small):
+    from sgbot.perception import GroundTruthSegmenter
+    from sgbot.pipeline import TRAIN_COMMAND, ImaginationUnavailable, SGBot
+
+    bot = SGBot(weights="/nonexistent/sgbot-weights", segmenter=GroundTruthSegmenter(
+        {n: m.cls for n, m in small.objects.items()}))
+    obs = bot.observe(small.initial.frames)
+    assert set(obs.objects) <= set(small.objects) and obs.objects
+    with pytest.raises(ImaginationUnavailable, match="sgbot-weights") as info:
+        bot.imagine(obs)
+    assert TRAIN_COMMAND in str(info.value) and "--goal-source oracle" in str(info.value)
+    with pytest.raises(ValueError, match="segmenter"):
+        SGBot().observe(small.initial.frames)
+
+
+def test_an_imaginer_plugs_in_through_the_goalscene_type(small):
+    from sgbot.perception import GroundTruthSegmenter
+    from sgbot.pipeline import SGBot, goalscene_from_state
+
+    class Fixed:
+        def __init__(self):
+            self.calls = []
+
+        def imagine(self, observation, graph=None):
+            self.calls.append((sorted(observation.objects), graph))
+            return goalscene_from_state(small)
+
+    imaginer = Fixed()
+    bot = SGBot(imaginer, segmenter=GroundTruthSegmenter({n: m.cls for n, m in small.objects.items()}))
+    goal = bot.imagine(bot.observe(small.initial.frames), "a graph")
+    assert goal.source == "oracle-goal" and imaginer.calls[0][1] == "a graph"
+    with pytest.raises(ValueError, match="imaginer"):
+        SGBot(object())
+
+
+def test_demo_writes_its_report(tmp_path):
+    import argparse
+
+    from sgbot.demo import main, register, run_demo
+
+    out = tmp_path / "report"
+    result = run_demo(out, seed=1, goal_source="oracle", width=160, height=120, min_objects=3, max_objects=4,
+                      verbose=False)
+    for name in ("before.png", "after.png", "imagined.png", "goal_graph.png", "steps.png", "action_log.txt",
+                 "metrics.json"):
+        assert (out / name).is_file() and (out / name).stat().st_size > 0, name
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["goal_source"] == "oracle" and metrics["executor"] == "oracle"
+    assert metrics["moves"] == len(metrics["execution"]["steps"])
+    assert set(metrics["objects"]) == {str(n) for n in metrics["scene"]["classes"]}
+    last = (out / "action_log.txt").read_text().strip().splitlines()[-1]
+    assert last.split(". ", 1)[1].startswith(("done", "stopped"))
+    assert "report:" in result.summary
+    sub = argparse.ArgumentParser().add_subparsers()
+    register(sub)
+    assert main(["--out", str(tmp_path / "bad"), "--executor", "oracle", "--goal-source", "imagination",
+                 "--weights", str(tmp_path / "none"), "--size", "160", "120", "--objects", "3", "3", "--quiet"]) == 2
+    assert not (tmp_path / "bad").exists()  # nothing written on failure
