@@ -2,7 +2,7 @@
 # Sets sgbot up on a fresh Debian 12 machine (as root) and runs one job. Idempotent: a second run only
 # rebuilds what changed.
 #
-#   bash scripts/bootstrap.sh demo     set up, then run the main job (the core demo for now)
+#   bash scripts/bootstrap.sh demo     set up, then run the main job: `sgbot demo` (end-to-end rearrangement)
 #   bash scripts/bootstrap.sh test     set up, then run every test: C++ (ctest) and Python (pytest)
 #   bash scripts/bootstrap.sh bench    set up with PCL, then build and run the benchmarks
 #   bash scripts/bootstrap.sh setup    set up only
@@ -62,8 +62,8 @@ configure() {  # configure DIR [CMAKE OPTIONS...]: a plain CMake build of the C+
 case "$job" in
   setup) log "set up; activate with: source $venv/bin/activate" ;;
   demo)
-    log "sgbot core-demo"
-    "$venv/bin/sgbot" core-demo
+    log "sgbot demo (report folder: out/demo)"
+    "$venv/bin/sgbot" demo --out out/demo
     ;;
   test)
     log "C++ tests (GoogleTest via ctest)"
