@@ -4,7 +4,11 @@
     sgbot core-demo            exercise the native core on generated data and print a short report
     sgbot graph ...            scene graphs: commonsense goals, checks, edits, drawings (sgbot graph -h)
     sgbot dataset ...          tabletop datasets: generate, show, info (sgbot dataset -h)
+    sgbot train ...            train / evaluate the imagination models (sgbot train -h)
+    sgbot imagine ...          imagine a dataset scene's goal scene (boxes, yaw, points, pictures)
+    sgbot evaluate ...         run methods on a dataset split: per-scene JSON results, resumable (sgbot evaluate -h)
     sgbot report RESULTS/      a Markdown table (the paper's Table I) and plots from per-scene results
+    sgbot baseline-train ...   train the learned baseline of the evaluation (structformer)
 """
 
 from __future__ import annotations
@@ -88,15 +92,21 @@ def build_parser() -> argparse.ArgumentParser:
     demo.set_defaults(func=_core_demo)
 
     # Each area owns its sub-commands; importing them is cheap (heavy modules load inside the handlers).
+    from sgbot.baselines.cli import register as register_baselines
     from sgbot.data.cli import register as register_dataset
     from sgbot.demo import register as register_demo
     from sgbot.evaluation.cli import register as register_evaluation
     from sgbot.graph.cli import register as register_graph
+    from sgbot.models.cli import register as register_train
+    from sgbot.models.imagine_cli import register as register_imagine
 
     register_demo(sub)
     register_graph(sub)
     register_dataset(sub)
+    register_train(sub)
+    register_imagine(sub)
     register_evaluation(sub)
+    register_baselines(sub)
     return parser
 
 

@@ -8,6 +8,11 @@
 * :mod:`.results`: the per-scene JSON schema, atomic writes and loading.
 * :mod:`.runner`: the resumable, seeded benchmark loop (one record per scene; processes or Ray)
   and :func:`scene_result_from_run`, from a pipeline run to a record.
+* :mod:`.world`: the simulated world of a dataset scene's initial state, rebuilt from its record
+  (:func:`record_world`) and its stored first observation (:func:`record_observation`).
+* :mod:`.evaluate`: the methods (``sgbot``, ``sgbot-dummy``, ``graph-placement``,
+  ``structformer``, ``oracle-goal``) run on dataset scenes (:func:`evaluate_record`) and over a
+  split (:func:`run_evaluation`); ``sgbot evaluate``.
 * :mod:`.report`: Markdown tables like the paper's Table I and plots; ``sgbot report``.
 
 Importing this package loads numpy only; shapely, scipy and matplotlib load when used.
@@ -21,6 +26,9 @@ from .metrics import (IOU_THRESHOLDS, SYMMETRY, ConstraintResult, ObjectOutcome,
 from .results import (FidelityRecord, LoadedResults, ObjectResult, SceneResult, load_results, load_scene_result,
                       result_path, save_fidelity, save_scene_result)
 from .runner import BenchmarkSummary, run_benchmark, scene_result_from_run, scene_seed
+from .evaluate import (METHODS, EvaluationRun, EvaluationSettings, MethodUnavailable, evaluate_dataset_scene,
+                       evaluate_record, run_evaluation)
+from .world import WorldMismatch, record_models, record_observation, record_world
 
 __all__ = [
     "IOU_THRESHOLDS", "SYMMETRY", "ConstraintResult", "ObjectOutcome", "PoseErrors", "box_from_pose", "box_iom",
@@ -29,4 +37,7 @@ __all__ = [
     "FidelityRecord", "LoadedResults", "ObjectResult", "SceneResult", "load_results", "load_scene_result",
     "result_path", "save_fidelity", "save_scene_result",
     "BenchmarkSummary", "run_benchmark", "scene_result_from_run", "scene_seed",
+    "METHODS", "EvaluationRun", "EvaluationSettings", "MethodUnavailable", "evaluate_dataset_scene",
+    "evaluate_record", "run_evaluation",
+    "WorldMismatch", "record_models", "record_observation", "record_world",
 ]

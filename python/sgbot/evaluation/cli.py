@@ -1,10 +1,14 @@
-"""``sgbot report ...``: tables and plots from per-scene result files.
+"""``sgbot evaluate ...`` and ``sgbot report ...``: run methods on a dataset split, then tables and plots.
 
-:func:`register` adds the command to the main CLI (``sgbot report``); ``python -m
-sgbot.evaluation report ...`` runs it on its own.  (``sgbot evaluate`` joins once the execution
-stage exists: it is not here.)
+:func:`register` adds both commands to the main CLI (``sgbot evaluate``, ``sgbot report``);
+``python -m sgbot.evaluation evaluate|report ...`` runs them on their own.
 
-Exit codes: 0 success; 2 bad input (no results, a file that breaks the schema, a missing folder).
+    sgbot evaluate --data DIR --split test --method oracle-goal --method graph-placement --out RESULTS/
+    sgbot report RESULTS/
+
+Exit codes: 0 success (``evaluate``: also when some scenes were recorded with ``status: "error"``;
+the summary counts them); 2 bad input (an unknown method, a folder that is not a dataset, a split
+with no scenes, missing weights or checkpoint, no results, a file that breaks the schema).
 """
 
 from __future__ import annotations
@@ -33,8 +37,70 @@ def _report(args: argparse.Namespace) -> int:
     return 0
 
 
+def _evaluate(args: argparse.Namespace) -> int:
+    from .evaluate import MethodUnavailable, run_evaluation
+
+    split = None if args.split == "all" else args.split
+    use_ray = args.ray is not None
+    address = args.ray or None  # "--ray" alone: start or join a local Ray
+    methods = [m for ms in args.method for m in ms.split(",") if m] if args.method else []
+    try:
+        run = run_evaluation(args.data, methods, args.out, split=split, scenes=args.scenes, seed=args.seed,
+                             workers=args.workers, use_ray=use_ray, ray_address=address, executor=args.executor,
+                             weights=args.weights, structformer=args.structformer,
+                             first_observation=args.first_observation, lift=args.lift, max_moves=args.max_moves,
+                             images=args.images,
+                             resume=not args.restart, retry_errors=args.retry_errors, progress=not args.no_progress,
+                             log=print)
+    except (MethodUnavailable, ValueError, OSError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(f"results: {run.out} ({len(run.scene_ids)} scene(s) of {args.split} x {len(run.benchmarks)} method(s)); "
+          f"table and plots: sgbot report {run.out}")
+    return 0
+
+
+def _add_evaluate(subparsers: Any) -> None:
+    from .evaluate import EXECUTORS, FIRST_OBSERVATIONS, METHODS
+
+    p = subparsers.add_parser(
+        "evaluate", help="run methods on a dataset split: one JSON result per (method, scene), resumable",
+        description="Rebuild each scene's initial table in the simulator, run the method (goal scene + the same "
+                    "execution loop and executor for every method), and measure the result against the scene's true "
+                    "goal. Writes OUT/<method>/<scene_id>.json; scenes with a record are skipped (resume). "
+                    f"Methods: {', '.join(METHODS)}.")
+    p.add_argument("--data", required=True, metavar="DIR", help="dataset folder (sgbot dataset generate)")
+    p.add_argument("--split", choices=("test", "train", "all"), default="test", help="scenes to run (default test)")
+    p.add_argument("--method", action="append", metavar="M", required=True,
+                   help=f"a method ({', '.join(METHODS)}); repeat or separate with commas for several")
+    p.add_argument("--out", required=True, metavar="RESULTS", help="results folder")
+    p.add_argument("--scenes", type=int, metavar="N", help="only the first N scenes of the split (index order)")
+    p.add_argument("--workers", type=int, default=1, metavar="W", help="local worker processes (default 1)")
+    p.add_argument("--ray", nargs="?", const="", default=None, metavar="ADDRESS",
+                   help="one Ray task per scene; ADDRESS of a cluster (e.g. auto), none: start or join a local Ray. "
+                        "Every worker must see --data at the same path")
+    p.add_argument("--seed", type=int, default=0, help="the run's seed (each scene's comes from it; default 0)")
+    p.add_argument("--executor", choices=EXECUTORS, default="oracle", help="how moves are carried out (default oracle)")
+    p.add_argument("--weights", metavar="DIR",
+                   help="imagination weights folder for sgbot / sgbot-dummy (default: the package's shipped weights)")
+    p.add_argument("--structformer", metavar="FILE",
+                   help="StructFormer checkpoint (default: the baseline's default, sgbot-models/structformer.pt)")
+    p.add_argument("--first-observation", choices=FIRST_OBSERVATIONS, default="stored",
+                   help="first observation from the dataset's stored frames (default) or a fresh render")
+    p.add_argument("--lift", type=float, metavar="M", help="oracle executor drop height, metres (default 0.05)")
+    p.add_argument("--max-moves", type=int, default=40, help="bound on the moves per scene (default 40)")
+    p.add_argument("--images", action="store_true",
+                   help="also write fixed-view renders for FID: RESULTS/images/<method>/ (final tables) and "
+                        "RESULTS/images/goal/ (true goals)")
+    p.add_argument("--restart", action="store_true", help="evaluate every scene again (ignore existing records)")
+    p.add_argument("--retry-errors", action="store_true", help="evaluate again the scenes recorded as errors")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=_evaluate)
+
+
 def register(subparsers: Any) -> None:
-    """Add the ``report`` command to an argparse sub-parsers object."""
+    """Add the ``evaluate`` and ``report`` commands to an argparse sub-parsers object."""
+    _add_evaluate(subparsers)
     p = subparsers.add_parser(
         "report", help="Markdown results table (like the paper's Table I) and plots from per-scene JSON",
         description="Read every per-scene result file under RESULTS_DIR (recursively) and write a Markdown "

@@ -1,0 +1,7 @@
+"""``python -m sgbot.baselines baseline-train structformer ...`` (the same as ``sgbot baseline-train ...``)."""
+
+import sys
+
+from .cli import main
+
+sys.exit(main())

@@ -1,0 +1,169 @@
+"""What the baselines share: the goal graph of an observation, the anchor, and rigid goal clouds.
+
+Both baselines of :mod:`sgbot.baselines` make a :class:`~sgbot.goalscene.GoalScene` whose goal
+cloud of each object is **its observed partial cloud moved rigidly** (:func:`move_cloud`) from its
+observed box to its goal box.  Execution matches the observed cloud to that goal cloud, so the
+match is near-trivial (the same points, moved): the baselines test geometry without imagination;
+what they cannot do is invent the unseen side of an object or its canonical orientation.
+
+Boxes here are the *observed* boxes of :func:`sgbot.perception.box_from_points`: ``l >= w`` and
+``yaw`` is the heading of the long side (defined modulo pi), not the object's canonical frame.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Mapping
+
+import numpy as np
+
+from .. import vocab
+
+__all__ = ["observation_objects", "observation_goal_graph", "fix_table_support", "observed_anchor",
+           "yaw_matrix", "move_cloud", "wrap_angle", "check_graph_against_observation", "clamp_to_table"]
+
+
+def observation_objects(observation: Any) -> dict[int, Any]:
+    """``{node: ObjectObservation}`` of an observation, checked (``cls``, ``points``, ``box``, a table)."""
+    objs = getattr(observation, "objects", None)
+    if not isinstance(objs, Mapping):
+        raise ValueError("observation: expected an object with .objects {node: ObjectObservation} and .table, "
+                         f"got {type(observation).__name__}")
+    if getattr(observation, "table", None) is None:
+        raise ValueError("observation: .table (a TableSpec) is missing")
+    out: dict[int, Any] = {}
+    for n, o in objs.items():
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)):
+            raise ValueError(f"observation.objects: keys must be node ids (int), got {n!r}")
+        for attr in ("cls", "points", "box"):
+            if not hasattr(o, attr):
+                raise ValueError(f"observation.objects[{n}]: has no .{attr}")
+        pts = np.asarray(o.points)
+        if pts.ndim != 2 or pts.shape[1] != 3 or pts.shape[0] == 0:
+            raise ValueError(f"observation.objects[{n}].points: expected a non-empty (N, 3) array, got shape {pts.shape}")
+        box = np.asarray(o.box, dtype=np.float64).reshape(-1)
+        if box.shape != (7,) or not np.all(np.isfinite(box)) or np.any(box[:3] <= 0):
+            raise ValueError(f"observation.objects[{n}].box: expected 7 finite values [l, w, h, cx, cy, cz, yaw] "
+                             f"with l, w, h > 0, got {o.box!r}")
+        out[int(n)] = o
+    return out
+
+
+def fix_table_support(graph: Any, sizes: Mapping[int, Any]) -> Any:
+    """A copy of ``graph`` whose object-on-table edges match the observed shapes: ``lying on``
+    for flat objects (``h < flat_ratio * max(l, w)``, the labelling test), ``standing on``
+    otherwise (what the dataset generator does with the true sizes).
+
+    ``sizes``: ``{node: (l, w, h)}`` metres (observed boxes); nodes without a size are left alone.
+    """
+    from ..graph.geometry import DEFAULT_TESTS
+
+    g = graph.copy()
+    for e in list(g.edges):
+        if e.name in ("standing on", "lying on") and g.node(e.object).cls == vocab.SUPPORT_CLASS \
+                and e.subject in sizes:
+            size = np.asarray(sizes[e.subject], dtype=np.float64)
+            want = "lying on" if size[2] < DEFAULT_TESTS.flat_ratio * max(size[0], size[1]) else "standing on"
+            if want != e.name:
+                g.remove_edge(e.subject, e.relation, e.object)
+                g.add_edge(e.subject, want, e.object)
+    return g
+
+
+def observation_goal_graph(observation: Any, *, rules: Any = None, fix_support: bool = True) -> Any:
+    """The commonsense goal graph of the observed classes (:func:`sgbot.graph.commonsense_graph`)
+    with a ``support_table`` node (id 0 when free, else one above the largest observed id), and,
+    with ``fix_support``, its table edges matched to the observed shapes (:func:`fix_table_support`)."""
+    from ..graph import commonsense_graph
+
+    objs = observation_objects(observation)
+    classes = {n: vocab.normalise_class(o.cls, argument=f"observation.objects[{n}].cls") for n, o in objs.items()}
+    table_id = 0 if 0 not in classes else max(classes) + 1
+    g = commonsense_graph({table_id: vocab.SUPPORT_CLASS, **classes}, rules=rules)
+    if fix_support:
+        g = fix_table_support(g, {n: np.asarray(o.box, dtype=np.float64)[:3] for n, o in objs.items()})
+    return g
+
+
+def check_graph_against_observation(graph: Any, objs: Mapping[int, Any]) -> tuple[list[int], tuple[int, ...]]:
+    """``(kept object nodes, removed nodes)`` of a goal graph and the observed objects.
+
+    Raises:
+        ValueError: a graph object that was not observed, or a class that differs from the observed one.
+    """
+    from ..graph import SceneGraph
+
+    if not isinstance(graph, SceneGraph):
+        raise ValueError(f"graph: expected a SceneGraph or None, got {type(graph).__name__}")
+    cls_of = graph.classes
+    kept = sorted(n for n, c in cls_of.items() if c != vocab.SUPPORT_CLASS)
+    unseen = [n for n in kept if n not in objs]
+    if unseen:
+        raise ValueError(f"graph: node(s) {unseen} are not observed (observed: {sorted(objs)}); the goal can only "
+                         "hold objects that are on the table")
+    wrong = [f"{n}: graph {cls_of[n]!r} vs observed {objs[n].cls!r}" for n in kept
+             if vocab.normalise_class(objs[n].cls) != cls_of[n]]
+    if wrong:
+        raise ValueError(f"graph: classes differ from the observation ({'; '.join(wrong)})")
+    removed = tuple(sorted(n for n in objs if n not in cls_of))
+    return kept, removed
+
+
+def observed_anchor(graph: Any, objs: Mapping[int, Any]) -> int | None:
+    """The anchor (:func:`sgbot.graph.choose_anchor`: the first plate, else the largest observed
+    footprint) among the graph's objects, judged on the observed box sizes."""
+    from ..graph.solver import choose_anchor
+
+    sizes = {n: np.asarray(objs[n].box, dtype=np.float64)[:3] for n in graph.classes if n in objs}
+    return choose_anchor(graph, sizes)
+
+
+def wrap_angle(a: float) -> float:
+    """``a`` wrapped into ``[-pi, pi)`` radians."""
+    return float((a + math.pi) % (2 * math.pi) - math.pi)
+
+
+def yaw_matrix(yaw: float) -> np.ndarray:
+    """``(3, 3)`` rotation of ``yaw`` radians about world +z."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def move_cloud(points: Any, from_centre: Any, to_centre: Any, delta_yaw: float) -> tuple[np.ndarray, np.ndarray]:
+    """Move a cloud rigidly: turn it by ``delta_yaw`` about world +z through ``from_centre`` and
+    carry ``from_centre`` to ``to_centre``.
+
+    Args:
+        points: ``(N, 3)`` world points, metres.
+        from_centre, to_centre: ``(3,)`` metres.
+        delta_yaw: radians.
+
+    Returns:
+        ``(moved points (N, 3) float64, T (4, 4))`` with ``moved = R p + t`` (``T_goal_initial``).
+    """
+    P = np.asarray(points, dtype=np.float64)
+    if P.ndim != 2 or P.shape[1] != 3:
+        raise ValueError(f"points: expected an (N, 3) array, got shape {P.shape}")
+    c0 = np.asarray(from_centre, dtype=np.float64).reshape(3)
+    c1 = np.asarray(to_centre, dtype=np.float64).reshape(3)
+    R = yaw_matrix(float(delta_yaw))
+    t = c1 - R @ c0
+    T = np.eye(4)
+    T[:3, :3] = R
+    T[:3, 3] = t
+    return np.ascontiguousarray(P @ R.T + t), T
+
+
+def clamp_to_table(box: Any, table: Any, *, yaw: float | None = None) -> tuple[float, float]:
+    """The box centre ``(x, y)`` moved the least so that its footprint (turned to ``yaw``,
+    default the box's) lies ``table.margin`` inside the table edges, the layout solver's rule
+    (an observed object may stand nearer the edge than that).  Metres."""
+    b = np.asarray(box, dtype=np.float64).reshape(7)
+    a = float(b[6] if yaw is None else yaw)
+    c, s = abs(math.cos(a)), abs(math.sin(a))
+    hx, hy = (b[0] * c + b[1] * s) / 2, (b[0] * s + b[1] * c) / 2
+    lo_x, hi_x = table.xmin + table.margin + hx, table.xmax - table.margin - hx
+    lo_y, hi_y = table.ymin + table.margin + hy, table.ymax - table.margin - hy
+    x = float(np.clip(b[3], lo_x, hi_x)) if lo_x <= hi_x else float(table.cx)
+    y = float(np.clip(b[4], lo_y, hi_y)) if lo_y <= hi_y else float(table.cy)
+    return x, y

@@ -1,0 +1,334 @@
+"""Baselines: graph-placement on a generated scene, the StructFormer-style model and its goal source."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+
+from sgbot import vocab  # noqa: E402
+from sgbot.baselines import (  # noqa: E402
+    GraphPlacement,
+    StructFormerBaseline,
+    StructFormerConfig,
+    StructFormerNet,
+    StructFormerTrainConfig,
+    StructFormerUnavailable,
+    evaluate_samples,
+    load_structformer,
+    move_cloud,
+    save_structformer,
+    structformer_samples,
+    train_structformer,
+)
+from sgbot.baselines.structformer import N_FEATURES, _batch  # noqa: E402
+from sgbot.goalscene import GoalScene  # noqa: E402
+from sgbot.graph import satisfied  # noqa: E402
+
+TINY = StructFormerConfig(d_model=16, heads=2, layers=2, feedforward=32, point_widths=(16, 32), points=64)
+
+
+@pytest.fixture(scope="module")
+def scenes():
+    """Two small generated scenes (0: obstacles, a teapot anchor; 1: a plate anchor), their
+    records and their observations, as the pipeline makes them."""
+    from sgbot.data import record_of
+    from sgbot.data.generate import GenerationConfig, generate_scene
+    from sgbot.perception import GroundTruthSegmenter, observe
+
+    cfg = GenerationConfig(scenes=2, test=1, width=160, height=120)
+    out = []
+    for i in range(2):
+        g = generate_scene(cfg, i)
+        seg = GroundTruthSegmenter({n: m.cls for n, m in g.objects.items()})
+        out.append((g, record_of(g), observe(g.initial.frames, seg, table=cfg.table)))
+    return out
+
+
+def _rigid(P: np.ndarray, Q: np.ndarray) -> None:
+    """Q is P moved by a turn about +z and a translation."""
+    dP, dQ = P - P.mean(0), Q - Q.mean(0)
+    H = dP.T @ dQ
+    U, _, Vt = np.linalg.svd(H)
+    R = Vt.T @ U.T
+    assert np.allclose(dP @ R.T, dQ, atol=1e-9)
+    assert abs(R[2, 2] - 1.0) < 1e-9  # about z only
+
+
+# --------------------------------------------------------------------------- graph-placement
+@pytest.mark.parametrize("index", [0, 1])
+def test_graph_placement_realises_the_commonsense_graph_and_keeps_the_anchor(scenes, index):
+    g, _, obs = scenes[index]
+    goal = GraphPlacement(seed=0)(obs)
+    assert isinstance(goal, GoalScene) and goal.source == "graph-placement"
+    obstacles = tuple(sorted(n for n, m in g.objects.items() if m.cls == vocab.OBSTACLE_CLASS))
+    assert goal.removed == obstacles
+    assert set(goal.objects) == set(obs.objects) - set(obstacles)
+    report = satisfied(goal.graph, goal.boxes(), table=obs.table)
+    assert goal.meta["unsatisfied"] == []
+    assert report.accuracy == 1.0, [str(e) for e in report.unsatisfied]
+    anchor = goal.meta["anchor"]
+    expected = 3 if index == 1 else 7  # the plate; else the largest observed footprint (a teapot)
+    assert anchor == expected
+    a = goal.objects[anchor]
+    assert np.allclose(a.box[3:5], obs.objects[anchor].box[3:5])
+    assert math.isclose(a.box[6], obs.objects[anchor].box[6], abs_tol=1e-12)
+    assert np.allclose(a.points[:, :2], obs.objects[anchor].points[:, :2])
+    for n, o in goal.objects.items():  # the goal cloud is the observed cloud moved rigidly
+        _rigid(obs.objects[n].points, o.points)
+        assert np.allclose(o.box[:3], obs.objects[n].box[:3])
+        assert math.isclose(o.box[5] - o.box[2] / 2, obs.table.height, abs_tol=1e-6)  # rests on the table
+    cutlery = [n for n, o in goal.objects.items() if o.cls in vocab.CUTLERY and n != anchor]
+    for n in cutlery:  # long side along y, as the dataset's goals
+        assert abs(math.cos(goal.objects[n].box[6])) < math.sin(math.radians(10))
+
+
+def test_graph_placement_is_seeded_and_takes_a_graph(scenes):
+    _, rec, obs = scenes[1]
+    a, b = GraphPlacement(seed=4)(obs), GraphPlacement(seed=4)(obs)
+    for n in a.objects:
+        assert np.array_equal(a.objects[n].points, b.objects[n].points)
+    c = GraphPlacement(seed=5)(obs)
+    assert any(not np.allclose(a.objects[n].box, c.objects[n].box) for n in a.objects if n != a.meta["anchor"])
+    given = GraphPlacement(seed=0)(obs, rec.goal_spec)
+    assert given.graph is rec.goal_spec and given.meta["graph_source"] == "given"
+    assert set(given.objects) == {n for n, cls in rec.goal_spec.classes.items() if cls != vocab.SUPPORT_CLASS}
+
+
+def test_graph_placement_refuses_unobserved_graph_nodes(scenes):
+    from sgbot.graph import SceneGraph
+
+    _, _, obs = scenes[1]
+    g = SceneGraph([(0, "support_table"), (1, "bowl"), (42, "cup")], [])
+    with pytest.raises(ValueError, match=r"node\(s\) \[42\] are not observed"):
+        GraphPlacement()(obs, g)
+    with pytest.raises(ValueError, match="observation"):
+        GraphPlacement()(object())
+
+
+def test_move_cloud_turns_about_the_centre():
+    P = np.array([[1.0, 0.0, 0.0], [2.0, 0.0, 0.5]])
+    Q, T = move_cloud(P, [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], math.pi / 2)
+    assert np.allclose(Q, [[0.0, 1.0, 0.0], [0.0, 2.0, 0.5]])
+    assert np.allclose(T[:3, :3] @ P[1] + T[:3, 3], Q[1])
+
+
+# --------------------------------------------------------------------------- the model
+def _inputs(B: int, M: int, P: int, seed: int = 0):
+    g = torch.Generator().manual_seed(seed)
+    clouds = torch.randn(B, M, P, 3, generator=g)
+    classes = torch.randint(1, vocab.NUM_CLASSES, (B, M), generator=g)
+    feats = torch.randn(B, M, N_FEATURES, generator=g)
+    mask = torch.ones(B, M, dtype=torch.bool)
+    return clouds, classes, feats, mask
+
+
+def test_structformer_forward_shapes_and_bad_input():
+    torch.manual_seed(0)
+    net = StructFormerNet(TINY).eval()
+    clouds, classes, feats, mask = _inputs(3, 5, 64)
+    out = net(clouds, classes, feats, mask)
+    assert out.shape == (3, 5, 6) and out.dtype == torch.float32
+    with pytest.raises(ValueError, match="features"):
+        net(clouds, classes, feats[..., :3], mask)
+    with pytest.raises(ValueError, match="heads"):
+        StructFormerConfig(d_model=10, heads=3)
+
+
+def test_structformer_is_permutation_equivariant_and_ignores_padding():
+    torch.manual_seed(0)
+    net = StructFormerNet(TINY).eval()
+    clouds, classes, feats, mask = _inputs(2, 6, 64, seed=1)
+    mask[1, 4:] = False  # the second scene has 4 objects and 2 padding slots
+    with torch.no_grad():
+        out = net(clouds, classes, feats, mask)
+        perm = torch.tensor([3, 0, 5, 1, 4, 2])
+        out_p = net(clouds[:, perm], classes[:, perm], feats[:, perm], mask[:, perm])
+        assert torch.allclose(out_p[0], out[0, perm], atol=1e-5)
+        real = mask[1, perm]
+        assert torch.allclose(out_p[1][real], out[1, perm][real], atol=1e-5)
+        # padding content does not reach the real objects
+        clouds2, feats2 = clouds.clone(), feats.clone()
+        clouds2[1, 4:] += 7.0
+        feats2[1, 4:] -= 3.0
+        out2 = net(clouds2, classes, feats2, mask)
+        assert torch.allclose(out2[1, :4], out[1, :4], atol=1e-5)
+        # and the points of a cloud are a set
+        out3 = net(clouds[:, :, torch.randperm(64)], classes, feats, mask)
+        assert torch.allclose(out3, out, atol=1e-5)
+
+
+@pytest.fixture(scope="module")
+def samples(scenes):
+    return structformer_samples([r for _, r, _ in scenes], points=96,
+                                goal_sources=())
+
+
+def test_structformer_samples_targets_follow_the_true_motion(scenes, samples):
+    assert len(samples) == 2 and samples.clouds.shape[2:] == (96, 3)
+    g, rec, obs = scenes[1]
+    s = list(samples.scene_ids).index(rec.scene_id)
+    nodes = sorted(n for n, c in rec.goal_spec.classes.items() if c != vocab.SUPPORT_CLASS)
+    assert int(samples.mask[s].sum()) == len(nodes)
+    anchor = 3
+    i = nodes.index(anchor)
+    assert samples.base[s, i, 7] == 1.0 and samples.base[s, :len(nodes), 7].sum() == 1.0
+    # the plate stays: its turn is ~0 and its target is its own observed place
+    assert abs(samples.delta[s, i]) < 0.05 and np.abs(samples.target_xy[s, i]).max() < 0.02
+    assert samples.order[s, i] == 0  # a plate: no rotation target
+    fork = nodes.index(next(n for n in nodes if rec.objects[n].cls == "fork"))
+    T = rec.goal.poses[nodes[fork]] @ np.linalg.inv(rec.initial.poses[nodes[fork]])
+    assert math.isclose(samples.delta[s, fork], math.atan2(T[1, 0], T[0, 0]), abs_tol=1e-9)
+    assert samples.order[s, fork] == 1
+
+
+def _fit(samples, steps: int, **kw):
+    tc = StructFormerTrainConfig(epochs=1000, batch_size=2, lr=3e-3, yaw_augment=0.0, flip=0.0, jitter=0.0,
+                                 val_fraction=0.0, goal_sources=(), seed=0, **kw)
+    return train_structformer(samples, config=TINY, train=tc, max_steps=steps)
+
+
+def test_structformer_training_reduces_the_loss(samples):
+    torch.manual_seed(0)
+    before = evaluate_samples(StructFormerNet(TINY), samples)["loss"]
+    model, info = _fit(samples, 60)
+    after = evaluate_samples(model, samples)["loss"]
+    assert info["steps"] == 60
+    assert after < 0.3 * before, (before, after)
+    model2, _ = _fit(samples, 60)  # seeded: the same weights
+    for (k, v), (_, w) in zip(model.state_dict().items(), model2.state_dict().items()):
+        assert torch.equal(v, w), k
+
+
+def test_structformer_save_load_round_trip_and_goal_source(tmp_path, samples, scenes):
+    model, info = _fit(samples, 5, rotation_weight=0.5)
+    path = save_structformer(tmp_path / "m" / "sf.pt", model, train=StructFormerTrainConfig(rotation_weight=0.5),
+                             info=info, data={"dataset": "in-memory"})
+    loaded, header = load_structformer(path)
+    assert header["config"] == TINY.to_dict() and header["train"]["rotation_weight"] == 0.5
+    assert len(header["history"]) == 5 and header["data"] == {"dataset": "in-memory"}
+    b = _batch(samples, np.arange(len(samples)), TINY, None, None)
+    with torch.no_grad():
+        assert torch.equal(model(b["clouds"], b["classes"], b["features"], b["mask"]),
+                           loaded(b["clouds"], b["classes"], b["features"], b["mask"]))
+    g, _, obs = scenes[0]
+    src = StructFormerBaseline(path, seed=0)
+    goal = src(obs)
+    assert goal.source == "structformer" and goal.removed == (5, 6)
+    assert set(goal.objects) == set(obs.objects) - {5, 6}
+    anchor = goal.meta["anchor"]
+    assert np.allclose(goal.objects[anchor].points, obs.objects[anchor].points)  # kept in place
+    for n, o in goal.objects.items():
+        _rigid(obs.objects[n].points, o.points)
+        assert math.isclose(o.box[5] - o.box[2] / 2, obs.table.height, abs_tol=1e-9)
+    again = StructFormerBaseline(model=loaded, seed=0)(obs)
+    for n in goal.objects:
+        assert np.allclose(goal.objects[n].box, again.objects[n].box, atol=1e-6)
+
+
+def test_structformer_missing_checkpoint_says_what_to_run(tmp_path):
+    missing = tmp_path / "nothing" / "structformer.pt"
+    with pytest.raises(StructFormerUnavailable, match="sgbot baseline-train structformer --data DIR") as info:
+        StructFormerBaseline(missing)
+    assert str(missing) in str(info.value) and isinstance(info.value, FileNotFoundError)
+    bad = tmp_path / "bad.pt"
+    torch.save({"format": "something-else"}, bad)
+    with pytest.raises(StructFormerUnavailable, match="not a StructFormer checkpoint"):
+        load_structformer(bad)
+    other = tmp_path / "other.pt"
+    save_structformer(other, StructFormerNet(TINY))
+    payload = torch.load(other, weights_only=True)
+    payload["config"]["d_model"] = 32  # weights of another size
+    torch.save(payload, other)
+    with pytest.raises(StructFormerUnavailable, match="does not match this sgbot's model"):
+        StructFormerBaseline(other)
+
+
+def test_baseline_train_command(tmp_path):
+    from sgbot.baselines.cli import main
+    from sgbot.data import generate_dataset
+    from sgbot.data.generate import GenerationConfig
+
+    data = tmp_path / "ds"
+    generate_dataset(data, GenerationConfig(seed=3, scenes=3, test=1, width=96, height=72, instances=4, points=128),
+                     progress=False)
+    out = tmp_path / "sf.pt"
+    argv = ["baseline-train", "structformer", "--data", str(data), "--out", str(out), "--size", "tiny",
+            "--epochs", "2", "--all-goals", "--threads", "1", "--no-progress"]
+    assert main(argv) == 0
+    _, header = load_structformer(out)
+    assert header["summary"]["steps"] == 2 and header["data"]["goal_sources"] == []
+    assert (tmp_path / "sf.pt.samples.npz").is_file()
+    assert main(argv) == 0  # the observed samples come from the cache
+    assert main(["baseline-train", "structformer", "--data", str(tmp_path / "none"), "--out", str(out)]) == 2
+
+
+def test_structformer_goal_source_decodes_the_prediction(scenes):
+    """A model whose head always answers x, y = (0.5, -0.25) (scaled) and a goal heading of
+    pi/2 (axis and direction): non-anchor objects go to anchor + 0.3 m * (0.5, -0.25); a fork is
+    turned onto +90 degrees, a box onto +-90 degrees by the smaller turn, a bowl not at all."""
+    from sgbot.baselines.structformer import POS_SCALE
+
+    _, _, obs = scenes[1]
+    torch.manual_seed(0)
+    net = StructFormerNet(TINY).eval()
+    last = net.head[-1]
+    with torch.no_grad():
+        last.weight.zero_()
+        last.bias.copy_(torch.tensor([0.5, -0.25, 0.0, -1.0, 1.0, 0.0]))  # sin 2psi=0, cos 2psi=-1: psi=pi/2
+    goal = StructFormerBaseline(model=net)(obs)
+    anchor = goal.meta["anchor"]
+    a = obs.objects[anchor].box
+    for n, o in goal.objects.items():
+        ob = obs.objects[n].box
+        if n == anchor:
+            assert np.allclose(o.box, ob)
+            continue
+        assert np.allclose(o.box[3:5], a[3:5] + POS_SCALE * np.array([0.5, -0.25]))
+        if o.cls == "bowl":
+            assert math.isclose(o.box[6], ob[6], abs_tol=1e-9)
+        elif o.cls in vocab.CUTLERY or o.cls == "teapot":
+            assert math.isclose(o.box[6], math.pi / 2, abs_tol=1e-6)
+            assert math.isclose(goal.meta["turns"][str(n)], wrap(math.pi / 2 - ob[6]), abs_tol=1e-4)
+
+
+def wrap(a: float) -> float:
+    return (a + math.pi) % (2 * math.pi) - math.pi
+
+
+def test_make_baseline(tmp_path):
+    from sgbot.baselines import make_baseline
+
+    assert isinstance(make_baseline("graph-placement", seed=3), GraphPlacement)
+    with pytest.raises(StructFormerUnavailable, match="baseline-train structformer"):
+        make_baseline("structformer", checkpoint=tmp_path / "none.pt")
+    with pytest.raises(ValueError, match="known: graph-placement, structformer"):
+        make_baseline("sgbot")
+
+
+def test_graph_placement_moves_an_anchor_at_the_table_edge_inwards(scenes):
+    """The solver keeps footprints table.margin inside the edges; an anchor observed nearer the
+    edge is moved inwards by the least amount (not an error)."""
+    from dataclasses import replace
+
+    from sgbot.perception import Observation
+
+    _, _, obs = scenes[1]
+    anchor = 3  # the plate
+    o = obs.objects[anchor]
+    table = obs.table
+    shift = np.array([table.xmax - (o.box[3] + o.box[0] / 2) - 0.005, 0.0, 0.0])  # 5 mm from the +x edge
+    moved = replace(o, points=o.points + shift, box=o.box + np.r_[0, 0, 0, shift, 0])
+    others = {n: v for n, v in obs.objects.items() if n != anchor and v.box[3] > 0}  # keep the table free there
+    objects = {n: v for n, v in obs.objects.items() if n not in others}
+    objects[anchor] = moved
+    edge = Observation(objects, obs.frames, table, dict(obs.meta))
+    goal = GraphPlacement(seed=0)(edge)
+    assert goal.meta["anchor"] == anchor
+    assert 0.0 < goal.meta["anchor_shift"] < 0.1
+    b = goal.objects[anchor].box
+    assert math.isclose(b[3] + abs(math.cos(b[6])) * b[0] / 2 + abs(math.sin(b[6])) * b[1] / 2,
+                        table.xmax - table.margin, abs_tol=1e-9)

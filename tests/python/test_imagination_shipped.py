@@ -1,0 +1,42 @@
+"""The shipped weights (``sgbot/weights``) load and imagine a valid goal scene for a fixed graph.
+
+Skipped, with the command that makes them, while the package ships no weights yet."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from sgbot.imagination import WEIGHT_FILES, Imaginer, shipped_weights_dir
+
+_MISSING = [n for n in WEIGHT_FILES.values() if not (shipped_weights_dir() / n).is_file()]
+pytestmark = pytest.mark.skipif(bool(_MISSING), reason=f"no shipped weights yet ({', '.join(_MISSING)}); "
+                                "make them with `sgbot train all --data DATASET --install`")
+
+
+@pytest.fixture(autouse=True)
+def _one_torch_thread():
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)
+
+
+def test_shipped_weights_imagine_a_fixed_graph():
+    from sgbot.graph import SceneGraph, satisfied
+    from test_imagination import TABLE, _check_scene, _observation
+
+    obs = _observation()
+    g = SceneGraph({0: "support_table", 1: "plate", 2: "fork", 3: "knife", 4: "cup"},
+                   [(2, "left", 1), (3, "right", 1), (4, "behind", 1)] + [(k, "lying on", 0) for k in (1, 2, 3)]
+                   + [(4, "standing on", 0)])
+    for dummy in (False, True):
+        im = Imaginer(dummy=dummy, seed=0)
+        gs = im.imagine(obs, g)
+        _check_scene(gs, obs)
+        rep = satisfied(g, gs.boxes(), table=TABLE)
+        assert rep.accuracy >= 0.75, rep
+        again = im.imagine(obs, g)
+        for n in gs.objects:
+            np.testing.assert_array_equal(again.objects[n].points, gs.objects[n].points)
