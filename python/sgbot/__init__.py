@@ -1,7 +1,8 @@
 """sgbot: SG-Bot object rearrangement with a fast native geometry core.
 
-Scene graphs (the coarse stage: commonsense rules, edits, validation, labelling, a layout solver)
-live in :mod:`sgbot.graph`. The geometry kernels (back-projection, filters, KD-tree, multi-seed ICP matching, occupancy and
+The whole loop is :class:`sgbot.SGBot` (observe -> imagine -> execute); scene graphs (the coarse
+stage) live in :mod:`sgbot.graph`, the world and dataset in :mod:`sgbot.world` and :mod:`sgbot.data`,
+the imagination models in :mod:`sgbot.models`, the evaluation in :mod:`sgbot.evaluation`. The geometry kernels (back-projection, filters, KD-tree, multi-seed ICP matching, occupancy and
 collision checks) are C++ behind pybind11; this package owns their public names, defaults and docs::
 
     import sgbot
@@ -46,6 +47,10 @@ _EXPORTS = {
     "label_graph": "graph",
     "solve_layout": "graph",
     "draw_graph": "graph",
+    "SGBot": "pipeline",
+    "GoalScene": "goalscene",
+    "Imaginer": "imagination",
+    "load_dataset": "data",
 }
 
 __all__ = sorted(_EXPORTS) + ["__version__"]
@@ -66,6 +71,10 @@ def __dir__() -> list[str]:
 
 if TYPE_CHECKING:  # static checkers see the real names
     from sgbot.collision import ConvexHull
+    from sgbot.data import load_dataset
+    from sgbot.goalscene import GoalScene
+    from sgbot.imagination import Imaginer
+    from sgbot.pipeline import SGBot
     from sgbot.graph import (SceneGraph, apply_edits, commonsense_graph, draw_graph, label_graph, load_graph,
                              satisfied, save_graph, solve_layout, validate)
     from sgbot.geometry import (backproject, farthest_point_sample, remove_statistical_outliers,

@@ -54,7 +54,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import tempfile
 import time
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
@@ -741,20 +740,9 @@ def _evaluate(model: Any, samples: StructFormerSamples, config: StructFormerConf
 # ---------------------------------------------------------------------------------------------
 # checkpoints
 def _atomic_write(data: bytes, path: Path) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=str(path.parent))
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
+    from .._atomic import atomic_write_bytes
+
+    atomic_write_bytes(path, data, durable=True)
 
 
 def save_structformer(path: str | os.PathLike[str], model: Any, *, train: StructFormerTrainConfig | None = None,

@@ -4,6 +4,8 @@ of one view, and the scene graph drawn."""
 
 from __future__ import annotations
 
+from .._atomic import atomic_savefig
+
 import os
 from pathlib import Path
 from typing import Any
@@ -98,13 +100,7 @@ def scene_sheet(record: SceneRecord, path: str | os.PathLike[str], *, view: int 
         fig.suptitle(f"{record.scene_id} ({record.split}, {record.tag}, goal {record.goal_source}) - {objs}",
                      fontsize=12)
         fig.tight_layout()
-        tmp = p.with_name(f".{p.name}.tmp.png")
-        try:
-            fig.savefig(tmp, format="png")
-            os.replace(tmp, p)
-        finally:
-            if tmp.exists():
-                tmp.unlink()
+        atomic_savefig(fig, p)
     finally:
         plt.close(fig)
     return p

@@ -284,16 +284,9 @@ def draw_layout(layout: Any, graph: SceneGraph | None = None, path: str | os.Pat
 
 
 def _save(fig: Any, path: str | os.PathLike[str]) -> None:
-    plt = _pyplot()
-    p = Path(path)
-    if not (p.parent if str(p.parent) else Path(".")).is_dir():
-        plt.close(fig)
-        raise ValueError(f"path: folder {str(p.parent)!r} does not exist")
-    tmp = p.with_name(f".{p.name}.tmp.png")
+    from .._atomic import atomic_savefig
+
     try:
-        fig.savefig(tmp, format="png")
-        os.replace(tmp, p)
+        atomic_savefig(fig, path, make_parents=False)
     finally:
-        if tmp.exists():
-            tmp.unlink()
-        plt.close(fig)
+        _pyplot().close(fig)

@@ -20,10 +20,11 @@ that disagrees with its id is an error.
 
 from __future__ import annotations
 
+from .. import _atomic
+
 import json
 import os
 import re
-import tempfile
 from pathlib import Path
 from typing import Any, Iterable, Mapping
 
@@ -223,23 +224,9 @@ def load_graph(path: str | os.PathLike[str]) -> SceneGraph:
 
 
 def atomic_write_text(path: str | os.PathLike[str], text: str) -> Path:
-    """Write ``text`` to ``path`` through a temporary file and ``os.replace`` (never half a file)."""
-    p = Path(path)
-    parent = p.parent if str(p.parent) else Path(".")
-    if not parent.is_dir():
-        raise ValueError(f"path: folder {str(parent)!r} does not exist")
-    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(text)
-        os.replace(tmp, p)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
-    return p
+    """Write ``text`` to ``path`` through a temporary file and ``os.replace`` (never half a file);
+    the folder must exist."""
+    return _atomic.atomic_write_text(path, text, make_parents=False)
 
 
 def save_graph(graph: SceneGraph, path: str | os.PathLike[str], *, indent: int | None = 2) -> Path:
