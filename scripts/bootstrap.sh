@@ -66,6 +66,8 @@ case "$job" in
     "$venv/bin/sgbot" demo --out out/demo
     ;;
   test)
+    log "pip install ray (the Ray tests of dataset generation and evaluation run on a local instance)"
+    "$py" -m pip install -q "ray>=2.9"
     log "C++ tests (GoogleTest via ctest)"
     configure build/cpp-tests -DSGBOT_BUILD_TESTS=ON -DSGBOT_BUILD_BENCHMARKS=OFF
     "$bin/ctest" --test-dir build/cpp-tests --output-on-failure

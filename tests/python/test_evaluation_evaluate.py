@@ -244,3 +244,26 @@ def test_ray_without_ray_is_a_clear_error(tiny, tmp_path, capsys):
                str(tmp_path / "r"), "--ray", "--no-progress"])
     assert rc == 2 and "needs Ray" in capsys.readouterr().err
     assert not result_path(tmp_path / "r", "oracle-goal", tiny.scene_ids("train")[0]).exists()
+
+
+def test_ray_tasks_write_the_local_records(tiny, results, tmp_path):
+    ray = pytest.importorskip("ray")
+    out = tmp_path / "ray"
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    try:
+        rc = main(["evaluate", "--data", str(tiny.root), "--split", "train", "--method", "graph-placement",
+                   "--out", str(out), "--seed", "5", "--images", "--ray", "--no-progress"])
+    finally:
+        ray.shutdown()
+    assert rc == 0
+
+    def comparable(path, root):
+        d = json.loads(path.read_text().replace(str(root), "RESULTS"))  # image paths name the folder
+        d.pop("timings", None)  # wall times differ between runs
+        return json.dumps(d, sort_keys=True, default=str)
+
+    local = sorted((results / "graph-placement").glob("*.json"))
+    remote = sorted((out / "graph-placement").glob("*.json"))
+    assert [p.name for p in remote] == [p.name for p in local] and local
+    for a, b in zip(local, remote):
+        assert comparable(a, results) == comparable(b, out), a.name
