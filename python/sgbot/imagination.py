@@ -21,6 +21,8 @@
    * :func:`anchor_scene` (authors: plate anchoring) - the scene is shifted in x, y so that
      the anchor (the plate, else the largest object; :func:`sgbot.graph.choose_anchor`) stays
      where it was observed;
+   * :func:`keep_on_table` (ours) - a box that anchoring pushed over the table's edge is moved
+     back inside by the least shift (an unreachable goal otherwise stops execution);
    * then :func:`fit_points_to_box`: ``A_D(alpha_hat)`` is stretched to the box, rotated by the
      yaw and moved to the box centre.
 
@@ -51,12 +53,13 @@ __all__ = [
     "rest_on_table",
     "scale_to_observed_height",
     "anchor_scene",
+    "keep_on_table",
     "observed_height",
     "table_supported",
 ]
 
 #: Fix-ups applied by default, in this order.
-DEFAULT_FIXUPS: tuple[str, ...] = ("scale_to_observed_height", "rest_on_table", "anchor_scene")
+DEFAULT_FIXUPS: tuple[str, ...] = ("scale_to_observed_height", "rest_on_table", "anchor_scene", "keep_on_table")
 #: File names of a weights folder.
 WEIGHT_FILES: Mapping[str, str] = {"atlas-shape": "atlas_shape.pt", "atlas-prior": "atlas_prior.pt",
                                    "graph": "graph.pt", "graph-dummy": "graph_dummy.pt"}
@@ -198,6 +201,45 @@ def anchor_scene(boxes: Mapping[int, Any], anchor: int | None, observed_box: Any
     if keep_yaw:
         out[anchor][6] = ob[6]
     return out, shift
+
+
+def keep_on_table(boxes: Mapping[int, Any], table: Any, nodes: Iterable[int] | None = None, *,
+                  margin: float | None = None) -> tuple[dict[int, np.ndarray], dict[int, list[float]]]:
+    """Move every box whose footprint leaves the table top back inside it, by the least x, y shift.
+
+    Anchoring the scene to where the anchor was observed (:func:`anchor_scene`) can push the far
+    side of the imagined layout over the table's edge (an anchor observed near the front edge, a
+    layout predicted in front of it); such a goal is unreachable for execution. Each offending
+    box is clamped on its own (the anchor, inside by construction, stays), so relations along
+    the clamped axis may weaken; execution re-checks collisions.
+
+    Args:
+        boxes: ``{node: (7,)}`` boxes (world frame).
+        table: a :class:`~sgbot.graph.TableSpec` (``length`` along x, ``width`` along y, centre
+            ``cx``, ``cy``, ``margin``).
+        nodes: the boxes to keep on the table (default: all).
+        margin: clearance from the edge, metres (default: the table's margin).
+
+    Returns:
+        ``(new boxes, {node: [dx, dy] applied}`` for the boxes that moved).
+    """
+    out = {n: _box(b, f"boxes[{n}]").copy() for n, b in boxes.items()}
+    keep = set(out) if nodes is None else set(nodes) & set(out)
+    m = float(table.margin if margin is None else margin)
+    moved: dict[int, list[float]] = {}
+    for n in sorted(keep):
+        b = out[n]
+        c, s_ = abs(math.cos(b[6])), abs(math.sin(b[6]))
+        half = np.array([c * b[0] + s_ * b[1], s_ * b[0] + c * b[1]]) / 2.0
+        lo = np.array([table.cx - table.length / 2, table.cy - table.width / 2]) + half + m
+        hi = np.array([table.cx + table.length / 2, table.cy + table.width / 2]) - half - m
+        centre = b[3:5].copy()
+        # a footprint wider than the table cannot fit: centre it on that axis
+        target = np.where(lo <= hi, np.clip(centre, lo, hi), (lo + hi) / 2.0)
+        if np.any(np.abs(target - centre) > 1e-12):
+            b[3:5] = target
+            moved[n] = [round(float(d), 5) for d in target - centre]
+    return out, moved
 
 
 # ----------------------------------------------------------------------------- the stage
@@ -424,6 +466,9 @@ class Imaginer:
             boxes, shift = anchor_scene(boxes, anchor, observed_boxes.get(anchor) if anchor is not None else None,
                                         keep_yaw=self.keep_anchor_yaw)
             meta_fix["anchor_scene"] = {"anchor": anchor, "shift": [round(float(s), 5) for s in shift]}
+        if "keep_on_table" in self.fixups:
+            boxes, moved = keep_on_table(boxes, table, table_supported(g, boxes))
+            meta_fix["keep_on_table"] = {str(k): v for k, v in moved.items()}
 
         # ---- shapes
         patches = self.shape.config.patches

@@ -280,3 +280,23 @@ def test_a_degenerate_observed_box_is_not_used():
     gs = Imaginer.from_models(shape, graph, prior, points_per_object=64).imagine(obs)
     assert "4" not in gs.meta["fixups"]["scale_to_observed_height"]
     assert gs.objects[4].box[5] - gs.objects[4].box[2] / 2 == pytest.approx(TABLE.height)
+
+
+def test_keep_on_table_moves_only_boxes_over_the_edge_back_inside():
+    from sgbot.imagination import keep_on_table
+
+    table = TableSpec(margin=0.03)  # 1.0 x 0.8 m centred at 0
+    boxes = {1: [0.2, 0.1, 0.05, 0.0, 0.0, 0.025, 0.0],          # inside: untouched
+             2: [0.1, 0.1, 0.05, 0.0, -0.45, 0.025, 0.0],        # over the front edge
+             3: [0.2, 0.02, 0.01, -0.52, 0.1, 0.005, math.pi / 2],  # turned 90 deg, over the left edge
+             4: [0.1, 0.1, 0.05, 0.0, -0.6, 0.025, 0.0]}         # off the table on purpose (not kept)
+    out, moved = keep_on_table(boxes, table, nodes=[1, 2, 3])
+    np.testing.assert_allclose(out[1], boxes[1])
+    np.testing.assert_allclose(out[4], boxes[4])
+    assert set(moved) == {2, 3}
+    # front edge y = -0.4: centre at -0.4 + 0.05 (half depth) + 0.03 (margin)
+    np.testing.assert_allclose(out[2][3:5], [0.0, -0.32], atol=1e-12)
+    # turned 90 deg the footprint is 0.02 wide in x: centre at -0.5 + 0.01 + 0.03
+    np.testing.assert_allclose(out[3][3:5], [-0.46, 0.1], atol=1e-12)
+    np.testing.assert_allclose(moved[2], [0.0, 0.13], atol=1e-5)
+    assert "keep_on_table" in DEFAULT_FIXUPS

@@ -85,6 +85,9 @@ POS_SCALE = 0.3
 CLOUD_SCALE = 0.15
 #: Where the checkpoint is looked for by default (as ``sgbot train``'s default ``--out`` folder).
 DEFAULT_CHECKPOINT = "sgbot-models/structformer.pt"
+#: The checkpoint shipped with the package (trained by the recipe in docs/evaluation.md); used when
+#: :data:`DEFAULT_CHECKPOINT` does not exist in the working folder.
+SHIPPED_CHECKPOINT = Path(__file__).resolve().parent.parent / "weights" / "structformer.pt"
 #: The command that makes the checkpoint.
 TRAIN_COMMAND = "sgbot baseline-train structformer --data DIR --out FILE"
 FORMAT = "sgbot-baseline"
@@ -814,8 +817,8 @@ class StructFormerBaseline:
     """The StructFormer-style goal source: ``(observation, graph=None) -> GoalScene`` (module docstring).
 
     Args:
-        checkpoint: a file of :func:`save_structformer` (default :data:`DEFAULT_CHECKPOINT`);
-            loaded at construction.
+        checkpoint: a file of :func:`save_structformer` (default :data:`DEFAULT_CHECKPOINT` when
+            it exists, else the shipped :data:`SHIPPED_CHECKPOINT`); loaded at construction.
         model: an in-memory model instead of a checkpoint (e.g. a fresh one in tests).
         seed: seed of the point subsets fed to the model.
         rules: commonsense rules for ``graph=None`` (which objects stay, and the anchor).
@@ -844,7 +847,9 @@ class StructFormerBaseline:
                 raise ValueError(f"model: expected a StructFormerNet, got {type(model).__name__}")
             self.model, self.header, self.checkpoint = model, {}, None
         else:
-            self.checkpoint = Path(DEFAULT_CHECKPOINT if checkpoint is None else checkpoint)
+            if checkpoint is None:
+                checkpoint = DEFAULT_CHECKPOINT if Path(DEFAULT_CHECKPOINT).exists() else SHIPPED_CHECKPOINT
+            self.checkpoint = Path(checkpoint)
             self.model, self.header = load_structformer(self.checkpoint)
         self.model.eval()
 
