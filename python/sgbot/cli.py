@@ -1,6 +1,7 @@
 """The ``sgbot`` command line.
 
     sgbot demo                 rearrange one cluttered table end to end and write a report folder
+    sgbot rearrange ...        rearrange one dataset scene towards its commonsense or a given goal graph
     sgbot core-demo            exercise the native core on generated data and print a short report
     sgbot graph ...            scene graphs: commonsense goals, checks, edits, drawings (sgbot graph -h)
     sgbot dataset ...          tabletop datasets: generate, show, info (sgbot dataset -h)
@@ -99,8 +100,10 @@ def build_parser() -> argparse.ArgumentParser:
     from sgbot.graph.cli import register as register_graph
     from sgbot.models.cli import register as register_train
     from sgbot.models.imagine_cli import register as register_imagine
+    from sgbot.rearrange import register as register_rearrange
 
     register_demo(sub)
+    register_rearrange(sub)
     register_graph(sub)
     register_dataset(sub)
     register_train(sub)
