@@ -14,15 +14,25 @@ from __future__ import annotations
 
 import argparse
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Sequence
 
-__all__ = ["rearrange_scene", "register", "main"]
+__all__ = ["RearrangeResult", "rearrange_scene", "register", "main"]
+
+
+@dataclass
+class RearrangeResult:
+    """``run``: the :class:`~sgbot.pipeline.RunResult`; ``final_frame``: the first camera's render of
+    the final table (a :class:`~sgbot.world.camera.Frame`)."""
+
+    run: Any
+    final_frame: Any
 
 
 def rearrange_scene(data: str, scene: str, *, graph: str | None = None, executor: str = "oracle",
-                    oracle: bool = False, seed: int = 0, weights: str | None = None) -> Any:
-    """Rearrange dataset scene ``scene`` of ``data``; returns the :class:`~sgbot.pipeline.RunResult`.
+                    oracle: bool = False, seed: int = 0, weights: str | None = None) -> RearrangeResult:
+    """Rearrange dataset scene ``scene`` of ``data`` (module docstring).
 
     Raises:
         ValueError: an unknown scene, an unreadable graph, or a graph naming objects the scene lacks.
@@ -30,7 +40,7 @@ def rearrange_scene(data: str, scene: str, *, graph: str | None = None, executor
     from .data import load_dataset
     from .evaluation.world import record_observation, record_world
     from .graph import load_graph, validate
-    from .pipeline import OracleGoalSource, SGBot
+    from .pipeline import OracleGoalSource, RunResult, SGBot
 
     ds = load_dataset(data)
     ids = ds.scene_ids()
@@ -53,12 +63,8 @@ def rearrange_scene(data: str, scene: str, *, graph: str | None = None, executor
         observation = record_observation(record, world)
         goal = bot.imagine(observation, goal_graph)
         execution = bot.execute(world, goal, observation=observation)
-        final = world.scene.render(world.cameras[0]) if getattr(world, "cameras", None) else None
-    from .pipeline import RunResult
-
-    result = RunResult(observation, goal_graph, goal, execution)
-    result.final_frame = final  # type: ignore[attr-defined]
-    return result
+        final = world.scene.render(world.cameras[0])
+    return RearrangeResult(RunResult(observation, goal_graph, goal, execution), final)
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -68,23 +74,21 @@ def _run(args: argparse.Namespace) -> int:
     except (ValueError, FileNotFoundError) as exc:
         print(f"sgbot rearrange: {exc}", file=sys.stderr)
         return 2
-    log = result.execution.action_log()
+    ex = result.run.execution
+    log = ex.action_log()
     print(log)
-    ex = result.execution
     print(f"{args.scene}: {len(ex.placed)} placed, {len(ex.parked)} parked, {len(ex.failed)} failed; "
           f"complete: {ex.complete}")
     if args.out is not None:
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
         (out / "action_log.txt").write_text(log + "\n")
-        frame = getattr(result, "final_frame", None)
-        if frame is not None:
-            import matplotlib
+        import matplotlib
 
-            matplotlib.use("Agg")
-            import matplotlib.pyplot as plt
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
 
-            plt.imsave(out / "after.png", frame.rgb)
+        plt.imsave(out / "after.png", result.final_frame.rgb)
         print(f"wrote {out}/")
     return 0 if ex.complete else 1
 
