@@ -42,7 +42,7 @@ from typing import Any, Iterable, Mapping, Sequence
 import numpy as np
 
 from . import vocab
-from .goalscene import GoalObject, GoalScene
+from .goalscene import GoalObject, GoalScene, check_graph_against_observation
 
 __all__ = [
     "Imaginer",
@@ -375,19 +375,8 @@ class Imaginer:
         objs = _observation_objects(observation)
         table = observation.table
         g = self.goal_graph(observation) if graph is None else graph
-        if not isinstance(g, SceneGraph):
-            raise ValueError(f"graph: expected a SceneGraph or None, got {type(g).__name__}")
+        object_nodes, removed = check_graph_against_observation(g, objs)
         cls_of = g.classes
-        object_nodes = [n for n, c in cls_of.items() if c != vocab.SUPPORT_CLASS]
-        unseen = [n for n in object_nodes if n not in objs]
-        if unseen:
-            raise ValueError(f"graph: node(s) {unseen} are not observed (observed: {sorted(objs)}); the goal "
-                             "can only hold objects that are on the table")
-        wrong = [f"{n}: graph {cls_of[n]!r} vs observed {objs[n].cls!r}" for n in object_nodes
-                 if vocab.normalise_class(objs[n].cls) != cls_of[n]]
-        if wrong:
-            raise ValueError(f"graph: classes differ from the observation ({'; '.join(wrong)})")
-        removed = tuple(sorted(n for n in objs if n not in cls_of))
         if not object_nodes:
             return GoalScene({}, removed, g, "sgbot-dummy" if self.dummy else "sgbot",
                              {"seed": seed, "note": "no object stays on the table"})
