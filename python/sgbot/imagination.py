@@ -365,7 +365,7 @@ class Imaginer:
         """
         import torch
 
-        from .graph import SceneGraph, choose_anchor
+        from .graph import choose_anchor
         from .models.atlasnet import normalise_partial, resample_points
         from .models.data import stable_seed
         from .models.graph2box import GraphBatch
