@@ -23,6 +23,11 @@
      where it was observed;
    * :func:`keep_on_table` (ours) - a box that anchoring pushed over the table's edge is moved
      back inside by the least shift (an unreachable goal otherwise stops execution);
+   * :func:`satisfy_graph` (ours) - where the imagined boxes break an edge of the goal graph or
+     overlap, the layout solver (:func:`sgbot.graph.solve_layout`) repairs them, warm-started
+     at the imagined centres with sizes, yaws and the anchor kept, so boxes move only as far
+     as the violations need; the repair is kept only if it breaks fewer edges without more
+     overlaps (``meta["fixups"]["satisfy_graph"]`` says what it changed);
    * then :func:`fit_points_to_box`: ``A_D(alpha_hat)`` is stretched to the box, rotated by the
      yaw and moved to the box centre.
 
@@ -54,12 +59,14 @@ __all__ = [
     "scale_to_observed_height",
     "anchor_scene",
     "keep_on_table",
+    "satisfy_graph",
     "observed_height",
     "table_supported",
 ]
 
 #: Fix-ups applied by default, in this order.
-DEFAULT_FIXUPS: tuple[str, ...] = ("scale_to_observed_height", "rest_on_table", "anchor_scene", "keep_on_table")
+DEFAULT_FIXUPS: tuple[str, ...] = ("scale_to_observed_height", "rest_on_table", "anchor_scene", "keep_on_table",
+                                   "satisfy_graph")
 #: File names of a weights folder.
 WEIGHT_FILES: Mapping[str, str] = {"atlas-shape": "atlas_shape.pt", "atlas-prior": "atlas_prior.pt",
                                    "graph": "graph.pt", "graph-dummy": "graph_dummy.pt"}
@@ -240,6 +247,105 @@ def keep_on_table(boxes: Mapping[int, Any], table: Any, nodes: Iterable[int] | N
             b[3:5] = target
             moved[n] = [round(float(d), 5) for d in target - centre]
     return out, moved
+
+
+def _footprint_overlaps(boxes: Mapping[int, np.ndarray], nodes: Sequence[int], min_area: float) -> int:
+    from shapely.geometry import Polygon
+
+    polys = {}
+    for n in nodes:
+        b = boxes[n]
+        c, s_ = math.cos(b[6]), math.sin(b[6])
+        corners = [(b[3] + c * x - s_ * y, b[4] + s_ * x + c * y)
+                   for x, y in ((-b[0] / 2, -b[1] / 2), (b[0] / 2, -b[1] / 2), (b[0] / 2, b[1] / 2), (-b[0] / 2, b[1] / 2))]
+        polys[n] = Polygon(corners)
+    ns = list(nodes)
+    return sum(1 for i, a in enumerate(ns) for b in ns[i + 1:] if polys[a].intersection(polys[b]).area > min_area)
+
+
+def satisfy_graph(boxes: Mapping[int, Any], graph: Any, table: Any, *, anchor: int | None = None, seed: int = 0,
+                  restarts: int = 0, drop_rounds: int = 0, max_iter: int = 200, gap: float = 0.01,
+                  min_overlap_area: float = 1e-4) -> tuple[dict[int, np.ndarray], dict[str, Any]]:
+    """Repair imagined boxes that break edges of the goal graph or overlap, moving them as little as needed.
+
+    A generative layout satisfies most edges but not all (a few centimetres on the wrong side of
+    a neighbour, two footprints that touch); execution would then build a scene that does not
+    match the user's graph. The layout solver (:func:`sgbot.graph.solve_layout`) is run with the
+    boxes' own sizes and yaws, the anchor fixed where it is, and its first start at the imagined
+    centres with hard terms only, so boxes move only as far as the violations need. The
+    repair is kept only if it breaks fewer edges without adding overlaps, or as many edges with
+    fewer overlaps; otherwise the boxes are returned unchanged.
+
+    Args:
+        boxes: ``{node: (7,)}`` world-frame boxes of the graph's objects (metres, radians).
+        graph: the goal :class:`~sgbot.graph.SceneGraph` (``support_table`` nodes are the table).
+        table: the :class:`~sgbot.graph.TableSpec`.
+        anchor: the node that must not move (``None``: none).
+        seed: the solver's seed (its fallback starts are seeded).
+        restarts: seeded solver starts after the warm start, per round (0: the warm start only;
+            seeded starts build a new layout rather than repair this one).
+        drop_rounds: rounds that each set aside one edge the others make impossible (0: none;
+            on the test split they bought nothing for their time).
+        max_iter: optimiser iterations per solver start.
+        gap: free space the solver keeps between boxes it separates, metres.
+        min_overlap_area: footprints (same height level) overlapping by more than this many m^2
+            count as overlapping.
+
+    Returns:
+        ``(boxes, report)``: ``report`` holds ``broken_before``/``broken_after`` (edges that do
+        not hold), ``overlaps_before``/``overlaps_after``, ``applied`` and ``moved_cm``
+        ``{node: distance}`` for the boxes that moved, or ``skipped`` with the reason.
+    """
+    from .graph import satisfied, solve_layout
+
+    out = {n: _box(b, f"boxes[{n}]").copy() for n, b in boxes.items()}
+    cls_of = graph.classes
+    table_nodes = [n for n, c in cls_of.items() if c == vocab.SUPPORT_CLASS]
+    objects = [n for n in cls_of if n not in table_nodes]
+    missing = [n for n in objects if n not in out]
+    if missing:
+        raise ValueError(f"boxes: no box for graph node(s) {missing}")
+    floor = {n: round(float(out[n][5] - out[n][2] / 2), 3) for n in objects}
+
+    def judge(bx: Mapping[int, np.ndarray]) -> tuple[int, int]:
+        rep = satisfied(graph, {n: bx[n] for n in objects}, table=table)
+        broken = sum(1 for c in rep.checks if c.holds is False)
+        levels: dict[float, list[int]] = {}
+        for n in objects:
+            levels.setdefault(floor[n], []).append(n)
+        return broken, sum(_footprint_overlaps(bx, ns, min_overlap_area) for ns in levels.values())
+
+    broken0, overlaps0 = judge(out)
+    report: dict[str, Any] = {"broken_before": broken0, "overlaps_before": overlaps0, "applied": False}
+    if broken0 == 0 and overlaps0 == 0:
+        report.update(broken_after=0, overlaps_after=0)
+        return out, report
+    sizes = {n: out[n][:3] for n in objects}
+    anchor_pose = None
+    if anchor is not None and anchor in out:
+        anchor_pose = (float(out[anchor][3]), float(out[anchor][4]), float(out[anchor][6]))
+    try:
+        layout = solve_layout(graph, sizes, table, seed, anchor=anchor if anchor_pose is not None else None,
+                              anchor_pose=anchor_pose, yaw={n: float(out[n][6]) for n in objects}, yaw_jitter=0.0,
+                              start={n: out[n][3:5] for n in objects}, restarts=restarts, gap=(gap, gap),
+                              drop_rounds=drop_rounds, max_iter=max_iter,
+                              align_jitter=0.0)
+    except ValueError as exc:  # e.g. a box larger than the table, or an anchor over its edge
+        report.update(broken_after=broken0, overlaps_after=overlaps0, skipped=str(exc))
+        return out, report
+    repaired = {n: out[n].copy() for n in out}
+    for n in objects:
+        repaired[n][3:6] = layout.boxes[n][3:6]
+    broken1, overlaps1 = judge(repaired)
+    better = (broken1 < broken0 and overlaps1 <= overlaps0) or (broken1 == broken0 and overlaps1 < overlaps0)
+    report.update(broken_after=broken1 if better else broken0, overlaps_after=overlaps1 if better else overlaps0)
+    if not better:
+        report["skipped"] = f"the solver's layout breaks {broken1} edge(s) with {overlaps1} overlap(s): not better"
+        return out, report
+    report["applied"] = True
+    report["moved_cm"] = {str(n): round(float(np.linalg.norm(repaired[n][3:6] - out[n][3:6])) * 100, 2)
+                          for n in objects if np.linalg.norm(repaired[n][3:6] - out[n][3:6]) > 1e-6}
+    return repaired, report
 
 
 # ----------------------------------------------------------------------------- the stage
@@ -458,6 +564,12 @@ class Imaginer:
         if "keep_on_table" in self.fixups:
             boxes, moved = keep_on_table(boxes, table, table_supported(g, boxes))
             meta_fix["keep_on_table"] = {str(k): v for k, v in moved.items()}
+        if "satisfy_graph" in self.fixups:
+            boxes, rep_fix = satisfy_graph(boxes, g.subgraph([n for n in g.node_ids if n in boxes or
+                                                               cls_of.get(n) == vocab.SUPPORT_CLASS]),
+                                           table, anchor=anchor if "anchor_scene" in self.fixups else None,
+                                           seed=stable_seed(seed, "satisfy_graph"))
+            meta_fix["satisfy_graph"] = rep_fix
 
         # ---- shapes
         patches = self.shape.config.patches

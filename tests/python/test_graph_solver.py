@@ -234,3 +234,26 @@ def test_random_graphs_solve_or_are_reported(problem):
     if validate(g).ok:
         for u in lay.unsatisfied:
             assert "contradiction" not in u.reason
+
+
+def test_warm_start_keeps_a_layout_that_holds_and_repairs_one_that_does_not():
+    g = SceneGraph({0: "support_table", 1: "plate", 2: "fork", 3: "knife"},
+                   [(1, "lying on", 0), (2, "left", 1), (3, "right", 1)])
+    sizes = {1: SIZES["plate"], 2: SIZES["fork"], 3: SIZES["knife"]}
+    good = {1: (0.0, 0.0), 2: (-0.17, 0.01), 3: (0.18, -0.01)}
+    kw = dict(anchor=1, anchor_pose=(0.0, 0.0, 0.0), yaw_jitter=0.0, gap=(0.01, 0.01), align_jitter=0.0)
+    lay = solve_layout(g, sizes, TABLE, 0, start=good, **kw)
+    assert lay.ok and lay.attempts == 1
+    for n, xy in good.items():
+        assert (lay.poses[n].x, lay.poses[n].y) == pytest.approx(xy, abs=1e-9)  # nothing to repair: nothing moves
+    bad = {**good, 2: (-0.05, 0.01)}  # the fork inside the plate's extent
+    lay = solve_layout(g, sizes, TABLE, 0, start=bad, **kw)
+    assert lay.ok
+    assert_layout_realises(g, lay)
+    assert (lay.poses[3].x, lay.poses[3].y) == pytest.approx(good[3], abs=1e-6)  # the knife's edge held: it stays
+    # the fork moved just past the plate's edge (half widths 0.13 + 0.015 and the 1 cm margin), not far
+    assert -0.17 <= lay.poses[2].x <= -0.145 and lay.poses[2].y == pytest.approx(0.01, abs=1e-3)
+    with pytest.raises(ValueError, match=r"start\[2\]"):
+        solve_layout(g, sizes, TABLE, 0, start={2: (0.0, float("nan"))})
+    with pytest.raises(ValueError, match="start"):
+        solve_layout(g, sizes, TABLE, 0, start=[(0.0, 0.0)])

@@ -40,3 +40,17 @@ def test_shipped_weights_imagine_a_fixed_graph():
         again = im.imagine(obs, g)
         for n in gs.objects:
             np.testing.assert_array_equal(again.objects[n].points, gs.objects[n].points)
+
+
+def test_a_reconstruction_is_not_scored_from_an_inference_file(tmp_path):
+    """The shipped A file holds the decoder only; scoring A_D(A_E(x)) with an untrained encoder
+    would print a meaningless number, so the model-card evaluation says why it skips it."""
+    import shutil
+
+    from sgbot.imagination import shipped_weights_dir
+    from sgbot.models.evaluate import _eval_shape
+
+    shutil.copy(shipped_weights_dir() / "atlas_shape.pt", tmp_path / "atlas_shape.ckpt")
+    said = []
+    res = _eval_shape(tmp_path, [], novel_per_class=0, seed=0, log=said.append)
+    assert "skipped" in res and "decoder only" in said[0]

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 import torch
 
-from sgbot.models.atlasnet import (AtlasConfig, AtlasNet, PointNetEncoder, chamfer_distance, normalise_canonical,
-                                   normalise_partial, resample_points, square_grid)
+from sgbot.models.atlasnet import (AtlasConfig, AtlasNet, PatchDecoder, PointNetEncoder, chamfer_distance,
+                                   normalise_canonical, normalise_partial, resample_points, square_grid)
 
 @pytest.fixture(autouse=True)
 def _one_torch_thread():
@@ -179,3 +179,16 @@ def test_encoder_training_path_matches_the_plain_max_pool(rng):
         torch.testing.assert_close(a, b, rtol=0, atol=1e-12)
     with torch.no_grad():
         torch.testing.assert_close(enc(x), fast.detach(), rtol=0, atol=1e-12)
+        # the inference path (ReLU after the max-pool) gives the plain max-pool's numbers exactly
+        assert torch.equal(enc(x), enc.head(enc.point_mlp(x).max(dim=1).values))
+
+
+def test_decoder_inference_path_equals_the_autograd_path():
+    """Without gradients the decoder runs its layers in place: the same numbers, bit for bit."""
+    torch.manual_seed(0)
+    dec = PatchDecoder(16, 5, (12, 8, 6))
+    code, uv = torch.randn(3, 16), torch.rand(5, 7, 2)
+    with_grad = dec(code, uv)
+    assert with_grad.requires_grad
+    with torch.no_grad():
+        assert torch.equal(dec(code, uv), with_grad.detach())

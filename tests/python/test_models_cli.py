@@ -104,6 +104,9 @@ def test_train_evaluate_and_imagine_on_a_generated_dataset(tiny_dataset, tmp_pat
                  "--no-progress", "--threads", "1"]) == 0
     res = _json.loads((out / "eval.json").read_text())
     assert res["test_scenes"] == 1 and res["sgbot"]["objects"] >= 1
+    # the repair never breaks more edges than the network's raw layout
+    for name in ("sgbot", "dummy"):
+        assert res[name]["constraint_accuracy"] >= res[f"{name}-raw"]["constraint_accuracy"]
     capsys.readouterr()
     manifest = _json.loads((tiny_dataset / "manifest.json").read_text())
     test_id = manifest["splits"]["test"][0]

@@ -65,6 +65,7 @@ _W_SPACE = 1.0
 _W_ALIGN = 1.0
 _W_CENTRE = 1.0
 _W_PULL = 0.05
+_W_HOME = 1.0  # warm start: pull towards the start (weak against _W_HARD, whose margin absorbs the rest)
 
 
 @dataclass(frozen=True)
@@ -203,6 +204,8 @@ def solve_layout(
     restarts: int = 6,
     max_iter: int = 200,
     tests: RelationTests = DEFAULT_TESTS,
+    start: Mapping[int, Any] | None = None,
+    drop_rounds: int = 8,
 ) -> Layout:
     """Place the objects of ``graph`` on ``table`` so that its relations hold.
 
@@ -222,9 +225,17 @@ def solve_layout(
         align_jitter: standard deviation of the offsets between aligned neighbours, metres.
         margin: slack kept beyond each relation test, metres (so small disturbances, such as
             physics settling, do not flip a relation).
-        restarts: optimiser starts at most (>= 1).
+        restarts: optimiser starts at most (>= 1; 0 with ``start``: the warm start only).
         max_iter: optimiser iterations per start at most (>= 1).
         tests: relation thresholds used to judge the layout.
+        start: ``{node id: (x, y)}`` world metres, a warm start (e.g. an imagined layout to
+            repair): the first optimiser start of every round begins here and keeps only the hard
+            terms (relations, non-overlap, table bounds; no tidiness springs, no pull to the
+            centre) and a weak spring to the start, so a layout that nearly holds moves only as
+            far as its violations need.
+            Nodes it lacks start where the usual starts put them. ``None``: seeded starts only.
+        drop_rounds: when edges stay unsatisfied, up to this many rounds each set aside one of
+            them and solve again (kept if fewer edges fail); 0 keeps every edge.
 
     Returns:
         A :class:`Layout`; ``layout.unsatisfied`` lists every edge that does not hold and why.
@@ -240,8 +251,10 @@ def solve_layout(
     if not isinstance(sizes, Mapping):
         raise ValueError(f"sizes: expected a mapping {{node id: (l, w, h)}}, got {type(sizes).__name__}")
     gen = _as_rng(rng)
-    if isinstance(restarts, bool) or not isinstance(restarts, int) or restarts < 1:
-        raise ValueError(f"restarts: expected an int >= 1, got {restarts!r}")
+    if isinstance(restarts, bool) or not isinstance(restarts, int) or restarts < (0 if start else 1):
+        raise ValueError(f"restarts: expected an int >= 1 (>= 0 with a start), got {restarts!r}")
+    if isinstance(drop_rounds, bool) or not isinstance(drop_rounds, int) or drop_rounds < 0:
+        raise ValueError(f"drop_rounds: expected an int >= 0, got {drop_rounds!r}")
     if isinstance(max_iter, bool) or not isinstance(max_iter, int) or max_iter < 1:
         raise ValueError(f"max_iter: expected an int >= 1, got {max_iter!r}")
     if len(gap) != 2 or not (0 <= gap[0] <= gap[1]) or not all(math.isfinite(g) for g in gap):
@@ -250,6 +263,14 @@ def solve_layout(
         if not (isinstance(val, (int, float)) and math.isfinite(val) and val >= 0):
             raise ValueError(f"{name}: expected a finite number >= 0, got {val!r}")
     yaw = dict(yaw or {})
+    if start is not None and not isinstance(start, Mapping):
+        raise ValueError(f"start: expected a mapping {{node id: (x, y)}}, got {type(start).__name__}")
+    start_xy: dict[int, np.ndarray] = {}
+    for k, v in (start or {}).items():
+        xy = np.asarray(v, dtype=np.float64).reshape(-1)
+        if xy.shape != (2,) or not np.all(np.isfinite(xy)):
+            raise ValueError(f"start[{k!r}]: expected finite (x, y) metres, got {v!r}")
+        start_xy[k] = xy
 
     classes = graph.classes
     table_nodes = [i for i, c in classes.items() if c == vocab.SUPPORT_CLASS]
@@ -446,11 +467,16 @@ def solve_layout(
         qa_, qb_, qgx_, qgy_ = A(qa, np.int64), A(qb, np.int64), A(qgx), A(qgy)
         free_top = np.array([k for k in var if ids[k] not in parent], dtype=np.int64)
 
-        def cost(xv: np.ndarray, P0: np.ndarray, soft: float) -> tuple[float, np.ndarray]:
+        def cost(xv: np.ndarray, P0: np.ndarray, soft: float, pull: float,
+                 home: np.ndarray | None) -> tuple[float, np.ndarray]:
             P = P0.copy()
             P[var] = xv.reshape(-1, 2)
             G = np.zeros_like(P)
             c = 0.0
+            if home is not None:
+                D = P[var] - home[var]
+                c += _W_HOME * float(np.sum(D ** 2))
+                G[var] += 2 * _W_HOME * D
             if oa_.size:
                 v = os2 * (P[oa_, ok2] - P[ob_, ok2]) + oc2
                 m = v > 0
@@ -509,8 +535,8 @@ def solve_layout(
                     np.add.at(G, (qb_, axis), -g)
             if free_top.size:
                 D = P[free_top] - centre
-                c += _W_PULL * float(np.sum(D ** 2))
-                np.add.at(G, free_top, 2 * _W_PULL * D)
+                c += pull * float(np.sum(D ** 2))
+                np.add.at(G, free_top, 2 * pull * D)
             return c, G[var].ravel()
 
         # ---- starts
@@ -541,9 +567,10 @@ def solve_layout(
         best: tuple[tuple[int, int, int, float], np.ndarray] | None = None
         attempts = 0
 
-        def run(P0: np.ndarray, soft: float) -> tuple[tuple[int, int, int, float], np.ndarray]:
+        def run(P0: np.ndarray, soft: float, pull: float = _W_PULL,
+                home: np.ndarray | None = None) -> tuple[tuple[int, int, int, float], np.ndarray]:
             if var.size:
-                xr, pen = _minimize_box(lambda xv: cost(xv, P0, soft), P0[var].ravel(),
+                xr, pen = _minimize_box(lambda xv: cost(xv, P0, soft, pull, home), P0[var].ravel(),
                                         bounds_lo.ravel(), bounds_hi.ravel(), max_iter)
                 P = P0.copy()
                 P[var] = xr.reshape(-1, 2)
@@ -566,6 +593,50 @@ def solve_layout(
             n_all = sum(1 for c_ in sat.checks if c_.holds is False)
             n_ov = len(_overlaps(ids, level, boxes))
             return (n_bad, n_ov, n_all, pen), P
+
+        if start_xy:
+            # the warm start: hard terms only, so the layout moves only as far as it must
+            attempts += 1
+            P0 = ranked_start()
+            for i, xy in start_xy.items():
+                if i in idx:
+                    P0[idx[i]] = xy
+            if apose is not None:
+                P0[idx[anchor_id]] = [apose.x, apose.y]
+            P0 = np.clip(P0, lo, hi)
+            score, P = run(P0, 0.0, 0.0, P0)
+            best = (score, P.copy())
+            if score[:2] == (0, 0):
+                return best[0], best[1], attempts
+            if score[1] > 0:
+                # An overlap the gradient cannot clear: it pushes along the axis of least
+                # penetration, which may end at the table's edge. Move one box of each pair (not
+                # the anchor; the smaller one) to the nearest side of the other where it fits,
+                # then settle again with the spring to the warm start.
+                P1 = P.copy()
+                movable = set(var.tolist())
+                for a, b in _overlaps(ids, level, _boxes(ids, size, P1, zc, yaws)):
+                    ka, kb = idx[a], idx[b]
+                    pair = [k for k in (ka, kb) if k in movable]
+                    if not pair:
+                        continue
+                    m = min(pair, key=lambda k: (H[k, 0] * H[k, 1], k))
+                    o = kb if m == ka else ka
+                    moves = []
+                    for k in (0, 1):
+                        for side in (1.0, -1.0):
+                            target = P1[o, k] + side * (H[m, k] + H[o, k] + g_gap + 1e-3)
+                            if lo[m, k] <= target <= hi[m, k]:
+                                moves.append((abs(target - P1[m, k]), k, target))
+                    if moves:
+                        _, k, target = min(moves)
+                        P1[m, k] = target
+                attempts += 1
+                s1, Q = run(P1, 0.0, 0.0, P0)
+                if s1 < best[0]:
+                    best = (s1, Q.copy())
+                if s1[:2] == (0, 0):
+                    return best[0], best[1], attempts
 
         for attempt in range(n_starts):
             attempts += 1
@@ -616,14 +687,14 @@ def solve_layout(
     dropped: dict[Edge, str] = {}
     bad_now = failing(P)
     rounds = 0
-    while bad_now and rounds < min(len(active), 8):
+    while bad_now and rounds < min(len(active), drop_rounds):
         rounds += 1
         cand = [e for e in bad_now if e in use]
         if not cand:
             break
         e_drop = cand[-1]
         trial = [e for e in use if e != e_drop]
-        s2, P2, a2 = optimise(trial, max(2, restarts // 2))
+        s2, P2, a2 = optimise(trial, max(2, restarts // 2) if restarts else 0)
         attempts += a2
         bad2 = failing(P2)
         if (len(bad2), s2[2]) < (len(bad_now), score[2]):

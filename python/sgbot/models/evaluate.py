@@ -14,7 +14,9 @@
   the imagined vs the true goal boxes, goal-graph constraint accuracy, and the chamfer distance
   between the imagined shape ``A_D(alpha_hat)`` and the true instance (both normalised
   canonical clouds); edited graphs (fork and knife swapped around the plate) and the dataset's
-  *variant* (user-style) test graphs; the time to imagine a scene.
+  *variant* (user-style) test graphs; the time to imagine a scene. Each variant is measured
+  with the default fix-ups and as ``*-raw``, without the :func:`~sgbot.imagination.satisfy_graph`
+  repair (the network plus the authors' fix-ups only).
 
 All of it is seeded (``seed``); :func:`format_report` prints the tables for ``docs/models.md``.
 """
@@ -96,6 +98,12 @@ def _eval_shape(out: Path, records: Sequence[Any], *, novel_per_class: int, seed
     from .data import canonical_instances, stable_seed
 
     A, header = load_atlas(out / "atlas_shape.ckpt", "atlas-shape")
+    if getattr(A, "inference_part", None) is not None:
+        # an inference file holds A's decoder only: its encoder is untrained, so a
+        # reconstruction score of it would be meaningless
+        log(f"[eval] A: skipped: {out / 'atlas_shape.ckpt'} is an inference file (decoder only); "
+            "A's reconstruction needs the training checkpoint (`sgbot train atlas`)")
+        return {"skipped": "A's training checkpoint is not there: an inference file holds the decoder only"}
     n_in = A.config.input_points
     per_patch = max(1, -(-n_in // A.config.patches))
 
@@ -221,8 +229,14 @@ def evaluate(data: str | Path | None, out: str | Path, *, train_records: Sequenc
         say(f"[eval] B: nearest-beta retrieval, instance {inst_acc:.3f}, class {cls_acc:.3f} "
             f"({len(q_keys)} queries, {len(gal_keys)} gallery objects)")
 
-    # ---- Graph-to-3D: SG-Bot and dummy
-    variants = {"sgbot": sg, "dummy": Imaginer(out / "weights", dummy=True, seed=seed)}
+    # ---- Graph-to-3D: SG-Bot and dummy, each with and without the satisfy_graph repair
+    # "-raw": without the satisfy_graph repair, i.e. the network plus the authors' fix-ups only
+    from ..imagination import DEFAULT_FIXUPS
+
+    raw = tuple(f for f in DEFAULT_FIXUPS if f != "satisfy_graph")
+    variants = {"sgbot": sg, "dummy": Imaginer(out / "weights", dummy=True, seed=seed),
+                "sgbot-raw": Imaginer(out / "weights", seed=seed, fixups=raw),
+                "dummy-raw": Imaginer(out / "weights", dummy=True, seed=seed, fixups=raw)}
     for name, im in variants.items():
         ious, centre, size, yaw_err, acc, shape_cd, ms = [], [], [], [], [], [], []
         n_edges = n_sat = 0
@@ -329,7 +343,7 @@ def format_report(result: Mapping[str, Any]) -> str:
                   f"{p['queries']} | {p['gallery']} |", ""]
     lines += ["| Graph-to-3D | IoU | IoU>0.25 | IoU>0.5 | centre cm | size cm | yaw rad | constraints | "
               "variant graphs | edited edges | overlapping pairs | shape CD | ms/scene |", "|---|" + "---|" * 12]
-    for name in ("sgbot", "dummy"):
+    for name in ("sgbot", "dummy", "sgbot-raw", "dummy-raw"):
         g = result.get(name)
         if not g:
             continue
