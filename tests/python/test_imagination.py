@@ -368,3 +368,18 @@ def test_satisfy_graph_reports_a_layout_it_cannot_mend():
         np.testing.assert_array_equal(out[n], boxes[n])
     with pytest.raises(ValueError, match="boxes"):
         satisfy_graph({1: boxes[1]}, g, TableSpec())
+
+
+def test_satisfy_graph_frees_a_box_pinned_against_the_table_edge():
+    """The gradient pushes along the axis of least penetration; here that is +y, into the table's far
+    edge, so the repair moves the box sideways instead (the warm start's kick)."""
+    from sgbot.imagination import satisfy_graph
+
+    g = SceneGraph({0: "support_table", 1: "bowl", 2: "box"}, [(1, "standing on", 0), (2, "standing on", 0)])
+    # the box's centre may reach y = 0.4 - 0.02 (margin) - 0.04 = 0.34; clearing the bowl along y needs 0.41
+    boxes = {1: [0.16, 0.16, 0.07, 0.0, 0.28, 0.035, 0.0], 2: [0.10, 0.08, 0.06, 0.02, 0.33, 0.03, 0.0]}
+    out, rep = satisfy_graph(boxes, g, TableSpec(), anchor=1)
+    assert rep["applied"] and rep["overlaps_before"] == 1 and rep["overlaps_after"] == 0
+    np.testing.assert_allclose(out[1], boxes[1])
+    assert out[2][3] >= 0.08 + 0.05 and out[2][4] <= 0.34 + 1e-9   # beside the bowl, still on the table
+    assert abs(out[2][3] - 0.02) < 0.15                            # the nearer side (+x), not across the table
