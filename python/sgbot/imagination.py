@@ -250,14 +250,16 @@ def keep_on_table(boxes: Mapping[int, Any], table: Any, nodes: Iterable[int] | N
 
 
 def _footprint_overlaps(boxes: Mapping[int, np.ndarray], nodes: Sequence[int], min_area: float) -> int:
+    """Pairs of ``nodes`` whose yawed footprints intersect by more than ``min_area`` m^2."""
     from shapely.geometry import Polygon
 
     polys = {}
     for n in nodes:
         b = boxes[n]
         c, s_ = math.cos(b[6]), math.sin(b[6])
+        half_l, half_w = b[0] / 2, b[1] / 2
         corners = [(b[3] + c * x - s_ * y, b[4] + s_ * x + c * y)
-                   for x, y in ((-b[0] / 2, -b[1] / 2), (b[0] / 2, -b[1] / 2), (b[0] / 2, b[1] / 2), (-b[0] / 2, b[1] / 2))]
+                   for x, y in ((-half_l, -half_w), (half_l, -half_w), (half_l, half_w), (-half_l, half_w))]
         polys[n] = Polygon(corners)
     ns = list(nodes)
     return sum(1 for i, a in enumerate(ns) for b in ns[i + 1:] if polys[a].intersection(polys[b]).area > min_area)
