@@ -249,22 +249,6 @@ def keep_on_table(boxes: Mapping[int, Any], table: Any, nodes: Iterable[int] | N
     return out, moved
 
 
-def _footprint_overlaps(boxes: Mapping[int, np.ndarray], nodes: Sequence[int], min_area: float) -> int:
-    """Pairs of ``nodes`` whose yawed footprints intersect by more than ``min_area`` m^2."""
-    from shapely.geometry import Polygon
-
-    polys = {}
-    for n in nodes:
-        b = boxes[n]
-        c, s_ = math.cos(b[6]), math.sin(b[6])
-        half_l, half_w = b[0] / 2, b[1] / 2
-        corners = [(b[3] + c * x - s_ * y, b[4] + s_ * x + c * y)
-                   for x, y in ((-half_l, -half_w), (half_l, -half_w), (half_l, half_w), (-half_l, half_w))]
-        polys[n] = Polygon(corners)
-    ns = list(nodes)
-    return sum(1 for i, a in enumerate(ns) for b in ns[i + 1:] if polys[a].intersection(polys[b]).area > min_area)
-
-
 def satisfy_graph(boxes: Mapping[int, Any], graph: Any, table: Any, *, anchor: int | None = None, seed: int = 0,
                   restarts: int = 0, drop_rounds: int = 0, max_iter: int = 200, gap: float = 0.01,
                   min_overlap_area: float = 1e-4) -> tuple[dict[int, np.ndarray], dict[str, Any]]:
@@ -298,6 +282,7 @@ def satisfy_graph(boxes: Mapping[int, Any], graph: Any, table: Any, *, anchor: i
         not hold), ``overlaps_before``/``overlaps_after``, ``applied`` and ``moved_cm``
         ``{node: distance}`` for the boxes that moved, or ``skipped`` with the reason.
     """
+    from .evaluation.metrics import footprint_overlaps
     from .graph import satisfied, solve_layout
 
     out = {n: _box(b, f"boxes[{n}]").copy() for n, b in boxes.items()}
@@ -315,7 +300,7 @@ def satisfy_graph(boxes: Mapping[int, Any], graph: Any, table: Any, *, anchor: i
         levels: dict[float, list[int]] = {}
         for n in objects:
             levels.setdefault(floor[n], []).append(n)
-        return broken, sum(_footprint_overlaps(bx, ns, min_overlap_area) for ns in levels.values())
+        return broken, sum(len(footprint_overlaps({n: bx[n] for n in ns}, min_overlap_area)) for ns in levels.values())
 
     broken0, overlaps0 = judge(out)
     report: dict[str, Any] = {"broken_before": broken0, "overlaps_before": overlaps0, "applied": False}
@@ -567,9 +552,8 @@ class Imaginer:
             boxes, moved = keep_on_table(boxes, table, table_supported(g, boxes))
             meta_fix["keep_on_table"] = {str(k): v for k, v in moved.items()}
         if "satisfy_graph" in self.fixups:
-            boxes, rep_fix = satisfy_graph(boxes, g.subgraph([n for n in g.node_ids if n in boxes or
-                                                               cls_of.get(n) == vocab.SUPPORT_CLASS]),
-                                           table, anchor=anchor if "anchor_scene" in self.fixups else None,
+            # every object of g has a box here (check_graph_against_observation)
+            boxes, rep_fix = satisfy_graph(boxes, g, table, anchor=anchor if "anchor_scene" in self.fixups else None,
                                            seed=stable_seed(seed, "satisfy_graph"))
             meta_fix["satisfy_graph"] = rep_fix
 

@@ -284,3 +284,17 @@ def test_iou_sym_aligns_the_box_of_a_round_object():
     assert can.iou == pytest.approx(1 / math.sqrt(2)) and can.iou_sym == pytest.approx(1.0)
     cup = M.evaluate_object(M.ObjectOutcome(1, "cup", (0.06, 0.06, 0.1), Tg, Tg, Tf))
     assert cup.iou_sym == cup.iou == pytest.approx(1 / math.sqrt(2))
+
+
+def test_footprint_overlaps_on_hand_computed_cases():
+    unit = [0.1, 0.1, 0.05]
+    boxes = {1: [*unit, 0.0, 0.0, 0.025, 0.0],
+             2: [*unit, 0.05, 0.0, 0.025, 0.0],      # half over box 1: 0.005 m^2 shared
+             3: [*unit, 0.30, 0.0, 0.025, 0.0],      # far away
+             4: [*unit, 0.40, 0.0, 0.025, 0.0],      # edge to edge with box 3: area 0
+             5: [*unit, 0.30, 0.125, 0.025, math.pi / 4]}
+    assert M.footprint_overlaps(boxes) == [(1, 2)]
+    # turned 45 deg, box 5's corner reaches 0.125 - 0.0707 = 0.054 m: clear of box 3 (top at 0.05); 2 cm lower it is not
+    boxes[5][4] = 0.105
+    assert M.footprint_overlaps(boxes) == [(1, 2), (3, 5)]
+    assert M.footprint_overlaps(boxes, min_area=0.006) == []  # 0.005 m^2 is the largest shared area

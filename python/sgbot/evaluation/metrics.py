@@ -86,6 +86,7 @@ __all__ = [
     "yaw_of",
     "box_from_pose",
     "box_footprint",
+    "footprint_overlaps",
     "box_volume",
     "box_intersection_volume",
     "box_iou",
@@ -324,6 +325,26 @@ def box_footprint(box: Any) -> np.ndarray:
     c, s = math.cos(b[6]), math.sin(b[6])
     local = np.array([[-0.5, -0.5], [0.5, -0.5], [0.5, 0.5], [-0.5, 0.5]]) * b[:2]
     return local @ np.array([[c, s], [-s, c]]) + b[3:5]
+
+
+def footprint_overlaps(boxes: Mapping[int, Any], min_area: float = 1e-4) -> list[tuple[int, int]]:
+    """Pairs ``(a, b)``, ``a < b``, of ``boxes`` whose yawed footprints on the xy-plane intersect by
+    more than ``min_area`` square metres (heights are ignored: pass the boxes of one support level)."""
+    from shapely.geometry import Polygon
+
+    bx = {k: _box(v, f"boxes[{k}]") for k, v in boxes.items()}
+    polys = {k: Polygon(box_footprint(b)) for k, b in bx.items()}
+    keys = sorted(bx)
+    out = []
+    for i, a in enumerate(keys):
+        for b in keys[i + 1:]:
+            A, B = bx[a], bx[b]
+            # footprints farther apart than their circumradii cannot meet
+            if math.hypot(A[3] - B[3], A[4] - B[4]) > (math.hypot(A[0], A[1]) + math.hypot(B[0], B[1])) / 2:
+                continue
+            if polys[a].intersection(polys[b]).area > min_area:
+                out.append((a, b))
+    return out
 
 
 def box_volume(box: Any) -> float:

@@ -67,20 +67,10 @@ def _yaw_error(a: float, b: float, cls: str) -> float | None:
 
 def _overlapping_pairs(boxes: Mapping[int, np.ndarray], min_area: float = 1e-4) -> tuple[int, int]:
     """``(pairs whose yawed footprints overlap by more than min_area m^2, pairs)``."""
-    from shapely.geometry import Polygon
+    from ..evaluation.metrics import footprint_overlaps
 
-    polys = {}
-    for n, b in boxes.items():
-        c, s = math.cos(b[6]), math.sin(b[6])
-        corners = np.array([[-b[0] / 2, -b[1] / 2], [b[0] / 2, -b[1] / 2], [b[0] / 2, b[1] / 2], [-b[0] / 2, b[1] / 2]])
-        polys[n] = Polygon(corners @ np.array([[c, s], [-s, c]]) + b[3:5])
-    keys = sorted(polys)
-    hit = total = 0
-    for i, a in enumerate(keys):
-        for b in keys[i + 1:]:
-            total += 1
-            hit += polys[a].intersection(polys[b]).area > min_area
-    return hit, total
+    n = len(boxes)
+    return len(footprint_overlaps(boxes, min_area)), n * (n - 1) // 2
 
 
 def _mean(xs: Sequence[float]) -> float | None:
