@@ -9,4 +9,5 @@ PYBIND11_MODULE(_core, m) {
   sgbot::bind::bind_match(m);
   sgbot::bind::bind_occupancy(m);
   sgbot::bind::bind_collision(m);
+  sgbot::bind::bind_layout(m);
 }

@@ -5,6 +5,7 @@ add_library(sgbot_core STATIC
   src/match.cpp
   src/occupancy.cpp
   src/collision.cpp
+  src/layout.cpp
 )
 add_library(sgbot::core ALIAS sgbot_core)
 target_include_directories(sgbot_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)

@@ -257,3 +257,97 @@ def test_warm_start_keeps_a_layout_that_holds_and_repairs_one_that_does_not():
         solve_layout(g, sizes, TABLE, 0, start={2: (0.0, float("nan"))})
     with pytest.raises(ValueError, match="start"):
         solve_layout(g, sizes, TABLE, 0, start=[(0.0, 0.0)])
+
+
+def _random_terms(rng: np.random.Generator, n: int) -> dict:
+    """Term arrays of every kind over n nodes (the solver's internal format), seeded."""
+    def idx(k):
+        a = rng.integers(0, n, size=k)
+        b = (a + rng.integers(1, n, size=k)) % n  # never a == b
+        return a.astype(np.int64), b.astype(np.int64)
+
+    t = {}
+    t["order_a"], t["order_b"] = idx(6)
+    t["order_axis"] = rng.integers(0, 2, size=6).astype(np.int64)
+    t["order_sign"] = rng.choice([-1.0, 1.0], size=6)
+    t["order_clear"], t["order_space"] = rng.uniform(0.02, 0.1, 6), rng.uniform(0.05, 0.2, 6)
+    t["align_a"], t["align_b"] = idx(3)
+    t["align_axis"] = rng.integers(0, 2, size=3).astype(np.int64)
+    t["align_offset"] = rng.normal(0, 0.01, 3)
+    t["close_a"], t["close_b"] = idx(2)
+    t["close_limit"], t["close_dz"] = rng.uniform(0.05, 0.1, 2), rng.uniform(-0.03, 0.03, 2)
+    t["sym_a"], t["sym_b"] = idx(2)
+    t["support_a"], t["support_b"] = idx(2)
+    t["support_limit"] = rng.uniform(0.01, 0.04, (2, 2))
+    t["pair_a"], t["pair_b"] = idx(8)
+    t["pair_gap_x"], t["pair_gap_y"] = rng.uniform(0.1, 0.3, 8), rng.uniform(0.1, 0.3, 8)
+    t["pull_nodes"] = np.arange(1, n, dtype=np.int64)
+    t["centre"] = rng.uniform(-0.1, 0.1, 2)
+    return t
+
+
+@pytest.mark.parametrize("seed", range(10))
+def test_native_layout_cost_matches_the_numpy_reference(seed):
+    from sgbot.graph.solver import _native_problem, _penalty
+
+    rng = np.random.default_rng(seed)
+    n = 7
+    t = _random_terms(rng, n)
+    native = _native_problem(n, t)
+    var = np.arange(1, n, dtype=np.int64)
+    for soft, pull, with_home in ((0.0, 0.0, True), (1.0, 0.05, False), (0.3, 0.0, True)):
+        P = rng.uniform(-0.2, 0.2, (n, 2))
+        home = rng.uniform(-0.2, 0.2, (n, 2)) if with_home else None
+        c_ref, G_ref = _penalty(t, var, P, soft, pull, home)
+        c, G = native.cost(P, soft, pull, home, var)
+        assert c_ref > 0
+        assert c == pytest.approx(c_ref, rel=1e-12, abs=1e-15)
+        np.testing.assert_allclose(G, G_ref, rtol=1e-10, atol=1e-12)
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_native_minimiser_follows_the_numpy_one(seed):
+    from sgbot.graph.solver import _minimize_box, _native_problem, _penalty
+
+    rng = np.random.default_rng(100 + seed)
+    n = 6
+    t = _random_terms(rng, n)
+    var = np.arange(1, n, dtype=np.int64)
+    lo, hi = np.full((n, 2), -0.3), np.full((n, 2), 0.3)
+    P0 = rng.uniform(-0.2, 0.2, (n, 2))
+
+    def fun(xv):
+        P = P0.copy()
+        P[var] = xv.reshape(-1, 2)
+        c, G = _penalty(t, var, P, 0.0, 0.0, P0)
+        return c, G[var].ravel()
+
+    x_ref, f_ref = _minimize_box(fun, P0[var].ravel(), lo[var].ravel(), hi[var].ravel(), 200)
+    P, f, iterations, evaluations = _native_problem(n, t).minimize(P0, var, lo, hi, 0.0, 0.0, P0, 200)
+    assert 1 <= iterations <= 200 and evaluations > iterations
+    np.testing.assert_array_equal(P[0], P0[0])  # the fixed row
+    assert np.all((P >= -0.3) & (P <= 0.3))
+    assert f <= fun(P0[var].ravel())[0]
+    # same algorithm, same cost: the same minimum (rounding may part the paths near a kink)
+    assert f == pytest.approx(f_ref, rel=1e-6, abs=1e-9)
+    np.testing.assert_allclose(P[var].ravel(), x_ref, atol=1e-6)
+
+
+def test_native_layout_problem_rejects_bad_terms():
+    from sgbot import _core
+    from sgbot.graph.solver import _native_problem
+
+    t = _random_terms(np.random.default_rng(0), 4)
+    bad = dict(t, order_a=t["order_a"] + 10)
+    with pytest.raises(ValueError, match="order_a"):
+        _native_problem(4, bad)
+    with pytest.raises(TypeError, match="pair_gap_x"):
+        _native_problem(4, dict(t, pair_gap_x=t["pair_gap_x"].astype(np.float32)))
+    with pytest.raises(ValueError, match="differ in length"):
+        _native_problem(4, dict(t, pair_gap_y=t["pair_gap_y"][:-1]))
+    p = _native_problem(4, t)
+    with pytest.raises(ValueError, match=r"P must have shape \(4, 2\)"):
+        p.cost(np.zeros((3, 2)), 0.0, 0.0, None, np.arange(4))
+    with pytest.raises(ValueError, match="P0 must be finite"):
+        p.minimize(np.full((4, 2), np.nan), np.arange(4), np.zeros((4, 2)), np.ones((4, 2)), 0.0, 0.0, None, 10)
+    assert isinstance(p, _core._LayoutProblem)

@@ -467,76 +467,25 @@ def solve_layout(
         qa_, qb_, qgx_, qgy_ = A(qa, np.int64), A(qb, np.int64), A(qgx), A(qgy)
         free_top = np.array([k for k in var if ids[k] not in parent], dtype=np.int64)
 
+        terms: dict[str, Any] = {
+            "order_a": oa_, "order_b": ob_, "order_axis": ok2, "order_sign": os2, "order_clear": oc2,
+            "order_space": spt2, "align_a": ala, "align_b": alb, "align_axis": alk, "align_offset": aloff,
+            "close_a": ca_, "close_b": cb_, "close_limit": cT_, "close_dz": cdz_, "sym_a": sa_, "sym_b": sb_,
+            "support_a": pa_, "support_b": pb_, "support_limit": plim, "pair_a": qa_, "pair_b": qb_,
+            "pair_gap_x": qgx_, "pair_gap_y": qgy_, "pull_nodes": free_top, "centre": centre,
+        }
+        native: list[Any] = []  # the native problem, built on first use (warm starts only)
+
+        def native_problem() -> Any:
+            if not native:
+                native.append(_native_problem(n, terms))
+            return native[0]
+
         def cost(xv: np.ndarray, P0: np.ndarray, soft: float, pull: float,
                  home: np.ndarray | None) -> tuple[float, np.ndarray]:
             P = P0.copy()
             P[var] = xv.reshape(-1, 2)
-            G = np.zeros_like(P)
-            c = 0.0
-            if home is not None:
-                D = P[var] - home[var]
-                c += _W_HOME * float(np.sum(D ** 2))
-                G[var] += 2 * _W_HOME * D
-            if oa_.size:
-                v = os2 * (P[oa_, ok2] - P[ob_, ok2]) + oc2
-                m = v > 0
-                c += _W_HARD * float(np.sum(v[m] ** 2))
-                g = 2 * _W_HARD * v * m * os2
-                np.add.at(G, (oa_, ok2), g)
-                np.add.at(G, (ob_, ok2), -g)
-                v = os2 * (P[ob_, ok2] - P[oa_, ok2]) - spt2
-                c += soft * _W_SPACE * float(np.sum(v ** 2))
-                g = 2 * soft * _W_SPACE * v * os2
-                np.add.at(G, (ob_, ok2), g)
-                np.add.at(G, (oa_, ok2), -g)
-            if ala.size:
-                v = P[ala, alk] - P[alb, alk] - aloff
-                c += soft * _W_ALIGN * float(np.sum(v ** 2))
-                np.add.at(G, (ala, alk), 2 * soft * _W_ALIGN * v)
-                np.add.at(G, (alb, alk), -2 * soft * _W_ALIGN * v)
-            if ca_.size:
-                D = P[ca_] - P[cb_]
-                d = np.sqrt(np.sum(D ** 2, axis=1) + cdz_ ** 2 + 1e-12)
-                v = d - cT_
-                m = v > 0
-                c += _W_HARD * float(np.sum(v[m] ** 2))
-                g = (2 * _W_HARD * v * m / d)[:, None] * D
-                np.add.at(G, ca_, g)
-                np.add.at(G, cb_, -g)
-            if sa_.size:
-                D = P[sa_] - P[sb_]
-                j = np.argmin(np.abs(D), axis=1)
-                r = np.arange(len(j))
-                v = D[r, j]
-                c += _W_HARD * float(np.sum(v ** 2))
-                np.add.at(G, (sa_, j), 2 * _W_HARD * v)
-                np.add.at(G, (sb_, j), -2 * _W_HARD * v)
-            if pa_.size:
-                D = P[pa_] - P[pb_]
-                v = np.abs(D) - plim
-                m = v > 0
-                c += _W_HARD * float(np.sum(v[m] ** 2)) + soft * _W_CENTRE * float(np.sum(D ** 2))
-                g = 2 * _W_HARD * v * m * np.where(D >= 0, 1.0, -1.0) + 2 * soft * _W_CENTRE * D
-                np.add.at(G, pa_, g)
-                np.add.at(G, pb_, -g)
-            if qa_.size:
-                D = P[qa_] - P[qb_]
-                px = qgx_ - np.abs(D[:, 0])
-                py = qgy_ - np.abs(D[:, 1])
-                m = (px > 0) & (py > 0)
-                if np.any(m):
-                    use_x = px <= py
-                    v = np.where(use_x, px, py) * m
-                    c += _W_HARD * float(np.sum(v ** 2))
-                    sgn = np.where(D >= 0, 1.0, -1.0)
-                    axis = np.where(use_x, 0, 1)
-                    g = -2 * _W_HARD * v * sgn[np.arange(len(v)), axis]
-                    np.add.at(G, (qa_, axis), g)
-                    np.add.at(G, (qb_, axis), -g)
-            if free_top.size:
-                D = P[free_top] - centre
-                c += pull * float(np.sum(D ** 2))
-                np.add.at(G, free_top, 2 * pull * D)
+            c, G = _penalty(terms, var, P, soft, pull, home)
             return c, G[var].ravel()
 
         # ---- starts
@@ -569,7 +518,11 @@ def solve_layout(
 
         def run(P0: np.ndarray, soft: float, pull: float = _W_PULL,
                 home: np.ndarray | None = None) -> tuple[tuple[int, int, int, float], np.ndarray]:
-            if var.size:
+            if var.size and home is not None:
+                # warm starts (repairs of a given layout) run natively: same cost, same algorithm,
+                # without NumPy's per-call overhead, which dominated the imagination time
+                P, pen, _, _ = native_problem().minimize(P0, var, lo, hi, soft, pull, home, max_iter)
+            elif var.size:
                 xr, pen = _minimize_box(lambda xv: cost(xv, P0, soft, pull, home), P0[var].ravel(),
                                         bounds_lo.ravel(), bounds_hi.ravel(), max_iter)
                 P = P0.copy()
@@ -762,6 +715,103 @@ def solve_layout(
         boxes[k] = np.array([s[0], s[1], s[2], x, cy, table.height + s[2] / 2, yw])
         poses[k] = Pose2D(float(x), float(cy), yw)
     return Layout(poses, boxes, unsat, overlaps, list(off_ids), anchor_id, table, attempts)
+
+
+def _penalty(t: Mapping[str, Any], var: np.ndarray, P: np.ndarray, soft: float, pull: float,
+             home: np.ndarray | None) -> tuple[float, np.ndarray]:
+    """The layout penalty at centres ``P`` (n, 2) and its gradient (n, 2): the NumPy reference.
+
+    ``t`` holds the term arrays (names as in ``cpp/include/sgbot/layout.hpp``, whose native twin
+    :class:`sgbot._core._LayoutProblem` serves the warm start); ``home`` (n, 2) or ``None`` is the
+    warm start, whose spring acts on the rows ``var``. This is the path that builds the dataset's
+    layouts: its arithmetic is kept as it was so that a regenerated dataset matches bit for bit.
+    """
+    oa_, ob_, ok2, os2, oc2, spt2 = (t["order_a"], t["order_b"], t["order_axis"], t["order_sign"],
+                                     t["order_clear"], t["order_space"])
+    ala, alb, alk, aloff = t["align_a"], t["align_b"], t["align_axis"], t["align_offset"]
+    ca_, cb_, cT_, cdz_ = t["close_a"], t["close_b"], t["close_limit"], t["close_dz"]
+    sa_, sb_ = t["sym_a"], t["sym_b"]
+    pa_, pb_, plim = t["support_a"], t["support_b"], t["support_limit"]
+    qa_, qb_, qgx_, qgy_ = t["pair_a"], t["pair_b"], t["pair_gap_x"], t["pair_gap_y"]
+    free_top, centre = t["pull_nodes"], t["centre"]
+    G = np.zeros_like(P)
+    c = 0.0
+    if home is not None:
+        D = P[var] - home[var]
+        c += _W_HOME * float(np.sum(D ** 2))
+        G[var] += 2 * _W_HOME * D
+    if oa_.size:
+        v = os2 * (P[oa_, ok2] - P[ob_, ok2]) + oc2
+        m = v > 0
+        c += _W_HARD * float(np.sum(v[m] ** 2))
+        g = 2 * _W_HARD * v * m * os2
+        np.add.at(G, (oa_, ok2), g)
+        np.add.at(G, (ob_, ok2), -g)
+        v = os2 * (P[ob_, ok2] - P[oa_, ok2]) - spt2
+        c += soft * _W_SPACE * float(np.sum(v ** 2))
+        g = 2 * soft * _W_SPACE * v * os2
+        np.add.at(G, (ob_, ok2), g)
+        np.add.at(G, (oa_, ok2), -g)
+    if ala.size:
+        v = P[ala, alk] - P[alb, alk] - aloff
+        c += soft * _W_ALIGN * float(np.sum(v ** 2))
+        np.add.at(G, (ala, alk), 2 * soft * _W_ALIGN * v)
+        np.add.at(G, (alb, alk), -2 * soft * _W_ALIGN * v)
+    if ca_.size:
+        D = P[ca_] - P[cb_]
+        d = np.sqrt(np.sum(D ** 2, axis=1) + cdz_ ** 2 + 1e-12)
+        v = d - cT_
+        m = v > 0
+        c += _W_HARD * float(np.sum(v[m] ** 2))
+        g = (2 * _W_HARD * v * m / d)[:, None] * D
+        np.add.at(G, ca_, g)
+        np.add.at(G, cb_, -g)
+    if sa_.size:
+        D = P[sa_] - P[sb_]
+        j = np.argmin(np.abs(D), axis=1)
+        r = np.arange(len(j))
+        v = D[r, j]
+        c += _W_HARD * float(np.sum(v ** 2))
+        np.add.at(G, (sa_, j), 2 * _W_HARD * v)
+        np.add.at(G, (sb_, j), -2 * _W_HARD * v)
+    if pa_.size:
+        D = P[pa_] - P[pb_]
+        v = np.abs(D) - plim
+        m = v > 0
+        c += _W_HARD * float(np.sum(v[m] ** 2)) + soft * _W_CENTRE * float(np.sum(D ** 2))
+        g = 2 * _W_HARD * v * m * np.where(D >= 0, 1.0, -1.0) + 2 * soft * _W_CENTRE * D
+        np.add.at(G, pa_, g)
+        np.add.at(G, pb_, -g)
+    if qa_.size:
+        D = P[qa_] - P[qb_]
+        px = qgx_ - np.abs(D[:, 0])
+        py = qgy_ - np.abs(D[:, 1])
+        m = (px > 0) & (py > 0)
+        if np.any(m):
+            use_x = px <= py
+            v = np.where(use_x, px, py) * m
+            c += _W_HARD * float(np.sum(v ** 2))
+            sgn = np.where(D >= 0, 1.0, -1.0)
+            axis = np.where(use_x, 0, 1)
+            g = -2 * _W_HARD * v * sgn[np.arange(len(v)), axis]
+            np.add.at(G, (qa_, axis), g)
+            np.add.at(G, (qb_, axis), -g)
+    if free_top.size:
+        D = P[free_top] - centre
+        c += pull * float(np.sum(D ** 2))
+        np.add.at(G, free_top, 2 * pull * D)
+    return c, G
+
+
+def _native_problem(n: int, t: Mapping[str, Any]) -> Any:
+    """The native twin (:class:`sgbot._core._LayoutProblem`) of the term arrays ``t`` of ``n`` nodes."""
+    from .. import _core
+
+    kw = {k: v for k, v in t.items() if k not in ("support_limit", "centre")}
+    lim = np.asarray(t["support_limit"], dtype=np.float64).reshape(-1, 2)
+    kw["support_limit_x"], kw["support_limit_y"] = lim[:, 0].copy(), lim[:, 1].copy()
+    kw["centre"] = (float(t["centre"][0]), float(t["centre"][1]))
+    return _core._LayoutProblem(n, (_W_HARD, _W_SPACE, _W_ALIGN, _W_CENTRE, _W_HOME), kw)
 
 
 def _minimize_box(
