@@ -302,6 +302,7 @@ def evaluate(data: str | Path | None, out: str | Path, *, train_records: Sequenc
         }
         big = [m for m, n in zip(ms, sizes) if n >= 8]
         res["imagine_ms_median_8_objects"] = float(np.median(big)) if big else None
+        res["scenes_8_objects"] = len(big)
         result[name] = res
         say(f"[eval] {name}: IoU {res['iou_mean']:.3f} (>0.25 {res['iou_gt_0.25']:.3f}, >0.5 {res['iou_gt_0.5']:.3f}), "
             f"centre {res['centre_error_m'] * 100:.2f} cm, size {res['size_error_m'] * 100:.2f} cm, "
