@@ -21,7 +21,10 @@ How it works (all bounded, all seeded):
    axis are aligned on the other with a seeded offset and spaced by about the gap; everything is
    pulled gently towards the anchor).  A projected L-BFGS runs from ``restarts`` seeded starts (ordered
    by the relations, or uniform), with at most ``max_iter`` iterations each; the best result
-   by (unsatisfied edges, overlaps, penalty) wins, and a perfect one stops the search.
+   by (unsatisfied edges, overlaps, penalty) wins, and a perfect one stops the search.  A warm start
+   (``start=``, the repair of a given layout) minimises the same penalty natively
+   (``cpp/src/layout.cpp``, ~7x faster); the seeded starts keep the NumPy optimiser, whose
+   arithmetic the dataset's layouts depend on bit for bit.
 4. ``symmetrical to`` edges are snapped to equal centres; the layout is judged with
    :func:`~sgbot.graph.geometry.satisfied`, and every edge that does not hold is reported with a
    reason (contradiction, an impossible support or proximity, no room on an axis, or the closest
