@@ -24,8 +24,7 @@ How it works (all bounded, all seeded):
    by (unsatisfied edges, overlaps, penalty) wins, and a perfect one stops the search.  A warm start
    (``start=``, the repair of a given layout) minimises the same penalty natively
    (``cpp/src/layout.cpp``; an 8-object repair 55.7 -> 8.7 ms, benchmarks/README.md); the seeded
-   starts keep the NumPy optimiser, whose
-   arithmetic the dataset's layouts depend on bit for bit.
+   starts keep the NumPy optimiser, whose arithmetic the dataset's layouts depend on bit for bit.
 4. ``symmetrical to`` edges are snapped to equal centres; the layout is judged with
    :func:`~sgbot.graph.geometry.satisfied`, and every edge that does not hold is reported with a
    reason (contradiction, an impossible support or proximity, no room on an axis, or the closest
