@@ -321,9 +321,6 @@ MatchResult match_impl(const PointsView& P_in, const PointsView& Q_in, const std
   const Points3 P = P_in.rowwise() - cP;
   const Points3 Q = Q_in.rowwise() - cQ;
   const BucketGrid<3> grid(Q.data(), Q.rows(), 3);
-  // The cache serves the coarse stage's wider pairing distance too.
-  const NearestCellCache cache(grid, o.max_correspondence_distance * std::max(1.0, o.coarse_distance_factor));
-  const Aligner aligner(grid, cache, o);
 
   const std::vector<int> distinct = distinct_rotations(seeds);
   std::vector<Candidate> candidates(distinct.size());
@@ -331,6 +328,22 @@ MatchResult match_impl(const PointsView& P_in, const PointsView& Q_in, const std
     candidates[c].seed = distinct[c];
     candidates[c].state.R = seeds[static_cast<std::size_t>(distinct[c])];
   }
+
+  // One nearest-cell cache (and aligner) per worker thread, each made by its worker on first use.
+  // Cells are written as they are first visited; two threads writing one shared table fought over
+  // its cache lines (each refined seed ran ~15 % slower on 2 threads). A cell's value does not
+  // depend on who fills it, so results do not depend on the thread count. The cache serves the
+  // coarse stage's wider pairing distance too.
+  const double cache_distance = o.max_correspondence_distance * std::max(1.0, o.coarse_distance_factor);
+  std::vector<std::unique_ptr<NearestCellCache>> caches(worker_count(candidates.size(), num_threads));
+  std::vector<std::unique_ptr<Aligner>> aligners(caches.size());
+  auto aligner_of = [&](std::size_t worker) -> const Aligner& {
+    if (!aligners[worker]) {
+      caches[worker] = std::make_unique<NearestCellCache>(grid, cache_distance);
+      aligners[worker] = std::make_unique<Aligner>(grid, *caches[worker], o);
+    }
+    return *aligners[worker];
+  };
 
   // Coarse stage: approximate correspondences on farthest-point samples of P; keep the best few.
   const bool coarse = o.coarse_iterations > 0 && o.refine_top > 0 &&
@@ -344,7 +357,8 @@ MatchResult match_impl(const PointsView& P_in, const PointsView& Q_in, const std
     } else {
       sample = P;
     }
-    parallel_for(candidates.size(), num_threads, [&](std::size_t c) {
+    parallel_for_workers(candidates.size(), num_threads, [&](std::size_t c, std::size_t worker) {
+      const Aligner& aligner = aligner_of(worker);
       aligner.run(candidates[c].state, sample, o.coarse_iterations, Search::kCoarse);
       candidates[c].eval = aligner.evaluate(candidates[c].state, sample, Search::kCoarse);
     });
@@ -356,7 +370,8 @@ MatchResult match_impl(const PointsView& P_in, const PointsView& Q_in, const std
   // Refinement on all of P: approximate correspondences until they settle, then exact ones. (Sharing
   // each iteration's points between threads instead was slower: one iteration is ~50 us of work, less
   // than a hand-off between blocking threads costs here.)
-  parallel_for(candidates.size(), num_threads, [&](std::size_t c) {
+  parallel_for_workers(candidates.size(), num_threads, [&](std::size_t c, std::size_t worker) {
+    const Aligner& aligner = aligner_of(worker);
     IcpState& s = candidates[c].state;
     aligner.run(s, P, std::min(o.max_iterations, kApproximateIterations), Search::kApproximate);
     aligner.run(s, P, o.max_iterations, Search::kExact);

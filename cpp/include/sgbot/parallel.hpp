@@ -23,22 +23,29 @@ inline int resolve_threads(int num_threads) {
   return hw == 0 ? 1 : static_cast<int>(hw);
 }
 
-/// Calls fn(i) for every i in [0, n) on up to `num_threads` threads (the caller's thread included).
-/// The first exception thrown by any item is rethrown after all threads have joined.
+/// How many threads parallel_for uses for n items: min(resolve_threads(num_threads), n), at least 1.
+inline std::size_t worker_count(std::size_t n, int num_threads) {
+  return std::max<std::size_t>(1, std::min<std::size_t>(static_cast<std::size_t>(resolve_threads(num_threads)), n));
+}
+
+/// Calls fn(i, worker) for every i in [0, n) on worker_count(n, num_threads) threads (the caller's
+/// thread is worker 0), so that items can use per-worker scratch state. Which worker runs which item
+/// varies from run to run: results must not depend on it. The first exception thrown by any item is
+/// rethrown after all threads have joined.
 template <class Fn>
-void parallel_for(std::size_t n, int num_threads, Fn&& fn) {
-  const std::size_t workers = std::min<std::size_t>(static_cast<std::size_t>(resolve_threads(num_threads)), n);
+void parallel_for_workers(std::size_t n, int num_threads, Fn&& fn) {
+  const std::size_t workers = worker_count(n, num_threads);
   if (workers <= 1) {
-    for (std::size_t i = 0; i < n; ++i) fn(i);
+    for (std::size_t i = 0; i < n; ++i) fn(i, std::size_t{0});
     return;
   }
   std::atomic<std::size_t> next{0};
   std::exception_ptr error;
   std::mutex error_mutex;
-  auto work = [&]() {
+  auto work = [&](std::size_t worker) {
     for (std::size_t i = next.fetch_add(1); i < n; i = next.fetch_add(1)) {
       try {
-        fn(i);
+        fn(i, worker);
       } catch (...) {
         std::lock_guard<std::mutex> lock(error_mutex);
         if (!error) error = std::current_exception();
@@ -48,10 +55,17 @@ void parallel_for(std::size_t n, int num_threads, Fn&& fn) {
   };
   std::vector<std::thread> threads;
   threads.reserve(workers - 1);
-  for (std::size_t t = 1; t < workers; ++t) threads.emplace_back(work);
-  work();
+  for (std::size_t t = 1; t < workers; ++t) threads.emplace_back(work, t);
+  work(0);
   for (auto& thread : threads) thread.join();
   if (error) std::rethrow_exception(error);
+}
+
+/// Calls fn(i) for every i in [0, n) on up to `num_threads` threads (the caller's thread included).
+/// The first exception thrown by any item is rethrown after all threads have joined.
+template <class Fn>
+void parallel_for(std::size_t n, int num_threads, Fn&& fn) {
+  parallel_for_workers(n, num_threads, [&fn](std::size_t i, std::size_t) { fn(i); });
 }
 
 }  // namespace sgbot
