@@ -8,8 +8,15 @@
 
 #include <algorithm>
 #include <atomic>
-#include <memory>
+#include <chrono>
 #include <cmath>
+#include <condition_variable>
+#include <ctime>
+#include <exception>
+#include <functional>
+#include <memory>
+#include <mutex>
+#include <thread>
 #include <numeric>
 #include <stdexcept>
 #include <string>
@@ -150,11 +157,157 @@ class NearestCellCache {
   std::unique_ptr<std::atomic<std::int32_t>[]> slots_;
 };
 
+// Sums of one correspondence pass: what the closed-form (Kabsch) solve and the convergence test need.
+struct Sums {
+  Eigen::Vector3d p = Eigen::Vector3d::Zero(), q = Eigen::Vector3d::Zero();
+  Eigen::Matrix3d pq = Eigen::Matrix3d::Zero();
+  double d2 = 0.0;
+  Index pairs = 0;
+  bool changed = false;
+
+  Sums& operator+=(const Sums& o) {
+    p += o.p;
+    q += o.q;
+    pq += o.pq;
+    d2 += o.d2;
+    pairs += o.pairs;
+    changed |= o.changed;
+    return *this;
+  }
+};
+
+// Points per chunk of one correspondence pass: the unit of work threads share within an ICP
+// iteration. Chunk sums are added in chunk order, so a pass gives the same sums whoever computed
+// which chunk, on any number of threads.
+constexpr Index kChunkPoints = 64;
+
+// Share of the coarse stage's wall time its workers must have spent on the CPU for the refinement to
+// share passes between threads (idle machine: ~0.95 or more; the other core busy: ~0.5-0.75).
+constexpr double kFreeCoreShare = 0.85;
+
+// CPU time of the calling thread, seconds.
+double thread_cpu_seconds() {
+  timespec ts{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
+}
+
+// The refinement's workers. Each refines whole seeds while there are seeds left; a worker with none
+// left then helps the seeds still running, chunk by chunk of their passes. Without it the slowest
+// of the 3 refined seeds (often half of the refinement's work) set the wall time on 2 threads. The
+// owner of a pass publishes it only while a helper is idle (otherwise a pass costs one atomic load
+// more), computes chunks itself too, and waits only for chunks a helper has claimed. A waiting
+// thread yields for at most kSpin (the next pass of the tail comes within ~0.1 ms, and waking a
+// blocked thread costs tens of microseconds on a VM), then blocks: never a long spin, since the
+// other core may be busy with other work.
+class Team {
+ public:
+  // `sharing`: whether passes are offered at all (the caller turns it off when its threads did not
+  // get their cores to themselves in the coarse stage).
+  Team(std::size_t seeds, bool sharing) : unfinished_(seeds), sharing_(sharing) {}
+
+  // Runs fn(0) ... fn(chunks - 1), sharing them with idle helpers; returns when all are done.
+  void share(int chunks, const std::function<void(int)>& fn) {
+    Job job;
+    job.fn = &fn;
+    job.chunks = chunks;
+    bool published = false;
+    if (chunks > 1 && idle_.load(std::memory_order_acquire) > 0 && sharing_.load(std::memory_order_acquire)) {
+      std::lock_guard<std::mutex> lock(mutex_);
+      open_.push_back(&job);
+      published_.fetch_add(1, std::memory_order_acq_rel);
+      published = true;
+      work_.notify_all();
+    }
+    for (int j = job.next.fetch_add(1); j < chunks; j = job.next.fetch_add(1)) {
+      fn(j);
+      job.done.fetch_add(1, std::memory_order_acq_rel);
+    }
+    if (!published) return;
+    auto all_done = [&] {
+      return job.done.load(std::memory_order_acquire) == chunks && job.helpers.load(std::memory_order_acquire) == 0;
+    };
+    briefly_wait_for(all_done);
+    std::unique_lock<std::mutex> lock(mutex_);
+    open_.erase(std::find(open_.begin(), open_.end(), &job));  // every chunk is claimed: nothing left to offer
+    finished_.wait(lock, all_done);
+  }
+
+  // A seed's refinement ended (helpers stop when none is left).
+  void seed_finished() {
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (unfinished_.fetch_sub(1, std::memory_order_acq_rel) == 1) work_.notify_all();
+  }
+
+  // Helps the passes of other workers until every seed is finished.
+  void help() {
+    std::unique_lock<std::mutex> lock(mutex_);
+    idle_.fetch_add(1, std::memory_order_acq_rel);
+    for (;;) {
+      Job* job = nullptr;
+      for (Job* candidate : open_)
+        if (candidate->next.load(std::memory_order_relaxed) < candidate->chunks) job = candidate;
+      if (job) {
+        job->helpers.fetch_add(1, std::memory_order_acq_rel);
+        lock.unlock();
+        const double cpu0 = thread_cpu_seconds();
+        const auto wall0 = std::chrono::steady_clock::now();
+        for (int j = job->next.fetch_add(1); j < job->chunks; j = job->next.fetch_add(1)) {
+          (*job->fn)(j);
+          job->done.fetch_add(1, std::memory_order_acq_rel);
+        }
+        // Descheduled while holding a chunk (the owner waited for it): another process wants
+        // this core, so stop offering passes for the rest of this match.
+        const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count();
+        if (wall - (thread_cpu_seconds() - cpu0) > kPreempted) sharing_.store(false, std::memory_order_release);
+        lock.lock();
+        job->helpers.fetch_sub(1, std::memory_order_acq_rel);
+        finished_.notify_all();
+        continue;
+      }
+      const std::uint64_t seen = published_.load(std::memory_order_acquire);
+      auto news = [&] {
+        return published_.load(std::memory_order_acquire) != seen || unfinished_.load(std::memory_order_acquire) == 0;
+      };
+      lock.unlock();
+      briefly_wait_for(news);
+      lock.lock();
+      if (unfinished_.load(std::memory_order_acquire) == 0) break;
+      work_.wait(lock, news);
+    }
+    idle_.fetch_sub(1, std::memory_order_acq_rel);
+  }
+
+ private:
+  static constexpr std::chrono::microseconds kSpin{50};
+  static constexpr double kPreempted = 200e-6;  // seconds of wall time not spent on the CPU
+
+  template <class Predicate>
+  static void briefly_wait_for(Predicate ready) {
+    const auto until = std::chrono::steady_clock::now() + kSpin;
+    while (!ready() && std::chrono::steady_clock::now() < until) std::this_thread::yield();
+  }
+
+  struct Job {
+    const std::function<void(int)>* fn = nullptr;
+    int chunks = 0;
+    std::atomic<int> next{0}, done{0}, helpers{0};
+  };
+  std::mutex mutex_;
+  std::condition_variable work_, finished_;
+  std::vector<Job*> open_;
+  std::atomic<std::size_t> unfinished_;
+  std::atomic<std::uint64_t> published_{0};
+  std::atomic<int> idle_{0};
+  std::atomic<bool> sharing_;
+};
+
 // Pose and per-point correspondence hints of one ICP run.
 struct IcpState {
   Eigen::Matrix3d R = Eigen::Matrix3d::Identity();
   Eigen::Vector3d t = Eigen::Vector3d::Zero();
   std::vector<std::int32_t> hint;  // per source point: grid slot of its last correspondence, -1 if none
+  std::vector<Sums> chunk_sums;    // scratch of one pass, per chunk of points
   int iterations = 0;
   bool converged = false;
 };
@@ -164,15 +317,6 @@ struct Evaluation {
 };
 
 enum class Search { kCoarse, kApproximate, kExact };
-
-// Sums of one correspondence pass: what the closed-form (Kabsch) solve and the convergence test need.
-struct Sums {
-  Eigen::Vector3d p = Eigen::Vector3d::Zero(), q = Eigen::Vector3d::Zero();
-  Eigen::Matrix3d pq = Eigen::Matrix3d::Zero();
-  double d2 = 0.0;
-  Index pairs = 0;
-  bool changed = false;
-};
 
 // Approximate correspondences are piecewise constant and can flip between two sets forever, so their
 // stage stops at a looser tolerance or this cap; the exact stage then converges properly.
@@ -207,29 +351,48 @@ class Aligner {
     return grid_.nearest_slot(x, d2_max_, candidate);
   }
 
-  // Point-to-point ICP of the rows of `source` for up to `iterations` steps.
-  void run(IcpState& s, const Points3& source, int iterations, Search search) const {
+  // Point-to-point ICP of the rows of `source` for up to `iterations` steps; `team` (or null) shares
+  // the passes with idle workers.
+  void run(IcpState& s, const Points3& source, int iterations, Search search, Team* team = nullptr) const {
     const Index n = source.rows();
     if (static_cast<Index>(s.hint.size()) != n) s.hint.assign(static_cast<std::size_t>(n), -1);
+    const int chunks = static_cast<int>((n + kChunkPoints - 1) / kChunkPoints);
+    s.chunk_sums.resize(static_cast<std::size_t>(chunks));
+    // One chunk of a pass: its points' correspondences (hints updated) and their sums.
+    // (Locals, not captured references: the hint stores could alias them and force reloads.)
+    const std::function<void(int)> chunk = [this, &s, &source, n, search](int j) {
+      Sums part;
+      const Eigen::Matrix3d R = s.R;
+      const Eigen::Vector3d t = s.t;
+      std::int32_t* const hint = s.hint.data();
+      const Index end = std::min(n, (j + 1) * kChunkPoints);
+      for (Index i = j * kChunkPoints; i < end; ++i) {
+        const Eigen::Vector3d p = source.row(i).transpose();
+        const auto hit = correspondence(R * p + t, hint[i], search);
+        part.changed |= hint[i] != hit.index;
+        hint[i] = hit.index;
+        if (hit.index < 0) continue;
+        const Eigen::Vector3d q = grid_.slot_point(hit.index);
+        part.d2 += hit.distance_sq;
+        part.p += p;
+        part.q += q;
+        part.pq.noalias() += p * q.transpose();
+        ++part.pairs;
+      }
+      s.chunk_sums[static_cast<std::size_t>(j)] = part;
+    };
     s.converged = false;
     double previous_score = 0.0;
     for (int it = 0; it < iterations; ++it) {
       // One pass: every point's correspondence, and the sums the closed-form solve needs.
+      if (team) {
+        team->share(chunks, chunk);
+      } else {
+        for (int j = 0; j < chunks; ++j) chunk(j);
+      }
       Sums total;
       total.changed = it == 0;
-      for (Index i = 0; i < n; ++i) {
-        const Eigen::Vector3d p = source.row(i).transpose();
-        const auto hit = correspondence(s.R * p + s.t, s.hint[static_cast<std::size_t>(i)], search);
-        total.changed |= s.hint[static_cast<std::size_t>(i)] != hit.index;
-        s.hint[static_cast<std::size_t>(i)] = hit.index;
-        if (hit.index < 0) continue;
-        const Eigen::Vector3d q = grid_.slot_point(hit.index);
-        total.d2 += hit.distance_sq;
-        total.p += p;
-        total.q += q;
-        total.pq.noalias() += p * q.transpose();
-        ++total.pairs;
-      }
+      for (const Sums& part : s.chunk_sums) total += part;
       const Index pairs = total.pairs;
       ++s.iterations;
       if (pairs < 3) return;  // nothing left to pull on: keep the pose, not converged
@@ -346,6 +509,7 @@ MatchResult match_impl(const PointsView& P_in, const PointsView& Q_in, const std
   };
 
   // Coarse stage: approximate correspondences on farthest-point samples of P; keep the best few.
+  bool cores_free = true;
   const bool coarse = o.coarse_iterations > 0 && o.refine_top > 0 &&
                       static_cast<std::size_t>(o.refine_top) < candidates.size();
   if (coarse) {
@@ -357,26 +521,62 @@ MatchResult match_impl(const PointsView& P_in, const PointsView& Q_in, const std
     } else {
       sample = P;
     }
+    std::vector<double> cpu(caches.size(), 0.0), wall(caches.size(), 0.0);
     parallel_for_workers(candidates.size(), num_threads, [&](std::size_t c, std::size_t worker) {
+      const double cpu0 = caches.size() > 1 ? thread_cpu_seconds() : 0.0;
+      const auto wall0 = std::chrono::steady_clock::now();
       const Aligner& aligner = aligner_of(worker);
       aligner.run(candidates[c].state, sample, o.coarse_iterations, Search::kCoarse);
       candidates[c].eval = aligner.evaluate(candidates[c].state, sample, Search::kCoarse);
+      if (caches.size() > 1) {
+        cpu[worker] += thread_cpu_seconds() - cpu0;
+        wall[worker] += std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count();
+      }
     });
+    // Did the workers have their cores to themselves? (Under load they run ~half the time.)
+    const double cpu_sum = std::accumulate(cpu.begin(), cpu.end(), 0.0);
+    const double wall_sum = std::accumulate(wall.begin(), wall.end(), 0.0);
+    cores_free = wall_sum <= 0.0 || cpu_sum >= kFreeCoreShare * wall_sum;
     std::sort(candidates.begin(), candidates.end(), better);
     candidates.resize(static_cast<std::size_t>(o.refine_top));
     for (auto& c : candidates) c.state.hint.clear();  // hints were per sample point
   }
 
-  // Refinement on all of P: approximate correspondences until they settle, then exact ones. (Sharing
-  // each iteration's points between threads instead was slower: one iteration is ~50 us of work, less
-  // than a hand-off between blocking threads costs here.)
-  parallel_for_workers(candidates.size(), num_threads, [&](std::size_t c, std::size_t worker) {
-    const Aligner& aligner = aligner_of(worker);
-    IcpState& s = candidates[c].state;
-    aligner.run(s, P, std::min(o.max_iterations, kApproximateIterations), Search::kApproximate);
-    aligner.run(s, P, o.max_iterations, Search::kExact);
-    candidates[c].eval = aligner.evaluate(s, P, Search::kExact);
-  });
+  // Refinement on all of P: approximate correspondences until they settle, then exact ones. Seeds
+  // run on the workers in parallel; a worker with no seed left helps the others (see Team).
+  {
+    const std::size_t workers = worker_count(candidates.size(), num_threads);
+    // Sharing passes pays only while the helpers have a core each: a helper descheduled while it
+    // holds a chunk stalls the owner (with the other core busy, 2 threads took 31 ms per match
+    // against 27 ms on 1). Results are the same either way.
+    Team team(candidates.size(), cores_free);
+    std::atomic<std::size_t> next{0};
+    std::exception_ptr error;
+    std::mutex error_mutex;
+    auto work = [&](std::size_t worker) {
+      Team* shared = workers > 1 ? &team : nullptr;
+      for (std::size_t c = next.fetch_add(1); c < candidates.size(); c = next.fetch_add(1)) {
+        try {
+          const Aligner& aligner = aligner_of(worker);
+          IcpState& s = candidates[c].state;
+          aligner.run(s, P, std::min(o.max_iterations, kApproximateIterations), Search::kApproximate, shared);
+          aligner.run(s, P, o.max_iterations, Search::kExact, shared);
+          candidates[c].eval = aligner.evaluate(s, P, Search::kExact);
+        } catch (...) {
+          std::lock_guard<std::mutex> lock(error_mutex);
+          if (!error) error = std::current_exception();
+        }
+        team.seed_finished();
+      }
+      if (shared) team.help();
+    };
+    std::vector<std::thread> threads;
+    threads.reserve(workers - 1);
+    for (std::size_t t = 1; t < workers; ++t) threads.emplace_back(work, t);
+    work(0);
+    for (auto& thread : threads) thread.join();
+    if (error) std::rethrow_exception(error);
+  }
   const Candidate& best = *std::min_element(candidates.begin(), candidates.end(), better);
 
   MatchResult r;

@@ -60,6 +60,27 @@ TEST(Match, IdenticalForOneAndTwoThreads) {
   EXPECT_EQ(batch[1].T, a.T);
 }
 
+TEST(Match, IdenticalForAnyThreadCountWithHelpers) {
+  // 2-6 threads on 3 refined seeds: workers without a seed help the others chunk by chunk, in
+  // whatever order the scheduler gives; the result must not change, run after run.
+  for (std::uint32_t trial = 0; trial < 4; ++trial) {
+    const Points3 Q = test::blob(2048, 40 + trial);
+    const Points3 P = test::apply(test::pose(0.5 * trial, 1.0 - trial, 0.3, Eigen::Vector3d(0.02, 0.01, -0.03)),
+                                  Q.topRows(900 + 50 * trial));
+    MatchOptions one;
+    const auto a = match(view_points(P.data(), P.rows()), view_points(Q.data(), Q.rows()), paper_grid(), one);
+    for (int threads = 2; threads <= 6; ++threads)
+      for (int repeat = 0; repeat < 3; ++repeat) {
+        MatchOptions many;
+        many.num_threads = threads;
+        const auto b = match(view_points(P.data(), P.rows()), view_points(Q.data(), Q.rows()), paper_grid(), many);
+        ASSERT_EQ(a.T, b.T) << "trial " << trial << ", " << threads << " threads";
+        ASSERT_EQ(a.score, b.score);
+        ASSERT_EQ(a.iterations, b.iterations);
+      }
+  }
+}
+
 TEST(Match, DegenerateInputsAreErrorsOrWellDefined) {
   const Points3 Q = test::blob(100, 33);
   const Points3 empty(0, 3);
