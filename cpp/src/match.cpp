@@ -16,10 +16,10 @@
 #include <functional>
 #include <memory>
 #include <mutex>
-#include <thread>
 #include <numeric>
 #include <stdexcept>
 #include <string>
+#include <thread>
 
 namespace sgbot {
 

@@ -170,7 +170,9 @@ def match(P: np.ndarray, Q: np.ndarray, *, seeds: str | np.ndarray = "euler125",
             centroid lies centimetres off the object's; the wider pairing pulls that in) ...
         refine_top: ... and the best ``refine_top`` of them run to convergence on all of P
             (0 refines every seed).
-        num_threads: threads over seeds (0 = all hardware threads). Results do not depend on it.
+        num_threads: threads over seeds, and over the points of the last seeds still refining
+            (0 = all hardware threads; a waiting thread yields for at most 50 us, then blocks).
+            Results do not depend on it.
         T_init: optional (4, 4) initial guess of ``T_goal_initial``. P is moved by it first and the
             seeds then turn it about its centroid *without* moving it onto Q's centroid, so
             ``seeds="identity"`` refines the guess; the result still maps the original P onto Q.
