@@ -75,7 +75,7 @@ case "$job" in
     OMP_NUM_THREADS=2 "$py" -m pytest -q -p no:cacheprovider
     ;;
   bench)
-    "$py" -m pip install -q small-gicp scipy
+    "$py" -m pip install -q small-gicp scipy python-fcl
     configure build/cpp-bench -DSGBOT_BUILD_BENCHMARKS=ON -DSGBOT_BUILD_TESTS=OFF
     build/cpp-bench/benchmarks/sgbot_bench
     "$py" benchmarks/bench_match.py --native-binary build/cpp-bench/benchmarks/sgbot_bench_cases
