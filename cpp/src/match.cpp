@@ -550,31 +550,29 @@ MatchResult match_impl(const PointsView& P_in, const PointsView& Q_in, const std
     // holds a chunk stalls the owner (with the other core busy, 2 threads took 31 ms per match
     // against 27 ms on 1). Results are the same either way.
     Team team(candidates.size(), cores_free);
-    std::atomic<std::size_t> next{0};
+    Team* shared = workers > 1 ? &team : nullptr;
     std::exception_ptr error;
     std::mutex error_mutex;
-    auto work = [&](std::size_t worker) {
-      Team* shared = workers > 1 ? &team : nullptr;
-      for (std::size_t c = next.fetch_add(1); c < candidates.size(); c = next.fetch_add(1)) {
-        try {
-          const Aligner& aligner = aligner_of(worker);
-          IcpState& s = candidates[c].state;
-          aligner.run(s, P, std::min(o.max_iterations, kApproximateIterations), Search::kApproximate, shared);
-          aligner.run(s, P, o.max_iterations, Search::kExact, shared);
-          candidates[c].eval = aligner.evaluate(s, P, Search::kExact);
-        } catch (...) {
-          std::lock_guard<std::mutex> lock(error_mutex);
-          if (!error) error = std::current_exception();
-        }
-        team.seed_finished();
-      }
-      if (shared) team.help();
-    };
-    std::vector<std::thread> threads;
-    threads.reserve(workers - 1);
-    for (std::size_t t = 1; t < workers; ++t) threads.emplace_back(work, t);
-    work(0);
-    for (auto& thread : threads) thread.join();
+    parallel_for_workers(
+        candidates.size(), num_threads,
+        [&](std::size_t c, std::size_t worker) {
+          // Every seed must reach seed_finished (the helpers wait for all of them), so errors are
+          // kept here rather than stopping the loop.
+          try {
+            const Aligner& aligner = aligner_of(worker);
+            IcpState& s = candidates[c].state;
+            aligner.run(s, P, std::min(o.max_iterations, kApproximateIterations), Search::kApproximate, shared);
+            aligner.run(s, P, o.max_iterations, Search::kExact, shared);
+            candidates[c].eval = aligner.evaluate(s, P, Search::kExact);
+          } catch (...) {
+            std::lock_guard<std::mutex> lock(error_mutex);
+            if (!error) error = std::current_exception();
+          }
+          team.seed_finished();
+        },
+        [&](std::size_t) {
+          if (shared) team.help();
+        });
     if (error) std::rethrow_exception(error);
   }
   const Candidate& best = *std::min_element(candidates.begin(), candidates.end(), better);

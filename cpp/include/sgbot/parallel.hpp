@@ -12,6 +12,7 @@
 #include <exception>
 #include <mutex>
 #include <thread>
+#include <utility>
 #include <vector>
 
 namespace sgbot {
@@ -29,16 +30,13 @@ inline std::size_t worker_count(std::size_t n, int num_threads) {
 }
 
 /// Calls fn(i, worker) for every i in [0, n) on worker_count(n, num_threads) threads (the caller's
-/// thread is worker 0), so that items can use per-worker scratch state. Which worker runs which item
-/// varies from run to run: results must not depend on it. The first exception thrown by any item is
-/// rethrown after all threads have joined.
-template <class Fn>
-void parallel_for_workers(std::size_t n, int num_threads, Fn&& fn) {
+/// thread is worker 0), so that items can use per-worker scratch state; then, on a worker that finds
+/// no item left, when_idle(worker) (e.g. to help items still running) before the threads join. Which
+/// worker runs which item varies from run to run: results must not depend on it. The first exception
+/// thrown by any item stops the claiming of new items and is rethrown after all threads have joined.
+template <class Fn, class Idle>
+void parallel_for_workers(std::size_t n, int num_threads, Fn&& fn, Idle&& when_idle) {
   const std::size_t workers = worker_count(n, num_threads);
-  if (workers <= 1) {
-    for (std::size_t i = 0; i < n; ++i) fn(i, std::size_t{0});
-    return;
-  }
   std::atomic<std::size_t> next{0};
   std::exception_ptr error;
   std::mutex error_mutex;
@@ -52,13 +50,23 @@ void parallel_for_workers(std::size_t n, int num_threads, Fn&& fn) {
         next.store(n);
       }
     }
+    when_idle(worker);
   };
-  std::vector<std::thread> threads;
-  threads.reserve(workers - 1);
-  for (std::size_t t = 1; t < workers; ++t) threads.emplace_back(work, t);
-  work(0);
-  for (auto& thread : threads) thread.join();
+  if (workers <= 1) {
+    work(0);
+  } else {
+    std::vector<std::thread> threads;
+    threads.reserve(workers - 1);
+    for (std::size_t t = 1; t < workers; ++t) threads.emplace_back(work, t);
+    work(0);
+    for (auto& thread : threads) thread.join();
+  }
   if (error) std::rethrow_exception(error);
+}
+
+template <class Fn>
+void parallel_for_workers(std::size_t n, int num_threads, Fn&& fn) {
+  parallel_for_workers(n, num_threads, std::forward<Fn>(fn), [](std::size_t) {});
 }
 
 /// Calls fn(i) for every i in [0, n) on up to `num_threads` threads (the caller's thread included).
