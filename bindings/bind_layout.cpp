@@ -34,13 +34,6 @@ layout::Centres centres_arg(const py::array& a, std::int64_t n, const char* name
   return c;
 }
 
-py::array_t<double> centres_out(const layout::Centres& c) {
-  py::array_t<double> out({static_cast<py::ssize_t>(c.rows()), py::ssize_t{2}});
-  auto w = out.mutable_unchecked<2>();
-  for (py::ssize_t i = 0; i < c.rows(); ++i) w(i, 0) = c(i, 0), w(i, 1) = c(i, 1);
-  return out;
-}
-
 struct Problem {
   layout::Terms terms;
   layout::Weights weights;
@@ -101,7 +94,7 @@ void bind_layout(py::module_& m) {
             if (!home.is_none()) h = centres_arg(home.cast<py::array>(), n, "home");
             layout::Centres G;
             const double f = layout::cost(p.terms, p.weights, soft, pull, c, home.is_none() ? nullptr : &h, variable, &G);
-            return py::make_tuple(f, centres_out(G));
+            return py::make_tuple(f, to_numpy(std::move(G)));
           },
           py::arg("P"), py::arg("soft"), py::arg("pull"), py::arg("home"), py::arg("variable"))
       .def(
@@ -121,7 +114,7 @@ void bind_layout(py::module_& m) {
               r = layout::minimize(p.terms, p.weights, soft, pull, c, home.is_none() ? nullptr : &h, variable, l, u,
                                    opt);
             }
-            return py::make_tuple(centres_out(r.P), r.cost, r.iterations, r.evaluations);
+            return py::make_tuple(to_numpy(std::move(r.P)), r.cost, r.iterations, r.evaluations);
           },
           py::arg("P0"), py::arg("variable"), py::arg("lo"), py::arg("hi"), py::arg("soft"), py::arg("pull"),
           py::arg("home"), py::arg("max_iter"));

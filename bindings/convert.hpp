@@ -57,11 +57,14 @@ Eigen::Matrix<double, Rows, Cols> matrix_arg(const py::array& a, const char* nam
   return m;
 }
 
-/// Hands a matrix to NumPy without copying: the capsule owns the moved matrix.
-inline py::array_t<double> to_numpy(Points3&& points) {
-  auto* owned = new Points3(std::move(points));
-  py::capsule free_when_done(owned, [](void* p) { delete static_cast<Points3*>(p); });
-  return py::array_t<double>({static_cast<py::ssize_t>(owned->rows()), py::ssize_t{3}}, owned->data(),
+/// Hands an (N, Cols) row-major matrix (points, table-plane centres) to NumPy without copying: the
+/// capsule owns the moved matrix.
+template <int Cols>
+py::array_t<double> to_numpy(Eigen::Matrix<double, Eigen::Dynamic, Cols, Eigen::RowMajor>&& rows) {
+  using Matrix = Eigen::Matrix<double, Eigen::Dynamic, Cols, Eigen::RowMajor>;
+  auto* owned = new Matrix(std::move(rows));
+  py::capsule free_when_done(owned, [](void* p) { delete static_cast<Matrix*>(p); });
+  return py::array_t<double>({static_cast<py::ssize_t>(owned->rows()), py::ssize_t{Cols}}, owned->data(),
                              free_when_done);
 }
 
