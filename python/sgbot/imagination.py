@@ -370,6 +370,11 @@ class Imaginer:
         rules: commonsense rules for ``graph=None`` (a table, a JSON path, or ``None``: shipped).
         keep_anchor_yaw: passed to :func:`anchor_scene`.
 
+    Where the imagined scene stands on the table comes from ``anchor_scene`` (the observed
+    anchor keeps its place): a graph model trained in the ``"centroid"`` frame (the shipped one,
+    :attr:`~sgbot.models.graph2box.GraphConfig.frame`) predicts the layout around the table
+    centre, so without that fix-up its scene stays centred on the table.
+
     Raises:
         sgbot.models.checkpoints.CheckpointError: a weight file is missing, corrupt or does not
             match (the message names the file and the command that makes it).
@@ -571,6 +576,7 @@ class Imaginer:
         t_end = time.perf_counter()
         meta = {
             "seed": seed, "dummy": self.dummy, "anchor": anchor, "fixups": meta_fix,
+            "frame": self.graph_model.config.frame,
             "graph_source": "commonsense" if graph is None else "given",
             "weights": None if self.weights_dir is None else str(self.weights_dir), "versions": dict(self.versions),
             "prior_observed": sorted(int(t.node_ids[i]) for i in np.flatnonzero(has_prior)),

@@ -170,6 +170,9 @@ def test_config_checks():
         GraphConfig(kl_weight=-1.0)
     with pytest.raises(ValueError, match="use_prior"):
         GraphConfig(use_prior=1)  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="frame"):
+        GraphConfig(frame="anchor")
+    assert GraphConfig.from_dict({k: v for k, v in TINY.to_dict().items() if k != "frame"}).frame == "table"
 
 
 def test_graph_sample_from_toy_records():
@@ -197,6 +200,21 @@ def test_graph_sample_from_toy_records():
     assert s["has_prior"].sum() == 1
     with pytest.raises(ValueError, match="alpha"):
         graph_sample(r, alpha={}, beta=beta, table=r.table, code_dim=6)
+    with pytest.raises(ValueError, match="frame"):
+        graph_sample(r, alpha=alpha, beta=beta, table=r.table, code_dim=6, frame="anchor")
+
+    # centroid frame: the same scene moved so that its objects' mean (cx, cy) is 0; the table
+    # node moves with them, heights and sizes stay
+    c = graph_sample(r, alpha=alpha, beta=beta, table=r.table, code_dim=6, frame="centroid")
+    m = s["obj_mask"]
+    centre = np.mean([[r.goal.boxes[n][3] - r.table.cx, r.goal.boxes[n][4] - r.table.cy] for n in objs], axis=0)
+    np.testing.assert_allclose(c["boxes"][m][:, 3:5].mean(0), 0.0, atol=1e-6)
+    placed = s["classes"] != vocab.SCENE_CLASS_ID
+    np.testing.assert_allclose(c["boxes"][placed, 3:5], s["boxes"][placed, 3:5] - centre, atol=1e-6)
+    np.testing.assert_array_equal(c["boxes"][~placed], s["boxes"][~placed])
+    table_rows = [i for i, k in enumerate(s["classes"].tolist()) if k == vocab.class_id("support_table")]
+    assert table_rows and np.abs(c["boxes"][table_rows, 3:5] - s["boxes"][table_rows, 3:5]).max() > 1e-4
+    np.testing.assert_array_equal(c["boxes"][:, [0, 1, 2, 5]], s["boxes"][:, [0, 1, 2, 5]])
 
 
 def _layout_sample() -> dict[str, np.ndarray]:

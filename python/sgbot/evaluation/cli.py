@@ -4,7 +4,8 @@
 ``python -m sgbot.evaluation evaluate|report ...`` runs them on their own.
 
     sgbot evaluate --data DIR --split test --method oracle-goal --method graph-placement --out RESULTS/
-    sgbot report RESULTS/
+    sgbot ambiguity --data DIR --split test --out RESULTS/ambiguity.json
+    sgbot report RESULTS/ [--ambiguity RESULTS/ambiguity.json]
 
 Exit codes: 0 success (``evaluate``: also when some scenes were recorded with ``status: "error"``;
 the summary counts them); 2 bad input (an unknown method, a folder that is not a dataset, a split
@@ -24,7 +25,8 @@ def _report(args: argparse.Namespace) -> int:
     from .report import write_report
 
     try:
-        res = write_report(args.results_dir, args.out, by=args.by, plots=not args.no_plots)
+        res = write_report(args.results_dir, args.out, by=args.by, plots=not args.no_plots,
+                           ambiguity=args.ambiguity)
     except (ValueError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -98,9 +100,53 @@ def _add_evaluate(subparsers: Any) -> None:
     p.set_defaults(func=_evaluate)
 
 
+def _ambiguity(args: argparse.Namespace) -> int:
+    import json
+    from pathlib import Path
+
+    from ..graph.io import atomic_write_text
+    from ..models.data import load_records, manifest_table
+    from .ambiguity import layout_ambiguity
+
+    try:
+        split = None if args.split == "all" else args.split
+        records, manifest = load_records(args.data, split)
+        if args.scenes is not None:
+            records = records[: args.scenes]
+        out = Path(args.out)
+        if not out.parent.is_dir():
+            raise ValueError(f"out: folder {str(out.parent)!r} does not exist")
+        res = layout_ambiguity(records, table=manifest_table(manifest), draws=args.draws, seed=args.seed,
+                               progress=not args.no_progress)
+    except (ValueError, OSError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    res["data"], res["split"] = str(args.data), args.split
+    atomic_write_text(out, json.dumps(res, indent=1) + "\n")
+    print(f"wrote {out}; add it to the results table with `sgbot report RESULTS --ambiguity {out}`")
+    return 0
+
+
+def _add_ambiguity(subparsers: Any) -> None:
+    p = subparsers.add_parser(
+        "ambiguity", help="how far apart the goal layouts a goal graph admits are: the floor under t_e / t_f",
+        description="Re-run the dataset generator's layout solver for every scene's goal graph with the true sizes "
+                    "and anchor and other seeds, and compare the draws (and their mean) with the true goal: how much "
+                    "of a method's position error no method that does not know the generator's draw can avoid.")
+    p.add_argument("--data", required=True, metavar="DIR", help="dataset folder (sgbot dataset generate)")
+    p.add_argument("--split", choices=("test", "train", "all"), default="test", help="scenes (default test)")
+    p.add_argument("--scenes", type=int, metavar="N", help="only the first N scenes of the split")
+    p.add_argument("--draws", type=int, default=8, help="solver draws per scene (default 8)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the draws (default 0)")
+    p.add_argument("--out", required=True, metavar="FILE", help="JSON file to write")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=_ambiguity)
+
+
 def register(subparsers: Any) -> None:
-    """Add the ``evaluate`` and ``report`` commands to an argparse sub-parsers object."""
+    """Add the ``evaluate``, ``ambiguity`` and ``report`` commands to an argparse sub-parsers object."""
     _add_evaluate(subparsers)
+    _add_ambiguity(subparsers)
     p = subparsers.add_parser(
         "report", help="Markdown results table (like the paper's Table I) and plots from per-scene JSON",
         description="Read every per-scene result file under RESULTS_DIR (recursively) and write a Markdown "
@@ -112,6 +158,8 @@ def register(subparsers: Any) -> None:
     p.add_argument("--by", choices=("scene", "object"), default="scene",
                    help="aggregation: mean over each scene's objects then over scenes (default), or all objects pooled")
     p.add_argument("--no-plots", action="store_true", help="write no PNG plots")
+    p.add_argument("--ambiguity", metavar="FILE", default=None,
+                   help="a `sgbot ambiguity` JSON file: its table goes under the results (the floor under t_e / t_f)")
     p.set_defaults(func=_report)
 
 

@@ -233,9 +233,11 @@ def markdown_report(
     classes: Mapping[str, Mapping[str, Mapping[str, Any]]] | None = None,
     plots: Mapping[str, str] | None = None,
     source: str | None = None,
+    ambiguity: Mapping[str, Any] | None = None,
 ) -> str:
-    """The Markdown text: the main table, notes on every column, the per-class table and the
-    plot links (``plots``: ``{caption: relative path}``)."""
+    """The Markdown text: the main table, notes on every column, the layout-ambiguity table
+    (``ambiguity``: a :func:`~sgbot.evaluation.ambiguity.layout_ambiguity` result), the
+    per-class table and the plot links (``plots``: ``{caption: relative path}``)."""
     by = summaries[0].by if summaries else "scene"
     lines = ["# Rearrangement results", ""]
     if source:
@@ -286,6 +288,13 @@ def markdown_report(
             f"`{s.method}` {s.seconds:.1f}" for s in summaries if s.seconds is not None) + ".")
     for i, n in enumerate(notes):
         lines.append(f"\n[^f{i + 1}]: {n}")
+    if ambiguity:
+        from .ambiguity import format_ambiguity
+
+        lines += ["", "## How much the goal graph leaves open", "", format_ambiguity(ambiguity).rstrip(), "",
+                  "A method that sees the initial scene and the goal graph but not the generator's random draw cannot "
+                  "tell which admitted layout is the true goal: the mean of the draws is about the best single guess "
+                  "per object (`sgbot ambiguity`, `sgbot.evaluation.ambiguity`)."]
     if classes:
         cls_names = sorted({c for d in classes.values() for c in d})
         lines += ["", "## Per class (objects pooled): t_f (cm) / IoU>0.25 (%) / n", "",
@@ -388,12 +397,30 @@ class ReportFiles:
     summaries: list[MethodSummary]
 
 
+def _load_ambiguity(src: str | os.PathLike[str] | Mapping[str, Any] | None) -> Mapping[str, Any] | None:
+    import json
+
+    if src is None or isinstance(src, Mapping):
+        d = src
+    else:
+        try:
+            d = json.loads(Path(src).read_text())
+        except (OSError, json.JSONDecodeError) as exc:
+            raise ValueError(f"ambiguity: cannot read {str(src)!r} ({exc})") from None
+    if d is not None:
+        need = {"scenes", "objects", "draws", "one_draw", "mean_of_draws"}
+        if not isinstance(d, Mapping) or not need <= set(d):
+            raise ValueError(f"ambiguity: not a `sgbot ambiguity` result (needs keys {sorted(need)})")
+    return d
+
+
 def write_report(
     results_dir: str | os.PathLike[str],
     out: str | os.PathLike[str] | None = None,
     *,
     by: str = "scene",
     plots: bool = True,
+    ambiguity: str | os.PathLike[str] | Mapping[str, Any] | None = None,
 ) -> ReportFiles:
     """Read every record under ``results_dir`` and write the report.
 
@@ -403,15 +430,18 @@ def write_report(
             plots (the text is returned).
         by: aggregation, ``"scene"`` or ``"object"``.
         plots: write ``<stem>_errors.png`` and ``<stem>_success_iou.png`` beside the Markdown.
+        ambiguity: a ``sgbot ambiguity`` JSON file (or its loaded dict) to add under the table.
     """
     from ..graph.io import atomic_write_text
 
     by = _check_by(by)
+    amb = _load_ambiguity(ambiguity)
     loaded = load_results(results_dir)
     summaries = summarise(loaded, by=by)
     classes = per_class(loaded.scenes)
     if out is not None and str(out) == "-":
-        return ReportFiles(markdown_report(summaries, classes=classes, source=str(results_dir)), None, [], summaries)
+        return ReportFiles(markdown_report(summaries, classes=classes, source=str(results_dir), ambiguity=amb), None, [],
+                           summaries)
     md = Path(results_dir) / "report.md" if out is None else Path(out)
     if not md.parent.is_dir():
         raise ValueError(f"out: folder {str(md.parent)!r} does not exist")
@@ -422,6 +452,6 @@ def write_report(
         cur = plot_success_curve(loaded.scenes, md.parent / f"{md.stem}_success_iou.png", by=by)
         written = [err, cur]
         links = {"Per-object error distributions": err.name, "Success against the IoU threshold": cur.name}
-    text = markdown_report(summaries, classes=classes, plots=links, source=str(results_dir))
+    text = markdown_report(summaries, classes=classes, plots=links, source=str(results_dir), ambiguity=amb)
     atomic_write_text(md, text)
     return ReportFiles(text, md, written, summaries)

@@ -359,15 +359,25 @@ def _graph_arrays(graph: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def graph_sample(record: Any, *, alpha: Mapping[str, np.ndarray], beta: Mapping[tuple[str, int], tuple[np.ndarray, float]],
-                 table: Any, code_dim: int) -> dict[str, np.ndarray]:
+                 table: Any, code_dim: int, frame: str = "table") -> dict[str, np.ndarray]:
     """One Graph-to-3D training sample (the mapping :meth:`GraphBatch.collate` takes) from a
     record: the goal graph with the ``_scene_`` root, table-relative goal boxes and yaw of the
     object nodes, alpha per instance key and ``beta[(scene_id, node)] = (beta, scale)``
     (missing: not observed, ``has_prior`` False).
 
+    ``frame`` (:attr:`~sgbot.models.graph2box.GraphConfig.frame`): ``"table"`` measures box
+    centres ``(cx, cy)`` from the table centre, ``"centroid"`` from the mean ``(cx, cy)`` of the
+    scene's object goal boxes (the table node's box moves with them); ``cz`` is always measured
+    from the table top.
+
     Raises:
-        ValueError: naming the scene when a goal-graph object has no goal box or no alpha.
+        ValueError: naming the scene when a goal-graph object has no goal box or no alpha, or
+            an unknown ``frame``.
     """
+    from .graph2box import FRAMES
+
+    if frame not in FRAMES:
+        raise ValueError(f"frame: expected one of {FRAMES}, got {frame!r}")
     spec = record.goal_spec
     ids, classes, triples = _graph_arrays(spec)
     n = len(ids)
@@ -404,5 +414,9 @@ def graph_sample(record: Any, *, alpha: Mapping[str, np.ndarray], beta: Mapping[
             log_scale[i] = math.log(max(float(pr[1]), 1e-6))
             has_prior[i] = True
         obj_mask[i] = True
+    if frame == "centroid" and obj_mask.any():
+        centre = boxes[obj_mask, 3:5].astype(np.float64).mean(0)
+        placed = classes != vocab.SCENE_CLASS_ID  # objects and the table node alike (the root has no box)
+        boxes[placed, 3:5] -= centre.astype(np.float32)
     return {"classes": classes, "triples": triples, "obj_mask": obj_mask, "boxes": boxes, "yaw": yaw,
             "alpha": a, "beta": b, "log_scale": log_scale, "has_prior": has_prior, "node_ids": ids}

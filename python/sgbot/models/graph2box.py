@@ -36,7 +36,8 @@ yaw_bins``, so the bin centres ``-pi + k d`` include 0 and +-pi/2 (the dataset's
 the offset is in bin widths, in ``[-0.5, 0.5)``.
 
 Boxes are table-relative before normalisation: ``[l, w, h, cx - table.cx, cy - table.cy, cz -
-table.height]``, so a model is independent of where the table stands; the mean and standard
+table.height]``, so a model is independent of where the table stands (with ``frame="centroid"``,
+``cx, cy`` are measured from the scene objects' mean centre instead); the mean and standard
 deviation of each entry, and of alpha and beta, are fitted on the training data and stored.
 """
 
@@ -54,6 +55,10 @@ from torch.nn import functional as F
 from .. import vocab
 
 __all__ = ["GraphConfig", "TripletGCN", "Graph2Box", "GraphBatch", "yaw_to_bins", "bins_to_yaw", "mirror_sample"]
+
+
+#: Frames of the training targets' box centres (:attr:`GraphConfig.frame`).
+FRAMES = ("table", "centroid")
 
 
 @dataclass(frozen=True)
@@ -83,6 +88,13 @@ class GraphConfig:
         mirror_augment: in training, mirror each goal scene left-right and/or front-back with
             probability 1/2 each, swapping left/right and front/behind edges (so the model must
             read the edges instead of the classes; see :func:`mirror_sample`).
+        frame: where the training targets' ``(cx, cy)`` are measured from: ``"table"`` (the
+            table centre, as the authors do) or ``"centroid"`` (the mean ``(cx, cy)`` of the
+            scene's objects).  The decoder sees no positions, so it cannot know where on the
+            table a goal scene stands; with ``"table"`` that spread (the anchor keeps its random
+            initial place) is noise in every target, with ``"centroid"`` only the layout itself
+            is learnt.  Either way the imagination moves the scene onto the observed anchor
+            afterwards (:func:`sgbot.imagination.anchor_scene`).
     """
 
     embed_dim: int = 64
@@ -102,6 +114,7 @@ class GraphConfig:
     overlap_weight: float = 1.0
     prior_weight: float = 1.0
     mirror_augment: bool = True
+    frame: str = "table"
 
     def __post_init__(self) -> None:
         for name in ("embed_dim", "hidden_dim", "layers", "latent_dim", "code_dim", "yaw_bins"):
@@ -116,6 +129,8 @@ class GraphConfig:
         for name in ("use_prior", "prior_scale", "mirror_augment"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"GraphConfig.{name}: expected a bool, got {getattr(self, name)!r}")
+        if self.frame not in FRAMES:
+            raise ValueError(f"GraphConfig.frame: expected one of {FRAMES}, got {self.frame!r}")
 
     @property
     def prior_dim(self) -> int:

@@ -1,0 +1,161 @@
+"""How much a goal graph leaves open: the floor under every method's position error on a dataset.
+
+The dataset generator (:mod:`sgbot.data.generate`) makes each true goal layout as *one* seeded
+draw of :func:`sgbot.graph.solve_layout` for the scene's goal graph, with the anchor kept where it
+stood in the initial scene.  A method that sees the initial scene and the graph, but not that
+draw, cannot know which of the layouts the graph admits is the true one.  :func:`layout_ambiguity`
+measures how far apart those layouts are: for every scene it re-runs the generator's solver with
+everything the generator had (the true object sizes, the true anchor pose, the generator's goal
+headings) and ``draws`` other seeds, then compares each draw, and the mean of the draws, with the
+true goal:
+
+* ``one_draw`` — a second draw of the generator against the truth: what a perfect copy of the
+  generator scores (``graph-placement`` is such a copy, on observed sizes);
+* ``mean_of_draws`` — the mean position of the draws against the truth: close to the best any
+  predictor of a single position per object can do under the mean-squared error (the
+  conditional mean), so the practical floor under t_e and t_f.
+
+Distances are between box centres on the table plane (metres; the height is fixed by the object
+resting on the table).  IoU success uses the true size, height and the draw's yaw at the draw's
+centre (:func:`sgbot.evaluation.metrics.box_iou`), so it measures the position alone.  The anchor
+is counted like every object (its error is 0 by construction, as in the methods' tables) and also
+reported without it.
+
+    from sgbot.evaluation.ambiguity import layout_ambiguity
+    res = layout_ambiguity(records, draws=8)
+    res["mean_of_draws"]["centre_cm"], res["one_draw"]["iou_gt_0.25"]
+
+``sgbot ambiguity --data DIR --split test --out ambiguity.json`` runs it on a dataset;
+``sgbot report RESULTS --ambiguity ambiguity.json`` prints it under the results table.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Any, Callable, Mapping, Sequence
+
+import numpy as np
+
+from .. import vocab
+
+__all__ = ["layout_ambiguity", "format_ambiguity"]
+
+
+def _summary(dist: np.ndarray, hit25: np.ndarray, hit50: np.ndarray, anchor: np.ndarray) -> dict[str, float | None]:
+    """Means over objects: ``dist (n,)`` metres, ``hit25 / hit50 (n,)`` success fractions."""
+    return {"centre_cm": float(np.mean(dist) * 100), "centre_cm_median": float(np.median(dist) * 100),
+            "centre_cm_without_anchor": float(np.mean(dist[~anchor]) * 100) if (~anchor).any() else None,
+            "iou_gt_0.25": float(np.mean(hit25)), "iou_gt_0.5": float(np.mean(hit50))}
+
+
+def layout_ambiguity(records: Sequence[Any], *, table: Any = None, draws: int = 8, seed: int = 0,
+                     progress: bool = True, log: Callable[[str], None] | None = print) -> dict[str, Any]:
+    """The spread of the goal layouts the generator could have drawn (module docstring).
+
+    Args:
+        records: dataset records (:func:`sgbot.models.data.load_records`): ``goal_spec`` (the goal
+            graph, ``meta["anchor"]``), ``goal.boxes {node: (7,)}`` ``[l, w, h, cx, cy, cz, yaw]``
+            world metres / radians, and ``table`` (else ``table``).
+        table: the table of records without one (default: the world's default table).
+        draws: solver draws per scene (>= 2).
+        seed: the draws' seeds come from it and the scene id.
+
+    Returns:
+        ``{"draws", "seed", "scenes", "objects", "one_draw": {...}, "mean_of_draws": {...},
+        "per_scene": [{"scene_id", "objects", "one_draw_cm", "mean_of_draws_cm"}], "seconds"}``;
+        each summary has ``centre_cm`` (mean over objects; for ``one_draw`` each object's mean
+        over the draws), ``centre_cm_median``, ``centre_cm_without_anchor`` (None when every
+        object is an anchor), ``iou_gt_0.25`` and ``iou_gt_0.5`` (fractions of objects; for
+        ``one_draw`` each object's share of successful draws).
+
+    Raises:
+        ValueError: ``draws`` below 2, no records, or a record without goal boxes for its graph.
+    """
+    from tqdm import tqdm
+
+    from ..data.generate import _GOAL_YAW
+    from ..graph import choose_anchor, solve_layout
+    from ..models.data import stable_seed, table_of
+    from .metrics import box_iou
+
+    if isinstance(draws, bool) or not isinstance(draws, (int, np.integer)) or draws < 2:
+        raise ValueError(f"draws: expected an int >= 2, got {draws!r}")
+    if not len(records):
+        raise ValueError("records: no scenes")
+    t0 = time.perf_counter()
+    d_one, d_mean, is_anchor, per_scene = [], [], [], []
+    hit_one: list[tuple[float, float]] = []  # per object: share of the draws with IoU > 0.25, > 0.5
+    hit_mean: list[tuple[bool, bool]] = []
+    for r in tqdm(records, desc="layout ambiguity", disable=not progress, unit="scene"):
+        spec = r.goal_spec
+        truth = {int(n): np.asarray(b, dtype=np.float64).reshape(7) for n, b in r.goal.boxes.items()}
+        nodes = [n for n in spec.node_ids if spec.node(n).cls != vocab.SUPPORT_CLASS]
+        missing = [n for n in nodes if n not in truth]
+        if missing:
+            raise ValueError(f"record {r.scene_id}: no goal box for graph nodes {missing}")
+        if not nodes:
+            continue
+        sizes = {n: truth[n][:3] for n in nodes}
+        anchor = spec.meta.get("anchor") if isinstance(spec.meta, Mapping) else None
+        anchor = choose_anchor(spec, sizes) if anchor is None or int(anchor) not in sizes else int(anchor)
+        yaw = {n: float(_GOAL_YAW.get(spec.node(n).cls, 0.0)) for n in nodes}
+        anchor_pose = None
+        if anchor is not None:
+            a = truth[anchor]
+            anchor_pose = (float(a[3]), float(a[4]), float(a[6]))
+            yaw[anchor] = anchor_pose[2]
+        tbl = table_of(r, table)
+        layouts = [solve_layout(spec, sizes, tbl, np.random.default_rng(stable_seed(seed, "ambiguity", r.scene_id, k)),
+                                anchor=anchor, anchor_pose=anchor_pose, yaw=yaw).boxes for k in range(int(draws))]
+        one, mean = [], []
+        for n in nodes:
+            t = truth[n]
+            b = np.stack([np.asarray(lay[n], dtype=np.float64) for lay in layouts])
+            d = np.linalg.norm(b[:, 3:5] - t[3:5], axis=1)
+            one.append(float(d.mean()))
+            c = b[:, 3:5].mean(0)
+            mean.append(float(np.linalg.norm(c - t[3:5])))
+            ious = np.asarray([box_iou(np.r_[t[:3], bk[3:5], t[5], bk[6]], t) for bk in b])
+            hit_one.append((float(np.mean(ious > 0.25)), float(np.mean(ious > 0.5))))
+            # the mean position with the first draw's yaw (headings are the generator's, not drawn)
+            iou_c = box_iou(np.r_[t[:3], c, t[5], b[0, 6]], t)
+            hit_mean.append((iou_c > 0.25, iou_c > 0.5))
+            is_anchor.append(n == anchor)
+        d_one += one
+        d_mean += mean
+        per_scene.append({"scene_id": str(r.scene_id), "objects": len(nodes),
+                          "one_draw_cm": round(float(np.mean(one)) * 100, 3),
+                          "mean_of_draws_cm": round(float(np.mean(mean)) * 100, 3)})
+    if not d_one:
+        raise ValueError("records: no scene has objects in its goal graph")
+    anchor_mask = np.asarray(is_anchor, dtype=bool)
+    h1, hm = np.asarray(hit_one, dtype=np.float64), np.asarray(hit_mean, dtype=np.float64)
+    res = {"draws": int(draws), "seed": int(seed), "scenes": len(per_scene), "objects": len(d_one),
+           "one_draw": _summary(np.asarray(d_one), h1[:, 0], h1[:, 1], anchor_mask),
+           "mean_of_draws": _summary(np.asarray(d_mean), hm[:, 0], hm[:, 1], anchor_mask),
+           "per_scene": per_scene, "seconds": round(time.perf_counter() - t0, 1)}
+    if log:
+        log(format_ambiguity(res))
+    return res
+
+
+def _pct(x: float | None) -> str:
+    return "-" if x is None or not math.isfinite(x) else f"{x * 100:.1f} %"
+
+
+def _cm(x: float | None) -> str:
+    return "-" if x is None or not math.isfinite(x) else f"{x:.2f}"
+
+
+def format_ambiguity(res: Mapping[str, Any]) -> str:
+    """A Markdown table of :func:`layout_ambiguity`'s result."""
+    lines = [f"Layout ambiguity of the data ({res['scenes']} scenes, {res['objects']} objects, {res['draws']} draws "
+             "of the generator's solver per scene with the true sizes and anchor):", "",
+             "| against the true goal | centre (cm) | median (cm) | without the anchor (cm) | IoU>0.25 | IoU>0.5 |",
+             "|:---|---:|---:|---:|---:|---:|"]
+    for key, label in (("one_draw", "another draw of the generator"), ("mean_of_draws", "the mean of the draws")):
+        s = res[key]
+        lines.append(f"| {label} | {_cm(s['centre_cm'])} | {_cm(s['centre_cm_median'])} | "
+                     f"{_cm(s['centre_cm_without_anchor'])} | {_pct(s['iou_gt_0.25'])} | {_pct(s['iou_gt_0.5'])} |")
+    return "\n".join(lines) + "\n"
