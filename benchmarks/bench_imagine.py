@@ -29,6 +29,8 @@ def main() -> None:
     ap.add_argument("--objects", type=int, default=8, help="time scenes with at least this many observed objects")
     ap.add_argument("--passes", type=int, default=3)
     ap.add_argument("--threads", type=int, default=1, help="torch threads")
+    ap.add_argument("--weights", action="append", default=None, metavar="DIR",
+                    help="imagination weights folder (default: the shipped ones); repeat to time several in turn")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
 
@@ -55,7 +57,15 @@ def main() -> None:
         return out
 
     imagination.satisfy_graph = timed_repair
-    im = imagination.Imaginer(seed=0)
+    folders = args.weights or [None]
+    for folder in folders:
+        if len(folders) > 1:
+            print(f"weights: {folder}")
+        _time(imagination.Imaginer(folder, seed=0), items, args, repair_s)
+
+
+def _time(im, items, args, repair_s: list) -> None:
+    """Time every item with imaginer im; repair_s[0] collects the satisfy_graph seconds of one call."""
     for _, obs, g in items:  # warm-up
         im.imagine(obs, g)
     total, repair = [], []

@@ -45,7 +45,7 @@ _KIND = {"atlas": "atlas-shape", "prior": "atlas-prior", "graph": "graph", "dumm
 DEFAULT_SHAPE = AtlasConfig(input_points=512, encoder_widths=(64, 128, 1024), code_dim=128, patches=25,
                             decoder_widths=(130, 65, 32), train_points_per_patch=20)
 DEFAULT_PRIOR = DEFAULT_SHAPE
-DEFAULT_GRAPH = GraphConfig()
+DEFAULT_GRAPH = GraphConfig(frame="centroid")
 
 
 @dataclass(frozen=True)
@@ -237,7 +237,7 @@ def run_recipe(records: Sequence[Any], out: str | Path, *, recipe: Recipe | None
             bcodes, scales = encode_clouds(B, [ps.cloud(i) for i in fused], kind="atlas-prior", seed=0)
             beta = {(ps.entries[i][0], ps.entries[i][1]): (bcodes[k], float(scales[k])) for k, i in enumerate(fused)}
             samples = [graph_sample(r, alpha=alpha, beta=beta, table=table_of(r, default_table),
-                                    code_dim=rc.graph.code_dim) for r in records]
+                                    code_dim=rc.graph.code_dim, frame=rc.graph.frame) for r in records]
             n_obj = int(sum(s["obj_mask"].sum() for s in samples))
             n_prior = int(sum((s["obj_mask"] & s["has_prior"]).sum() for s in samples))
             _say(log, f"[graph] {len(samples)} goal graphs, {n_obj} objects ({n_prior} with an observed prior); "

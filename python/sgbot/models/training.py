@@ -97,7 +97,7 @@ class TrainConfig:
 #: Default recipes (the shipped weights; sizes and the time arithmetic in docs/models.md).
 SHAPE_TRAIN = TrainConfig(epochs=240, batch_size=16, lr=1e-3, lr_decay_epoch=180, seed=0, checkpoint_every=200)
 PRIOR_TRAIN = TrainConfig(epochs=6, batch_size=16, lr=1e-3, lr_decay_epoch=5, seed=0, checkpoint_every=200)
-GRAPH_TRAIN = TrainConfig(epochs=200, batch_size=8, lr=5e-4, lr_decay_epoch=150, grad_clip=5.0, seed=0,
+GRAPH_TRAIN = TrainConfig(epochs=60, batch_size=8, lr=5e-4, lr_decay_epoch=45, grad_clip=5.0, seed=0,
                           checkpoint_every=500)
 
 
