@@ -172,6 +172,8 @@ def test_config_checks():
         GraphConfig(use_prior=1)  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="frame"):
         GraphConfig(frame="anchor")
+    with pytest.raises(ValueError, match="mirror_probability"):
+        GraphConfig(mirror_probability=1.5)
     assert GraphConfig.from_dict({k: v for k, v in TINY.to_dict().items() if k != "frame"}).frame == "table"
 
 

@@ -86,8 +86,11 @@ class GraphConfig:
             (no reconstruction target): test-time ``z`` is a sample, not an encoding, so the
             decoder is taught that any ``z`` must give a valid layout.
         mirror_augment: in training, mirror each goal scene left-right and/or front-back with
-            probability 1/2 each, swapping left/right and front/behind edges (so the model must
-            read the edges instead of the classes; see :func:`mirror_sample`).
+            probability ``mirror_probability`` each, swapping left/right and front/behind edges
+            (so the model must read the edges instead of the classes; see :func:`mirror_sample`).
+        mirror_probability: that probability [0, 1] (default 1/2).  Mirroring also hides the
+            side the dataset's solver prefers for an object the graph leaves free (a spoon that is
+            only "in front of the plate"), so less than 1/2 trades edge-reading for that bias.
         frame: where the training targets' ``(cx, cy)`` are measured from: ``"table"`` (the
             table centre, as the authors do) or ``"centroid"`` (the mean ``(cx, cy)`` of the
             scene's objects).  The decoder sees no positions, so it cannot know where on the
@@ -114,6 +117,7 @@ class GraphConfig:
     overlap_weight: float = 1.0
     prior_weight: float = 1.0
     mirror_augment: bool = True
+    mirror_probability: float = 0.5
     frame: str = "table"
 
     def __post_init__(self) -> None:
@@ -129,6 +133,9 @@ class GraphConfig:
         for name in ("use_prior", "prior_scale", "mirror_augment"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"GraphConfig.{name}: expected a bool, got {getattr(self, name)!r}")
+        p = self.mirror_probability
+        if isinstance(p, bool) or not isinstance(p, (int, float)) or not (0.0 <= p <= 1.0):
+            raise ValueError(f"GraphConfig.mirror_probability: expected a number in [0, 1], got {p!r}")
         if self.frame not in FRAMES:
             raise ValueError(f"GraphConfig.frame: expected one of {FRAMES}, got {self.frame!r}")
 

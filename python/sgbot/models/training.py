@@ -334,7 +334,8 @@ def train_graph(samples: Sequence[Mapping[str, np.ndarray]], *, config: GraphCon
         for i in idx:
             s = samples[int(i)]
             if cfg.mirror_augment:
-                flip = np.random.default_rng(stable_seed(tr.seed, kind, "mirror", step, int(i))).random(2) < 0.5
+                draw = np.random.default_rng(stable_seed(tr.seed, kind, "mirror", step, int(i))).random(2)
+                flip = draw < cfg.mirror_probability
                 s = mirror_sample(s, x=bool(flip[0]), y=bool(flip[1]))
             batch.append(s)
         b = GraphBatch.collate(batch)
