@@ -267,3 +267,22 @@ def test_ray_tasks_write_the_local_records(tiny, results, tmp_path):
     assert [p.name for p in remote] == [p.name for p in local] and local
     for a, b in zip(local, remote):
         assert comparable(a, results) == comparable(b, out), a.name
+
+
+def test_ambiguity_command_on_a_tiny_dataset_and_its_report_section(tiny, results, tmp_path, capsys):
+    out = tmp_path / "ambiguity.json"
+    assert main(["ambiguity", "--data", str(tiny.root), "--split", "train", "--draws", "2", "--out", str(out),
+                 "--no-progress"]) == 0
+    amb = json.loads(out.read_text())
+    n_objects = sum(len([n for n in r.goal_spec.node_ids if r.goal_spec.node(n).cls != "support_table"])
+                    for r in (tiny.scene(s) for s in tiny.scene_ids("train")))
+    assert amb["scenes"] == 2 and amb["objects"] == n_objects and amb["split"] == "train"
+    assert amb["mean_of_draws"]["centre_cm"] <= amb["one_draw"]["centre_cm"] + 1e-9
+    capsys.readouterr()
+    assert main(["report", str(results), "--out", "-", "--ambiguity", str(out)]) == 0
+    assert "## How much the goal graph leaves open" in capsys.readouterr().out
+    # errors: exit code 2 and the reason
+    assert main(["ambiguity", "--data", str(tiny.root), "--out", str(tmp_path / "no" / "a.json"), "--no-progress"]) == 2
+    assert "does not exist" in capsys.readouterr().err
+    assert main(["ambiguity", "--data", str(tiny.root), "--draws", "1", "--out", str(out), "--no-progress"]) == 2
+    assert "draws" in capsys.readouterr().err
