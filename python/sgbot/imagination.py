@@ -9,8 +9,9 @@
    partial cloud in the world frame (:func:`sgbot.models.atlasnet.normalise_partial`), with the
    cloud's scale.
 3. **Fine**: Graph-to-3D decodes the latent shape-aware graph ``{z, beta, class}`` (``z`` drawn
-   from the Gaussian fitted to the training encodings, seeded) into a table-relative box, a yaw
-   and a shape code ``alpha_hat`` per object (:mod:`sgbot.models.graph2box`).
+   from the Gaussian fitted to the training encodings, seeded) into a box (about the table
+   centre; the shipped model lays the scene out around its centroid there), a yaw and a shape
+   code ``alpha_hat`` per object (:mod:`sgbot.models.graph2box`).
 4. **Assembly** (each a named function below, each tested, applied in :data:`DEFAULT_FIXUPS`
    order and recorded in ``GoalScene.meta["fixups"]``):
 
