@@ -124,11 +124,13 @@ void BM_ConvexHullCollide(benchmark::State& state) {
 }
 BENCHMARK(BM_ConvexHullCollide)->ArgName("apart")->Arg(0)->Arg(1);
 
+// (5,000 -> 1,024: a model input; 1,000 -> 100: match's coarse sample, a serial step of every match.)
 void BM_FarthestPointSampling(benchmark::State& state) {
-  const Points3 P = blob_surface(5000, 7);
-  for (auto _ : state) benchmark::DoNotOptimize(farthest_point_sampling(view_points(P.data(), P.rows()), 1024));
+  const Points3 P = blob_surface(state.range(0), 7);
+  for (auto _ : state)
+    benchmark::DoNotOptimize(farthest_point_sampling(view_points(P.data(), P.rows()), state.range(1)));
 }
-BENCHMARK(BM_FarthestPointSampling)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_FarthestPointSampling)->ArgNames({"points", "count"})->Args({5000, 1024})->Args({1000, 100})->Unit(benchmark::kMicrosecond);
 
 }  // namespace
 }  // namespace sgbot::bench

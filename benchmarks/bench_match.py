@@ -4,7 +4,9 @@ Cases are partial depth views (PyBullet, 1 mm depth noise) of real meshes agains
 same mesh at a goal pose (sgbot.synthetic.make_cases). Every reference tool runs the same multi-seed task
 the paper describes -- the 125 Euler seeds, point-to-point ICP with a 2 cm correspondence bound and an
 iteration cap, best seed by the truncated score -- with its target tree built once per case. Success is
-ADD-S < 1 cm. Timings are single-threaded unless stated and measured in this run.
+ADD-S < 1 cm. Timings are single-threaded unless stated and measured in this run: the reference tools'
+in one pass over the cases, sgbot's as the mean of ``--rounds`` passes (its 1- and 2-thread rows timed in
+turn on each case, so that a slow spell of the machine hits both alike).
 
     python benchmarks/bench_match.py                        # 48 cases, all tools found
     python benchmarks/bench_match.py --open3d-python /path/to/venv/bin/python
@@ -97,13 +99,22 @@ def run_native(binary, method, path, max_iterations):
     return out
 
 
-def run_sgbot(cases, preset, num_threads, **options):
-    out = []
-    for case in cases:
-        start = time.perf_counter()
-        result = sgbot.match(case.P, case.Q, seeds=preset, num_threads=num_threads, **options)
-        out.append((time.perf_counter() - start, result.T))
-    return out
+def run_sgbot(cases, preset, num_threads, rounds=1, **options):
+    """[(seconds, T)] per case; with several ``num_threads`` (a tuple), a list per count, the counts
+    timed in turn on each case and ``rounds`` times over, so a slow spell of the machine hits them alike.
+    The seconds are the mean of the rounds."""
+    counts = num_threads if isinstance(num_threads, tuple) else (num_threads,)
+    seconds = np.zeros((len(counts), len(cases), rounds))
+    transforms = [[None] * len(cases) for _ in counts]
+    for r in range(rounds):
+        for i, case in enumerate(cases):
+            for k, threads in enumerate(counts):
+                start = time.perf_counter()
+                result = sgbot.match(case.P, case.Q, seeds=preset, num_threads=threads, **options)
+                seconds[k, i, r] = time.perf_counter() - start
+                transforms[k][i] = result.T
+    out = [[(float(seconds[k, i].mean()), transforms[k][i]) for i in range(len(cases))] for k in range(len(counts))]
+    return out if isinstance(num_threads, tuple) else out[0]
 
 
 def summarise(name, results, cases):
@@ -124,6 +135,9 @@ def main() -> int:
                         help="PCL runner (cmake -DSGBOT_BUILD_BENCHMARKS=ON)")
     parser.add_argument("--open3d-python", default=None, help="a Python that can import open3d (default: this one)")
     parser.add_argument("--skip", nargs="*", default=[], help="tools to skip: small_gicp open3d pcl")
+    parser.add_argument("--rounds", type=int, default=3,
+                        help="passes over the cases for sgbot's rows, 1 and 2 threads in turn (default 3); "
+                             "the reference tools run once (seconds per match)")
     parser.add_argument("--json", default=None, help="write the summary here")
     parser.add_argument("--busy", action="store_true",
                         help="also time sgbot while a busy loop occupies one core")
@@ -137,15 +151,18 @@ def main() -> int:
           f"(P ~{np.mean([len(c.P) for c in cases]):.0f} pts, Q {len(cases[0].Q)} pts)", flush=True)
     ref_cases = cases[: args.reference_cases]
     rows = []
-    rows.append(summarise("sgbot euler125, 1 thread", run_sgbot(cases, "euler125", 1), cases))
-    rows.append(summarise("sgbot euler125, 2 threads", run_sgbot(cases, "euler125", 2), cases))
-    rows.append(summarise("sgbot euler125_open, 1 thread", run_sgbot(cases, "euler125_open", 1), cases))
-    rows.append(summarise("sgbot yaw20_flip, 1 thread", run_sgbot(cases, "yaw20_flip", 1), cases))
+    one, two = run_sgbot(cases, "euler125", (1, 2), args.rounds)
+    rows.append(summarise("sgbot euler125, 1 thread", one, cases))
+    rows.append(summarise("sgbot euler125, 2 threads", two, cases))
+    rows.append(summarise("sgbot euler125_open, 1 thread", run_sgbot(cases, "euler125_open", 1, args.rounds), cases))
+    rows.append(summarise("sgbot yaw20_flip, 1 thread", run_sgbot(cases, "yaw20_flip", 1, args.rounds), cases))
     if args.busy:
         hog = subprocess.Popen([sys.executable, "-c", "while True: pass"])
         try:
-            rows.append(summarise("sgbot euler125, 1 thread, other core busy", run_sgbot(cases, "euler125", 1), cases))
-            rows.append(summarise("sgbot euler125, 2 threads, other core busy", run_sgbot(cases, "euler125", 2), cases))
+            time.sleep(0.5)
+            one, two = run_sgbot(cases, "euler125", (1, 2), args.rounds)
+            rows.append(summarise("sgbot euler125, 1 thread, other core busy", one, cases))
+            rows.append(summarise("sgbot euler125, 2 threads, other core busy", two, cases))
         finally:
             hog.kill()
     if args.reference_cases:

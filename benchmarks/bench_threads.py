@@ -4,7 +4,9 @@ Cases: the benchmark's 48 (``make_cases(6, seed=0)``) and 48 others (``seed=1``)
 1 and 2 threads in turn, ``--rounds`` times (default 3), so a slow spell of the machine hits both counts
 alike. Prints one JSON line per (case set, refine_top): the mean over cases of each case's fastest time
 (``ms_*``) and of its mean time (``mean_ms_*``) per thread count, their ratios, and the success rate (ADD-S
-< 1 cm; the same for both thread counts, as results do not depend on it). ``--busy`` repeats everything with
+< 1 cm; the same for both thread counts, as results do not depend on it). Then, per case set, the same cases
+through ``match_batch`` (one whole match per thread, nothing shared: the machine's own 2-thread ceiling),
+time per match, fastest and mean of the rounds. ``--busy`` repeats everything with
 ``python -c "while True: pass"`` occupying a core (read the mean there: the fastest of a few tries picks
 the moments the scheduler happened to leave a core free).
 
@@ -48,6 +50,20 @@ def measure(sets, args, machine: str) -> None:
                    "mean_speedup": round(float(mean[0] / mean[1]), 2),
                    "success": round(float(np.mean(np.array(errors) < 0.01)), 3)}
             print(json.dumps(row), flush=True)
+        # The ceiling for this machine: independent matches, one per thread (match_batch), need no
+        # sharing at all, so their 2-thread gain is what the two cores give to any work.
+        times = np.zeros((2, args.rounds))
+        Ps, Qs = [c.P for c in cases], [c.Q for c in cases]
+        for r in range(args.rounds):
+            for k, threads in enumerate((1, 2)):
+                t0 = time.perf_counter()
+                sgbot.match_batch(Ps, Qs, num_threads=threads)
+                times[k, r] = (time.perf_counter() - t0) / len(cases)
+        best, mean = times.min(axis=1) * 1e3, times.mean(axis=1) * 1e3
+        print(json.dumps({"machine": machine, "cases": name, "match_batch_ms_1_thread": round(float(best[0]), 2),
+                          "match_batch_ms_2_thread": round(float(best[1]), 2),
+                          "batch_speedup": round(float(best[0] / best[1]), 2),
+                          "mean_batch_speedup": round(float(mean[0] / mean[1]), 2)}), flush=True)
 
 
 def main() -> int:

@@ -206,20 +206,24 @@ class Team {
   // get their cores to themselves in the coarse stage).
   Team(std::size_t seeds, bool sharing) : unfinished_(seeds), sharing_(sharing) {}
 
-  // Runs fn(0) ... fn(chunks - 1), sharing them with idle helpers; returns when all are done.
+  // Runs fn(0) ... fn(chunks - 1), sharing them with idle helpers; returns when all are done. The
+  // chunks left are offered as soon as a helper is idle, also in the middle of the pass: a worker
+  // that ran out of seeds would otherwise wait for the next pass (one pass, ~0.2 ms, is as long as
+  // the whole tail of some seeds).
   void share(int chunks, const std::function<void(int)>& fn) {
     Job job;
     job.fn = &fn;
     job.chunks = chunks;
     bool published = false;
-    if (chunks > 1 && idle_.load(std::memory_order_acquire) > 0 && sharing_.load(std::memory_order_acquire)) {
-      std::lock_guard<std::mutex> lock(mutex_);
-      open_.push_back(&job);
-      published_.fetch_add(1, std::memory_order_acq_rel);
-      published = true;
-      work_.notify_all();
-    }
+    const bool offer = chunks > 1 && sharing_.load(std::memory_order_acquire);
     for (int j = job.next.fetch_add(1); j < chunks; j = job.next.fetch_add(1)) {
+      if (offer && !published && j + 1 < chunks && idle_.load(std::memory_order_acquire) > 0) {
+        std::lock_guard<std::mutex> lock(mutex_);
+        open_.push_back(&job);
+        published_.fetch_add(1, std::memory_order_acq_rel);
+        published = true;
+        work_.notify_all();
+      }
       fn(j);
       job.done.fetch_add(1, std::memory_order_acq_rel);
     }
@@ -427,19 +431,35 @@ class Aligner {
     }
   }
 
-  Evaluation evaluate(const IcpState& s, const Points3& source, Search search) const {
+  // Score, residual and inlier share of the pose in `s`. The correspondences are found chunk by
+  // chunk (shared with idle workers through `team`, or null), and the sums taken in point order
+  // afterwards, so the result is the same on any number of threads.
+  Evaluation evaluate(const IcpState& s, const Points3& source, Search search, Team* team = nullptr) const {
     const Index n = source.rows();
     const bool hinted = static_cast<Index>(s.hint.size()) == n;
+    std::vector<double> pair_d2(static_cast<std::size_t>(n));  // -1: no correspondence
+    const std::function<void(int)> chunk = [this, &s, &source, &pair_d2, n, hinted, search](int j) {
+      const Index end = std::min(n, (j + 1) * kChunkPoints);
+      for (Index i = j * kChunkPoints; i < end; ++i) {
+        const std::size_t k = static_cast<std::size_t>(i);
+        const Eigen::Vector3d p = source.row(i).transpose();
+        const auto hit = correspondence(s.R * p + s.t, hinted ? s.hint[k] : -1, search);
+        pair_d2[k] = hit.index >= 0 ? hit.distance_sq : -1.0;
+      }
+    };
+    const int chunks = static_cast<int>((n + kChunkPoints - 1) / kChunkPoints);
+    if (team) {
+      team->share(chunks, chunk);
+    } else {
+      for (int j = 0; j < chunks; ++j) chunk(j);
+    }
     double inlier_sum = 0.0;
     Index inliers = 0;
-    for (Index i = 0; i < n; ++i) {
-      const Eigen::Vector3d p = source.row(i).transpose();
-      const auto hit = correspondence(s.R * p + s.t, hinted ? s.hint[static_cast<std::size_t>(i)] : -1, search);
-      if (hit.index >= 0) {
-        inlier_sum += hit.distance_sq;
+    for (const double d2 : pair_d2)
+      if (d2 >= 0.0) {
+        inlier_sum += d2;
         ++inliers;
       }
-    }
     Evaluation e;
     const double cap = search == Search::kCoarse ? d2_coarse_ : d2_max_;
     e.score = (inlier_sum + static_cast<double>(n - inliers) * cap) / static_cast<double>(n);
@@ -492,21 +512,15 @@ MatchResult match_impl(const PointsView& P_in, const PointsView& Q_in, const std
     candidates[c].state.R = seeds[static_cast<std::size_t>(distinct[c])];
   }
 
-  // One nearest-cell cache (and aligner) per worker thread, each made by its worker on first use.
-  // Cells are written as they are first visited; two threads writing one shared table fought over
-  // its cache lines (each refined seed ran ~15 % slower on 2 threads). A cell's value does not
-  // depend on who fills it, so results do not depend on the thread count. The cache serves the
-  // coarse stage's wider pairing distance too.
+  // One nearest-cell cache for all seeds and threads. Its cells are written as they are first visited,
+  // almost all of them by the coarse stage (on the benchmark's cases ~670 cells per match, ~1.1 ms of
+  // the coarse stage's ~6 ms on one thread; the refinement adds a handful). With a cache per worker,
+  // each of 2 workers filled ~85 % of those cells again. A cell's value does not depend on who fills
+  // it, so results do not depend on the thread count. The cache serves the coarse stage's wider
+  // pairing distance too.
   const double cache_distance = o.max_correspondence_distance * std::max(1.0, o.coarse_distance_factor);
-  std::vector<std::unique_ptr<NearestCellCache>> caches(worker_count(candidates.size(), num_threads));
-  std::vector<std::unique_ptr<Aligner>> aligners(caches.size());
-  auto aligner_of = [&](std::size_t worker) -> const Aligner& {
-    if (!aligners[worker]) {
-      caches[worker] = std::make_unique<NearestCellCache>(grid, cache_distance);
-      aligners[worker] = std::make_unique<Aligner>(grid, *caches[worker], o);
-    }
-    return *aligners[worker];
-  };
+  const NearestCellCache cache(grid, cache_distance);
+  const Aligner aligner(grid, cache, o);
 
   // Coarse stage: approximate correspondences on farthest-point samples of P; keep the best few.
   bool cores_free = true;
@@ -521,14 +535,14 @@ MatchResult match_impl(const PointsView& P_in, const PointsView& Q_in, const std
     } else {
       sample = P;
     }
-    std::vector<double> cpu(caches.size(), 0.0), wall(caches.size(), 0.0);
+    const std::size_t workers = worker_count(candidates.size(), num_threads);
+    std::vector<double> cpu(workers, 0.0), wall(workers, 0.0);
     parallel_for_workers(candidates.size(), num_threads, [&](std::size_t c, std::size_t worker) {
-      const double cpu0 = caches.size() > 1 ? thread_cpu_seconds() : 0.0;
+      const double cpu0 = workers > 1 ? thread_cpu_seconds() : 0.0;
       const auto wall0 = std::chrono::steady_clock::now();
-      const Aligner& aligner = aligner_of(worker);
       aligner.run(candidates[c].state, sample, o.coarse_iterations, Search::kCoarse);
       candidates[c].eval = aligner.evaluate(candidates[c].state, sample, Search::kCoarse);
-      if (caches.size() > 1) {
+      if (workers > 1) {
         cpu[worker] += thread_cpu_seconds() - cpu0;
         wall[worker] += std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count();
       }
@@ -555,15 +569,14 @@ MatchResult match_impl(const PointsView& P_in, const PointsView& Q_in, const std
     std::mutex error_mutex;
     parallel_for_workers(
         candidates.size(), num_threads,
-        [&](std::size_t c, std::size_t worker) {
+        [&](std::size_t c, std::size_t) {
           // Every seed must reach seed_finished (the helpers wait for all of them), so errors are
           // kept here rather than stopping the loop.
           try {
-            const Aligner& aligner = aligner_of(worker);
             IcpState& s = candidates[c].state;
             aligner.run(s, P, std::min(o.max_iterations, kApproximateIterations), Search::kApproximate, shared);
             aligner.run(s, P, o.max_iterations, Search::kExact, shared);
-            candidates[c].eval = aligner.evaluate(s, P, Search::kExact);
+            candidates[c].eval = aligner.evaluate(s, P, Search::kExact, shared);
           } catch (...) {
             std::lock_guard<std::mutex> lock(error_mutex);
             if (!error) error = std::current_exception();
