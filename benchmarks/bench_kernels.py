@@ -1,8 +1,10 @@
 """Side-by-side kernel timings: sgbot against NumPy, SciPy, Open3D and python-fcl, in one run.
 
-    python benchmarks/bench_kernels.py [--open3d-python PATH]
+    python benchmarks/bench_kernels.py [--open3d-python PATH] [--rounds 3]
 
-Prints the median time of each and the ratio to sgbot. Tools that are not installed are skipped.
+Each tool's time is the median of many calls; the whole set is measured ``--rounds`` times in turn (Open3D
+in its own process each round), and the table shows each tool's fastest round, so that a slow spell of the
+machine does not land on one tool only. Prints the ratios to sgbot. Tools that are not installed are skipped.
 """
 
 from __future__ import annotations
@@ -39,6 +41,12 @@ def numpy_backproject(depth, labels, K):
     return dict(zip(keys.tolist(), np.split(points[order], starts[1:])))
 
 
+def numpy_backproject_all(depth, K):
+    v, u = np.nonzero((depth >= 0.2) & (depth <= 1.8))
+    z = depth[v, u].astype(np.float64)
+    return np.stack([(u - K[0, 2]) / K[0, 0] * z, (v - K[1, 2]) / K[1, 1] * z, z], axis=1)
+
+
 def numpy_voxel(points, size):
     keys = np.floor(points / size).astype(np.int64)
     _, inverse = np.unique(keys, axis=0, return_inverse=True)
@@ -61,6 +69,17 @@ out["voxel"] = timeit(lambda: pts.voxel_down_sample(0.01))
 depth = o3d.geometry.Image(data["depth"]); K = data["K"]
 intr = o3d.camera.PinholeCameraIntrinsic(640, 480, K[0, 0], K[1, 1], K[0, 2], K[1, 2])
 out["backproject"] = timeit(lambda: o3d.geometry.PointCloud.create_from_depth_image(depth, intr, depth_scale=1.0, depth_trunc=1.8))
+# The split a user of Open3D adds: its points come in row-major order of the valid pixels.
+raw, labels = data["depth"], data["labels"]
+def split():
+    pts = np.asarray(o3d.geometry.PointCloud.create_from_depth_image(depth, intr, depth_scale=1.0, depth_trunc=1.8).points)
+    lab = labels[(raw > 0) & (raw <= 1.8)]
+    keep = lab >= 0
+    pts, lab = pts[keep], lab[keep]
+    order = np.argsort(lab, kind="stable")
+    keys, starts = np.unique(lab[order], return_index=True)
+    return dict(zip(keys.tolist(), np.split(pts[order], starts[1:])))
+out["backproject_split"] = timeit(split)
 json.dump(out, sys.stdout)
 """
 
@@ -68,7 +87,29 @@ json.dump(out, sys.stdout)
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--open3d-python", default=None)
+    parser.add_argument("--rounds", type=int, default=3, help="times the whole set is measured (default 3)")
     args = parser.parse_args()
+    best = {}  # (kernel, tool) -> fastest round; tool None is sgbot
+    for _ in range(args.rounds):
+        for name, ours, reference in measure_round(args):
+            best[(name, None)] = min(ours, best.get((name, None), np.inf))
+            for tool, t in reference.items():
+                best[(name, tool)] = min(t, best.get((name, tool), np.inf))
+    print("| kernel | sgbot | reference | reference / sgbot |")
+    print("|---|---|---|---|")
+    names = list(dict.fromkeys(name for name, _ in best))
+    for name in names:
+        ours = best[(name, None)]
+        tools = [tool for (n, tool) in best if n == name and tool is not None]
+        if not tools:
+            print(f"| {name} | {ours * 1e6:.1f} us | - | - |")
+        for tool in tools:
+            t = best[(name, tool)]
+            print(f"| {name} | {ours * 1e6:.1f} us | {tool}: {t * 1e6:.1f} us | {t / ours:.1f}x |")
+    return 0
+
+
+def measure_round(args) -> list:
     rng = np.random.default_rng(0)
     rows = []
 
@@ -77,6 +118,8 @@ def main() -> int:
     labels = (np.arange(640)[None, :] // 80 + 8 * (np.arange(480)[:, None] // 120)).astype(np.int32)
     labels[:40] = -1
     K = np.array([[415.69, 0.0, 319.5], [0.0, 415.69, 239.5], [0.0, 0.0, 1.0]])
+    ours = timeit(lambda: sgbot.backproject(depth, K))
+    rows.append(("backproject 640x480", ours, {"numpy": timeit(lambda: numpy_backproject_all(depth, K))}))
     ours = timeit(lambda: sgbot.backproject(depth, K, labels=labels))
     rows.append(("backproject 640x480 + split", ours, {"numpy": timeit(lambda: numpy_backproject(depth, labels, K))}))
     rows.append(("backproject 640x480 + split + erode 1 px", timeit(
@@ -140,23 +183,17 @@ def main() -> int:
     if args.open3d_python:
         with tempfile.TemporaryDirectory() as tmp:
             path = f"{tmp}/data.npz"
-            np.savez(path, points=points, depth=depth, K=K)
+            np.savez(path, points=points, depth=depth, K=K, labels=labels)
             proc = subprocess.run([args.open3d_python, "-c", OPEN3D_SNIPPET, path], capture_output=True, text=True)
         if proc.returncode == 0:
             o3d_times = json.loads(proc.stdout)
-            rows[0][2]["Open3D (no split)"] = o3d_times["backproject"]
-            rows[2][2]["Open3D"] = o3d_times["voxel"]
+            by_name = {name: reference for name, _, reference in rows}
+            by_name["backproject 640x480"]["Open3D"] = o3d_times["backproject"]
+            by_name["backproject 640x480 + split"]["Open3D + NumPy split"] = o3d_times["backproject_split"]
+            by_name["voxel_downsample 300k points, 1 cm"]["Open3D"] = o3d_times["voxel"]
         else:
             print("Open3D failed:", proc.stderr.strip().splitlines()[-1])
-
-    print("| kernel | sgbot | reference | reference / sgbot |")
-    print("|---|---|---|---|")
-    for name, ours, reference in rows:
-        if not reference:
-            print(f"| {name} | {ours * 1e6:.1f} us | - | - |")
-        for ref_name, t in reference.items():
-            print(f"| {name} | {ours * 1e6:.1f} us | {ref_name}: {t * 1e6:.1f} us | {t / ours:.1f}x |")
-    return 0
+    return rows
 
 
 if __name__ == "__main__":

@@ -55,63 +55,107 @@ void check_backproject_inputs(const DepthView& depth, const Eigen::Matrix3d& K, 
 
 namespace {
 
-// Maps a pixel to its camera-frame point; the inverse of K applied to (u, v, 1) times z.
+// Maps pixels to camera-frame (or world-frame) points: the inverse of K applied to (u, v, 1) times z.
+// `World` is a template flag so that the per-pixel loop carries no branch for it.
 struct Unprojector {
   double fx_inv, fy_inv, cx, cy, skew;
-  bool world;
-  Eigen::Matrix3d R;
-  Eigen::Vector3d t;
+  Eigen::Matrix3d R = Eigen::Matrix3d::Identity();
+  Eigen::Vector3d t = Eigen::Vector3d::Zero();
 
   Unprojector(const Eigen::Matrix3d& K, const BackprojectOptions& o)
-      : fx_inv(1.0 / K(0, 0)), fy_inv(1.0 / K(1, 1)), cx(K(0, 2)), cy(K(1, 2)), skew(K(0, 1)),
-        world(o.T_world_camera.has_value()) {
-    if (world) {
+      : fx_inv(1.0 / K(0, 0)), fy_inv(1.0 / K(1, 1)), cx(K(0, 2)), cy(K(1, 2)), skew(K(0, 1)) {
+    if (o.T_world_camera) {
       R = o.T_world_camera->topLeftCorner<3, 3>();
       t = o.T_world_camera->topRightCorner<3, 1>();
     }
   }
-  void operator()(int u, int v, double z, double* out) const {
-    const double y = (v - cy) * fy_inv;
+  double row_y(int v) const { return (v - cy) * fy_inv; }
+  template <bool World>
+  void put(int u, double y, double z, double* out) const {
     const double x = (u - cx - skew * y) * fx_inv;
-    Eigen::Vector3d p(x * z, y * z, z);
-    if (world) p = R * p + t;
-    out[0] = p[0];
-    out[1] = p[1];
-    out[2] = p[2];
+    if constexpr (World) {
+      const Eigen::Vector3d p = R * Eigen::Vector3d(x * z, y * z, z) + t;
+      out[0] = p[0];
+      out[1] = p[1];
+      out[2] = p[2];
+    } else {
+      out[0] = x * z;
+      out[1] = y * z;
+      out[2] = z;
+    }
   }
 };
 
-// Depth in metres for a pixel, or a negative value when it is invalid or out of range.
-struct DepthReader {
-  const DepthView& d;
-  double scale, lo, hi;
-  double operator()(std::size_t i) const {
-    const double z = d.f32 ? static_cast<double>(d.f32[i]) * scale : static_cast<double>(d.u16[i]) * scale;
-    return (std::isfinite(z) && z >= lo && z <= hi) ? z : -1.0;
+// Depth in metres of a raw value when it lies in [lo, hi] (lo, hi finite): NaN and +-inf fail the
+// comparisons, so no separate finiteness test is needed.
+template <class Raw>
+inline bool depth_in_range(Raw raw, double scale, double lo, double hi, double& z) {
+  z = static_cast<double>(raw) * scale;
+  return z >= lo && z <= hi;
+}
+
+template <class Raw, bool World>
+Points3 backproject_typed(const Raw* depth, int H, int W, const Unprojector& unproject, const BackprojectOptions& o) {
+  const double scale = o.depth_scale, lo = o.depth_min, hi = o.depth_max;
+  const std::size_t n = static_cast<std::size_t>(H) * static_cast<std::size_t>(W);
+  Index valid = 0;
+  double z = 0.0;
+  for (std::size_t i = 0; i < n; ++i) valid += depth_in_range(depth[i], scale, lo, hi, z);
+  Points3 out(valid, 3);
+  double* dst = out.data();
+  for (int v = 0; v < H; ++v) {
+    const Raw* row = depth + static_cast<std::size_t>(v) * static_cast<std::size_t>(W);
+    const double y = unproject.row_y(v);
+    for (int u = 0; u < W; ++u) {
+      if (!depth_in_range(row[u], scale, lo, hi, z)) continue;
+      unproject.put<World>(u, y, z, dst);
+      dst += 3;
+    }
   }
-};
+  return out;
+}
+
+// Pass 3 of backproject_instances: every kept pixel (dense id > 0, depth in range) into its label's
+// rows. `cursor[id]` is the next row of id; ids[i] is 0 for pixels that are dropped.
+template <class Raw, bool World>
+void scatter_instances(const Raw* depth, const std::int32_t* ids, int H, int W, const Unprojector& unproject,
+                       const BackprojectOptions& o, double** cursor) {
+  const double scale = o.depth_scale, lo = o.depth_min, hi = o.depth_max;
+  double z = 0.0;
+  for (int v = 0; v < H; ++v) {
+    const std::size_t row = static_cast<std::size_t>(v) * static_cast<std::size_t>(W);
+    const double y = unproject.row_y(v);
+    for (int u = 0; u < W; ++u) {
+      const std::int32_t id = ids[row + static_cast<std::size_t>(u)];
+      if (id == 0 || !depth_in_range(depth[row + static_cast<std::size_t>(u)], scale, lo, hi, z)) continue;
+      unproject.put<World>(u, y, z, cursor[id]);
+      cursor[id] += 3;
+    }
+  }
+}
+
+// Counts the kept pixels of every dense id (as scatter_instances keeps them).
+template <class Raw>
+void count_instances(const Raw* depth, const std::int32_t* ids, std::size_t n, const BackprojectOptions& o,
+                     std::vector<Index>& counts) {
+  const double scale = o.depth_scale, lo = o.depth_min, hi = o.depth_max;
+  double z = 0.0;
+  for (std::size_t i = 0; i < n; ++i)
+    if (ids[i] != 0 && depth_in_range(depth[i], scale, lo, hi, z)) ++counts[static_cast<std::size_t>(ids[i])];
+}
 
 }  // namespace
 
 Points3 backproject(const DepthView& depth, const Eigen::Matrix3d& K, const BackprojectOptions& options) {
   check_backproject_inputs(depth, K, options);
   const Unprojector unproject(K, options);
-  const DepthReader read{depth, options.depth_scale, options.depth_min, options.depth_max};
-  const std::size_t n = static_cast<std::size_t>(depth.height) * static_cast<std::size_t>(depth.width);
-  Index valid = 0;
-  for (std::size_t i = 0; i < n; ++i) valid += read(i) >= 0.0;
-  Points3 out(valid, 3);
-  double* dst = out.data();
-  for (int v = 0; v < depth.height; ++v) {
-    const std::size_t row = static_cast<std::size_t>(v) * static_cast<std::size_t>(depth.width);
-    for (int u = 0; u < depth.width; ++u) {
-      const double zi = read(row + static_cast<std::size_t>(u));
-      if (zi < 0.0) continue;
-      unproject(u, v, zi, dst);
-      dst += 3;
-    }
-  }
-  return out;
+  const int H = depth.height, W = depth.width;
+  const bool world = options.T_world_camera.has_value();
+  if (depth.f32)
+    return world ? backproject_typed<float, true>(depth.f32, H, W, unproject, options)
+                 : backproject_typed<float, false>(depth.f32, H, W, unproject, options);
+  return world ? backproject_typed<std::uint16_t, true>(depth.u16, H, W, unproject, options)
+               : backproject_typed<std::uint16_t, false>(depth.u16, H, W, unproject, options);
 }
 
 InstanceClouds backproject_instances(const DepthView& depth, const std::int32_t* labels,
@@ -127,8 +171,7 @@ InstanceClouds backproject_instances(const DepthView& depth, const std::int32_t*
   std::unordered_map<std::int32_t, std::int32_t> dense_of;
   std::vector<std::int32_t> label_of_dense{-1};
   for (std::int32_t l : ignore_labels) dense_of.emplace(l, 0);
-  cv::Mat dense(H, W, CV_32F);
-  float* dense_px = dense.ptr<float>();
+  std::vector<std::int32_t> ids(n);
   std::int32_t last_label = 0, last_dense = -1;
   for (std::size_t i = 0; i < n; ++i) {
     const std::int32_t l = labels[i];
@@ -142,38 +185,36 @@ InstanceClouds backproject_instances(const DepthView& depth, const std::int32_t*
         last_dense = it->second;
       }
     }
-    dense_px[i] = static_cast<float>(last_dense);  // exact: far fewer than 2^24 instances per image
+    ids[i] = last_dense;
   }
 
-  // Pass 2 (optional): a pixel is interior when the min and max of its window equal its own id.
-  cv::Mat lo, hi;
-  const bool erode = options.erode_pixels > 0;
-  if (erode) {
+  // Pass 2 (optional): a pixel is kept only when the min and max of its window equal its own id;
+  // the others get id 0. (OpenCV's morphology takes float images: ids are exact in float32, far
+  // fewer than 2^24 instances per image.)
+  if (options.erode_pixels > 0) {
+    cv::Mat dense(H, W, CV_32F), lo, hi;
+    float* dense_px = dense.ptr<float>();
+    for (std::size_t i = 0; i < n; ++i) dense_px[i] = static_cast<float>(ids[i]);
     const int k = 2 * options.erode_pixels + 1;
     const cv::Mat kernel = cv::getStructuringElement(cv::MORPH_RECT, cv::Size(k, k));
     // Replicated borders: the image edge does not count as another label.
     cv::erode(dense, lo, kernel, cv::Point(-1, -1), 1, cv::BORDER_REPLICATE);
     cv::dilate(dense, hi, kernel, cv::Point(-1, -1), 1, cv::BORDER_REPLICATE);
+    const float* lo_px = lo.ptr<float>();
+    const float* hi_px = hi.ptr<float>();
+    for (std::size_t i = 0; i < n; ++i)
+      if (lo_px[i] != dense_px[i] || hi_px[i] != dense_px[i]) ids[i] = 0;
   }
-  const float* lo_px = erode ? lo.ptr<float>() : nullptr;
-  const float* hi_px = erode ? hi.ptr<float>() : nullptr;
 
-  // Pass 3: count the kept pixels of every id. Pass 4 reads the depth again rather than keeping a
-  // per-pixel copy: a second read is cheaper than allocating and touching another image.
-  const DepthReader read{depth, options.depth_scale, options.depth_min, options.depth_max};
+  // Counts, then one buffer grouped by label in ascending order, each group in pixel order. The
+  // depth is read again in the fill rather than kept per pixel: a second read is cheaper than
+  // allocating and touching another image.
   const std::size_t num_ids = label_of_dense.size();
-  auto kept_id = [&](std::size_t i) -> std::size_t {  // dense id of a kept pixel, 0 otherwise
-    const float id = dense_px[i];
-    if (id == 0.0f || (erode && (lo_px[i] != id || hi_px[i] != id))) return 0;
-    return static_cast<std::size_t>(id);
-  };
   std::vector<Index> counts(num_ids, 0);
-  for (std::size_t i = 0; i < n; ++i) {
-    const std::size_t id = kept_id(i);
-    if (id != 0 && read(i) >= 0.0) ++counts[id];
-  }
-
-  // Pass 4: fill one buffer, grouped by label in ascending order, each group in pixel order.
+  if (depth.f32)
+    count_instances(depth.f32, ids.data(), n, options, counts);
+  else
+    count_instances(depth.u16, ids.data(), n, options, counts);
   std::vector<std::size_t> order(num_ids - 1);
   std::iota(order.begin(), order.end(), std::size_t{1});
   std::sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) { return label_of_dense[a] < label_of_dense[b]; });
@@ -190,16 +231,17 @@ InstanceClouds backproject_instances(const DepthView& depth, const std::int32_t*
   std::vector<double*> cursor(num_ids, nullptr);
   for (std::size_t id = 1; id < num_ids; ++id) cursor[id] = out.points.data() + 3 * start[id];
   const Unprojector unproject(K, options);
-  for (int v = 0; v < H; ++v) {
-    for (int u = 0; u < W; ++u) {
-      const std::size_t i = static_cast<std::size_t>(v) * static_cast<std::size_t>(W) + static_cast<std::size_t>(u);
-      const std::size_t id = kept_id(i);
-      if (id == 0) continue;
-      const double zi = read(i);
-      if (zi < 0.0) continue;
-      unproject(u, v, zi, cursor[id]);
-      cursor[id] += 3;
-    }
+  const bool world = options.T_world_camera.has_value();
+  if (depth.f32) {
+    if (world)
+      scatter_instances<float, true>(depth.f32, ids.data(), H, W, unproject, options, cursor.data());
+    else
+      scatter_instances<float, false>(depth.f32, ids.data(), H, W, unproject, options, cursor.data());
+  } else {
+    if (world)
+      scatter_instances<std::uint16_t, true>(depth.u16, ids.data(), H, W, unproject, options, cursor.data());
+    else
+      scatter_instances<std::uint16_t, false>(depth.u16, ids.data(), H, W, unproject, options, cursor.data());
   }
   return out;
 }

@@ -5,6 +5,8 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <map>
+#include <random>
 
 namespace sgbot {
 namespace {
@@ -69,6 +71,56 @@ TEST(Backproject, InstancesSplitAndErode) {
   // One ring removed on all sides of the square; the image border does not count as another label,
   // so the strip loses only the column facing the background.
   EXPECT_EQ(clouds.offsets, (std::vector<Index>{0, 30 * 14, 30 * 14 + 64}));
+}
+
+// Oracle: the per-label clouds are exactly the rows of the plain cloud at that label's pixels, in pixel
+// order, for float and uint16 depth, camera and world frames, holes (0, NaN, inf) and ignored labels.
+TEST(Backproject, InstancesAreThePlainCloudSplitByLabel) {
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<float> metres(0.0f, 2.2f);
+  std::uniform_int_distribution<int> label(-1, 5), coin(0, 9);
+  for (int trial = 0; trial < 6; ++trial) {
+    const int H = 23 + trial, W = 31 + 3 * trial;
+    const std::size_t n = static_cast<std::size_t>(H * W);
+    std::vector<float> f32(n);
+    std::vector<std::uint16_t> u16(n);
+    std::vector<std::int32_t> labels(n);
+    for (std::size_t i = 0; i < n; ++i) {
+      const int roll = coin(rng);
+      f32[i] = roll == 0 ? std::nanf("") : roll == 1 ? INFINITY : metres(rng);
+      u16[i] = std::isfinite(f32[i]) ? static_cast<std::uint16_t>(f32[i] * 1000.0f) : 0;
+      // Runs of one label along a row, as in a real mask image, with isolated other labels.
+      labels[i] = (i % 7 == 0 || i == 0) ? label(rng) : (coin(rng) == 0 ? label(rng) : labels[i - 1]);
+    }
+    for (const bool millimetres : {false, true})
+      for (const bool world : {false, true}) {
+        BackprojectOptions o;
+        o.depth_scale = millimetres ? 0.001 : 1.0;
+        if (world) o.T_world_camera = test::pose(0.2, -0.1, 0.4, Eigen::Vector3d(0.3, -0.2, 1.0));
+        const DepthView view = millimetres ? DepthView{nullptr, u16.data(), H, W} : DepthView{f32.data(), nullptr, H, W};
+        const Points3 all = backproject(view, intrinsics(), o);
+        std::map<std::int32_t, std::vector<Index>> rows_of;  // label -> rows of `all`, pixel order
+        Index row = 0;
+        for (std::size_t i = 0; i < n; ++i) {
+          const double z = millimetres ? u16[i] * o.depth_scale : static_cast<double>(f32[i]);
+          if (!(z >= o.depth_min && z <= o.depth_max)) continue;
+          if (labels[i] >= 0 && labels[i] != 2) rows_of[labels[i]].push_back(row);
+          ++row;
+        }
+        ASSERT_EQ(row, all.rows());
+        const InstanceClouds clouds = backproject_instances(view, labels.data(), intrinsics(), o, {2});
+        ASSERT_EQ(clouds.labels.size(), rows_of.size());
+        std::size_t k = 0;
+        for (const auto& [l, rows] : rows_of) {
+          ASSERT_EQ(clouds.labels[k], l);
+          ASSERT_EQ(clouds.offsets[k + 1] - clouds.offsets[k], static_cast<Index>(rows.size()));
+          for (std::size_t r = 0; r < rows.size(); ++r)
+            ASSERT_TRUE(clouds.points.row(clouds.offsets[k] + static_cast<Index>(r)) == all.row(rows[r]))
+                << "label " << l << " point " << r << " (trial " << trial << ")";
+          ++k;
+        }
+      }
+  }
 }
 
 TEST(Backproject, RejectsSingularIntrinsicsAndBadRange) {
