@@ -31,20 +31,23 @@ def timeit(fn, repeat=20):
     return float(np.median(samples))
 
 
-def numpy_backproject(depth, labels, K):
-    v, u = np.nonzero((depth >= 0.2) & (depth <= 1.8) & (labels >= 0))
+def numpy_pinhole(depth, K, mask):
+    """The points of the pixels in ``mask`` (row-major order) and their (row, column) indices."""
+    v, u = np.nonzero(mask)
     z = depth[v, u].astype(np.float64)
-    points = np.stack([(u - K[0, 2]) / K[0, 0] * z, (v - K[1, 2]) / K[1, 1] * z, z], axis=1)
+    return np.stack([(u - K[0, 2]) / K[0, 0] * z, (v - K[1, 2]) / K[1, 1] * z, z], axis=1), v, u
+
+
+def numpy_backproject_all(depth, K):
+    return numpy_pinhole(depth, K, (depth >= 0.2) & (depth <= 1.8))[0]
+
+
+def numpy_backproject(depth, labels, K):
+    points, v, u = numpy_pinhole(depth, K, (depth >= 0.2) & (depth <= 1.8) & (labels >= 0))
     lab = labels[v, u]
     order = np.argsort(lab, kind="stable")
     keys, starts = np.unique(lab[order], return_index=True)
     return dict(zip(keys.tolist(), np.split(points[order], starts[1:])))
-
-
-def numpy_backproject_all(depth, K):
-    v, u = np.nonzero((depth >= 0.2) & (depth <= 1.8))
-    z = depth[v, u].astype(np.float64)
-    return np.stack([(u - K[0, 2]) / K[0, 0] * z, (v - K[1, 2]) / K[1, 1] * z, z], axis=1)
 
 
 def numpy_voxel(points, size):

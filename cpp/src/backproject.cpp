@@ -8,6 +8,7 @@
 #include <cmath>
 #include <sstream>
 #include <stdexcept>
+#include <type_traits>
 #include <unordered_map>
 
 namespace sgbot {
@@ -94,7 +95,7 @@ inline bool depth_in_range(Raw raw, double scale, double lo, double hi, double& 
   return z >= lo && z <= hi;
 }
 
-template <class Raw, bool World>
+template <bool World, class Raw>
 Points3 backproject_typed(const Raw* depth, int H, int W, const Unprojector& unproject, const BackprojectOptions& o) {
   const double scale = o.depth_scale, lo = o.depth_min, hi = o.depth_max;
   const std::size_t n = static_cast<std::size_t>(H) * static_cast<std::size_t>(W);
@@ -117,7 +118,7 @@ Points3 backproject_typed(const Raw* depth, int H, int W, const Unprojector& unp
 
 // Pass 3 of backproject_instances: every kept pixel (dense id > 0, depth in range) into its label's
 // rows. `cursor[id]` is the next row of id; ids[i] is 0 for pixels that are dropped.
-template <class Raw, bool World>
+template <bool World, class Raw>
 void scatter_instances(const Raw* depth, const std::int32_t* ids, int H, int W, const Unprojector& unproject,
                        const BackprojectOptions& o, double** cursor) {
   const double scale = o.depth_scale, lo = o.depth_min, hi = o.depth_max;
@@ -144,18 +145,23 @@ void count_instances(const Raw* depth, const std::int32_t* ids, std::size_t n, c
     if (ids[i] != 0 && depth_in_range(depth[i], scale, lo, hi, z)) ++counts[static_cast<std::size_t>(ids[i])];
 }
 
+// Calls fn(raw depth pointer, std::bool_constant<world frame>): the one place that turns the depth's
+// element type and the frame into template arguments of the per-pixel loops.
+template <class Fn>
+decltype(auto) with_depth_type_and_frame(const DepthView& depth, const BackprojectOptions& o, Fn&& fn) {
+  const bool world = o.T_world_camera.has_value();
+  if (depth.f32) return world ? fn(depth.f32, std::true_type{}) : fn(depth.f32, std::false_type{});
+  return world ? fn(depth.u16, std::true_type{}) : fn(depth.u16, std::false_type{});
+}
+
 }  // namespace
 
 Points3 backproject(const DepthView& depth, const Eigen::Matrix3d& K, const BackprojectOptions& options) {
   check_backproject_inputs(depth, K, options);
   const Unprojector unproject(K, options);
-  const int H = depth.height, W = depth.width;
-  const bool world = options.T_world_camera.has_value();
-  if (depth.f32)
-    return world ? backproject_typed<float, true>(depth.f32, H, W, unproject, options)
-                 : backproject_typed<float, false>(depth.f32, H, W, unproject, options);
-  return world ? backproject_typed<std::uint16_t, true>(depth.u16, H, W, unproject, options)
-               : backproject_typed<std::uint16_t, false>(depth.u16, H, W, unproject, options);
+  return with_depth_type_and_frame(depth, options, [&](const auto* raw, auto world) {
+    return backproject_typed<decltype(world)::value>(raw, depth.height, depth.width, unproject, options);
+  });
 }
 
 InstanceClouds backproject_instances(const DepthView& depth, const std::int32_t* labels,
@@ -211,10 +217,8 @@ InstanceClouds backproject_instances(const DepthView& depth, const std::int32_t*
   // allocating and touching another image.
   const std::size_t num_ids = label_of_dense.size();
   std::vector<Index> counts(num_ids, 0);
-  if (depth.f32)
-    count_instances(depth.f32, ids.data(), n, options, counts);
-  else
-    count_instances(depth.u16, ids.data(), n, options, counts);
+  with_depth_type_and_frame(depth, options,
+                            [&](const auto* raw, auto) { count_instances(raw, ids.data(), n, options, counts); });
   std::vector<std::size_t> order(num_ids - 1);
   std::iota(order.begin(), order.end(), std::size_t{1});
   std::sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) { return label_of_dense[a] < label_of_dense[b]; });
@@ -231,18 +235,9 @@ InstanceClouds backproject_instances(const DepthView& depth, const std::int32_t*
   std::vector<double*> cursor(num_ids, nullptr);
   for (std::size_t id = 1; id < num_ids; ++id) cursor[id] = out.points.data() + 3 * start[id];
   const Unprojector unproject(K, options);
-  const bool world = options.T_world_camera.has_value();
-  if (depth.f32) {
-    if (world)
-      scatter_instances<float, true>(depth.f32, ids.data(), H, W, unproject, options, cursor.data());
-    else
-      scatter_instances<float, false>(depth.f32, ids.data(), H, W, unproject, options, cursor.data());
-  } else {
-    if (world)
-      scatter_instances<std::uint16_t, true>(depth.u16, ids.data(), H, W, unproject, options, cursor.data());
-    else
-      scatter_instances<std::uint16_t, false>(depth.u16, ids.data(), H, W, unproject, options, cursor.data());
-  }
+  with_depth_type_and_frame(depth, options, [&](const auto* raw, auto world) {
+    scatter_instances<decltype(world)::value>(raw, ids.data(), H, W, unproject, options, cursor.data());
+  });
   return out;
 }
 
