@@ -71,7 +71,7 @@ def _plot_goal(goal: Any, observation: Any, path: Path, title: str) -> None:
     import matplotlib.pyplot as plt
     from matplotlib.patches import Polygon, Rectangle
 
-    from . import vocab
+    from sgbot import vocab
 
     t = observation.table
     fig, ax = plt.subplots(figsize=(8, 6.4), dpi=110)
@@ -126,7 +126,7 @@ def _strip(steps: Sequence[Any], before: np.ndarray | None, path: Path, columns:
 
 
 def _errors(world: Any, generated: Any) -> dict[int, dict[str, Any]]:
-    from .world.scene import yaw_of
+    from sgbot.world.scene import yaw_of
 
     out: dict[int, dict[str, Any]] = {}
     for n in sorted(generated.objects):
@@ -168,11 +168,11 @@ def run_demo(out_dir: str | os.PathLike[str], seed: int = 0, *, goal_source: str
     Returns:
         A :class:`DemoResult`.
     """
-    from .data.generate import GenerationConfig, generate_scene
-    from .execution import ExecutionConfig, SimWorld, top_camera
-    from .executors import OracleExecutor, make_executor
-    from .graph import commonsense_graph, draw_graph, satisfied
-    from .pipeline import ImaginationUnavailable, OracleGoalSource, SGBot
+    from sgbot.data.generate import GenerationConfig, generate_scene
+    from sgbot.execution import ExecutionConfig, SimWorld, top_camera
+    from sgbot.executors import OracleExecutor, make_executor
+    from sgbot.graph import commonsense_graph, draw_graph, satisfied
+    from sgbot.pipeline import ImaginationUnavailable, OracleGoalSource, SGBot
 
     if goal_source not in ("auto", "imagination", "oracle"):
         raise ValueError(f"goal_source: expected 'auto', 'imagination' or 'oracle', got {goal_source!r}")
@@ -281,7 +281,7 @@ def run_demo(out_dir: str | os.PathLike[str], seed: int = 0, *, goal_source: str
     files["metrics"].write_text(json.dumps(metrics, indent=2, default=_json_default))
     summary = _summary(metrics, out)
     say(summary)
-    from .pipeline import RunResult
+    from sgbot.pipeline import RunResult
 
     return DemoResult(out, files, metrics, summary, RunResult(observation, graph, goal, result, dict(seconds)))
 
@@ -348,7 +348,7 @@ def _add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from .pipeline import ImaginationUnavailable
+    from sgbot.pipeline import ImaginationUnavailable
 
     try:
         result = run_demo(args.out, args.seed, goal_source=args.goal_source, executor=args.executor,

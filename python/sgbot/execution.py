@@ -63,10 +63,10 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
-from . import vocab
-from .goalscene import GoalScene
-from .graph.geometry import TableSpec
-from .perception.observation import Observation, observe
+from sgbot import vocab
+from sgbot.goalscene import GoalScene
+from sgbot.graph.geometry import TableSpec
+from sgbot.perception.observation import Observation, observe
 
 __all__ = [
     "ExecutionConfig", "ParkingArea", "Verdict", "Decision", "StepRecord", "ExecutionResult", "ObjectStatus",
@@ -230,7 +230,7 @@ class ExecutionConfig:
         if not (self.temporary_step > 0 and self.temporary_clearance >= 0):
             raise ValueError(f"temporary_step, temporary_clearance: expected > 0 and >= 0 metres, got "
                              f"{self.temporary_step!r}, {self.temporary_clearance!r}")
-        from .registration import seed_rotations
+        from sgbot.registration import seed_rotations
 
         seed_rotations(self.seeds)
         if self.fallback_seeds is not None:
@@ -424,7 +424,7 @@ class ExecutionResult:
 def top_camera(table: TableSpec, *, width: int = 320, height: int = 240, distance: float = 1.6,
                fov_y: float = 42.0, x_offset: float = 0.0) -> Any:
     """A camera looking straight down at the table centre (image up = world +y, right = +x)."""
-    from .world.camera import Camera
+    from sgbot.world.camera import Camera
 
     c = (table.cx + x_offset, table.cy, table.height)
     return Camera(int(width), int(height), float(fov_y), (c[0], c[1], c[2] + distance), c, up=(0.0, 1.0, 0.0))
@@ -450,7 +450,7 @@ class SimWorld:
                  depth_sigma: float = 0.003, rgb_sigma: float = 3.0, seed: int = 0,
                  parking: ParkingArea | None = None, observe_options: Mapping[str, Any] | None = None,
                  shadow: bool = False) -> None:
-        from .perception import GroundTruthSegmenter
+        from sgbot.perception import GroundTruthSegmenter
 
         if not cameras:
             raise ValueError("cameras: expected at least one camera")
@@ -489,7 +489,7 @@ class SimWorld:
                    **kwargs: Any) -> "SimWorld":
         """A world with ``models[node]`` at ``poses[node]`` (``T_world_object``), settled for at most
         ``settle_steps`` steps. ``kwargs`` go to the constructor."""
-        from .world.scene import DEFAULT_TABLE, Scene
+        from sgbot.world.scene import DEFAULT_TABLE, Scene
 
         scene = Scene(table or DEFAULT_TABLE, cache_dir=cache_dir)
         try:
@@ -517,7 +517,7 @@ class SimWorld:
     # -- sensing
     def frames(self) -> list[Any]:
         """Render every camera (with noise when enabled)."""
-        from .world.camera import add_noise
+        from sgbot.world.camera import add_noise
 
         out = []
         for cam in self.cameras:
@@ -601,7 +601,7 @@ def match_objects(observation: Observation, goal: GoalScene, config: ExecutionCo
         points: override the observed cloud of some nodes (e.g. remembered clouds of objects that
             are out of view).
     """
-    from .registration import match, match_batch
+    from sgbot.registration import match, match_batch
 
     clouds = {n: o.points for n, o in observation.objects.items()}
     if points:
@@ -670,7 +670,7 @@ def _match_summary(result: Any) -> dict[str, Any]:
 
 def _mean_distance(P: np.ndarray, Q: np.ndarray, cache: dict[int, Any]) -> float:
     """Mean distance from the points of P to the cloud Q (KD-tree of Q cached by ``id(Q)``)."""
-    from .spatial import KDTree
+    from sgbot.spatial import KDTree
 
     key = id(Q)
     if key not in cache:
@@ -681,7 +681,7 @@ def _mean_distance(P: np.ndarray, Q: np.ndarray, cache: dict[int, Any]) -> float
 def _in_place(P: np.ndarray, Q: np.ndarray, T: np.ndarray, tolerance: tuple[float, float], fit_margin: float,
               tree: Any = None) -> tuple[bool, float]:
     """Whether the cloud P already sits on its goal Q under the match T; also the centroid motion."""
-    from .spatial import KDTree
+    from sgbot.spatial import KDTree
 
     # the goal cloud is whole, so its centroid lies on any symmetry axis: a turn about that axis
     # (a bowl matched at another angle) does not move it, unlike the centroid of a partial view
@@ -749,7 +749,7 @@ class _Hulls:
 
     @staticmethod
     def _make(points: np.ndarray) -> Any:
-        from .collision import ConvexHull
+        from sgbot.collision import ConvexHull
 
         try:
             return ConvexHull(points)
@@ -778,7 +778,7 @@ def _goal_verdict(node: int, Q: np.ndarray, others: Mapping[int, np.ndarray], mo
                   config: ExecutionConfig, hulls: _Hulls, names: _Names, *, ignore_static_occupancy: bool = True,
                   own_kind: str = "goal") -> Verdict:
     """Occupancy (projected nearest distance < sigma) and collision (hull vs hull) of cloud Q."""
-    from .occupancy import nearest_distances
+    from sgbot.occupancy import nearest_distances
 
     ids = [n for n in sorted(others) if n != node]
     if not ids:
@@ -1024,7 +1024,7 @@ def _complete(clouds: Mapping[int, np.ndarray], matches: Mapping[int, Any], stat
 
 
 def _anchor_of(goal: GoalScene, observation: Observation) -> int | None:
-    from .graph.solver import choose_anchor
+    from sgbot.graph.solver import choose_anchor
 
     sizes = {n: o.box[:3] for n, o in observation.objects.items() if n in goal.objects}
     if goal.graph is not None:
@@ -1064,7 +1064,7 @@ def rearrange(world: Any, goal: GoalScene, *, executor: Any = "oracle", config: 
         ValueError: an empty table, an observed object with no goal (``config.unknown="error"``),
             a goal that is not on the table.
     """
-    from .executors import make_executor
+    from sgbot.executors import make_executor
 
     ex = make_executor(executor) if isinstance(executor, str) else executor
     t_start = time.perf_counter()

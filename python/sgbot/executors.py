@@ -29,7 +29,7 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from .execution import rotation_angle
+from sgbot.execution import rotation_angle
 
 __all__ = ["Executor", "MoveOutcome", "OracleExecutor", "PickPlaceExecutor", "EXECUTORS", "make_executor"]
 
@@ -75,7 +75,7 @@ class Executor(Protocol):
 
 
 def _check_T(T: Any) -> np.ndarray:
-    from ._checks import as_rigid
+    from sgbot._checks import as_rigid
 
     return as_rigid(np.asarray(T, dtype=np.float64), "T_delta")
 
@@ -93,7 +93,7 @@ def _snap_upright(T: np.ndarray, max_tilt: float) -> np.ndarray:
     ``max_tilt`` radians of world +z."""
     if math.acos(max(-1.0, min(1.0, float(T[2, 2])))) > max_tilt:
         return T
-    from .world.scene import yaw_of
+    from sgbot.world.scene import yaw_of
 
     yaw = yaw_of(T[:3, :3])
     c, s = math.cos(yaw), math.sin(yaw)
@@ -387,7 +387,7 @@ class PickPlaceExecutor:
         ``max(top - 2 cm, table + 1/2 of the height)`` up to 1 cm above the table; the fingers close
         across the rectangle's long side, so ``width`` is its short side.
         """
-        from .perception.observation import min_area_rectangle
+        from sgbot.perception.observation import min_area_rectangle
 
         P = np.asarray(points, dtype=np.float64)
         l, w, cx, cy, yaw = min_area_rectangle(P[:, :2])

@@ -74,8 +74,8 @@ def check_graph_against_observation(graph: Any, objs: Mapping[int, Any]) -> tupl
     Raises:
         ValueError: a graph object that was not observed, or a class that differs from the observed one.
     """
-    from . import vocab
-    from .graph import SceneGraph
+    from sgbot import vocab
+    from sgbot.graph import SceneGraph
 
     if not isinstance(graph, SceneGraph):
         raise ValueError(f"graph: expected a SceneGraph or None, got {type(graph).__name__}")

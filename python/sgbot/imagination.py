@@ -47,8 +47,8 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
-from . import vocab
-from .goalscene import GoalObject, GoalScene, check_graph_against_observation
+from sgbot import vocab
+from sgbot.goalscene import GoalObject, GoalScene, check_graph_against_observation
 
 __all__ = [
     "Imaginer",
@@ -283,8 +283,8 @@ def satisfy_graph(boxes: Mapping[int, Any], graph: Any, table: Any, *, anchor: i
         not hold), ``overlaps_before``/``overlaps_after``, ``applied`` and ``moved_cm``
         ``{node: distance}`` for the boxes that moved, or ``skipped`` with the reason.
     """
-    from .evaluation.metrics import footprint_overlaps
-    from .graph import satisfied, solve_layout
+    from sgbot.evaluation.metrics import footprint_overlaps
+    from sgbot.graph import satisfied, solve_layout
 
     out = {n: _box(b, f"boxes[{n}]").copy() for n, b in boxes.items()}
     cls_of = graph.classes
@@ -384,7 +384,7 @@ class Imaginer:
     def __init__(self, weights: str | os.PathLike[str] | None = None, dummy: bool = False, seed: int = 0, *,
                  points_per_object: int = 2500, fixups: Sequence[str] = DEFAULT_FIXUPS, rules: Any = None,
                  keep_anchor_yaw: bool = False, _models: Mapping[str, Any] | None = None) -> None:
-        from .models.checkpoints import load_atlas, load_graph
+        from sgbot.models.checkpoints import load_atlas, load_graph
 
         if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
             raise ValueError(f"seed: expected an int, got {seed!r}")
@@ -436,7 +436,7 @@ class Imaginer:
     def goal_graph(self, observation: Any) -> Any:
         """The commonsense goal graph of the observed classes, with a ``support_table`` node
         (id 0 when free, else one above the largest observed id)."""
-        from .graph import commonsense_graph
+        from sgbot.graph import commonsense_graph
 
         objs = _observation_objects(observation)
         classes = {n: vocab.normalise_class(o.cls, argument=f"observation.objects[{n}].cls") for n, o in objs.items()}
@@ -464,10 +464,10 @@ class Imaginer:
         """
         import torch
 
-        from .graph import choose_anchor
-        from .models.atlasnet import normalise_partial, resample_points
-        from .models.data import stable_seed
-        from .models.graph2box import GraphBatch
+        from sgbot.graph import choose_anchor
+        from sgbot.models.atlasnet import normalise_partial, resample_points
+        from sgbot.models.data import stable_seed
+        from sgbot.models.graph2box import GraphBatch
 
         t0 = time.perf_counter()
         seed = self.seed if seed is None else int(seed)

@@ -22,9 +22,9 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
-from .execution import ExecutionConfig, ExecutionResult, rearrange
-from .goalscene import GoalObject, GoalScene
-from .perception.observation import Observation, observe
+from sgbot.execution import ExecutionConfig, ExecutionResult, rearrange
+from sgbot.goalscene import GoalObject, GoalScene
+from sgbot.perception.observation import Observation, observe
 
 __all__ = ["SGBot", "RunResult", "OracleGoalSource", "goalscene_from_state", "ImaginationUnavailable",
            "TRAIN_COMMAND"]
@@ -45,7 +45,7 @@ def _canonical_points(obj: Any, count: int, rng: np.random.Generator) -> np.ndar
         raise ValueError(f"models: {type(obj).__name__} has neither sample_surface() nor points")
     pts = np.asarray(pts, dtype=np.float64)
     if count and len(pts) > count:
-        from .geometry import farthest_point_sample
+        from sgbot.geometry import farthest_point_sample
 
         pts = pts[farthest_point_sample(pts, count)]
     return pts
@@ -172,7 +172,7 @@ class SGBot:
         if goal_source is not None and not callable(goal_source):
             raise ValueError(f"goal_source: expected a callable (observation, graph) -> GoalScene, got {goal_source!r}")
         if isinstance(executor, str):
-            from .executors import make_executor
+            from sgbot.executors import make_executor
 
             executor = make_executor(executor)
         self.imaginer = imaginer
@@ -205,13 +205,13 @@ class SGBot:
         if self.imaginer is not None:
             return self.imaginer
         try:
-            from .imagination import Imaginer  # type: ignore[import-not-found]
+            from sgbot.imagination import Imaginer  # type: ignore[import-not-found]
         except ImportError as exc:
             raise ImaginationUnavailable(
                 f"the learned imagination (sgbot.imagination) is not available ({exc}); use an oracle goal source "
                 f"(SGBot(goal_source=OracleGoalSource(scene)), `sgbot demo --goal-source oracle`)") from None
         try:
-            from .models.checkpoints import CheckpointError
+            from sgbot.models.checkpoints import CheckpointError
         except ImportError:  # pragma: no cover - the models package ships with imagination
             CheckpointError = ValueError  # type: ignore[misc,assignment]
         try:

@@ -37,10 +37,10 @@ def rearrange_scene(data: str, scene: str, *, graph: str | None = None, executor
     Raises:
         ValueError: an unknown scene, an unreadable graph, or a graph naming objects the scene lacks.
     """
-    from .data import load_dataset
-    from .evaluation.world import record_observation, record_world
-    from .graph import load_graph, validate
-    from .pipeline import OracleGoalSource, RunResult, SGBot
+    from sgbot.data import load_dataset
+    from sgbot.evaluation.world import record_observation, record_world
+    from sgbot.graph import load_graph, validate
+    from sgbot.pipeline import OracleGoalSource, RunResult, SGBot
 
     ds = load_dataset(data)
     ids = ds.scene_ids()

@@ -22,7 +22,7 @@ __all__ = ["register", "register_train", "build_parser", "main"]
 
 
 def _add_arguments(p: argparse.ArgumentParser) -> None:
-    from .structformer import DEFAULT_CHECKPOINT
+    from sgbot.baselines.structformer import DEFAULT_CHECKPOINT
 
     p.add_argument("--data", required=True, help="dataset folder (sgbot dataset generate ...); its train split is used")
     p.add_argument("--out", default=DEFAULT_CHECKPOINT, help=f"checkpoint file (default {DEFAULT_CHECKPOINT})")
@@ -42,7 +42,7 @@ def _add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from .structformer import StructFormerConfig, StructFormerTrainConfig, train_structformer_on_dataset
+    from sgbot.baselines.structformer import StructFormerConfig, StructFormerTrainConfig, train_structformer_on_dataset
 
     if args.threads < 1:
         print(f"error: --threads: expected an int >= 1, got {args.threads}", file=sys.stderr)

@@ -12,14 +12,14 @@ Boxes here are the *observed* boxes of :func:`sgbot.perception.box_from_points`:
 
 from __future__ import annotations
 
-from ..goalscene import check_graph_against_observation
+from sgbot.goalscene import check_graph_against_observation
 
 import math
 from typing import Any, Mapping
 
 import numpy as np
 
-from .. import vocab
+from sgbot import vocab
 
 __all__ = ["observation_objects", "observation_goal_graph", "fix_table_support", "observed_anchor",
            "yaw_matrix", "move_cloud", "wrap_angle", "check_graph_against_observation", "clamp_to_table"]
@@ -58,7 +58,7 @@ def fix_table_support(graph: Any, sizes: Mapping[int, Any]) -> Any:
 
     ``sizes``: ``{node: (l, w, h)}`` metres (observed boxes); nodes without a size are left alone.
     """
-    from ..graph.geometry import DEFAULT_TESTS
+    from sgbot.graph.geometry import DEFAULT_TESTS
 
     g = graph.copy()
     for e in list(g.edges):
@@ -76,7 +76,7 @@ def observation_goal_graph(observation: Any, *, rules: Any = None, fix_support: 
     """The commonsense goal graph of the observed classes (:func:`sgbot.graph.commonsense_graph`)
     with a ``support_table`` node (id 0 when free, else one above the largest observed id), and,
     with ``fix_support``, its table edges matched to the observed shapes (:func:`fix_table_support`)."""
-    from ..graph import commonsense_graph
+    from sgbot.graph import commonsense_graph
 
     objs = observation_objects(observation)
     classes = {n: vocab.normalise_class(o.cls, argument=f"observation.objects[{n}].cls") for n, o in objs.items()}
@@ -90,7 +90,7 @@ def observation_goal_graph(observation: Any, *, rules: Any = None, fix_support: 
 def observed_anchor(graph: Any, objs: Mapping[int, Any]) -> int | None:
     """The anchor (:func:`sgbot.graph.choose_anchor`: the first plate, else the largest observed
     footprint) among the graph's objects, judged on the observed box sizes."""
-    from ..graph.solver import choose_anchor
+    from sgbot.graph.solver import choose_anchor
 
     sizes = {n: np.asarray(objs[n].box, dtype=np.float64)[:3] for n in graph.classes if n in objs}
     return choose_anchor(graph, sizes)

@@ -37,17 +37,9 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from .. import vocab
-from ..goalscene import GoalObject, GoalScene
-from .common import (
-    check_graph_against_observation,
-    clamp_to_table,
-    move_cloud,
-    observation_goal_graph,
-    observation_objects,
-    observed_anchor,
-    wrap_angle,
-)
+from sgbot import vocab
+from sgbot.goalscene import GoalObject, GoalScene
+from sgbot.baselines.common import check_graph_against_observation, clamp_to_table, move_cloud, observation_goal_graph, observation_objects, observed_anchor, wrap_angle
 
 __all__ = ["GraphPlacement", "GOAL_YAW"]
 
@@ -109,7 +101,7 @@ class GraphPlacement:
         Raises:
             ValueError: a graph object that was not observed, or a class that differs.
         """
-        from ..graph import solve_layout
+        from sgbot.graph import solve_layout
 
         t0 = time.perf_counter()
         seed = self.seed if seed is None else int(seed)

@@ -61,17 +61,9 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from .. import vocab
-from ..goalscene import GoalObject, GoalScene
-from .common import (
-    check_graph_against_observation,
-    clamp_to_table,
-    move_cloud,
-    observation_goal_graph,
-    observation_objects,
-    observed_anchor,
-    wrap_angle,
-)
+from sgbot import vocab
+from sgbot.goalscene import GoalObject, GoalScene
+from sgbot.baselines.common import check_graph_against_observation, clamp_to_table, move_cloud, observation_goal_graph, observation_objects, observed_anchor, wrap_angle
 
 __all__ = ["StructFormerConfig", "StructFormerTrainConfig", "StructFormerNet", "StructFormerSamples",
            "StructFormerBaseline", "StructFormerUnavailable", "observe_record", "structformer_samples",
@@ -212,7 +204,7 @@ class StructFormerTrainConfig:
 def rotation_order(cls: str) -> int:
     """How a class's turn is encoded: 0 no rotation target (a body of revolution), 2 for boxes
     (the same turned by pi), 1 otherwise (:data:`sgbot.evaluation.metrics.SYMMETRY`)."""
-    from ..evaluation.metrics import symmetry_of
+    from sgbot.evaluation.metrics import symmetry_of
 
     kind = symmetry_of(vocab.normalise_class(cls))
     return {"z": 0, "d2": 2}.get(kind, 1)
@@ -330,7 +322,7 @@ def _tokens(objs: Mapping[int, Any], nodes: Sequence[int], anchor: int, table: A
     """Model inputs of one scene's objects ``nodes`` (in that order): ``clouds (M, points, 3)``,
     ``classes (M,)``, ``base (M, 8)`` placement features without the heading, ``yaw (M,)`` the
     observed heading, ``centre (M, 3)`` the observed box centres (metres)."""
-    from ..models.atlasnet import resample_points
+    from sgbot.models.atlasnet import resample_points
 
     ab = np.asarray(objs[anchor].box, dtype=np.float64)
     M = len(nodes)
@@ -362,7 +354,7 @@ def observe_record(record: Any, *, table: Any = None, state: str = "initial", **
     (:func:`sgbot.perception.observe` with a :class:`~sgbot.perception.GroundTruthSegmenter`).
 
     ``table``: the table (default: the world's default table)."""
-    from ..perception import GroundTruthSegmenter, observe
+    from sgbot.perception import GroundTruthSegmenter, observe
 
     st = record.state(state) if hasattr(record, "state") else getattr(record, state)
     frames = [v.frame() if hasattr(v, "frame") else v for v in st.views]
@@ -430,7 +422,7 @@ def _samples_key(records: Sequence[Any], points: int, seed: int, goal_sources: S
                  manifest: Mapping[str, Any] | None) -> str:
     import hashlib
 
-    from ..models.data import records_hash
+    from sgbot.models.data import records_hash
 
     h = hashlib.sha256(records_hash(records, manifest).encode())
     h.update(json.dumps({"points": int(points), "seed": int(seed), "goal_sources": list(goal_sources),
@@ -458,7 +450,7 @@ def structformer_samples(records: Sequence[Any], *, table: Any = None, points: i
     """
     from tqdm import tqdm
 
-    from ..world.scene import DEFAULT_TABLE
+    from sgbot.world.scene import DEFAULT_TABLE
 
     table = DEFAULT_TABLE if table is None else table
     keep_sources = tuple(goal_sources)
@@ -743,7 +735,7 @@ def _evaluate(model: Any, samples: StructFormerSamples, config: StructFormerConf
 # ---------------------------------------------------------------------------------------------
 # checkpoints
 def _atomic_write(data: bytes, path: Path) -> None:
-    from .._atomic import atomic_write_bytes
+    from sgbot._atomic import atomic_write_bytes
 
     atomic_write_bytes(path, data, durable=True)
 
@@ -755,7 +747,7 @@ def save_structformer(path: str | os.PathLike[str], model: Any, *, train: Struct
     import io
 
     torch = _torch()
-    from ..models.checkpoints import code_version
+    from sgbot.models.checkpoints import code_version
 
     info = dict(info or {})
     payload = {
@@ -949,8 +941,8 @@ def train_structformer_on_dataset(data: str | os.PathLike[str], out: str | os.Pa
     Returns a summary: ``checkpoint``, ``cache``, ``cache_hit``, ``observe_seconds``, the
     training ``info`` of :func:`train_structformer` and the final validation numbers.
     """
-    from ..models.data import load_records, manifest_table
-    from ..world.scene import DEFAULT_TABLE
+    from sgbot.models.data import load_records, manifest_table
+    from sgbot.world.scene import DEFAULT_TABLE
 
     cfg = StructFormerConfig() if config is None else config
     tc = StructFormerTrainConfig() if train is None else train

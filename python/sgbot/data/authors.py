@@ -44,11 +44,11 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from .. import vocab
-from ..graph import SceneGraph
-from ..world.camera import FixedCamera
-from ..world.meshes import MeshData, sample_surface
-from .records import ObjectRecord, SceneRecord, StateRecord, ViewRecord
+from sgbot import vocab
+from sgbot.graph import SceneGraph
+from sgbot.world.camera import FixedCamera
+from sgbot.world.meshes import MeshData, sample_surface
+from sgbot.data.records import ObjectRecord, SceneRecord, StateRecord, ViewRecord
 
 __all__ = ["load_authors_dataset", "AuthorsDataset", "parse_scene_name", "safe_unpickle"]
 
@@ -152,7 +152,7 @@ def _read_obj_groups(path: Path) -> dict[str, MeshData]:
 
 
 def _yaw_box(world: np.ndarray, R: np.ndarray) -> np.ndarray:
-    from ..world.scene import yaw_of
+    from sgbot.world.scene import yaw_of
 
     yaw = yaw_of(R)
     c, s = math.cos(yaw), math.sin(yaw)
@@ -382,7 +382,7 @@ class AuthorsDataset:
         H, W = camera.height, camera.width
 
         def rgb() -> np.ndarray:
-            from .png import read_png
+            from sgbot.data.png import read_png
 
             a = read_png(files["rgb"])
             if a.ndim == 3 and a.shape[2] == 4:
@@ -399,7 +399,7 @@ class AuthorsDataset:
             return d.astype(np.float32)
 
         def seg() -> np.ndarray:
-            from .exr import read_exr
+            from sgbot.data.exr import read_exr
 
             chans = read_exr(files["seg"])
             first = sorted(chans, key=lambda c: ("RGBA".find(c) if c in "RGBA" else 9, c))[0]

@@ -16,8 +16,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Mapping
 
-from .format import commit_scene, encode_scene, finalize, read_manifest, scene_is_complete, write_manifest_stub
-from .generate import GenerationConfig, generate_scene, make_library, scene_name, split_of
+from sgbot.data.format import commit_scene, encode_scene, finalize, read_manifest, scene_is_complete, write_manifest_stub
+from sgbot.data.generate import GenerationConfig, generate_scene, make_library, scene_name, split_of
 
 __all__ = ["GenerationSummary", "generate_dataset", "prepare_output"]
 

@@ -45,8 +45,8 @@ def _guard(fn: Callable[[argparse.Namespace], int]) -> Callable[[argparse.Namesp
 @_guard
 def cmd_generate(args: argparse.Namespace) -> int:
     """Generate (or resume) a dataset."""
-    from .build import generate_dataset
-    from .generate import GenerationConfig
+    from sgbot.data.build import generate_dataset
+    from sgbot.data.generate import GenerationConfig
 
     config = GenerationConfig(
         seed=args.seed, scenes=args.scenes, test=args.test, width=args.width, height=args.height, views=args.views,
@@ -68,7 +68,7 @@ def _scene_id(ds: Any, scene: str) -> str:
     if scene in ds:
         return scene
     if scene.isdigit():
-        from .generate import scene_name
+        from sgbot.data.generate import scene_name
 
         sid = scene_name(int(scene))
         if sid in ds:
@@ -83,8 +83,8 @@ def _scene_id(ds: Any, scene: str) -> str:
 @_guard
 def cmd_show(args: argparse.Namespace) -> int:
     """Write a PNG sheet of one scene."""
-    from .dataset import load_dataset
-    from .show import scene_sheet
+    from sgbot.data.dataset import load_dataset
+    from sgbot.data.show import scene_sheet
 
     ds = load_dataset(args.dir, allow_incomplete=True)
     rec = ds.scene(_scene_id(ds, args.scene))
@@ -96,7 +96,7 @@ def cmd_show(args: argparse.Namespace) -> int:
 @_guard
 def cmd_info(args: argparse.Namespace) -> int:
     """Print a dataset's manifest summary (and check its files with --verify)."""
-    from .dataset import load_dataset
+    from sgbot.data.dataset import load_dataset
 
     ds = load_dataset(args.dir, allow_incomplete=True)
     m = ds.manifest

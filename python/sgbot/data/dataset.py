@@ -8,8 +8,8 @@ from typing import Any, Iterator
 
 import numpy as np
 
-from .format import read_manifest, read_scene, scene_is_complete, sha256
-from .records import SceneRecord
+from sgbot.data.format import read_manifest, read_scene, scene_is_complete, sha256
+from sgbot.data.records import SceneRecord
 
 __all__ = ["Dataset", "load_dataset"]
 
@@ -93,7 +93,7 @@ def load_dataset(path: str | os.PathLike[str], *, allow_incomplete: bool = False
     if not root.is_dir():
         raise ValueError(f"path: {str(root)!r} is not a folder")
     if not (root / "manifest.json").exists() and (root / "raw").is_dir():
-        from .authors import load_authors_dataset
+        from sgbot.data.authors import load_authors_dataset
 
         return load_authors_dataset(root)
     manifest = read_manifest(root)

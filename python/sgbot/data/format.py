@@ -36,16 +36,15 @@ from typing import Any, Iterable, Mapping
 
 import numpy as np
 
-from .. import vocab
-from ..graph import SceneGraph, graph_from_dict, graph_to_dict
-from ..graph.io import format_json
-from ..world._fs import atomic_write_bytes
-from ..world.camera import camera_from_dict
-from ..world.meshes import obj_text
-from ..world.objects import ObjectModel
-from .png import encode_png, read_png
-from .records import (DEPTH_SCALE, ObjectRecord, SceneRecord, StateRecord, ViewRecord, dequantise_depth,
-                      quantise_depth)
+from sgbot import vocab
+from sgbot.graph import SceneGraph, graph_from_dict, graph_to_dict
+from sgbot.graph.io import format_json
+from sgbot.world._fs import atomic_write_bytes
+from sgbot.world.camera import camera_from_dict
+from sgbot.world.meshes import obj_text
+from sgbot.world.objects import ObjectModel
+from sgbot.data.png import encode_png, read_png
+from sgbot.data.records import DEPTH_SCALE, ObjectRecord, SceneRecord, StateRecord, ViewRecord, dequantise_depth, quantise_depth
 
 __all__ = ["FORMAT_VERSION", "STATES", "encode_scene", "commit_scene", "write_scene", "read_scene",
            "scene_is_complete", "record_of", "instance_points", "finalize", "write_manifest_stub",
@@ -400,7 +399,7 @@ def read_manifest(root: str | os.PathLike[str]) -> dict[str, Any]:
 
 
 def _manifest_head(config: Any) -> dict[str, Any]:
-    from .. import __version__
+    from sgbot import __version__
 
     return {"format": _DATASET_FORMAT, "version": FORMAT_VERSION, "sgbot_version": __version__,
             "seed": int(config.seed), "config": config.to_dict()}

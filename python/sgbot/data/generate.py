@@ -31,12 +31,12 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from .. import vocab
-from ..graph import SceneGraph, TableSpec, commonsense_graph, label_graph, satisfied
-from ..graph.edit import set_relation
-from ..world.camera import Camera, Frame, add_noise, table_cameras
-from ..world.objects import DEFAULT_INSTANCES_PER_CLASS, ObjectLibrary, ObjectModel
-from ..world.scene import DEFAULT_TABLE, TABLE_NODE, Scene, pose_matrix
+from sgbot import vocab
+from sgbot.graph import SceneGraph, TableSpec, commonsense_graph, label_graph, satisfied
+from sgbot.graph.edit import set_relation
+from sgbot.world.camera import Camera, Frame, add_noise, table_cameras
+from sgbot.world.objects import DEFAULT_INSTANCES_PER_CLASS, ObjectLibrary, ObjectModel
+from sgbot.world.scene import DEFAULT_TABLE, TABLE_NODE, Scene, pose_matrix
 
 __all__ = ["GenerationConfig", "GeneratedState", "GeneratedScene", "sample_classes", "generate_scene", "make_library",
            "scene_name", "split_of", "MAX_SCENE_TRIES", "MAX_GOAL_TRIES", "OTHER_CLASSES"]
@@ -53,7 +53,7 @@ _ANCHOR_PULL = (0.0, 0.0, 0.35, 0.7, 1.0)
 def _fix_support(graph: SceneGraph, objects: Mapping[int, ObjectModel]) -> SceneGraph:
     """Make each object-on-table edge match the object's shape: ``lying on`` for flat objects
     (``h < flat_ratio * max(l, w)``, the labelling test), ``standing on`` otherwise."""
-    from ..graph.geometry import DEFAULT_TESTS
+    from sgbot.graph.geometry import DEFAULT_TESTS
 
     g = graph.copy()
     for e in list(g.edges):
@@ -128,7 +128,7 @@ class GenerationConfig:
             raise ValueError(f"depth_sigma, rgb_sigma: expected >= 0, got {self.depth_sigma!r}, {self.rgb_sigma!r}")
         if self.objects is not None and not isinstance(self.objects, str):
             raise ValueError(f"objects: expected a manifest path (str) or None, got {self.objects!r}")
-        from ..world.external import VHACD_RESOLUTION_RANGE
+        from sgbot.world.external import VHACD_RESOLUTION_RANGE
 
         lo, hi = VHACD_RESOLUTION_RANGE
         if isinstance(self.vhacd_resolution, bool) or not isinstance(self.vhacd_resolution, int) or \
@@ -200,7 +200,7 @@ def make_library(config: GenerationConfig) -> ObjectLibrary:
     external manifest (``config.objects``) when given."""
     lib = ObjectLibrary(config.instances, library_seed=config.library_seed, prefer_external=config.prefer_external)
     if config.objects is not None:
-        from ..world.external import load_manifest
+        from sgbot.world.external import load_manifest
 
         lib.add_external(load_manifest(config.objects, resolution=config.vhacd_resolution))
     return lib
@@ -310,7 +310,7 @@ def generate_scene(config: GenerationConfig, index: int, *, library: ObjectLibra
         ValueError: for an index outside ``[0, config.scenes)``.
         RuntimeError: when no draw of the scene could be placed in :data:`MAX_SCENE_TRIES` tries.
     """
-    from ..graph import solve_layout
+    from sgbot.graph import solve_layout
 
     if isinstance(index, bool) or not isinstance(index, (int, np.integer)) or not 0 <= index < config.scenes:
         raise ValueError(f"index: expected an int in [0, {config.scenes}), got {index!r}")
@@ -369,7 +369,7 @@ def generate_scene(config: GenerationConfig, index: int, *, library: ObjectLibra
             spec = base.copy()
             spec.meta = {**dict(base.meta), "source": "commonsense", "note": "variant fell back to commonsense"}
         anchor_pose = None
-        from ..graph.solver import choose_anchor
+        from sgbot.graph.solver import choose_anchor
 
         anchor = choose_anchor(spec, sizes)
         if anchor is not None:

@@ -19,9 +19,9 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
-from .. import vocab
-from ..graph import SceneGraph
-from ..world.camera import Camera, FixedCamera, Frame
+from sgbot import vocab
+from sgbot.graph import SceneGraph
+from sgbot.world.camera import Camera, FixedCamera, Frame
 
 __all__ = ["ObjectRecord", "ViewRecord", "StateRecord", "SceneRecord", "compare_records", "DEPTH_SCALE",
            "quantise_depth", "dequantise_depth"]

@@ -4,7 +4,7 @@ of one view, and the scene graph drawn."""
 
 from __future__ import annotations
 
-from .._atomic import atomic_savefig
+from sgbot._atomic import atomic_savefig
 
 import os
 from pathlib import Path
@@ -12,8 +12,8 @@ from typing import Any
 
 import numpy as np
 
-from .. import vocab
-from .records import SceneRecord
+from sgbot import vocab
+from sgbot.data.records import SceneRecord
 
 __all__ = ["scene_sheet", "seg_colours", "neighbour_graph"]
 
@@ -33,7 +33,7 @@ def seg_colours(seg: np.ndarray, classes: dict[int, str]) -> np.ndarray:
 def neighbour_graph(graph: Any) -> Any:
     """A readable part of a labelled graph: the support edges and the relations between pairs
     that are ``close by`` (either way); ``symmetrical to`` is left out."""
-    from ..graph import SceneGraph
+    from sgbot.graph import SceneGraph
 
     close = {frozenset((e.subject, e.object)) for e in graph.edges if e.name == "close by"}
     keep = [e for e in graph.edges if e.name in vocab.SUPPORT_RELATIONS
@@ -42,7 +42,7 @@ def neighbour_graph(graph: Any) -> Any:
 
 
 def _graph_image(graph: Any, title: str) -> np.ndarray:
-    from ..graph.draw import _pyplot, draw_graph
+    from sgbot.graph.draw import _pyplot, draw_graph
 
     plt = _pyplot()
     fig = draw_graph(graph, title=title, dpi=80, figsize=(6.4, 4.8))
@@ -60,7 +60,7 @@ def scene_sheet(record: SceneRecord, path: str | os.PathLike[str], *, view: int 
     Raises:
         ValueError: for a view the scene does not have or a folder that does not exist.
     """
-    from ..graph.draw import _pyplot
+    from sgbot.graph.draw import _pyplot
 
     n_views = min(len(record.initial.views), len(record.goal.views))
     if isinstance(view, bool) or not isinstance(view, int) or not 0 <= view < n_views:

@@ -37,7 +37,7 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
-from .. import vocab
+from sgbot import vocab
 
 __all__ = ["layout_ambiguity", "format_ambiguity"]
 
@@ -74,10 +74,10 @@ def layout_ambiguity(records: Sequence[Any], *, table: Any = None, draws: int = 
     """
     from tqdm import tqdm
 
-    from ..data.generate import _GOAL_YAW
-    from ..graph import choose_anchor, solve_layout
-    from ..models.data import stable_seed, table_of
-    from .metrics import box_iou
+    from sgbot.data.generate import _GOAL_YAW
+    from sgbot.graph import choose_anchor, solve_layout
+    from sgbot.models.data import stable_seed, table_of
+    from sgbot.evaluation.metrics import box_iou
 
     if isinstance(draws, bool) or not isinstance(draws, (int, np.integer)) or draws < 2:
         raise ValueError(f"draws: expected an int >= 2, got {draws!r}")

@@ -22,7 +22,7 @@ __all__ = ["register", "build_parser", "main"]
 
 
 def _report(args: argparse.Namespace) -> int:
-    from .report import write_report
+    from sgbot.evaluation.report import write_report
 
     try:
         res = write_report(args.results_dir, args.out, by=args.by, plots=not args.no_plots,
@@ -40,7 +40,7 @@ def _report(args: argparse.Namespace) -> int:
 
 
 def _evaluate(args: argparse.Namespace) -> int:
-    from .evaluate import MethodUnavailable, run_evaluation
+    from sgbot.evaluation.evaluate import MethodUnavailable, run_evaluation
 
     split = None if args.split == "all" else args.split
     use_ray = args.ray is not None
@@ -63,7 +63,7 @@ def _evaluate(args: argparse.Namespace) -> int:
 
 
 def _add_evaluate(subparsers: Any) -> None:
-    from .evaluate import EXECUTORS, FIRST_OBSERVATIONS, METHODS
+    from sgbot.evaluation.evaluate import EXECUTORS, FIRST_OBSERVATIONS, METHODS
 
     p = subparsers.add_parser(
         "evaluate", help="run methods on a dataset split: one JSON result per (method, scene), resumable",
@@ -104,9 +104,9 @@ def _ambiguity(args: argparse.Namespace) -> int:
     import json
     from pathlib import Path
 
-    from ..graph.io import atomic_write_text
-    from ..models.data import load_records, manifest_table
-    from .ambiguity import layout_ambiguity
+    from sgbot.graph.io import atomic_write_text
+    from sgbot.models.data import load_records, manifest_table
+    from sgbot.evaluation.ambiguity import layout_ambiguity
 
     try:
         split = None if args.split == "all" else args.split

@@ -54,7 +54,7 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
-from .results import SceneResult, load_scene_result, result_path
+from sgbot.evaluation.results import SceneResult, load_scene_result, result_path
 
 __all__ = ["METHODS", "EXECUTORS", "FIRST_OBSERVATIONS", "EvaluationSettings", "MethodUnavailable",
            "goal_source", "check_method", "evaluation_graph", "evaluate_record", "evaluate_dataset_scene",
@@ -182,8 +182,8 @@ def _imaginer(settings: EvaluationSettings) -> Any:
     key = ("imaginer", settings.method, settings.weights)
     if key not in _SOURCES:
         try:
-            from ..imagination import Imaginer, WEIGHT_FILES, shipped_weights_dir
-            from ..models.checkpoints import CheckpointError
+            from sgbot.imagination import Imaginer, WEIGHT_FILES, shipped_weights_dir
+            from sgbot.models.checkpoints import CheckpointError
         except ImportError as exc:  # pragma: no cover - ships with the package
             raise MethodUnavailable(f"method {settings.method!r}: the imagination module cannot be imported "
                                     f"({exc})") from None
@@ -204,8 +204,8 @@ def _imaginer(settings: EvaluationSettings) -> Any:
 def _structformer(settings: EvaluationSettings) -> Any:
     key = ("structformer", settings.structformer)
     if key not in _SOURCES:
-        from ..baselines import make_baseline
-        from ..baselines.structformer import TRAIN_COMMAND, StructFormerUnavailable
+        from sgbot.baselines import make_baseline
+        from sgbot.baselines.structformer import TRAIN_COMMAND, StructFormerUnavailable
 
         opts = {} if settings.structformer is None else {"checkpoint": settings.structformer}
         try:
@@ -245,13 +245,13 @@ def goal_source(settings: EvaluationSettings) -> GoalFn:
     if m == "graph-placement":
         key = ("graph-placement",)
         if key not in _SOURCES:
-            from ..baselines import make_baseline
+            from sgbot.baselines import make_baseline
 
             _SOURCES[key] = make_baseline("graph-placement", seed=0)
         gp = _SOURCES[key]
         return lambda record, observation, graph, seed: gp(observation, graph, seed=seed)
     # oracle-goal: the record's own goal, made per scene
-    from ..pipeline import OracleGoalSource
+    from sgbot.pipeline import OracleGoalSource
 
     def oracle(record: Any, observation: Any, graph: Any, seed: int) -> Any:
         return OracleGoalSource(record, points=settings.oracle_points, seed=seed)(observation, graph)
@@ -269,7 +269,7 @@ def check_method(settings: EvaluationSettings) -> None:
 def evaluation_graph(record: Any, observation: Any) -> tuple[Any, list[int]]:
     """``(goal graph, unobserved nodes)``: the record's ``goal_spec`` without the objects the
     observation does not see (and their edges); the table node(s) stay."""
-    from .. import vocab
+    from sgbot import vocab
 
     g = record.goal_spec
     seen = set(observation.objects)
@@ -300,7 +300,7 @@ def _jsonable(value: Any) -> Any:
 
 
 def _executor(settings: EvaluationSettings) -> Any:
-    from ..executors import make_executor
+    from sgbot.executors import make_executor
 
     kwargs = {} if settings.lift is None else {"lift": float(settings.lift)}
     return make_executor(settings.executor, **kwargs)
@@ -309,7 +309,7 @@ def _executor(settings: EvaluationSettings) -> Any:
 def image_camera(table: Any, size: tuple[int, int] = (320, 256)) -> Any:
     """The camera of :func:`scene_images`: looking straight down at the table centre from 1.6 m
     (:func:`sgbot.execution.top_camera`), ``size = (width, height)`` pixels."""
-    from ..execution import top_camera
+    from sgbot.execution import top_camera
 
     return top_camera(table, width=int(size[0]), height=int(size[1]))
 
@@ -333,9 +333,9 @@ def scene_images(record: Any, world: Any, folder: str | os.PathLike[str], method
     objects that stay on the table in the true goal (obstacles are drawn in neither), from
     :func:`image_camera`, with shadows and without sensor noise.  ``world`` is changed (the other
     objects are moved out of view).  Returns ``{"final": path, "goal": path}``."""
-    from ..data.png import encode_png
-    from ..world._fs import atomic_write_bytes
-    from .world import record_world
+    from sgbot.data.png import encode_png
+    from sgbot.world._fs import atomic_write_bytes
+    from sgbot.evaluation.world import record_world
 
     keep = [n for n, on in record.goal.on_table.items() if on]
     cam = image_camera(world.table, size)
@@ -369,10 +369,10 @@ def evaluate_record(record: Any, settings: EvaluationSettings, *, seed: int = 0,
         MethodUnavailable: the method's weights are missing. ValueError: anything else wrong
         with the scene (the benchmark runner records it as an error).
     """
-    from ..execution import ExecutionConfig
-    from ..pipeline import RunResult, SGBot
-    from .runner import scene_result_from_run
-    from .world import record_observation, record_world
+    from sgbot.execution import ExecutionConfig
+    from sgbot.pipeline import RunResult, SGBot
+    from sgbot.evaluation.runner import scene_result_from_run
+    from sgbot.evaluation.world import record_observation, record_world
 
     if not isinstance(settings, EvaluationSettings):
         raise ValueError(f"settings: expected EvaluationSettings, got {type(settings).__name__}")
@@ -431,7 +431,7 @@ _DATASETS: dict[str, Any] = {}
 
 
 def _dataset(data: str) -> Any:
-    from ..data import load_dataset
+    from sgbot.data import load_dataset
 
     key = os.path.abspath(data)
     if key not in _DATASETS:
@@ -546,9 +546,9 @@ def run_evaluation(
         ValueError: an unknown or repeated method, a folder that is not a dataset, a split with
             no scenes, bad numbers. MethodUnavailable: a method's weights or checkpoint are missing.
     """
-    from ..data import load_dataset
-    from .report import summarise
-    from .runner import run_benchmark
+    from sgbot.data import load_dataset
+    from sgbot.evaluation.report import summarise
+    from sgbot.evaluation.runner import run_benchmark
 
     methods = list(methods)
     if not methods:

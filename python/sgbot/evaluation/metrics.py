@@ -65,12 +65,12 @@ from typing import TYPE_CHECKING, Any, Iterable, Mapping
 
 import numpy as np
 
-from .. import vocab
+from sgbot import vocab
 
 if TYPE_CHECKING:  # pragma: no cover
-    from ..graph.core import SceneGraph
-    from ..graph.geometry import RelationTests, TableSpec
-    from .results import ObjectResult, SceneResult
+    from sgbot.graph.core import SceneGraph
+    from sgbot.graph.geometry import RelationTests, TableSpec
+    from sgbot.evaluation.results import ObjectResult, SceneResult
 
 __all__ = [
     "SYMMETRY",
@@ -170,7 +170,7 @@ def _vector3(value: Any, name: str) -> np.ndarray:
 
 
 def _box(value: Any, name: str) -> np.ndarray:
-    from ..graph.geometry import as_box
+    from sgbot.graph.geometry import as_box
 
     return as_box(value, argument=name)
 
@@ -425,8 +425,8 @@ def constraint_accuracy(
     ``table`` (``ValueError`` otherwise).  Edges of other nodes that have no box (an object that
     fell off the table) count as evaluated and unsatisfied.
     """
-    from ..graph.core import SceneGraph
-    from ..graph.geometry import DEFAULT_TESTS, satisfied
+    from sgbot.graph.core import SceneGraph
+    from sgbot.graph.geometry import DEFAULT_TESTS, satisfied
 
     if not isinstance(graph, SceneGraph):
         raise ValueError(f"graph: expected a sgbot.graph.SceneGraph, got {type(graph).__name__}")
@@ -492,7 +492,7 @@ class ObjectOutcome:
 def evaluate_object(o: ObjectOutcome) -> "ObjectResult":
     """Every per-object metric of one :class:`ObjectOutcome` (see the module docstring); success
     at the paper's thresholds :data:`IOU_THRESHOLDS`."""
-    from .results import ObjectResult
+    from sgbot.evaluation.results import ObjectResult
 
     thresholds = IOU_THRESHOLDS
     cls = vocab.normalise_class(o.cls, argument=f"objects[{o.node}].cls")
@@ -550,7 +550,7 @@ def evaluate_scene(
         chamfer: the scene's chamfer distance to the true goal scene (metres,
             :func:`sgbot.evaluation.fidelity.chamfer_distance`), if computed.
     """
-    from .results import SceneResult
+    from sgbot.evaluation.results import SceneResult
 
     objs = [evaluate_object(o) for o in objects]
     nodes = [o.node for o in objs]

@@ -28,7 +28,7 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
-from .results import FidelityRecord, LoadedResults, SceneResult, load_results
+from sgbot.evaluation.results import FidelityRecord, LoadedResults, SceneResult, load_results
 
 __all__ = [
     "METHOD_ORDER",
@@ -115,7 +115,7 @@ class MethodSummary:
 
 
 def _layout_fd(scenes: Sequence[SceneResult]) -> tuple[float | None, str]:
-    from .fidelity import LAYOUT_FEATURES, layout_descriptors, frechet_distance_features
+    from sgbot.evaluation.fidelity import LAYOUT_FEATURES, layout_descriptors, frechet_distance_features
 
     fa, fb = [], []
     for s in scenes:
@@ -289,7 +289,7 @@ def markdown_report(
     for i, n in enumerate(notes):
         lines.append(f"\n[^f{i + 1}]: {n}")
     if ambiguity:
-        from .ambiguity import format_ambiguity
+        from sgbot.evaluation.ambiguity import format_ambiguity
 
         lines += ["", "## How much the goal graph leaves open", "", format_ambiguity(ambiguity).rstrip(), "",
                   "A method that sees the initial scene and the goal graph but not the generator's random draw cannot "
@@ -326,7 +326,7 @@ def markdown_report(
 
 
 def _save(fig: Any, path: Path) -> Path:
-    from .._atomic import atomic_savefig
+    from sgbot._atomic import atomic_savefig
 
     return atomic_savefig(fig, path)
 
@@ -432,7 +432,7 @@ def write_report(
         plots: write ``<stem>_errors.png`` and ``<stem>_success_iou.png`` beside the Markdown.
         ambiguity: a ``sgbot ambiguity`` JSON file (or its loaded dict) to add under the table.
     """
-    from ..graph.io import atomic_write_text
+    from sgbot.graph.io import atomic_write_text
 
     by = _check_by(by)
     amb = _load_ambiguity(ambiguity)

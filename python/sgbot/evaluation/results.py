@@ -162,7 +162,7 @@ class ObjectResult:
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any], *, where: str = "object") -> "ObjectResult":
-        from .. import vocab
+        from sgbot import vocab
 
         if not isinstance(d, Mapping):
             raise ValueError(f"{where}: expected an object, got {type(d).__name__}")
@@ -306,7 +306,7 @@ class FidelityRecord:
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any], *, where: str = "fidelity") -> "FidelityRecord":
-        from .fidelity import FidResult
+        from sgbot.evaluation.fidelity import FidResult
 
         if d.get("schema") != FIDELITY_SCHEMA or d.get("version") != SCHEMA_VERSION:
             raise ValueError(f"{where}: expected schema {FIDELITY_SCHEMA!r} version {SCHEMA_VERSION}")
@@ -326,7 +326,7 @@ def _compact_lists(text: str) -> str:
 
 
 def _atomic_write(path: str | os.PathLike[str], text: str) -> Path:
-    from ..graph.io import atomic_write_text
+    from sgbot.graph.io import atomic_write_text
 
     return atomic_write_text(path, text)
 

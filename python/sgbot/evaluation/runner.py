@@ -26,7 +26,7 @@ from typing import Any, Callable, Iterable, Mapping, Sequence
 
 import numpy as np
 
-from .results import SceneResult, load_scene_result, result_path, save_scene_result
+from sgbot.evaluation.results import SceneResult, load_scene_result, result_path, save_scene_result
 
 __all__ = ["scene_seed", "BenchmarkSummary", "run_benchmark", "scene_result_from_run"]
 
@@ -242,8 +242,8 @@ def scene_result_from_run(
     Objects whose goal is off the table (obstacles) go in ``removed``; ``extra`` keeps whether
     execution completed, its reason, and which removed objects ended parked.
     """
-    from .fidelity import chamfer_distance, scene_cloud
-    from .metrics import ObjectOutcome, evaluate_scene
+    from sgbot.evaluation.fidelity import chamfer_distance, scene_cloud
+    from sgbot.evaluation.metrics import ObjectOutcome, evaluate_scene
 
     goal = _get(record, "goal", "record")
     initial = initial_poses if initial_poses is not None else _get(_get(record, "initial", "record"), "poses",
@@ -278,7 +278,7 @@ def scene_result_from_run(
         for o in outcomes:
             pts = np.asarray(objects[o.node].points, dtype=np.float64)
             if len(pts) > chamfer_points:
-                from ..geometry import farthest_point_sample
+                from sgbot.geometry import farthest_point_sample
 
                 pts = pts[farthest_point_sample(pts, chamfer_points)]
             rng_pts[o.node] = pts

@@ -64,7 +64,7 @@ class WorldMismatch(ValueError):
 def record_config(manifest: Mapping[str, Any] | None) -> Any:
     """The :class:`~sgbot.data.GenerationConfig` of a dataset manifest (``manifest["config"]``),
     or ``None`` when the manifest has none (e.g. the authors' layout)."""
-    from ..data.generate import GenerationConfig
+    from sgbot.data.generate import GenerationConfig
 
     cfg = (manifest or {}).get("config")
     if not isinstance(cfg, Mapping):
@@ -77,8 +77,8 @@ def record_config(manifest: Mapping[str, Any] | None) -> Any:
 
 def _library(config: Any) -> Any:
     """The object library of a config, cached per process (instances are made on first use)."""
-    from ..data.generate import make_library
-    from ..world.objects import ObjectLibrary
+    from sgbot.data.generate import make_library
+    from sgbot.world.objects import ObjectLibrary
 
     if config is None:
         key: tuple[Any, ...] = ("default",)
@@ -99,7 +99,7 @@ def _library(config: Any) -> Any:
 
 def _stored_model(obj: Any, root: Path, resolution: int) -> Any:
     """An external object rebuilt from the dataset's copy of its mesh."""
-    from ..world.external import load_external_model
+    from sgbot.world.external import load_external_model
 
     mesh = root / obj.mesh
     info = obj.info
@@ -197,9 +197,9 @@ def record_world(record: Any, *, manifest: Mapping[str, Any] | None = None, root
         WorldMismatch: a rebuilt object's box differs from the recorded one by more than
             ``tolerance`` (names the object and the difference).
     """
-    from ..execution import SimWorld
-    from ..graph import TableSpec
-    from ..world.scene import DEFAULT_TABLE
+    from sgbot.execution import SimWorld
+    from sgbot.graph import TableSpec
+    from sgbot.world.scene import DEFAULT_TABLE
 
     if state not in ("initial", "goal"):
         raise ValueError(f"state: expected 'initial' or 'goal', got {state!r}")
@@ -248,7 +248,7 @@ def record_observation(record: Any, world: Any, *, state: str = "initial") -> An
     """The observation of a record's *stored* frames of ``state``, made with the world's
     segmenter, table and observation settings (what :meth:`SimWorld.observe` does with fresh
     renders).  ``meta["frames"]`` is ``"stored"``."""
-    from ..perception import observe
+    from sgbot.perception import observe
 
     st = record.state(state)
     frames = [v.frame() for v in st.views]

@@ -55,7 +55,7 @@ def _guard(fn: Callable[[argparse.Namespace], int]) -> Callable[[argparse.Namesp
 
 
 def _emit(text: str, out: str | None) -> None:
-    from .io import atomic_write_text
+    from sgbot.graph.io import atomic_write_text
 
     if out is None or out == "-":
         sys.stdout.write(text)
@@ -66,9 +66,9 @@ def _emit(text: str, out: str | None) -> None:
 @_guard
 def cmd_commonsense(args: argparse.Namespace) -> int:
     """Print the commonsense goal graph of the given classes."""
-    from .draw import draw_graph
-    from .rules import commonsense_graph
-    from .validate import validate
+    from sgbot.graph.draw import draw_graph
+    from sgbot.graph.rules import commonsense_graph
+    from sgbot.graph.validate import validate
 
     g = commonsense_graph(list(args.classes), rules=args.rules, scene_id=args.scene_id)
     removed = g.meta.get("removed", {})
@@ -89,7 +89,7 @@ def cmd_commonsense(args: argparse.Namespace) -> int:
 @_guard
 def cmd_check(args: argparse.Namespace) -> int:
     """Validate a graph file; print every problem."""
-    from .validate import validate_document
+    from sgbot.graph.validate import validate_document
 
     if args.file == "-":
         text = sys.stdin.read()
@@ -113,10 +113,10 @@ def cmd_check(args: argparse.Namespace) -> int:
 @_guard
 def cmd_edit(args: argparse.Namespace) -> int:
     """Edit a graph with phrases and patches; write the result if it validates."""
-    from .draw import draw_graph
-    from .edit import EditOp, add_node_op, apply_edits, load_patch
-    from .io import load_graph
-    from .validate import validate
+    from sgbot.graph.draw import draw_graph
+    from sgbot.graph.edit import EditOp, add_node_op, apply_edits, load_patch
+    from sgbot.graph.io import load_graph
+    from sgbot.graph.validate import validate
 
     g = load_graph(args.file)
     ops: list[EditOp] = []
@@ -147,8 +147,8 @@ def cmd_edit(args: argparse.Namespace) -> int:
 @_guard
 def cmd_draw(args: argparse.Namespace) -> int:
     """Draw a graph file as a PNG."""
-    from .draw import draw_graph
-    from .io import load_graph
+    from sgbot.graph.draw import draw_graph
+    from sgbot.graph.io import load_graph
 
     g = load_graph(args.file)
     draw_graph(g, args.png, title=args.title, layout=args.layout)
@@ -159,10 +159,10 @@ def cmd_draw(args: argparse.Namespace) -> int:
 @_guard
 def cmd_solve(args: argparse.Namespace) -> int:
     """Place a graph's objects on a table (graph-only placement)."""
-    from .draw import draw_layout
-    from .geometry import TableSpec
-    from .io import format_json, load_graph
-    from .solver import solve_layout
+    from sgbot.graph.draw import draw_layout
+    from sgbot.graph.geometry import TableSpec
+    from sgbot.graph.io import format_json, load_graph
+    from sgbot.graph.solver import solve_layout
 
     g = load_graph(args.file)
     try:

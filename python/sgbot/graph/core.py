@@ -21,7 +21,7 @@ from typing import Any, Iterable, Iterator, Mapping, Sequence
 
 import numpy as np
 
-from .. import vocab
+from sgbot import vocab
 
 __all__ = [
     "Node",
@@ -480,24 +480,24 @@ class SceneGraph:
     # ------------------------------------------------------------------ conversions
     def to_dict(self) -> dict[str, Any]:
         """The 3DSSG-style JSON object (see :mod:`sgbot.graph.io`)."""
-        from .io import graph_to_dict
+        from sgbot.graph.io import graph_to_dict
 
         return graph_to_dict(self)
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> "SceneGraph":
-        from .io import graph_from_dict
+        from sgbot.graph.io import graph_from_dict
 
         return graph_from_dict(data)
 
     def to_json(self, *, indent: int | None = 2) -> str:
-        from .io import dumps
+        from sgbot.graph.io import dumps
 
         return dumps(self, indent=indent)
 
     @classmethod
     def from_json(cls, text: str) -> "SceneGraph":
-        from .io import loads
+        from sgbot.graph.io import loads
 
         return loads(text)
 

@@ -16,8 +16,8 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from .. import vocab
-from .core import Edge, SceneGraph
+from sgbot import vocab
+from sgbot.graph.core import Edge, SceneGraph
 
 __all__ = ["draw_graph", "draw_layout", "RELATION_COLOURS"]
 
@@ -56,8 +56,8 @@ def _text_colour(hex_colour: str) -> str:
 
 
 def _spatial_positions(graph: SceneGraph) -> dict[int, np.ndarray]:
-    from .geometry import TableSpec
-    from .solver import solve_layout
+    from sgbot.graph.geometry import TableSpec
+    from sgbot.graph.solver import solve_layout
 
     objs = [n.id for n in graph.nodes if n.cls != vocab.SUPPORT_CLASS]
     keep = {"left", "right", "front", "behind", "close by"}
@@ -284,7 +284,7 @@ def draw_layout(layout: Any, graph: SceneGraph | None = None, path: str | os.Pat
 
 
 def _save(fig: Any, path: str | os.PathLike[str]) -> None:
-    from .._atomic import atomic_savefig
+    from sgbot._atomic import atomic_savefig
 
     try:
         atomic_savefig(fig, path, make_parents=False)

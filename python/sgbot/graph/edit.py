@@ -44,8 +44,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable, Mapping
 
-from .. import vocab
-from .core import Edge, SceneGraph
+from sgbot import vocab
+from sgbot.graph.core import Edge, SceneGraph
 
 __all__ = [
     "EditOp",

@@ -35,8 +35,8 @@ from typing import Any, Iterable, Mapping
 
 import numpy as np
 
-from .. import vocab
-from .core import Edge, SceneGraph
+from sgbot import vocab
+from sgbot.graph.core import Edge, SceneGraph
 
 __all__ = [
     "TableSpec",

@@ -20,7 +20,7 @@ that disagrees with its id is an error.
 
 from __future__ import annotations
 
-from .. import _atomic
+from sgbot import _atomic
 
 import json
 import os
@@ -28,8 +28,8 @@ import re
 from pathlib import Path
 from typing import Any, Iterable, Mapping
 
-from .. import vocab
-from .core import Edge, GraphError, Issue, Node, SceneGraph
+from sgbot import vocab
+from sgbot.graph.core import Edge, GraphError, Issue, Node, SceneGraph
 
 __all__ = [
     "graph_to_dict",

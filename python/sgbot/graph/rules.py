@@ -31,8 +31,8 @@ from pathlib import Path
 from types import MappingProxyType
 from typing import Any, Mapping, Sequence
 
-from .. import vocab
-from .core import Edge, GraphError, Issue, SceneGraph
+from sgbot import vocab
+from sgbot.graph.core import Edge, GraphError, Issue, SceneGraph
 
 __all__ = ["Case", "ClassRule", "CommonsenseRules", "commonsense_graph", "default_rules"]
 

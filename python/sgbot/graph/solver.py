@@ -49,17 +49,10 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from .. import vocab
-from .core import Edge, SceneGraph
-from .geometry import (
-    DEFAULT_TESTS,
-    RelationTests,
-    SatisfactionReport,
-    TableSpec,
-    satisfied,
-    world_aabb,
-)
-from .validate import validate
+from sgbot import vocab
+from sgbot.graph.core import Edge, SceneGraph
+from sgbot.graph.geometry import DEFAULT_TESTS, RelationTests, SatisfactionReport, TableSpec, satisfied, world_aabb
+from sgbot.graph.validate import validate
 
 __all__ = ["Pose2D", "UnsatisfiedEdge", "Layout", "solve_layout", "choose_anchor"]
 
@@ -808,7 +801,7 @@ def _penalty(t: Mapping[str, Any], var: np.ndarray, P: np.ndarray, soft: float, 
 
 def _native_problem(n: int, t: Mapping[str, Any]) -> Any:
     """The native twin (:class:`sgbot._core._LayoutProblem`) of the term arrays ``t`` of ``n`` nodes."""
-    from .. import _core
+    from sgbot import _core
 
     kw = {k: v for k, v in t.items() if k not in ("support_limit", "centre")}
     lim = np.asarray(t["support_limit"], dtype=np.float64).reshape(-1, 2)

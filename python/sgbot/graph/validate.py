@@ -26,8 +26,8 @@ from collections import defaultdict, deque
 from dataclasses import dataclass, field
 from typing import Any, Iterable, Mapping, Sequence
 
-from .. import vocab
-from .core import Edge, GraphError, Issue, SceneGraph
+from sgbot import vocab
+from sgbot.graph.core import Edge, GraphError, Issue, SceneGraph
 
 __all__ = ["ValidationReport", "validate", "validate_document", "order_arcs", "find_contradictions"]
 
@@ -349,7 +349,7 @@ def validate(graph: SceneGraph | Mapping[str, Any]) -> ValidationReport:
 
 def validate_document(data: Mapping[str, Any] | str) -> ValidationReport:
     """Like :func:`validate` for JSON text or an already-decoded JSON object."""
-    from .io import graph_from_dict, loads
+    from sgbot.graph.io import graph_from_dict, loads
 
     try:
         graph = loads(data) if isinstance(data, str) else graph_from_dict(data)

@@ -28,7 +28,7 @@ from typing import Any, Mapping
 
 import torch
 
-from .._atomic import atomic_write, atomic_write_bytes
+from sgbot._atomic import atomic_write, atomic_write_bytes
 
 __all__ = [
     "FORMAT",
@@ -272,7 +272,7 @@ def load_atlas(path: str | os.PathLike[str], kind: str = "atlas-shape") -> tuple
     file's header.  From an inference file only the part imagination uses is loaded (A's
     decoder, B's encoder); the other part keeps its initial weights and is marked unusable
     (``model.inference_part``)."""
-    from .atlasnet import AtlasConfig, AtlasNet
+    from sgbot.models.atlasnet import AtlasConfig, AtlasNet
 
     if kind not in ("atlas-shape", "atlas-prior"):
         raise ValueError(f"kind: expected 'atlas-shape' or 'atlas-prior', got {kind!r}")
@@ -293,7 +293,7 @@ def load_graph(path: str | os.PathLike[str], kind: str = "graph") -> tuple[Any, 
     """A :class:`~sgbot.models.graph2box.Graph2Box` (eval mode) from an inference file or a
     training checkpoint of ``kind`` (``"graph"`` or ``"graph-dummy"``) and the header.  The
     latent Gaussian must have been fitted (a complete training run)."""
-    from .graph2box import Graph2Box, GraphConfig
+    from sgbot.models.graph2box import Graph2Box, GraphConfig
 
     if kind not in ("graph", "graph-dummy"):
         raise ValueError(f"kind: expected 'graph' or 'graph-dummy', got {kind!r}")

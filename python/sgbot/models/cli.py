@@ -32,11 +32,11 @@ _STAGES = {"atlas": ("atlas",), "prior": ("prior",), "all": ("atlas", "prior", "
 
 def TINY() -> Any:
     """A recipe with tiny sizes and few epochs (smoke tests: seconds, not minutes)."""
-    from .atlasnet import AtlasConfig
-    from .graph2box import GraphConfig
-    from .recipe import Recipe
-    from .data import PartialSettings
-    from .training import TrainConfig
+    from sgbot.models.atlasnet import AtlasConfig
+    from sgbot.models.graph2box import GraphConfig
+    from sgbot.models.recipe import Recipe
+    from sgbot.models.data import PartialSettings
+    from sgbot.models.training import TrainConfig
 
     a = AtlasConfig(input_points=128, encoder_widths=(16, 32, 64), code_dim=16, patches=4, decoder_widths=(32, 16),
                     train_points_per_patch=16)
@@ -50,8 +50,8 @@ def TINY() -> Any:
 def _run(args: argparse.Namespace) -> int:
     import torch
 
-    from .checkpoints import CheckpointError
-    from .recipe import Recipe, run_recipe
+    from sgbot.models.checkpoints import CheckpointError
+    from sgbot.models.recipe import Recipe, run_recipe
 
     if args.threads is not None:
         if args.threads < 1:
@@ -81,7 +81,7 @@ def _run(args: argparse.Namespace) -> int:
                          graph_train=replace(recipe.graph_train, seed=args.seed))
     try:
         if args.toy is not None:
-            from .toy import toy_records
+            from sgbot.models.toy import toy_records
 
             if args.toy < 1:
                 print(f"error: --toy: expected a number of scenes >= 1, got {args.toy}", file=sys.stderr)
@@ -91,7 +91,7 @@ def _run(args: argparse.Namespace) -> int:
             print("error: --data DIR is required (or --toy N for a smoke test)", file=sys.stderr)
             return 2
         else:
-            from .data import load_records
+            from sgbot.models.data import load_records
 
             records, manifest = load_records(args.data, "train", allow_incomplete=args.allow_incomplete)
         summary = run_recipe(records, args.out, recipe=recipe, stages=stages, manifest=manifest,
@@ -106,7 +106,7 @@ def _run(args: argparse.Namespace) -> int:
         print(f"{stage}: {note}, {s.get('seconds')} s -> {s.get('path')}")
     print(f"total {summary['seconds']} s")
     if args.install:
-        from ..imagination import shipped_weights_dir
+        from sgbot.imagination import shipped_weights_dir
 
         dest = shipped_weights_dir()
         dest.mkdir(parents=True, exist_ok=True)
@@ -119,14 +119,14 @@ def _run(args: argparse.Namespace) -> int:
 def _evaluate(args: argparse.Namespace) -> int:
     import torch
 
-    from .checkpoints import CheckpointError
-    from .evaluate import evaluate, format_report
+    from sgbot.models.checkpoints import CheckpointError
+    from sgbot.models.evaluate import evaluate, format_report
 
     if args.threads is not None and args.threads >= 1:
         torch.set_num_threads(args.threads)
     try:
         if args.toy is not None:
-            from .toy import toy_records
+            from sgbot.models.toy import toy_records
 
             recs = toy_records(args.toy, seed=0, views=2, test_every=3)
             res = evaluate(None, args.out, train_records=[r for r in recs if r.split == "train"],
@@ -157,11 +157,11 @@ def benchmark(*, threads: int = 2, steps: int = 20, scenes: int = 952, instances
     import numpy as np
     import torch
 
-    from ..graph import commonsense_graph
-    from .atlasnet import AtlasNet, chamfer_distance
-    from .graph2box import Graph2Box, GraphBatch, mirror_sample
-    from .recipe import Recipe
-    from .training import _batch_points
+    from sgbot.graph import commonsense_graph
+    from sgbot.models.atlasnet import AtlasNet, chamfer_distance
+    from sgbot.models.graph2box import Graph2Box, GraphBatch, mirror_sample
+    from sgbot.models.recipe import Recipe
+    from sgbot.models.training import _batch_points
 
     torch.set_num_threads(threads)
     rc = Recipe()

@@ -37,7 +37,7 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
-from .. import vocab
+from sgbot import vocab
 
 __all__ = [
     "RecordList",
@@ -114,7 +114,7 @@ def records_hash(records: Sequence[Any], manifest: Mapping[str, Any] | None = No
     scene ids used; without a manifest, of the scene ids, instances and goal boxes."""
     h = hashlib.sha256()
     if manifest:
-        from .checkpoints import hash_json
+        from sgbot.models.checkpoints import hash_json
 
         h.update(hash_json({k: v for k, v in manifest.items() if k != "complete"}).encode())
         h.update(",".join(_scene_ids(records)).encode())
@@ -135,14 +135,14 @@ def table_of(record: Any, default: Any = None) -> Any:
         return t
     if default is not None:
         return default
-    from ..world.scene import DEFAULT_TABLE
+    from sgbot.world.scene import DEFAULT_TABLE
 
     return DEFAULT_TABLE
 
 
 def manifest_table(manifest: Mapping[str, Any] | None) -> Any:
     """The TableSpec of a dataset manifest (``config.table``), or ``None``."""
-    from ..graph import TableSpec
+    from sgbot.graph import TableSpec
 
     if not manifest:
         return None
@@ -205,7 +205,7 @@ class PartialSettings:
 
 
 def _clean(points: np.ndarray, s: PartialSettings) -> np.ndarray:
-    from ..geometry import remove_statistical_outliers
+    from sgbot.geometry import remove_statistical_outliers
 
     if points.shape[0] > s.outlier_k and s.outlier_k > 0:
         points, _ = remove_statistical_outliers(points, k=s.outlier_k, std_ratio=s.outlier_std)
@@ -224,7 +224,7 @@ def partial_clouds(record: Any, settings: PartialSettings | None = None, *, stat
         ``{node: {"views": [(N_v, 3) float64 per view where seen], "fused": (N, 3) float64}}``
         for the objects seen with at least ``settings.min_points`` points.
     """
-    from ..geometry import backproject, voxel_downsample
+    from sgbot.geometry import backproject, voxel_downsample
 
     s = settings or PartialSettings()
     st = getattr(record, state)
@@ -301,7 +301,7 @@ class PartialSet:
         return cls(entries, pts, np.asarray(offsets))
 
     def save(self, path: str | os.PathLike[str], *, key: str) -> None:
-        from .checkpoints import _atomic_bytes
+        from sgbot.models.checkpoints import _atomic_bytes
 
         import io
 
@@ -374,7 +374,7 @@ def graph_sample(record: Any, *, alpha: Mapping[str, np.ndarray], beta: Mapping[
         ValueError: naming the scene when a goal-graph object has no goal box or no alpha, or
             an unknown ``frame``.
     """
-    from .graph2box import FRAMES
+    from sgbot.models.graph2box import FRAMES
 
     if frame not in FRAMES:
         raise ValueError(f"frame: expected one of {FRAMES}, got {frame!r}")

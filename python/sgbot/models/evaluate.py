@@ -31,7 +31,7 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
-from .. import vocab
+from sgbot import vocab
 
 __all__ = ["evaluate", "format_report", "observation_of"]
 
@@ -39,8 +39,8 @@ __all__ = ["evaluate", "format_report", "observation_of"]
 def observation_of(record: Any, table: Any) -> Any:
     """The observation of a record's initial state as the pipeline makes it: its views through
     :func:`sgbot.perception.observe` with the ground-truth segmenter."""
-    from ..perception.observation import observe
-    from ..perception.segmenters import GroundTruthSegmenter
+    from sgbot.perception.observation import observe
+    from sgbot.perception.segmenters import GroundTruthSegmenter
 
     frames = [v.frame() for v in record.initial.views]
     return observe(frames, GroundTruthSegmenter(record.classes), table=table)
@@ -55,7 +55,7 @@ class _Observed:
 
 
 def _yaw_error(a: float, b: float, cls: str) -> float | None:
-    from ..evaluation.metrics import symmetry_of
+    from sgbot.evaluation.metrics import symmetry_of
 
     sym = symmetry_of(cls)
     if sym == "z":
@@ -67,7 +67,7 @@ def _yaw_error(a: float, b: float, cls: str) -> float | None:
 
 def _overlapping_pairs(boxes: Mapping[int, np.ndarray], min_area: float = 1e-4) -> tuple[int, int]:
     """``(pairs whose yawed footprints overlap by more than min_area m^2, pairs)``."""
-    from ..evaluation.metrics import footprint_overlaps
+    from sgbot.evaluation.metrics import footprint_overlaps
 
     n = len(boxes)
     return len(footprint_overlaps(boxes, min_area)), n * (n - 1) // 2
@@ -82,10 +82,10 @@ def _eval_shape(out: Path, records: Sequence[Any], *, novel_per_class: int, seed
                 log: Callable[[str], None]) -> dict[str, Any]:
     import torch
 
-    from ..world.objects import LIBRARY_CLASSES, make_object
-    from .atlasnet import chamfer_distance, normalise_canonical, resample_points
-    from .checkpoints import load_atlas
-    from .data import canonical_instances, stable_seed
+    from sgbot.world.objects import LIBRARY_CLASSES, make_object
+    from sgbot.models.atlasnet import chamfer_distance, normalise_canonical, resample_points
+    from sgbot.models.checkpoints import load_atlas
+    from sgbot.models.data import canonical_instances, stable_seed
 
     A, header = load_atlas(out / "atlas_shape.ckpt", "atlas-shape")
     if getattr(A, "inference_part", None) is not None:
@@ -146,12 +146,12 @@ def evaluate(data: str | Path | None, out: str | Path, *, train_records: Sequenc
     import torch
     from tqdm import tqdm
 
-    from ..graph import satisfied
-    from ..graph.edit import set_relation
-    from ..evaluation.metrics import box_iou
-    from ..imagination import Imaginer
-    from .atlasnet import chamfer_distance, normalise_canonical, normalise_partial, resample_points
-    from .data import load_records, manifest_table, stable_seed, table_of
+    from sgbot.graph import satisfied
+    from sgbot.graph.edit import set_relation
+    from sgbot.evaluation.metrics import box_iou
+    from sgbot.imagination import Imaginer
+    from sgbot.models.atlasnet import chamfer_distance, normalise_canonical, normalise_partial, resample_points
+    from sgbot.models.data import load_records, manifest_table, stable_seed, table_of
 
     say = log or (lambda _m: None)
     out = Path(out)
@@ -221,7 +221,7 @@ def evaluate(data: str | Path | None, out: str | Path, *, train_records: Sequenc
 
     # ---- Graph-to-3D: SG-Bot and dummy, each with and without the satisfy_graph repair
     # "-raw": without the satisfy_graph repair, i.e. the network plus the authors' fix-ups only
-    from ..imagination import DEFAULT_FIXUPS
+    from sgbot.imagination import DEFAULT_FIXUPS
 
     raw = tuple(f for f in DEFAULT_FIXUPS if f != "satisfy_graph")
     variants = {"sgbot": sg, "dummy": Imaginer(out / "weights", dummy=True, seed=seed),
@@ -311,7 +311,7 @@ def evaluate(data: str | Path | None, out: str | Path, *, train_records: Sequenc
             f"shape CD {res['shape_chamfer_vs_true']:.4f}, "
             f"{res['imagine_ms_median']:.1f} ms/scene")
     if write:
-        from .checkpoints import _atomic_bytes
+        from sgbot.models.checkpoints import _atomic_bytes
 
         _atomic_bytes(json.dumps(result, indent=2).encode(), out / "eval.json")
     return result

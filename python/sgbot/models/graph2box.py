@@ -52,7 +52,7 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from .. import vocab
+from sgbot import vocab
 
 __all__ = ["GraphConfig", "TripletGCN", "Graph2Box", "GraphBatch", "yaw_to_bins", "bins_to_yaw", "mirror_sample"]
 

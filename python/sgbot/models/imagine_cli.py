@@ -32,7 +32,7 @@ __all__ = ["register", "main", "write_goal_scene", "draw_goal_scene"]
 def _record(data: str | None, scene: str) -> tuple[Any, Any]:
     from sgbot.data import load_dataset
 
-    from .data import manifest_table
+    from sgbot.models.data import manifest_table
 
     p = Path(scene)
     if data is None:
@@ -52,7 +52,7 @@ def draw_goal_scene(goal: Any, table: Any, path_topdown: Path, path_perspective:
     from matplotlib.figure import Figure
     from matplotlib.patches import Polygon, Rectangle
 
-    from .. import vocab
+    from sgbot import vocab
 
     fig = Figure(figsize=(7, 7 * (table.width + 0.2) / (table.length + 0.2)), dpi=110)
     FigureCanvasAgg(fig)
@@ -95,7 +95,7 @@ def draw_goal_scene(goal: Any, table: Any, path_topdown: Path, path_perspective:
 
 def write_goal_scene(goal: Any, table: Any, out: str | Path, *, title: str = "") -> list[Path]:
     """Write ``goal.json``, ``points.npz`` and the two PNGs of a GoalScene into ``out``."""
-    from ..graph.io import graph_to_dict
+    from sgbot.graph.io import graph_to_dict
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -118,9 +118,9 @@ def write_goal_scene(goal: Any, table: Any, out: str | Path, *, title: str = "")
 def _run(args: argparse.Namespace) -> int:
     import torch
 
-    from ..imagination import Imaginer
-    from .checkpoints import CheckpointError
-    from .evaluate import observation_of
+    from sgbot.imagination import Imaginer
+    from sgbot.models.checkpoints import CheckpointError
+    from sgbot.models.evaluate import observation_of
 
     if args.threads < 1:
         print(f"error: --threads: expected an int >= 1, got {args.threads}", file=sys.stderr)
@@ -129,12 +129,12 @@ def _run(args: argparse.Namespace) -> int:
     try:
         record, table = _record(args.data, args.scene)
         if table is None:
-            from ..world.scene import DEFAULT_TABLE
+            from sgbot.world.scene import DEFAULT_TABLE
 
             table = DEFAULT_TABLE
         graph = None
         if args.graph:
-            from ..graph import load_graph
+            from sgbot.graph import load_graph
 
             graph = load_graph(args.graph)
         obs = observation_of(record, table)

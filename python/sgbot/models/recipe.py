@@ -27,12 +27,11 @@ from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
 
-from .atlasnet import AtlasConfig
-from .checkpoints import CheckpointError, code_version, export_inference, hash_json, load_atlas, load_checkpoint
-from .data import (PartialSet, PartialSettings, canonical_instances, collect_partials, graph_sample, manifest_table,
-                   records_hash, table_of)
-from .graph2box import GraphConfig
-from .training import GRAPH_TRAIN, PRIOR_TRAIN, SHAPE_TRAIN, TrainConfig, encode_clouds, train_atlas, train_graph
+from sgbot.models.atlasnet import AtlasConfig
+from sgbot.models.checkpoints import CheckpointError, code_version, export_inference, hash_json, load_atlas, load_checkpoint
+from sgbot.models.data import PartialSet, PartialSettings, canonical_instances, collect_partials, graph_sample, manifest_table, records_hash, table_of
+from sgbot.models.graph2box import GraphConfig
+from sgbot.models.training import GRAPH_TRAIN, PRIOR_TRAIN, SHAPE_TRAIN, TrainConfig, encode_clouds, train_atlas, train_graph
 
 __all__ = ["Recipe", "STAGES", "CHECKPOINTS", "run_recipe", "DEFAULT_SHAPE", "DEFAULT_PRIOR", "DEFAULT_GRAPH"]
 
@@ -269,7 +268,7 @@ def export_weights(out: str | Path, *, recipe: Recipe | None = None, data_hash: 
                    summary: Mapping[str, Any] | None = None, log: Callable[[str], None] | None = print) -> list[str]:
     """Write the inference files of the complete checkpoints in ``out`` to ``out/weights`` and
     ``recipe.json``; returns the files written."""
-    from ..imagination import WEIGHT_FILES
+    from sgbot.imagination import WEIGHT_FILES
 
     out = Path(out)
     dest = out / "weights"
@@ -292,7 +291,7 @@ def export_weights(out: str | Path, *, recipe: Recipe | None = None, data_hash: 
     if summary is not None:
         info["summary"] = {k: v for k, v in summary.items() if k != "exported"}
     if written:
-        from .checkpoints import _atomic_bytes
+        from sgbot.models.checkpoints import _atomic_bytes
 
         _atomic_bytes(json.dumps(info, indent=2, default=str).encode(), dest / "recipe.json")
         written.append(str(dest / "recipe.json"))

@@ -19,7 +19,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from .. import vocab
+from sgbot import vocab
 
 __all__ = ["ToyObject", "ToyCamera", "ToyView", "ToyState", "ToyScene", "toy_records", "toy_surface", "look_at_camera",
            "render_points"]
@@ -61,7 +61,7 @@ class ToyView:
 
     def frame(self) -> Any:
         """The view as a :class:`sgbot.world.camera.Frame` (black RGB)."""
-        from ..world.camera import Frame
+        from sgbot.world.camera import Frame
 
         rgb = self.rgb if self.rgb is not None else np.zeros((self.height, self.width, 3), np.uint8)
         return Frame(rgb, self.depth, self.seg, ToyCamera(self.K, self.T_world_camera, self.width, self.height))
@@ -211,8 +211,8 @@ def toy_records(n_scenes: int = 6, *, seed: int = 0, instances: int = 3, points:
             ``test`` split (0: all train).
         max_objects: objects per scene at most (>= 3).
     """
-    from ..graph import TableSpec, commonsense_graph, label_graph, solve_layout
-    from ..world.objects import SIZE_RANGES
+    from sgbot.graph import TableSpec, commonsense_graph, label_graph, solve_layout
+    from sgbot.world.objects import SIZE_RANGES
 
     table = TableSpec(length=1.0, width=0.8, height=0.0, margin=0.03, thickness=0.05)
     lib: dict[str, tuple[np.ndarray, np.ndarray]] = {}

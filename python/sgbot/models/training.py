@@ -25,10 +25,10 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 import torch
 
-from .atlasnet import AtlasConfig, AtlasNet, chamfer_distance, normalise_canonical, normalise_partial, resample_points
-from .checkpoints import CheckpointError, hint, load_checkpoint, save_checkpoint
-from .data import stable_seed
-from .graph2box import Graph2Box, GraphBatch, GraphConfig, mirror_sample
+from sgbot.models.atlasnet import AtlasConfig, AtlasNet, chamfer_distance, normalise_canonical, normalise_partial, resample_points
+from sgbot.models.checkpoints import CheckpointError, hint, load_checkpoint, save_checkpoint
+from sgbot.models.data import stable_seed
+from sgbot.models.graph2box import Graph2Box, GraphBatch, GraphConfig, mirror_sample
 
 __all__ = [
     "TrainConfig",

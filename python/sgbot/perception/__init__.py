@@ -10,8 +10,8 @@ Any object with ``segment(frame) -> {node: (mask, cls)}`` is a :class:`Segmenter
 
 from __future__ import annotations
 
-from .observation import ObjectObservation, Observation, box_from_points, min_area_rectangle, observe
-from .segmenters import GroundTruthSegmenter, Segmenter
+from sgbot.perception.observation import ObjectObservation, Observation, box_from_points, min_area_rectangle, observe
+from sgbot.perception.segmenters import GroundTruthSegmenter, Segmenter
 
 __all__ = ["Segmenter", "GroundTruthSegmenter", "ObjectObservation", "Observation", "observe",
            "box_from_points", "min_area_rectangle"]

@@ -27,8 +27,8 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from ..graph.geometry import TableSpec
-from .segmenters import Segmenter
+from sgbot.graph.geometry import TableSpec
+from sgbot.perception.segmenters import Segmenter
 
 __all__ = ["ObjectObservation", "Observation", "observe", "box_from_points", "min_area_rectangle"]
 
@@ -219,8 +219,8 @@ def observe(frames: Sequence[Any] | Any, segmenter: Segmenter, *, table: TableSp
     Returns:
         An :class:`Observation`; ``meta["seconds"]`` holds the time of each stage.
     """
-    from .. import geometry
-    from ..world.scene import DEFAULT_TABLE
+    from sgbot import geometry
+    from sgbot.world.scene import DEFAULT_TABLE
 
     if not isinstance(frames, (list, tuple)):
         frames = [frames]

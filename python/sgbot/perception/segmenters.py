@@ -17,7 +17,7 @@ from typing import Any, Iterable, Mapping, Protocol, runtime_checkable
 
 import numpy as np
 
-from .. import vocab
+from sgbot import vocab
 
 __all__ = ["Segmenter", "GroundTruthSegmenter"]
 

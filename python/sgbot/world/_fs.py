@@ -6,7 +6,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from .._atomic import atomic_write_bytes
+from sgbot._atomic import atomic_write_bytes
 
 __all__ = ["atomic_write_bytes", "cache_dir"]
 

@@ -35,10 +35,10 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from .. import vocab
-from ._fs import atomic_write_bytes, cache_dir
-from .meshes import MeshData, convex_mesh, obj_text
-from .objects import PHYSICS, ObjectModel, Physics
+from sgbot import vocab
+from sgbot.world._fs import atomic_write_bytes, cache_dir
+from sgbot.world.meshes import MeshData, convex_mesh, obj_text
+from sgbot.world.objects import PHYSICS, ObjectModel, Physics
 
 __all__ = ["load_manifest", "load_external_model", "load_mesh_file", "vhacd_pieces", "VHACD_RESOLUTION_RANGE",
            "DEFAULT_VHACD_RESOLUTION"]

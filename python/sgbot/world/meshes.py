@@ -337,6 +337,6 @@ def obj_text(mesh: MeshData, *, name: str | None = None, pieces: Sequence[MeshDa
 def write_obj(path: str | os.PathLike[str], mesh: MeshData, *, name: str | None = None,
               pieces: Sequence[MeshData] | None = None) -> Path:
     """Write :func:`obj_text` to ``path`` atomically (temporary file + rename)."""
-    from ._fs import atomic_write_bytes
+    from sgbot.world._fs import atomic_write_bytes
 
     return atomic_write_bytes(path, obj_text(mesh, name=name, pieces=pieces).encode("ascii"))

@@ -30,8 +30,8 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
-from .. import vocab
-from .meshes import (MeshData, box_mesh, concatenate, convex_mesh, extrude, is_watertight, lathe, offset_inwards,
+from sgbot import vocab
+from sgbot.world.meshes import (MeshData, box_mesh, concatenate, convex_mesh, extrude, is_watertight, lathe, offset_inwards,
                      sample_surface, shell_profile, tube)
 
 __all__ = [
@@ -617,7 +617,7 @@ def check_model(model: ObjectModel) -> list[str]:
     problems = []
     if not is_watertight(model.mesh):
         problems.append(f"{model.key}: visual mesh is not watertight")
-    from .meshes import signed_volume
+    from sgbot.world.meshes import signed_volume
 
     if signed_volume(model.mesh) <= 0:
         problems.append(f"{model.key}: visual mesh has no positive volume")

@@ -25,10 +25,10 @@ from typing import Any, Iterable, Sequence
 
 import numpy as np
 
-from ..graph.geometry import TableSpec
-from .camera import Camera, Frame
-from .meshes import obj_text, volume_centroid
-from .objects import ObjectModel
+from sgbot.graph.geometry import TableSpec
+from sgbot.world.camera import Camera, Frame
+from sgbot.world.meshes import obj_text, volume_centroid
+from sgbot.world.objects import ObjectModel
 
 __all__ = ["TABLE_NODE", "DEFAULT_TABLE", "SceneObject", "SettleResult", "PlacementReport", "Scene",
            "pose_matrix", "yaw_of", "quaternion_xyzw", "rotation_from_quaternion"]
@@ -215,7 +215,7 @@ class Scene:
         for piece in model.collision:
             h.update(piece.vertices.tobytes())
         key = h.hexdigest()[:32]
-        from ._fs import atomic_write_bytes, cache_dir
+        from sgbot.world._fs import atomic_write_bytes, cache_dir
 
         folder = self._cache_dir if self._cache_dir is not None else cache_dir("collision")
         path = Path(folder) / f"{key}.obj"
