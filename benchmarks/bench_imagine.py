@@ -16,10 +16,10 @@ import time
 import numpy as np
 import torch
 
-import sgbot.imagination as imagination
-from sgbot import vocab
-from sgbot.models.data import load_records, manifest_table, table_of
-from sgbot.models.evaluate import observation_of
+import sgbot.imagine.imaginer as imagination
+from sgbot.base import vocab
+from sgbot.imagine.train.data import load_records, manifest_table, table_of
+from sgbot.imagine.train.measure import observation_of
 
 
 def main() -> None:

@@ -1,7 +1,7 @@
 """Side-by-side matching benchmark: sgbot.match against small_gicp, Open3D and PCL on the same cases.
 
 Cases are partial depth views (PyBullet, 1 mm depth noise) of real meshes against dense clouds of the
-same mesh at a goal pose (sgbot.synthetic.make_cases). Every reference tool runs the same multi-seed task
+same mesh at a goal pose (sgbot.sim.synthetic.make_cases). Every reference tool runs the same multi-seed task
 the paper describes -- the 125 Euler seeds, point-to-point ICP with a 2 cm correspondence bound and an
 iteration cap, best seed by the truncated score -- with its target tree built once per case. Success is
 ADD-S < 1 cm. Timings are single-threaded unless stated and measured in this run: the reference tools'
@@ -26,7 +26,7 @@ import time
 import numpy as np
 
 import sgbot
-from sgbot.synthetic import add_s, make_cases
+from sgbot.sim.synthetic import add_s, make_cases
 
 D_MAX = 0.02
 

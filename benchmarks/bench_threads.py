@@ -25,7 +25,7 @@ import time
 import numpy as np
 
 import sgbot
-from sgbot.synthetic import add_s, make_cases
+from sgbot.sim.synthetic import add_s, make_cases
 
 
 def measure(sets, args, machine: str) -> None:

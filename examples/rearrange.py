@@ -15,7 +15,7 @@ import argparse
 from pathlib import Path
 
 from sgbot.data.generate import GenerationConfig, generate_scene
-from sgbot.execution import SimWorld
+from sgbot.execute.loop import SimWorld
 from sgbot.graph import apply_edits, commonsense_graph, draw_graph, validate
 from sgbot.graph.edit import EditOp
 from sgbot.pipeline import OracleGoalSource, SGBot

@@ -2,7 +2,7 @@
 
 The whole loop is :class:`sgbot.SGBot` (observe -> imagine -> execute); scene graphs (the coarse
 stage) live in :mod:`sgbot.graph`, the world and dataset in :mod:`sgbot.world` and :mod:`sgbot.data`,
-the imagination models in :mod:`sgbot.models`, the evaluation in :mod:`sgbot.evaluation`. The geometry kernels (back-projection, filters, KD-tree, multi-seed ICP matching, occupancy and
+the imagination models in :mod:`sgbot.imagine.train`, the evaluation in :mod:`sgbot.evaluation`. The geometry kernels (back-projection, filters, KD-tree, multi-seed ICP matching, occupancy and
 collision checks) are C++ behind pybind11; this package owns their public names, defaults and docs::
 
     import sgbot
@@ -22,21 +22,21 @@ __version__ = "0.1.0"
 
 # public name -> submodule that defines it
 _EXPORTS = {
-    "backproject": "geometry",
-    "voxel_downsample": "geometry",
-    "remove_statistical_outliers": "geometry",
-    "farthest_point_sample": "geometry",
-    "transform_points": "geometry",
-    "KDTree": "spatial",
-    "match": "registration",
-    "match_batch": "registration",
-    "MatchResult": "registration",
-    "seed_rotations": "registration",
-    "SEED_PRESETS": "registration",
-    "nearest_distances": "occupancy",
-    "check_occupancy": "occupancy",
-    "Occupancy": "occupancy",
-    "ConvexHull": "collision",
+    "backproject": "native.geometry",
+    "voxel_downsample": "native.geometry",
+    "remove_statistical_outliers": "native.geometry",
+    "farthest_point_sample": "native.geometry",
+    "transform_points": "native.geometry",
+    "KDTree": "native.kdtree",
+    "match": "native.match",
+    "match_batch": "native.match",
+    "MatchResult": "native.match",
+    "seed_rotations": "native.match",
+    "SEED_PRESETS": "native.match",
+    "nearest_distances": "native.occupancy",
+    "check_occupancy": "native.occupancy",
+    "Occupancy": "native.occupancy",
+    "ConvexHull": "native.collision",
     "SceneGraph": "graph",
     "load_graph": "graph",
     "save_graph": "graph",
@@ -48,8 +48,8 @@ _EXPORTS = {
     "solve_layout": "graph",
     "draw_graph": "graph",
     "SGBot": "pipeline",
-    "GoalScene": "goalscene",
-    "Imaginer": "imagination",
+    "GoalScene": "scene.goal",
+    "Imaginer": "imagine.imaginer",
     "load_dataset": "data",
 }
 
@@ -70,15 +70,15 @@ def __dir__() -> list[str]:
 
 
 if TYPE_CHECKING:  # static checkers see the real names
-    from sgbot.collision import ConvexHull
+    from sgbot.native.collision import ConvexHull
     from sgbot.data import load_dataset
-    from sgbot.goalscene import GoalScene
-    from sgbot.imagination import Imaginer
+    from sgbot.scene.goal import GoalScene
+    from sgbot.imagine.imaginer import Imaginer
     from sgbot.pipeline import SGBot
     from sgbot.graph import (SceneGraph, apply_edits, commonsense_graph, draw_graph, label_graph, load_graph,
                              satisfied, save_graph, solve_layout, validate)
-    from sgbot.geometry import (backproject, farthest_point_sample, remove_statistical_outliers,
+    from sgbot.native.geometry import (backproject, farthest_point_sample, remove_statistical_outliers,
                                 transform_points, voxel_downsample)
-    from sgbot.occupancy import Occupancy, check_occupancy, nearest_distances
-    from sgbot.registration import SEED_PRESETS, MatchResult, match, match_batch, seed_rotations
-    from sgbot.spatial import KDTree
+    from sgbot.native.occupancy import Occupancy, check_occupancy, nearest_distances
+    from sgbot.native.match import SEED_PRESETS, MatchResult, match, match_batch, seed_rotations
+    from sgbot.native.kdtree import KDTree

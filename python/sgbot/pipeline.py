@@ -1,7 +1,7 @@
 """The SG-Bot loop in one object: observe -> imagine -> execute, each callable alone.
 
     from sgbot.pipeline import SGBot, OracleGoalSource
-    from sgbot.execution import SimWorld
+    from sgbot.execute.loop import SimWorld
 
     world = SimWorld.from_generated(generated)            # a live PyBullet table
     bot = SGBot(goal_source=OracleGoalSource(generated))  # or SGBot() with trained imagination weights
@@ -9,7 +9,7 @@
     print(result.execution.action_log())
 
 The goal comes from a *goal source*: any callable ``(observation, graph) -> GoalScene``. By
-default it is the learned imagination (``sgbot.imagination.Imaginer(weights, seed).imagine``);
+default it is the learned imagination (``sgbot.imagine.imaginer.Imaginer(weights, seed).imagine``);
 :class:`OracleGoalSource` gives the true goal of a generated or dataset scene
 (:func:`goalscene_from_state`), which is how execution is tested apart from imagination.
 """
@@ -22,9 +22,9 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
-from sgbot.execution import ExecutionConfig, ExecutionResult, rearrange
-from sgbot.goalscene import GoalObject, GoalScene
-from sgbot.perception.observation import Observation, observe
+from sgbot.execute.loop import ExecutionConfig, ExecutionResult, rearrange
+from sgbot.scene.goal import GoalObject, GoalScene
+from sgbot.observe.observation import Observation, observe
 
 __all__ = ["SGBot", "RunResult", "OracleGoalSource", "goalscene_from_state", "ImaginationUnavailable",
            "TRAIN_COMMAND"]
@@ -45,7 +45,7 @@ def _canonical_points(obj: Any, count: int, rng: np.random.Generator) -> np.ndar
         raise ValueError(f"models: {type(obj).__name__} has neither sample_surface() nor points")
     pts = np.asarray(pts, dtype=np.float64)
     if count and len(pts) > count:
-        from sgbot.geometry import farthest_point_sample
+        from sgbot.native.geometry import farthest_point_sample
 
         pts = pts[farthest_point_sample(pts, count)]
     return pts
@@ -150,15 +150,15 @@ class SGBot:
 
     Args:
         imaginer: an object with ``imagine(observation, graph) -> GoalScene``; default: the learned
-            ``sgbot.imagination.Imaginer`` with ``weights`` (loaded on first use).
+            ``sgbot.imagine.imaginer.Imaginer`` with ``weights`` (loaded on first use).
         segmenter: the segmenter of :meth:`observe` (``None``: the world's, in :meth:`run`).
-        executor: ``"oracle"`` (default), ``"pick_place"`` or an :class:`~sgbot.executors.Executor`.
+        executor: ``"oracle"`` (default), ``"pick_place"`` or an :class:`~sgbot.execute.executors.Executor`.
         goal_source: a callable ``(observation, graph) -> GoalScene`` used instead of the
             imaginer (e.g. :class:`OracleGoalSource`).
         weights: the imagination weights folder (``None``: the shipped ones).
         seed: seed of the imagination sampling.
-        config: :class:`~sgbot.execution.ExecutionConfig` of the loop.
-        observe_options: keyword arguments of :func:`sgbot.perception.observe`.
+        config: :class:`~sgbot.execute.loop.ExecutionConfig` of the loop.
+        observe_options: keyword arguments of :func:`sgbot.observe.observe`.
         table: the table top (default: the world's, or the default table).
     """
 
@@ -172,7 +172,7 @@ class SGBot:
         if goal_source is not None and not callable(goal_source):
             raise ValueError(f"goal_source: expected a callable (observation, graph) -> GoalScene, got {goal_source!r}")
         if isinstance(executor, str):
-            from sgbot.executors import make_executor
+            from sgbot.execute.executors import make_executor
 
             executor = make_executor(executor)
         self.imaginer = imaginer
@@ -191,7 +191,7 @@ class SGBot:
 
     # -- stages
     def observe(self, frames: Any, *, segmenter: Any = None) -> Observation:
-        """Frames (one or the views of a state) -> :class:`~sgbot.perception.Observation`."""
+        """Frames (one or the views of a state) -> :class:`~sgbot.observe.Observation`."""
         seg = segmenter if segmenter is not None else self.segmenter
         if seg is None:
             raise ValueError("segmenter: SGBot needs a segmenter to observe frames (e.g. "
@@ -205,13 +205,13 @@ class SGBot:
         if self.imaginer is not None:
             return self.imaginer
         try:
-            from sgbot.imagination import Imaginer  # type: ignore[import-not-found]
+            from sgbot.imagine.imaginer import Imaginer  # type: ignore[import-not-found]
         except ImportError as exc:
             raise ImaginationUnavailable(
-                f"the learned imagination (sgbot.imagination) is not available ({exc}); use an oracle goal source "
+                f"the learned imagination (sgbot.imagine.imaginer) is not available ({exc}); use an oracle goal source "
                 f"(SGBot(goal_source=OracleGoalSource(scene)), `sgbot demo --goal-source oracle`)") from None
         try:
-            from sgbot.models.checkpoints import CheckpointError
+            from sgbot.imagine.checkpoints import CheckpointError
         except ImportError:  # pragma: no cover - the models package ships with imagination
             CheckpointError = ValueError  # type: ignore[misc,assignment]
         try:
@@ -240,12 +240,12 @@ class SGBot:
 
     def execute(self, world: Any, goal: GoalScene, *, observation: Observation | None = None,
                 image_camera: Any = None) -> ExecutionResult:
-        """Rearrange ``world`` towards ``goal`` (:func:`sgbot.execution.rearrange`)."""
+        """Rearrange ``world`` towards ``goal`` (:func:`sgbot.execute.loop.rearrange`)."""
         return rearrange(world, goal, executor=self.executor, config=self.config, observation=observation,
                          image_camera=image_camera)
 
     def run(self, world: Any, graph: Any = None, *, image_camera: Any = None) -> RunResult:
-        """The whole loop on a :class:`~sgbot.execution.SimWorld`: observe, imagine, execute."""
+        """The whole loop on a :class:`~sgbot.execute.loop.SimWorld`: observe, imagine, execute."""
         t0 = time.perf_counter()
         if self.segmenter is not None:
             observation = self.observe(world.frames())

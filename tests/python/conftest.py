@@ -14,7 +14,7 @@ def rng() -> np.random.Generator:
 @pytest.fixture(scope="session")
 def yaw_cases():
     """Upright objects moved by a yaw and a shift (the rearrangement setting): asymmetric real meshes."""
-    from sgbot.synthetic import make_cases
+    from sgbot.sim.synthetic import make_cases
 
     return make_cases(2, meshes=["duck", "bunny", "mug"], rotation="yaw", seed=7, width=320, height=240)
 
@@ -22,6 +22,6 @@ def yaw_cases():
 @pytest.fixture(scope="session")
 def any_cases():
     """Arbitrary 3-D rotations."""
-    from sgbot.synthetic import make_cases
+    from sgbot.sim.synthetic import make_cases
 
     return make_cases(2, meshes=["duck", "bunny"], rotation="any", seed=3, width=320, height=240)

@@ -9,7 +9,7 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
-from sgbot import vocab  # noqa: E402
+from sgbot.base import vocab  # noqa: E402
 from sgbot.baselines import (  # noqa: E402
     GraphPlacement,
     StructFormerBaseline,
@@ -25,7 +25,7 @@ from sgbot.baselines import (  # noqa: E402
     train_structformer,
 )
 from sgbot.baselines.structformer import N_FEATURES, _batch  # noqa: E402
-from sgbot.goalscene import GoalScene  # noqa: E402
+from sgbot.scene.goal import GoalScene  # noqa: E402
 from sgbot.graph import satisfied  # noqa: E402
 
 TINY = StructFormerConfig(d_model=16, heads=2, layers=2, feedforward=32, point_widths=(16, 32), points=64)
@@ -37,7 +37,7 @@ def scenes():
     records and their observations, as the pipeline makes them."""
     from sgbot.data import record_of
     from sgbot.data.generate import GenerationConfig, generate_scene
-    from sgbot.perception import GroundTruthSegmenter, observe
+    from sgbot.observe import GroundTruthSegmenter, observe
 
     cfg = GenerationConfig(scenes=2, test=1, width=160, height=120)
     out = []
@@ -248,7 +248,7 @@ def test_structformer_missing_checkpoint_says_what_to_run(tmp_path):
 
 
 def test_baseline_train_command(tmp_path):
-    from sgbot.baselines.cli import main
+    from sgbot.cli.baseline import main
     from sgbot.data import generate_dataset
     from sgbot.data.generate import GenerationConfig
 
@@ -314,7 +314,7 @@ def test_graph_placement_moves_an_anchor_at_the_table_edge_inwards(scenes):
     edge is moved inwards by the least amount (not an error)."""
     from dataclasses import replace
 
-    from sgbot.perception import Observation
+    from sgbot.observe import Observation
 
     _, _, obs = scenes[1]
     anchor = 3  # the plate

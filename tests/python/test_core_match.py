@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import sgbot
-from sgbot.synthetic import add_s
+from sgbot.sim.synthetic import add_s
 
 
 @pytest.mark.parametrize("seeds", ["euler125", "euler125_open", "yaw20", "yaw20_flip"])

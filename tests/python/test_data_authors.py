@@ -12,7 +12,7 @@ import pytest
 from sgbot.data import load_dataset
 from sgbot.data.authors import AuthorsDataset, parse_scene_name, safe_unpickle
 from sgbot.data.exr import decode_exr, encode_exr, read_exr
-from sgbot.world.camera import Frame
+from sgbot.sim.camera import Frame
 
 FIXTURE = Path(__file__).resolve().parents[1] / "data" / "authors_layout"
 SCENE = "tab01_0001_2_scene-X-bowl-X"

@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from sgbot.data import generate_dataset, load_dataset
-from sgbot.data.cli import main, register
+from sgbot.cli.dataset import main, register
 from sgbot.data.generate import GenerationConfig
 from sgbot.graph import graph_from_dict
 
@@ -180,7 +180,7 @@ def test_sigkill_mid_run_then_resume_equals_uninterrupted(reference, tmp_path):
     out = tmp_path / "ds"
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(Path(__file__).resolve().parents[2] / "python"),
                                                          os.environ.get("PYTHONPATH", "")])}
-    child = subprocess.Popen([sys.executable, "-m", "sgbot.data", "generate", "--out", str(out), *CLI_SIZE],
+    child = subprocess.Popen([sys.executable, "-m", "sgbot", "dataset", "generate", "--out", str(out), *CLI_SIZE],
                              env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         for _ in range(600):  # poll at most ~60 s for the first finished scene

@@ -11,7 +11,7 @@ from sgbot.data.format import encode_scene, scene_is_complete
 from sgbot.data.generate import GenerationConfig, generate_scene
 from sgbot.data.png import decode_png, encode_png
 from sgbot.data.records import DEPTH_SCALE, dequantise_depth, quantise_depth
-from sgbot.world.camera import Frame
+from sgbot.sim.camera import Frame
 
 CFG = GenerationConfig(seed=5, scenes=4, test=1, width=80, height=60, instances=4, points=200)
 

@@ -6,10 +6,10 @@ import math
 import numpy as np
 import pytest
 
-from sgbot import vocab
+from sgbot.base import vocab
 from sgbot.data.format import encode_scene
 from sgbot.data.generate import GenerationConfig, generate_scene, sample_classes, split_of
-from sgbot.world.objects import ObjectLibrary
+from sgbot.sim.objects import ObjectLibrary
 
 CFG = GenerationConfig(seed=11, scenes=40, test=5, width=64, height=48, views=1, instances=6, points=64)
 SCENES = (0, 1, 2, 3, 4, 5)

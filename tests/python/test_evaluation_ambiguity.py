@@ -9,10 +9,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sgbot import vocab
+from sgbot.base import vocab
 from sgbot.evaluation import report as R
 from sgbot.evaluation.ambiguity import format_ambiguity, layout_ambiguity
-from sgbot.models.toy import toy_records
+from sgbot.imagine.train.toy import toy_records
 
 RESULTS = Path(__file__).resolve().parents[1] / "data" / "evaluation" / "results"
 

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from sgbot.evaluation import load_results, load_scene_result, result_path
-from sgbot.evaluation.cli import main
+from sgbot.cli.evaluate import main
 
 # noise off: a fresh render of the rebuilt world must then equal the stored frames
 CONFIG = dict(seed=3, scenes=3, test=1, width=160, height=120, instances=4, points=512, min_objects=3,
@@ -41,7 +41,7 @@ def results(tiny, tmp_path_factory):
 
 
 def test_the_world_of_a_record_is_the_recorded_state(tiny):
-    from sgbot.evaluation.world import record_observation, record_world
+    from sgbot.evaluation.replay import record_observation, record_world
 
     rec = tiny.scene(tiny.scene_ids("train")[0])
     with record_world(rec, manifest=tiny.manifest, root=tiny.root) as world:
@@ -65,8 +65,8 @@ def test_the_world_of_a_record_is_the_recorded_state(tiny):
 
 
 def test_a_changed_library_is_refused_by_name(tiny):
-    from sgbot.evaluation.world import WorldMismatch, record_models, record_world
-    from sgbot.world.objects import ObjectLibrary
+    from sgbot.evaluation.replay import WorldMismatch, record_models, record_world
+    from sgbot.sim.objects import ObjectLibrary
 
     rec = tiny.scene(tiny.scene_ids("train")[0])
     other = ObjectLibrary(4, library_seed=99)
@@ -153,10 +153,10 @@ def test_the_evaluate_function_is_picklable_and_seeded(tiny):
 def _tiny_imagination_weights(folder: Path) -> Path:
     import torch
 
-    from sgbot.imagination import WEIGHT_FILES
-    from sgbot.models.atlasnet import AtlasConfig, AtlasNet
-    from sgbot.models.checkpoints import export_inference, save_checkpoint
-    from sgbot.models.graph2box import Graph2Box, GraphConfig
+    from sgbot.imagine.imaginer import WEIGHT_FILES
+    from sgbot.imagine.nets.atlasnet import AtlasConfig, AtlasNet
+    from sgbot.imagine.checkpoints import export_inference, save_checkpoint
+    from sgbot.imagine.nets.graph2box import Graph2Box, GraphConfig
 
     a_cfg = AtlasConfig(input_points=64, encoder_widths=(16, 32), code_dim=8, patches=4, decoder_widths=(16,),
                         train_points_per_patch=8)

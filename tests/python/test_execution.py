@@ -10,14 +10,14 @@ import pytest
 
 @pytest.fixture(scope="module")
 def library():
-    from sgbot.world.objects import ObjectLibrary
+    from sgbot.sim.objects import ObjectLibrary
 
     return ObjectLibrary(4)
 
 
 @pytest.fixture(scope="module")
 def cameras():
-    from sgbot.world.camera import table_cameras
+    from sgbot.sim.camera import table_cameras
 
     return table_cameras(np.random.default_rng(5), views=2, width=320, height=240)
 
@@ -27,14 +27,14 @@ def _model(library, cls, index=0):
 
 
 def _pose(model, x, y, yaw=0.0):
-    from sgbot.world.scene import pose_matrix
+    from sgbot.sim.scene import pose_matrix
 
     return pose_matrix(x, y, model.size[2] / 2 + 0.002, yaw)
 
 
 def _goal(models, goal_poses, removed=()):
-    from sgbot.goalscene import GoalObject, GoalScene
-    from sgbot.world.scene import yaw_of
+    from sgbot.scene.goal import GoalObject, GoalScene
+    from sgbot.sim.scene import yaw_of
 
     objects = {}
     for n, T in goal_poses.items():
@@ -46,7 +46,7 @@ def _goal(models, goal_poses, removed=()):
 
 
 def _world(models, poses, cameras):
-    from sgbot.execution import SimWorld
+    from sgbot.execute.loop import SimWorld
 
     return SimWorld.from_state(models, poses, cameras, settle_steps=120)
 
@@ -60,9 +60,9 @@ def _xy_error(world, node, T):
 def test_matching_an_oracle_goal_recovers_the_true_motion():
     import sgbot
     from sgbot.data.generate import GenerationConfig, generate_scene
-    from sgbot.execution import ExecutionConfig, SimWorld, match_objects
+    from sgbot.execute.loop import ExecutionConfig, SimWorld, match_objects
     from sgbot.pipeline import goalscene_from_state
-    from sgbot.spatial import KDTree
+    from sgbot.native.kdtree import KDTree
 
     config = GenerationConfig(seed=1, scenes=3, test=0, width=160, height=120, min_objects=6, max_objects=8,
                               instances=4, points=1024)
@@ -88,7 +88,7 @@ def test_matching_an_oracle_goal_recovers_the_true_motion():
 # ----------------------------------------------------------------------------- the planner on hand-made layouts
 
 def test_a_blocked_goal_waits_for_its_blocker(library, cameras):
-    from sgbot.execution import rearrange
+    from sgbot.execute.loop import rearrange
 
     # the box (13 x 7 cm) is the anchor (the largest object; no graph): it moves last unless it blocks
     can, box = _model(library, "can"), _model(library, "box", 0)
@@ -108,7 +108,7 @@ def test_a_blocked_goal_waits_for_its_blocker(library, cameras):
 
 
 def test_a_swap_deadlock_is_broken_by_a_temporary_move(library, cameras):
-    from sgbot.execution import rearrange
+    from sgbot.execute.loop import rearrange
 
     can, box = _model(library, "can"), _model(library, "box", 0)
     models = {1: can, 2: box}
@@ -125,7 +125,7 @@ def test_a_swap_deadlock_is_broken_by_a_temporary_move(library, cameras):
 
 
 def test_an_obstacle_is_parked_off_the_table(library, cameras):
-    from sgbot.execution import rearrange
+    from sgbot.execute.loop import rearrange
 
     can, obstacle = _model(library, "can"), _model(library, "obstacle")
     models = {1: can, 2: obstacle}
@@ -141,7 +141,7 @@ def test_an_obstacle_is_parked_off_the_table(library, cameras):
 
 
 def test_a_goal_taken_by_a_placed_object_is_reported(library, cameras):
-    from sgbot.execution import rearrange
+    from sgbot.execute.loop import rearrange
 
     can, box = _model(library, "can"), _model(library, "box", 1)
     models = {1: can, 2: box}
@@ -156,7 +156,7 @@ def test_a_goal_taken_by_a_placed_object_is_reported(library, cameras):
 
 
 def test_errors_for_an_empty_table_an_unknown_object_and_an_unreachable_goal(library, cameras):
-    from sgbot.execution import ExecutionConfig, rearrange
+    from sgbot.execute.loop import ExecutionConfig, rearrange
 
     can, box = _model(library, "can"), _model(library, "box", 1)
     models = {1: can, 2: box}
@@ -179,8 +179,8 @@ def test_errors_for_an_empty_table_an_unknown_object_and_an_unreachable_goal(lib
 # ----------------------------------------------------------------------------- executors
 
 def test_oracle_executor_puts_an_object_within_1cm_of_its_target(library, cameras):
-    from sgbot.executors import OracleExecutor
-    from sgbot.world.scene import pose_matrix
+    from sgbot.execute.executors import OracleExecutor
+    from sgbot.sim.scene import pose_matrix
 
     box = _model(library, "box", 1)
     with _world({1: box}, {1: _pose(box, -0.1, 0.0)}, cameras) as world:
@@ -199,7 +199,7 @@ def test_oracle_executor_puts_an_object_within_1cm_of_its_target(library, camera
 
 
 def test_oracle_executor_refuses_a_target_inside_another_object(library, cameras):
-    from sgbot.executors import OracleExecutor
+    from sgbot.execute.executors import OracleExecutor
 
     can, box = _model(library, "can"), _model(library, "box", 1)
     with _world({1: can, 2: box}, {1: _pose(can, -0.2, 0.0), 2: _pose(box, 0.1, 0.0)}, cameras) as world:
@@ -212,7 +212,7 @@ def test_oracle_executor_refuses_a_target_inside_another_object(library, cameras
 
 
 def test_pick_place_moves_an_easy_object(library, cameras):
-    from sgbot.executors import PickPlaceExecutor
+    from sgbot.execute.executors import PickPlaceExecutor
 
     box = _model(library, "box", 1)  # 6.5 x 5.6 x 9.4 cm: fits the gripper
     with _world({1: box}, {1: _pose(box, 0.0, 0.05, 0.3)}, cameras) as world:
@@ -227,7 +227,7 @@ def test_pick_place_moves_an_easy_object(library, cameras):
 
 
 def test_pick_place_reports_an_object_too_wide_for_the_gripper(library, cameras):
-    from sgbot.executors import PickPlaceExecutor
+    from sgbot.execute.executors import PickPlaceExecutor
 
     plate = _model(library, "plate")
     with _world({1: plate}, {1: _pose(plate, 0.0, 0.05)}, cameras) as world:
@@ -241,8 +241,8 @@ def test_pick_place_reports_an_object_too_wide_for_the_gripper(library, cameras)
 
 
 def test_a_placed_object_that_is_pushed_away_is_moved_again(library, cameras):
-    from sgbot.execution import rearrange
-    from sgbot.executors import Executor, OracleExecutor
+    from sgbot.execute.loop import rearrange
+    from sgbot.execute.executors import Executor, OracleExecutor
 
     class Clumsy:
         """The oracle, but its second move knocks the first object it moved 10 cm aside."""

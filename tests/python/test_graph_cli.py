@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from sgbot.graph import Edge, load_graph
-from sgbot.graph.cli import main, register
+from sgbot.cli.graph import main, register
 
 DATA = Path(__file__).resolve().parents[1] / "data" / "graph"
 PNG = b"\x89PNG\r\n\x1a\n"
@@ -123,10 +123,10 @@ def test_python_dash_m(tmp_path):
     env = dict(os.environ)
     root = Path(__file__).resolve().parents[2]
     env["PYTHONPATH"] = str(root / "python") + os.pathsep + env.get("PYTHONPATH", "")
-    r = subprocess.run([sys.executable, "-m", "sgbot.graph", "commonsense", "cup", "teaspoon"],
+    r = subprocess.run([sys.executable, "-m", "sgbot", "graph", "commonsense", "cup", "teaspoon"],
                        capture_output=True, text=True, env=env, timeout=60)
     assert r.returncode == 0, r.stderr
     assert json.loads(r.stdout)["relationships"] == [[1, 0, 5, "close by"]]
-    r = subprocess.run([sys.executable, "-m", "sgbot.graph", "--help"], capture_output=True, text=True, env=env,
+    r = subprocess.run([sys.executable, "-m", "sgbot", "graph", "--help"], capture_output=True, text=True, env=env,
                        timeout=60)
     assert r.returncode == 0 and "graph" in r.stdout

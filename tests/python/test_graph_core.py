@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from sgbot import vocab
+from sgbot.base import vocab
 from sgbot.graph import (
     Edge, GraphError, GraphTensors, Node, SceneGraph, dumps, graph_from_dict, load_graph,
     load_graphs, loads, save_graph, save_graphs,

@@ -6,7 +6,7 @@ from collections import Counter
 
 import pytest
 
-from sgbot import vocab
+from sgbot.base import vocab
 from sgbot.graph import CommonsenseRules, Edge, GraphError, commonsense_graph, default_rules, validate
 
 ANCHORS = {"plate": ["fork", "knife"], "bowl": ["tablespoon"], "cup": ["teaspoon"]}

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 
-from sgbot import vocab
+from sgbot.base import vocab
 from sgbot.graph import (
     Edge, Pose2D, SceneGraph, TableSpec, choose_anchor, commonsense_graph, satisfied, solve_layout, validate,
 )

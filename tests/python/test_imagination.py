@@ -11,13 +11,13 @@ import numpy as np
 import pytest
 import torch
 
-from sgbot.goalscene import GoalScene
+from sgbot.scene.goal import GoalScene
 from sgbot.graph import SceneGraph, TableSpec, satisfied
-from sgbot.imagination import (DEFAULT_FIXUPS, Imaginer, anchor_scene, fit_points_to_box, observed_height,
+from sgbot.imagine.imaginer import (DEFAULT_FIXUPS, Imaginer, anchor_scene, fit_points_to_box, observed_height,
                                rest_on_table, scale_to_observed_height, table_supported)
-from sgbot.models.atlasnet import AtlasConfig, AtlasNet
-from sgbot.models.graph2box import Graph2Box, GraphConfig
-from sgbot.models.toy import toy_surface
+from sgbot.imagine.nets.atlasnet import AtlasConfig, AtlasNet
+from sgbot.imagine.nets.graph2box import Graph2Box, GraphConfig
+from sgbot.imagine.train.toy import toy_surface
 
 TABLE = TableSpec(length=1.0, width=0.8, height=0.7, cx=0.1, cy=-0.05, margin=0.03)
 A_CFG = AtlasConfig(input_points=64, encoder_widths=(16, 32), code_dim=8, patches=4, decoder_widths=(16,),
@@ -240,8 +240,8 @@ def test_fixups_can_be_switched_off():
 
 
 def test_imaginer_loads_a_weights_folder_and_names_missing_files(tmp_path):
-    from sgbot.imagination import WEIGHT_FILES
-    from sgbot.models.checkpoints import CheckpointError, export_inference, save_checkpoint
+    from sgbot.imagine.imaginer import WEIGHT_FILES
+    from sgbot.imagine.checkpoints import CheckpointError, export_inference, save_checkpoint
 
     with pytest.raises(CheckpointError, match=r"atlas_shape\.pt.*does not exist.*sgbot train atlas"):
         Imaginer(tmp_path)
@@ -283,7 +283,7 @@ def test_a_degenerate_observed_box_is_not_used():
 
 
 def test_keep_on_table_moves_only_boxes_over_the_edge_back_inside():
-    from sgbot.imagination import keep_on_table
+    from sgbot.imagine.imaginer import keep_on_table
 
     table = TableSpec(margin=0.03)  # 1.0 x 0.8 m centred at 0
     boxes = {1: [0.2, 0.1, 0.05, 0.0, 0.0, 0.025, 0.0],          # inside: untouched
@@ -315,7 +315,7 @@ def _place_setting() -> tuple[SceneGraph, dict[int, list[float]]]:
 
 
 def test_satisfy_graph_leaves_a_layout_that_holds_untouched():
-    from sgbot.imagination import satisfy_graph
+    from sgbot.imagine.imaginer import satisfy_graph
 
     g, boxes = _place_setting()
     out, rep = satisfy_graph(boxes, g, TableSpec(), anchor=1)
@@ -325,7 +325,7 @@ def test_satisfy_graph_leaves_a_layout_that_holds_untouched():
 
 
 def test_satisfy_graph_moves_the_offending_box_and_keeps_the_anchor():
-    from sgbot.imagination import satisfy_graph
+    from sgbot.imagine.imaginer import satisfy_graph
 
     g, boxes = _place_setting()
     boxes[2][3] = -0.10          # the fork's centre inside the plate's extent: "left" breaks
@@ -345,7 +345,7 @@ def test_satisfy_graph_moves_the_offending_box_and_keeps_the_anchor():
 
 
 def test_satisfy_graph_separates_overlapping_boxes():
-    from sgbot.imagination import satisfy_graph
+    from sgbot.imagine.imaginer import satisfy_graph
 
     g = SceneGraph({0: "support_table", 1: "bowl", 2: "cup"}, [(1, "standing on", 0), (2, "standing on", 0)])
     boxes = {1: [0.16, 0.16, 0.07, 0.0, 0.0, 0.035, 0.0], 2: [0.08, 0.08, 0.1, 0.10, 0.0, 0.05, 0.0]}
@@ -357,7 +357,7 @@ def test_satisfy_graph_separates_overlapping_boxes():
 
 
 def test_satisfy_graph_reports_a_layout_it_cannot_mend():
-    from sgbot.imagination import satisfy_graph
+    from sgbot.imagine.imaginer import satisfy_graph
 
     # a plate larger than the table: the solver refuses, the boxes come back unchanged with the reason
     g = SceneGraph({0: "support_table", 1: "plate", 2: "fork"}, [(2, "left", 1)])
@@ -373,7 +373,7 @@ def test_satisfy_graph_reports_a_layout_it_cannot_mend():
 def test_satisfy_graph_frees_a_box_pinned_against_the_table_edge():
     """The gradient pushes along the axis of least penetration; here that is +y, into the table's far
     edge, so the repair moves the box sideways instead (the warm start's kick)."""
-    from sgbot.imagination import satisfy_graph
+    from sgbot.imagine.imaginer import satisfy_graph
 
     g = SceneGraph({0: "support_table", 1: "bowl", 2: "box"}, [(1, "standing on", 0), (2, "standing on", 0)])
     # the box's centre may reach y = 0.4 - 0.02 (margin) - 0.04 = 0.34; clearing the bowl along y needs 0.41

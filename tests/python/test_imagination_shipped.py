@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import torch
 
-from sgbot.imagination import WEIGHT_FILES, Imaginer, shipped_weights_dir
+from sgbot.imagine.imaginer import WEIGHT_FILES, Imaginer, shipped_weights_dir
 
 _MISSING = [n for n in WEIGHT_FILES.values() if not (shipped_weights_dir() / n).is_file()]
 pytestmark = pytest.mark.skipif(bool(_MISSING), reason=f"no shipped weights yet ({', '.join(_MISSING)}); "
@@ -47,8 +47,8 @@ def test_a_reconstruction_is_not_scored_from_an_inference_file(tmp_path):
     would print a meaningless number, so the model-card evaluation says why it skips it."""
     import shutil
 
-    from sgbot.imagination import shipped_weights_dir
-    from sgbot.models.evaluate import _eval_shape
+    from sgbot.imagine.imaginer import shipped_weights_dir
+    from sgbot.imagine.train.measure import _eval_shape
 
     shutil.copy(shipped_weights_dir() / "atlas_shape.pt", tmp_path / "atlas_shape.ckpt")
     said = []

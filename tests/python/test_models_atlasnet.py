@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import torch
 
-from sgbot.models.atlasnet import (AtlasConfig, AtlasNet, PatchDecoder, PointNetEncoder, chamfer_distance,
+from sgbot.imagine.nets.atlasnet import (AtlasConfig, AtlasNet, PatchDecoder, PointNetEncoder, chamfer_distance,
                                    normalise_canonical, normalise_partial, resample_points, square_grid)
 
 @pytest.fixture(autouse=True)
@@ -152,7 +152,7 @@ def test_resample_points(rng):
 
 
 def test_a_few_training_steps_reduce_the_chamfer_loss(rng):
-    from sgbot.models.training import TrainConfig, train_atlas
+    from sgbot.imagine.train.training import TrainConfig, train_atlas
 
     clouds = [rng.normal(size=(80, 3)) * [0.1, 0.03, 0.02] for _ in range(6)]
     cfg = AtlasConfig(input_points=64, encoder_widths=(16, 32), code_dim=8, patches=3, decoder_widths=(32, 16),

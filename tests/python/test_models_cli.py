@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import torch
 
-from sgbot.models.cli import main
+from sgbot.cli.train import main
 
 FAST = ["--toy", "3", "--size", "tiny", "--atlas-epochs", "3", "--prior-epochs", "1", "--graph-epochs", "3",
         "--no-progress", "--threads", "1", "--jobs", "1"]
@@ -37,7 +37,7 @@ def test_train_all_then_resume_and_load(tmp_path, capsys):
     assert main(["train", "all", "--out", str(out), *FAST]) == 0
     assert capsys.readouterr().out.count("loaded (already complete)") == 4
     # the exported weights imagine a scene
-    from sgbot.imagination import Imaginer
+    from sgbot.imagine.imaginer import Imaginer
 
     im = Imaginer(out / "weights", points_per_object=32)
     assert im.graph_model.config.use_prior and im.prior is not None
@@ -93,7 +93,7 @@ def tiny_dataset(tmp_path_factory):
 def test_train_evaluate_and_imagine_on_a_generated_dataset(tiny_dataset, tmp_path, capsys):
     import json as _json
 
-    from sgbot.models.imagine_cli import main as imagine_main
+    from sgbot.cli.imagine import main as imagine_main
 
     out = tmp_path / "models"
     assert main(["train", "all", "--data", str(tiny_dataset), "--out", str(out), "--size", "tiny",

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 import torch
 
-from sgbot import vocab
+from sgbot.base import vocab
 from sgbot.graph import SceneGraph
-from sgbot.models.graph2box import Graph2Box, GraphBatch, GraphConfig, TripletGCN, bins_to_yaw, yaw_to_bins
+from sgbot.imagine.nets.graph2box import Graph2Box, GraphBatch, GraphConfig, TripletGCN, bins_to_yaw, yaw_to_bins
 
 TINY = GraphConfig(embed_dim=8, hidden_dim=16, layers=2, latent_dim=4, code_dim=6)
 
@@ -124,7 +124,7 @@ def test_prior_changes_the_output_only_with_use_prior(rng):
 
 
 def test_training_steps_reduce_the_loss_and_fit_the_latent(rng):
-    from sgbot.models.training import TrainConfig, train_graph
+    from sgbot.imagine.train.training import TrainConfig, train_graph
 
     samples = [_sample(np.random.default_rng(i)) for i in range(6)]
     # the synthetic boxes ignore the edges and overlap: reconstruction terms only
@@ -178,8 +178,8 @@ def test_config_checks():
 
 
 def test_graph_sample_from_toy_records():
-    from sgbot.models.data import graph_sample
-    from sgbot.models.toy import toy_records
+    from sgbot.imagine.train.data import graph_sample
+    from sgbot.imagine.train.toy import toy_records
 
     recs = toy_records(2, seed=1, views=1)
     r = recs[0]
@@ -257,7 +257,7 @@ def _holds_all(sample: dict[str, np.ndarray]) -> list[bool]:
 
 
 def test_mirrored_samples_keep_every_relation_true():
-    from sgbot.models.graph2box import mirror_sample
+    from sgbot.imagine.nets.graph2box import mirror_sample
 
     s = _layout_sample()
     assert _holds_all(s) == [True] * 4

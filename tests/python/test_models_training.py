@@ -9,12 +9,12 @@ import numpy as np
 import pytest
 import torch
 
-from sgbot.models import training
-from sgbot.models.atlasnet import AtlasConfig
-from sgbot.models.checkpoints import (CheckpointError, export_inference, load_atlas, load_checkpoint, load_graph,
+from sgbot.imagine.train import training
+from sgbot.imagine.nets.atlasnet import AtlasConfig
+from sgbot.imagine.checkpoints import (CheckpointError, export_inference, load_atlas, load_checkpoint, load_graph,
                                       save_checkpoint)
-from sgbot.models.graph2box import GraphConfig
-from sgbot.models.training import TrainConfig, train_atlas, train_graph
+from sgbot.imagine.nets.graph2box import GraphConfig
+from sgbot.imagine.train.training import TrainConfig, train_atlas, train_graph
 
 TINY_A = AtlasConfig(input_points=32, encoder_widths=(8, 16), code_dim=6, patches=2, decoder_widths=(16,),
                      train_points_per_patch=8)
@@ -181,7 +181,7 @@ def test_inference_export_round_trip_gives_identical_outputs(tmp_path):
     g = train_graph(_graph_samples(), config=TINY_G, train=TrainConfig(epochs=2, batch_size=2),
                     path=tmp_path / "g.ckpt")
     gm, _ = load_graph(export_inference(tmp_path / "g.ckpt", tmp_path / "graph.pt"), "graph")
-    from sgbot.models.graph2box import GraphBatch
+    from sgbot.imagine.nets.graph2box import GraphBatch
 
     batch = GraphBatch.collate(_graph_samples(2))
     o1 = gm.generate(batch, torch.Generator().manual_seed(0))
@@ -215,8 +215,8 @@ def test_train_config_checks():
 
 
 def test_partial_clouds_from_toy_views_lie_on_their_objects():
-    from sgbot.models.data import PartialSettings, canonical_instances, collect_partials, partial_clouds
-    from sgbot.models.toy import toy_records
+    from sgbot.imagine.train.data import PartialSettings, canonical_instances, collect_partials, partial_clouds
+    from sgbot.imagine.train.toy import toy_records
 
     recs = toy_records(3, seed=2, views=2, width=160, height=120)
     r = recs[0]
@@ -244,7 +244,7 @@ def test_partial_clouds_from_toy_views_lie_on_their_objects():
 
 
 def test_partial_set_save_load(tmp_path):
-    from sgbot.models.data import PartialSet
+    from sgbot.imagine.train.data import PartialSet
 
     ps = PartialSet.build([(("s1", 1, -1), np.ones((3, 3))), (("s1", 1, 0), np.zeros((2, 3)))])
     ps.save(tmp_path / "p.npz", key="k1")

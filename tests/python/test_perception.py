@@ -1,4 +1,4 @@
-"""Observation: ground-truth masks -> per-object world clouds and boxes (sgbot.perception)."""
+"""Observation: ground-truth masks -> per-object world clouds and boxes (sgbot.observe)."""
 
 from __future__ import annotations
 
@@ -18,7 +18,7 @@ def generated():
 
 
 def test_ground_truth_segmenter_reads_seg_ids(generated):
-    from sgbot.perception import GroundTruthSegmenter, Segmenter
+    from sgbot.observe import GroundTruthSegmenter, Segmenter
 
     seg = GroundTruthSegmenter({0: "support_table", **{n: m.cls for n, m in generated.objects.items()}})
     assert isinstance(seg, Segmenter)
@@ -34,8 +34,8 @@ def test_ground_truth_segmenter_reads_seg_ids(generated):
 
 
 def test_observe_gives_one_object_per_visible_node_near_the_true_surface(generated):
-    from sgbot.perception import GroundTruthSegmenter, observe
-    from sgbot.spatial import KDTree
+    from sgbot.observe import GroundTruthSegmenter, observe
+    from sgbot.native.kdtree import KDTree
 
     seg = GroundTruthSegmenter({n: m.cls for n, m in generated.objects.items()})
     frames = generated.initial.frames
@@ -61,7 +61,7 @@ def test_observe_gives_one_object_per_visible_node_near_the_true_surface(generat
 
 
 def test_views_are_fused(generated):
-    from sgbot.perception import GroundTruthSegmenter, observe
+    from sgbot.observe import GroundTruthSegmenter, observe
 
     seg = GroundTruthSegmenter({n: m.cls for n, m in generated.objects.items()})
     one = observe(generated.initial.frames[:1], seg, voxel_size=0.0, outlier_neighbours=0)
@@ -72,7 +72,7 @@ def test_views_are_fused(generated):
 
 def test_box_from_points_recovers_a_rotated_rectangle():
     from sgbot.graph import TableSpec
-    from sgbot.perception import box_from_points
+    from sgbot.observe import box_from_points
 
     rng = np.random.default_rng(0)
     u = rng.uniform(-0.1, 0.1, 2000)
@@ -90,7 +90,7 @@ def test_box_from_points_recovers_a_rotated_rectangle():
 
 
 def test_observe_rejects_bad_input(generated):
-    from sgbot.perception import GroundTruthSegmenter, observe
+    from sgbot.observe import GroundTruthSegmenter, observe
 
     seg = GroundTruthSegmenter({n: m.cls for n, m in generated.objects.items()})
     with pytest.raises(ValueError, match="frames"):

@@ -1,4 +1,4 @@
-"""The SG-Bot loop end to end (sgbot.pipeline) and the demo (sgbot.demo)."""
+"""The SG-Bot loop end to end (sgbot.pipeline) and the demo (sgbot.cli.demo)."""
 
 from __future__ import annotations
 
@@ -19,7 +19,7 @@ def small():
 
 def test_goalscene_from_state_is_the_true_goal(small):
     from sgbot.pipeline import goalscene_from_state
-    from sgbot.spatial import KDTree
+    from sgbot.native.kdtree import KDTree
 
     goal = goalscene_from_state(small, points=500)
     assert goal.source == "oracle-goal" and goal.graph is small.goal_spec
@@ -39,8 +39,8 @@ def test_goalscene_from_state_is_the_true_goal(small):
 
 
 def test_full_loop_with_the_oracle_goal_places_every_object(small):
-    from sgbot.execution import SimWorld
-    from sgbot.executors import OracleExecutor
+    from sgbot.execute.loop import SimWorld
+    from sgbot.execute.executors import OracleExecutor
     from sgbot.pipeline import OracleGoalSource, SGBot
 
     # The library's cups tip over when dropped from the authors' 5 cm (measured: 7 of 8 cups), so
@@ -70,7 +70,7 @@ def test_full_loop_with_the_oracle_goal_places_every_object(small):
 
 
 def test_imagination_without_weights_says_what_to_do(small):
-    from sgbot.perception import GroundTruthSegmenter
+    from sgbot.observe import GroundTruthSegmenter
     from sgbot.pipeline import TRAIN_COMMAND, ImaginationUnavailable, SGBot
 
     bot = SGBot(weights="/nonexistent/sgbot-weights", segmenter=GroundTruthSegmenter(
@@ -85,7 +85,7 @@ def test_imagination_without_weights_says_what_to_do(small):
 
 
 def test_an_imaginer_plugs_in_through_the_goalscene_type(small):
-    from sgbot.perception import GroundTruthSegmenter
+    from sgbot.observe import GroundTruthSegmenter
     from sgbot.pipeline import SGBot, goalscene_from_state
 
     class Fixed:
@@ -107,7 +107,7 @@ def test_an_imaginer_plugs_in_through_the_goalscene_type(small):
 def test_demo_writes_its_report(tmp_path):
     import argparse
 
-    from sgbot.demo import main, register, run_demo
+    from sgbot.cli.demo import main, register, run_demo
 
     out = tmp_path / "report"
     result = run_demo(out, seed=1, goal_source="oracle", width=160, height=120, min_objects=3, max_objects=4,

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from sgbot.cli import main
+from sgbot.cli.main import main
 
 ROOT = Path(__file__).resolve().parents[2]
 

@@ -4,7 +4,7 @@ import re
 
 import pytest
 
-from sgbot import vocab
+from sgbot.base import vocab
 
 
 def test_class_ids_match_the_authors_list():

@@ -5,10 +5,10 @@ import json
 import numpy as np
 import pytest
 
-from sgbot.world.external import load_external_model, load_manifest, vhacd_pieces
-from sgbot.world.meshes import write_obj
-from sgbot.world.objects import ObjectLibrary, make_object
-from sgbot.world.scene import Scene
+from sgbot.sim.external import load_external_model, load_manifest, vhacd_pieces
+from sgbot.sim.meshes import write_obj
+from sgbot.sim.objects import ObjectLibrary, make_object
+from sgbot.sim.scene import Scene
 
 RES = 10_000  # the smallest V-HACD resolution: fast
 

@@ -6,9 +6,9 @@ import math
 import numpy as np
 import pytest
 
-from sgbot.world.camera import Camera, FixedCamera, add_noise, camera_from_dict, look_at, table_cameras
-from sgbot.world.objects import LIBRARY_CLASSES, ObjectLibrary, make_object
-from sgbot.world.scene import DEFAULT_TABLE, Scene, pose_matrix, quaternion_xyzw, rotation_from_quaternion, yaw_of
+from sgbot.sim.camera import Camera, FixedCamera, add_noise, camera_from_dict, look_at, table_cameras
+from sgbot.sim.objects import LIBRARY_CLASSES, ObjectLibrary, make_object
+from sgbot.sim.scene import DEFAULT_TABLE, Scene, pose_matrix, quaternion_xyzw, rotation_from_quaternion, yaw_of
 
 
 @pytest.mark.parametrize("cls", LIBRARY_CLASSES)

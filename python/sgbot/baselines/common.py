@@ -1,25 +1,25 @@
 """What the baselines share: the goal graph of an observation, the anchor, and rigid goal clouds.
 
-Both baselines of :mod:`sgbot.baselines` make a :class:`~sgbot.goalscene.GoalScene` whose goal
+Both baselines of :mod:`sgbot.baselines` make a :class:`~sgbot.scene.goal.GoalScene` whose goal
 cloud of each object is **its observed partial cloud moved rigidly** (:func:`move_cloud`) from its
 observed box to its goal box.  Execution matches the observed cloud to that goal cloud, so the
 match is near-trivial (the same points, moved): the baselines test geometry without imagination;
 what they cannot do is invent the unseen side of an object or its canonical orientation.
 
-Boxes here are the *observed* boxes of :func:`sgbot.perception.box_from_points`: ``l >= w`` and
+Boxes here are the *observed* boxes of :func:`sgbot.observe.box_from_points`: ``l >= w`` and
 ``yaw`` is the heading of the long side (defined modulo pi), not the object's canonical frame.
 """
 
 from __future__ import annotations
 
-from sgbot.goalscene import check_graph_against_observation
+from sgbot.scene.goal import check_graph_against_observation
 
 import math
 from typing import Any, Mapping
 
 import numpy as np
 
-from sgbot import vocab
+from sgbot.base import vocab
 
 __all__ = ["observation_objects", "observation_goal_graph", "fix_table_support", "observed_anchor",
            "yaw_matrix", "move_cloud", "wrap_angle", "check_graph_against_observation", "clamp_to_table"]
@@ -58,7 +58,7 @@ def fix_table_support(graph: Any, sizes: Mapping[int, Any]) -> Any:
 
     ``sizes``: ``{node: (l, w, h)}`` metres (observed boxes); nodes without a size are left alone.
     """
-    from sgbot.graph.geometry import DEFAULT_TESTS
+    from sgbot.graph.relations import DEFAULT_TESTS
 
     g = graph.copy()
     for e in list(g.edges):

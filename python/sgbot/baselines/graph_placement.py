@@ -9,7 +9,7 @@ For an observation (and optionally a goal graph):
 1. the goal graph is the given one, or the commonsense graph of the observed classes with its
    table edges matched to the observed shapes (:func:`~sgbot.baselines.common.observation_goal_graph`);
    observed objects not in it (obstacles) go to :attr:`GoalScene.removed`;
-2. object sizes are the observed boxes' ``(l, w, h)`` (:func:`sgbot.perception.box_from_points`:
+2. object sizes are the observed boxes' ``(l, w, h)`` (:func:`sgbot.observe.box_from_points`:
    a partial view, so often smaller than the object);
 3. the anchor (the plate, else the largest observed footprint; :func:`sgbot.graph.choose_anchor`)
    keeps its observed pose, as in the dataset's goals and the authors' plate anchoring (moved
@@ -37,8 +37,8 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from sgbot import vocab
-from sgbot.goalscene import GoalObject, GoalScene
+from sgbot.base import vocab
+from sgbot.scene.goal import GoalObject, GoalScene
 from sgbot.baselines.common import check_graph_against_observation, clamp_to_table, move_cloud, observation_goal_graph, observation_objects, observed_anchor, wrap_angle
 
 __all__ = ["GraphPlacement", "GOAL_YAW"]
@@ -88,7 +88,7 @@ class GraphPlacement:
         """The goal scene of an observation.
 
         Args:
-            observation: an :class:`~sgbot.perception.Observation` (``objects`` with ``cls``,
+            observation: an :class:`~sgbot.observe.Observation` (``objects`` with ``cls``,
                 ``points`` (N, 3) world metres, ``box`` (7,); ``table``).
             graph: the goal :class:`~sgbot.graph.SceneGraph` (node ids = observed ids, plus
                 ``support_table`` nodes); ``None``: the commonsense graph.

@@ -44,7 +44,7 @@ the goal cloud is the observed partial cloud moved rigidly, as in ``graph-placem
 
 Training (:func:`train_structformer`, ``sgbot baseline-train structformer --data DIR --out FILE``):
 the observed clouds of the training split are the back-projected initial views
-(:func:`sgbot.perception.observe` with ground-truth masks, :func:`observe_record`), computed once
+(:func:`sgbot.observe.observe` with ground-truth masks, :func:`observe_record`), computed once
 and cached next to the checkpoint; Adam with a cosine learning-rate decay, seeded (point
 subsets, the per-object turn augmentation, the validation split and the initial weights).
 """
@@ -61,8 +61,8 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from sgbot import vocab
-from sgbot.goalscene import GoalObject, GoalScene
+from sgbot.base import vocab
+from sgbot.scene.goal import GoalObject, GoalScene
 from sgbot.baselines.common import check_graph_against_observation, clamp_to_table, move_cloud, observation_goal_graph, observation_objects, observed_anchor, wrap_angle
 
 __all__ = ["StructFormerConfig", "StructFormerTrainConfig", "StructFormerNet", "StructFormerSamples",
@@ -272,7 +272,7 @@ def _make_net_class() -> Any:
 
             Args:
                 clouds: ``(B, M, P, 3)`` float32 normalised object clouds.
-                classes: ``(B, M)`` int64 class ids (:mod:`sgbot.vocab`).
+                classes: ``(B, M)`` int64 class ids (:mod:`sgbot.base.vocab`).
                 features: ``(B, M, N_FEATURES)`` float32 placement features.
                 mask: ``(B, M)`` bool, True for real objects (False: padding).
 
@@ -322,7 +322,7 @@ def _tokens(objs: Mapping[int, Any], nodes: Sequence[int], anchor: int, table: A
     """Model inputs of one scene's objects ``nodes`` (in that order): ``clouds (M, points, 3)``,
     ``classes (M,)``, ``base (M, 8)`` placement features without the heading, ``yaw (M,)`` the
     observed heading, ``centre (M, 3)`` the observed box centres (metres)."""
-    from sgbot.models.atlasnet import resample_points
+    from sgbot.imagine.nets.atlasnet import resample_points
 
     ab = np.asarray(objs[anchor].box, dtype=np.float64)
     M = len(nodes)
@@ -351,10 +351,10 @@ def _tokens(objs: Mapping[int, Any], nodes: Sequence[int], anchor: int, table: A
 def observe_record(record: Any, *, table: Any = None, state: str = "initial", **observe_options: Any) -> Any:
     """The observation of a dataset (or :func:`sgbot.data.record_of`) record's state, as the
     pipeline makes it: its views back-projected through the ground-truth masks
-    (:func:`sgbot.perception.observe` with a :class:`~sgbot.perception.GroundTruthSegmenter`).
+    (:func:`sgbot.observe.observe` with a :class:`~sgbot.observe.GroundTruthSegmenter`).
 
     ``table``: the table (default: the world's default table)."""
-    from sgbot.perception import GroundTruthSegmenter, observe
+    from sgbot.observe import GroundTruthSegmenter, observe
 
     st = record.state(state) if hasattr(record, "state") else getattr(record, state)
     frames = [v.frame() if hasattr(v, "frame") else v for v in st.views]
@@ -422,7 +422,7 @@ def _samples_key(records: Sequence[Any], points: int, seed: int, goal_sources: S
                  manifest: Mapping[str, Any] | None) -> str:
     import hashlib
 
-    from sgbot.models.data import records_hash
+    from sgbot.imagine.train.data import records_hash
 
     h = hashlib.sha256(records_hash(records, manifest).encode())
     h.update(json.dumps({"points": int(points), "seed": int(seed), "goal_sources": list(goal_sources),
@@ -450,7 +450,7 @@ def structformer_samples(records: Sequence[Any], *, table: Any = None, points: i
     """
     from tqdm import tqdm
 
-    from sgbot.world.scene import DEFAULT_TABLE
+    from sgbot.sim.scene import DEFAULT_TABLE
 
     table = DEFAULT_TABLE if table is None else table
     keep_sources = tuple(goal_sources)
@@ -735,7 +735,7 @@ def _evaluate(model: Any, samples: StructFormerSamples, config: StructFormerConf
 # ---------------------------------------------------------------------------------------------
 # checkpoints
 def _atomic_write(data: bytes, path: Path) -> None:
-    from sgbot._atomic import atomic_write_bytes
+    from sgbot.base.files import atomic_write_bytes
 
     atomic_write_bytes(path, data, durable=True)
 
@@ -747,7 +747,7 @@ def save_structformer(path: str | os.PathLike[str], model: Any, *, train: Struct
     import io
 
     torch = _torch()
-    from sgbot.models.checkpoints import code_version
+    from sgbot.imagine.checkpoints import code_version
 
     info = dict(info or {})
     payload = {
@@ -888,7 +888,7 @@ class StructFormerBaseline:
         """The goal scene of an observation.
 
         Args:
-            observation: an :class:`~sgbot.perception.Observation`.
+            observation: an :class:`~sgbot.observe.Observation`.
             graph: a goal graph: only which objects stay (its objects) and the anchor are taken
                 from it (the model is not conditioned on relations); ``None``: the commonsense graph.
             seed: overrides the source's seed for this call.
@@ -941,8 +941,8 @@ def train_structformer_on_dataset(data: str | os.PathLike[str], out: str | os.Pa
     Returns a summary: ``checkpoint``, ``cache``, ``cache_hit``, ``observe_seconds``, the
     training ``info`` of :func:`train_structformer` and the final validation numbers.
     """
-    from sgbot.models.data import load_records, manifest_table
-    from sgbot.world.scene import DEFAULT_TABLE
+    from sgbot.imagine.train.data import load_records, manifest_table
+    from sgbot.sim.scene import DEFAULT_TABLE
 
     cfg = StructFormerConfig() if config is None else config
     tc = StructFormerTrainConfig() if train is None else train

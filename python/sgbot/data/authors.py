@@ -44,10 +44,10 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from sgbot import vocab
+from sgbot.base import vocab
 from sgbot.graph import SceneGraph
-from sgbot.world.camera import FixedCamera
-from sgbot.world.meshes import MeshData, sample_surface
+from sgbot.sim.camera import FixedCamera
+from sgbot.sim.meshes import MeshData, sample_surface
 from sgbot.data.records import ObjectRecord, SceneRecord, StateRecord, ViewRecord
 
 __all__ = ["load_authors_dataset", "AuthorsDataset", "parse_scene_name", "safe_unpickle"]
@@ -152,7 +152,7 @@ def _read_obj_groups(path: Path) -> dict[str, MeshData]:
 
 
 def _yaw_box(world: np.ndarray, R: np.ndarray) -> np.ndarray:
-    from sgbot.world.scene import yaw_of
+    from sgbot.sim.scene import yaw_of
 
     yaw = yaw_of(R)
     c, s = math.cos(yaw), math.sin(yaw)

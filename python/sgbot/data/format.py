@@ -36,13 +36,13 @@ from typing import Any, Iterable, Mapping
 
 import numpy as np
 
-from sgbot import vocab
+from sgbot.base import vocab
 from sgbot.graph import SceneGraph, graph_from_dict, graph_to_dict
 from sgbot.graph.io import format_json
-from sgbot.world._fs import atomic_write_bytes
-from sgbot.world.camera import camera_from_dict
-from sgbot.world.meshes import obj_text
-from sgbot.world.objects import ObjectModel
+from sgbot.base.files import atomic_write_bytes
+from sgbot.sim.camera import camera_from_dict
+from sgbot.sim.meshes import obj_text
+from sgbot.sim.objects import ObjectModel
 from sgbot.data.png import encode_png, read_png
 from sgbot.data.records import DEPTH_SCALE, ObjectRecord, SceneRecord, StateRecord, ViewRecord, dequantise_depth, quantise_depth
 

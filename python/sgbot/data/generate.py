@@ -31,12 +31,12 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from sgbot import vocab
+from sgbot.base import vocab
 from sgbot.graph import SceneGraph, TableSpec, commonsense_graph, label_graph, satisfied
 from sgbot.graph.edit import set_relation
-from sgbot.world.camera import Camera, Frame, add_noise, table_cameras
-from sgbot.world.objects import DEFAULT_INSTANCES_PER_CLASS, ObjectLibrary, ObjectModel
-from sgbot.world.scene import DEFAULT_TABLE, TABLE_NODE, Scene, pose_matrix
+from sgbot.sim.camera import Camera, Frame, add_noise, table_cameras
+from sgbot.sim.objects import DEFAULT_INSTANCES_PER_CLASS, ObjectLibrary, ObjectModel
+from sgbot.sim.scene import DEFAULT_TABLE, TABLE_NODE, Scene, pose_matrix
 
 __all__ = ["GenerationConfig", "GeneratedState", "GeneratedScene", "sample_classes", "generate_scene", "make_library",
            "scene_name", "split_of", "MAX_SCENE_TRIES", "MAX_GOAL_TRIES", "OTHER_CLASSES"]
@@ -53,7 +53,7 @@ _ANCHOR_PULL = (0.0, 0.0, 0.35, 0.7, 1.0)
 def _fix_support(graph: SceneGraph, objects: Mapping[int, ObjectModel]) -> SceneGraph:
     """Make each object-on-table edge match the object's shape: ``lying on`` for flat objects
     (``h < flat_ratio * max(l, w)``, the labelling test), ``standing on`` otherwise."""
-    from sgbot.graph.geometry import DEFAULT_TESTS
+    from sgbot.graph.relations import DEFAULT_TESTS
 
     g = graph.copy()
     for e in list(g.edges):
@@ -82,7 +82,7 @@ class GenerationConfig:
         points: dense canonical points stored per object instance.
         settle_steps: bound on the settling steps of each state (1/240 s each).
         table: the table top.
-        objects: an external-mesh manifest (:mod:`sgbot.world.external`) whose models are
+        objects: an external-mesh manifest (:mod:`sgbot.sim.external`) whose models are
             offered besides the procedural ones; prefer_external: classes it covers use only
             its models; vhacd_resolution: V-HACD voxels for its concave meshes.
     """
@@ -128,7 +128,7 @@ class GenerationConfig:
             raise ValueError(f"depth_sigma, rgb_sigma: expected >= 0, got {self.depth_sigma!r}, {self.rgb_sigma!r}")
         if self.objects is not None and not isinstance(self.objects, str):
             raise ValueError(f"objects: expected a manifest path (str) or None, got {self.objects!r}")
-        from sgbot.world.external import VHACD_RESOLUTION_RANGE
+        from sgbot.sim.external import VHACD_RESOLUTION_RANGE
 
         lo, hi = VHACD_RESOLUTION_RANGE
         if isinstance(self.vhacd_resolution, bool) or not isinstance(self.vhacd_resolution, int) or \
@@ -200,7 +200,7 @@ def make_library(config: GenerationConfig) -> ObjectLibrary:
     external manifest (``config.objects``) when given."""
     lib = ObjectLibrary(config.instances, library_seed=config.library_seed, prefer_external=config.prefer_external)
     if config.objects is not None:
-        from sgbot.world.external import load_manifest
+        from sgbot.sim.external import load_manifest
 
         lib.add_external(load_manifest(config.objects, resolution=config.vhacd_resolution))
     return lib

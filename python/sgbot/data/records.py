@@ -19,9 +19,9 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
-from sgbot import vocab
+from sgbot.base import vocab
 from sgbot.graph import SceneGraph
-from sgbot.world.camera import Camera, FixedCamera, Frame
+from sgbot.sim.camera import Camera, FixedCamera, Frame
 
 __all__ = ["ObjectRecord", "ViewRecord", "StateRecord", "SceneRecord", "compare_records", "DEPTH_SCALE",
            "quantise_depth", "dequantise_depth"]
@@ -110,7 +110,7 @@ class ViewRecord:
 
     Attributes:
         index: view index (0-based; file names count from 1 as in the authors' data).
-        camera: the camera (:class:`~sgbot.world.camera.Camera` or ``FixedCamera``).
+        camera: the camera (:class:`~sgbot.sim.camera.Camera` or ``FixedCamera``).
         K: (3, 3) intrinsics (OpenCV); T_world_camera: (4, 4); width, height: pixels.
         files: ``{"rgb"|"depth"|"seg": path}`` where the images live on disk (empty in memory).
     """
@@ -161,7 +161,7 @@ class ViewRecord:
         return self._get(self._seg, "seg")
 
     def frame(self) -> Frame:
-        """The view as a :class:`~sgbot.world.camera.Frame` (what perception consumes)."""
+        """The view as a :class:`~sgbot.sim.camera.Frame` (what perception consumes)."""
         return Frame(self.rgb, self.depth, self.seg, self.camera)
 
     def __repr__(self) -> str:

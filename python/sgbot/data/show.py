@@ -4,7 +4,7 @@ of one view, and the scene graph drawn."""
 
 from __future__ import annotations
 
-from sgbot._atomic import atomic_savefig
+from sgbot.base.files import atomic_savefig
 
 import os
 from pathlib import Path
@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from sgbot import vocab
+from sgbot.base import vocab
 from sgbot.data.records import SceneRecord
 
 __all__ = ["scene_sheet", "seg_colours", "neighbour_graph"]

@@ -24,7 +24,7 @@ from sgbot.evaluation.metrics import IOU_THRESHOLDS, SYMMETRY, ConstraintResult,
 from sgbot.evaluation.results import FidelityRecord, LoadedResults, ObjectResult, SceneResult, load_results, load_scene_result, result_path, save_fidelity, save_scene_result
 from sgbot.evaluation.runner import BenchmarkSummary, run_benchmark, scene_result_from_run, scene_seed
 from sgbot.evaluation.evaluate import METHODS, EvaluationRun, EvaluationSettings, MethodUnavailable, evaluate_dataset_scene, evaluate_record, run_evaluation
-from sgbot.evaluation.world import WorldMismatch, record_models, record_observation, record_world
+from sgbot.evaluation.replay import WorldMismatch, record_models, record_observation, record_world
 
 __all__ = [
     "IOU_THRESHOLDS", "SYMMETRY", "ConstraintResult", "ObjectOutcome", "PoseErrors", "box_from_pose", "box_iom",

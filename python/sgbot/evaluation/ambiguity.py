@@ -37,7 +37,7 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
-from sgbot import vocab
+from sgbot.base import vocab
 
 __all__ = ["layout_ambiguity", "format_ambiguity"]
 
@@ -54,7 +54,7 @@ def layout_ambiguity(records: Sequence[Any], *, table: Any = None, draws: int = 
     """The spread of the goal layouts the generator could have drawn (module docstring).
 
     Args:
-        records: dataset records (:func:`sgbot.models.data.load_records`): ``goal_spec`` (the goal
+        records: dataset records (:func:`sgbot.imagine.train.data.load_records`): ``goal_spec`` (the goal
             graph, ``meta["anchor"]``), ``goal.boxes {node: (7,)}`` ``[l, w, h, cx, cy, cz, yaw]``
             world metres / radians, and ``table`` (else ``table``).
         table: the table of records without one (default: the world's default table).
@@ -76,7 +76,7 @@ def layout_ambiguity(records: Sequence[Any], *, table: Any = None, draws: int = 
 
     from sgbot.data.generate import _GOAL_YAW
     from sgbot.graph import choose_anchor, solve_layout
-    from sgbot.models.data import stable_seed, table_of
+    from sgbot.imagine.train.data import stable_seed, table_of
     from sgbot.evaluation.metrics import box_iou
 
     if isinstance(draws, bool) or not isinstance(draws, (int, np.integer)) or draws < 2:

@@ -4,11 +4,11 @@ For each scene of a split, :func:`evaluate_record` runs one method end to end an
 against the scene's true goal:
 
 1. **World**: the scene's initial state rebuilt in PyBullet from its record
-   (:func:`sgbot.evaluation.world.record_world`: the library instances, set exactly at the
+   (:func:`sgbot.evaluation.replay.record_world`: the library instances, set exactly at the
    recorded poses, checked against the recorded boxes; the manifest's table; the record's cameras
    with the dataset's sensor settings).
 2. **First observation**: the dataset's *stored* frames of the initial state
-   (:func:`~sgbot.evaluation.world.record_observation`; ``first_observation="render"`` renders the
+   (:func:`~sgbot.evaluation.replay.record_observation`; ``first_observation="render"`` renders the
    rebuilt world instead).  Every later observation of the execution loop renders the world.
 3. **Goal graph**: the scene's ``goal_spec`` (the graph the recorded goal realises: the
    commonsense graph or a user-style variant), the same for every method, restricted to the
@@ -16,7 +16,7 @@ against the scene's true goal:
    such objects are listed in ``extra.unobserved`` and are still scored, where they stand).
 4. **Goal scene**, by method (:data:`METHODS`), all seeded by the scene's seed:
 
-   ``sgbot``            :class:`sgbot.imagination.Imaginer` (shape priors; ``weights`` folder)
+   ``sgbot``            :class:`sgbot.imagine.imaginer.Imaginer` (shape priors; ``weights`` folder)
    ``sgbot-dummy``      ``Imaginer(dummy=True)``: no shape priors (the paper's ablation)
    ``graph-placement``  :class:`sgbot.baselines.GraphPlacement`: the layout solver on observed boxes
    ``structformer``     :class:`sgbot.baselines.StructFormerBaseline` (``structformer`` checkpoint,
@@ -25,8 +25,8 @@ against the scene's true goal:
                         bound of matching and execution
 
 5. **Execution**: the same loop for all (:class:`sgbot.pipeline.SGBot` ``.execute``, i.e.
-   :func:`sgbot.execution.rearrange`) with the same executor (``oracle`` by default, the paper's;
-   or ``pick_place``) and :class:`~sgbot.execution.ExecutionConfig` (``max_moves``; observed
+   :func:`sgbot.execute.loop.rearrange`) with the same executor (``oracle`` by default, the paper's;
+   or ``pick_place``) and :class:`~sgbot.execute.loop.ExecutionConfig` (``max_moves``; observed
    objects without a goal are ignored).
 6. **Metrics**: :func:`sgbot.evaluation.scene_result_from_run` (definitions in
    :mod:`sgbot.evaluation.metrics`), plus in ``extra``: the goal scene's boxes (where the method
@@ -63,7 +63,7 @@ __all__ = ["METHODS", "EXECUTORS", "FIRST_OBSERVATIONS", "EvaluationSettings", "
 
 #: The method names, in the order of the paper's table.
 METHODS: tuple[str, ...] = ("sgbot", "sgbot-dummy", "graph-placement", "structformer", "oracle-goal")
-#: Executor names (:func:`sgbot.executors.make_executor`).
+#: Executor names (:func:`sgbot.execute.executors.make_executor`).
 EXECUTORS: tuple[str, ...] = ("oracle", "pick_place")
 #: Where the first observation comes from.
 FIRST_OBSERVATIONS: tuple[str, ...] = ("stored", "render")
@@ -84,12 +84,12 @@ class EvaluationSettings:
         method: one of :data:`METHODS`.
         executor: ``"oracle"`` (default) or ``"pick_place"``.
         weights: imagination weights folder of ``sgbot`` / ``sgbot-dummy`` (``None``: the
-            package's shipped weights, :func:`sgbot.imagination.shipped_weights_dir`).
+            package's shipped weights, :func:`sgbot.imagine.imaginer.shipped_weights_dir`).
         structformer: the StructFormer checkpoint (``None``: the baseline's default,
             :data:`sgbot.baselines.DEFAULT_CHECKPOINT`, relative to the working folder).
         first_observation: ``"stored"`` (the dataset's frames, default) or ``"render"``.
         lift: the oracle executor's drop height, metres (``None``: its default, the authors' 5 cm).
-        max_moves: bound on the moves of one scene (:class:`~sgbot.execution.ExecutionConfig`).
+        max_moves: bound on the moves of one scene (:class:`~sgbot.execute.loop.ExecutionConfig`).
         oracle_points: surface points per object of the ``oracle-goal`` goal scene.
         threads: torch threads of a goal prediction (set for the call, then restored).
         images: a folder to write fixed-view renders to, for FID (:func:`scene_images`):
@@ -182,8 +182,8 @@ def _imaginer(settings: EvaluationSettings) -> Any:
     key = ("imaginer", settings.method, settings.weights)
     if key not in _SOURCES:
         try:
-            from sgbot.imagination import Imaginer, WEIGHT_FILES, shipped_weights_dir
-            from sgbot.models.checkpoints import CheckpointError
+            from sgbot.imagine.imaginer import Imaginer, WEIGHT_FILES, shipped_weights_dir
+            from sgbot.imagine.checkpoints import CheckpointError
         except ImportError as exc:  # pragma: no cover - ships with the package
             raise MethodUnavailable(f"method {settings.method!r}: the imagination module cannot be imported "
                                     f"({exc})") from None
@@ -269,7 +269,7 @@ def check_method(settings: EvaluationSettings) -> None:
 def evaluation_graph(record: Any, observation: Any) -> tuple[Any, list[int]]:
     """``(goal graph, unobserved nodes)``: the record's ``goal_spec`` without the objects the
     observation does not see (and their edges); the table node(s) stay."""
-    from sgbot import vocab
+    from sgbot.base import vocab
 
     g = record.goal_spec
     seen = set(observation.objects)
@@ -300,7 +300,7 @@ def _jsonable(value: Any) -> Any:
 
 
 def _executor(settings: EvaluationSettings) -> Any:
-    from sgbot.executors import make_executor
+    from sgbot.execute.executors import make_executor
 
     kwargs = {} if settings.lift is None else {"lift": float(settings.lift)}
     return make_executor(settings.executor, **kwargs)
@@ -308,8 +308,8 @@ def _executor(settings: EvaluationSettings) -> Any:
 
 def image_camera(table: Any, size: tuple[int, int] = (320, 256)) -> Any:
     """The camera of :func:`scene_images`: looking straight down at the table centre from 1.6 m
-    (:func:`sgbot.execution.top_camera`), ``size = (width, height)`` pixels."""
-    from sgbot.execution import top_camera
+    (:func:`sgbot.execute.loop.top_camera`), ``size = (width, height)`` pixels."""
+    from sgbot.execute.loop import top_camera
 
     return top_camera(table, width=int(size[0]), height=int(size[1]))
 
@@ -334,8 +334,8 @@ def scene_images(record: Any, world: Any, folder: str | os.PathLike[str], method
     :func:`image_camera`, with shadows and without sensor noise.  ``world`` is changed (the other
     objects are moved out of view).  Returns ``{"final": path, "goal": path}``."""
     from sgbot.data.png import encode_png
-    from sgbot.world._fs import atomic_write_bytes
-    from sgbot.evaluation.world import record_world
+    from sgbot.base.files import atomic_write_bytes
+    from sgbot.evaluation.replay import record_world
 
     keep = [n for n, on in record.goal.on_table.items() if on]
     cam = image_camera(world.table, size)
@@ -358,7 +358,7 @@ def evaluate_record(record: Any, settings: EvaluationSettings, *, seed: int = 0,
         settings: the method and its options.
         seed: the scene's seed (goal prediction, oracle goal sampling, sensor noise of renders).
         manifest, root: the dataset's manifest and folder (library, table, sensor settings;
-            see :func:`~sgbot.evaluation.world.record_world`).
+            see :func:`~sgbot.evaluation.replay.record_world`).
         library: an object library to use instead of the manifest's.
 
     Returns:
@@ -369,10 +369,10 @@ def evaluate_record(record: Any, settings: EvaluationSettings, *, seed: int = 0,
         MethodUnavailable: the method's weights are missing. ValueError: anything else wrong
         with the scene (the benchmark runner records it as an error).
     """
-    from sgbot.execution import ExecutionConfig
+    from sgbot.execute.loop import ExecutionConfig
     from sgbot.pipeline import RunResult, SGBot
     from sgbot.evaluation.runner import scene_result_from_run
-    from sgbot.evaluation.world import record_observation, record_world
+    from sgbot.evaluation.replay import record_observation, record_world
 
     if not isinstance(settings, EvaluationSettings):
         raise ValueError(f"settings: expected EvaluationSettings, got {type(settings).__name__}")

@@ -162,7 +162,7 @@ def frechet_distance_features(features_a: Any, features_b: Any, *, eps: float = 
 
 
 def _cloud(value: Any, name: str) -> np.ndarray:
-    from sgbot._checks import as_points
+    from sgbot.base.checks import as_points
 
     return as_points(value, name, min_points=1)
 
@@ -217,8 +217,8 @@ def layout_anchor(boxes: Mapping[int, Any], classes: Mapping[int, str]) -> int:
     """The scene's anchor: the plate with the lowest id, else the object with the largest
     footprint ``l * w`` (ties: lowest id) — :func:`sgbot.graph.choose_anchor` without its
     stacking test, which needs a graph."""
-    from sgbot import vocab
-    from sgbot.graph.geometry import as_box
+    from sgbot.base import vocab
+    from sgbot.graph.relations import as_box
 
     if not boxes:
         raise ValueError("boxes: expected at least one object")
@@ -245,7 +245,7 @@ def layout_descriptors(boxes: Mapping[int, Any], classes: Mapping[int, str], *, 
     an elongated object shows while a turn of a round one does not.  A one-object scene gives
     ``(0, 7)``.
     """
-    from sgbot.graph.geometry import as_box, world_aabb
+    from sgbot.graph.relations import as_box, world_aabb
 
     bx = {n: as_box(b, argument=f"boxes[{n!r}]") for n, b in boxes.items()}
     a = layout_anchor(bx, classes) if anchor is None else anchor

@@ -2,7 +2,7 @@
 
 Frames and units: world z-up, metres, radians; ``T_a_b`` maps b-frame points into frame a; an
 object's frame has its origin at the centre of its bounding box with z up (see
-:mod:`sgbot.world.objects`); boxes are ``[l, w, h, cx, cy, cz, yaw]`` (extents along the object's
+:mod:`sgbot.sim.objects`); boxes are ``[l, w, h, cx, cy, cz, yaw]`` (extents along the object's
 own x, y, z; world centre; rotation about world +z).
 
 Per object (``i`` an object that stays on the table; obstacles taken off are not evaluated):
@@ -32,12 +32,12 @@ Per object (``i`` an object that stays on the table; obstacles taken off are not
 =========== =============================================================================================
 
 Per scene: goal-graph constraint accuracy of the final boxes (:func:`constraint_accuracy`, the
-relation tests of :mod:`sgbot.graph.geometry`), the number of moves the executor made, and means of
+relation tests of :mod:`sgbot.graph.relations`), the number of moves the executor made, and means of
 the per-object metrics.  Aggregation over a split (:mod:`sgbot.evaluation.report`): mean over the
 objects of a scene, then mean over scenes.  The paper does not state its convention; the report
 can also pool all objects (``by="object"``).
 
-Symmetries (:data:`SYMMETRY`, judged from the procedural meshes of :mod:`sgbot.world.objects`):
+Symmetries (:data:`SYMMETRY`, judged from the procedural meshes of :mod:`sgbot.sim.objects`):
 
 ================================ ======== ====================================================================
 class                            kind     symmetry-aware rotation error
@@ -65,11 +65,11 @@ from typing import TYPE_CHECKING, Any, Iterable, Mapping
 
 import numpy as np
 
-from sgbot import vocab
+from sgbot.base import vocab
 
 if TYPE_CHECKING:  # pragma: no cover
     from sgbot.graph.core import SceneGraph
-    from sgbot.graph.geometry import RelationTests, TableSpec
+    from sgbot.graph.relations import RelationTests, TableSpec
     from sgbot.evaluation.results import ObjectResult, SceneResult
 
 __all__ = [
@@ -114,7 +114,7 @@ _D2 = (np.eye(3), np.diag([1.0, -1.0, -1.0]), np.diag([-1.0, 1.0, -1.0]), np.dia
 def symmetry_of(cls_or_kind: str | None) -> str:
     """The symmetry kind of a class name (or a kind itself; ``None`` gives ``"none"``).
 
-    Raises ``ValueError`` for a string that is neither a class of :mod:`sgbot.vocab` nor a kind.
+    Raises ``ValueError`` for a string that is neither a class of :mod:`sgbot.base.vocab` nor a kind.
     """
     if cls_or_kind is None:
         return "none"
@@ -170,7 +170,7 @@ def _vector3(value: Any, name: str) -> np.ndarray:
 
 
 def _box(value: Any, name: str) -> np.ndarray:
-    from sgbot.graph.geometry import as_box
+    from sgbot.graph.relations import as_box
 
     return as_box(value, argument=name)
 
@@ -287,7 +287,7 @@ def final_pose_errors(T_world_final: Any, T_world_goal: Any, *, cls: str | None 
 
 def yaw_of(R: Any) -> float:
     """Heading (radians) of a rotation's x axis projected on the xy-plane (its y axis minus 90 deg
-    when the x axis points nearly straight up): the convention of :func:`sgbot.world.scene.yaw_of`."""
+    when the x axis points nearly straight up): the convention of :func:`sgbot.sim.scene.yaw_of`."""
     R = _rotation(R, "R")
     x = R[:, 0]
     if math.hypot(x[0], x[1]) > 1e-6:
@@ -301,7 +301,7 @@ def box_from_pose(size: Any, T_world_object: Any) -> np.ndarray:
     origin at the box centre) at a pose.
 
     ``yaw`` is :func:`yaw_of` the rotation and the extents are those of the 8 rotated corners in
-    that yawed frame, as :meth:`sgbot.world.scene.Scene.box` does with mesh vertices: exact for
+    that yawed frame, as :meth:`sgbot.sim.scene.Scene.box` does with mesh vertices: exact for
     an upright object (its canonical box), the enclosing yawed box of a tilted one.
     """
     s = _vector3(size, "size")
@@ -426,7 +426,7 @@ def constraint_accuracy(
     fell off the table) count as evaluated and unsatisfied.
     """
     from sgbot.graph.core import SceneGraph
-    from sgbot.graph.geometry import DEFAULT_TESTS, satisfied
+    from sgbot.graph.relations import DEFAULT_TESTS, satisfied
 
     if not isinstance(graph, SceneGraph):
         raise ValueError(f"graph: expected a sgbot.graph.SceneGraph, got {type(graph).__name__}")
@@ -465,7 +465,7 @@ class ObjectOutcome:
 
     Attributes:
         node: node id.
-        cls: class name of :mod:`sgbot.vocab`.
+        cls: class name of :mod:`sgbot.base.vocab`.
         size: (3,) canonical extents l, w, h (metres).
         T_world_initial: (4, 4) true initial pose.
         T_world_goal: (4, 4) true goal pose.
@@ -473,7 +473,7 @@ class ObjectOutcome:
         T_goal_initial_pred: (4, 4) the method's predicted move, or ``None`` when the method
             predicts none (then ``R_e``, ``t_e`` are ``None``).
         goal_box, final_box: (7,) boxes; ``None`` computes them with :func:`box_from_pose` (pass
-            the simulator's mesh boxes, :meth:`sgbot.world.scene.Scene.box`, where you have them).
+            the simulator's mesh boxes, :meth:`sgbot.sim.scene.Scene.box`, where you have them).
         moved: whether the executor moved the object (``None``: unknown).
     """
 

@@ -326,7 +326,7 @@ def markdown_report(
 
 
 def _save(fig: Any, path: Path) -> Path:
-    from sgbot._atomic import atomic_savefig
+    from sgbot.base.files import atomic_savefig
 
     return atomic_savefig(fig, path)
 

@@ -162,7 +162,7 @@ class ObjectResult:
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any], *, where: str = "object") -> "ObjectResult":
-        from sgbot import vocab
+        from sgbot.base import vocab
 
         if not isinstance(d, Mapping):
             raise ValueError(f"{where}: expected an object, got {type(d).__name__}")

@@ -278,7 +278,7 @@ def scene_result_from_run(
         for o in outcomes:
             pts = np.asarray(objects[o.node].points, dtype=np.float64)
             if len(pts) > chamfer_points:
-                from sgbot.geometry import farthest_point_sample
+                from sgbot.native.geometry import farthest_point_sample
 
                 pts = pts[farthest_point_sample(pts, chamfer_points)]
             rng_pts[o.node] = pts

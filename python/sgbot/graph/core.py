@@ -1,6 +1,6 @@
 """The scene-graph type: nodes, directed relation edges, validation issues, model tensors.
 
-A :class:`SceneGraph` has object nodes (an integer id, a class of :mod:`sgbot.vocab`, optional
+A :class:`SceneGraph` has object nodes (an integer id, a class of :mod:`sgbot.base.vocab`, optional
 JSON-serialisable attributes) and directed edges ``(subject, relation, object)`` read as
 "subject REL object" (``fork left plate``: the fork is left of the plate).  Several relations per
 ordered pair are allowed; the exact same edge twice is not.  The ``_scene_`` root of the authors'
@@ -21,7 +21,7 @@ from typing import Any, Iterable, Iterator, Mapping, Sequence
 
 import numpy as np
 
-from sgbot import vocab
+from sgbot.base import vocab
 
 __all__ = [
     "Node",
@@ -58,7 +58,7 @@ class Node:
 
     Attributes:
         id: integer id, unique in its graph (the authors' ``global_id``), >= 0.
-        cls: class name of :data:`sgbot.vocab.CLASSES` (never ``_scene_``).
+        cls: class name of :data:`sgbot.base.vocab.CLASSES` (never ``_scene_``).
         attributes: free JSON-serialisable attributes (e.g. ``{"name": "fork_3"}``).
     """
 
@@ -85,7 +85,7 @@ class Node:
 
     @property
     def class_id(self) -> int:
-        """Class id of :data:`sgbot.vocab.CLASSES`."""
+        """Class id of :data:`sgbot.base.vocab.CLASSES`."""
         return vocab.class_id(self.cls)
 
     @property
@@ -99,7 +99,7 @@ class Node:
 class Edge:
     """A directed relation edge "subject REL object".
 
-    ``relation`` is stored as the relation id of :data:`sgbot.vocab.RELATIONS`; the constructor
+    ``relation`` is stored as the relation id of :data:`sgbot.base.vocab.RELATIONS`; the constructor
     also accepts a name or spelling (``Edge(2, "left", 5) == Edge(2, 1, 5)``).
     """
 

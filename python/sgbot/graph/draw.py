@@ -1,6 +1,6 @@
 """Drawings of scene graphs and layouts (PNG through matplotlib's Agg backend, no screen).
 
-:func:`draw_graph` draws nodes coloured by class (:data:`sgbot.vocab.CLASS_COLOURS`) and
+:func:`draw_graph` draws nodes coloured by class (:data:`sgbot.base.vocab.CLASS_COLOURS`) and
 labelled edges coloured by relation.  With ``layout="spatial"`` (default) node positions come from
 the layout solver run on the graph's order and proximity relations, so "left of" is drawn to the
 left and "behind" up (the viewer sits below the picture); ``"circle"`` places nodes on a circle.
@@ -16,7 +16,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from sgbot import vocab
+from sgbot.base import vocab
 from sgbot.graph.core import Edge, SceneGraph
 
 __all__ = ["draw_graph", "draw_layout", "RELATION_COLOURS"]
@@ -56,7 +56,7 @@ def _text_colour(hex_colour: str) -> str:
 
 
 def _spatial_positions(graph: SceneGraph) -> dict[int, np.ndarray]:
-    from sgbot.graph.geometry import TableSpec
+    from sgbot.graph.relations import TableSpec
     from sgbot.graph.solver import solve_layout
 
     objs = [n.id for n in graph.nodes if n.cls != vocab.SUPPORT_CLASS]
@@ -284,7 +284,7 @@ def draw_layout(layout: Any, graph: SceneGraph | None = None, path: str | os.Pat
 
 
 def _save(fig: Any, path: str | os.PathLike[str]) -> None:
-    from sgbot._atomic import atomic_savefig
+    from sgbot.base.files import atomic_savefig
 
     try:
         atomic_savefig(fig, path, make_parents=False)

@@ -44,7 +44,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable, Mapping
 
-from sgbot import vocab
+from sgbot.base import vocab
 from sgbot.graph.core import Edge, SceneGraph
 
 __all__ = [

@@ -20,7 +20,7 @@ that disagrees with its id is an error.
 
 from __future__ import annotations
 
-from sgbot import _atomic
+from sgbot.base import files as _atomic
 
 import json
 import os
@@ -28,7 +28,7 @@ import re
 from pathlib import Path
 from typing import Any, Iterable, Mapping
 
-from sgbot import vocab
+from sgbot.base import vocab
 from sgbot.graph.core import Edge, GraphError, Issue, Node, SceneGraph
 
 __all__ = [

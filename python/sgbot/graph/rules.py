@@ -31,7 +31,7 @@ from pathlib import Path
 from types import MappingProxyType
 from typing import Any, Mapping, Sequence
 
-from sgbot import vocab
+from sgbot.base import vocab
 from sgbot.graph.core import Edge, GraphError, Issue, SceneGraph
 
 __all__ = ["Case", "ClassRule", "CommonsenseRules", "commonsense_graph", "default_rules"]

@@ -1,8 +1,8 @@
 """Graph-only placement: a layout solver that realises a scene graph on a table.
 
-Given a graph, object sizes and a :class:`~sgbot.graph.geometry.TableSpec`, :func:`solve_layout`
+Given a graph, object sizes and a :class:`~sgbot.graph.relations.TableSpec`, :func:`solve_layout`
 places every object (centre ``x, y`` and ``yaw`` on the table, ``z`` from what it rests on) so
-that the relations hold *as judged by the labelling tests* of :mod:`sgbot.graph.geometry`, with
+that the relations hold *as judged by the labelling tests* of :mod:`sgbot.graph.relations`, with
 no two objects overlapping and every footprint inside the table (``table.margin`` from the edge).
 It is used by the dataset generator to make goal scenes and is the non-learned "graph-only
 placement" baseline of the evaluation.
@@ -26,7 +26,7 @@ How it works (all bounded, all seeded):
    (``cpp/src/layout.cpp``; an 8-object repair 55.7 -> 8.7 ms, benchmarks/README.md); the seeded
    starts keep the NumPy optimiser, whose arithmetic the dataset's layouts depend on bit for bit.
 4. ``symmetrical to`` edges are snapped to equal centres; the layout is judged with
-   :func:`~sgbot.graph.geometry.satisfied`, and every edge that does not hold is reported with a
+   :func:`~sgbot.graph.relations.satisfied`, and every edge that does not hold is reported with a
    reason (contradiction, an impossible support or proximity, no room on an axis, or the closest
    miss of the optimiser).
 
@@ -49,9 +49,9 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from sgbot import vocab
+from sgbot.base import vocab
 from sgbot.graph.core import Edge, SceneGraph
-from sgbot.graph.geometry import DEFAULT_TESTS, RelationTests, SatisfactionReport, TableSpec, satisfied, world_aabb
+from sgbot.graph.relations import DEFAULT_TESTS, RelationTests, SatisfactionReport, TableSpec, satisfied, world_aabb
 from sgbot.graph.validate import validate
 
 __all__ = ["Pose2D", "UnsatisfiedEdge", "Layout", "solve_layout", "choose_anchor"]
@@ -125,7 +125,7 @@ class Layout:
         return not self.unsatisfied and not self.overlaps
 
     def satisfaction(self, graph: SceneGraph, tests: RelationTests = DEFAULT_TESTS) -> SatisfactionReport:
-        """:func:`~sgbot.graph.geometry.satisfied` of ``graph`` on this layout."""
+        """:func:`~sgbot.graph.relations.satisfied` of ``graph`` on this layout."""
         return satisfied(graph, {k: v for k, v in self.boxes.items() if k in graph}, table=self.table, tests=tests)
 
     def to_dict(self) -> dict[str, Any]:

@@ -26,7 +26,7 @@ from collections import defaultdict, deque
 from dataclasses import dataclass, field
 from typing import Any, Iterable, Mapping, Sequence
 
-from sgbot import vocab
+from sgbot.base import vocab
 from sgbot.graph.core import Edge, GraphError, Issue, SceneGraph
 
 __all__ = ["ValidationReport", "validate", "validate_document", "order_arcs", "find_contradictions"]

@@ -18,10 +18,10 @@ import numpy as np
 
 from sgbot.data.exr import encode_exr
 from sgbot.data.png import encode_png
-from sgbot.world.camera import FixedCamera, look_at
-from sgbot.world.meshes import box_mesh, lathe, shell_profile
-from sgbot.world.objects import ObjectModel, PHYSICS
-from sgbot.world.scene import Scene, pose_matrix
+from sgbot.sim.camera import FixedCamera, look_at
+from sgbot.sim.meshes import box_mesh, lathe, shell_profile
+from sgbot.sim.objects import ObjectModel, PHYSICS
+from sgbot.sim.scene import Scene, pose_matrix
 
 HERE = Path(__file__).resolve().parent
 W, H = 32, 24
@@ -151,7 +151,7 @@ def main():
     (HERE / "relationships_train.json").write_text(json.dumps({"scenes": list(graphs.values())}, indent=1))
     (HERE / "obj_boxes_train.json").write_text(json.dumps(boxes, indent=1))
     (HERE / "train_scenes.txt").write_text("\n".join(STATES.values()) + "\n")
-    from sgbot import vocab
+    from sgbot.base import vocab
 
     (HERE / "classes.txt").write_text("\n".join(vocab.CLASSES) + "\n")
     (HERE / "relationships.txt").write_text("\n".join(vocab.RELATIONS) + "\n")

@@ -1,0 +1,79 @@
+"""Atomic file writes, shared by every part that writes results (graphs, datasets, checkpoints,
+reports, figures): readers, and a run killed half-way, never see a partial file."""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+from typing import IO, Any, Callable
+
+__all__ = ["atomic_write", "atomic_write_bytes", "atomic_write_text", "atomic_savefig"]
+
+
+def atomic_write(path: str | os.PathLike[str], write: Callable[[IO[bytes]], Any], *, make_parents: bool = True,
+                 durable: bool = False) -> Path:
+    """Call ``write(file)`` on a temporary file beside ``path``, then rename it over ``path``.
+
+    Args:
+        path: the file to write.
+        write: writes the content into the binary file object it is given.
+        make_parents: create missing folders; when ``False`` a missing folder is a ``ValueError``.
+        durable: ``fsync`` before the rename (checkpoints: survive a power cut, not only a kill).
+
+    Raises:
+        ValueError: naming the folder when it does not exist (``make_parents=False``) or cannot be
+            written.
+    """
+    p = Path(path)
+    parent = p.parent if str(p.parent) else Path(".")
+    try:
+        if make_parents:
+            parent.mkdir(parents=True, exist_ok=True)
+        elif not parent.is_dir():
+            raise ValueError(f"path: folder {str(parent)!r} does not exist")
+        fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=parent)
+    except OSError as exc:
+        raise ValueError(f"path: cannot write into {str(parent)!r}: {exc.strerror or exc}") from None
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            write(fh)
+            if durable:
+                fh.flush()
+                os.fsync(fh.fileno())
+        os.chmod(tmp, 0o644)  # mkstemp makes 0600; written files are for everyone to read
+        os.replace(tmp, p)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return p
+
+
+def atomic_write_bytes(path: str | os.PathLike[str], data: bytes, **kwargs: Any) -> Path:
+    """Write ``data`` to ``path`` atomically (:func:`atomic_write`)."""
+    return atomic_write(path, lambda fh: fh.write(data), **kwargs)
+
+
+def atomic_write_text(path: str | os.PathLike[str], text: str, **kwargs: Any) -> Path:
+    """Write ``text`` (UTF-8) to ``path`` atomically (:func:`atomic_write`)."""
+    return atomic_write(path, lambda fh: fh.write(text.encode("utf-8")), **kwargs)
+
+
+def atomic_savefig(fig: Any, path: str | os.PathLike[str], **kwargs: Any) -> Path:
+    """Save a matplotlib figure as PNG at ``path`` atomically (:func:`atomic_write`)."""
+    return atomic_write(path, lambda fh: fig.savefig(fh, format="png"), **kwargs)
+
+
+
+def cache_dir(sub: str = "") -> Path:
+    """The user cache folder for generated files (collision meshes, V-HACD results):
+    ``$SGBOT_CACHE`` if set, else ``$XDG_CACHE_HOME/sgbot`` or ``~/.cache/sgbot``; ``sub`` is a
+    subfolder.  Created on demand."""
+    root = os.environ.get("SGBOT_CACHE")
+    if not root:
+        base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+        root = os.path.join(base, "sgbot")
+    p = Path(root) / sub if sub else Path(root)
+    p.mkdir(parents=True, exist_ok=True)
+    return p

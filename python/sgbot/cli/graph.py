@@ -1,0 +1,271 @@
+"""``sgbot graph ...`` commands.  :func:`register` adds them to the main CLI; ``python -m
+sgbot.graph`` runs them on their own.
+
+Exit codes: 0 success; 1 the graph is invalid (or, for ``solve``, an edge is unsatisfied);
+2 bad input (unreadable file, bad phrase, unknown class ...).  Errors go to standard error,
+results (JSON) to standard output or ``-o``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from typing import Any, Callable, Sequence
+
+__all__ = ["register", "build_parser", "main"]
+
+_EPILOG_EDIT = """\
+phrases read SUBJECT RELATION OBJECT, e.g.
+  --set "fork right of plate"      make it hold; removes edges that contradict it
+  --add "teaspoon close by cup#2"  add an edge (cup#2: the 2nd cup; also ids, cup_7, names)
+  --remove "knife right of plate"  remove an edge; "knife any plate" removes all knife->plate
+  --remove "box"                   remove a node and its edges
+  --add-node cup=9                 add a node (class, optional id)
+  --patch ops.json                 JSON list of {"op": set|add|remove|add_node|remove_node|set_class, ...}
+operations apply in command-line order; the result must validate (else nothing is written,
+unless --force).
+"""
+
+
+class _Ordered(argparse.Action):
+    """Collects (kind, value) pairs in command-line order into ``namespace.ops``."""
+
+    def __call__(self, parser: Any, namespace: Any, values: Any, option_string: str | None = None) -> None:
+        ops = list(getattr(namespace, "ops", None) or [])
+        ops.append((self.dest, values))
+        namespace.ops = ops
+
+
+def _err(msg: str) -> None:
+    print(f"error: {msg}", file=sys.stderr)
+
+
+def _guard(fn: Callable[[argparse.Namespace], int]) -> Callable[[argparse.Namespace], int]:
+    def run(args: argparse.Namespace) -> int:
+        try:
+            return fn(args)
+        except (ValueError, OSError) as exc:
+            _err(str(exc))
+            return 2
+
+    run.__name__ = fn.__name__
+    run.__doc__ = fn.__doc__
+    return run
+
+
+def _emit(text: str, out: str | None) -> None:
+    from sgbot.graph.io import atomic_write_text
+
+    if out is None or out == "-":
+        sys.stdout.write(text)
+    else:
+        atomic_write_text(out, text)
+
+
+@_guard
+def cmd_commonsense(args: argparse.Namespace) -> int:
+    """Print the commonsense goal graph of the given classes."""
+    from sgbot.graph.draw import draw_graph
+    from sgbot.graph.rules import commonsense_graph
+    from sgbot.graph.validate import validate
+
+    g = commonsense_graph(list(args.classes), rules=args.rules, scene_id=args.scene_id)
+    removed = g.meta.get("removed", {})
+    if removed:
+        print("removed from the table: " + ", ".join(f"{c} (id {i})" for i, c in removed.items()),
+              file=sys.stderr)
+    rep = validate(g)
+    if not rep.ok:  # a user rule table can contradict itself
+        _err(f"the rules produced an invalid graph:\n{rep}")
+        return 1
+    _emit(g.to_json(), args.output)
+    if args.png:
+        draw_graph(g, args.png)
+        print(f"wrote {args.png}", file=sys.stderr)
+    return 0
+
+
+@_guard
+def cmd_check(args: argparse.Namespace) -> int:
+    """Validate a graph file; print every problem."""
+    from sgbot.graph.validate import validate_document
+
+    if args.file == "-":
+        text = sys.stdin.read()
+    else:
+        try:
+            with open(args.file, encoding="utf-8") as f:
+                text = f.read()
+        except OSError as exc:
+            raise ValueError(f"FILE: cannot read {args.file!r}: {exc.strerror or exc}") from None
+    rep = validate_document(text)
+    if args.json:
+        sys.stdout.write(json.dumps(rep.to_dict(), indent=2) + "\n")
+    else:
+        g = rep.graph
+        head = f"{args.file}: " + (f"{len(g)} nodes, {len(g.edges)} edges; " if g is not None else "")
+        print(head + str(rep))
+    bad = rep.issues if args.strict else rep.errors
+    return 1 if bad else 0
+
+
+@_guard
+def cmd_edit(args: argparse.Namespace) -> int:
+    """Edit a graph with phrases and patches; write the result if it validates."""
+    from sgbot.graph.draw import draw_graph
+    from sgbot.graph.edit import EditOp, add_node_op, apply_edits, load_patch
+    from sgbot.graph.io import load_graph
+    from sgbot.graph.validate import validate
+
+    g = load_graph(args.file)
+    ops: list[EditOp] = []
+    for kind, value in getattr(args, "ops", None) or []:
+        if kind == "patch":
+            ops.extend(load_patch(value))
+        elif kind == "add_node":
+            ops.append(add_node_op(value))
+        else:
+            ops.append(EditOp(kind, phrase=value))
+    if not ops:
+        raise ValueError("edit: nothing to do; give --set, --add, --remove, --add-node or --patch")
+    res = apply_edits(g, ops)
+    for line in res.log:
+        print(line, file=sys.stderr)
+    rep = validate(res.graph)
+    if rep.issues:
+        print(str(rep), file=sys.stderr)
+    if not rep.ok and not args.force:
+        _err("the edited graph is invalid; nothing was written (use --force to write it anyway)")
+        return 1
+    _emit(res.graph.to_json(), args.output)
+    if args.png:
+        draw_graph(res.graph, args.png)
+    return 0 if rep.ok else 1
+
+
+@_guard
+def cmd_draw(args: argparse.Namespace) -> int:
+    """Draw a graph file as a PNG."""
+    from sgbot.graph.draw import draw_graph
+    from sgbot.graph.io import load_graph
+
+    g = load_graph(args.file)
+    draw_graph(g, args.png, title=args.title, layout=args.layout)
+    print(f"wrote {args.png}", file=sys.stderr)
+    return 0
+
+
+@_guard
+def cmd_solve(args: argparse.Namespace) -> int:
+    """Place a graph's objects on a table (graph-only placement)."""
+    from sgbot.graph.draw import draw_layout
+    from sgbot.graph.relations import TableSpec
+    from sgbot.graph.io import format_json, load_graph
+    from sgbot.graph.solver import solve_layout
+
+    g = load_graph(args.file)
+    try:
+        with open(args.sizes, encoding="utf-8") as f:
+            raw = json.load(f)
+    except OSError as exc:
+        raise ValueError(f"--sizes: cannot read {args.sizes!r}: {exc.strerror or exc}") from None
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"--sizes: {args.sizes!r} is not valid JSON: {exc}") from None
+    if not isinstance(raw, dict):
+        raise ValueError("--sizes: expected a JSON object {node id: [l, w, h]} (metres)")
+    sizes = {}
+    for k, v in raw.items():
+        if not str(k).isdigit():
+            raise ValueError(f"--sizes: key {k!r} is not a node id")
+        sizes[int(k)] = v
+    table = TableSpec(length=args.table[0], width=args.table[1])
+    lay = solve_layout(g, sizes, table, args.seed)
+    for u in lay.unsatisfied:
+        print(f"unsatisfied '{g.describe_edge(u.edge)}': {u.reason}", file=sys.stderr)
+    _emit(format_json(lay.to_dict()), args.output)
+    if args.png:
+        draw_layout(lay, g, args.png)
+    return 0 if lay.ok else 1
+
+
+def _add_commands(parser: argparse.ArgumentParser) -> None:
+    sub = parser.add_subparsers(dest="graph_command", metavar="COMMAND")
+    sub.required = True
+
+    p = sub.add_parser("commonsense", help="goal graph from observed classes (commonsense mode)",
+                       description="Print the commonsense goal graph (3DSSG-style JSON) of the observed classes; "
+                                   "node ids follow the order given, obstacles are removed.")
+    p.add_argument("classes", nargs="+", metavar="CLASS", help="observed object classes, e.g. plate fork knife cup")
+    p.add_argument("--rules", metavar="FILE", help="rule table (JSON) replacing or extending the shipped one")
+    p.add_argument("--png", metavar="FILE", help="also draw the graph to this PNG")
+    p.add_argument("--scene-id", metavar="ID", help="scene_id of the graph")
+    p.add_argument("-o", "--output", metavar="OUT", help="write the JSON here instead of standard output")
+    p.set_defaults(func=cmd_commonsense)
+
+    p = sub.add_parser("check", help="validate a graph file", description="Validate a graph file and list every problem.")
+    p.add_argument("file", metavar="FILE", help="graph JSON ('-' for standard input)")
+    p.add_argument("--strict", action="store_true", help="fail on warnings too")
+    p.add_argument("--json", action="store_true", help="print the report as JSON")
+    p.set_defaults(func=cmd_check)
+
+    p = sub.add_parser("edit", help="edit a graph (user-defined mode)", epilog=_EPILOG_EDIT,
+                       formatter_class=argparse.RawDescriptionHelpFormatter,
+                       description="Apply edits to a graph file and write the result.")
+    p.add_argument("file", metavar="FILE", help="graph JSON to start from ('-' for standard input)")
+    p.add_argument("--set", dest="set", metavar="PHRASE", action=_Ordered, help='e.g. "fork right of plate"')
+    p.add_argument("--add", dest="add", metavar="PHRASE", action=_Ordered, help='e.g. "teaspoon close by cup"')
+    p.add_argument("--remove", dest="remove", metavar="PHRASE", action=_Ordered,
+                   help='an edge ("knife right of plate", "knife any plate") or a node ("box")')
+    p.add_argument("--add-node", dest="add_node", metavar="CLASS[=ID]", action=_Ordered, help="add a node")
+    p.add_argument("--patch", dest="patch", metavar="PATCH.json", action=_Ordered, help="JSON list of operations")
+    p.add_argument("-o", "--output", metavar="OUT", help="write the result here instead of standard output")
+    p.add_argument("--force", action="store_true", help="write the result even if it does not validate")
+    p.add_argument("--png", metavar="FILE", help="also draw the result")
+    p.set_defaults(func=cmd_edit, ops=[])
+
+    p = sub.add_parser("draw", help="draw a graph as a PNG", description="Draw a graph file as a PNG.")
+    p.add_argument("file", metavar="FILE", help="graph JSON")
+    p.add_argument("--png", metavar="OUT", required=True, help="PNG to write")
+    p.add_argument("--layout", choices=("spatial", "circle"), default="spatial",
+                   help="node positions from the relations (default) or on a circle")
+    p.add_argument("--title", help="title of the drawing")
+    p.set_defaults(func=cmd_draw)
+
+    p = sub.add_parser("solve", help="place a graph's objects on a table (graph-only placement)",
+                       description="Solve a layout realising the graph; prints boxes [l, w, h, cx, cy, cz, yaw] "
+                                   "and the unsatisfied edges with reasons.")
+    p.add_argument("file", metavar="FILE", help="graph JSON")
+    p.add_argument("--sizes", metavar="SIZES.json", required=True, help='{"node id": [l, w, h]} in metres')
+    p.add_argument("--table", nargs=2, type=float, metavar=("LENGTH", "WIDTH"), default=(1.0, 0.8),
+                   help="table size along x and y in metres (default 1.0 0.8)")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument("-o", "--output", metavar="OUT", help="write the layout JSON here")
+    p.add_argument("--png", metavar="FILE", help="also draw the layout top-down")
+    p.set_defaults(func=cmd_solve)
+
+
+def register(subparsers: Any) -> None:
+    """Add the ``graph`` command (with its sub-commands) to an argparse sub-parsers object."""
+    p = subparsers.add_parser("graph", help="scene graphs: commonsense goals, checks, edits, drawings",
+                              description="Scene graphs (SG-Bot's coarse stage).")
+    _add_commands(p)
+
+
+def build_parser(prog: str = "python -m sgbot.graph") -> argparse.ArgumentParser:
+    """A stand-alone parser whose only command is ``graph``."""
+    parser = argparse.ArgumentParser(prog=prog, description="sgbot scene-graph tools")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+    register(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run ``graph`` commands; the leading word ``graph`` may be left out."""
+    args_list = list(sys.argv[1:] if argv is None else argv)
+    if args_list and args_list[0] not in ("graph", "-h", "--help"):
+        args_list = ["graph", *args_list]
+    parser = build_parser()
+    args = parser.parse_args(args_list)
+    return int(args.func(args))

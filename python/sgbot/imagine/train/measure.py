@@ -1,0 +1,346 @@
+"""Quality of the trained models on the test split (the numbers of the model card).
+
+:func:`evaluate` measures, from a training folder (checkpoints + ``weights/``) and a dataset:
+
+* **A** (shape auto-encoder): chamfer distance of reconstructions ``A_D(A_E(x))`` of canonical
+  clouds (normalised unit-sphere units, :func:`~sgbot.imagine.nets.atlasnet.chamfer_distance`), for
+  the training instances and for *novel* library instances (indices beyond the dataset's
+  ``instances``, so never seen in training).
+* **B** (shape prior): how well beta identifies the shape: nearest-neighbour retrieval of each
+  test object's beta among the training objects' betas; top-1 instance and class accuracy.
+* **Graph-to-3D** with and without beta (SG-Bot and SG-Bot-dummy), imagining every test scene
+  from its observed initial state (ground-truth masks through :func:`sgbot.observe.observe`)
+  and its true goal graph: box IoU, centre and size errors and yaw error (symmetry-aware) of
+  the imagined vs the true goal boxes, goal-graph constraint accuracy, and the chamfer distance
+  between the imagined shape ``A_D(alpha_hat)`` and the true instance (both normalised
+  canonical clouds); edited graphs (fork and knife swapped around the plate) and the dataset's
+  *variant* (user-style) test graphs; the time to imagine a scene. Each variant is measured
+  with the default fix-ups and as ``*-raw``, without the :func:`~sgbot.imagine.imaginer.satisfy_graph`
+  repair (the network plus the authors' fix-ups only).
+
+All of it is seeded (``seed``); :func:`format_report` prints the tables for ``docs/models.md``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from pathlib import Path
+from typing import Any, Callable, Mapping, Sequence
+
+import numpy as np
+
+from sgbot.base import vocab
+
+__all__ = ["evaluate", "format_report", "observation_of"]
+
+
+def observation_of(record: Any, table: Any) -> Any:
+    """The observation of a record's initial state as the pipeline makes it: its views through
+    :func:`sgbot.observe.observe` with the ground-truth segmenter."""
+    from sgbot.observe.observation import observe
+    from sgbot.observe.segmenters import GroundTruthSegmenter
+
+    frames = [v.frame() for v in record.initial.views]
+    return observe(frames, GroundTruthSegmenter(record.classes), table=table)
+
+
+class _Observed:
+    """The parts of an Observation the imagination reads (objects and table, no frames)."""
+
+    def __init__(self, objects: Mapping[int, Any], table: Any) -> None:
+        self.objects = dict(objects)
+        self.table = table
+
+
+def _yaw_error(a: float, b: float, cls: str) -> float | None:
+    from sgbot.evaluation.metrics import symmetry_of
+
+    sym = symmetry_of(cls)
+    if sym == "z":
+        return None
+    period = math.pi if sym == "d2" else 2 * math.pi
+    d = (a - b) % period
+    return float(min(d, period - d))
+
+
+def _overlapping_pairs(boxes: Mapping[int, np.ndarray], min_area: float = 1e-4) -> tuple[int, int]:
+    """``(pairs whose yawed footprints overlap by more than min_area m^2, pairs)``."""
+    from sgbot.evaluation.metrics import footprint_overlaps
+
+    n = len(boxes)
+    return len(footprint_overlaps(boxes, min_area)), n * (n - 1) // 2
+
+
+def _mean(xs: Sequence[float]) -> float | None:
+    xs = [x for x in xs if x is not None]
+    return float(np.mean(xs)) if xs else None
+
+
+def _eval_shape(out: Path, records: Sequence[Any], *, novel_per_class: int, seed: int,
+                log: Callable[[str], None]) -> dict[str, Any]:
+    import torch
+
+    from sgbot.sim.objects import LIBRARY_CLASSES, make_object
+    from sgbot.imagine.nets.atlasnet import chamfer_distance, normalise_canonical, resample_points
+    from sgbot.imagine.checkpoints import load_atlas
+    from sgbot.imagine.train.data import canonical_instances, stable_seed
+
+    A, header = load_atlas(out / "atlas_shape.ckpt", "atlas-shape")
+    if getattr(A, "inference_part", None) is not None:
+        # an inference file holds A's decoder only: its encoder is untrained, so a
+        # reconstruction score of it would be meaningless
+        log(f"[eval] A: skipped: {out / 'atlas_shape.ckpt'} is an inference file (decoder only); "
+            "A's reconstruction needs the training checkpoint (`sgbot train atlas`)")
+        return {"skipped": "A's training checkpoint is not there: an inference file holds the decoder only"}
+    n_in = A.config.input_points
+    per_patch = max(1, -(-n_in // A.config.patches))
+
+    def cd(clouds: list[np.ndarray], tag: str) -> float | None:
+        if not clouds:
+            return None
+        vals = []
+        for i in range(0, len(clouds), 64):
+            xs = [resample_points(normalise_canonical(c)[0], n_in, np.random.default_rng(stable_seed(seed, tag, i + k)))
+                  for k, c in enumerate(clouds[i:i + 64])]
+            x = torch.from_numpy(np.stack(xs).astype(np.float32))
+            with torch.no_grad():
+                y = A.decode(A.encode(x), per_patch)
+                vals.append(chamfer_distance(y, x, reduce=False).numpy())
+        return float(np.concatenate(vals).mean())
+
+    inst = canonical_instances(records)
+    train_cd = cd([v[1] for v in inst.values()], "train")
+    novel, lib_seed, start = [], 0, 0
+    if novel_per_class > 0:
+        try:
+            start = int(max(int(k.rsplit("_", 1)[1]) for k in inst if k.rsplit("_", 1)[1].isdigit()) + 1)
+        except ValueError:
+            start = 0
+        for cls in LIBRARY_CLASSES:
+            for k in range(novel_per_class):
+                m = make_object(cls, start + k, library_seed=lib_seed)
+                novel.append(m.sample_surface(5625, np.random.default_rng(stable_seed(seed, cls, k))))
+    novel_cd = cd(novel, "novel")
+    log(f"[eval] A: chamfer train {train_cd:.4g} ({len(inst)} instances), novel {novel_cd if novel_cd is None else round(novel_cd, 5)} "
+        f"({len(novel)})")
+    return {"chamfer_train": train_cd, "train_instances": len(inst), "chamfer_novel": novel_cd,
+            "novel_instances": len(novel), "novel_first_index": start, "units": "normalised (unit sphere), squared"}
+
+
+def evaluate(data: str | Path | None, out: str | Path, *, train_records: Sequence[Any] | None = None,
+             test_records: Sequence[Any] | None = None, manifest: Mapping[str, Any] | None = None,
+             table: Any = None, max_scenes: int | None = None, gallery_scenes: int = 300, novel_per_class: int = 3,
+             seed: int = 0, progress: bool = True, log: Callable[[str], None] | None = print,
+             write: bool = True, allow_incomplete: bool = False) -> dict[str, Any]:
+    """Measure the models in the training folder ``out`` on the dataset ``data`` (see the
+    module docstring); writes ``out/eval.json`` when ``write``.
+
+    Args:
+        data: the dataset folder (or ``None`` with ``train_records``/``test_records`` given).
+        max_scenes: evaluate at most this many test scenes (all by default).
+        gallery_scenes: training scenes whose objects form B's retrieval gallery.
+        novel_per_class: novel library instances per class for A (0: none).
+    """
+    import torch
+    from tqdm import tqdm
+
+    from sgbot.graph import satisfied
+    from sgbot.graph.edit import set_relation
+    from sgbot.evaluation.metrics import box_iou
+    from sgbot.imagine.imaginer import Imaginer
+    from sgbot.imagine.nets.atlasnet import chamfer_distance, normalise_canonical, normalise_partial, resample_points
+    from sgbot.imagine.train.data import load_records, manifest_table, stable_seed, table_of
+
+    say = log or (lambda _m: None)
+    out = Path(out)
+    if data is not None:
+        train_records, manifest = load_records(data, "train", allow_incomplete=allow_incomplete)
+        test_records, _ = load_records(data, "test", allow_incomplete=allow_incomplete)
+    if train_records is None or test_records is None:
+        raise ValueError("data: give a dataset folder or both train_records and test_records")
+    default_table = table if table is not None else manifest_table(manifest)
+    # a RecordList reads each scene afresh on access: no scene's images stay in memory
+    tests = test_records[: max_scenes] if max_scenes else test_records
+    result: dict[str, Any] = {"seed": seed, "test_scenes": len(tests)}
+    gallery_scenes = int(gallery_scenes)
+
+    # ---- A
+    result["shape"] = _eval_shape(out, train_records, novel_per_class=novel_per_class, seed=seed, log=say)
+
+    # ---- observations of the test scenes
+    t0 = time.perf_counter()
+    obs = {}
+    for r in tqdm(tests, desc="observe test scenes", disable=not progress, unit="scene"):
+        o = observation_of(r, table_of(r, default_table))
+        obs[r.scene_id] = _Observed(o.objects, o.table)  # without the frames
+    say(f"[eval] observed {len(tests)} test scenes in {time.perf_counter() - t0:.0f} s")
+
+    # ---- B: retrieval of instances from beta
+    sg = Imaginer(out / "weights", seed=seed)
+    B = sg.prior
+
+    def betas(clouds: list[np.ndarray], tag: str) -> np.ndarray:
+        out = []
+        for start in range(0, len(clouds), 64):  # chunks: the encoder's widest layer is (B, N, 1024)
+            xs = [resample_points(normalise_partial(c)[0], B.config.input_points,
+                                  np.random.default_rng(stable_seed(seed, tag, start + i)))
+                  for i, c in enumerate(clouds[start:start + 64])]
+            with torch.no_grad():
+                out.append(B.encode(torch.from_numpy(np.stack(xs).astype(np.float32))).numpy())
+        return np.concatenate(out, 0)
+
+    gal_keys, gal_cls, gal_clouds = [], [], []
+    n_gal = min(len(train_records), gallery_scenes)
+    step = max(1, len(train_records) // max(n_gal, 1))
+    for i in tqdm(range(0, len(train_records), step)[:n_gal], desc="beta gallery", disable=not progress, unit="scene"):
+        r = train_records[i]
+        o = observation_of(r, table_of(r, default_table))
+        for n, ob in o.objects.items():
+            gal_keys.append(r.objects[n].instance)
+            gal_cls.append(r.objects[n].cls)
+            gal_clouds.append(ob.points)
+    q_keys, q_cls, q_clouds = [], [], []
+    for r in tests:
+        for n, ob in obs[r.scene_id].objects.items():
+            q_keys.append(r.objects[n].instance)
+            q_cls.append(r.objects[n].cls)
+            q_clouds.append(ob.points)
+    if gal_clouds and q_clouds:
+        G, Q = betas(gal_clouds, "gallery"), betas(q_clouds, "query")
+        d = (Q * Q).sum(1)[:, None] + (G * G).sum(1)[None, :] - 2.0 * Q @ G.T  # squared distances
+        nn_ = d.argmin(1)
+        inst_acc = float(np.mean([gal_keys[j] == q_keys[i] for i, j in enumerate(nn_)]))
+        cls_acc = float(np.mean([gal_cls[j] == q_cls[i] for i, j in enumerate(nn_)]))
+        seen = float(np.mean([k in set(gal_keys) for k in q_keys]))
+        result["prior"] = {"instance_top1": inst_acc, "class_top1": cls_acc, "queries": len(q_keys),
+                           "gallery": len(gal_keys), "queries_whose_instance_is_in_gallery": seen}
+        say(f"[eval] B: nearest-beta retrieval, instance {inst_acc:.3f}, class {cls_acc:.3f} "
+            f"({len(q_keys)} queries, {len(gal_keys)} gallery objects)")
+
+    # ---- Graph-to-3D: SG-Bot and dummy, each with and without the satisfy_graph repair
+    # "-raw": without the satisfy_graph repair, i.e. the network plus the authors' fix-ups only
+    from sgbot.imagine.imaginer import DEFAULT_FIXUPS
+
+    raw = tuple(f for f in DEFAULT_FIXUPS if f != "satisfy_graph")
+    variants = {"sgbot": sg, "dummy": Imaginer(out / "weights", dummy=True, seed=seed),
+                "sgbot-raw": Imaginer(out / "weights", seed=seed, fixups=raw),
+                "dummy-raw": Imaginer(out / "weights", dummy=True, seed=seed, fixups=raw)}
+    for name, im in variants.items():
+        ious, centre, size, yaw_err, acc, shape_cd, ms = [], [], [], [], [], [], []
+        n_edges = n_sat = 0
+        ov_hit = ov_pairs = ov_true = 0
+        var_edges = var_sat = 0
+        ed_edges = ed_sat = 0
+        by_cls: dict[str, list[float]] = {}
+        sizes: list[int] = []
+        for r in tqdm(tests, desc=f"imagine ({name})", disable=not progress, unit="scene"):
+            table_r = table_of(r, default_table)
+            o = obs[r.scene_id]
+            g = r.goal_spec
+            keep = [n for n in g.node_ids if g.node(n).cls == vocab.SUPPORT_CLASS or n in o.objects]
+            g = g.subgraph(keep)  # an object perception missed cannot be imagined
+            t = time.perf_counter()
+            gs = im.imagine(o, g)
+            ms.append((time.perf_counter() - t) * 1e3)
+            sizes.append(len(gs.objects))
+            rep = satisfied(g, gs.boxes(), table=table_r)
+            h, tot = _overlapping_pairs(gs.boxes())
+            ov_hit, ov_pairs = ov_hit + h, ov_pairs + tot
+            ov_true += _overlapping_pairs({n: np.asarray(r.goal.boxes[n], float) for n in gs.objects})[0]
+            n_edges += rep.evaluated
+            n_sat += rep.n_satisfied
+            if r.goal_source == "variant":
+                var_edges += rep.evaluated
+                var_sat += rep.n_satisfied
+            for n, go in gs.objects.items():
+                tb = np.asarray(r.goal.boxes[n], dtype=np.float64)
+                iou = box_iou(go.box, tb)
+                ious.append(iou)
+                by_cls.setdefault(go.cls, []).append(iou)
+                centre.append(float(np.linalg.norm(go.box[3:6] - tb[3:6])))
+                size.append(float(np.mean(np.abs(go.box[:3] - tb[:3]))))
+                yaw_err.append(_yaw_error(float(go.box[6]), float(tb[6]), go.cls))
+                # the imagined shape A_D(alpha_hat) vs the true instance, both in A's normalised
+                # canonical frame (independent of the imagined box)
+                with torch.no_grad():
+                    code = torch.tensor([gs.meta["alpha"][n]], dtype=torch.float32)
+                    xa = im.shape.decode(code, max(1, -(-1024 // im.shape.config.patches))).double()
+                b = normalise_canonical(np.asarray(r.objects[n].points))[0]
+                rng = np.random.default_rng(stable_seed(seed, r.scene_id, n))
+                xb = torch.from_numpy(resample_points(b, 1024, rng)[None])
+                shape_cd.append(float(chamfer_distance(xa, xb)))
+            # edited graph: fork and knife swap sides of the plate
+            cls_of = g.classes
+            plates = [n for n, c in cls_of.items() if c == "plate"]
+            forks = [n for n, c in cls_of.items() if c == "fork"]
+            knives = [n for n, c in cls_of.items() if c == "knife"]
+            if plates and forks and knives:
+                e = g.copy()
+                p, f, k = plates[0], forks[0], knives[0]
+                set_relation(e, f, "right", p)
+                set_relation(e, k, "left", p)
+                ge = im.imagine(o, e)
+                rep_e = satisfied(e, ge.boxes(), table=table_r)
+                for c in rep_e.checks:
+                    if (c.edge.subject, c.edge.name, c.edge.object) in ((f, "right", p), (k, "left", p)):
+                        ed_edges += 1
+                        ed_sat += bool(c.holds)
+        res = {
+            "iou_mean": _mean(ious), "iou_gt_0.25": float(np.mean(np.asarray(ious) > 0.25)) if ious else None,
+            "iou_gt_0.5": float(np.mean(np.asarray(ious) > 0.5)) if ious else None,
+            "centre_error_m": _mean(centre), "size_error_m": _mean(size), "yaw_error_rad": _mean(yaw_err),
+            "constraint_accuracy": n_sat / n_edges if n_edges else None, "edges": n_edges,
+            "variant_graph_accuracy": var_sat / var_edges if var_edges else None, "variant_edges": var_edges,
+            "edited_edge_accuracy": ed_sat / ed_edges if ed_edges else None, "edited_edges": ed_edges,
+            "shape_chamfer_vs_true": _mean(shape_cd), "objects": len(ious),
+            "overlapping_pairs": ov_hit / ov_pairs if ov_pairs else None, "pairs": ov_pairs,
+            "overlapping_pairs_true_goal": ov_true / ov_pairs if ov_pairs else None,
+            "iou_by_class": {c: float(np.mean(v)) for c, v in sorted(by_cls.items())},
+            "imagine_ms_median": float(np.median(ms)) if ms else None,
+        }
+        big = [m for m, n in zip(ms, sizes) if n >= 8]
+        res["imagine_ms_median_8_objects"] = float(np.median(big)) if big else None
+        res["scenes_8_objects"] = len(big)
+        result[name] = res
+        say(f"[eval] {name}: IoU {res['iou_mean']:.3f} (>0.25 {res['iou_gt_0.25']:.3f}, >0.5 {res['iou_gt_0.5']:.3f}), "
+            f"centre {res['centre_error_m'] * 100:.2f} cm, size {res['size_error_m'] * 100:.2f} cm, "
+            f"yaw {res['yaw_error_rad']:.3f} rad, constraints {res['constraint_accuracy']:.3f}, "
+            f"edited {res['edited_edge_accuracy']}, overlapping pairs {res['overlapping_pairs']}, "
+            f"shape CD {res['shape_chamfer_vs_true']:.4f}, "
+            f"{res['imagine_ms_median']:.1f} ms/scene")
+    if write:
+        from sgbot.imagine.checkpoints import _atomic_bytes
+
+        _atomic_bytes(json.dumps(result, indent=2).encode(), out / "eval.json")
+    return result
+
+
+def format_report(result: Mapping[str, Any]) -> str:
+    """Markdown tables of an :func:`evaluate` result (for the model card)."""
+    def f(x: Any, nd: int = 3, scale: float = 1.0) -> str:
+        return "-" if x is None else f"{x * scale:.{nd}f}"
+
+    lines = []
+    s = result.get("shape", {})
+    lines += ["| A: reconstruction chamfer (normalised) | train instances | novel instances |", "|---|---|---|",
+              f"| mean | {f(s.get('chamfer_train'), 4)} ({s.get('train_instances')}) | "
+              f"{f(s.get('chamfer_novel'), 4)} ({s.get('novel_instances')}) |", ""]
+    p = result.get("prior")
+    if p:
+        lines += ["| B: nearest-beta retrieval | instance top-1 | class top-1 | queries | gallery |", "|---|---|---|---|---|",
+                  f"| test objects vs training objects | {f(p['instance_top1'])} | {f(p['class_top1'])} | "
+                  f"{p['queries']} | {p['gallery']} |", ""]
+    lines += ["| Graph-to-3D | IoU | IoU>0.25 | IoU>0.5 | centre cm | size cm | yaw rad | constraints | "
+              "variant graphs | edited edges | overlapping pairs | shape CD | ms/scene |", "|---|" + "---|" * 12]
+    for name in ("sgbot", "dummy", "sgbot-raw", "dummy-raw"):
+        g = result.get(name)
+        if not g:
+            continue
+        lines.append(f"| {name} | {f(g['iou_mean'])} | {f(g['iou_gt_0.25'])} | {f(g['iou_gt_0.5'])} | "
+                     f"{f(g['centre_error_m'], 2, 100)} | {f(g['size_error_m'], 2, 100)} | {f(g['yaw_error_rad'])} | "
+                     f"{f(g['constraint_accuracy'])} | {f(g['variant_graph_accuracy'])} | "
+                     f"{f(g['edited_edge_accuracy'])} | {f(g['overlapping_pairs'])} | {f(g['shape_chamfer_vs_true'], 4)} | "
+                     f"{f(g['imagine_ms_median'], 1)} |")
+    return "\n".join(lines)

@@ -1,0 +1,87 @@
+"""Segmenters: one interface from an RGB-D frame to per-object instance masks.
+
+A segmenter is any object with ``segment(frame) -> {node: (mask, cls)}`` (:class:`Segmenter`):
+``mask`` is an ``(H, W)`` bool image of the object's pixels and ``cls`` its class name from
+:mod:`sgbot.base.vocab`. The observation stage (:func:`sgbot.observe.observe`) only sees this
+interface, so a geometric segmenter (table plane + clusters + a classifier) or a Mask R-CNN plugs in
+without touching the pipeline. Node ids must be stable across frames of the same table (the views
+of a state are fused by node id).
+
+:class:`GroundTruthSegmenter` reads the simulator's segmentation buffer: ``frame.seg`` holds
+``node + 1`` for every object and the table, 0 for the background (see :mod:`sgbot.sim.camera`).
+"""
+
+from __future__ import annotations
+
+from typing import Any, Iterable, Mapping, Protocol, runtime_checkable
+
+import numpy as np
+
+from sgbot.base import vocab
+
+__all__ = ["Segmenter", "GroundTruthSegmenter"]
+
+
+@runtime_checkable
+class Segmenter(Protocol):
+    """The segmenter interface.
+
+    ``segment(frame)`` takes a :class:`sgbot.sim.camera.Frame` (``rgb`` (H, W, 3) uint8, ``depth``
+    (H, W) float32 metres, ``camera``) and returns ``{node: (mask (H, W) bool, cls str)}`` for every
+    object instance it finds (the table is not an object). Masks of different nodes should not
+    overlap; where they do, the observation gives the pixel to the larger node id.
+    """
+
+    def segment(self, frame: Any) -> dict[int, tuple[np.ndarray, str]]:
+        ...
+
+
+class GroundTruthSegmenter:
+    """Instance masks from the simulator's segmentation ids (``frame.seg == node + 1``).
+
+    Args:
+        classes: ``{node: class name}`` of the objects to report (nodes not listed are ignored,
+            e.g. the table, node 0, and a robot that has no segmentation id). Class names are
+            checked against :mod:`sgbot.base.vocab`.
+        ignore: extra node ids to leave out.
+
+    Example:
+        >>> seg = GroundTruthSegmenter({1: "plate", 2: "fork"})
+        >>> masks = seg.segment(frame)          # {1: (mask, "plate"), 2: (mask, "fork")}
+    """
+
+    def __init__(self, classes: Mapping[int, str], *, ignore: Iterable[int] = ()) -> None:
+        if not isinstance(classes, Mapping):
+            raise ValueError(f"classes: expected a mapping {{node: class name}}, got {type(classes).__name__}")
+        checked: dict[int, str] = {}
+        for node, cls in classes.items():
+            if isinstance(node, bool) or not isinstance(node, (int, np.integer)) or node < 0:
+                raise ValueError(f"classes: node ids must be ints >= 0, got {node!r}")
+            name = vocab.normalise_class(cls, argument=f"classes[{node}]")
+            if name not in vocab.OBJECT_CLASSES:
+                raise ValueError(f"classes[{node}]: {cls!r} is not an object class "
+                                 f"(known: {', '.join(vocab.OBJECT_CLASSES)})")
+            if name == vocab.SUPPORT_CLASS:
+                continue  # the table is not an object to observe
+            checked[int(node)] = name
+        skip = {int(n) for n in ignore}
+        self.classes: dict[int, str] = {n: c for n, c in checked.items() if n not in skip}
+
+    def __repr__(self) -> str:
+        return f"GroundTruthSegmenter({len(self.classes)} objects)"
+
+    def segment(self, frame: Any) -> dict[int, tuple[np.ndarray, str]]:
+        """``{node: (mask, cls)}`` of every listed object with at least one pixel in ``frame.seg``."""
+        seg = getattr(frame, "seg", None)
+        if seg is None:
+            raise ValueError("frame: GroundTruthSegmenter needs a frame with a 'seg' image (node + 1 per pixel)")
+        seg = np.asarray(seg)
+        if seg.ndim != 2 or seg.dtype.kind not in "iu":
+            raise ValueError(f"frame.seg: expected an (H, W) integer image, got shape {seg.shape} dtype {seg.dtype}")
+        present = np.unique(seg)
+        out: dict[int, tuple[np.ndarray, str]] = {}
+        for sid in present.tolist():
+            node = int(sid) - 1
+            if node in self.classes:
+                out[node] = (seg == sid, self.classes[node])
+        return out
