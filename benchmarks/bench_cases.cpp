@@ -37,7 +37,8 @@ T read(std::ifstream& in) {
 
 Points3 read_points(std::ifstream& in, int n) {
   Points3 p(n, 3);
-  in.read(reinterpret_cast<char*>(p.data()), static_cast<std::streamsize>(sizeof(double) * 3 * static_cast<std::size_t>(n)));
+  in.read(reinterpret_cast<char*>(p.data()),
+          static_cast<std::streamsize>(sizeof(double) * 3 * static_cast<std::size_t>(n)));
   if (!in) throw std::runtime_error("truncated cases file");
   return p;
 }
@@ -46,7 +47,8 @@ pcl::PointCloud<pcl::PointXYZ>::Ptr to_pcl(const Points3& p) {
   auto cloud = std::make_shared<pcl::PointCloud<pcl::PointXYZ>>();
   cloud->reserve(static_cast<std::size_t>(p.rows()));
   for (Index i = 0; i < p.rows(); ++i)
-    cloud->push_back(pcl::PointXYZ(static_cast<float>(p(i, 0)), static_cast<float>(p(i, 1)), static_cast<float>(p(i, 2))));
+    cloud->push_back(
+        pcl::PointXYZ(static_cast<float>(p(i, 0)), static_cast<float>(p(i, 1)), static_cast<float>(p(i, 2))));
   return cloud;
 }
 
@@ -55,7 +57,8 @@ double truncated_score(const Points3& P, const sgbot::KDTree& tree, const Eigen:
   Points3 moved = (P * T.topLeftCorner<3, 3>().transpose()).rowwise() + T.topRightCorner<3, 1>().transpose();
   std::vector<double> d;
   std::vector<Index> idx;
-  tree.query(sgbot::view_points(moved.data(), moved.rows()), 1, std::numeric_limits<double>::infinity(), 1, d, idx);
+  tree.query(sgbot::view_points(moved.data(), moved.rows()), 1, std::numeric_limits<double>::infinity(), 1, d,
+             idx);
   double s = 0.0;
   for (double x : d) s += std::min(x * x, d_max * d_max);
   return s / static_cast<double>(P.rows());
@@ -115,7 +118,9 @@ int main(int argc, char** argv) {
     } else if (method == "sgbot") {
       sgbot::MatchOptions o;
       o.max_correspondence_distance = d_max;
-      best_T = sgbot::match(sgbot::view_points(P.data(), P.rows()), sgbot::view_points(Q.data(), Q.rows()), seeds, o).T;
+      best_T = sgbot::match(sgbot::view_points(P.data(), P.rows()), sgbot::view_points(Q.data(), Q.rows()),
+                            seeds, o)
+                   .T;
     } else {
       std::cerr << "method must be pcl or sgbot\n";
       return 2;

@@ -28,7 +28,8 @@ void BM_BucketGridNearestHinted(benchmark::State& state) {
     hint[static_cast<std::size_t>(i)] = grid.nearest_slot(P.row(i).transpose(), 4e-4).index;
   for (auto _ : state)
     for (Index i = 0; i < P.rows(); ++i)
-      benchmark::DoNotOptimize(grid.nearest_slot(P.row(i).transpose(), 4e-4, hint[static_cast<std::size_t>(i)]));
+      benchmark::DoNotOptimize(
+          grid.nearest_slot(P.row(i).transpose(), 4e-4, hint[static_cast<std::size_t>(i)]));
   state.SetItemsProcessed(state.iterations() * P.rows());
 }
 BENCHMARK(BM_BucketGridNearestHinted);
@@ -38,7 +39,8 @@ void BM_BucketGridNearestBounded(benchmark::State& state) {
   const Points3 P = partial_view(Q, Transform::Identity(), 0.001, 1000, 2);
   const BucketGrid<3> grid(Q.data(), Q.rows(), 3);
   for (auto _ : state)
-    for (Index i = 0; i < P.rows(); ++i) benchmark::DoNotOptimize(grid.nearest_slot(P.row(i).transpose(), 4e-4));
+    for (Index i = 0; i < P.rows(); ++i)
+      benchmark::DoNotOptimize(grid.nearest_slot(P.row(i).transpose(), 4e-4));
   state.SetItemsProcessed(state.iterations() * P.rows());
 }
 BENCHMARK(BM_BucketGridNearestBounded);
@@ -63,9 +65,15 @@ void BM_Match(benchmark::State& state) {
   const auto seeds = state.range(0) == 0 ? euler_grid_rotations({-M_PI, -M_PI / 2, 0, M_PI / 2, M_PI})
                                          : yaw_rotations(20, false);
   for (auto _ : state)
-    benchmark::DoNotOptimize(match(view_points(P.data(), P.rows()), view_points(Q.data(), Q.rows()), seeds, o));
+    benchmark::DoNotOptimize(
+        match(view_points(P.data(), P.rows()), view_points(Q.data(), Q.rows()), seeds, o));
 }
-BENCHMARK(BM_Match)->ArgNames({"preset", "threads"})->Args({0, 1})->Args({0, 2})->Args({1, 1})->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_Match)
+    ->ArgNames({"preset", "threads"})
+    ->Args({0, 1})
+    ->Args({0, 2})
+    ->Args({1, 1})
+    ->Unit(benchmark::kMillisecond);
 
 void BM_VoxelDownsample(benchmark::State& state) {
   std::mt19937 rng(4);
@@ -130,7 +138,11 @@ void BM_FarthestPointSampling(benchmark::State& state) {
   for (auto _ : state)
     benchmark::DoNotOptimize(farthest_point_sampling(view_points(P.data(), P.rows()), state.range(1)));
 }
-BENCHMARK(BM_FarthestPointSampling)->ArgNames({"points", "count"})->Args({5000, 1024})->Args({1000, 100})->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_FarthestPointSampling)
+    ->ArgNames({"points", "count"})
+    ->Args({5000, 1024})
+    ->Args({1000, 100})
+    ->Unit(benchmark::kMicrosecond);
 
 }  // namespace
 }  // namespace sgbot::bench

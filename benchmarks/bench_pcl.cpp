@@ -12,7 +12,8 @@ namespace {
 pcl::PointCloud<pcl::PointXYZ>::Ptr to_pcl(const Points3& p) {
   auto cloud = std::make_shared<pcl::PointCloud<pcl::PointXYZ>>();
   for (Index i = 0; i < p.rows(); ++i)
-    cloud->push_back(pcl::PointXYZ(static_cast<float>(p(i, 0)), static_cast<float>(p(i, 1)), static_cast<float>(p(i, 2))));
+    cloud->push_back(
+        pcl::PointXYZ(static_cast<float>(p(i, 0)), static_cast<float>(p(i, 1)), static_cast<float>(p(i, 2))));
   return cloud;
 }
 

@@ -18,7 +18,8 @@ Points3 blob_surface(int count, std::uint32_t seed) {
   return out;
 }
 
-Points3 partial_view(const Points3& cloud, const Transform& T, double noise, int max_points, std::uint32_t seed) {
+Points3 partial_view(const Points3& cloud, const Transform& T, double noise, int max_points,
+                     std::uint32_t seed) {
   std::mt19937 rng(seed);
   std::normal_distribution<double> n(0.0, noise);
   Points3 out(std::min<Index>(cloud.rows(), max_points), 3);

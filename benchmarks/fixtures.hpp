@@ -11,7 +11,8 @@ namespace sgbot::bench {
 Points3 blob_surface(int count, std::uint32_t seed);
 
 /// The points of `cloud` facing +z (a partial view), transformed by T and with Gaussian noise.
-Points3 partial_view(const Points3& cloud, const Transform& T, double noise, int max_points, std::uint32_t seed);
+Points3 partial_view(const Points3& cloud, const Transform& T, double noise, int max_points,
+                     std::uint32_t seed);
 
 Transform random_pose(std::uint32_t seed, double max_angle, double max_shift);
 

@@ -54,9 +54,10 @@ void bind_collision(py::module_& m) {
             const Transform ta = matrix_arg<4, 4>(T_a, "T_world_a");
             require_rigid(ta, "T_world_a");
             require_dtype<double>(Ts, "T_world_others", "float64");
-            if (Ts.ndim() != 3 || Ts.shape(0) != static_cast<py::ssize_t>(others.size()) || Ts.shape(1) != 4 ||
-                Ts.shape(2) != 4)
-              throw py::value_error("T_world_others must have shape (len(others), 4, 4), got " + shape_str(Ts));
+            if (Ts.ndim() != 3 || Ts.shape(0) != static_cast<py::ssize_t>(others.size()) ||
+                Ts.shape(1) != 4 || Ts.shape(2) != 4)
+              throw py::value_error("T_world_others must have shape (len(others), 4, 4), got " +
+                                    shape_str(Ts));
             const auto r = Ts.unchecked<double, 3>();
             std::vector<Transform> poses(others.size());
             for (std::size_t k = 0; k < others.size(); ++k) {

@@ -33,7 +33,8 @@ BackprojectOptions options_arg(const py::object& T_world_camera, double depth_mi
   o.depth_max = depth_max;
   o.depth_scale = depth_scale;
   o.erode_pixels = erode_pixels;
-  if (!T_world_camera.is_none()) o.T_world_camera = matrix_arg<4, 4>(T_world_camera.cast<py::array>(), "T_world_camera");
+  if (!T_world_camera.is_none())
+    o.T_world_camera = matrix_arg<4, 4>(T_world_camera.cast<py::array>(), "T_world_camera");
   return o;
 }
 
@@ -59,9 +60,9 @@ void bind_geometry(py::module_& m) {
 
   m.def(
       "_backproject_instances",
-      [](const py::array& depth, const py::array& labels, const py::array& K, const py::object& T_world_camera,
-         double depth_min, double depth_max, double depth_scale, int erode_pixels,
-         const std::vector<std::int32_t>& ignore_labels) {
+      [](const py::array& depth, const py::array& labels, const py::array& K,
+         const py::object& T_world_camera, double depth_min, double depth_max, double depth_scale,
+         int erode_pixels, const std::vector<std::int32_t>& ignore_labels) {
         const DepthView view = depth_arg(depth);
         require_dtype<std::int32_t>(labels, "labels", "int32");
         if (labels.ndim() != 2 || labels.shape(0) != view.height || labels.shape(1) != view.width)
@@ -69,15 +70,18 @@ void bind_geometry(py::module_& m) {
                                 std::to_string(view.width) + "), got " + shape_str(labels));
         require_c_contiguous(labels, "labels");
         const Eigen::Matrix3d k = matrix_arg<3, 3>(K, "K");
-        const BackprojectOptions o = options_arg(T_world_camera, depth_min, depth_max, depth_scale, erode_pixels);
+        const BackprojectOptions o =
+            options_arg(T_world_camera, depth_min, depth_max, depth_scale, erode_pixels);
         InstanceClouds clouds;
         {
           py::gil_scoped_release release;
-          clouds = backproject_instances(view, static_cast<const std::int32_t*>(labels.data()), k, o, ignore_labels);
+          clouds = backproject_instances(view, static_cast<const std::int32_t*>(labels.data()), k, o,
+                                         ignore_labels);
         }
         const auto num_labels = static_cast<py::ssize_t>(clouds.labels.size());
         const auto num_offsets = static_cast<py::ssize_t>(clouds.offsets.size());
-        return py::make_tuple(to_numpy(std::move(clouds.points)), to_numpy(std::move(clouds.labels), {num_labels}),
+        return py::make_tuple(to_numpy(std::move(clouds.points)),
+                              to_numpy(std::move(clouds.labels), {num_labels}),
                               to_numpy(std::move(clouds.offsets), {num_offsets}));
       },
       py::arg("depth"), py::arg("labels"), py::arg("K"), py::arg("T_world_camera"), py::arg("depth_min"),

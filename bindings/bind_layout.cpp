@@ -26,7 +26,8 @@ std::vector<T> vector_arg(const py::dict& kw, const char* name, const char* dtyp
 layout::Centres centres_arg(const py::array& a, std::int64_t n, const char* name) {
   require_dtype<double>(a, name, "float64");
   if (a.ndim() != 2 || a.shape(0) != n || a.shape(1) != 2)
-    throw py::value_error(std::string(name) + " must have shape (" + std::to_string(n) + ", 2), got " + shape_str(a));
+    throw py::value_error(std::string(name) + " must have shape (" + std::to_string(n) + ", 2), got " +
+                          shape_str(a));
   const auto r = a.unchecked<double, 2>();
   layout::Centres c(n, 2);
   for (py::ssize_t i = 0; i < n; ++i) c.row(i) << r(i, 0), r(i, 1);
@@ -44,7 +45,8 @@ struct Problem {
 void bind_layout(py::module_& m) {
   py::class_<Problem>(m, "_LayoutProblem")
       .def(py::init([](std::int64_t num_nodes, const py::tuple& weights, const py::dict& kw) {
-             if (weights.size() != 5) throw py::value_error("weights must be (hard, space, align, centre, home)");
+             if (weights.size() != 5)
+               throw py::value_error("weights must be (hard, space, align, centre, home)");
              auto p = std::make_unique<Problem>();
              p->weights = {weights[0].cast<double>(), weights[1].cast<double>(), weights[2].cast<double>(),
                            weights[3].cast<double>(), weights[4].cast<double>()};
@@ -93,14 +95,16 @@ void bind_layout(py::module_& m) {
             layout::Centres h;
             if (!home.is_none()) h = centres_arg(home.cast<py::array>(), n, "home");
             layout::Centres G;
-            const double f = layout::cost(p.terms, p.weights, soft, pull, c, home.is_none() ? nullptr : &h, variable, &G);
+            const double f =
+                layout::cost(p.terms, p.weights, soft, pull, c, home.is_none() ? nullptr : &h, variable, &G);
             return py::make_tuple(f, to_numpy(std::move(G)));
           },
           py::arg("P"), py::arg("soft"), py::arg("pull"), py::arg("home"), py::arg("variable"))
       .def(
           "minimize",
-          [](const Problem& p, const py::array& P0, const std::vector<std::int64_t>& variable, const py::array& lo,
-             const py::array& hi, double soft, double pull, const py::object& home, int max_iter) {
+          [](const Problem& p, const py::array& P0, const std::vector<std::int64_t>& variable,
+             const py::array& lo, const py::array& hi, double soft, double pull, const py::object& home,
+             int max_iter) {
             const std::int64_t n = p.terms.num_nodes;
             const layout::Centres c = centres_arg(P0, n, "P0"), l = centres_arg(lo, n, "lo"),
                                   u = centres_arg(hi, n, "hi");
@@ -111,8 +115,8 @@ void bind_layout(py::module_& m) {
             layout::MinimizeResult r;
             {
               py::gil_scoped_release release;
-              r = layout::minimize(p.terms, p.weights, soft, pull, c, home.is_none() ? nullptr : &h, variable, l, u,
-                                   opt);
+              r = layout::minimize(p.terms, p.weights, soft, pull, c, home.is_none() ? nullptr : &h, variable,
+                                   l, u, opt);
             }
             return py::make_tuple(to_numpy(std::move(r.P)), r.cost, r.iterations, r.evaluations);
           },

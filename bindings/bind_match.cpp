@@ -21,7 +21,8 @@ std::vector<Eigen::Matrix3d> seeds_arg(const py::array& seeds) {
     const Eigen::Matrix3d& R = out[static_cast<std::size_t>(k)];
     if (!R.allFinite() || (R.transpose() * R - Eigen::Matrix3d::Identity()).cwiseAbs().maxCoeff() > 1e-6 ||
         R.determinant() < 0.0)
-      throw py::value_error("seeds[" + std::to_string(k) + "] must be a rotation matrix (orthonormal, det +1)");
+      throw py::value_error("seeds[" + std::to_string(k) +
+                            "] must be a rotation matrix (orthonormal, det +1)");
   }
   return out;
 }

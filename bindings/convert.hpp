@@ -31,8 +31,7 @@ void require_dtype(const py::array& a, const char* name, const char* dtype_name)
 }
 
 inline void require_c_contiguous(const py::array& a, const char* name) {
-  if (!(a.flags() & py::array::c_style))
-    throw py::value_error(std::string(name) + " must be C-contiguous");
+  if (!(a.flags() & py::array::c_style)) throw py::value_error(std::string(name) + " must be C-contiguous");
 }
 
 /// An (N, 3) float64 C-contiguous array as a view of points.

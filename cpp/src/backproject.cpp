@@ -4,8 +4,8 @@
 #include <opencv2/imgproc.hpp>
 
 #include <algorithm>
-#include <numeric>
 #include <cmath>
+#include <numeric>
 #include <sstream>
 #include <stdexcept>
 #include <type_traits>
@@ -28,17 +28,21 @@ void require_finite(const PointsView& points, const char* name) {
 void require_rigid(const Transform& T, const char* name) {
   if (!T.allFinite()) throw std::invalid_argument(std::string(name) + " must be finite");
   if ((T.row(3) - Eigen::RowVector4d(0, 0, 0, 1)).cwiseAbs().maxCoeff() > 1e-9)
-    throw std::invalid_argument(std::string(name) + " must be a 4x4 rigid transform with last row [0, 0, 0, 1]");
+    throw std::invalid_argument(std::string(name) +
+                                " must be a 4x4 rigid transform with last row [0, 0, 0, 1]");
   const Eigen::Matrix3d R = T.topLeftCorner<3, 3>();
   if ((R.transpose() * R - Eigen::Matrix3d::Identity()).cwiseAbs().maxCoeff() > 1e-6 || R.determinant() < 0.0)
-    throw std::invalid_argument(std::string(name) +
-                                " must be a rigid transform: its 3x3 block must be a rotation (orthonormal, det +1)");
+    throw std::invalid_argument(
+        std::string(name) +
+        " must be a rigid transform: its 3x3 block must be a rotation (orthonormal, det +1)");
 }
 
-void check_backproject_inputs(const DepthView& depth, const Eigen::Matrix3d& K, const BackprojectOptions& options) {
+void check_backproject_inputs(const DepthView& depth, const Eigen::Matrix3d& K,
+                              const BackprojectOptions& options) {
   if ((depth.f32 == nullptr) == (depth.u16 == nullptr))
     throw std::invalid_argument("depth must be float32 (metres) or uint16 (units of depth_scale)");
-  if (depth.height <= 0 || depth.width <= 0) throw std::invalid_argument("depth must be a non-empty (H, W) image");
+  if (depth.height <= 0 || depth.width <= 0)
+    throw std::invalid_argument("depth must be a non-empty (H, W) image");
   if (!K.allFinite()) throw std::invalid_argument("K must be finite");
   if (!(K(0, 0) > 0.0) || !(K(1, 1) > 0.0))
     throw std::invalid_argument("K must have positive focal lengths K[0,0] (fx) and K[1,1] (fy)");
@@ -96,7 +100,8 @@ inline bool depth_in_range(Raw raw, double scale, double lo, double hi, double& 
 }
 
 template <bool World, class Raw>
-Points3 backproject_typed(const Raw* depth, int H, int W, const Unprojector& unproject, const BackprojectOptions& o) {
+Points3 backproject_typed(const Raw* depth, int H, int W, const Unprojector& unproject,
+                          const BackprojectOptions& o) {
   const double scale = o.depth_scale, lo = o.depth_min, hi = o.depth_max;
   const std::size_t n = static_cast<std::size_t>(H) * static_cast<std::size_t>(W);
   Index valid = 0;
@@ -165,8 +170,8 @@ Points3 backproject(const DepthView& depth, const Eigen::Matrix3d& K, const Back
 }
 
 InstanceClouds backproject_instances(const DepthView& depth, const std::int32_t* labels,
-                                                      const Eigen::Matrix3d& K, const BackprojectOptions& options,
-                                                      const std::vector<std::int32_t>& ignore_labels) {
+                                     const Eigen::Matrix3d& K, const BackprojectOptions& options,
+                                     const std::vector<std::int32_t>& ignore_labels) {
   check_backproject_inputs(depth, K, options);
   if (labels == nullptr) throw std::invalid_argument("labels must be an int32 image of the depth's size");
   const int H = depth.height, W = depth.width;
@@ -217,11 +222,12 @@ InstanceClouds backproject_instances(const DepthView& depth, const std::int32_t*
   // allocating and touching another image.
   const std::size_t num_ids = label_of_dense.size();
   std::vector<Index> counts(num_ids, 0);
-  with_depth_type_and_frame(depth, options,
-                            [&](const auto* raw, auto) { count_instances(raw, ids.data(), n, options, counts); });
+  with_depth_type_and_frame(
+      depth, options, [&](const auto* raw, auto) { count_instances(raw, ids.data(), n, options, counts); });
   std::vector<std::size_t> order(num_ids - 1);
   std::iota(order.begin(), order.end(), std::size_t{1});
-  std::sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) { return label_of_dense[a] < label_of_dense[b]; });
+  std::sort(order.begin(), order.end(),
+            [&](std::size_t a, std::size_t b) { return label_of_dense[a] < label_of_dense[b]; });
   InstanceClouds out;
   out.offsets.push_back(0);
   std::vector<Index> start(num_ids, 0);

@@ -36,7 +36,8 @@ void run_qhull(const PointsView& points, Points3& vertices, std::vector<std::int
   qhT* qh = &qh_storage;
   qh_zero(qh, err);
   char options[] = "qhull Qt";
-  const int code = qh_new_qhull(qh, 3, static_cast<int>(points.rows()), coords.data(), False, options, nullptr, err);
+  const int code =
+      qh_new_qhull(qh, 3, static_cast<int>(points.rows()), coords.data(), False, options, nullptr, err);
   std::string message;
   if (code == 0) {
     std::unordered_map<int, std::int32_t> vertex_of_point;
@@ -56,7 +57,8 @@ void run_qhull(const PointsView& points, Points3& vertices, std::vector<std::int
       }
       if (k != 3) continue;
       // Orient counter-clockwise seen from outside: the triangle normal must agree with the facet's.
-      const Eigen::Vector3d a = verts[static_cast<std::size_t>(tri[0])], b = verts[static_cast<std::size_t>(tri[1])],
+      const Eigen::Vector3d a = verts[static_cast<std::size_t>(tri[0])],
+                            b = verts[static_cast<std::size_t>(tri[1])],
                             c = verts[static_cast<std::size_t>(tri[2])];
       const Eigen::Vector3d facet_normal(facet->normal[0], facet->normal[1], facet->normal[2]);
       if ((b - a).cross(c - a).dot(facet_normal) < 0.0) std::swap(tri[1], tri[2]);
@@ -125,21 +127,31 @@ ConvexHull::~ConvexHull() = default;
 ConvexHull::ConvexHull(ConvexHull&&) noexcept = default;
 ConvexHull& ConvexHull::operator=(ConvexHull&&) noexcept = default;
 
-const Points3& ConvexHull::vertices() const { return impl_->vertices; }
-const std::vector<std::int32_t>& ConvexHull::triangles() const { return impl_->triangles; }
-double ConvexHull::volume() const { return impl_->volume; }
+const Points3& ConvexHull::vertices() const {
+  return impl_->vertices;
+}
+const std::vector<std::int32_t>& ConvexHull::triangles() const {
+  return impl_->triangles;
+}
+double ConvexHull::volume() const {
+  return impl_->volume;
+}
 
-bool ConvexHull::collide(const Transform& T_world_a, const ConvexHull& other, const Transform& T_world_b) const {
+bool ConvexHull::collide(const Transform& T_world_a, const ConvexHull& other,
+                         const Transform& T_world_b) const {
   fcl::CollisionRequestd request;
   fcl::CollisionResultd result;
-  fcl::collide(impl_->shape.get(), to_fcl(T_world_a), other.impl_->shape.get(), to_fcl(T_world_b), request, result);
+  fcl::collide(impl_->shape.get(), to_fcl(T_world_a), other.impl_->shape.get(), to_fcl(T_world_b), request,
+               result);
   return result.isCollision();
 }
 
-double ConvexHull::distance(const Transform& T_world_a, const ConvexHull& other, const Transform& T_world_b) const {
+double ConvexHull::distance(const Transform& T_world_a, const ConvexHull& other,
+                            const Transform& T_world_b) const {
   fcl::DistanceRequestd request;
   fcl::DistanceResultd result;
-  fcl::distance(impl_->shape.get(), to_fcl(T_world_a), other.impl_->shape.get(), to_fcl(T_world_b), request, result);
+  fcl::distance(impl_->shape.get(), to_fcl(T_world_a), other.impl_->shape.get(), to_fcl(T_world_b), request,
+                result);
   // FCL 0.7 reports -1 for intersecting shapes.
   return result.min_distance < 0.0 ? 0.0 : result.min_distance;
 }

@@ -73,7 +73,8 @@ Points3 voxel_downsample(const PointsView& points, double voxel_size) {
     for (int d = 0; d < 3; ++d) {
       const double g = std::floor(points(i, d) * inv);
       if (std::abs(g) > limit)
-        throw std::invalid_argument("voxel_size is too small for the extent of points (voxel index overflow)");
+        throw std::invalid_argument(
+            "voxel_size is too small for the extent of points (voxel index overflow)");
       key[static_cast<std::size_t>(d)] = static_cast<std::int64_t>(g);
     }
     bool inserted = false;
@@ -91,7 +92,8 @@ Points3 voxel_downsample(const PointsView& points, double voxel_size) {
   return out;
 }
 
-OutlierResult remove_statistical_outliers(const PointsView& points, int k, double std_ratio, int num_threads) {
+OutlierResult remove_statistical_outliers(const PointsView& points, int k, double std_ratio,
+                                          int num_threads) {
   if (k < 1) throw std::invalid_argument("k must be >= 1, got " + std::to_string(k));
   if (!(std_ratio >= 0.0) || !std::isfinite(std_ratio))
     throw std::invalid_argument("std_ratio must be a finite number >= 0");
@@ -120,11 +122,13 @@ OutlierResult remove_statistical_outliers(const PointsView& points, int k, doubl
   }
   const double mean = sum / static_cast<double>(n);
   const double var = std::max(0.0, sum_sq / static_cast<double>(n) - mean * mean);
-  const double threshold = mean + std_ratio * std::sqrt(var * static_cast<double>(n) / std::max<Index>(n - 1, 1));
+  const double threshold =
+      mean + std_ratio * std::sqrt(var * static_cast<double>(n) / std::max<Index>(n - 1, 1));
   for (Index i = 0; i < n; ++i)
     if (result.mean_distance[static_cast<std::size_t>(i)] <= threshold) result.kept.push_back(i);
   result.points.resize(static_cast<Index>(result.kept.size()), 3);
-  for (std::size_t j = 0; j < result.kept.size(); ++j) result.points.row(static_cast<Index>(j)) = points.row(result.kept[j]);
+  for (std::size_t j = 0; j < result.kept.size(); ++j)
+    result.points.row(static_cast<Index>(j)) = points.row(result.kept[j]);
   return result;
 }
 

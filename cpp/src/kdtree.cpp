@@ -20,10 +20,12 @@ struct CloudAdaptor {
     return (*points)(static_cast<Index>(i), static_cast<Index>(d));
   }
   template <class Box>
-  bool kdtree_get_bbox(Box&) const { return false; }
+  bool kdtree_get_bbox(Box&) const {
+    return false;
+  }
 };
-using Tree = nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<double, CloudAdaptor>, CloudAdaptor, 3,
-                                                 std::uint32_t>;
+using Tree = nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<double, CloudAdaptor>,
+                                                 CloudAdaptor, 3, std::uint32_t>;
 }  // namespace
 
 struct KDTree::Impl {
@@ -39,8 +41,8 @@ KDTree::KDTree(const PointsView& points, int leaf_size) : impl_(std::make_unique
   require_finite(points, "points");
   impl_->points = points;
   impl_->adaptor.points = &impl_->points;
-  impl_->tree = std::make_unique<Tree>(3, impl_->adaptor,
-                                       nanoflann::KDTreeSingleIndexAdaptorParams(static_cast<std::size_t>(leaf_size)));
+  impl_->tree = std::make_unique<Tree>(
+      3, impl_->adaptor, nanoflann::KDTreeSingleIndexAdaptorParams(static_cast<std::size_t>(leaf_size)));
   if (impl_->points.rows() > 0) impl_->tree->buildIndex();
 }
 
@@ -48,8 +50,12 @@ KDTree::~KDTree() = default;
 KDTree::KDTree(KDTree&&) noexcept = default;
 KDTree& KDTree::operator=(KDTree&&) noexcept = default;
 
-Index KDTree::size() const { return impl_->points.rows(); }
-const Points3& KDTree::points() const { return impl_->points; }
+Index KDTree::size() const {
+  return impl_->points.rows();
+}
+const Points3& KDTree::points() const {
+  return impl_->points;
+}
 
 void KDTree::query(const PointsView& queries, int k, double max_distance, int num_threads,
                    std::vector<double>& distances, std::vector<Index>& indices) const {
@@ -82,7 +88,8 @@ void KDTree::query(const PointsView& queries, int k, double max_distance, int nu
 void KDTree::query_radius(const PointsView& queries, double radius, bool sort, int num_threads,
                           std::vector<Index>& indices, std::vector<double>& distances,
                           std::vector<Index>& offsets) const {
-  if (!(radius >= 0.0) || !std::isfinite(radius)) throw std::invalid_argument("r must be a finite radius >= 0");
+  if (!(radius >= 0.0) || !std::isfinite(radius))
+    throw std::invalid_argument("r must be a finite radius >= 0");
   require_finite(queries, "x");
   const Index m = queries.rows();
   std::vector<std::vector<std::pair<std::uint32_t, double>>> found(static_cast<std::size_t>(m));
@@ -95,7 +102,9 @@ void KDTree::query_radius(const PointsView& queries, double radius, bool sort, i
     });
   }
   offsets.assign(static_cast<std::size_t>(m) + 1, 0);
-  for (Index i = 0; i < m; ++i) offsets[static_cast<std::size_t>(i) + 1] = offsets[static_cast<std::size_t>(i)] + static_cast<Index>(found[static_cast<std::size_t>(i)].size());
+  for (Index i = 0; i < m; ++i)
+    offsets[static_cast<std::size_t>(i) + 1] =
+        offsets[static_cast<std::size_t>(i)] + static_cast<Index>(found[static_cast<std::size_t>(i)].size());
   indices.resize(static_cast<std::size_t>(offsets.back()));
   distances.resize(static_cast<std::size_t>(offsets.back()));
   for (Index i = 0; i < m; ++i) {

@@ -19,7 +19,8 @@ void check_indices(const std::vector<std::int64_t>& idx, std::int64_t n, const c
 
 void check_axes(const std::vector<std::int64_t>& axes, const char* name) {
   for (const std::int64_t k : axes)
-    if (k != 0 && k != 1) throw std::invalid_argument(std::string(name) + ": axis must be 0 or 1, got " + std::to_string(k));
+    if (k != 0 && k != 1)
+      throw std::invalid_argument(std::string(name) + ": axis must be 0 or 1, got " + std::to_string(k));
 }
 
 template <class... Lists>
@@ -28,14 +29,17 @@ void check_lengths(const char* name, std::size_t n, const Lists&... lists) {
     throw std::invalid_argument(std::string(name) + ": the arrays of this term differ in length");
 }
 
-inline double sign_of(double d) { return d >= 0.0 ? 1.0 : -1.0; }
+inline double sign_of(double d) {
+  return d >= 0.0 ? 1.0 : -1.0;
+}
 
 }  // namespace
 
 void check_terms(const Terms& t) {
   const std::int64_t n = t.num_nodes;
   if (n < 0) throw std::invalid_argument("num_nodes: must be >= 0");
-  check_lengths("order", t.order_a.size(), t.order_b, t.order_axis, t.order_sign, t.order_clear, t.order_space);
+  check_lengths("order", t.order_a.size(), t.order_b, t.order_axis, t.order_sign, t.order_clear,
+                t.order_space);
   check_lengths("align", t.align_a.size(), t.align_b, t.align_axis, t.align_offset);
   check_lengths("close", t.close_a.size(), t.close_b, t.close_limit, t.close_dz);
   check_lengths("symmetric", t.sym_a.size(), t.sym_b);

@@ -29,9 +29,10 @@ std::vector<Eigen::Matrix3d> euler_grid_rotations(const std::vector<double>& val
   for (double a : values)
     for (double b : values)
       for (double c : values)
-        out.push_back((Eigen::AngleAxisd(c, Eigen::Vector3d::UnitZ()) * Eigen::AngleAxisd(b, Eigen::Vector3d::UnitY()) *
-                       Eigen::AngleAxisd(a, Eigen::Vector3d::UnitX()))
-                          .toRotationMatrix());
+        out.push_back(
+            (Eigen::AngleAxisd(c, Eigen::Vector3d::UnitZ()) * Eigen::AngleAxisd(b, Eigen::Vector3d::UnitY()) *
+             Eigen::AngleAxisd(a, Eigen::Vector3d::UnitX()))
+                .toRotationMatrix());
   return out;
 }
 
@@ -41,7 +42,8 @@ std::vector<Eigen::Matrix3d> yaw_rotations(int count, bool flip) {
   const Eigen::Matrix3d half_turn_x = Eigen::AngleAxisd(M_PI, Eigen::Vector3d::UnitX()).toRotationMatrix();
   for (int f = 0; f < (flip ? 2 : 1); ++f)
     for (int k = 0; k < count; ++k) {
-      const Eigen::Matrix3d yaw = Eigen::AngleAxisd(2.0 * M_PI * k / count, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+      const Eigen::Matrix3d yaw =
+          Eigen::AngleAxisd(2.0 * M_PI * k / count, Eigen::Vector3d::UnitZ()).toRotationMatrix();
       out.push_back(f == 0 ? yaw : Eigen::Matrix3d(yaw * half_turn_x));
     }
   return out;
@@ -106,7 +108,8 @@ class NearestCellCache {
     fill_bound_sq_ = (d_max + half_diagonal) * (d_max + half_diagonal);
     const std::int64_t cells = dims_[0] * dims_[1] * dims_[2];
     slots_ = std::make_unique<std::atomic<std::int32_t>[]>(static_cast<std::size_t>(cells));
-    for (std::int64_t c = 0; c < cells; ++c) slots_[static_cast<std::size_t>(c)].store(kUnknown, std::memory_order_relaxed);
+    for (std::int64_t c = 0; c < cells; ++c)
+      slots_[static_cast<std::size_t>(c)].store(kUnknown, std::memory_order_relaxed);
   }
 
   // Grid slot of an approximate neighbour of x, or -1 when Q is surely farther than d_max.
@@ -133,8 +136,9 @@ class NearestCellCache {
     for (int d = 0; d < 3; ++d)
       for (const int side : {-1, 1}) {
         if (c[d] + side < 0 || c[d] + side >= dims_[d]) continue;
-        const std::int32_t s = slots_[static_cast<std::size_t>(static_cast<std::int64_t>(index) + side * step[d])].load(
-            std::memory_order_relaxed);
+        const std::int32_t s =
+            slots_[static_cast<std::size_t>(static_cast<std::int64_t>(index) + side * step[d])].load(
+                std::memory_order_relaxed);
         if (s < 0) continue;
         const double d2 = (grid_.slot_point(s) - centre).squaredNorm();
         if (d2 < hint_d2 || (d2 == hint_d2 && s < hint)) {
@@ -229,11 +233,13 @@ class Team {
     }
     if (!published) return;
     auto all_done = [&] {
-      return job.done.load(std::memory_order_acquire) == chunks && job.helpers.load(std::memory_order_acquire) == 0;
+      return job.done.load(std::memory_order_acquire) == chunks &&
+             job.helpers.load(std::memory_order_acquire) == 0;
     };
     briefly_wait_for(all_done);
     std::unique_lock<std::mutex> lock(mutex_);
-    open_.erase(std::find(open_.begin(), open_.end(), &job));  // every chunk is claimed: nothing left to offer
+    open_.erase(
+        std::find(open_.begin(), open_.end(), &job));  // every chunk is claimed: nothing left to offer
     finished_.wait(lock, all_done);
   }
 
@@ -263,7 +269,8 @@ class Team {
         // Descheduled while holding a chunk (the owner waited for it): another process wants
         // this core, so stop offering passes for the rest of this match.
         const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count();
-        if (wall - (thread_cpu_seconds() - cpu0) > kPreempted) sharing_.store(false, std::memory_order_release);
+        if (wall - (thread_cpu_seconds() - cpu0) > kPreempted)
+          sharing_.store(false, std::memory_order_release);
         lock.lock();
         job->helpers.fetch_sub(1, std::memory_order_acq_rel);
         finished_.notify_all();
@@ -271,7 +278,8 @@ class Team {
       }
       const std::uint64_t seen = published_.load(std::memory_order_acquire);
       auto news = [&] {
-        return published_.load(std::memory_order_acquire) != seen || unfinished_.load(std::memory_order_acquire) == 0;
+        return published_.load(std::memory_order_acquire) != seen ||
+               unfinished_.load(std::memory_order_acquire) == 0;
       };
       lock.unlock();
       briefly_wait_for(news);
@@ -332,7 +340,10 @@ constexpr double kApproximateRotationTolerance = 1e-3;     // radians
 class Aligner {
  public:
   Aligner(const BucketGrid<3>& grid, const NearestCellCache& cache, const MatchOptions& o)
-      : grid_(grid), cache_(cache), o_(o), d2_max_(o.max_correspondence_distance * o.max_correspondence_distance),
+      : grid_(grid),
+        cache_(cache),
+        o_(o),
+        d2_max_(o.max_correspondence_distance * o.max_correspondence_distance),
         d2_coarse_(d2_max_ * o.coarse_distance_factor * o.coarse_distance_factor) {}
 
   // Correspondence of x: exact (bounded by the hint, the cell's candidate and d_max) or approximate.
@@ -349,7 +360,8 @@ class Aligner {
     // Exact: the last correspondence usually bounds the search tightly; without one, the cell's
     // candidate does (and a cell with none proves that Q is farther than d_max).
     // (nearest_slot measures the hint itself and never loses it.)
-    if (hint >= 0 && (grid_.slot_point(hint) - x).squaredNorm() < d2_max_) return grid_.nearest_slot(x, d2_max_, hint);
+    if (hint >= 0 && (grid_.slot_point(hint) - x).squaredNorm() < d2_max_)
+      return grid_.nearest_slot(x, d2_max_, hint);
     const std::int32_t candidate = cache_.lookup(x);
     if (candidate < 0) return {};
     return grid_.nearest_slot(x, d2_max_, candidate);
@@ -486,10 +498,12 @@ bool better(const Candidate& a, const Candidate& b) {
   return a.seed < b.seed;  // deterministic tie-break
 }
 
-MatchResult match_impl(const PointsView& P_in, const PointsView& Q_in, const std::vector<Eigen::Matrix3d>& seeds,
-                       const MatchOptions& o, int num_threads) {
-  if (P_in.rows() == 0) throw std::invalid_argument("P must hold at least one point, got an empty (0, 3) array");
-  if (Q_in.rows() == 0) throw std::invalid_argument("Q must hold at least one point, got an empty (0, 3) array");
+MatchResult match_impl(const PointsView& P_in, const PointsView& Q_in,
+                       const std::vector<Eigen::Matrix3d>& seeds, const MatchOptions& o, int num_threads) {
+  if (P_in.rows() == 0)
+    throw std::invalid_argument("P must hold at least one point, got an empty (0, 3) array");
+  if (Q_in.rows() == 0)
+    throw std::invalid_argument("Q must hold at least one point, got an empty (0, 3) array");
   if (Q_in.rows() > (Index{1} << 30)) throw std::invalid_argument("Q must hold fewer than 2^30 points");
   if (seeds.empty()) throw std::invalid_argument("seeds must hold at least one rotation");
   require_finite(P_in, "P");
@@ -529,7 +543,8 @@ MatchResult match_impl(const PointsView& P_in, const PointsView& Q_in, const std
   if (coarse) {
     Points3 sample;
     if (o.coarse_points > 0 && o.coarse_points < P.rows()) {
-      const std::vector<Index> pick = farthest_point_sampling(view_points(P.data(), P.rows()), o.coarse_points, 0);
+      const std::vector<Index> pick =
+          farthest_point_sampling(view_points(P.data(), P.rows()), o.coarse_points, 0);
       sample.resize(static_cast<Index>(pick.size()), 3);
       for (std::size_t k = 0; k < pick.size(); ++k) sample.row(static_cast<Index>(k)) = P.row(pick[k]);
     } else {
@@ -574,7 +589,8 @@ MatchResult match_impl(const PointsView& P_in, const PointsView& Q_in, const std
           // kept here rather than stopping the loop.
           try {
             IcpState& s = candidates[c].state;
-            aligner.run(s, P, std::min(o.max_iterations, kApproximateIterations), Search::kApproximate, shared);
+            aligner.run(s, P, std::min(o.max_iterations, kApproximateIterations), Search::kApproximate,
+                        shared);
             aligner.run(s, P, o.max_iterations, Search::kExact, shared);
             candidates[c].eval = aligner.evaluate(s, P, Search::kExact, shared);
           } catch (...) {
@@ -614,8 +630,8 @@ MatchResult match(const PointsView& P, const PointsView& Q, const std::vector<Ei
 std::vector<MatchResult> match_batch(const std::vector<PointsView>& Ps, const std::vector<PointsView>& Qs,
                                      const std::vector<Eigen::Matrix3d>& seeds, const MatchOptions& options) {
   if (Ps.size() != Qs.size())
-    throw std::invalid_argument("Ps and Qs must have the same length, got " + std::to_string(Ps.size()) + " and " +
-                                std::to_string(Qs.size()));
+    throw std::invalid_argument("Ps and Qs must have the same length, got " + std::to_string(Ps.size()) +
+                                " and " + std::to_string(Qs.size()));
   check_match_options(options);
   std::vector<MatchResult> out(Ps.size());
   parallel_for(Ps.size(), options.num_threads, [&](std::size_t i) {

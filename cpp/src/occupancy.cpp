@@ -79,9 +79,15 @@ OccupancyIndex::~OccupancyIndex() = default;
 OccupancyIndex::OccupancyIndex(OccupancyIndex&&) noexcept = default;
 OccupancyIndex& OccupancyIndex::operator=(OccupancyIndex&&) noexcept = default;
 
-std::size_t OccupancyIndex::size() const { return impl_->projected ? impl_->grids2.size() : impl_->grids3.size(); }
-bool OccupancyIndex::projected() const { return impl_->projected; }
-double OccupancyIndex::max_distance() const { return impl_->max_distance; }
+std::size_t OccupancyIndex::size() const {
+  return impl_->projected ? impl_->grids2.size() : impl_->grids3.size();
+}
+bool OccupancyIndex::projected() const {
+  return impl_->projected;
+}
+double OccupancyIndex::max_distance() const {
+  return impl_->max_distance;
+}
 
 double OccupancyIndex::distance(const PointsView& query, std::size_t j) const {
   if (j >= size()) throw std::out_of_range("cloud index out of range");
@@ -94,7 +100,8 @@ std::vector<double> OccupancyIndex::distance_matrix(const std::vector<PointsView
   const std::size_t m = size();
   if (!skip.empty() && skip.size() != queries.size() * m)
     throw std::invalid_argument("skip must have one entry per (query, cloud) pair");
-  for (std::size_t i = 0; i < queries.size(); ++i) require_finite(queries[i], ("goals[" + std::to_string(i) + "]").c_str());
+  for (std::size_t i = 0; i < queries.size(); ++i)
+    require_finite(queries[i], ("goals[" + std::to_string(i) + "]").c_str());
   std::vector<double> out(queries.size() * m, kInf);
   parallel_for(queries.size(), num_threads, [&](std::size_t i) {
     for (std::size_t j = 0; j < m; ++j)

@@ -18,7 +18,7 @@ from __future__ import annotations
 import importlib
 from typing import TYPE_CHECKING, Any
 
-__version__ = "0.1.0"
+from sgbot.base.version import __version__
 
 # public name -> submodule that defines it
 _EXPORTS = {

@@ -48,9 +48,10 @@ inline std::pair<Index, double> brute_nearest(const Points3& cloud, const Eigen:
 
 inline Transform pose(double rx, double ry, double rz, const Eigen::Vector3d& t) {
   Transform T = Transform::Identity();
-  T.topLeftCorner<3, 3>() = (Eigen::AngleAxisd(rz, Eigen::Vector3d::UnitZ()) * Eigen::AngleAxisd(ry, Eigen::Vector3d::UnitY()) *
-                             Eigen::AngleAxisd(rx, Eigen::Vector3d::UnitX()))
-                                .toRotationMatrix();
+  T.topLeftCorner<3, 3>() =
+      (Eigen::AngleAxisd(rz, Eigen::Vector3d::UnitZ()) * Eigen::AngleAxisd(ry, Eigen::Vector3d::UnitY()) *
+       Eigen::AngleAxisd(rx, Eigen::Vector3d::UnitX()))
+          .toRotationMatrix();
   T.topRightCorner<3, 1>() = t;
   return T;
 }

@@ -20,10 +20,11 @@ Eigen::Matrix3d intrinsics() {
 TEST(Backproject, MatchesPinholeFormula) {
   const int H = 48, W = 64;
   std::vector<float> depth(static_cast<std::size_t>(H * W));
-  for (int i = 0; i < H * W; ++i) depth[static_cast<std::size_t>(i)] = 0.3f + 0.001f * static_cast<float>(i % 997);
-  depth[5] = 0.0f;                // invalid
-  depth[6] = std::nanf("");       // invalid
-  depth[7] = 5.0f;                // out of range
+  for (int i = 0; i < H * W; ++i)
+    depth[static_cast<std::size_t>(i)] = 0.3f + 0.001f * static_cast<float>(i % 997);
+  depth[5] = 0.0f;           // invalid
+  depth[6] = std::nanf("");  // invalid
+  depth[7] = 5.0f;           // out of range
   const Eigen::Matrix3d K = intrinsics();
   BackprojectOptions o;
   const Transform T = test::pose(0.1, -0.2, 0.3, Eigen::Vector3d(0.1, 0.2, 0.3));
@@ -59,7 +60,7 @@ TEST(Backproject, InstancesSplitAndErode) {
     for (int u = 5; u < 15; ++u) labels[static_cast<std::size_t>(v * W + u)] = 7;  // 10x10 square
   for (int v = 0; v < H; ++v)
     for (int u = 25; u < 40; ++u) labels[static_cast<std::size_t>(v * W + u)] = 3;  // touches the image edge
-  labels[0] = 9;  // ignored below
+  labels[0] = 9;                                                                    // ignored below
   BackprojectOptions o;
   const DepthView view{depth.data(), nullptr, H, W};
   auto clouds = backproject_instances(view, labels.data(), intrinsics(), o, {9});
@@ -97,7 +98,8 @@ TEST(Backproject, InstancesAreThePlainCloudSplitByLabel) {
         BackprojectOptions o;
         o.depth_scale = millimetres ? 0.001 : 1.0;
         if (world) o.T_world_camera = test::pose(0.2, -0.1, 0.4, Eigen::Vector3d(0.3, -0.2, 1.0));
-        const DepthView view = millimetres ? DepthView{nullptr, u16.data(), H, W} : DepthView{f32.data(), nullptr, H, W};
+        const DepthView view =
+            millimetres ? DepthView{nullptr, u16.data(), H, W} : DepthView{f32.data(), nullptr, H, W};
         const Points3 all = backproject(view, intrinsics(), o);
         std::map<std::int32_t, std::vector<Index>> rows_of;  // label -> rows of `all`, pixel order
         Index row = 0;

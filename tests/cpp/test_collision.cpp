@@ -25,7 +25,9 @@ Points3 sphere_points(double r, int n) {
   return p;
 }
 
-Transform shifted(double x, double y = 0.0, double z = 0.0) { return test::pose(0, 0, 0, Eigen::Vector3d(x, y, z)); }
+Transform shifted(double x, double y = 0.0, double z = 0.0) {
+  return test::pose(0, 0, 0, Eigen::Vector3d(x, y, z));
+}
 
 TEST(ConvexHull, BoxHullIsExact) {
   const Points3 corners = box_corners(0.1, 0.2, 0.3);
@@ -46,7 +48,8 @@ TEST(ConvexHull, BoxDistancesMatchAnalyticValues) {
   EXPECT_NEAR(a.distance(Transform::Identity(), a, shifted(0.13, 0.14)), std::hypot(0.03, 0.04), 1e-6);
   EXPECT_EQ(a.distance(Transform::Identity(), a, shifted(0.05)), 0.0);
   // Rotated 45 degrees about z: the corner reaches 0.05 * sqrt(2).
-  const Transform turned = test::pose(0, 0, M_PI / 4, Eigen::Vector3d(0.05 + 0.05 * std::sqrt(2.0) + 0.01, 0, 0));
+  const Transform turned =
+      test::pose(0, 0, M_PI / 4, Eigen::Vector3d(0.05 + 0.05 * std::sqrt(2.0) + 0.01, 0, 0));
   EXPECT_NEAR(a.distance(Transform::Identity(), a, turned), 0.01, 1e-6);
 }
 

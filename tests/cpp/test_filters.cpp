@@ -17,12 +17,14 @@ TEST(VoxelDownsample, MatchesReferenceCentroidsInFirstSeenOrder) {
   std::map<std::array<std::int64_t, 3>, std::pair<Eigen::Vector4d, Index>> groups;
   for (Index i = 0; i < cloud.rows(); ++i) {
     std::array<std::int64_t, 3> key;
-    for (int d = 0; d < 3; ++d) key[static_cast<std::size_t>(d)] = static_cast<std::int64_t>(std::floor(cloud(i, d) / voxel));
+    for (int d = 0; d < 3; ++d)
+      key[static_cast<std::size_t>(d)] = static_cast<std::int64_t>(std::floor(cloud(i, d) / voxel));
     auto [it, inserted] = groups.emplace(key, std::make_pair(Eigen::Vector4d::Zero().eval(), i));
     it->second.first += Eigen::Vector4d(cloud(i, 0), cloud(i, 1), cloud(i, 2), 1.0);
   }
   std::vector<std::pair<Index, Eigen::Vector3d>> expected;
-  for (const auto& [key, value] : groups) expected.emplace_back(value.second, value.first.head<3>() / value.first[3]);
+  for (const auto& [key, value] : groups)
+    expected.emplace_back(value.second, value.first.head<3>() / value.first[3]);
   std::sort(expected.begin(), expected.end(), [](const auto& a, const auto& b) { return a.first < b.first; });
 
   const Points3 out = voxel_downsample(view_points(cloud.data(), cloud.rows()), voxel);
@@ -70,7 +72,8 @@ TEST(FarthestPointSampling, MatchesGreedyDefinition) {
       best = std::max(best, m);
     }
     double chosen = INFINITY;
-    for (std::size_t j = 0; j < s; ++j) chosen = std::min(chosen, (cloud.row(order[s]) - cloud.row(order[j])).squaredNorm());
+    for (std::size_t j = 0; j < s; ++j)
+      chosen = std::min(chosen, (cloud.row(order[s]) - cloud.row(order[j])).squaredNorm());
     EXPECT_DOUBLE_EQ(chosen, best);
   }
 }

@@ -41,9 +41,11 @@ TEST(KDTree, RadiusMatchesBruteForce) {
     std::vector<Index> expected;
     for (Index j = 0; j < cloud.rows(); ++j)
       if ((cloud.row(j) - queries.row(i)).norm() < r) expected.push_back(j);
-    std::vector<Index> got(idx.begin() + offsets[static_cast<std::size_t>(i)], idx.begin() + offsets[static_cast<std::size_t>(i) + 1]);
+    std::vector<Index> got(idx.begin() + offsets[static_cast<std::size_t>(i)],
+                           idx.begin() + offsets[static_cast<std::size_t>(i) + 1]);
     for (std::size_t j = 1; j < got.size(); ++j)
-      EXPECT_LE(d[static_cast<std::size_t>(offsets[static_cast<std::size_t>(i)]) + j - 1], d[static_cast<std::size_t>(offsets[static_cast<std::size_t>(i)]) + j]);
+      EXPECT_LE(d[static_cast<std::size_t>(offsets[static_cast<std::size_t>(i)]) + j - 1],
+                d[static_cast<std::size_t>(offsets[static_cast<std::size_t>(i)]) + j]);
     std::sort(got.begin(), got.end());
     EXPECT_EQ(got, expected);
   }

@@ -9,7 +9,9 @@
 namespace sgbot {
 namespace {
 
-std::vector<Eigen::Matrix3d> paper_grid() { return euler_grid_rotations({-M_PI, -M_PI / 2, 0.0, M_PI / 2, M_PI}); }
+std::vector<Eigen::Matrix3d> paper_grid() {
+  return euler_grid_rotations({-M_PI, -M_PI / 2, 0.0, M_PI / 2, M_PI});
+}
 
 TEST(Seeds, PaperGridHoldsTwentyFourDistinctRotations) {
   const auto grid = paper_grid();
@@ -36,7 +38,8 @@ TEST(Match, RecoversKnownTransformsOfAPartialView) {
       if (Q0(i, 2) > 0.0) half.row(n++) = Q0.row(i) + Eigen::RowVector3d(noise(rng), noise(rng), noise(rng));
     half.conservativeResize(n, 3);
     const Points3 P = test::apply(T.inverse(), half);
-    const MatchResult r = match(view_points(P.data(), P.rows()), view_points(Q0.data(), Q0.rows()), paper_grid(), o);
+    const MatchResult r =
+        match(view_points(P.data(), P.rows()), view_points(Q0.data(), Q0.rows()), paper_grid(), o);
     const Points3 moved = test::apply(r.T, P);
     EXPECT_LT((moved - half).rowwise().norm().mean(), 0.003) << "trial " << trial;
     EXPECT_GT(r.inlier_fraction, 0.95);
@@ -54,8 +57,9 @@ TEST(Match, IdenticalForOneAndTwoThreads) {
   EXPECT_EQ(a.T, b.T);
   EXPECT_EQ(a.seed_index, b.seed_index);
   EXPECT_EQ(a.iterations, b.iterations);
-  const auto batch = match_batch({view_points(P.data(), P.rows()), view_points(P.data(), P.rows())},
-                                 {view_points(Q.data(), Q.rows()), view_points(Q.data(), Q.rows())}, paper_grid(), two);
+  const auto batch =
+      match_batch({view_points(P.data(), P.rows()), view_points(P.data(), P.rows())},
+                  {view_points(Q.data(), Q.rows()), view_points(Q.data(), Q.rows())}, paper_grid(), two);
   EXPECT_EQ(batch[0].T, a.T);
   EXPECT_EQ(batch[1].T, a.T);
 }
@@ -65,15 +69,17 @@ TEST(Match, IdenticalForAnyThreadCountWithHelpers) {
   // whatever order the scheduler gives; the result must not change, run after run.
   for (std::uint32_t trial = 0; trial < 4; ++trial) {
     const Points3 Q = test::blob(2048, 40 + trial);
-    const Points3 P = test::apply(test::pose(0.5 * trial, 1.0 - trial, 0.3, Eigen::Vector3d(0.02, 0.01, -0.03)),
-                                  Q.topRows(900 + 50 * trial));
+    const Points3 P =
+        test::apply(test::pose(0.5 * trial, 1.0 - trial, 0.3, Eigen::Vector3d(0.02, 0.01, -0.03)),
+                    Q.topRows(900 + 50 * trial));
     MatchOptions one;
     const auto a = match(view_points(P.data(), P.rows()), view_points(Q.data(), Q.rows()), paper_grid(), one);
     for (int threads = 2; threads <= 6; ++threads)
       for (int repeat = 0; repeat < 3; ++repeat) {
         MatchOptions many;
         many.num_threads = threads;
-        const auto b = match(view_points(P.data(), P.rows()), view_points(Q.data(), Q.rows()), paper_grid(), many);
+        const auto b =
+            match(view_points(P.data(), P.rows()), view_points(Q.data(), Q.rows()), paper_grid(), many);
         ASSERT_EQ(a.T, b.T) << "trial " << trial << ", " << threads << " threads";
         ASSERT_EQ(a.score, b.score);
         ASSERT_EQ(a.iterations, b.iterations);
@@ -85,10 +91,13 @@ TEST(Match, DegenerateInputsAreErrorsOrWellDefined) {
   const Points3 Q = test::blob(100, 33);
   const Points3 empty(0, 3);
   MatchOptions o;
-  EXPECT_THROW(match(view_points(empty.data(), 0), view_points(Q.data(), Q.rows()), paper_grid(), o), std::invalid_argument);
-  EXPECT_THROW(match(view_points(Q.data(), Q.rows()), view_points(Q.data(), Q.rows()), {}, o), std::invalid_argument);
+  EXPECT_THROW(match(view_points(empty.data(), 0), view_points(Q.data(), Q.rows()), paper_grid(), o),
+               std::invalid_argument);
+  EXPECT_THROW(match(view_points(Q.data(), Q.rows()), view_points(Q.data(), Q.rows()), {}, o),
+               std::invalid_argument);
   o.max_correspondence_distance = -1.0;
-  EXPECT_THROW(match(view_points(Q.data(), Q.rows()), view_points(Q.data(), Q.rows()), paper_grid(), o), std::invalid_argument);
+  EXPECT_THROW(match(view_points(Q.data(), Q.rows()), view_points(Q.data(), Q.rows()), paper_grid(), o),
+               std::invalid_argument);
   // One point: nothing to solve, the result is the centroid alignment of the first seed.
   MatchOptions ok;
   const Points3 one = Q.topRows(1);

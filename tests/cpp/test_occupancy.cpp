@@ -11,7 +11,8 @@ namespace {
 
 double brute_distance(const Points3& a, const Points3& b, int dim) {
   double best = INFINITY;
-  for (Index i = 0; i < a.rows(); ++i) best = std::min(best, test::brute_nearest(b, a.row(i).transpose(), dim).second);
+  for (Index i = 0; i < a.rows(); ++i)
+    best = std::min(best, test::brute_nearest(b, a.row(i).transpose(), dim).second);
   return std::sqrt(best);
 }
 

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from sgbot.evaluation import metrics as M
+from sgbot.scene import boxes as B
 from sgbot.graph import SceneGraph, TableSpec
 
 
@@ -68,13 +69,13 @@ def test_translation_error():
 
 
 def test_symmetry_table():
-    assert M.symmetry_of("plate") == M.symmetry_of("bowl") == M.symmetry_of("can") == "z"
-    assert M.symmetry_of("box") == "d2"
+    assert B.symmetry_of("plate") == B.symmetry_of("bowl") == B.symmetry_of("can") == "z"
+    assert B.symmetry_of("box") == "d2"
     for c in ("fork", "knife", "tablespoon", "teaspoon", "cup", "teapot", "pitcher", "obstacle"):
-        assert M.symmetry_of(c) == "none"
-    assert M.symmetry_of(None) == "none"
+        assert B.symmetry_of(c) == "none"
+    assert B.symmetry_of(None) == "none"
     with pytest.raises(ValueError, match="cls"):
-        M.symmetry_of("spaceship")
+        B.symmetry_of("spaceship")
 
 
 def test_symmetric_object_turned_about_z_has_no_symmetric_error():
@@ -147,10 +148,10 @@ def test_final_pose_errors():
 
 
 def test_box_from_pose_upright_and_tilted():
-    b = M.box_from_pose([0.2, 0.1, 0.05], pose(rz(0.7), (0.1, 0.2, 0.025)))
+    b = B.box_from_pose([0.2, 0.1, 0.05], pose(rz(0.7), (0.1, 0.2, 0.025)))
     np.testing.assert_allclose(b, [0.2, 0.1, 0.05, 0.1, 0.2, 0.025, 0.7], atol=1e-12)
     # lying on its side (90 deg about x): height and width swap, yaw stays that of the x axis
-    b = M.box_from_pose([0.2, 0.1, 0.05], pose(rx(math.pi / 2), (0, 0, 0.05)))
+    b = B.box_from_pose([0.2, 0.1, 0.05], pose(rx(math.pi / 2), (0, 0, 0.05)))
     np.testing.assert_allclose(b, [0.2, 0.05, 0.1, 0, 0, 0.05, 0.0], atol=1e-12)
 
 
@@ -159,63 +160,63 @@ def unit(cx=0.0, cy=0.0, cz=0.0, yaw=0.0, l=1.0, w=1.0, h=1.0):
 
 
 def test_iou_identity():
-    assert M.box_iou(unit(), unit()) == pytest.approx(1.0)
-    assert M.box_iou(unit(yaw=math.pi), unit()) == pytest.approx(1.0)  # a box turned 180 deg is itself
+    assert B.box_iou(unit(), unit()) == pytest.approx(1.0)
+    assert B.box_iou(unit(yaw=math.pi), unit()) == pytest.approx(1.0)  # a box turned 180 deg is itself
 
 
 def test_iou_known_offset():
     # two unit cubes half a side apart: intersection 1/2, union 3/2
-    assert M.box_iou(unit(), unit(cx=0.5)) == pytest.approx(1 / 3)
-    assert M.box_iou(unit(), unit(cx=0.5, cy=0.5)) == pytest.approx(0.25 / 1.75)
+    assert B.box_iou(unit(), unit(cx=0.5)) == pytest.approx(1 / 3)
+    assert B.box_iou(unit(), unit(cx=0.5, cy=0.5)) == pytest.approx(0.25 / 1.75)
 
 
 def test_iou_disjoint_and_touching():
-    assert M.box_iou(unit(), unit(cx=2.0)) == 0.0
-    assert M.box_iou(unit(), unit(cx=1.0)) == 0.0  # touching faces
-    assert M.box_iou(unit(), unit(cz=1.5)) == 0.0  # stacked with a gap
-    assert M.box_iou(unit(), unit(cx=1.2, cy=1.2, yaw=0.3)) == 0.0
+    assert B.box_iou(unit(), unit(cx=2.0)) == 0.0
+    assert B.box_iou(unit(), unit(cx=1.0)) == 0.0  # touching faces
+    assert B.box_iou(unit(), unit(cz=1.5)) == 0.0  # stacked with a gap
+    assert B.box_iou(unit(), unit(cx=1.2, cy=1.2, yaw=0.3)) == 0.0
 
 
 def test_iou_box_inside_another_vs_intersection_over_smaller():
     big = unit(l=2, w=2, h=2)
-    assert M.box_iou(unit(), big) == pytest.approx(1 / 8)
-    assert M.box_iom(unit(), big) == pytest.approx(1.0)  # the authors' helper: not an IoU
-    assert M.box_intersection_volume(unit(), big) == pytest.approx(1.0)
+    assert B.box_iou(unit(), big) == pytest.approx(1 / 8)
+    assert B.box_iom(unit(), big) == pytest.approx(1.0)  # the authors' helper: not an IoU
+    assert B.box_intersection_volume(unit(), big) == pytest.approx(1.0)
 
 
 def test_iou_two_boxes_at_45_degrees():
     # unit squares with a common centre at 45 deg meet in a regular octagon of area 2(sqrt2 - 1):
     # IoU = a / (2 - a) = 1/sqrt(2)
-    assert M.box_intersection_volume(unit(), unit(yaw=math.pi / 4)) == pytest.approx(2 * (math.sqrt(2) - 1))
-    assert M.box_iou(unit(), unit(yaw=math.pi / 4)) == pytest.approx(1 / math.sqrt(2))
+    assert B.box_intersection_volume(unit(), unit(yaw=math.pi / 4)) == pytest.approx(2 * (math.sqrt(2) - 1))
+    assert B.box_iou(unit(), unit(yaw=math.pi / 4)) == pytest.approx(1 / math.sqrt(2))
 
 
 def test_iou_90_degree_turn_of_an_elongated_box():
     # a 2 x 1 footprint turned 90 deg about its centre: overlap 1 x 1, union 2 + 2 - 1
-    assert M.box_iou(unit(l=2), unit(l=2, yaw=math.pi / 2)) == pytest.approx(1 / 3)
+    assert B.box_iou(unit(l=2), unit(l=2, yaw=math.pi / 2)) == pytest.approx(1 / 3)
 
 
 def test_iou_partial_z_overlap():
-    assert M.box_iou(unit(), unit(cz=0.25)) == pytest.approx(0.75 / 1.25)
+    assert B.box_iou(unit(), unit(cz=0.25)) == pytest.approx(0.75 / 1.25)
     # shifted in x and z: (0.5 * 0.75) / (2 - 0.375)
-    assert M.box_iou(unit(), unit(cx=0.5, cz=0.25)) == pytest.approx(0.375 / 1.625)
+    assert B.box_iou(unit(), unit(cx=0.5, cz=0.25)) == pytest.approx(0.375 / 1.625)
 
 
 def test_iou_is_symmetric_and_bounded(rng):
     for _ in range(50):
         a = [*rng.uniform(0.02, 0.3, 3), *rng.uniform(-0.1, 0.1, 3), rng.uniform(-4, 4)]
         b = [*rng.uniform(0.02, 0.3, 3), *rng.uniform(-0.1, 0.1, 3), rng.uniform(-4, 4)]
-        i = M.box_iou(a, b)
+        i = B.box_iou(a, b)
         assert 0.0 <= i <= 1.0
-        assert i == pytest.approx(M.box_iou(b, a), abs=1e-12)
-        assert i <= M.box_iom(a, b) + 1e-12
+        assert i == pytest.approx(B.box_iou(b, a), abs=1e-12)
+        assert i <= B.box_iom(a, b) + 1e-12
 
 
 def test_iou_rejects_bad_boxes():
     with pytest.raises(ValueError, match="box_b"):
-        M.box_iou(unit(), [1, 1, 0, 0, 0, 0, 0])
+        B.box_iou(unit(), [1, 1, 0, 0, 0, 0, 0])
     with pytest.raises(ValueError, match="box_a"):
-        M.box_iou([1, 2, 3], unit())
+        B.box_iou([1, 2, 3], unit())
 
 
 # ----------------------------------------------------------------------------- constraints
@@ -293,8 +294,8 @@ def test_footprint_overlaps_on_hand_computed_cases():
              3: [*unit, 0.30, 0.0, 0.025, 0.0],      # far away
              4: [*unit, 0.40, 0.0, 0.025, 0.0],      # edge to edge with box 3: area 0
              5: [*unit, 0.30, 0.125, 0.025, math.pi / 4]}
-    assert M.footprint_overlaps(boxes) == [(1, 2)]
+    assert B.footprint_overlaps(boxes) == [(1, 2)]
     # turned 45 deg, box 5's corner reaches 0.125 - 0.0707 = 0.054 m: clear of box 3 (top at 0.05); 2 cm lower it is not
     boxes[5][4] = 0.105
-    assert M.footprint_overlaps(boxes) == [(1, 2), (3, 5)]
-    assert M.footprint_overlaps(boxes, min_area=0.006) == []  # 0.005 m^2 is the largest shared area
+    assert B.footprint_overlaps(boxes) == [(1, 2), (3, 5)]
+    assert B.footprint_overlaps(boxes, min_area=0.006) == []  # 0.005 m^2 is the largest shared area

@@ -27,14 +27,14 @@ def _model(library, cls, index=0):
 
 
 def _pose(model, x, y, yaw=0.0):
-    from sgbot.sim.scene import pose_matrix
+    from sgbot.base.transforms import pose_matrix
 
     return pose_matrix(x, y, model.size[2] / 2 + 0.002, yaw)
 
 
 def _goal(models, goal_poses, removed=()):
     from sgbot.scene.goal import GoalObject, GoalScene
-    from sgbot.sim.scene import yaw_of
+    from sgbot.base.transforms import yaw_of
 
     objects = {}
     for n, T in goal_poses.items():
@@ -180,7 +180,7 @@ def test_errors_for_an_empty_table_an_unknown_object_and_an_unreachable_goal(lib
 
 def test_oracle_executor_puts_an_object_within_1cm_of_its_target(library, cameras):
     from sgbot.execute.executors import OracleExecutor
-    from sgbot.sim.scene import pose_matrix
+    from sgbot.base.transforms import pose_matrix
 
     box = _model(library, "box", 1)
     with _world({1: box}, {1: _pose(box, -0.1, 0.0)}, cameras) as world:

@@ -55,8 +55,7 @@ struct InstanceClouds {
 /// "another label" for erosion. Labels come back sorted ascending, each cloud in pixel order; a label
 /// whose pixels are all invalid or eroded is omitted.
 InstanceClouds backproject_instances(const DepthView& depth, const std::int32_t* labels,
-                                                      const Eigen::Matrix3d& K,
-                                                      const BackprojectOptions& options,
-                                                      const std::vector<std::int32_t>& ignore_labels = {});
+                                     const Eigen::Matrix3d& K, const BackprojectOptions& options,
+                                     const std::vector<std::int32_t>& ignore_labels = {});
 
 }  // namespace sgbot

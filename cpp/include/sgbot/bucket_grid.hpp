@@ -35,8 +35,7 @@ class BucketGrid {
     build(points, count, stride, cell_size, max_cells);
   }
 
-  void build(const double* points, std::int64_t count, int stride, double cell_size,
-             std::int64_t max_cells) {
+  void build(const double* points, std::int64_t count, int stride, double cell_size, std::int64_t max_cells) {
     count_ = count;
     points_.resize(static_cast<std::size_t>(count) * Dim);
     original_index_.resize(static_cast<std::size_t>(count));
@@ -84,7 +83,8 @@ class BucketGrid {
     std::vector<std::int32_t> fill(cell_start_.begin(), cell_start_.end() - 1);
     for (std::int64_t i = 0; i < count; ++i) {
       const std::int32_t slot = fill[static_cast<std::size_t>(cell_of[static_cast<std::size_t>(i)])]++;
-      for (int d = 0; d < Dim; ++d) points_[static_cast<std::size_t>(slot) * Dim + d] = points[i * stride + d];
+      for (int d = 0; d < Dim; ++d)
+        points_[static_cast<std::size_t>(slot) * Dim + d] = points[i * stride + d];
       original_index_[static_cast<std::size_t>(slot)] = static_cast<std::int32_t>(i);
     }
   }
@@ -98,7 +98,9 @@ class BucketGrid {
   Eigen::Map<const Vec> slot_point(std::int32_t slot) const {
     return Eigen::Map<const Vec>(points_.data() + static_cast<std::size_t>(slot) * Dim);
   }
-  std::int32_t original_index(std::int32_t slot) const { return original_index_[static_cast<std::size_t>(slot)]; }
+  std::int32_t original_index(std::int32_t slot) const {
+    return original_index_[static_cast<std::size_t>(slot)];
+  }
 
   /// Squared distance from x to the bounding box of the points (0 inside).
   double box_distance_sq(const Vec& x) const {

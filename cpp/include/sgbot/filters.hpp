@@ -13,8 +13,8 @@ namespace sgbot {
 Points3 voxel_downsample(const PointsView& points, double voxel_size);
 
 struct OutlierResult {
-  Points3 points;            ///< the kept points, in input order
-  std::vector<Index> kept;   ///< their indices into the input
+  Points3 points;                     ///< the kept points, in input order
+  std::vector<Index> kept;            ///< their indices into the input
   std::vector<double> mean_distance;  ///< per input point: mean distance to its k nearest neighbours
 };
 

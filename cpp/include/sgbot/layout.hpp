@@ -70,15 +70,15 @@ double cost(const Terms& terms, const Weights& weights, double soft, double pull
             const Centres* home, const std::vector<std::int64_t>& variable, Centres* gradient);
 
 struct MinimizeOptions {
-  int max_iter = 200;       // L-BFGS iterations at most
-  int memory = 8;           // correction pairs kept
-  double max_step = 0.1;    // metres per coordinate per step at most
-  double gtol = 1e-7;       // stop when the projected gradient is below this (max norm)
-  double ftol = 1e-10;      // relative decrease counted as a stall (3 in a row stop)
+  int max_iter = 200;     // L-BFGS iterations at most
+  int memory = 8;         // correction pairs kept
+  double max_step = 0.1;  // metres per coordinate per step at most
+  double gtol = 1e-7;     // stop when the projected gradient is below this (max norm)
+  double ftol = 1e-10;    // relative decrease counted as a stall (3 in a row stop)
 };
 
 struct MinimizeResult {
-  Centres P;                // the final centres (fixed rows unchanged)
+  Centres P;  // the final centres (fixed rows unchanged)
   double cost = 0.0;
   int iterations = 0;
   int evaluations = 0;
@@ -87,8 +87,8 @@ struct MinimizeResult {
 /// Minimises the cost over the rows `variable` of P within lo <= P <= hi (both num_nodes x 2; only
 /// the variable rows are read), the other rows fixed at P0: projected L-BFGS with a backtracking
 /// Armijo line search (at most 20 halvings), the same algorithm as the Python reference.
-MinimizeResult minimize(const Terms& terms, const Weights& weights, double soft, double pull, const Centres& P0,
-                        const Centres* home, const std::vector<std::int64_t>& variable, const Centres& lo,
-                        const Centres& hi, const MinimizeOptions& options);
+MinimizeResult minimize(const Terms& terms, const Weights& weights, double soft, double pull,
+                        const Centres& P0, const Centres* home, const std::vector<std::int64_t>& variable,
+                        const Centres& lo, const Centres& hi, const MinimizeOptions& options);
 
 }  // namespace sgbot::layout

@@ -41,14 +41,14 @@ struct MatchOptions {
   int max_iterations = 100;                   ///< cap per seed in the refinement stage
   double translation_tolerance = 1e-6;        ///< metres: stop when an update moves less ...
   double rotation_tolerance = 1e-6;           ///< ... and turns less than this (radians),
-  double relative_score_tolerance = 1e-3;     ///< or when the truncated score improves by less than this share
-  int coarse_points = 100;      ///< P samples in the coarse stage; <= 0 or >= N uses all of P
-  int coarse_iterations = 30;   ///< iterations per seed in the coarse stage; 0 skips the coarse stage
+  double relative_score_tolerance = 1e-3;  ///< or when the truncated score improves by less than this share
+  int coarse_points = 100;                 ///< P samples in the coarse stage; <= 0 or >= N uses all of P
+  int coarse_iterations = 30;  ///< iterations per seed in the coarse stage; 0 skips the coarse stage
   /// The coarse stage pairs points up to this many times max_correspondence_distance: a partial view's
   /// centroid sits centimetres off the object's, and a wider pairing lets seeds pull that offset in.
   double coarse_distance_factor = 3.0;
-  int refine_top = 3;           ///< seeds refined to convergence (all seeds when <= 0)
-  int num_threads = 1;          ///< 0: all hardware threads
+  int refine_top = 3;   ///< seeds refined to convergence (all seeds when <= 0)
+  int num_threads = 1;  ///< 0: all hardware threads
   /// Seeds start with P's centroid moved onto Q's. When false they rotate P about its own centroid
   /// and leave it in place, which refines a pose that is already close (e.g. a previous estimate).
   bool align_centroids = true;
@@ -56,13 +56,13 @@ struct MatchOptions {
 
 struct MatchResult {
   Transform T = Transform::Identity();  ///< T_goal_initial: maps P onto Q
-  double score = 0.0;            ///< mean_i min(d_i^2, d_max^2) over all of P, m^2
-  double residual = 0.0;         ///< mean squared closest-point distance over inliers, m^2
-  double inlier_fraction = 0.0;  ///< share of P with a Q point within max_correspondence_distance
-  int seed_index = -1;           ///< index of the winning seed in the seed list given
-  int iterations = 0;            ///< ICP iterations of the winner (coarse + refinement)
-  bool converged = false;        ///< the winner met the tolerances before max_iterations
-  int seeds_tried = 0;           ///< distinct seeds evaluated
+  double score = 0.0;                   ///< mean_i min(d_i^2, d_max^2) over all of P, m^2
+  double residual = 0.0;                ///< mean squared closest-point distance over inliers, m^2
+  double inlier_fraction = 0.0;         ///< share of P with a Q point within max_correspondence_distance
+  int seed_index = -1;                  ///< index of the winning seed in the seed list given
+  int iterations = 0;                   ///< ICP iterations of the winner (coarse + refinement)
+  bool converged = false;               ///< the winner met the tolerances before max_iterations
+  int seeds_tried = 0;                  ///< distinct seeds evaluated
 };
 
 /// Aligns P onto Q. `seeds` are rotations (3x3); duplicates are skipped, indices refer to `seeds`.

@@ -26,7 +26,8 @@ inline int resolve_threads(int num_threads) {
 
 /// How many threads parallel_for uses for n items: min(resolve_threads(num_threads), n), at least 1.
 inline std::size_t worker_count(std::size_t n, int num_threads) {
-  return std::max<std::size_t>(1, std::min<std::size_t>(static_cast<std::size_t>(resolve_threads(num_threads)), n));
+  return std::max<std::size_t>(
+      1, std::min<std::size_t>(static_cast<std::size_t>(resolve_threads(num_threads)), n));
 }
 
 /// Calls fn(i, worker) for every i in [0, n) on worker_count(n, num_threads) threads (the caller's
@@ -77,4 +78,3 @@ void parallel_for(std::size_t n, int num_threads, Fn&& fn) {
 }
 
 }  // namespace sgbot
-

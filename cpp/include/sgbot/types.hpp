@@ -19,7 +19,9 @@ using Transform = Eigen::Matrix4d;
 using Index = std::int64_t;
 
 /// A view of (N, 3) points from a raw pointer (row-major, 3 doubles per point).
-inline PointsView view_points(const double* data, Index rows) { return PointsView(data, rows, 3); }
+inline PointsView view_points(const double* data, Index rows) {
+  return PointsView(data, rows, 3);
+}
 
 /// Throws std::invalid_argument naming `name` when any coordinate is NaN or infinite.
 void require_finite(const PointsView& points, const char* name);

@@ -12,7 +12,7 @@ Boxes here are the *observed* boxes of :func:`sgbot.observe.box_from_points`: ``
 
 from __future__ import annotations
 
-from sgbot.scene.goal import check_graph_against_observation
+from sgbot.graph.validate import check_graph_against_observation
 
 import math
 from typing import Any, Mapping

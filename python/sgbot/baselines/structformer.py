@@ -29,7 +29,7 @@ Model (:class:`StructFormerNet`, sizes in :class:`StructFormerConfig`), one toke
 Targets come from the true motion of each object, ``T = T_world_goal T_world_initial^-1``: the
 goal of the observed box centre ``c`` is ``T c``; ``psi = phi + Delta`` with ``Delta`` the yaw
 of ``T``.  Boxes (the same turned by pi) have no direction target, bodies of revolution
-(plates, bowls, cans; :data:`sgbot.evaluation.metrics.SYMMETRY`) no rotation target at all (their
+(plates, bowls, cans; :data:`sgbot.scene.boxes.SYMMETRY`) no rotation target at all (their
 turn cannot be seen and they are not turned).  Loss: mean squared error of the position (scaled
 units) plus ``rotation_weight`` times those of the axis and direction pairs, over the objects
 that stay on the table (obstacles are not tokens).  Augmentation (non-anchor objects): random
@@ -203,8 +203,8 @@ class StructFormerTrainConfig:
 
 def rotation_order(cls: str) -> int:
     """How a class's turn is encoded: 0 no rotation target (a body of revolution), 2 for boxes
-    (the same turned by pi), 1 otherwise (:data:`sgbot.evaluation.metrics.SYMMETRY`)."""
-    from sgbot.evaluation.metrics import symmetry_of
+    (the same turned by pi), 1 otherwise (:data:`sgbot.scene.boxes.SYMMETRY`)."""
+    from sgbot.scene.boxes import symmetry_of
 
     kind = symmetry_of(vocab.normalise_class(cls))
     return {"z": 0, "d2": 2}.get(kind, 1)
@@ -450,7 +450,7 @@ def structformer_samples(records: Sequence[Any], *, table: Any = None, points: i
     """
     from tqdm import tqdm
 
-    from sgbot.sim.scene import DEFAULT_TABLE
+    from sgbot.scene.table import DEFAULT_TABLE
 
     table = DEFAULT_TABLE if table is None else table
     keep_sources = tuple(goal_sources)
@@ -747,7 +747,7 @@ def save_structformer(path: str | os.PathLike[str], model: Any, *, train: Struct
     import io
 
     torch = _torch()
-    from sgbot.imagine.checkpoints import code_version
+    from sgbot.base.version import code_version
 
     info = dict(info or {})
     payload = {
@@ -942,7 +942,7 @@ def train_structformer_on_dataset(data: str | os.PathLike[str], out: str | os.Pa
     training ``info`` of :func:`train_structformer` and the final validation numbers.
     """
     from sgbot.imagine.train.data import load_records, manifest_table
-    from sgbot.sim.scene import DEFAULT_TABLE
+    from sgbot.scene.table import DEFAULT_TABLE
 
     cfg = StructFormerConfig() if config is None else config
     tc = StructFormerTrainConfig() if train is None else train

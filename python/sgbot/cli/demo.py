@@ -126,7 +126,7 @@ def _strip(steps: Sequence[Any], before: np.ndarray | None, path: Path, columns:
 
 
 def _errors(world: Any, generated: Any) -> dict[int, dict[str, Any]]:
-    from sgbot.sim.scene import yaw_of
+    from sgbot.base.transforms import yaw_of
 
     out: dict[int, dict[str, Any]] = {}
     for n in sorted(generated.objects):

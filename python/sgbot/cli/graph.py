@@ -160,7 +160,7 @@ def cmd_draw(args: argparse.Namespace) -> int:
 def cmd_solve(args: argparse.Namespace) -> int:
     """Place a graph's objects on a table (graph-only placement)."""
     from sgbot.graph.draw import draw_layout
-    from sgbot.graph.relations import TableSpec
+    from sgbot.scene.table import TableSpec
     from sgbot.graph.io import format_json, load_graph
     from sgbot.graph.solver import solve_layout
 

@@ -129,7 +129,7 @@ def _run(args: argparse.Namespace) -> int:
     try:
         record, table = _record(args.data, args.scene)
         if table is None:
-            from sgbot.sim.scene import DEFAULT_TABLE
+            from sgbot.scene.table import DEFAULT_TABLE
 
             table = DEFAULT_TABLE
         graph = None

@@ -20,14 +20,18 @@ import time
 from collections.abc import Sequence
 
 import numpy as np
+from sgbot.base.version import __version__
 
 
 def _core_demo(args: argparse.Namespace) -> int:
-    import sgbot
+    from sgbot.native.collision import ConvexHull
+    from sgbot.native.geometry import backproject
+    from sgbot.native.match import match
+    from sgbot.native.occupancy import check_occupancy
     from sgbot.sim.synthetic import add_s, make_cases
 
     rng = np.random.default_rng(args.seed)
-    print(f"sgbot {sgbot.__version__} core demo (seed {args.seed}, {args.threads} thread(s))")
+    print(f"sgbot {__version__} core demo (seed {args.seed}, {args.threads} thread(s))")
 
     # 1. Registration: partial depth views of real meshes against dense goal clouds.
     t0 = time.perf_counter()
@@ -38,7 +42,7 @@ def _core_demo(args: argparse.Namespace) -> int:
     errors, times = [], []
     for case in cases:
         t0 = time.perf_counter()
-        result = sgbot.match(case.P, case.Q, seeds=args.seeds, num_threads=args.threads)
+        result = match(case.P, case.Q, seeds=args.seeds, num_threads=args.threads)
         times.append(time.perf_counter() - t0)
         errors.append(add_s(result.T, case.T_true, case.model))
         print(f"  {case.name:<10} {times[-1] * 1e3:7.1f} {errors[-1] * 1e3:9.2f} {result.inlier_fraction:8.2f} "
@@ -54,18 +58,18 @@ def _core_demo(args: argparse.Namespace) -> int:
     K = np.array([[415.69, 0.0, 319.5], [0.0, 415.69, 239.5], [0.0, 0.0, 1.0]])
     t0 = time.perf_counter()
     for _ in range(10):
-        clouds = sgbot.backproject(depth, K, labels=labels, erode_pixels=1)
+        clouds = backproject(depth, K, labels=labels, erode_pixels=1)
     print(f"  backproject 640x480 into {len(clouds)} instances with erosion: "
           f"{(time.perf_counter() - t0) / 10 * 1e3:.2f} ms")
 
     # 3. Occupancy of one goal cloud against the other objects, and a convex-hull collision check.
     others = [case.Q for case in cases[1:]]
     t0 = time.perf_counter()
-    verdict = sgbot.check_occupancy(cases[0].Q, others, sigma=0.01, max_distance=1.0)
+    verdict = check_occupancy(cases[0].Q, others, sigma=0.01, max_distance=1.0)
     elapsed = time.perf_counter() - t0
     print(f"  occupancy vs {len(others)} objects (sigma 1 cm): {'free' if verdict.free else 'blocked'}, "
           f"nearest {np.min(verdict.distances) * 100:.1f} cm, {elapsed * 1e3:.2f} ms")
-    hull = sgbot.ConvexHull(cases[0].Q)
+    hull = ConvexHull(cases[0].Q)
     T = np.eye(4)
     T[0, 3] = 0.05
     print(f"  convex hull of {len(hull.vertices)} vertices ({hull.volume * 1e6:.0f} cm^3): "
@@ -114,9 +118,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _version() -> str:
-    import sgbot
-
-    return sgbot.__version__
+    return __version__
 
 
 def main(argv: Sequence[str] | None = None) -> int:

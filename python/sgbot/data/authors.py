@@ -152,7 +152,7 @@ def _read_obj_groups(path: Path) -> dict[str, MeshData]:
 
 
 def _yaw_box(world: np.ndarray, R: np.ndarray) -> np.ndarray:
-    from sgbot.sim.scene import yaw_of
+    from sgbot.base.transforms import yaw_of
 
     yaw = yaw_of(R)
     c, s = math.cos(yaw), math.sin(yaw)

@@ -45,6 +45,7 @@ from sgbot.sim.meshes import obj_text
 from sgbot.sim.objects import ObjectModel
 from sgbot.data.png import encode_png, read_png
 from sgbot.data.records import DEPTH_SCALE, ObjectRecord, SceneRecord, StateRecord, ViewRecord, dequantise_depth, quantise_depth
+from sgbot.base.version import __version__
 
 __all__ = ["FORMAT_VERSION", "STATES", "encode_scene", "commit_scene", "write_scene", "read_scene",
            "scene_is_complete", "record_of", "instance_points", "finalize", "write_manifest_stub",
@@ -399,7 +400,6 @@ def read_manifest(root: str | os.PathLike[str]) -> dict[str, Any]:
 
 
 def _manifest_head(config: Any) -> dict[str, Any]:
-    from sgbot import __version__
 
     return {"format": _DATASET_FORMAT, "version": FORMAT_VERSION, "sgbot_version": __version__,
             "seed": int(config.seed), "config": config.to_dict()}

@@ -36,7 +36,9 @@ from sgbot.graph import SceneGraph, TableSpec, commonsense_graph, label_graph, s
 from sgbot.graph.edit import set_relation
 from sgbot.sim.camera import Camera, Frame, add_noise, table_cameras
 from sgbot.sim.objects import DEFAULT_INSTANCES_PER_CLASS, ObjectLibrary, ObjectModel
-from sgbot.sim.scene import DEFAULT_TABLE, TABLE_NODE, Scene, pose_matrix
+from sgbot.sim.scene import TABLE_NODE, Scene
+from sgbot.scene.table import DEFAULT_TABLE
+from sgbot.base.transforms import pose_matrix
 
 __all__ = ["GenerationConfig", "GeneratedState", "GeneratedScene", "sample_classes", "generate_scene", "make_library",
            "scene_name", "split_of", "MAX_SCENE_TRIES", "MAX_GOAL_TRIES", "OTHER_CLASSES"]

@@ -1,14 +1,14 @@
 """Evaluation: the paper's metrics, scene fidelity, per-scene result records and result tables.
 
 * :mod:`.metrics`: R_e, t_e, R_f, t_f (and symmetry-aware rotation errors), a real 3-D IoU of
-  yawed boxes and success at IoU > 0.25 / 0.5, goal-graph constraint accuracy, and
+  yawed boxes (:mod:`sgbot.scene.boxes`) and success at IoU > 0.25 / 0.5, goal-graph constraint accuracy, and
   :func:`evaluate_scene`, which turns plain poses and boxes into a :class:`SceneResult`.
 * :mod:`.fidelity`: the Fréchet distance; FID / FID-CLIP through clean-fid when its weights are
   on disk (never downloaded); weight-free layout Fréchet and chamfer distances.
 * :mod:`.results`: the per-scene JSON schema, atomic writes and loading.
 * :mod:`.runner`: the resumable, seeded benchmark loop (one record per scene; processes or Ray)
   and :func:`scene_result_from_run`, from a pipeline run to a record.
-* :mod:`.world`: the simulated world of a dataset scene's initial state, rebuilt from its record
+* :mod:`.replay`: the simulated world of a dataset scene's initial state, rebuilt from its record
   (:func:`record_world`) and its stored first observation (:func:`record_observation`).
 * :mod:`.evaluate`: the methods (``sgbot``, ``sgbot-dummy``, ``graph-placement``,
   ``structformer``, ``oracle-goal``) run on dataset scenes (:func:`evaluate_record`) and over a
@@ -20,15 +20,14 @@ Importing this package loads numpy only; shapely, scipy and matplotlib load when
 
 from __future__ import annotations
 
-from sgbot.evaluation.metrics import IOU_THRESHOLDS, SYMMETRY, ConstraintResult, ObjectOutcome, PoseErrors, box_from_pose, box_iom, box_iou, constraint_accuracy, evaluate_object, evaluate_scene, final_pose_errors, relative_pose_errors, rotation_error, symmetric_rotation_error, translation_error
+from sgbot.evaluation.metrics import IOU_THRESHOLDS, ConstraintResult, ObjectOutcome, PoseErrors, constraint_accuracy, evaluate_object, evaluate_scene, final_pose_errors, relative_pose_errors, rotation_error, symmetric_rotation_error, translation_error
 from sgbot.evaluation.results import FidelityRecord, LoadedResults, ObjectResult, SceneResult, load_results, load_scene_result, result_path, save_fidelity, save_scene_result
 from sgbot.evaluation.runner import BenchmarkSummary, run_benchmark, scene_result_from_run, scene_seed
 from sgbot.evaluation.evaluate import METHODS, EvaluationRun, EvaluationSettings, MethodUnavailable, evaluate_dataset_scene, evaluate_record, run_evaluation
 from sgbot.evaluation.replay import WorldMismatch, record_models, record_observation, record_world
 
 __all__ = [
-    "IOU_THRESHOLDS", "SYMMETRY", "ConstraintResult", "ObjectOutcome", "PoseErrors", "box_from_pose", "box_iom",
-    "box_iou", "constraint_accuracy", "evaluate_object", "evaluate_scene", "final_pose_errors",
+    "IOU_THRESHOLDS", "ConstraintResult", "ObjectOutcome", "PoseErrors", "constraint_accuracy", "evaluate_object", "evaluate_scene", "final_pose_errors",
     "relative_pose_errors", "rotation_error", "symmetric_rotation_error", "translation_error",
     "FidelityRecord", "LoadedResults", "ObjectResult", "SceneResult", "load_results", "load_scene_result",
     "result_path", "save_fidelity", "save_scene_result",

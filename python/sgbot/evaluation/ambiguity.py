@@ -17,7 +17,7 @@ true goal:
 
 Distances are between box centres on the table plane (metres; the height is fixed by the object
 resting on the table).  IoU success uses the true size, height and the draw's yaw at the draw's
-centre (:func:`sgbot.evaluation.metrics.box_iou`), so it measures the position alone.  The anchor
+centre (:func:`sgbot.scene.boxes.box_iou`), so it measures the position alone.  The anchor
 is counted like every object (its error is 0 by construction, as in the methods' tables) and also
 reported without it.
 
@@ -77,7 +77,7 @@ def layout_ambiguity(records: Sequence[Any], *, table: Any = None, draws: int = 
     from sgbot.data.generate import _GOAL_YAW
     from sgbot.graph import choose_anchor, solve_layout
     from sgbot.imagine.train.data import stable_seed, table_of
-    from sgbot.evaluation.metrics import box_iou
+    from sgbot.scene.boxes import box_iou
 
     if isinstance(draws, bool) or not isinstance(draws, (int, np.integer)) or draws < 2:
         raise ValueError(f"draws: expected an int >= 2, got {draws!r}")

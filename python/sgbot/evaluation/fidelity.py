@@ -191,7 +191,7 @@ def scene_cloud(points: Mapping[int, Any], poses: Mapping[int, Any], *, nodes: I
         poses: ``{node: T_world_object}``.
         nodes: which nodes (default: every node of ``poses``, sorted); each needs points.
     """
-    from sgbot.evaluation.metrics import _rigid
+    from sgbot.scene.boxes import as_pose
 
     keys = sorted(poses) if nodes is None else list(nodes)
     if not keys:
@@ -200,7 +200,7 @@ def scene_cloud(points: Mapping[int, Any], poses: Mapping[int, Any], *, nodes: I
     for n in keys:
         if n not in points or n not in poses:
             raise ValueError(f"points, poses: node {n!r} needs both its points and its pose")
-        T = _rigid(poses[n], f"poses[{n!r}]")
+        T = as_pose(poses[n], f"poses[{n!r}]")
         parts.append(_cloud(points[n], f"points[{n!r}]") @ T[:3, :3].T + T[:3, 3])
     return np.ascontiguousarray(np.vstack(parts))
 
@@ -218,7 +218,7 @@ def layout_anchor(boxes: Mapping[int, Any], classes: Mapping[int, str]) -> int:
     footprint ``l * w`` (ties: lowest id) — :func:`sgbot.graph.choose_anchor` without its
     stacking test, which needs a graph."""
     from sgbot.base import vocab
-    from sgbot.graph.relations import as_box
+    from sgbot.scene.boxes import as_box
 
     if not boxes:
         raise ValueError("boxes: expected at least one object")
@@ -245,7 +245,7 @@ def layout_descriptors(boxes: Mapping[int, Any], classes: Mapping[int, str], *, 
     an elongated object shows while a turn of a round one does not.  A one-object scene gives
     ``(0, 7)``.
     """
-    from sgbot.graph.relations import as_box, world_aabb
+    from sgbot.scene.boxes import as_box, world_aabb
 
     bx = {n: as_box(b, argument=f"boxes[{n!r}]") for n, b in boxes.items()}
     a = layout_anchor(bx, classes) if anchor is None else anchor

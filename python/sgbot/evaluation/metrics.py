@@ -60,37 +60,35 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from types import MappingProxyType
 from typing import TYPE_CHECKING, Any, Iterable, Mapping
 
 import numpy as np
 
 from sgbot.base import vocab
+from sgbot.scene.boxes import SYMMETRY_KINDS
+from sgbot.scene.boxes import as_rotation
+from sgbot.scene.boxes import as_vector3
+from sgbot.scene.boxes import box_from_pose
+from sgbot.scene.boxes import box_iom
+from sgbot.scene.boxes import box_iou
+from sgbot.scene.boxes import symmetry_of
+from sgbot.scene.boxes import as_box
+from sgbot.scene.boxes import as_pose
 
 if TYPE_CHECKING:  # pragma: no cover
     from sgbot.graph.core import SceneGraph
-    from sgbot.graph.relations import RelationTests, TableSpec
+    from sgbot.graph.relations import RelationTests
+    from sgbot.scene.table import TableSpec
     from sgbot.evaluation.results import ObjectResult, SceneResult
 
 __all__ = [
-    "SYMMETRY",
-    "SYMMETRY_KINDS",
     "IOU_THRESHOLDS",
-    "symmetry_of",
     "rotation_error",
     "translation_error",
     "symmetric_rotation_error",
     "PoseErrors",
     "relative_pose_errors",
     "final_pose_errors",
-    "yaw_of",
-    "box_from_pose",
-    "box_footprint",
-    "footprint_overlaps",
-    "box_volume",
-    "box_intersection_volume",
-    "box_iou",
-    "box_iom",
     "ConstraintResult",
     "constraint_accuracy",
     "ObjectOutcome",
@@ -98,12 +96,6 @@ __all__ = [
     "evaluate_scene",
 ]
 
-#: Symmetry kinds: ``"none"``; ``"z"`` continuous about the object's z axis; ``"d2"`` the
-#: rotations of a cuboid with three different extents (identity and 180 deg about x, y and z).
-SYMMETRY_KINDS: tuple[str, ...] = ("none", "z", "d2")
-
-#: Symmetry kind per class (classes not listed: ``"none"``).  See the module docstring.
-SYMMETRY: Mapping[str, str] = MappingProxyType({"plate": "z", "bowl": "z", "can": "z", "box": "d2"})
 
 #: IoU thresholds of the paper's success rates (success means ``iou > threshold``).
 IOU_THRESHOLDS: tuple[float, float] = (0.25, 0.5)
@@ -111,68 +103,7 @@ IOU_THRESHOLDS: tuple[float, float] = (0.25, 0.5)
 _D2 = (np.eye(3), np.diag([1.0, -1.0, -1.0]), np.diag([-1.0, 1.0, -1.0]), np.diag([-1.0, -1.0, 1.0]))
 
 
-def symmetry_of(cls_or_kind: str | None) -> str:
-    """The symmetry kind of a class name (or a kind itself; ``None`` gives ``"none"``).
-
-    Raises ``ValueError`` for a string that is neither a class of :mod:`sgbot.base.vocab` nor a kind.
-    """
-    if cls_or_kind is None:
-        return "none"
-    if cls_or_kind in SYMMETRY_KINDS:
-        return cls_or_kind
-    cls = vocab.normalise_class(cls_or_kind, argument="cls")
-    return SYMMETRY.get(cls, "none")
-
-
 # ----------------------------------------------------------------------------- argument checks
-
-
-def _rotation(value: Any, name: str) -> np.ndarray:
-    """A 3x3 rotation from a 3x3 or a 4x4 (its rotation block); orthonormal to 1e-5, det +1."""
-    try:
-        a = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name}: expected a 3x3 rotation or a 4x4 rigid transform, got {value!r}") from None
-    if a.shape == (4, 4):
-        a = a[:3, :3]
-    if a.shape != (3, 3):
-        raise ValueError(f"{name}: expected a 3x3 rotation or a 4x4 rigid transform, got shape {a.shape}")
-    if not np.all(np.isfinite(a)):
-        raise ValueError(f"{name}: values must be finite")
-    if not np.allclose(a.T @ a, np.eye(3), atol=1e-5) or np.linalg.det(a) < 0:
-        raise ValueError(f"{name}: the 3x3 block must be a rotation (orthonormal to 1e-5, det +1)")
-    return a
-
-
-def _rigid(value: Any, name: str) -> np.ndarray:
-    try:
-        T = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name}: expected a 4x4 rigid transform, got {value!r}") from None
-    if T.shape != (4, 4):
-        raise ValueError(f"{name}: expected a 4x4 rigid transform, got shape {T.shape}")
-    if not np.all(np.isfinite(T)):
-        raise ValueError(f"{name}: values must be finite")
-    if not np.allclose(T[3], [0.0, 0.0, 0.0, 1.0], atol=1e-9):
-        raise ValueError(f"{name}: the last row must be [0, 0, 0, 1], got {T[3].tolist()}")
-    _rotation(T[:3, :3], name)
-    return T
-
-
-def _vector3(value: Any, name: str) -> np.ndarray:
-    try:
-        v = np.asarray(value, dtype=np.float64).reshape(-1)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name}: expected 3 numbers (metres), got {value!r}") from None
-    if v.shape != (3,) or not np.all(np.isfinite(v)):
-        raise ValueError(f"{name}: expected 3 finite numbers (metres), got {np.asarray(value).tolist()!r}")
-    return v
-
-
-def _box(value: Any, name: str) -> np.ndarray:
-    from sgbot.graph.relations import as_box
-
-    return as_box(value, argument=name)
 
 
 # ----------------------------------------------------------------------------- pose errors
@@ -192,7 +123,7 @@ def rotation_error(R_a: Any, R_b: Any) -> float:
     Args:
         R_a, R_b: 3x3 rotations, or 4x4 rigid transforms (their rotation blocks).
     """
-    return _angle(_rotation(R_a, "R_a"), _rotation(R_b, "R_b"))
+    return _angle(as_rotation(R_a, "R_a"), as_rotation(R_b, "R_b"))
 
 
 def translation_error(t_a: Any, t_b: Any) -> float:
@@ -201,7 +132,7 @@ def translation_error(t_a: Any, t_b: Any) -> float:
     b = np.asarray(t_b, dtype=np.float64)
     a = a[:3, 3] if a.shape == (4, 4) else a
     b = b[:3, 3] if b.shape == (4, 4) else b
-    return float(np.linalg.norm(_vector3(a, "t_a") - _vector3(b, "t_b")))
+    return float(np.linalg.norm(as_vector3(a, "t_a") - as_vector3(b, "t_b")))
 
 
 def _symmetric_angle(Ra: np.ndarray, Rb: np.ndarray, kind: str) -> float:
@@ -225,7 +156,7 @@ def symmetric_rotation_error(R_pred: Any, R_true: Any, symmetry: str | None) -> 
             ``"z"`` gives the angle between the two object z axes (the minimum over all turns
             about the object's z); ``"d2"`` the minimum over the four rotations of a cuboid.
     """
-    return _symmetric_angle(_rotation(R_pred, "R_pred"), _rotation(R_true, "R_true"), symmetry_of(symmetry))
+    return _symmetric_angle(as_rotation(R_pred, "R_pred"), as_rotation(R_true, "R_true"), symmetry_of(symmetry))
 
 
 @dataclass(frozen=True)
@@ -261,9 +192,9 @@ def relative_pose_errors(
     ``R_pred @ R_world_initial`` with ``R_world_goal`` modulo the symmetry; note that the plain
     ``R`` equals ``angle(R_pred @ R_world_initial, R_world_goal)`` too.
     """
-    Tp = _rigid(T_goal_initial_pred, "T_goal_initial_pred")
-    Ti = _rigid(T_world_initial, "T_world_initial")
-    Tg = _rigid(T_world_goal, "T_world_goal")
+    Tp = as_pose(T_goal_initial_pred, "T_goal_initial_pred")
+    Ti = as_pose(T_world_initial, "T_world_initial")
+    Tg = as_pose(T_world_goal, "T_world_goal")
     R_true = Tg[:3, :3] @ Ti[:3, :3].T
     implied = Tp @ Ti
     R = _angle(Tp[:3, :3], R_true)
@@ -275,117 +206,14 @@ def relative_pose_errors(
 def final_pose_errors(T_world_final: Any, T_world_goal: Any, *, cls: str | None = None) -> PoseErrors:
     """``R_f``, ``t_f`` (and ``R_f_sym``): the object's final pose in the simulator against its
     true goal pose (both (4, 4) ``T_world_object``)."""
-    Tf = _rigid(T_world_final, "T_world_final")
-    Tg = _rigid(T_world_goal, "T_world_goal")
+    Tf = as_pose(T_world_final, "T_world_final")
+    Tg = as_pose(T_world_goal, "T_world_goal")
     R = _angle(Tf[:3, :3], Tg[:3, :3])
     R_sym = _symmetric_angle(Tf[:3, :3], Tg[:3, :3], symmetry_of(cls))
     return PoseErrors(R, float(np.linalg.norm(Tf[:3, 3] - Tg[:3, 3])), min(R_sym, R))
 
 
 # ----------------------------------------------------------------------------- boxes and IoU
-
-
-def yaw_of(R: Any) -> float:
-    """Heading (radians) of a rotation's x axis projected on the xy-plane (its y axis minus 90 deg
-    when the x axis points nearly straight up): the convention of :func:`sgbot.sim.scene.yaw_of`."""
-    R = _rotation(R, "R")
-    x = R[:, 0]
-    if math.hypot(x[0], x[1]) > 1e-6:
-        return math.atan2(x[1], x[0])
-    y = R[:, 1]
-    return math.atan2(y[1], y[0]) - math.pi / 2
-
-
-def box_from_pose(size: Any, T_world_object: Any) -> np.ndarray:
-    """The ``[l, w, h, cx, cy, cz, yaw]`` box of an object of canonical ``size`` (l, w, h metres,
-    origin at the box centre) at a pose.
-
-    ``yaw`` is :func:`yaw_of` the rotation and the extents are those of the 8 rotated corners in
-    that yawed frame, as :meth:`sgbot.sim.scene.Scene.box` does with mesh vertices: exact for
-    an upright object (its canonical box), the enclosing yawed box of a tilted one.
-    """
-    s = _vector3(size, "size")
-    if np.any(s <= 0):
-        raise ValueError(f"size: extents must be > 0 metres, got {s.tolist()}")
-    T = _rigid(T_world_object, "T_world_object")
-    corners = np.array([[x, y, z] for x in (-0.5, 0.5) for y in (-0.5, 0.5) for z in (-0.5, 0.5)]) * s
-    world = corners @ T[:3, :3].T + T[:3, 3]
-    yaw = yaw_of(T[:3, :3])
-    c, sn = math.cos(yaw), math.sin(yaw)
-    local = world @ np.array([[c, -sn, 0.0], [sn, c, 0.0], [0.0, 0.0, 1.0]])
-    lo, hi = local.min(axis=0), local.max(axis=0)
-    mid = (lo + hi) / 2
-    centre = np.array([c * mid[0] - sn * mid[1], sn * mid[0] + c * mid[1], mid[2]])
-    return np.array([*(hi - lo), *centre, yaw])
-
-
-def box_footprint(box: Any) -> np.ndarray:
-    """(4, 2) the corners of a box's footprint on the xy-plane, counter-clockwise."""
-    b = _box(box, "box")
-    c, s = math.cos(b[6]), math.sin(b[6])
-    local = np.array([[-0.5, -0.5], [0.5, -0.5], [0.5, 0.5], [-0.5, 0.5]]) * b[:2]
-    return local @ np.array([[c, s], [-s, c]]) + b[3:5]
-
-
-def footprint_overlaps(boxes: Mapping[int, Any], min_area: float = 1e-4) -> list[tuple[int, int]]:
-    """Pairs ``(a, b)``, ``a < b``, of ``boxes`` whose yawed footprints on the xy-plane intersect by
-    more than ``min_area`` square metres (heights are ignored: pass the boxes of one support level)."""
-    from shapely.geometry import Polygon
-
-    bx = {k: _box(v, f"boxes[{k}]") for k, v in boxes.items()}
-    polys = {k: Polygon(box_footprint(b)) for k, b in bx.items()}
-    keys = sorted(bx)
-    out = []
-    for i, a in enumerate(keys):
-        for b in keys[i + 1:]:
-            A, B = bx[a], bx[b]
-            # footprints farther apart than their circumradii cannot meet
-            if math.hypot(A[3] - B[3], A[4] - B[4]) > (math.hypot(A[0], A[1]) + math.hypot(B[0], B[1])) / 2:
-                continue
-            if polys[a].intersection(polys[b]).area > min_area:
-                out.append((a, b))
-    return out
-
-
-def box_volume(box: Any) -> float:
-    """``l * w * h`` (cubic metres)."""
-    b = _box(box, "box")
-    return float(b[0] * b[1] * b[2])
-
-
-def _intersection(a: np.ndarray, b: np.ndarray) -> float:
-    from shapely.geometry import Polygon
-
-    dz = min(a[5] + a[2] / 2, b[5] + b[2] / 2) - max(a[5] - a[2] / 2, b[5] - b[2] / 2)
-    if dz <= 0:
-        return 0.0
-    # cheap rejection: footprints farther apart than their circumradii cannot meet
-    if math.hypot(a[3] - b[3], a[4] - b[4]) > (math.hypot(a[0], a[1]) + math.hypot(b[0], b[1])) / 2:
-        return 0.0
-    area = Polygon(box_footprint(a)).intersection(Polygon(box_footprint(b))).area
-    return float(area * dz)
-
-
-def box_intersection_volume(box_a: Any, box_b: Any) -> float:
-    """Volume (cubic metres) of the intersection of two yawed boxes: footprint polygon
-    intersection (shapely) times the overlap of the z ranges."""
-    return _intersection(_box(box_a, "box_a"), _box(box_b, "box_b"))
-
-
-def box_iou(box_a: Any, box_b: Any) -> float:
-    """3-D intersection over union of two ``[l, w, h, cx, cy, cz, yaw]`` boxes, in [0, 1]."""
-    a, b = _box(box_a, "box_a"), _box(box_b, "box_b")
-    inter = _intersection(a, b)
-    union = a[0] * a[1] * a[2] + b[0] * b[1] * b[2] - inter
-    return float(min(1.0, max(0.0, inter / union)))
-
-
-def box_iom(box_a: Any, box_b: Any) -> float:
-    """Intersection over the *smaller* volume, in [0, 1]: what the authors' ``box3d_iou`` helper
-    (graphto3d ``helpers/metrics.py``) returns.  Not an IoU: a box inside a larger one scores 1."""
-    a, b = _box(box_a, "box_a"), _box(box_b, "box_b")
-    inter = _intersection(a, b)
-    return float(min(1.0, max(0.0, inter / min(a[0] * a[1] * a[2], b[0] * b[1] * b[2]))))
 
 
 # ----------------------------------------------------------------------------- constraints
@@ -496,9 +324,9 @@ def evaluate_object(o: ObjectOutcome) -> "ObjectResult":
 
     thresholds = IOU_THRESHOLDS
     cls = vocab.normalise_class(o.cls, argument=f"objects[{o.node}].cls")
-    size = _vector3(o.size, f"objects[{o.node}].size")
-    gb = box_from_pose(size, o.T_world_goal) if o.goal_box is None else _box(o.goal_box, f"objects[{o.node}].goal_box")
-    fb = box_from_pose(size, o.T_world_final) if o.final_box is None else _box(o.final_box, f"objects[{o.node}].final_box")
+    size = as_vector3(o.size, f"objects[{o.node}].size")
+    gb = box_from_pose(size, o.T_world_goal) if o.goal_box is None else as_box(o.goal_box, argument=f"objects[{o.node}].goal_box")
+    fb = box_from_pose(size, o.T_world_final) if o.final_box is None else as_box(o.final_box, argument=f"objects[{o.node}].final_box")
     fin = final_pose_errors(o.T_world_final, o.T_world_goal, cls=cls)
     rel = None
     if o.T_goal_initial_pred is not None:

@@ -199,7 +199,7 @@ def record_world(record: Any, *, manifest: Mapping[str, Any] | None = None, root
     """
     from sgbot.execute.loop import SimWorld
     from sgbot.graph import TableSpec
-    from sgbot.sim.scene import DEFAULT_TABLE
+    from sgbot.scene.table import DEFAULT_TABLE
 
     if state not in ("initial", "goal"):
         raise ValueError(f"state: expected 'initial' or 'goal', got {state!r}")

@@ -93,7 +93,7 @@ def _snap_upright(T: np.ndarray, max_tilt: float) -> np.ndarray:
     ``max_tilt`` radians of world +z."""
     if math.acos(max(-1.0, min(1.0, float(T[2, 2])))) > max_tilt:
         return T
-    from sgbot.sim.scene import yaw_of
+    from sgbot.base.transforms import yaw_of
 
     yaw = yaw_of(T[:3, :3])
     c, s = math.cos(yaw), math.sin(yaw)

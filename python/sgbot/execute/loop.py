@@ -65,7 +65,7 @@ import numpy as np
 
 from sgbot.base import vocab
 from sgbot.scene.goal import GoalScene
-from sgbot.graph.relations import TableSpec
+from sgbot.scene.table import TableSpec
 from sgbot.observe.observation import Observation, observe
 
 __all__ = [
@@ -489,7 +489,8 @@ class SimWorld:
                    **kwargs: Any) -> "SimWorld":
         """A world with ``models[node]`` at ``poses[node]`` (``T_world_object``), settled for at most
         ``settle_steps`` steps. ``kwargs`` go to the constructor."""
-        from sgbot.sim.scene import DEFAULT_TABLE, Scene
+        from sgbot.sim.scene import Scene
+        from sgbot.scene.table import DEFAULT_TABLE
 
         scene = Scene(table or DEFAULT_TABLE, cache_dir=cache_dir)
         try:

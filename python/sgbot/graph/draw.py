@@ -56,7 +56,7 @@ def _text_colour(hex_colour: str) -> str:
 
 
 def _spatial_positions(graph: SceneGraph) -> dict[int, np.ndarray]:
-    from sgbot.graph.relations import TableSpec
+    from sgbot.scene.table import TableSpec
     from sgbot.graph.solver import solve_layout
 
     objs = [n.id for n in graph.nodes if n.cls != vocab.SUPPORT_CLASS]

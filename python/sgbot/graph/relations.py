@@ -37,12 +37,12 @@ import numpy as np
 
 from sgbot.base import vocab
 from sgbot.graph.core import Edge, SceneGraph
+from sgbot.scene.table import TableSpec
+from sgbot.scene.boxes import as_box
+from sgbot.scene.boxes import world_aabb
 
 __all__ = [
-    "TableSpec",
     "RelationTests",
-    "as_box",
-    "world_aabb",
     "relation_holds",
     "holding_relations",
     "label_relations",
@@ -55,88 +55,6 @@ __all__ = [
 
 #: Relations :func:`label_relations` tests by default (all but ``none``).
 GEOMETRIC_RELATIONS: tuple[str, ...] = vocab.RELATIONS[1:]
-
-
-@dataclass(frozen=True)
-class TableSpec:
-    """A rectangular table top, axis-aligned in the world frame.
-
-    Attributes:
-        length: extent along world x, metres (> 0).
-        width: extent along world y, metres (> 0).
-        height: z of the top surface, metres.
-        cx, cy: centre of the top, metres.
-        margin: objects keep at least this far inside the edge, metres (>= 0).
-        thickness: thickness of the slab used as the ``support_table`` box, metres (> 0).
-    """
-
-    length: float = 1.0
-    width: float = 0.8
-    height: float = 0.0
-    cx: float = 0.0
-    cy: float = 0.0
-    margin: float = 0.02
-    thickness: float = 0.05
-
-    def __post_init__(self) -> None:
-        for name in ("length", "width", "thickness"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise ValueError(f"TableSpec.{name}: expected a finite number > 0 (metres), got {v!r}")
-        for name in ("height", "cx", "cy", "margin"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v)):
-                raise ValueError(f"TableSpec.{name}: expected a finite number (metres), got {v!r}")
-        if self.margin < 0 or 2 * self.margin >= min(self.length, self.width):
-            raise ValueError(
-                f"TableSpec.margin: expected 0 <= margin < min(length, width)/2, got {self.margin!r}"
-            )
-
-    @property
-    def xmin(self) -> float:
-        return self.cx - self.length / 2
-
-    @property
-    def xmax(self) -> float:
-        return self.cx + self.length / 2
-
-    @property
-    def ymin(self) -> float:
-        return self.cy - self.width / 2
-
-    @property
-    def ymax(self) -> float:
-        return self.cy + self.width / 2
-
-    def box(self) -> np.ndarray:
-        """The table slab as a box ``[l, w, h, cx, cy, cz, yaw]`` whose top is at ``height``."""
-        return np.array(
-            [self.length, self.width, self.thickness, self.cx, self.cy,
-             self.height - self.thickness / 2, 0.0]
-        )
-
-    def contains(self, box: Any) -> bool:
-        """True when the box's footprint lies inside the top, ``margin`` from the edge
-        (a tolerance of 1e-9 m)."""
-        a = world_aabb(box)
-        eps = 1e-9
-        return (
-            a[3] - a[0] / 2 >= self.xmin + self.margin - eps
-            and a[3] + a[0] / 2 <= self.xmax - self.margin + eps
-            and a[4] - a[1] / 2 >= self.ymin + self.margin - eps
-            and a[4] + a[1] / 2 <= self.ymax - self.margin + eps
-        )
-
-    def to_dict(self) -> dict[str, float]:
-        return {k: float(getattr(self, k)) for k in
-                ("length", "width", "height", "cx", "cy", "margin", "thickness")}
-
-    @classmethod
-    def from_dict(cls, data: Mapping[str, Any]) -> "TableSpec":
-        unknown = set(data) - set(cls.__dataclass_fields__)
-        if unknown:
-            raise ValueError(f"table: unknown keys {sorted(unknown)}")
-        return cls(**{k: float(v) for k, v in data.items()})
 
 
 @dataclass(frozen=True)
@@ -157,36 +75,6 @@ class RelationTests:
 
 
 DEFAULT_TESTS = RelationTests()
-
-
-def as_box(box: Any, *, argument: str = "box") -> np.ndarray:
-    """Check and convert a box to a float64 ``(7,)`` array ``[l, w, h, cx, cy, cz, yaw]``.
-
-    Accepts 6 entries (yaw 0) or 7.  Raises ``ValueError`` naming ``argument`` when the shape
-    is wrong, a value is not finite, or an extent is not > 0.
-    """
-    try:
-        a = np.asarray(box, dtype=np.float64).reshape(-1)
-    except (TypeError, ValueError):
-        raise ValueError(f"{argument}: expected 6 or 7 numbers [l, w, h, cx, cy, cz(, yaw)], got {box!r}") from None
-    if a.shape[0] == 6:
-        a = np.concatenate([a, [0.0]])
-    if a.shape != (7,):
-        raise ValueError(
-            f"{argument}: expected 6 or 7 numbers [l, w, h, cx, cy, cz(, yaw)], got shape {np.shape(box)}"
-        )
-    if not np.all(np.isfinite(a)):
-        raise ValueError(f"{argument}: values must be finite, got {a.tolist()}")
-    if np.any(a[:3] <= 0):
-        raise ValueError(f"{argument}: extents l, w, h must be > 0 metres, got {a[:3].tolist()}")
-    return a
-
-
-def world_aabb(box: Any) -> np.ndarray:
-    """World axis-aligned box ``[L, W, H, cx, cy, cz]`` (param6) of a (possibly yawed) box."""
-    b = as_box(box)
-    c, s = abs(math.cos(b[6])), abs(math.sin(b[6]))
-    return np.array([b[0] * c + b[1] * s, b[0] * s + b[1] * c, b[2], b[3], b[4], b[5]])
 
 
 def _inside_xy(a: np.ndarray, b: np.ndarray) -> bool:

@@ -1,6 +1,6 @@
 """Graph-only placement: a layout solver that realises a scene graph on a table.
 
-Given a graph, object sizes and a :class:`~sgbot.graph.relations.TableSpec`, :func:`solve_layout`
+Given a graph, object sizes and a :class:`~sgbot.scene.table.TableSpec`, :func:`solve_layout`
 places every object (centre ``x, y`` and ``yaw`` on the table, ``z`` from what it rests on) so
 that the relations hold *as judged by the labelling tests* of :mod:`sgbot.graph.relations`, with
 no two objects overlapping and every footprint inside the table (``table.margin`` from the edge).
@@ -51,7 +51,9 @@ import numpy as np
 
 from sgbot.base import vocab
 from sgbot.graph.core import Edge, SceneGraph
-from sgbot.graph.relations import DEFAULT_TESTS, RelationTests, SatisfactionReport, TableSpec, satisfied, world_aabb
+from sgbot.graph.relations import DEFAULT_TESTS, RelationTests, SatisfactionReport, satisfied
+from sgbot.scene.boxes import world_aabb
+from sgbot.scene.table import TableSpec
 from sgbot.graph.validate import validate
 
 __all__ = ["Pose2D", "UnsatisfiedEdge", "Layout", "solve_layout", "choose_anchor"]

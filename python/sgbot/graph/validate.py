@@ -29,7 +29,7 @@ from typing import Any, Iterable, Mapping, Sequence
 from sgbot.base import vocab
 from sgbot.graph.core import Edge, GraphError, Issue, SceneGraph
 
-__all__ = ["ValidationReport", "validate", "validate_document", "order_arcs", "find_contradictions"]
+__all__ = ["ValidationReport", "validate", "validate_document", "order_arcs", "find_contradictions", "check_graph_against_observation"]
 
 
 @dataclass
@@ -356,3 +356,28 @@ def validate_document(data: Mapping[str, Any] | str) -> ValidationReport:
     except GraphError as exc:
         return ValidationReport(list(exc.issues), None)
     return validate(graph)
+
+
+def check_graph_against_observation(graph: Any, objs: Mapping[int, Any]) -> tuple[list[int], tuple[int, ...]]:
+    """``(kept object nodes, removed nodes)`` of a goal graph and the observed objects.
+
+    Raises:
+        ValueError: a graph object that was not observed, or a class that differs from the observed one.
+    """
+    from sgbot.base import vocab
+    from sgbot.graph.core import SceneGraph
+
+    if not isinstance(graph, SceneGraph):
+        raise ValueError(f"graph: expected a SceneGraph or None, got {type(graph).__name__}")
+    cls_of = graph.classes
+    kept = sorted(n for n, c in cls_of.items() if c != vocab.SUPPORT_CLASS)
+    unseen = [n for n in kept if n not in objs]
+    if unseen:
+        raise ValueError(f"graph: node(s) {unseen} are not observed (observed: {sorted(objs)}); the goal can only "
+                         "hold objects that are on the table")
+    wrong = [f"{n}: graph {cls_of[n]!r} vs observed {objs[n].cls!r}" for n in kept
+             if vocab.normalise_class(objs[n].cls) != cls_of[n]]
+    if wrong:
+        raise ValueError(f"graph: classes differ from the observation ({'; '.join(wrong)})")
+    removed = tuple(sorted(n for n in objs if n not in cls_of))
+    return kept, removed

@@ -22,13 +22,13 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import subprocess
 from pathlib import Path
 from typing import Any, Mapping
 
 import torch
 
 from sgbot.base.files import atomic_write, atomic_write_bytes
+from sgbot.base.version import code_version
 
 __all__ = [
     "FORMAT",
@@ -36,7 +36,6 @@ __all__ = [
     "KINDS",
     "CheckpointError",
     "CheckpointMissing",
-    "code_version",
     "hash_json",
     "save_checkpoint",
     "load_checkpoint",
@@ -97,23 +96,6 @@ def hint(kind: str) -> str:
     """The command that (re)makes a file of ``kind``."""
     return _TRAIN_HINT.get(kind, "sgbot train all --data DATASET")
 
-
-def code_version() -> str:
-    """``sgbot.__version__`` plus ``git describe --always --dirty`` of the source tree when it
-    is a git checkout (``"0.1.0+fdf7ae3-dirty"``), else the version alone."""
-    import sgbot
-
-    version = str(sgbot.__version__)
-    root = Path(__file__).resolve().parents[3]
-    if (root / ".git").exists():
-        try:
-            out = subprocess.run(["git", "-C", str(root), "describe", "--always", "--dirty"],
-                                 capture_output=True, text=True, timeout=5, check=False)
-            if out.returncode == 0 and out.stdout.strip():
-                version += "+" + out.stdout.strip()
-        except (OSError, subprocess.SubprocessError):
-            pass
-    return version
 
 
 def hash_json(value: Any) -> str:

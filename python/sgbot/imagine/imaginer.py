@@ -48,7 +48,8 @@ from typing import Any, Iterable, Mapping, Sequence
 import numpy as np
 
 from sgbot.base import vocab
-from sgbot.scene.goal import GoalObject, GoalScene, check_graph_against_observation
+from sgbot.scene.goal import GoalObject, GoalScene
+from sgbot.graph.validate import check_graph_against_observation
 
 __all__ = [
     "Imaginer",
@@ -283,7 +284,7 @@ def satisfy_graph(boxes: Mapping[int, Any], graph: Any, table: Any, *, anchor: i
         not hold), ``overlaps_before``/``overlaps_after``, ``applied`` and ``moved_cm``
         ``{node: distance}`` for the boxes that moved, or ``skipped`` with the reason.
     """
-    from sgbot.evaluation.metrics import footprint_overlaps
+    from sgbot.scene.boxes import footprint_overlaps
     from sgbot.graph import satisfied, solve_layout
 
     out = {n: _box(b, f"boxes[{n}]").copy() for n, b in boxes.items()}

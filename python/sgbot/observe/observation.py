@@ -27,7 +27,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from sgbot.graph.relations import TableSpec
+from sgbot.scene.table import TableSpec
 from sgbot.observe.segmenters import Segmenter
 
 __all__ = ["ObjectObservation", "Observation", "observe", "box_from_points", "min_area_rectangle"]
@@ -205,7 +205,7 @@ def observe(frames: Sequence[Any] | Any, segmenter: Segmenter, *, table: TableSp
         frames: one :class:`~sgbot.sim.camera.Frame` or a sequence of them (the views of one
             state; each with ``depth``, ``K`` and ``T_world_camera``).
         segmenter: anything with ``segment(frame) -> {node: (mask, cls)}``.
-        table: the table top (default :data:`sgbot.sim.scene.DEFAULT_TABLE`).
+        table: the table top (default :data:`sgbot.scene.table.DEFAULT_TABLE`).
         erode_pixels: mask border erosion radius, pixels (0 keeps every pixel).
         keep_fraction: an object whose erosion would keep less than this share of its points in a
             view (a thin object, e.g. a spoon handle 2 pixels wide) is taken without erosion there.
@@ -220,7 +220,7 @@ def observe(frames: Sequence[Any] | Any, segmenter: Segmenter, *, table: TableSp
         An :class:`Observation`; ``meta["seconds"]`` holds the time of each stage.
     """
     from sgbot.native import geometry
-    from sgbot.sim.scene import DEFAULT_TABLE
+    from sgbot.scene.table import DEFAULT_TABLE
 
     if not isinstance(frames, (list, tuple)):
         frames = [frames]

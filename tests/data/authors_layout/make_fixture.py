@@ -21,7 +21,8 @@ from sgbot.data.png import encode_png
 from sgbot.sim.camera import FixedCamera, look_at
 from sgbot.sim.meshes import box_mesh, lathe, shell_profile
 from sgbot.sim.objects import ObjectModel, PHYSICS
-from sgbot.sim.scene import Scene, pose_matrix
+from sgbot.sim.scene import Scene
+from sgbot.base.transforms import pose_matrix
 
 HERE = Path(__file__).resolve().parent
 W, H = 32, 24

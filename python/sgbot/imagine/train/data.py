@@ -135,7 +135,7 @@ def table_of(record: Any, default: Any = None) -> Any:
         return t
     if default is not None:
         return default
-    from sgbot.sim.scene import DEFAULT_TABLE
+    from sgbot.scene.table import DEFAULT_TABLE
 
     return DEFAULT_TABLE
 

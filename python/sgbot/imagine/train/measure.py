@@ -55,7 +55,7 @@ class _Observed:
 
 
 def _yaw_error(a: float, b: float, cls: str) -> float | None:
-    from sgbot.evaluation.metrics import symmetry_of
+    from sgbot.scene.boxes import symmetry_of
 
     sym = symmetry_of(cls)
     if sym == "z":
@@ -67,7 +67,7 @@ def _yaw_error(a: float, b: float, cls: str) -> float | None:
 
 def _overlapping_pairs(boxes: Mapping[int, np.ndarray], min_area: float = 1e-4) -> tuple[int, int]:
     """``(pairs whose yawed footprints overlap by more than min_area m^2, pairs)``."""
-    from sgbot.evaluation.metrics import footprint_overlaps
+    from sgbot.scene.boxes import footprint_overlaps
 
     n = len(boxes)
     return len(footprint_overlaps(boxes, min_area)), n * (n - 1) // 2
@@ -148,7 +148,7 @@ def evaluate(data: str | Path | None, out: str | Path, *, train_records: Sequenc
 
     from sgbot.graph import satisfied
     from sgbot.graph.edit import set_relation
-    from sgbot.evaluation.metrics import box_iou
+    from sgbot.scene.boxes import box_iou
     from sgbot.imagine.imaginer import Imaginer
     from sgbot.imagine.nets.atlasnet import chamfer_distance, normalise_canonical, normalise_partial, resample_points
     from sgbot.imagine.train.data import load_records, manifest_table, stable_seed, table_of

@@ -28,7 +28,8 @@ from typing import Any, Callable, Mapping, Sequence
 
 
 from sgbot.imagine.nets.atlasnet import AtlasConfig
-from sgbot.imagine.checkpoints import CheckpointError, code_version, export_inference, hash_json, load_atlas, load_checkpoint
+from sgbot.base.version import code_version
+from sgbot.imagine.checkpoints import CheckpointError, export_inference, hash_json, load_atlas, load_checkpoint
 from sgbot.imagine.train.data import PartialSet, PartialSettings, canonical_instances, collect_partials, graph_sample, manifest_table, records_hash, table_of
 from sgbot.imagine.nets.graph2box import GraphConfig
 from sgbot.imagine.train.training import GRAPH_TRAIN, PRIOR_TRAIN, SHAPE_TRAIN, TrainConfig, encode_clouds, train_atlas, train_graph
