@@ -70,15 +70,30 @@ def __dir__() -> list[str]:
 
 
 if TYPE_CHECKING:  # static checkers see the real names
-    from sgbot.native.collision import ConvexHull
     from sgbot.data import load_dataset
-    from sgbot.scene.goal import GoalScene
+    from sgbot.graph import (
+        SceneGraph,
+        apply_edits,
+        commonsense_graph,
+        draw_graph,
+        label_graph,
+        load_graph,
+        satisfied,
+        save_graph,
+        solve_layout,
+        validate,
+    )
     from sgbot.imagine.imaginer import Imaginer
-    from sgbot.pipeline import SGBot
-    from sgbot.graph import (SceneGraph, apply_edits, commonsense_graph, draw_graph, label_graph, load_graph,
-                             satisfied, save_graph, solve_layout, validate)
-    from sgbot.native.geometry import (backproject, farthest_point_sample, remove_statistical_outliers,
-                                transform_points, voxel_downsample)
-    from sgbot.native.occupancy import Occupancy, check_occupancy, nearest_distances
-    from sgbot.native.match import SEED_PRESETS, MatchResult, match, match_batch, seed_rotations
+    from sgbot.native.collision import ConvexHull
+    from sgbot.native.geometry import (
+        backproject,
+        farthest_point_sample,
+        remove_statistical_outliers,
+        transform_points,
+        voxel_downsample,
+    )
     from sgbot.native.kdtree import KDTree
+    from sgbot.native.match import SEED_PRESETS, MatchResult, match, match_batch, seed_rotations
+    from sgbot.native.occupancy import Occupancy, check_occupancy, nearest_distances
+    from sgbot.pipeline import SGBot
+    from sgbot.scene.goal import GoalScene

@@ -17,14 +17,15 @@ default it is the learned imagination (``sgbot.imagine.imaginer.Imaginer(weights
 from __future__ import annotations
 
 import time
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from typing import Any, Callable, Mapping
+from typing import Any
 
 import numpy as np
 
 from sgbot.execute.loop import ExecutionConfig, ExecutionResult, rearrange
-from sgbot.scene.goal import GoalObject, GoalScene
 from sgbot.observe.observation import Observation, observe
+from sgbot.scene.goal import GoalObject, GoalScene
 
 __all__ = ["SGBot", "RunResult", "OracleGoalSource", "goalscene_from_state", "ImaginationUnavailable",
            "TRAIN_COMMAND"]

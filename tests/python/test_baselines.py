@@ -25,8 +25,8 @@ from sgbot.baselines import (  # noqa: E402
     train_structformer,
 )
 from sgbot.baselines.structformer import N_FEATURES, _batch  # noqa: E402
-from sgbot.scene.goal import GoalScene  # noqa: E402
 from sgbot.graph import satisfied  # noqa: E402
+from sgbot.scene.goal import GoalScene  # noqa: E402
 
 TINY = StructFormerConfig(d_model=16, heads=2, layers=2, feedforward=32, point_widths=(16, 32), points=64)
 

@@ -8,8 +8,8 @@ from pathlib import Path
 
 import pytest
 
-from sgbot.data import generate_dataset, load_dataset
 from sgbot.cli.dataset import main, register
+from sgbot.data import generate_dataset, load_dataset
 from sgbot.data.generate import GenerationConfig
 from sgbot.graph import graph_from_dict
 
@@ -53,7 +53,7 @@ def test_dataset_files_manifest_and_records(reference):
         assert graphs[0] == rec.initial.graph and graphs[1] == rec.goal.graph
         for scan in doc["scenes"]:
             assert {"scene_id", "objects", "relationships"} <= set(scan)
-            for s, o, rid, name in scan["relationships"]:
+            for _s, _o, rid, name in scan["relationships"]:
                 assert isinstance(rid, int) and isinstance(name, str)
         boxes = json.loads(files[f"obj_boxes_{split}.json"])
         assert len(boxes) == 2 * len(ds.scene_ids(split))

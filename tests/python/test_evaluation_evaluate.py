@@ -12,8 +12,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sgbot.evaluation import load_results, load_scene_result, result_path
 from sgbot.cli.evaluate import main
+from sgbot.evaluation import load_results, load_scene_result, result_path
 
 # noise off: a fresh render of the rebuilt world must then equal the stored frames
 CONFIG = dict(seed=3, scenes=3, test=1, width=160, height=120, instances=4, points=512, min_objects=3,
@@ -153,9 +153,9 @@ def test_the_evaluate_function_is_picklable_and_seeded(tiny):
 def _tiny_imagination_weights(folder: Path) -> Path:
     import torch
 
+    from sgbot.imagine.checkpoints import export_inference, save_checkpoint
     from sgbot.imagine.imaginer import WEIGHT_FILES
     from sgbot.imagine.nets.atlasnet import AtlasConfig, AtlasNet
-    from sgbot.imagine.checkpoints import export_inference, save_checkpoint
     from sgbot.imagine.nets.graph2box import Graph2Box, GraphConfig
 
     a_cfg = AtlasConfig(input_points=64, encoder_widths=(16, 32), code_dim=8, patches=4, decoder_widths=(16,),

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from sgbot.evaluation import metrics as M
-from sgbot.scene import boxes as B
 from sgbot.graph import SceneGraph, TableSpec
+from sgbot.scene import boxes as B
 
 
 def rz(a: float) -> np.ndarray:
@@ -28,7 +28,7 @@ def axis_angle(axis, a: float) -> np.ndarray:
     return np.eye(3) + math.sin(a) * K + (1 - math.cos(a)) * K @ K
 
 
-def pose(R=np.eye(3), t=(0.0, 0.0, 0.0)) -> np.ndarray:
+def pose(R=np.eye(3), t=(0.0, 0.0, 0.0)) -> np.ndarray:  # noqa: B008 (read-only default)
     T = np.eye(4)
     T[:3, :3] = R
     T[:3, 3] = t

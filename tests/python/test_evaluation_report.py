@@ -11,9 +11,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from sgbot.cli.evaluate import main
 from sgbot.evaluation import fidelity as F
 from sgbot.evaluation import report as R
-from sgbot.cli.evaluate import main
 from sgbot.evaluation.results import SceneResult, load_results, load_scene_result, save_scene_result
 
 DATA = Path(__file__).resolve().parents[1] / "data" / "evaluation"

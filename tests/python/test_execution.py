@@ -33,8 +33,8 @@ def _pose(model, x, y, yaw=0.0):
 
 
 def _goal(models, goal_poses, removed=()):
-    from sgbot.scene.goal import GoalObject, GoalScene
     from sgbot.base.transforms import yaw_of
+    from sgbot.scene.goal import GoalObject, GoalScene
 
     objects = {}
     for n, T in goal_poses.items():
@@ -61,8 +61,8 @@ def test_matching_an_oracle_goal_recovers_the_true_motion():
     import sgbot
     from sgbot.data.generate import GenerationConfig, generate_scene
     from sgbot.execute.loop import ExecutionConfig, SimWorld, match_objects
-    from sgbot.pipeline import goalscene_from_state
     from sgbot.native.kdtree import KDTree
+    from sgbot.pipeline import goalscene_from_state
 
     config = GenerationConfig(seed=1, scenes=3, test=0, width=160, height=120, min_objects=6, max_objects=8,
                               instances=4, points=1024)
@@ -179,8 +179,8 @@ def test_errors_for_an_empty_table_an_unknown_object_and_an_unreachable_goal(lib
 # ----------------------------------------------------------------------------- executors
 
 def test_oracle_executor_puts_an_object_within_1cm_of_its_target(library, cameras):
-    from sgbot.execute.executors import OracleExecutor
     from sgbot.base.transforms import pose_matrix
+    from sgbot.execute.executors import OracleExecutor
 
     box = _model(library, "box", 1)
     with _world({1: box}, {1: _pose(box, -0.1, 0.0)}, cameras) as world:
@@ -241,8 +241,8 @@ def test_pick_place_reports_an_object_too_wide_for_the_gripper(library, cameras)
 
 
 def test_a_placed_object_that_is_pushed_away_is_moved_again(library, cameras):
-    from sgbot.execute.loop import rearrange
     from sgbot.execute.executors import Executor, OracleExecutor
+    from sgbot.execute.loop import rearrange
 
     class Clumsy:
         """The oracle, but its second move knocks the first object it moved 10 cm aside."""

@@ -7,10 +7,8 @@ import subprocess
 import sys
 from pathlib import Path
 
-import pytest
-
-from sgbot.graph import Edge, load_graph
 from sgbot.cli.graph import main, register
+from sgbot.graph import Edge, load_graph
 
 DATA = Path(__file__).resolve().parents[1] / "data" / "graph"
 PNG = b"\x89PNG\r\n\x1a\n"

@@ -5,12 +5,23 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from sgbot.base import vocab
 from sgbot.graph import (
-    Edge, GraphError, GraphTensors, Node, SceneGraph, dumps, graph_from_dict, load_graph,
-    load_graphs, loads, save_graph, save_graphs,
+    Edge,
+    GraphError,
+    GraphTensors,
+    Node,
+    SceneGraph,
+    dumps,
+    graph_from_dict,
+    load_graph,
+    load_graphs,
+    loads,
+    save_graph,
+    save_graphs,
 )
 
 DATA = Path(__file__).resolve().parents[1] / "data" / "graph"

@@ -4,7 +4,6 @@ import matplotlib
 
 matplotlib.use("Agg")
 
-import numpy as np
 import pytest
 
 from sgbot.graph import SceneGraph, TableSpec, commonsense_graph, draw_graph, draw_layout, solve_layout

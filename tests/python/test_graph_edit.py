@@ -5,8 +5,18 @@ from pathlib import Path
 import pytest
 
 from sgbot.graph import (
-    Edge, EditOp, SceneGraph, apply_edits, commonsense_graph, conflicting_edges, load_graph, load_patch,
-    parse_patch, parse_phrase, resolve_node, validate,
+    Edge,
+    EditOp,
+    SceneGraph,
+    apply_edits,
+    commonsense_graph,
+    conflicting_edges,
+    load_graph,
+    load_patch,
+    parse_patch,
+    parse_phrase,
+    resolve_node,
+    validate,
 )
 from sgbot.graph.edit import add_node_op
 

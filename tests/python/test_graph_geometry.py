@@ -4,11 +4,21 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from sgbot.graph import (
-    Edge, RelationTests, SceneGraph, TableSpec, as_box, holding_relations, label_graph, label_relations,
-    relation_holds, satisfied, world_aabb,
+    Edge,
+    RelationTests,
+    SceneGraph,
+    TableSpec,
+    as_box,
+    holding_relations,
+    label_graph,
+    label_relations,
+    relation_holds,
+    satisfied,
+    world_aabb,
 )
 
 PLATE = [0.26, 0.26, 0.02, 0.0, 0.0, 0.01]

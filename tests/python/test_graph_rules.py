@@ -2,7 +2,6 @@
 
 import itertools
 import json
-from collections import Counter
 
 import pytest
 
@@ -45,7 +44,6 @@ def check_paper_rules(classes):
     g = commonsense_graph(classes)
     rep = validate(g)
     assert rep.ok, (classes, str(rep))
-    present = set(classes) - {"obstacle"}
     # obstacles leave; every other object stays with its id
     assert set(g.classes) == {i for i, c in enumerate(classes) if c != "obstacle"}
     assert all(g.classes[i] == c for i, c in enumerate(classes) if c != "obstacle")

@@ -1,15 +1,23 @@
 """Layout solver: layouts satisfy their graphs as judged by the labelling; failures are reported."""
 
 import itertools
-import math
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings, strategies as st
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from sgbot.base import vocab
 from sgbot.graph import (
-    Edge, Pose2D, SceneGraph, TableSpec, choose_anchor, commonsense_graph, satisfied, solve_layout, validate,
+    Edge,
+    Pose2D,
+    SceneGraph,
+    TableSpec,
+    choose_anchor,
+    commonsense_graph,
+    satisfied,
+    solve_layout,
+    validate,
 )
 
 # Real-world sizes (l, w, h) in metres; cutlery long axis along y (as laid beside a plate).

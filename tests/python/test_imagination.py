@@ -11,13 +11,21 @@ import numpy as np
 import pytest
 import torch
 
-from sgbot.scene.goal import GoalScene
 from sgbot.graph import SceneGraph, TableSpec, satisfied
-from sgbot.imagine.imaginer import (DEFAULT_FIXUPS, Imaginer, anchor_scene, fit_points_to_box, observed_height,
-                               rest_on_table, scale_to_observed_height, table_supported)
+from sgbot.imagine.imaginer import (
+    DEFAULT_FIXUPS,
+    Imaginer,
+    anchor_scene,
+    fit_points_to_box,
+    observed_height,
+    rest_on_table,
+    scale_to_observed_height,
+    table_supported,
+)
 from sgbot.imagine.nets.atlasnet import AtlasConfig, AtlasNet
 from sgbot.imagine.nets.graph2box import Graph2Box, GraphConfig
 from sgbot.imagine.train.toy import toy_surface
+from sgbot.scene.goal import GoalScene
 
 TABLE = TableSpec(length=1.0, width=0.8, height=0.7, cx=0.1, cy=-0.05, margin=0.03)
 A_CFG = AtlasConfig(input_points=64, encoder_widths=(16, 32), code_dim=8, patches=4, decoder_widths=(16,),
@@ -240,8 +248,8 @@ def test_fixups_can_be_switched_off():
 
 
 def test_imaginer_loads_a_weights_folder_and_names_missing_files(tmp_path):
-    from sgbot.imagine.imaginer import WEIGHT_FILES
     from sgbot.imagine.checkpoints import CheckpointError, export_inference, save_checkpoint
+    from sgbot.imagine.imaginer import WEIGHT_FILES
 
     with pytest.raises(CheckpointError, match=r"atlas_shape\.pt.*does not exist.*sgbot train atlas"):
         Imaginer(tmp_path)

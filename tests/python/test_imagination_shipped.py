@@ -24,8 +24,9 @@ def _one_torch_thread():
 
 
 def test_shipped_weights_imagine_a_fixed_graph():
-    from sgbot.graph import SceneGraph, satisfied
     from test_imagination import TABLE, _check_scene, _observation
+
+    from sgbot.graph import SceneGraph, satisfied
 
     obs = _observation()
     g = SceneGraph({0: "support_table", 1: "plate", 2: "fork", 3: "knife", 4: "cup"},

@@ -7,8 +7,18 @@ import numpy as np
 import pytest
 import torch
 
-from sgbot.imagine.nets.atlasnet import (AtlasConfig, AtlasNet, PatchDecoder, PointNetEncoder, chamfer_distance,
-                                   normalise_canonical, normalise_partial, resample_points, square_grid)
+from sgbot.imagine.nets.atlasnet import (
+    AtlasConfig,
+    AtlasNet,
+    PatchDecoder,
+    PointNetEncoder,
+    chamfer_distance,
+    normalise_canonical,
+    normalise_partial,
+    resample_points,
+    square_grid,
+)
+
 
 @pytest.fixture(autouse=True)
 def _one_torch_thread():

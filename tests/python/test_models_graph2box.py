@@ -11,7 +11,14 @@ import torch
 
 from sgbot.base import vocab
 from sgbot.graph import SceneGraph
-from sgbot.imagine.nets.graph2box import Graph2Box, GraphBatch, GraphConfig, TripletGCN, bins_to_yaw, yaw_to_bins
+from sgbot.imagine.nets.graph2box import (
+    Graph2Box,
+    GraphBatch,
+    GraphConfig,
+    TripletGCN,
+    bins_to_yaw,
+    yaw_to_bins,
+)
 
 TINY = GraphConfig(embed_dim=8, hidden_dim=16, layers=2, latent_dim=4, code_dim=6)
 

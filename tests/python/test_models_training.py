@@ -9,11 +9,17 @@ import numpy as np
 import pytest
 import torch
 
-from sgbot.imagine.train import training
+from sgbot.imagine.checkpoints import (
+    CheckpointError,
+    export_inference,
+    load_atlas,
+    load_checkpoint,
+    load_graph,
+    save_checkpoint,
+)
 from sgbot.imagine.nets.atlasnet import AtlasConfig
-from sgbot.imagine.checkpoints import (CheckpointError, export_inference, load_atlas, load_checkpoint, load_graph,
-                                      save_checkpoint)
 from sgbot.imagine.nets.graph2box import GraphConfig
+from sgbot.imagine.train import training
 from sgbot.imagine.train.training import TrainConfig, train_atlas, train_graph
 
 TINY_A = AtlasConfig(input_points=32, encoder_widths=(8, 16), code_dim=6, patches=2, decoder_widths=(16,),
@@ -215,7 +221,12 @@ def test_train_config_checks():
 
 
 def test_partial_clouds_from_toy_views_lie_on_their_objects():
-    from sgbot.imagine.train.data import PartialSettings, canonical_instances, collect_partials, partial_clouds
+    from sgbot.imagine.train.data import (
+        PartialSettings,
+        canonical_instances,
+        collect_partials,
+        partial_clouds,
+    )
     from sgbot.imagine.train.toy import toy_records
 
     recs = toy_records(3, seed=2, views=2, width=160, height=120)

@@ -34,8 +34,8 @@ def test_ground_truth_segmenter_reads_seg_ids(generated):
 
 
 def test_observe_gives_one_object_per_visible_node_near_the_true_surface(generated):
-    from sgbot.observe import GroundTruthSegmenter, observe
     from sgbot.native.kdtree import KDTree
+    from sgbot.observe import GroundTruthSegmenter, observe
 
     seg = GroundTruthSegmenter({n: m.cls for n, m in generated.objects.items()})
     frames = generated.initial.frames

@@ -18,8 +18,8 @@ def small():
 
 
 def test_goalscene_from_state_is_the_true_goal(small):
-    from sgbot.pipeline import goalscene_from_state
     from sgbot.native.kdtree import KDTree
+    from sgbot.pipeline import goalscene_from_state
 
     goal = goalscene_from_state(small, points=500)
     assert goal.source == "oracle-goal" and goal.graph is small.goal_spec
@@ -39,8 +39,8 @@ def test_goalscene_from_state_is_the_true_goal(small):
 
 
 def test_full_loop_with_the_oracle_goal_places_every_object(small):
-    from sgbot.execute.loop import SimWorld
     from sgbot.execute.executors import OracleExecutor
+    from sgbot.execute.loop import SimWorld
     from sgbot.pipeline import OracleGoalSource, SGBot
 
     # The library's cups tip over when dropped from the authors' 5 cm (measured: 7 of 8 cups), so

@@ -5,8 +5,15 @@ import pytest
 
 from sgbot.base import vocab
 from sgbot.sim.meshes import box_mesh, is_watertight, lathe, signed_volume, tube
-from sgbot.sim.objects import (DEFAULT_INSTANCES_PER_CLASS, LIBRARY_CLASSES, PHYSICS, SIZE_RANGES, ObjectLibrary,
-                                 check_model, make_object)
+from sgbot.sim.objects import (
+    DEFAULT_INSTANCES_PER_CLASS,
+    LIBRARY_CLASSES,
+    PHYSICS,
+    SIZE_RANGES,
+    ObjectLibrary,
+    check_model,
+    make_object,
+)
 
 INSTANCES = 32
 

@@ -6,11 +6,11 @@ import math
 import numpy as np
 import pytest
 
+from sgbot.base.transforms import pose_matrix, quaternion_xyzw, rotation_from_quaternion, yaw_of
+from sgbot.scene.table import DEFAULT_TABLE
 from sgbot.sim.camera import Camera, FixedCamera, add_noise, camera_from_dict, look_at, table_cameras
 from sgbot.sim.objects import LIBRARY_CLASSES, ObjectLibrary, make_object
 from sgbot.sim.scene import Scene
-from sgbot.scene.table import DEFAULT_TABLE
-from sgbot.base.transforms import pose_matrix, quaternion_xyzw, rotation_from_quaternion, yaw_of
 
 
 @pytest.mark.parametrize("cls", LIBRARY_CLASSES)

@@ -1,8 +1,10 @@
 """sgbot.base.transforms."""
 
 from __future__ import annotations
-from collections.abc import Sequence
+
 import math
+from collections.abc import Sequence
+
 import numpy as np
 
 __all__ = ["pose_matrix", "yaw_of", "quaternion_xyzw", "rotation_from_quaternion"]

@@ -23,8 +23,8 @@ from the viewer, so *front* means smaller y (nearer the viewer) and *behind* lar
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from types import MappingProxyType
-from typing import Mapping
 
 __all__ = [
     "CLASSES",

@@ -12,14 +12,14 @@ Boxes here are the *observed* boxes of :func:`sgbot.observe.box_from_points`: ``
 
 from __future__ import annotations
 
-from sgbot.graph.validate import check_graph_against_observation
-
 import math
-from typing import Any, Mapping
+from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 
 from sgbot.base import vocab
+from sgbot.graph.validate import check_graph_against_observation
 
 __all__ = ["observation_objects", "observation_goal_graph", "fix_table_support", "observed_anchor",
            "yaw_matrix", "move_cloud", "wrap_angle", "check_graph_against_observation", "clamp_to_table"]

@@ -33,13 +33,22 @@ from __future__ import annotations
 
 import math
 import time
-from typing import Any, Mapping
+from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 
 from sgbot.base import vocab
+from sgbot.baselines.common import (
+    check_graph_against_observation,
+    clamp_to_table,
+    move_cloud,
+    observation_goal_graph,
+    observation_objects,
+    observed_anchor,
+    wrap_angle,
+)
 from sgbot.scene.goal import GoalObject, GoalScene
-from sgbot.baselines.common import check_graph_against_observation, clamp_to_table, move_cloud, observation_goal_graph, observation_objects, observed_anchor, wrap_angle
 
 __all__ = ["GraphPlacement", "GOAL_YAW"]
 

@@ -55,15 +55,24 @@ import json
 import math
 import os
 import time
+from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
 from sgbot.base import vocab
+from sgbot.baselines.common import (
+    check_graph_against_observation,
+    clamp_to_table,
+    move_cloud,
+    observation_goal_graph,
+    observation_objects,
+    observed_anchor,
+    wrap_angle,
+)
 from sgbot.scene.goal import GoalObject, GoalScene
-from sgbot.baselines.common import check_graph_against_observation, clamp_to_table, move_cloud, observation_goal_graph, observation_objects, observed_anchor, wrap_angle
 
 __all__ = ["StructFormerConfig", "StructFormerTrainConfig", "StructFormerNet", "StructFormerSamples",
            "StructFormerBaseline", "StructFormerUnavailable", "observe_record", "structformer_samples",
@@ -135,7 +144,7 @@ class StructFormerConfig:
         return d
 
     @classmethod
-    def from_dict(cls, d: Mapping[str, Any]) -> "StructFormerConfig":
+    def from_dict(cls, d: Mapping[str, Any]) -> StructFormerConfig:
         unknown = set(d) - {f.name for f in fields(cls)}
         if unknown:
             raise ValueError(f"config: unknown StructFormerConfig keys {sorted(unknown)}")
@@ -229,7 +238,7 @@ class _threads:
         self.n = None if n is None else int(n)
         self.before: int | None = None
 
-    def __enter__(self) -> "_threads":
+    def __enter__(self) -> _threads:
         if self.n is not None:
             torch = _torch()
             self.before = torch.get_num_threads()
@@ -391,7 +400,7 @@ class StructFormerSamples:
     def __len__(self) -> int:
         return int(self.mask.shape[0])
 
-    def subset(self, idx: Any) -> "StructFormerSamples":
+    def subset(self, idx: Any) -> StructFormerSamples:
         idx = np.asarray(idx, dtype=np.int64)
         return StructFormerSamples(*(getattr(self, a)[idx] for a in self._ARRAYS), key=self.key, stats=dict(self.stats))
 
@@ -404,7 +413,7 @@ class StructFormerSamples:
         _atomic_write(buf.getvalue(), Path(path))
 
     @classmethod
-    def load(cls, path: str | os.PathLike[str], key: str | None = None) -> "StructFormerSamples | None":
+    def load(cls, path: str | os.PathLike[str], key: str | None = None) -> StructFormerSamples | None:
         """The saved samples, or ``None`` when absent, unreadable or made from other data (``key``)."""
         p = Path(path)
         if not p.is_file():

@@ -15,8 +15,9 @@ from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Sequence
 from dataclasses import replace
-from typing import Any, Sequence
+from typing import Any
 
 __all__ = ["register", "register_train", "build_parser", "main"]
 
@@ -42,7 +43,11 @@ def _add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from sgbot.baselines.structformer import StructFormerConfig, StructFormerTrainConfig, train_structformer_on_dataset
+    from sgbot.baselines.structformer import (
+        StructFormerConfig,
+        StructFormerTrainConfig,
+        train_structformer_on_dataset,
+    )
 
     if args.threads < 1:
         print(f"error: --threads: expected an int >= 1, got {args.threads}", file=sys.stderr)

@@ -32,9 +32,10 @@ import math
 import os
 import sys
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -76,7 +77,7 @@ def _plot_goal(goal: Any, observation: Any, path: Path, title: str) -> None:
     t = observation.table
     fig, ax = plt.subplots(figsize=(8, 6.4), dpi=110)
     ax.add_patch(Rectangle((t.xmin, t.ymin), t.length, t.width, fc="#efe2c8", ec="#8b6d3f", lw=1.5))
-    for n, o in sorted(observation.objects.items()):
+    for _node, o in sorted(observation.objects.items()):
         ax.scatter(o.points[:, 0], o.points[:, 1], s=1, c="#9a9a9a", alpha=0.35, linewidths=0)
     for n, g in sorted(goal.objects.items()):
         colour = vocab.CLASS_COLOURS.get(g.cls, "#4d4d4d")
@@ -169,8 +170,8 @@ def run_demo(out_dir: str | os.PathLike[str], seed: int = 0, *, goal_source: str
         A :class:`DemoResult`.
     """
     from sgbot.data.generate import GenerationConfig, generate_scene
-    from sgbot.execute.loop import ExecutionConfig, SimWorld, top_camera
     from sgbot.execute.executors import OracleExecutor, make_executor
+    from sgbot.execute.loop import ExecutionConfig, SimWorld, top_camera
     from sgbot.graph import commonsense_graph, draw_graph, satisfied
     from sgbot.pipeline import ImaginationUnavailable, OracleGoalSource, SGBot
 

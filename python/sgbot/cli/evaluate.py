@@ -16,7 +16,8 @@ from __future__ import annotations
 
 import argparse
 import sys
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 __all__ = ["register", "build_parser", "main"]
 
@@ -104,9 +105,9 @@ def _ambiguity(args: argparse.Namespace) -> int:
     import json
     from pathlib import Path
 
+    from sgbot.evaluation.ambiguity import layout_ambiguity
     from sgbot.graph.io import atomic_write_text
     from sgbot.imagine.train.data import load_records, manifest_table
-    from sgbot.evaluation.ambiguity import layout_ambiguity
 
     try:
         split = None if args.split == "all" else args.split

@@ -11,7 +11,8 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from typing import Any, Callable, Sequence
+from collections.abc import Callable, Sequence
+from typing import Any
 
 __all__ = ["register", "build_parser", "main"]
 
@@ -160,9 +161,9 @@ def cmd_draw(args: argparse.Namespace) -> int:
 def cmd_solve(args: argparse.Namespace) -> int:
     """Place a graph's objects on a table (graph-only placement)."""
     from sgbot.graph.draw import draw_layout
-    from sgbot.scene.table import TableSpec
     from sgbot.graph.io import format_json, load_graph
     from sgbot.graph.solver import solve_layout
+    from sgbot.scene.table import TableSpec
 
     g = load_graph(args.file)
     try:

@@ -21,8 +21,9 @@ import argparse
 import json
 import math
 import sys
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -31,7 +32,6 @@ __all__ = ["register", "main", "write_goal_scene", "draw_goal_scene"]
 
 def _record(data: str | None, scene: str) -> tuple[Any, Any]:
     from sgbot.data import load_dataset
-
     from sgbot.imagine.train.data import manifest_table
 
     p = Path(scene)
@@ -81,7 +81,7 @@ def draw_goal_scene(goal: Any, table: Any, path_topdown: Path, path_perspective:
     ax = fig.add_subplot(1, 1, 1, projection="3d")
     gx, gy = np.meshgrid([table.xmin, table.xmax], [table.ymin, table.ymax])
     ax.plot_surface(gx, gy, np.full_like(gx, table.height), color="#efe2c8", alpha=0.5)
-    for n, o in goal.objects.items():
+    for o in goal.objects.values():
         pts = o.points[:: max(1, len(o.points) // 1500)]
         ax.scatter(pts[:, 0], pts[:, 1], pts[:, 2], s=0.6, c=vocab.CLASS_COLOURS.get(o.cls, "#4d4d4d"))
     ax.set_xlim(table.xmin, table.xmax)
@@ -118,8 +118,8 @@ def write_goal_scene(goal: Any, table: Any, out: str | Path, *, title: str = "")
 def _run(args: argparse.Namespace) -> int:
     import torch
 
-    from sgbot.imagine.imaginer import Imaginer
     from sgbot.imagine.checkpoints import CheckpointError
+    from sgbot.imagine.imaginer import Imaginer
     from sgbot.imagine.train.measure import observation_of
 
     if args.threads < 1:

@@ -20,6 +20,7 @@ import time
 from collections.abc import Sequence
 
 import numpy as np
+
 from sgbot.base.version import __version__
 
 
@@ -102,9 +103,9 @@ def build_parser() -> argparse.ArgumentParser:
     from sgbot.cli.demo import register as register_demo
     from sgbot.cli.evaluate import register as register_evaluation
     from sgbot.cli.graph import register as register_graph
-    from sgbot.cli.train import register as register_train
     from sgbot.cli.imagine import register as register_imagine
     from sgbot.cli.rearrange import register as register_rearrange
+    from sgbot.cli.train import register as register_train
 
     register_demo(sub)
     register_rearrange(sub)

@@ -21,9 +21,10 @@ from __future__ import annotations
 import argparse
 import shutil
 import sys
+from collections.abc import Sequence
 from dataclasses import replace
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 __all__ = ["register", "build_parser", "main", "TINY", "benchmark"]
 
@@ -34,8 +35,8 @@ def TINY() -> Any:
     """A recipe with tiny sizes and few epochs (smoke tests: seconds, not minutes)."""
     from sgbot.imagine.nets.atlasnet import AtlasConfig
     from sgbot.imagine.nets.graph2box import GraphConfig
-    from sgbot.imagine.train.recipe import Recipe
     from sgbot.imagine.train.data import PartialSettings
+    from sgbot.imagine.train.recipe import Recipe
     from sgbot.imagine.train.training import TrainConfig
 
     a = AtlasConfig(input_points=128, encoder_widths=(16, 32, 64), code_dim=16, patches=4, decoder_widths=(32, 16),

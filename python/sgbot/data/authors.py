@@ -39,16 +39,17 @@ import math
 import os
 import pickle
 import re
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 
 from sgbot.base import vocab
+from sgbot.data.records import ObjectRecord, SceneRecord, StateRecord, ViewRecord
 from sgbot.graph import SceneGraph
 from sgbot.sim.camera import FixedCamera
 from sgbot.sim.meshes import MeshData, sample_surface
-from sgbot.data.records import ObjectRecord, SceneRecord, StateRecord, ViewRecord
 
 __all__ = ["load_authors_dataset", "AuthorsDataset", "parse_scene_name", "safe_unpickle"]
 

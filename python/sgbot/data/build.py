@@ -12,11 +12,19 @@ import os
 import shutil
 import tempfile
 import time
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Mapping
+from typing import Any
 
-from sgbot.data.format import commit_scene, encode_scene, finalize, read_manifest, scene_is_complete, write_manifest_stub
+from sgbot.data.format import (
+    commit_scene,
+    encode_scene,
+    finalize,
+    read_manifest,
+    scene_is_complete,
+    write_manifest_stub,
+)
 from sgbot.data.generate import GenerationConfig, generate_scene, make_library, scene_name, split_of
 
 __all__ = ["GenerationSummary", "generate_dataset", "prepare_output"]

@@ -31,21 +31,30 @@ import json
 import os
 import shutil
 import uuid
+from collections.abc import Iterable, Mapping
 from pathlib import Path
-from typing import Any, Iterable, Mapping
+from typing import Any
 
 import numpy as np
 
 from sgbot.base import vocab
+from sgbot.base.files import atomic_write_bytes
+from sgbot.base.version import __version__
+from sgbot.data.png import encode_png, read_png
+from sgbot.data.records import (
+    DEPTH_SCALE,
+    ObjectRecord,
+    SceneRecord,
+    StateRecord,
+    ViewRecord,
+    dequantise_depth,
+    quantise_depth,
+)
 from sgbot.graph import SceneGraph, graph_from_dict, graph_to_dict
 from sgbot.graph.io import format_json
-from sgbot.base.files import atomic_write_bytes
 from sgbot.sim.camera import camera_from_dict
 from sgbot.sim.meshes import obj_text
 from sgbot.sim.objects import ObjectModel
-from sgbot.data.png import encode_png, read_png
-from sgbot.data.records import DEPTH_SCALE, ObjectRecord, SceneRecord, StateRecord, ViewRecord, dequantise_depth, quantise_depth
-from sgbot.base.version import __version__
 
 __all__ = ["FORMAT_VERSION", "STATES", "encode_scene", "commit_scene", "write_scene", "read_scene",
            "scene_is_complete", "record_of", "instance_points", "finalize", "write_manifest_stub",

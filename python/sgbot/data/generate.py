@@ -26,19 +26,20 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 
 from sgbot.base import vocab
+from sgbot.base.transforms import pose_matrix
 from sgbot.graph import SceneGraph, TableSpec, commonsense_graph, label_graph, satisfied
 from sgbot.graph.edit import set_relation
+from sgbot.scene.table import DEFAULT_TABLE
 from sgbot.sim.camera import Camera, Frame, add_noise, table_cameras
 from sgbot.sim.objects import DEFAULT_INSTANCES_PER_CLASS, ObjectLibrary, ObjectModel
 from sgbot.sim.scene import TABLE_NODE, Scene
-from sgbot.scene.table import DEFAULT_TABLE
-from sgbot.base.transforms import pose_matrix
 
 __all__ = ["GenerationConfig", "GeneratedState", "GeneratedScene", "sample_classes", "generate_scene", "make_library",
            "scene_name", "split_of", "MAX_SCENE_TRIES", "MAX_GOAL_TRIES", "OTHER_CLASSES"]
@@ -145,7 +146,7 @@ class GenerationConfig:
         return d
 
     @classmethod
-    def from_dict(cls, d: Mapping[str, Any]) -> "GenerationConfig":
+    def from_dict(cls, d: Mapping[str, Any]) -> GenerationConfig:
         unknown = set(d) - set(cls.__dataclass_fields__)
         if unknown:
             raise ValueError(f"config: unknown keys {sorted(unknown)}")

@@ -4,8 +4,6 @@ of one view, and the scene graph drawn."""
 
 from __future__ import annotations
 
-from sgbot.base.files import atomic_savefig
-
 import os
 from pathlib import Path
 from typing import Any
@@ -13,6 +11,7 @@ from typing import Any
 import numpy as np
 
 from sgbot.base import vocab
+from sgbot.base.files import atomic_savefig
 from sgbot.data.records import SceneRecord
 
 __all__ = ["scene_sheet", "seg_colours", "neighbour_graph"]

@@ -20,11 +20,42 @@ Importing this package loads numpy only; shapely, scipy and matplotlib load when
 
 from __future__ import annotations
 
-from sgbot.evaluation.metrics import IOU_THRESHOLDS, ConstraintResult, ObjectOutcome, PoseErrors, constraint_accuracy, evaluate_object, evaluate_scene, final_pose_errors, relative_pose_errors, rotation_error, symmetric_rotation_error, translation_error
-from sgbot.evaluation.results import FidelityRecord, LoadedResults, ObjectResult, SceneResult, load_results, load_scene_result, result_path, save_fidelity, save_scene_result
-from sgbot.evaluation.runner import BenchmarkSummary, run_benchmark, scene_result_from_run, scene_seed
-from sgbot.evaluation.evaluate import METHODS, EvaluationRun, EvaluationSettings, MethodUnavailable, evaluate_dataset_scene, evaluate_record, run_evaluation
+from sgbot.evaluation.evaluate import (
+    METHODS,
+    EvaluationRun,
+    EvaluationSettings,
+    MethodUnavailable,
+    evaluate_dataset_scene,
+    evaluate_record,
+    run_evaluation,
+)
+from sgbot.evaluation.metrics import (
+    IOU_THRESHOLDS,
+    ConstraintResult,
+    ObjectOutcome,
+    PoseErrors,
+    constraint_accuracy,
+    evaluate_object,
+    evaluate_scene,
+    final_pose_errors,
+    relative_pose_errors,
+    rotation_error,
+    symmetric_rotation_error,
+    translation_error,
+)
 from sgbot.evaluation.replay import WorldMismatch, record_models, record_observation, record_world
+from sgbot.evaluation.results import (
+    FidelityRecord,
+    LoadedResults,
+    ObjectResult,
+    SceneResult,
+    load_results,
+    load_scene_result,
+    result_path,
+    save_fidelity,
+    save_scene_result,
+)
+from sgbot.evaluation.runner import BenchmarkSummary, run_benchmark, scene_result_from_run, scene_seed
 
 __all__ = [
     "IOU_THRESHOLDS", "ConstraintResult", "ObjectOutcome", "PoseErrors", "constraint_accuracy", "evaluate_object", "evaluate_scene", "final_pose_errors",

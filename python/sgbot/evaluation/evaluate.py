@@ -48,9 +48,10 @@ import math
 import os
 import sys
 import time
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -165,7 +166,7 @@ class _torch_threads:
     def __init__(self, n: int) -> None:
         self.n, self.old = int(n), None
 
-    def __enter__(self) -> "_torch_threads":
+    def __enter__(self) -> _torch_threads:
         torch = sys.modules.get("torch")
         if torch is not None:
             self.old = torch.get_num_threads()
@@ -182,8 +183,8 @@ def _imaginer(settings: EvaluationSettings) -> Any:
     key = ("imaginer", settings.method, settings.weights)
     if key not in _SOURCES:
         try:
-            from sgbot.imagine.imaginer import Imaginer, WEIGHT_FILES, shipped_weights_dir
             from sgbot.imagine.checkpoints import CheckpointError
+            from sgbot.imagine.imaginer import WEIGHT_FILES, Imaginer, shipped_weights_dir
         except ImportError as exc:  # pragma: no cover - ships with the package
             raise MethodUnavailable(f"method {settings.method!r}: the imagination module cannot be imported "
                                     f"({exc})") from None
@@ -333,8 +334,8 @@ def scene_images(record: Any, world: Any, folder: str | os.PathLike[str], method
     objects that stay on the table in the true goal (obstacles are drawn in neither), from
     :func:`image_camera`, with shadows and without sensor noise.  ``world`` is changed (the other
     objects are moved out of view).  Returns ``{"final": path, "goal": path}``."""
-    from sgbot.data.png import encode_png
     from sgbot.base.files import atomic_write_bytes
+    from sgbot.data.png import encode_png
     from sgbot.evaluation.replay import record_world
 
     keep = [n for n, on in record.goal.on_table.items() if on]
@@ -369,10 +370,10 @@ def evaluate_record(record: Any, settings: EvaluationSettings, *, seed: int = 0,
         MethodUnavailable: the method's weights are missing. ValueError: anything else wrong
         with the scene (the benchmark runner records it as an error).
     """
+    from sgbot.evaluation.replay import record_observation, record_world
+    from sgbot.evaluation.runner import scene_result_from_run
     from sgbot.execute.loop import ExecutionConfig
     from sgbot.pipeline import RunResult, SGBot
-    from sgbot.evaluation.runner import scene_result_from_run
-    from sgbot.evaluation.replay import record_observation, record_world
 
     if not isinstance(settings, EvaluationSettings):
         raise ValueError(f"settings: expected EvaluationSettings, got {type(settings).__name__}")

@@ -25,9 +25,10 @@ from __future__ import annotations
 import math
 import os
 import warnings
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterable, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -322,7 +323,7 @@ class FidResult:
                 "weights": self.weights, "images": list(self.images)}
 
     @classmethod
-    def from_dict(cls, d: Mapping[str, Any], *, where: str = "fid") -> "FidResult":
+    def from_dict(cls, d: Mapping[str, Any], *, where: str = "fid") -> FidResult:
         if not isinstance(d, Mapping):
             raise ValueError(f"{where}: expected an object, got {type(d).__name__}")
         status = d.get("status")

@@ -59,27 +59,30 @@ for ``z``.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any, Iterable, Mapping
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from sgbot.base import vocab
-from sgbot.scene.boxes import SYMMETRY_KINDS
-from sgbot.scene.boxes import as_rotation
-from sgbot.scene.boxes import as_vector3
-from sgbot.scene.boxes import box_from_pose
-from sgbot.scene.boxes import box_iom
-from sgbot.scene.boxes import box_iou
-from sgbot.scene.boxes import symmetry_of
-from sgbot.scene.boxes import as_box
-from sgbot.scene.boxes import as_pose
+from sgbot.scene.boxes import (
+    SYMMETRY_KINDS,
+    as_box,
+    as_pose,
+    as_rotation,
+    as_vector3,
+    box_from_pose,
+    box_iom,
+    box_iou,
+    symmetry_of,
+)
 
 if TYPE_CHECKING:  # pragma: no cover
+    from sgbot.evaluation.results import ObjectResult, SceneResult
     from sgbot.graph.core import SceneGraph
     from sgbot.graph.relations import RelationTests
     from sgbot.scene.table import TableSpec
-    from sgbot.evaluation.results import ObjectResult, SceneResult
 
 __all__ = [
     "IOU_THRESHOLDS",
@@ -240,11 +243,11 @@ class ConstraintResult:
 
 
 def constraint_accuracy(
-    graph: "SceneGraph",
+    graph: SceneGraph,
     boxes: Mapping[int, Any],
     *,
-    table: "TableSpec | None" = None,
-    tests: "RelationTests | None" = None,
+    table: TableSpec | None = None,
+    tests: RelationTests | None = None,
 ) -> ConstraintResult:
     """How many edges of the goal ``graph`` hold on the final ``boxes`` ({node: box}), judged with
     :func:`sgbot.graph.satisfied` (the authors' relation tests).
@@ -317,7 +320,7 @@ class ObjectOutcome:
     moved: bool | None = None
 
 
-def evaluate_object(o: ObjectOutcome) -> "ObjectResult":
+def evaluate_object(o: ObjectOutcome) -> ObjectResult:
     """Every per-object metric of one :class:`ObjectOutcome` (see the module docstring); success
     at the paper's thresholds :data:`IOU_THRESHOLDS`."""
     from sgbot.evaluation.results import ObjectResult
@@ -353,8 +356,8 @@ def evaluate_scene(
     method: str,
     objects: Iterable[ObjectOutcome],
     *,
-    goal_graph: "SceneGraph | None" = None,
-    table: "TableSpec | None" = None,
+    goal_graph: SceneGraph | None = None,
+    table: TableSpec | None = None,
     removed: Iterable[int] = (),
     moves: int | None = None,
     timings: Mapping[str, float] | None = None,
@@ -364,7 +367,7 @@ def evaluate_scene(
     status: str = "ok",
     error: str | None = None,
     extra: Mapping[str, Any] | None = None,
-) -> "SceneResult":
+) -> SceneResult:
     """One scene's :class:`~sgbot.evaluation.results.SceneResult` from plain arrays.
 
     Args:

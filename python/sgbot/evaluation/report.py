@@ -22,9 +22,10 @@ from __future__ import annotations
 
 import math
 import os
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterable, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -115,7 +116,7 @@ class MethodSummary:
 
 
 def _layout_fd(scenes: Sequence[SceneResult]) -> tuple[float | None, str]:
-    from sgbot.evaluation.fidelity import LAYOUT_FEATURES, layout_descriptors, frechet_distance_features
+    from sgbot.evaluation.fidelity import LAYOUT_FEATURES, frechet_distance_features, layout_descriptors
 
     fa, fb = [], []
     for s in scenes:
@@ -200,8 +201,8 @@ def per_class(scenes: Sequence[SceneResult]) -> dict[str, dict[str, dict[str, fl
     for s in scenes:
         for o in s.objects:
             out.setdefault(s.method, {}).setdefault(o.cls, {}).setdefault("_objs", []).append(o)  # type: ignore[union-attr]
-    for m, by_cls in out.items():
-        for c, d in by_cls.items():
+    for _m, by_cls in out.items():
+        for _c, d in by_cls.items():
             objs = d.pop("_objs")  # type: ignore[assignment]
             d["n"] = len(objs)  # type: ignore[arg-type]
             for k in ("t_f", "R_f", "R_f_sym", "iou", "success_25"):

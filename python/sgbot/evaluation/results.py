@@ -51,9 +51,10 @@ import json
 import math
 import os
 import re
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 
@@ -161,7 +162,7 @@ class ObjectResult:
         }
 
     @classmethod
-    def from_dict(cls, d: Mapping[str, Any], *, where: str = "object") -> "ObjectResult":
+    def from_dict(cls, d: Mapping[str, Any], *, where: str = "object") -> ObjectResult:
         from sgbot.base import vocab
 
         if not isinstance(d, Mapping):
@@ -241,7 +242,7 @@ class SceneResult:
         return _compact_lists(json.dumps(self.to_dict(), indent=1)) + "\n"
 
     @classmethod
-    def from_dict(cls, d: Mapping[str, Any], *, where: str = "result") -> "SceneResult":
+    def from_dict(cls, d: Mapping[str, Any], *, where: str = "result") -> SceneResult:
         if not isinstance(d, Mapping):
             raise ValueError(f"{where}: expected a JSON object, got {type(d).__name__}")
         if d.get("schema") != SCENE_SCHEMA:
@@ -305,7 +306,7 @@ class FidelityRecord:
                 "fid_clip": None if self.fid_clip is None else self.fid_clip.to_dict()}
 
     @classmethod
-    def from_dict(cls, d: Mapping[str, Any], *, where: str = "fidelity") -> "FidelityRecord":
+    def from_dict(cls, d: Mapping[str, Any], *, where: str = "fidelity") -> FidelityRecord:
         from sgbot.evaluation.fidelity import FidResult
 
         if d.get("schema") != FIDELITY_SCHEMA or d.get("version") != SCHEMA_VERSION:

@@ -58,15 +58,16 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Iterable, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
 from sgbot.base import vocab
+from sgbot.observe.observation import Observation, observe
 from sgbot.scene.goal import GoalScene
 from sgbot.scene.table import TableSpec
-from sgbot.observe.observation import Observation, observe
 
 __all__ = [
     "ExecutionConfig", "ParkingArea", "Verdict", "Decision", "StepRecord", "ExecutionResult", "ObjectStatus",
@@ -116,7 +117,7 @@ class ParkingArea:
 
     @classmethod
     def beside(cls, table: TableSpec, *, gap: float = 0.02, depth: float = 0.6, spacing: float = 0.27,
-               rows: int = 3) -> "ParkingArea":
+               rows: int = 3) -> ParkingArea:
         """A shelf ``depth`` metres deep along x, ``gap`` metres right of the table, as wide as the
         table, its top level with the table top; ``rows`` slots along y."""
         xmin = table.xmax + gap
@@ -486,11 +487,11 @@ class SimWorld:
     @classmethod
     def from_state(cls, models: Mapping[int, Any], poses: Mapping[int, np.ndarray], cameras: Sequence[Any], *,
                    table: TableSpec | None = None, settle_steps: int = 120, cache_dir: str | None = None,
-                   **kwargs: Any) -> "SimWorld":
+                   **kwargs: Any) -> SimWorld:
         """A world with ``models[node]`` at ``poses[node]`` (``T_world_object``), settled for at most
         ``settle_steps`` steps. ``kwargs`` go to the constructor."""
-        from sgbot.sim.scene import Scene
         from sgbot.scene.table import DEFAULT_TABLE
+        from sgbot.sim.scene import Scene
 
         scene = Scene(table or DEFAULT_TABLE, cache_dir=cache_dir)
         try:
@@ -506,7 +507,7 @@ class SimWorld:
         return cls(scene, cameras, **kwargs)
 
     @classmethod
-    def from_generated(cls, generated: Any, state: str = "initial", **kwargs: Any) -> "SimWorld":
+    def from_generated(cls, generated: Any, state: str = "initial", **kwargs: Any) -> SimWorld:
         """The world of a :class:`~sgbot.data.generate.GeneratedScene` in its ``initial`` (or
         ``goal``) state, observed by the scene's cameras. Pass ``table=`` when the scene was
         generated on another table than the default; other ``kwargs`` go to :meth:`from_state`."""
@@ -559,7 +560,7 @@ class SimWorld:
     def close(self) -> None:
         self.scene.close()
 
-    def __enter__(self) -> "SimWorld":
+    def __enter__(self) -> SimWorld:
         return self
 
     def __exit__(self, *exc: Any) -> None:

@@ -20,13 +20,42 @@ from __future__ import annotations
 from typing import Any
 
 from sgbot.graph.core import ROOT_ID, Edge, GraphError, GraphTensors, Issue, Node, SceneGraph
-from sgbot.graph.edit import EditOp, EditResult, apply_edits, conflicting_edges, load_patch, parse_patch, parse_phrase, resolve_node, set_relation
-from sgbot.graph.relations import GEOMETRIC_RELATIONS, EdgeCheck, RelationTests, SatisfactionReport, holding_relations, label_graph, label_relations, relation_holds, satisfied
-from sgbot.scene.boxes import as_box, world_aabb
-from sgbot.scene.table import TableSpec
-from sgbot.graph.io import dumps, graph_from_dict, graph_to_dict, load_graph, load_graphs, loads, save_graph, save_graphs
+from sgbot.graph.edit import (
+    EditOp,
+    EditResult,
+    apply_edits,
+    conflicting_edges,
+    load_patch,
+    parse_patch,
+    parse_phrase,
+    resolve_node,
+    set_relation,
+)
+from sgbot.graph.io import (
+    dumps,
+    graph_from_dict,
+    graph_to_dict,
+    load_graph,
+    load_graphs,
+    loads,
+    save_graph,
+    save_graphs,
+)
+from sgbot.graph.relations import (
+    GEOMETRIC_RELATIONS,
+    EdgeCheck,
+    RelationTests,
+    SatisfactionReport,
+    holding_relations,
+    label_graph,
+    label_relations,
+    relation_holds,
+    satisfied,
+)
 from sgbot.graph.rules import CommonsenseRules, commonsense_graph, default_rules
 from sgbot.graph.validate import ValidationReport, validate, validate_document
+from sgbot.scene.boxes import as_box, world_aabb
+from sgbot.scene.table import TableSpec
 
 __all__ = [
     "ROOT_ID", "Edge", "GraphError", "GraphTensors", "Issue", "Node", "SceneGraph",

@@ -16,8 +16,9 @@ from __future__ import annotations
 
 import copy as _copy
 import json
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Iterable, Iterator, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -427,7 +428,7 @@ class SceneGraph:
         self._edges.remove(edge)
         return edge
 
-    def copy(self) -> "SceneGraph":
+    def copy(self) -> SceneGraph:
         """A deep copy."""
         g = SceneGraph.__new__(SceneGraph)
         g._nodes = dict(self._nodes)
@@ -438,7 +439,7 @@ class SceneGraph:
         g.extra = _copy.deepcopy(self.extra)
         return g
 
-    def subgraph(self, node_ids: Iterable[int]) -> "SceneGraph":
+    def subgraph(self, node_ids: Iterable[int]) -> SceneGraph:
         """The graph induced by ``node_ids`` (edges among them only)."""
         keep = set(node_ids)
         for i in keep:
@@ -466,7 +467,7 @@ class SceneGraph:
 
     __hash__ = None  # type: ignore[assignment]
 
-    def same_structure(self, other: "SceneGraph") -> bool:
+    def same_structure(self, other: SceneGraph) -> bool:
         """True when both graphs have the same nodes (id and class) and the same edge set,
         ignoring order, attributes, ``scene_id`` and metadata."""
         return self.classes == other.classes and set(self._edges) == set(other._edges)
@@ -485,7 +486,7 @@ class SceneGraph:
         return graph_to_dict(self)
 
     @classmethod
-    def from_dict(cls, data: Mapping[str, Any]) -> "SceneGraph":
+    def from_dict(cls, data: Mapping[str, Any]) -> SceneGraph:
         from sgbot.graph.io import graph_from_dict
 
         return graph_from_dict(data)
@@ -496,12 +497,12 @@ class SceneGraph:
         return dumps(self, indent=indent)
 
     @classmethod
-    def from_json(cls, text: str) -> "SceneGraph":
+    def from_json(cls, text: str) -> SceneGraph:
         from sgbot.graph.io import loads
 
         return loads(text)
 
-    def to_tensors(self, *, add_root: bool = True) -> "GraphTensors":
+    def to_tensors(self, *, add_root: bool = True) -> GraphTensors:
         """Arrays a graph network needs; see :class:`GraphTensors`."""
         return GraphTensors.from_graph(self, add_root=add_root)
 
@@ -513,7 +514,7 @@ class SceneGraph:
         node_ids: Any | None = None,
         *,
         scene_id: str | None = None,
-    ) -> "SceneGraph":
+    ) -> SceneGraph:
         """Inverse of :meth:`to_tensors`; see :meth:`GraphTensors.to_graph`."""
         return GraphTensors.make(classes, triples, node_ids).to_graph(scene_id=scene_id)
 
@@ -548,7 +549,7 @@ class GraphTensors:
         return np.ascontiguousarray(self.triples[:, 1])
 
     @classmethod
-    def from_graph(cls, graph: SceneGraph, *, add_root: bool = True) -> "GraphTensors":
+    def from_graph(cls, graph: SceneGraph, *, add_root: bool = True) -> GraphTensors:
         ids = graph.node_ids
         index = {nid: i for i, nid in enumerate(ids)}
         classes = [vocab.class_id(graph.node(i).cls) for i in ids]
@@ -567,7 +568,7 @@ class GraphTensors:
         )
 
     @classmethod
-    def make(cls, classes: Any, triples: Any, node_ids: Any | None = None) -> "GraphTensors":
+    def make(cls, classes: Any, triples: Any, node_ids: Any | None = None) -> GraphTensors:
         """Build from array-likes (numpy or torch tensors), checking shapes and ranges.
 
         ``classes`` is ``(N,)``; ``triples`` is ``(E, 3)`` ``[s, rel, o]`` with indices into the

@@ -11,13 +11,13 @@ from __future__ import annotations
 
 import math
 import os
-from pathlib import Path
-from typing import Any, Mapping
+from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 
 from sgbot.base import vocab
-from sgbot.graph.core import Edge, SceneGraph
+from sgbot.graph.core import SceneGraph
 
 __all__ = ["draw_graph", "draw_layout", "RELATION_COLOURS"]
 
@@ -56,8 +56,8 @@ def _text_colour(hex_colour: str) -> str:
 
 
 def _spatial_positions(graph: SceneGraph) -> dict[int, np.ndarray]:
-    from sgbot.scene.table import TableSpec
     from sgbot.graph.solver import solve_layout
+    from sgbot.scene.table import TableSpec
 
     objs = [n.id for n in graph.nodes if n.cls != vocab.SUPPORT_CLASS]
     keep = {"left", "right", "front", "behind", "close by"}
@@ -214,7 +214,7 @@ def _spread_labels(labels: list[list[Any]], nodes: list[np.ndarray], rounds: int
 
     def clash(k: int, p: np.ndarray) -> float:
         cost = 0.0
-        for j, other in enumerate(labels):
+        for j, _other in enumerate(labels):
             if j != k:
                 q = cands[j][choice[j]]
                 ov = np.clip(2 * half - np.abs(p - q), 0, None)

@@ -40,9 +40,10 @@ from __future__ import annotations
 import json
 import os
 import re
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterable, Mapping
+from typing import Any
 
 from sgbot.base import vocab
 from sgbot.graph.core import Edge, SceneGraph

@@ -20,14 +20,14 @@ that disagrees with its id is an error.
 
 from __future__ import annotations
 
-from sgbot.base import files as _atomic
-
 import json
 import os
 import re
+from collections.abc import Iterable, Mapping
 from pathlib import Path
-from typing import Any, Iterable, Mapping
+from typing import Any
 
+from sgbot.base import files as _atomic
 from sgbot.base import vocab
 from sgbot.graph.core import Edge, GraphError, Issue, Node, SceneGraph
 

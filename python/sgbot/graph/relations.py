@@ -30,16 +30,16 @@ The thresholds live in :class:`RelationTests`.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
-from typing import Any, Iterable, Mapping
+from typing import Any
 
 import numpy as np
 
 from sgbot.base import vocab
 from sgbot.graph.core import Edge, SceneGraph
+from sgbot.scene.boxes import as_box, world_aabb
 from sgbot.scene.table import TableSpec
-from sgbot.scene.boxes import as_box
-from sgbot.scene.boxes import world_aabb
 
 __all__ = [
     "RelationTests",

@@ -25,11 +25,12 @@ from __future__ import annotations
 
 import json
 import os
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 from types import MappingProxyType
-from typing import Any, Mapping, Sequence
+from typing import Any
 
 from sgbot.base import vocab
 from sgbot.graph.core import Edge, GraphError, Issue, SceneGraph
@@ -80,12 +81,12 @@ class CommonsenseRules:
 
     # ------------------------------------------------------------------ loading
     @classmethod
-    def default(cls) -> "CommonsenseRules":
+    def default(cls) -> CommonsenseRules:
         """The shipped table (``sgbot/graph/rules.json``)."""
         return default_rules()
 
     @classmethod
-    def load(cls, path: str | os.PathLike[str]) -> "CommonsenseRules":
+    def load(cls, path: str | os.PathLike[str]) -> CommonsenseRules:
         """Load a table from a JSON file; ``"extends": "default"`` merges over the shipped one."""
         p = Path(path)
         try:
@@ -97,7 +98,7 @@ class CommonsenseRules:
         return cls.from_dict(data, where=str(p))
 
     @classmethod
-    def from_dict(cls, data: Mapping[str, Any], *, where: str = "rules") -> "CommonsenseRules":
+    def from_dict(cls, data: Mapping[str, Any], *, where: str = "rules") -> CommonsenseRules:
         """Check and build a table; ``GraphError`` lists every problem with its location."""
         if not isinstance(data, Mapping):
             raise ValueError(f"{where}: expected a JSON object, got {type(data).__name__}")
@@ -321,7 +322,7 @@ class CommonsenseRules:
             items = list(enumerate(classes))
         norm: list[tuple[int, str]] = []
         problems: list[str] = []
-        for i, (nid, c) in enumerate(items):
+        for _i, (nid, c) in enumerate(items):
             try:
                 cn = vocab.normalise_class(c, argument=f"classes[{nid!r}]")
                 if cn == vocab.SCENE_CLASS:

@@ -44,17 +44,18 @@ viewer), ``yaw`` in radians about +z.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 
 from sgbot.base import vocab
 from sgbot.graph.core import Edge, SceneGraph
 from sgbot.graph.relations import DEFAULT_TESTS, RelationTests, SatisfactionReport, satisfied
+from sgbot.graph.validate import validate
 from sgbot.scene.boxes import world_aabb
 from sgbot.scene.table import TableSpec
-from sgbot.graph.validate import validate
 
 __all__ = ["Pose2D", "UnsatisfiedEdge", "Layout", "solve_layout", "choose_anchor"]
 
@@ -75,7 +76,7 @@ class Pose2D:
     yaw: float = 0.0
 
     @classmethod
-    def coerce(cls, value: Any, argument: str = "pose") -> "Pose2D":
+    def coerce(cls, value: Any, argument: str = "pose") -> Pose2D:
         if isinstance(value, Pose2D):
             return value
         try:
@@ -408,10 +409,16 @@ def solve_layout(
             r = e.name
             if r in vocab.RELATION_AXIS:
                 k, s = vocab.RELATION_AXIS[r]
-                oa.append(a); ob.append(b); ok_.append(k); os_.append(s); oc.append(H[b, k] + margin)
+                oa.append(a)
+                ob.append(b)
+                ok_.append(k)
+                os_.append(s)
+                oc.append(H[b, k] + margin)
                 spt.append(H[a, k] + H[b, k] + float(gen.uniform(gap[0], gap[1])))
                 if level[e.subject] == level[e.object]:
-                    al_a.append(a); al_b.append(b); al_k.append(1 - k)
+                    al_a.append(a)
+                    al_b.append(b)
+                    al_k.append(1 - k)
                     al_off.append(float(gen.normal(0.0, align_jitter)) if align_jitter > 0 else 0.0)
             elif r == "close by":
                 T = math.hypot(2 * H[b, 0], 2 * H[b, 1]) / 2 + tests.close_by_margin - margin
@@ -420,9 +427,13 @@ def solve_layout(
                     static[e] = (f"the centres of {graph.label(e.subject)} and {graph.label(e.object)} differ by "
                                  f"{abs(dz):.3f} m in height, more than the close-by limit {T + margin:.3f} m")
                     continue
-                ca.append(a); cb.append(b); cT.append(T); cdz.append(dz)
+                ca.append(a)
+                cb.append(b)
+                cT.append(T)
+                cdz.append(dz)
             elif r == "symmetrical to":
-                sa.append(a); sb.append(b)
+                sa.append(a)
+                sb.append(b)
         pa = [idx[i] for i in ids if i in parent]
         pb = [idx[parent[i][0]] for i in ids if i in parent]
         plim = np.array([[max(H[b, k] - min(margin, H[b, k] / 2), 0.0) for k in (0, 1)] for b in pb]).reshape(-1, 2)
@@ -453,8 +464,10 @@ def solve_layout(
                 if level[ids[x]] != level[ids[y]]:
                     continue
                 gp = close_pairs.get(frozenset((x, y)), g_gap)
-                qa.append(x); qb.append(y)
-                qgx.append(H[x, 0] + H[y, 0] + gp); qgy.append(H[x, 1] + H[y, 1] + gp)
+                qa.append(x)
+                qb.append(y)
+                qgx.append(H[x, 0] + H[y, 0] + gp)
+                qgy.append(H[x, 1] + H[y, 1] + gp)
 
         A = lambda v, dt=np.float64: np.asarray(v, dtype=dt)  # noqa: E731
         oa_, ob_, ok2, os2, oc2, spt2 = A(oa, np.int64), A(ob, np.int64), A(ok_, np.int64), A(os_), A(oc), A(spt)
@@ -668,7 +681,10 @@ def solve_layout(
     for e in active:
         if e.name in vocab.RELATION_AXIS and e.subject in idx and e.object in idx:
             k, sg = vocab.RELATION_AXIS[e.name]
-            r_a.append(idx[e.subject]); r_b.append(idx[e.object]); r_k.append(k); r_s.append(sg)
+            r_a.append(idx[e.subject])
+            r_b.append(idx[e.object])
+            r_k.append(k)
+            r_s.append(sg)
     room = _room(graph, ids, idx, r_a, r_b, r_k, r_s, H, lo, hi, margin, anchor_id, apose)
     unsat: list[UnsatisfiedEdge] = []
     for c_ in sat.checks:

@@ -23,8 +23,9 @@ warnings:
 from __future__ import annotations
 
 from collections import defaultdict, deque
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Iterable, Mapping, Sequence
+from typing import Any
 
 from sgbot.base import vocab
 from sgbot.graph.core import Edge, GraphError, Issue, SceneGraph

@@ -42,14 +42,15 @@ from __future__ import annotations
 import math
 import os
 import time
+from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
-from typing import Any, Iterable, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
 from sgbot.base import vocab
-from sgbot.scene.goal import GoalObject, GoalScene
 from sgbot.graph.validate import check_graph_against_observation
+from sgbot.scene.goal import GoalObject, GoalScene
 
 __all__ = [
     "Imaginer",
@@ -284,8 +285,8 @@ def satisfy_graph(boxes: Mapping[int, Any], graph: Any, table: Any, *, anchor: i
         not hold), ``overlaps_before``/``overlaps_after``, ``applied`` and ``moved_cm``
         ``{node: distance}`` for the boxes that moved, or ``skipped`` with the reason.
     """
-    from sgbot.scene.boxes import footprint_overlaps
     from sgbot.graph import satisfied, solve_layout
+    from sgbot.scene.boxes import footprint_overlaps
 
     out = {n: _box(b, f"boxes[{n}]").copy() for n, b in boxes.items()}
     cls_of = graph.classes
@@ -428,7 +429,7 @@ class Imaginer:
             raise ValueError("models: a prior encoder (B) is needed unless dummy=True")
 
     @classmethod
-    def from_models(cls, shape: Any, graph: Any, prior: Any = None, *, seed: int = 0, **kwargs: Any) -> "Imaginer":
+    def from_models(cls, shape: Any, graph: Any, prior: Any = None, *, seed: int = 0, **kwargs: Any) -> Imaginer:
         """An imaginer of in-memory models (A, the graph model, B; e.g. fresh tiny ones in tests)."""
         dummy = not graph.config.use_prior
         return cls(None, dummy=dummy, seed=seed, _models={"shape": shape, "graph": graph, "prior": prior}, **kwargs)
@@ -467,8 +468,8 @@ class Imaginer:
 
         from sgbot.graph import choose_anchor
         from sgbot.imagine.nets.atlasnet import normalise_partial, resample_points
-        from sgbot.imagine.train.data import stable_seed
         from sgbot.imagine.nets.graph2box import GraphBatch
+        from sgbot.imagine.train.data import stable_seed
 
         t0 = time.perf_counter()
         seed = self.seed if seed is None else int(seed)

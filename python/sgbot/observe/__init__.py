@@ -10,7 +10,13 @@ Any object with ``segment(frame) -> {node: (mask, cls)}`` is a :class:`Segmenter
 
 from __future__ import annotations
 
-from sgbot.observe.observation import ObjectObservation, Observation, box_from_points, min_area_rectangle, observe
+from sgbot.observe.observation import (
+           ObjectObservation,
+           Observation,
+           box_from_points,
+           min_area_rectangle,
+           observe,
+)
 from sgbot.observe.segmenters import GroundTruthSegmenter, Segmenter
 
 __all__ = ["Segmenter", "GroundTruthSegmenter", "ObjectObservation", "Observation", "observe",

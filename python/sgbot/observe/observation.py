@@ -22,13 +22,14 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
-from sgbot.scene.table import TableSpec
 from sgbot.observe.segmenters import Segmenter
+from sgbot.scene.table import TableSpec
 
 __all__ = ["ObjectObservation", "Observation", "observe", "box_from_points", "min_area_rectangle"]
 
@@ -256,7 +257,7 @@ def observe(frames: Sequence[Any] | Any, segmenter: Segmenter, *, table: TableSp
                                       erode_pixels=int(erode_pixels)) if erode_pixels else {}
         full = None
         full = geometry.backproject(depth, frame.K, T_world_camera=T, depth_range=depth_range, labels=labels)
-        for node, (mask, cls) in masks.items():
+        for node, (_mask, cls) in masks.items():
             pts = full.get(node)
             if erode_pixels:
                 kept = eroded.get(node)

@@ -7,10 +7,12 @@ format); 6 entries mean yaw 0 (the authors' *param6*). Every stage uses these: t
 """
 
 from __future__ import annotations
-from typing import Any
+
+import math
 from collections.abc import Mapping
 from types import MappingProxyType
-import math
+from typing import Any
+
 import numpy as np
 
 from sgbot.base import vocab

@@ -12,8 +12,9 @@ centre in the world frame (metres) and the rotation about world +z (radians), as
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 

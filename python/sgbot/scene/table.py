@@ -1,11 +1,14 @@
 """sgbot.scene.table."""
 
 from __future__ import annotations
-from typing import Any
+
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass
-import math
+from typing import Any
+
 import numpy as np
+
 from sgbot.scene.boxes import world_aabb
 
 __all__ = ["TableSpec", "DEFAULT_TABLE"]
@@ -86,7 +89,7 @@ class TableSpec:
                 ("length", "width", "height", "cx", "cy", "margin", "thickness")}
 
     @classmethod
-    def from_dict(cls, data: Mapping[str, Any]) -> "TableSpec":
+    def from_dict(cls, data: Mapping[str, Any]) -> TableSpec:
         unknown = set(data) - set(cls.__dataclass_fields__)
         if unknown:
             raise ValueError(f"table: unknown keys {sorted(unknown)}")

@@ -19,8 +19,9 @@ Conventions:
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -96,7 +97,7 @@ class Camera:
         }
 
     @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> "Camera":
+    def from_dict(cls, d: dict[str, Any]) -> Camera:
         return cls(int(d["width"]), int(d["height"]), float(d["fov_y"]), tuple(d["eye"]), tuple(d["target"]),
                    tuple(d.get("up", (0.0, 0.0, 1.0))), float(d.get("near", 0.01)), float(d.get("far", 10.0)))
 
@@ -177,7 +178,7 @@ class FixedCamera:
     __hash__ = None  # type: ignore[assignment]
 
 
-def camera_from_dict(d: dict[str, Any]) -> "Camera | FixedCamera":
+def camera_from_dict(d: dict[str, Any]) -> Camera | FixedCamera:
     """The camera of a JSON record: a look-at :class:`Camera` (``eye``/``target`` given) or a
     :class:`FixedCamera` (``K`` and ``T_world_camera`` only)."""
     if not isinstance(d, dict):
@@ -239,7 +240,7 @@ class Frame:
     rgb: np.ndarray
     depth: np.ndarray
     seg: np.ndarray
-    camera: "Camera | FixedCamera"
+    camera: Camera | FixedCamera
 
     @property
     def K(self) -> np.ndarray:

@@ -17,9 +17,10 @@ from __future__ import annotations
 import hashlib
 import io
 import os
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterable, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -48,15 +49,15 @@ class MeshData:
     vertices: np.ndarray
     faces: np.ndarray
 
-    def transformed(self, T: np.ndarray) -> "MeshData":
+    def transformed(self, T: np.ndarray) -> MeshData:
         """The mesh with ``T`` (4x4) applied to its vertices."""
         v = self.vertices @ T[:3, :3].T + T[:3, 3]
         return MeshData(v, self.faces)
 
-    def translated(self, t: Sequence[float]) -> "MeshData":
+    def translated(self, t: Sequence[float]) -> MeshData:
         return MeshData(self.vertices + np.asarray(t, dtype=np.float64), self.faces)
 
-    def scaled(self, s: Sequence[float] | float) -> "MeshData":
+    def scaled(self, s: Sequence[float] | float) -> MeshData:
         return MeshData(self.vertices * np.asarray(s, dtype=np.float64), self.faces)
 
     @property

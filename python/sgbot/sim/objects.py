@@ -24,15 +24,27 @@ Dynamics (mass kg, lateral friction, restitution) are the authors' per-class tab
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from types import MappingProxyType
-from typing import Any, Callable, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
 from sgbot.base import vocab
-from sgbot.sim.meshes import (MeshData, box_mesh, concatenate, convex_mesh, extrude, is_watertight, lathe, offset_inwards,
-                     sample_surface, shell_profile, tube)
+from sgbot.sim.meshes import (
+    MeshData,
+    box_mesh,
+    concatenate,
+    convex_mesh,
+    extrude,
+    is_watertight,
+    lathe,
+    offset_inwards,
+    sample_surface,
+    shell_profile,
+    tube,
+)
 
 __all__ = [
     "Physics",

@@ -19,20 +19,18 @@ from __future__ import annotations
 
 import hashlib
 import math
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterable, Sequence
+from typing import Any
 
 import numpy as np
 
-from sgbot.scene.table import TableSpec
+from sgbot.base.transforms import pose_matrix, quaternion_xyzw, rotation_from_quaternion, yaw_of
+from sgbot.scene.table import DEFAULT_TABLE, TableSpec
 from sgbot.sim.camera import Camera, Frame
 from sgbot.sim.meshes import obj_text, volume_centroid
 from sgbot.sim.objects import ObjectModel
-from sgbot.scene.table import DEFAULT_TABLE
-from sgbot.base.transforms import pose_matrix, yaw_of
-from sgbot.base.transforms import quaternion_xyzw
-from sgbot.base.transforms import rotation_from_quaternion
 
 __all__ = ["TABLE_NODE", "SceneObject", "SettleResult", "PlacementReport", "Scene",]
 
@@ -140,7 +138,7 @@ class Scene:
                 pass
             self.client = -1
 
-    def __enter__(self) -> "Scene":
+    def __enter__(self) -> Scene:
         return self
 
     def __exit__(self, *exc: Any) -> None:

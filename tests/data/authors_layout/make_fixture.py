@@ -16,13 +16,13 @@ from pathlib import Path
 
 import numpy as np
 
+from sgbot.base.transforms import pose_matrix
 from sgbot.data.exr import encode_exr
 from sgbot.data.png import encode_png
 from sgbot.sim.camera import FixedCamera, look_at
 from sgbot.sim.meshes import box_mesh, lathe, shell_profile
-from sgbot.sim.objects import ObjectModel, PHYSICS
+from sgbot.sim.objects import PHYSICS, ObjectModel
 from sgbot.sim.scene import Scene
-from sgbot.base.transforms import pose_matrix
 
 HERE = Path(__file__).resolve().parent
 W, H = 32, 24

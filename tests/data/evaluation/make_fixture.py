@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sgbot.evaluation import ObjectOutcome, evaluate_scene, save_fidelity, save_scene_result, result_path
+from sgbot.evaluation import ObjectOutcome, evaluate_scene, result_path, save_fidelity, save_scene_result
 from sgbot.evaluation.fidelity import FidResult, chamfer_distance, scene_cloud
 from sgbot.evaluation.results import FidelityRecord, SceneResult
 from sgbot.graph import SceneGraph

@@ -30,8 +30,9 @@ from an explicit ``torch.Generator`` or ``numpy.random.Generator``.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass
-from typing import Any, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 import torch
@@ -99,7 +100,7 @@ class AtlasConfig:
         return d
 
     @classmethod
-    def from_dict(cls, d: Mapping[str, Any]) -> "AtlasConfig":
+    def from_dict(cls, d: Mapping[str, Any]) -> AtlasConfig:
         unknown = set(d) - set(cls.__dataclass_fields__)
         if unknown:
             raise ValueError(f"AtlasConfig: unknown keys {sorted(unknown)}")

@@ -44,8 +44,9 @@ deviation of each entry, and of alpha and beta, are fitted on the training data 
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass
-from typing import Any, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 import torch
@@ -150,7 +151,7 @@ class GraphConfig:
         return asdict(self)
 
     @classmethod
-    def from_dict(cls, d: Mapping[str, Any]) -> "GraphConfig":
+    def from_dict(cls, d: Mapping[str, Any]) -> GraphConfig:
         unknown = set(d) - set(cls.__dataclass_fields__)
         if unknown:
             raise ValueError(f"GraphConfig: unknown keys {sorted(unknown)}")
@@ -270,7 +271,7 @@ class GraphBatch:
         return int(self.graph_index.max().item()) + 1 if self.graph_index.numel() else 0
 
     @classmethod
-    def collate(cls, samples: Sequence[Mapping[str, np.ndarray]]) -> "GraphBatch":
+    def collate(cls, samples: Sequence[Mapping[str, np.ndarray]]) -> GraphBatch:
         """Join samples (mappings with the attribute names above, numpy arrays, one graph each)."""
         if not samples:
             raise ValueError("samples: expected at least one graph")

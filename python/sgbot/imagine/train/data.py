@@ -30,10 +30,11 @@ from __future__ import annotations
 import hashlib
 import math
 import os
+from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Sequence as _SequenceABC
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from collections.abc import Sequence as _SequenceABC
-from typing import Any, Iterable, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -291,7 +292,7 @@ class PartialSet:
         return [i for i, e in enumerate(self.entries) if fused is None or (e[2] == -1) == fused]
 
     @classmethod
-    def build(cls, items: Iterable[tuple[tuple[str, int, int], np.ndarray]]) -> "PartialSet":
+    def build(cls, items: Iterable[tuple[tuple[str, int, int], np.ndarray]]) -> PartialSet:
         entries, chunks, offsets = [], [], [0]
         for key, pts in items:
             entries.append((str(key[0]), int(key[1]), int(key[2])))
@@ -301,9 +302,9 @@ class PartialSet:
         return cls(entries, pts, np.asarray(offsets))
 
     def save(self, path: str | os.PathLike[str], *, key: str) -> None:
-        from sgbot.imagine.checkpoints import _atomic_bytes
-
         import io
+
+        from sgbot.imagine.checkpoints import _atomic_bytes
 
         buf = io.BytesIO()
         np.savez(buf, points=self.points, offsets=self.offsets,
@@ -314,7 +315,7 @@ class PartialSet:
         _atomic_bytes(buf.getvalue(), Path(path))
 
     @classmethod
-    def load(cls, path: str | os.PathLike[str], *, key: str) -> "PartialSet | None":
+    def load(cls, path: str | os.PathLike[str], *, key: str) -> PartialSet | None:
         """The saved set, or ``None`` when absent, unreadable or made from other data (``key``)."""
         p = Path(path)
         if not p.is_file():

@@ -26,8 +26,9 @@ from __future__ import annotations
 import json
 import math
 import time
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
-from typing import Any, Callable, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -82,10 +83,10 @@ def _eval_shape(out: Path, records: Sequence[Any], *, novel_per_class: int, seed
                 log: Callable[[str], None]) -> dict[str, Any]:
     import torch
 
-    from sgbot.sim.objects import LIBRARY_CLASSES, make_object
-    from sgbot.imagine.nets.atlasnet import chamfer_distance, normalise_canonical, resample_points
     from sgbot.imagine.checkpoints import load_atlas
+    from sgbot.imagine.nets.atlasnet import chamfer_distance, normalise_canonical, resample_points
     from sgbot.imagine.train.data import canonical_instances, stable_seed
+    from sgbot.sim.objects import LIBRARY_CLASSES, make_object
 
     A, header = load_atlas(out / "atlas_shape.ckpt", "atlas-shape")
     if getattr(A, "inference_part", None) is not None:
@@ -148,10 +149,15 @@ def evaluate(data: str | Path | None, out: str | Path, *, train_records: Sequenc
 
     from sgbot.graph import satisfied
     from sgbot.graph.edit import set_relation
-    from sgbot.scene.boxes import box_iou
     from sgbot.imagine.imaginer import Imaginer
-    from sgbot.imagine.nets.atlasnet import chamfer_distance, normalise_canonical, normalise_partial, resample_points
+    from sgbot.imagine.nets.atlasnet import (
+        chamfer_distance,
+        normalise_canonical,
+        normalise_partial,
+        resample_points,
+    )
     from sgbot.imagine.train.data import load_records, manifest_table, stable_seed, table_of
+    from sgbot.scene.boxes import box_iou
 
     say = log or (lambda _m: None)
     out = Path(out)
@@ -228,7 +234,7 @@ def evaluate(data: str | Path | None, out: str | Path, *, train_records: Sequenc
                 "sgbot-raw": Imaginer(out / "weights", seed=seed, fixups=raw),
                 "dummy-raw": Imaginer(out / "weights", dummy=True, seed=seed, fixups=raw)}
     for name, im in variants.items():
-        ious, centre, size, yaw_err, acc, shape_cd, ms = [], [], [], [], [], [], []
+        ious, centre, size, yaw_err, shape_cd, ms = [], [], [], [], [], []
         n_edges = n_sat = 0
         ov_hit = ov_pairs = ov_true = 0
         var_edges = var_sat = 0

@@ -22,17 +22,40 @@ from __future__ import annotations
 
 import json
 import time
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any, Callable, Mapping, Sequence
+from typing import Any
 
-
-from sgbot.imagine.nets.atlasnet import AtlasConfig
 from sgbot.base.version import code_version
-from sgbot.imagine.checkpoints import CheckpointError, export_inference, hash_json, load_atlas, load_checkpoint
-from sgbot.imagine.train.data import PartialSet, PartialSettings, canonical_instances, collect_partials, graph_sample, manifest_table, records_hash, table_of
+from sgbot.imagine.checkpoints import (
+    CheckpointError,
+    export_inference,
+    hash_json,
+    load_atlas,
+    load_checkpoint,
+)
+from sgbot.imagine.nets.atlasnet import AtlasConfig
 from sgbot.imagine.nets.graph2box import GraphConfig
-from sgbot.imagine.train.training import GRAPH_TRAIN, PRIOR_TRAIN, SHAPE_TRAIN, TrainConfig, encode_clouds, train_atlas, train_graph
+from sgbot.imagine.train.data import (
+    PartialSet,
+    PartialSettings,
+    canonical_instances,
+    collect_partials,
+    graph_sample,
+    manifest_table,
+    records_hash,
+    table_of,
+)
+from sgbot.imagine.train.training import (
+    GRAPH_TRAIN,
+    PRIOR_TRAIN,
+    SHAPE_TRAIN,
+    TrainConfig,
+    encode_clouds,
+    train_atlas,
+    train_graph,
+)
 
 __all__ = ["Recipe", "STAGES", "CHECKPOINTS", "run_recipe", "DEFAULT_SHAPE", "DEFAULT_PRIOR", "DEFAULT_GRAPH"]
 
@@ -60,7 +83,7 @@ class Recipe:
     graph_train: TrainConfig = GRAPH_TRAIN
     partial: PartialSettings = field(default_factory=PartialSettings)
 
-    def with_epochs(self, atlas: int | None = None, prior: int | None = None, graph: int | None = None) -> "Recipe":
+    def with_epochs(self, atlas: int | None = None, prior: int | None = None, graph: int | None = None) -> Recipe:
         """A copy with other epoch counts (the lr decay epoch scaled along)."""
         def scaled(t: TrainConfig, e: int | None) -> TrainConfig:
             if e is None:
@@ -122,7 +145,7 @@ class _Runner:
         self.jobs, self.threads = jobs, threads
         self.pool: Any = None
 
-    def __enter__(self) -> "_Runner":
+    def __enter__(self) -> _Runner:
         if self.jobs > 1:
             import multiprocessing as mp
             from concurrent.futures import ProcessPoolExecutor

@@ -18,17 +18,25 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any, Callable, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 import torch
 
-from sgbot.imagine.nets.atlasnet import AtlasConfig, AtlasNet, chamfer_distance, normalise_canonical, normalise_partial, resample_points
 from sgbot.imagine.checkpoints import CheckpointError, hint, load_checkpoint, save_checkpoint
-from sgbot.imagine.train.data import stable_seed
+from sgbot.imagine.nets.atlasnet import (
+    AtlasConfig,
+    AtlasNet,
+    chamfer_distance,
+    normalise_canonical,
+    normalise_partial,
+    resample_points,
+)
 from sgbot.imagine.nets.graph2box import Graph2Box, GraphBatch, GraphConfig, mirror_sample
+from sgbot.imagine.train.data import stable_seed
 
 __all__ = [
     "TrainConfig",
