@@ -26,11 +26,18 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--data", required=True, help="dataset folder (sgbot dataset generate)")
     ap.add_argument("--split", default="test")
-    ap.add_argument("--objects", type=int, default=8, help="time scenes with at least this many observed objects")
+    ap.add_argument(
+        "--objects", type=int, default=8, help="time scenes with at least this many observed objects"
+    )
     ap.add_argument("--passes", type=int, default=3)
     ap.add_argument("--threads", type=int, default=1, help="torch threads")
-    ap.add_argument("--weights", action="append", default=None, metavar="DIR",
-                    help="imagination weights folder (default: the shipped ones); repeat to time several in turn")
+    ap.add_argument(
+        "--weights",
+        action="append",
+        default=None,
+        metavar="DIR",
+        help="imagination weights folder (default: the shipped ones); repeat to time several in turn",
+    )
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
 
@@ -78,11 +85,15 @@ def _time(im, items, args, repair_s: list) -> None:
             repair.append(repair_s[0] * 1e3)
             if p == 0:
                 r = gs.meta["fixups"]["satisfy_graph"]
-                print(f"{scene}: edges broken {r['broken_before']} -> {r['broken_after']}, overlaps "
-                      f"{r['overlaps_before']} -> {r['overlaps_after']}, {total[-1]:.1f} ms (repair {repair[-1]:.1f})")
-    print(f"{len(items)} scenes with >= {args.objects} objects, {args.passes} passes, {args.threads} torch thread(s): "
-          f"imagine median {np.median(total):.1f} ms, satisfy_graph median {np.median(repair):.1f} ms, "
-          f"the rest {np.median(np.array(total) - np.array(repair)):.1f} ms")
+                print(
+                    f"{scene}: edges broken {r['broken_before']} -> {r['broken_after']}, overlaps "
+                    f"{r['overlaps_before']} -> {r['overlaps_after']}, {total[-1]:.1f} ms (repair {repair[-1]:.1f})"
+                )
+    print(
+        f"{len(items)} scenes with >= {args.objects} objects, {args.passes} passes, {args.threads} torch thread(s): "
+        f"imagine median {np.median(total):.1f} ms, satisfy_graph median {np.median(repair):.1f} ms, "
+        f"the rest {np.median(np.array(total) - np.array(repair)):.1f} ms"
+    )
 
 
 if __name__ == "__main__":

@@ -88,7 +88,9 @@ json.dump(out, sys.stdout)
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--open3d-python", default=None)
     parser.add_argument("--rounds", type=int, default=3, help="times the whole set is measured (default 3)")
     args = parser.parse_args()
@@ -124,17 +126,31 @@ def measure_round(args) -> list:
     ours = timeit(lambda: sgbot.backproject(depth, K))
     rows.append(("backproject 640x480", ours, {"numpy": timeit(lambda: numpy_backproject_all(depth, K))}))
     ours = timeit(lambda: sgbot.backproject(depth, K, labels=labels))
-    rows.append(("backproject 640x480 + split", ours, {"numpy": timeit(lambda: numpy_backproject(depth, labels, K))}))
-    rows.append(("backproject 640x480 + split + erode 1 px", timeit(
-        lambda: sgbot.backproject(depth, K, labels=labels, erode_pixels=1)), {}))
+    rows.append(
+        ("backproject 640x480 + split", ours, {"numpy": timeit(lambda: numpy_backproject(depth, labels, K))})
+    )
+    rows.append(
+        (
+            "backproject 640x480 + split + erode 1 px",
+            timeit(lambda: sgbot.backproject(depth, K, labels=labels, erode_pixels=1)),
+            {},
+        )
+    )
 
     points = rng.uniform(0, 1, (300_000, 3))
     ours = timeit(lambda: sgbot.voxel_downsample(points, 0.01), repeat=5)
-    rows.append(("voxel_downsample 300k points, 1 cm", ours,
-                 {"numpy": timeit(lambda: numpy_voxel(points, 0.01), repeat=3)}))
+    rows.append(
+        (
+            "voxel_downsample 300k points, 1 cm",
+            ours,
+            {"numpy": timeit(lambda: numpy_voxel(points, 0.01), repeat=3)},
+        )
+    )
 
     # Occupancy for one step: 2,048 goal points against 8 objects' clouds, sigma = 1 cm, projected.
-    others = [rng.normal(scale=0.03, size=(1000, 3)) + [0.15 * (j % 4) - 0.2, 0.2 * (j // 4), 0.0] for j in range(8)]
+    others = [
+        rng.normal(scale=0.03, size=(1000, 3)) + [0.15 * (j % 4) - 0.2, 0.2 * (j // 4), 0.0] for j in range(8)
+    ]
     goal = rng.normal(scale=0.04, size=(2048, 3)) + [0.05, 0.1, 0.0]
     ours = timeit(lambda: sgbot.check_occupancy(goal, others, sigma=0.01), repeat=200)
     reference = {}
@@ -178,7 +194,9 @@ def measure_round(args) -> list:
         a = fcl.CollisionObject(shape, fcl.Transform())
         b = fcl.CollisionObject(shape, fcl.Transform(np.eye(3), [0.08, 0, 0]))
         request = fcl.CollisionRequest()
-        reference["python-fcl"] = timeit(lambda: fcl.collide(a, b, request, fcl.CollisionResult()), repeat=2000)
+        reference["python-fcl"] = timeit(
+            lambda: fcl.collide(a, b, request, fcl.CollisionResult()), repeat=2000
+        )
     except ImportError:
         pass
     rows.append(("convex hull collide (overlapping)", ours, reference))
@@ -187,7 +205,9 @@ def measure_round(args) -> list:
         with tempfile.TemporaryDirectory() as tmp:
             path = f"{tmp}/data.npz"
             np.savez(path, points=points, depth=depth, K=K, labels=labels)
-            proc = subprocess.run([args.open3d_python, "-c", OPEN3D_SNIPPET, path], capture_output=True, text=True)
+            proc = subprocess.run(
+                [args.open3d_python, "-c", OPEN3D_SNIPPET, path], capture_output=True, text=True
+            )
         if proc.returncode == 0:
             o3d_times = json.loads(proc.stdout)
             by_name = {name: reference for name, _, reference in rows}

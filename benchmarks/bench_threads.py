@@ -43,12 +43,18 @@ def measure(sets, args, machine: str) -> None:
                             errors.append(add_s(res.T, c.T_true, c.model))
             best = times.min(axis=2).mean(axis=1) * 1e3
             mean = times.mean(axis=2).mean(axis=1) * 1e3
-            row = {"machine": machine, "cases": name, "refine_top": top,
-                   "ms_1_thread": round(float(best[0]), 2), "ms_2_thread": round(float(best[1]), 2),
-                   "speedup": round(float(best[0] / best[1]), 2),
-                   "mean_ms_1_thread": round(float(mean[0]), 2), "mean_ms_2_thread": round(float(mean[1]), 2),
-                   "mean_speedup": round(float(mean[0] / mean[1]), 2),
-                   "success": round(float(np.mean(np.array(errors) < 0.01)), 3)}
+            row = {
+                "machine": machine,
+                "cases": name,
+                "refine_top": top,
+                "ms_1_thread": round(float(best[0]), 2),
+                "ms_2_thread": round(float(best[1]), 2),
+                "speedup": round(float(best[0] / best[1]), 2),
+                "mean_ms_1_thread": round(float(mean[0]), 2),
+                "mean_ms_2_thread": round(float(mean[1]), 2),
+                "mean_speedup": round(float(mean[0] / mean[1]), 2),
+                "success": round(float(np.mean(np.array(errors) < 0.01)), 3),
+            }
             print(json.dumps(row), flush=True)
         # The ceiling for this machine: independent matches, one per thread (match_batch), need no
         # sharing at all, so their 2-thread gain is what the two cores give to any work.
@@ -60,10 +66,19 @@ def measure(sets, args, machine: str) -> None:
                 sgbot.match_batch(Ps, Qs, num_threads=threads)
                 times[k, r] = (time.perf_counter() - t0) / len(cases)
         best, mean = times.min(axis=1) * 1e3, times.mean(axis=1) * 1e3
-        print(json.dumps({"machine": machine, "cases": name, "match_batch_ms_1_thread": round(float(best[0]), 2),
-                          "match_batch_ms_2_thread": round(float(best[1]), 2),
-                          "batch_speedup": round(float(best[0] / best[1]), 2),
-                          "mean_batch_speedup": round(float(mean[0] / mean[1]), 2)}), flush=True)
+        print(
+            json.dumps(
+                {
+                    "machine": machine,
+                    "cases": name,
+                    "match_batch_ms_1_thread": round(float(best[0]), 2),
+                    "match_batch_ms_2_thread": round(float(best[1]), 2),
+                    "batch_speedup": round(float(best[0] / best[1]), 2),
+                    "mean_batch_speedup": round(float(mean[0] / mean[1]), 2),
+                }
+            ),
+            flush=True,
+        )
 
 
 def main() -> int:

@@ -29,10 +29,11 @@ def main() -> int:
         for R0 in seeds:
             init = np.eye(4)
             init[:3, :3], init[:3, 3] = R0, cQ - R0 @ cP
-            result = reg.registration_icp(source, target, d_max, init, reg.TransformationEstimationPointToPoint(),
-                                          criteria)
+            result = reg.registration_icp(
+                source, target, d_max, init, reg.TransformationEstimationPointToPoint(), criteria
+            )
             # The truncated score every tool is judged by, from Open3D's own fitness and inlier RMSE.
-            score = result.fitness * result.inlier_rmse ** 2 + (1.0 - result.fitness) * d_max ** 2
+            score = result.fitness * result.inlier_rmse**2 + (1.0 - result.fitness) * d_max**2
             if score < best:
                 best, best_T = score, np.asarray(result.transformation)
         out.append([time.perf_counter() - start, best_T.tolist()])

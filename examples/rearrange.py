@@ -22,16 +22,29 @@ from sgbot.pipeline import OracleGoalSource, SGBot
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--seed", type=int, default=3, help="scene seed")
-    parser.add_argument("--set", action="append", default=[], metavar="PHRASE",
-                        help='a goal-graph edit such as "fork right of plate" (repeatable)')
-    parser.add_argument("--oracle", action="store_true", help="use the scene's true goal instead of imagination (it ignores graph edits)")
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="PHRASE",
+        help='a goal-graph edit such as "fork right of plate" (repeatable)',
+    )
+    parser.add_argument(
+        "--oracle",
+        action="store_true",
+        help="use the scene's true goal instead of imagination (it ignores graph edits)",
+    )
     parser.add_argument("--out", type=Path, default=Path("out/rearrange"))
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
 
-    config = GenerationConfig(scenes=1, test=0, seed=args.seed, width=320, height=240, min_objects=4, max_objects=6)
+    config = GenerationConfig(
+        scenes=1, test=0, seed=args.seed, width=320, height=240, min_objects=4, max_objects=6
+    )
     scene = generate_scene(config, 0)
     world = SimWorld.from_generated(scene)
     bot = SGBot(goal_source=OracleGoalSource(scene) if args.oracle else None, seed=args.seed)

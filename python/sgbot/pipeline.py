@@ -27,8 +27,14 @@ from sgbot.execute.loop import ExecutionConfig, ExecutionResult, rearrange
 from sgbot.observe.observation import Observation, observe
 from sgbot.scene.goal import GoalObject, GoalScene
 
-__all__ = ["SGBot", "RunResult", "OracleGoalSource", "goalscene_from_state", "ImaginationUnavailable",
-           "TRAIN_COMMAND"]
+__all__ = [
+    "SGBot",
+    "RunResult",
+    "OracleGoalSource",
+    "goalscene_from_state",
+    "ImaginationUnavailable",
+    "TRAIN_COMMAND",
+]
 
 #: The command that trains the imagination weights (issue 5).
 TRAIN_COMMAND = "sgbot train all --data DIR"
@@ -52,8 +58,14 @@ def _canonical_points(obj: Any, count: int, rng: np.random.Generator) -> np.ndar
     return pts
 
 
-def goalscene_from_state(source: Any, models: Mapping[int, Any] | None = None, *, points: int = 2048,
-                         seed: int = 0, graph: Any = None) -> GoalScene:
+def goalscene_from_state(
+    source: Any,
+    models: Mapping[int, Any] | None = None,
+    *,
+    points: int = 2048,
+    seed: int = 0,
+    graph: Any = None,
+) -> GoalScene:
     """The true goal scene of a known goal state (source ``"oracle-goal"``).
 
     Args:
@@ -100,8 +112,13 @@ def goalscene_from_state(source: Any, models: Mapping[int, Any] | None = None, *
         T = np.asarray(state.poses[node], dtype=np.float64)
         Q = _canonical_points(m, points, rng) @ T[:3, :3].T + T[:3, 3]
         objects[int(node)] = GoalObject(int(node), m.cls, np.asarray(state.boxes[node], dtype=np.float64), Q)
-    return GoalScene(objects, tuple(removed), graph, "oracle-goal",
-                     {"scene_id": scene_id, "points": int(points), "seed": int(seed)})
+    return GoalScene(
+        objects,
+        tuple(removed),
+        graph,
+        "oracle-goal",
+        {"scene_id": scene_id, "points": int(points), "seed": int(seed)},
+    )
 
 
 class OracleGoalSource:
@@ -111,8 +128,9 @@ class OracleGoalSource:
     scene's own goal graph); it is checked to name the same objects when given.
     """
 
-    def __init__(self, source: Any, models: Mapping[int, Any] | None = None, *, points: int = 2048,
-                 seed: int = 0) -> None:
+    def __init__(
+        self, source: Any, models: Mapping[int, Any] | None = None, *, points: int = 2048, seed: int = 0
+    ) -> None:
         self.goal = goalscene_from_state(source, models, points=points, seed=seed)
 
     def __call__(self, observation: Observation, graph: Any = None) -> GoalScene:
@@ -120,8 +138,10 @@ class OracleGoalSource:
             ours = {n for n in self.goal.objects}
             theirs = {n for n in getattr(graph, "node_ids", []) if graph.node(n).cls != "support_table"}
             if theirs and not theirs <= ours | set(self.goal.removed):
-                raise ValueError(f"graph: nodes {sorted(theirs - ours)} are not objects of the oracle goal scene "
-                                 f"(objects {sorted(ours)})")
+                raise ValueError(
+                    f"graph: nodes {sorted(theirs - ours)} are not objects of the oracle goal scene "
+                    f"(objects {sorted(ours)})"
+                )
         return self.goal
 
 
@@ -163,15 +183,28 @@ class SGBot:
         table: the table top (default: the world's, or the default table).
     """
 
-    def __init__(self, imaginer: Any = None, *, segmenter: Any = None, executor: Any = "oracle",
-                 goal_source: Callable[[Observation, Any], GoalScene] | None = None, weights: Any = None,
-                 seed: int = 0, config: ExecutionConfig | None = None,
-                 observe_options: Mapping[str, Any] | None = None, table: Any = None) -> None:
+    def __init__(
+        self,
+        imaginer: Any = None,
+        *,
+        segmenter: Any = None,
+        executor: Any = "oracle",
+        goal_source: Callable[[Observation, Any], GoalScene] | None = None,
+        weights: Any = None,
+        seed: int = 0,
+        config: ExecutionConfig | None = None,
+        observe_options: Mapping[str, Any] | None = None,
+        table: Any = None,
+    ) -> None:
         if imaginer is not None and not hasattr(imaginer, "imagine"):
-            raise ValueError(f"imaginer: expected an object with imagine(observation, graph), "
-                             f"got {type(imaginer).__name__}")
+            raise ValueError(
+                f"imaginer: expected an object with imagine(observation, graph), "
+                f"got {type(imaginer).__name__}"
+            )
         if goal_source is not None and not callable(goal_source):
-            raise ValueError(f"goal_source: expected a callable (observation, graph) -> GoalScene, got {goal_source!r}")
+            raise ValueError(
+                f"goal_source: expected a callable (observation, graph) -> GoalScene, got {goal_source!r}"
+            )
         if isinstance(executor, str):
             from sgbot.execute.executors import make_executor
 
@@ -188,15 +221,19 @@ class SGBot:
 
     def __repr__(self) -> str:
         src = type(self.goal_source).__name__ if self.goal_source is not None else "imagination"
-        return f"SGBot(goal={src}, executor={getattr(self.executor, 'name', self.executor)!r}, seed={self.seed})"
+        return (
+            f"SGBot(goal={src}, executor={getattr(self.executor, 'name', self.executor)!r}, seed={self.seed})"
+        )
 
     # -- stages
     def observe(self, frames: Any, *, segmenter: Any = None) -> Observation:
         """Frames (one or the views of a state) -> :class:`~sgbot.observe.Observation`."""
         seg = segmenter if segmenter is not None else self.segmenter
         if seg is None:
-            raise ValueError("segmenter: SGBot needs a segmenter to observe frames (e.g. "
-                             "GroundTruthSegmenter({node: class})), or call run(world) with a SimWorld")
+            raise ValueError(
+                "segmenter: SGBot needs a segmenter to observe frames (e.g. "
+                "GroundTruthSegmenter({node: class})), or call run(world) with a SimWorld"
+            )
         return observe(frames, seg, table=self.table, **self.observe_options)
 
     def load_imaginer(self) -> Any:
@@ -210,7 +247,8 @@ class SGBot:
         except ImportError as exc:
             raise ImaginationUnavailable(
                 f"the learned imagination (sgbot.imagine.imaginer) is not available ({exc}); use an oracle goal source "
-                f"(SGBot(goal_source=OracleGoalSource(scene)), `sgbot demo --goal-source oracle`)") from None
+                f"(SGBot(goal_source=OracleGoalSource(scene)), `sgbot demo --goal-source oracle`)"
+            ) from None
         try:
             from sgbot.imagine.checkpoints import CheckpointError
         except ImportError:  # pragma: no cover - the models package ships with imagination
@@ -219,11 +257,15 @@ class SGBot:
             self.imaginer = Imaginer(weights=self.weights, seed=self.seed)
         except (FileNotFoundError, CheckpointError) as exc:
             missing = getattr(exc, "filename", None)
-            what = f"imagination weights not found ({missing})" if isinstance(exc, FileNotFoundError) \
+            what = (
+                f"imagination weights not found ({missing})"
+                if isinstance(exc, FileNotFoundError)
                 else "imagination weights cannot be used"
+            )
             raise ImaginationUnavailable(
                 f"{what}: {exc}. Train them with `{TRAIN_COMMAND}`, pass weights=PATH, or use an oracle goal "
-                f"source (SGBot(goal_source=OracleGoalSource(scene)), `sgbot demo --goal-source oracle`)") from None
+                f"source (SGBot(goal_source=OracleGoalSource(scene)), `sgbot demo --goal-source oracle`)"
+            ) from None
         return self.imaginer
 
     def imagine(self, observation: Observation, graph: Any = None) -> GoalScene:
@@ -239,11 +281,18 @@ class SGBot:
             raise ValueError(f"goal source: expected a GoalScene, got {type(goal).__name__}")
         return goal
 
-    def execute(self, world: Any, goal: GoalScene, *, observation: Observation | None = None,
-                image_camera: Any = None) -> ExecutionResult:
+    def execute(
+        self, world: Any, goal: GoalScene, *, observation: Observation | None = None, image_camera: Any = None
+    ) -> ExecutionResult:
         """Rearrange ``world`` towards ``goal`` (:func:`sgbot.execute.loop.rearrange`)."""
-        return rearrange(world, goal, executor=self.executor, config=self.config, observation=observation,
-                         image_camera=image_camera)
+        return rearrange(
+            world,
+            goal,
+            executor=self.executor,
+            config=self.config,
+            observation=observation,
+            image_camera=image_camera,
+        )
 
     def run(self, world: Any, graph: Any = None, *, image_camera: Any = None) -> RunResult:
         """The whole loop on a :class:`~sgbot.execute.loop.SimWorld`: observe, imagine, execute."""
@@ -257,5 +306,10 @@ class SGBot:
         t2 = time.perf_counter()
         result = self.execute(world, goal, observation=observation, image_camera=image_camera)
         t3 = time.perf_counter()
-        return RunResult(observation, goal.graph if graph is None else graph, goal, result,
-                         {"observe": t1 - t0, "imagine": t2 - t1, "execute": t3 - t2, "total": t3 - t0})
+        return RunResult(
+            observation,
+            goal.graph if graph is None else graph,
+            goal,
+            result,
+            {"observe": t1 - t0, "imagine": t2 - t1, "execute": t3 - t2, "total": t3 - t0},
+        )

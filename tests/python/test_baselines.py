@@ -92,7 +92,9 @@ def test_graph_placement_is_seeded_and_takes_a_graph(scenes):
     for n in a.objects:
         assert np.array_equal(a.objects[n].points, b.objects[n].points)
     c = GraphPlacement(seed=5)(obs)
-    assert any(not np.allclose(a.objects[n].box, c.objects[n].box) for n in a.objects if n != a.meta["anchor"])
+    assert any(
+        not np.allclose(a.objects[n].box, c.objects[n].box) for n in a.objects if n != a.meta["anchor"]
+    )
     given = GraphPlacement(seed=0)(obs, rec.goal_spec)
     assert given.graph is rec.goal_spec and given.meta["graph_source"] == "given"
     assert set(given.objects) == {n for n, cls in rec.goal_spec.classes.items() if cls != vocab.SUPPORT_CLASS}
@@ -163,8 +165,7 @@ def test_structformer_is_permutation_equivariant_and_ignores_padding():
 
 @pytest.fixture(scope="module")
 def samples(scenes):
-    return structformer_samples([r for _, r, _ in scenes], points=96,
-                                goal_sources=())
+    return structformer_samples([r for _, r, _ in scenes], points=96, goal_sources=())
 
 
 def test_structformer_samples_targets_follow_the_true_motion(scenes, samples):
@@ -175,7 +176,7 @@ def test_structformer_samples_targets_follow_the_true_motion(scenes, samples):
     assert int(samples.mask[s].sum()) == len(nodes)
     anchor = 3
     i = nodes.index(anchor)
-    assert samples.base[s, i, 7] == 1.0 and samples.base[s, :len(nodes), 7].sum() == 1.0
+    assert samples.base[s, i, 7] == 1.0 and samples.base[s, : len(nodes), 7].sum() == 1.0
     # the plate stays: its turn is ~0 and its target is its own observed place
     assert abs(samples.delta[s, i]) < 0.05 and np.abs(samples.target_xy[s, i]).max() < 0.02
     assert samples.order[s, i] == 0  # a plate: no rotation target
@@ -186,8 +187,18 @@ def test_structformer_samples_targets_follow_the_true_motion(scenes, samples):
 
 
 def _fit(samples, steps: int, **kw):
-    tc = StructFormerTrainConfig(epochs=1000, batch_size=2, lr=3e-3, yaw_augment=0.0, flip=0.0, jitter=0.0,
-                                 val_fraction=0.0, goal_sources=(), seed=0, **kw)
+    tc = StructFormerTrainConfig(
+        epochs=1000,
+        batch_size=2,
+        lr=3e-3,
+        yaw_augment=0.0,
+        flip=0.0,
+        jitter=0.0,
+        val_fraction=0.0,
+        goal_sources=(),
+        seed=0,
+        **kw,
+    )
     return train_structformer(samples, config=TINY, train=tc, max_steps=steps)
 
 
@@ -205,15 +216,22 @@ def test_structformer_training_reduces_the_loss(samples):
 
 def test_structformer_save_load_round_trip_and_goal_source(tmp_path, samples, scenes):
     model, info = _fit(samples, 5, rotation_weight=0.5)
-    path = save_structformer(tmp_path / "m" / "sf.pt", model, train=StructFormerTrainConfig(rotation_weight=0.5),
-                             info=info, data={"dataset": "in-memory"})
+    path = save_structformer(
+        tmp_path / "m" / "sf.pt",
+        model,
+        train=StructFormerTrainConfig(rotation_weight=0.5),
+        info=info,
+        data={"dataset": "in-memory"},
+    )
     loaded, header = load_structformer(path)
     assert header["config"] == TINY.to_dict() and header["train"]["rotation_weight"] == 0.5
     assert len(header["history"]) == 5 and header["data"] == {"dataset": "in-memory"}
     b = _batch(samples, np.arange(len(samples)), TINY, None, None)
     with torch.no_grad():
-        assert torch.equal(model(b["clouds"], b["classes"], b["features"], b["mask"]),
-                           loaded(b["clouds"], b["classes"], b["features"], b["mask"]))
+        assert torch.equal(
+            model(b["clouds"], b["classes"], b["features"], b["mask"]),
+            loaded(b["clouds"], b["classes"], b["features"], b["mask"]),
+        )
     g, _, obs = scenes[0]
     src = StructFormerBaseline(path, seed=0)
     goal = src(obs)
@@ -253,11 +271,28 @@ def test_baseline_train_command(tmp_path):
     from sgbot.data.generate import GenerationConfig
 
     data = tmp_path / "ds"
-    generate_dataset(data, GenerationConfig(seed=3, scenes=3, test=1, width=96, height=72, instances=4, points=128),
-                     progress=False)
+    generate_dataset(
+        data,
+        GenerationConfig(seed=3, scenes=3, test=1, width=96, height=72, instances=4, points=128),
+        progress=False,
+    )
     out = tmp_path / "sf.pt"
-    argv = ["baseline-train", "structformer", "--data", str(data), "--out", str(out), "--size", "tiny",
-            "--epochs", "2", "--all-goals", "--threads", "1", "--no-progress"]
+    argv = [
+        "baseline-train",
+        "structformer",
+        "--data",
+        str(data),
+        "--out",
+        str(out),
+        "--size",
+        "tiny",
+        "--epochs",
+        "2",
+        "--all-goals",
+        "--threads",
+        "1",
+        "--no-progress",
+    ]
     assert main(argv) == 0
     _, header = load_structformer(out)
     assert header["summary"]["steps"] == 2 and header["data"]["goal_sources"] == []
@@ -322,7 +357,9 @@ def test_graph_placement_moves_an_anchor_at_the_table_edge_inwards(scenes):
     table = obs.table
     shift = np.array([table.xmax - (o.box[3] + o.box[0] / 2) - 0.005, 0.0, 0.0])  # 5 mm from the +x edge
     moved = replace(o, points=o.points + shift, box=o.box + np.r_[0, 0, 0, shift, 0])
-    others = {n: v for n, v in obs.objects.items() if n != anchor and v.box[3] > 0}  # keep the table free there
+    others = {
+        n: v for n, v in obs.objects.items() if n != anchor and v.box[3] > 0
+    }  # keep the table free there
     objects = {n: v for n, v in obs.objects.items() if n not in others}
     objects[anchor] = moved
     edge = Observation(objects, obs.frames, table, dict(obs.meta))
@@ -330,5 +367,8 @@ def test_graph_placement_moves_an_anchor_at_the_table_edge_inwards(scenes):
     assert goal.meta["anchor"] == anchor
     assert 0.0 < goal.meta["anchor_shift"] < 0.1
     b = goal.objects[anchor].box
-    assert math.isclose(b[3] + abs(math.cos(b[6])) * b[0] / 2 + abs(math.sin(b[6])) * b[1] / 2,
-                        table.xmax - table.margin, abs_tol=1e-9)
+    assert math.isclose(
+        b[3] + abs(math.cos(b[6])) * b[0] / 2 + abs(math.sin(b[6])) * b[1] / 2,
+        table.xmax - table.margin,
+        abs_tol=1e-9,
+    )

@@ -55,8 +55,9 @@ def test_empty_clouds_where_points_are_needed(call):
         CALLS[call](np.zeros((0, 3)))
 
 
-@pytest.mark.parametrize("call", ["voxel_downsample", "remove_statistical_outliers", "KDTree", "KDTree.query",
-                                  "nearest_distances"])
+@pytest.mark.parametrize(
+    "call", ["voxel_downsample", "remove_statistical_outliers", "KDTree", "KDTree.query", "nearest_distances"]
+)
 def test_empty_clouds_give_documented_empty_results(call):
     CALLS[call](np.zeros((0, 3)))  # no error: empty in, empty (or +inf) out
 
@@ -65,25 +66,29 @@ def test_non_contiguous_and_fortran_arrays_are_accepted_and_equal():
     big = np.random.default_rng(1).uniform(size=(80, 6))
     strided = big[::2, ::2]
     assert not strided.flags.c_contiguous
-    np.testing.assert_array_equal(sgbot.voxel_downsample(strided, 0.2),
-                                  sgbot.voxel_downsample(np.ascontiguousarray(strided), 0.2))
+    np.testing.assert_array_equal(
+        sgbot.voxel_downsample(strided, 0.2), sgbot.voxel_downsample(np.ascontiguousarray(strided), 0.2)
+    )
     fortran = np.asfortranarray(GOOD)
     assert np.array_equal(sgbot.match(fortran, GOOD + 0.01).T, sgbot.match(GOOD, GOOD + 0.01).T)
     assert np.array_equal(sgbot.KDTree(GOOD).query(fortran)[1], sgbot.KDTree(GOOD).query(GOOD)[1])
 
 
-@pytest.mark.parametrize("kwargs, message", [
-    (dict(max_correspondence_distance=0.0), "max_correspondence_distance"),
-    (dict(max_correspondence_distance=np.nan), "max_correspondence_distance"),
-    (dict(max_iterations=0), "max_iterations"),
-    (dict(num_threads=-1), "num_threads"),
-    (dict(num_threads=1.5), "num_threads"),
-    (dict(coarse_points=-3), "coarse_points"),
-    (dict(coarse_distance_factor=0.5), "coarse_distance_factor"),
-    (dict(seeds="nope"), "seeds"),
-    (dict(seeds=np.zeros((2, 3, 3))), "seeds"),
-    (dict(T_init=np.ones((4, 4))), "T_init"),
-])
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        (dict(max_correspondence_distance=0.0), "max_correspondence_distance"),
+        (dict(max_correspondence_distance=np.nan), "max_correspondence_distance"),
+        (dict(max_iterations=0), "max_iterations"),
+        (dict(num_threads=-1), "num_threads"),
+        (dict(num_threads=1.5), "num_threads"),
+        (dict(coarse_points=-3), "coarse_points"),
+        (dict(coarse_distance_factor=0.5), "coarse_distance_factor"),
+        (dict(seeds="nope"), "seeds"),
+        (dict(seeds=np.zeros((2, 3, 3))), "seeds"),
+        (dict(T_init=np.ones((4, 4))), "T_init"),
+    ],
+)
 def test_match_options_are_checked(kwargs, message):
     with pytest.raises((ValueError, TypeError), match=message):
         sgbot.match(GOOD, GOOD, **kwargs)
@@ -120,7 +125,8 @@ def test_the_extension_itself_checks_strictly():
 
 
 arrays = st.sampled_from([np.float64, np.float32, np.int32, np.uint8, np.bool_, np.complex128]).flatmap(
-    lambda dtype: hnp.arrays(dtype, hnp.array_shapes(min_dims=1, max_dims=3, min_side=0, max_side=6)))
+    lambda dtype: hnp.arrays(dtype, hnp.array_shapes(min_dims=1, max_dims=3, min_side=0, max_side=6))
+)
 
 
 @settings(max_examples=150, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
@@ -133,9 +139,15 @@ def test_fuzz_never_crashes(value, call):
 
 
 @settings(max_examples=60, deadline=None, derandomize=True)
-@given(depth=hnp.arrays(np.float32, hnp.array_shapes(min_dims=2, max_dims=2, min_side=1, max_side=8),
-                        elements=st.floats(-1, 5, width=32) | st.just(np.float32(np.nan))),
-       erode=st.integers(0, 3), seed=st.integers(0, 3))
+@given(
+    depth=hnp.arrays(
+        np.float32,
+        hnp.array_shapes(min_dims=2, max_dims=2, min_side=1, max_side=8),
+        elements=st.floats(-1, 5, width=32) | st.just(np.float32(np.nan)),
+    ),
+    erode=st.integers(0, 3),
+    seed=st.integers(0, 3),
+)
 def test_fuzz_backproject(depth, erode, seed):
     labels = np.random.default_rng(seed).integers(-1, 3, size=depth.shape).astype(np.int32)
     K = np.array([[100.0, 0, depth.shape[1] / 2], [0, 100.0, depth.shape[0] / 2], [0, 0, 1]])

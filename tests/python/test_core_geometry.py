@@ -55,17 +55,20 @@ def test_backproject_empty_results():
     assert sgbot.backproject(np.zeros((8, 8), np.float32), K, labels=np.ones((8, 8), np.int32)) == {}
 
 
-@pytest.mark.parametrize("kwargs, message", [
-    (dict(K=np.zeros((3, 3))), "focal"),
-    (dict(K=np.eye(2)), r"shape \(3, 3\)"),
-    (dict(K=np.full((3, 3), np.nan)), "finite"),
-    (dict(depth_range=(1.0, 0.5)), "depth_range"),
-    (dict(depth_scale=-1.0), "depth_scale"),
-    (dict(T_world_camera=np.ones((4, 4))), "T_world_camera"),
-    (dict(labels=np.zeros((3, 3), np.int32)), "labels"),
-    (dict(labels=np.zeros((8, 8), np.float32)), "labels"),
-    (dict(erode_pixels=1), "labels"),
-])
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        (dict(K=np.zeros((3, 3))), "focal"),
+        (dict(K=np.eye(2)), r"shape \(3, 3\)"),
+        (dict(K=np.full((3, 3), np.nan)), "finite"),
+        (dict(depth_range=(1.0, 0.5)), "depth_range"),
+        (dict(depth_scale=-1.0), "depth_scale"),
+        (dict(T_world_camera=np.ones((4, 4))), "T_world_camera"),
+        (dict(labels=np.zeros((3, 3), np.int32)), "labels"),
+        (dict(labels=np.zeros((8, 8), np.float32)), "labels"),
+        (dict(erode_pixels=1), "labels"),
+    ],
+)
 def test_backproject_rejects_bad_input(kwargs, message):
     args = dict(depth=np.ones((8, 8), np.float32), K=K)
     args.update(kwargs)
@@ -73,8 +76,9 @@ def test_backproject_rejects_bad_input(kwargs, message):
         sgbot.backproject(**args)
 
 
-@pytest.mark.parametrize("depth", [np.ones((4,), np.float32), np.ones((0, 3), np.float32),
-                                   np.ones((4, 4), np.complex64)])
+@pytest.mark.parametrize(
+    "depth", [np.ones((4,), np.float32), np.ones((0, 3), np.float32), np.ones((4, 4), np.complex64)]
+)
 def test_backproject_rejects_bad_depth(depth):
     with pytest.raises((ValueError, TypeError), match="depth"):
         sgbot.backproject(depth, K)
@@ -91,7 +95,9 @@ def voxel_reference(points, size):
 
 def test_voxel_downsample_matches_numpy(rng):
     points = rng.uniform(-0.3, 0.3, (20000, 3))
-    np.testing.assert_allclose(sgbot.voxel_downsample(points, 0.02), voxel_reference(points, 0.02), atol=1e-12)
+    np.testing.assert_allclose(
+        sgbot.voxel_downsample(points, 0.02), voxel_reference(points, 0.02), atol=1e-12
+    )
 
 
 def test_voxel_downsample_is_deterministic_and_accepts_any_layout(rng):
@@ -99,7 +105,9 @@ def test_voxel_downsample_is_deterministic_and_accepts_any_layout(rng):
     a = sgbot.voxel_downsample(points, 0.1)
     assert np.array_equal(a, sgbot.voxel_downsample(np.asfortranarray(points), 0.1))
     single = points.astype(np.float32)  # float32 input is converted, not rejected
-    assert np.array_equal(sgbot.voxel_downsample(single, 0.1), sgbot.voxel_downsample(single.astype(np.float64), 0.1))
+    assert np.array_equal(
+        sgbot.voxel_downsample(single, 0.1), sgbot.voxel_downsample(single.astype(np.float64), 0.1)
+    )
     assert np.array_equal(a, sgbot.voxel_downsample(points, 0.1))
 
 

@@ -19,7 +19,9 @@ def test_recovers_yaw_and_shift_for_every_preset(yaw_cases, seeds):
 
 def test_recovers_arbitrary_rotations_with_the_open_grid(any_cases):
     # Arbitrary 3-D turns of a partial view need more seeds than the paper grid's 24 rotations.
-    recovered = [add_s(sgbot.match(c.P, c.Q, seeds="euler125_open").T, c.T_true, c.model) < 0.01 for c in any_cases]
+    recovered = [
+        add_s(sgbot.match(c.P, c.Q, seeds="euler125_open").T, c.T_true, c.model) < 0.01 for c in any_cases
+    ]
     assert np.mean(recovered) >= 0.75, recovered
 
 
@@ -30,7 +32,7 @@ def test_T_maps_P_onto_Q_by_the_documented_convention(yaw_cases):
     np.testing.assert_allclose(moved, result.apply(case.P))
     np.testing.assert_allclose(sgbot.transform_points(result.T, case.P), moved)
     distances, _ = sgbot.KDTree(case.Q).query(moved)
-    assert np.sqrt(np.mean(distances ** 2)) < 0.006  # on the goal cloud, metres
+    assert np.sqrt(np.mean(distances**2)) < 0.006  # on the goal cloud, metres
     assert result.T[3].tolist() == [0, 0, 0, 1]
     assert np.allclose(result.R @ result.R.T, np.eye(3))
     assert result.seeds_tried == 24  # the paper's 125 Euler triples hold 24 rotations

@@ -84,7 +84,8 @@ def test_occupancy_verdict(rng):
     assert not verdict.free and verdict.blocked_by == (1,) and np.isinf(verdict.distances[0])
     assert sgbot.check_occupancy(plate, [far, cup], sigma=0.005, projected=False).free
     assert sgbot.check_occupancy(plate, [far], sigma=0.005, max_distance=1.0).distances[0] == pytest.approx(
-        brute_cloud_distance(plate, far, True))
+        brute_cloud_distance(plate, far, True)
+    )
     with pytest.raises(TypeError, match="sequence"):
         sgbot.check_occupancy(plate, far)
 
@@ -109,8 +110,9 @@ def test_convex_hull_collisions_match_analytic_boxes(rng):
     assert cube.distance(I, cube, pose(0.13)) == pytest.approx(0.03, abs=1e-6)
     assert cube.distance(I, cube, pose(0.13, 0.14)) == pytest.approx(np.hypot(0.03, 0.04), abs=1e-6)
     assert cube.distance(I, cube, pose(0.05)) == 0.0
-    assert cube.distance(I, cube, pose(0.05 + 0.05 * np.sqrt(2) + 0.01, yaw=np.pi / 4)) == pytest.approx(0.01,
-                                                                                                       abs=1e-6)
+    assert cube.distance(I, cube, pose(0.05 + 0.05 * np.sqrt(2) + 0.01, yaw=np.pi / 4)) == pytest.approx(
+        0.01, abs=1e-6
+    )
     hits = cube.collide_many(I, [cube, cube], np.stack([pose(0.05), pose(0.5)]))
     assert hits.tolist() == [True, False]
 

@@ -59,7 +59,9 @@ def test_poses_remove_the_scale_and_move_to_the_box_centre(ds):
             world = obj.points @ T[:3, :3].T + T[:3, 3]
             p6 = name.param6[node]
             lo, hi = p6[3:] - p6[:3] / 2, p6[3:] + p6[:3] / 2
-            assert np.all(world >= lo - 1e-5) and np.all(world <= hi + 1e-5)  # the cloud lies in the authors' box
+            assert np.all(world >= lo - 1e-5) and np.all(
+                world <= hi + 1e-5
+            )  # the cloud lies in the authors' box
             np.testing.assert_allclose(world.min(0), lo, atol=3e-3)
             assert abs(name.boxes[node][6] - math.atan2(M[1, 0], M[0, 0])) < 1e-6
     assert rec.objects[2].points.shape == (5625, 3)
@@ -79,8 +81,9 @@ def test_views_back_project_onto_their_objects(ds):
                 vv, uu = np.nonzero(f.seg == node + 1)
                 assert len(uu) > 0, (st.name, v.index, node)
                 z = f.depth[vv, uu].astype(np.float64)
-                X = v.T_world_camera @ np.vstack([np.linalg.inv(v.K) @ np.stack([uu, vv, np.ones_like(uu)]) * z,
-                                                  np.ones(len(z))])
+                X = v.T_world_camera @ np.vstack(
+                    [np.linalg.inv(v.K) @ np.stack([uu, vv, np.ones_like(uu)]) * z, np.ones(len(z))]
+                )
                 p6 = st.param6[node]
                 inside = np.all(np.abs(X[:3].T - p6[3:]) <= p6[:3] / 2 + 1e-3, axis=1)
                 assert inside.mean() > 0.9, (st.name, v.index, node, inside.mean())
@@ -94,8 +97,11 @@ def test_exr_codec_matches_the_fixture_and_round_trips(tmp_path):
     assert set(np.unique(chans["R"]).tolist()) <= {0.0, 3.0, 6.0, 13.0}
     rng = np.random.default_rng(0)
     for comp in ("none", "zips", "zip"):
-        c = {"R": rng.random((17, 5)).astype(np.float32), "Y": rng.random((17, 5)).astype(np.float16),
-             "id": rng.integers(0, 99, (17, 5)).astype(np.uint32)}
+        c = {
+            "R": rng.random((17, 5)).astype(np.float32),
+            "Y": rng.random((17, 5)).astype(np.float16),
+            "id": rng.integers(0, 99, (17, 5)).astype(np.uint32),
+        }
         back = decode_exr(encode_exr(c, compression=comp))
         assert all(np.array_equal(back[k], c[k]) and back[k].dtype == c[k].dtype for k in c)
     with pytest.raises(ValueError, match="not an OpenEXR"):

@@ -14,8 +14,23 @@ from sgbot.data.generate import GenerationConfig
 from sgbot.graph import graph_from_dict
 
 CFG = GenerationConfig(seed=3, scenes=3, test=1, width=64, height=48, instances=4, points=128)
-CLI_SIZE = ["--scenes", "3", "--test", "1", "--seed", "3", "--width", "64", "--height", "48", "--instances", "4",
-            "--points", "128", "--quiet"]
+CLI_SIZE = [
+    "--scenes",
+    "3",
+    "--test",
+    "1",
+    "--seed",
+    "3",
+    "--width",
+    "64",
+    "--height",
+    "48",
+    "--instances",
+    "4",
+    "--points",
+    "128",
+    "--quiet",
+]
 
 
 def tree(root: Path) -> dict[str, bytes]:
@@ -137,13 +152,19 @@ def test_cli_generate_show_info(reference, tmp_path, capsys):
     assert "goal_view-1_rgb.png" in capsys.readouterr().out
 
 
-@pytest.mark.parametrize("argv, word", [
-    (["generate", "--out", "{tmp}/a", "--scenes", "-3", "--quiet"], "scenes"),
-    (["generate", "--out", "{tmp}/a", "--scenes", "3", "--test", "5", "--quiet"], "test"),
-    (["generate", "--out", "{tmp}/a", "--scenes", "3", "--test", "1", "--workers", "0", "--quiet"], "workers"),
-    (["generate", "--out", "{tmp}/f.txt/a", "--scenes", "3", "--test", "1", "--quiet"], "cannot write"),
-    (["show", "{tmp}", "0", "--out", "{tmp}/s.png"], "no manifest"),
-])
+@pytest.mark.parametrize(
+    "argv, word",
+    [
+        (["generate", "--out", "{tmp}/a", "--scenes", "-3", "--quiet"], "scenes"),
+        (["generate", "--out", "{tmp}/a", "--scenes", "3", "--test", "5", "--quiet"], "test"),
+        (
+            ["generate", "--out", "{tmp}/a", "--scenes", "3", "--test", "1", "--workers", "0", "--quiet"],
+            "workers",
+        ),
+        (["generate", "--out", "{tmp}/f.txt/a", "--scenes", "3", "--test", "1", "--quiet"], "cannot write"),
+        (["show", "{tmp}", "0", "--out", "{tmp}/s.png"], "no manifest"),
+    ],
+)
 def test_cli_bad_arguments_exit_2_with_a_message(argv, word, tmp_path, capsys):
     (tmp_path / "f.txt").write_text("x")
     code = main([a.replace("{tmp}", str(tmp_path)) for a in argv])
@@ -178,10 +199,18 @@ def test_sigkill_mid_run_then_resume_equals_uninterrupted(reference, tmp_path):
 
     _, files = reference
     out = tmp_path / "ds"
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(Path(__file__).resolve().parents[2] / "python"),
-                                                         os.environ.get("PYTHONPATH", "")])}
-    child = subprocess.Popen([sys.executable, "-m", "sgbot", "dataset", "generate", "--out", str(out), *CLI_SIZE],
-                             env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    env = {
+        **os.environ,
+        "PYTHONPATH": os.pathsep.join(
+            [str(Path(__file__).resolve().parents[2] / "python"), os.environ.get("PYTHONPATH", "")]
+        ),
+    }
+    child = subprocess.Popen(
+        [sys.executable, "-m", "sgbot", "dataset", "generate", "--out", str(out), *CLI_SIZE],
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     try:
         for _ in range(600):  # poll at most ~60 s for the first finished scene
             if (out / "scenes" / "scene_00000").is_dir() or child.poll() is not None:

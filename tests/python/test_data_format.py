@@ -21,8 +21,16 @@ def generated():
     return generate_scene(CFG, 2)
 
 
-@pytest.mark.parametrize("shape, dtype", [((5, 7, 3), np.uint8), ((6, 4), np.uint8), ((3, 9), np.uint16),
-                                          ((4, 4, 4), np.uint8), ((1, 1), np.uint16)])
+@pytest.mark.parametrize(
+    "shape, dtype",
+    [
+        ((5, 7, 3), np.uint8),
+        ((6, 4), np.uint8),
+        ((3, 9), np.uint16),
+        ((4, 4, 4), np.uint8),
+        ((1, 1), np.uint16),
+    ],
+)
 def test_png_round_trip_and_pillow_agrees(shape, dtype):
     rng = np.random.default_rng(0)
     a = rng.integers(0, np.iinfo(dtype).max + 1, shape, dtype=dtype)
@@ -86,7 +94,9 @@ def test_write_read_round_trip_equals_the_in_memory_record(generated, tmp_path):
         assert st.graph == gst.graph or st.graph.same_structure(gst.graph)
         assert len(st.views) == CFG.views
         for v, f in zip(st.views, gst.frames):
-            assert v.width == 80 and v.height == 60 and v.K.shape == (3, 3) and v.T_world_camera.shape == (4, 4)
+            assert (
+                v.width == 80 and v.height == 60 and v.K.shape == (3, 3) and v.T_world_camera.shape == (4, 4)
+            )
             np.testing.assert_array_equal(v.K, f.camera.K)
             assert v.rgb.dtype == np.uint8 and v.rgb.shape == (60, 80, 3) and np.array_equal(v.rgb, f.rgb)
             assert v.seg.dtype == np.int32 and np.array_equal(v.seg, f.seg)

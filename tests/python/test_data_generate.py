@@ -28,8 +28,10 @@ def test_same_seed_same_bytes_and_no_state_between_scenes(scenes):
     assert sorted(a) == sorted(b)
     assert all(a[k] == b[k] for k in a)
     other = generate_scene(GenerationConfig(**{**CFG.to_dict(), "table": CFG.table, "seed": 12}), 3)
-    assert encode_scene(other, points=CFG.points)[f"scenes/{other.scene_id}/scene.json"] != a[
-        f"scenes/{other.scene_id}/scene.json"]
+    assert (
+        encode_scene(other, points=CFG.points)[f"scenes/{other.scene_id}/scene.json"]
+        != a[f"scenes/{other.scene_id}/scene.json"]
+    )
 
 
 def test_pairing_rules_and_counts():
@@ -58,7 +60,11 @@ def test_goal_layouts_satisfy_their_goal_graph(scenes):
     for g in scenes:
         spec, labels = g.goal_spec, g.goal.graph
         assert g.goal_spec.meta.get("source") in ("commonsense", "variant")
-        missing = [str(e) for e in spec.edges if e.name != "none" and not labels.has_edge(e.subject, e.relation, e.object)]
+        missing = [
+            str(e)
+            for e in spec.edges
+            if e.name != "none" and not labels.has_edge(e.subject, e.relation, e.object)
+        ]
         assert not missing, (g.scene_id, missing)
         for n, cls in g.classes.items():
             if n == 0:
@@ -150,12 +156,21 @@ def test_frames_have_the_configured_shape_and_ids(scenes):
         assert 1 in ids  # the table is seen
 
 
-@pytest.mark.parametrize("kwargs, word", [
-    ({"scenes": -1}, "scenes"), ({"scenes": 3, "test": -2}, "test"), ({"scenes": 3, "test": 4}, "test"),
-    ({"width": 0}, "width"), ({"min_objects": 5, "max_objects": 4}, "min_objects"),
-    ({"commonsense_fraction": 1.5}, "commonsense_fraction"), ({"depth_sigma": -0.1}, "depth_sigma"),
-    ({"views": 0}, "views"), ({"instances": 0}, "instances"), ({"seed": -3}, "seed"),
-])
+@pytest.mark.parametrize(
+    "kwargs, word",
+    [
+        ({"scenes": -1}, "scenes"),
+        ({"scenes": 3, "test": -2}, "test"),
+        ({"scenes": 3, "test": 4}, "test"),
+        ({"width": 0}, "width"),
+        ({"min_objects": 5, "max_objects": 4}, "min_objects"),
+        ({"commonsense_fraction": 1.5}, "commonsense_fraction"),
+        ({"depth_sigma": -0.1}, "depth_sigma"),
+        ({"views": 0}, "views"),
+        ({"instances": 0}, "instances"),
+        ({"seed": -3}, "seed"),
+    ],
+)
 def test_bad_settings_name_the_setting(kwargs, word):
     with pytest.raises(ValueError, match=word):
         GenerationConfig(**{"scenes": 10, "test": 1, **kwargs})

@@ -62,7 +62,9 @@ def test_a_truth_moved_away_from_every_layout_shows_up_as_that_distance(records)
         r.goal.boxes[n] = b
     far = layout_ambiguity([r], draws=2, progress=False, log=None)
     # every moved object is now between 2 m - its old error and 2 m + it away
-    assert far["one_draw"]["centre_cm_without_anchor"] == pytest.approx(200.0, abs=base["one_draw"]["centre_cm_without_anchor"] + 1e-6)
+    assert far["one_draw"]["centre_cm_without_anchor"] == pytest.approx(
+        200.0, abs=base["one_draw"]["centre_cm_without_anchor"] + 1e-6
+    )
     assert far["one_draw"]["iou_gt_0.25"] <= 1.0 / len(_objects(r)) + 1e-12  # only the anchor can still hit
 
 

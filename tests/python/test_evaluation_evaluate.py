@@ -16,8 +16,18 @@ from sgbot.cli.evaluate import main
 from sgbot.evaluation import load_results, load_scene_result, result_path
 
 # noise off: a fresh render of the rebuilt world must then equal the stored frames
-CONFIG = dict(seed=3, scenes=3, test=1, width=160, height=120, instances=4, points=512, min_objects=3,
-              max_objects=4, noise=False)
+CONFIG = dict(
+    seed=3,
+    scenes=3,
+    test=1,
+    width=160,
+    height=120,
+    instances=4,
+    points=512,
+    min_objects=3,
+    max_objects=4,
+    noise=False,
+)
 
 
 @pytest.fixture(scope="module")
@@ -34,8 +44,25 @@ def tiny(tmp_path_factory):
 def results(tiny, tmp_path_factory):
     """oracle-goal and graph-placement on the 2-scene train split, through the command line."""
     out = tmp_path_factory.mktemp("results") / "res"
-    rc = main(["evaluate", "--data", str(tiny.root), "--split", "train", "--method", "oracle-goal",
-               "--method", "graph-placement", "--out", str(out), "--seed", "5", "--images", "--no-progress"])
+    rc = main(
+        [
+            "evaluate",
+            "--data",
+            str(tiny.root),
+            "--split",
+            "train",
+            "--method",
+            "oracle-goal",
+            "--method",
+            "graph-placement",
+            "--out",
+            str(out),
+            "--seed",
+            "5",
+            "--images",
+            "--no-progress",
+        ]
+    )
     assert rc == 0
     return out
 
@@ -72,7 +99,9 @@ def test_a_changed_library_is_refused_by_name(tiny):
     other = ObjectLibrary(4, library_seed=99)
     with pytest.raises(WorldMismatch, match=r"object \d+: the library's mesh of '\w+_\d{3}' differs"):
         record_models(rec, root=tiny.root, library=other)
-    with pytest.raises(WorldMismatch, match=r"from its recorded initial box"):  # no digests to compare: the box check
+    with pytest.raises(
+        WorldMismatch, match=r"from its recorded initial box"
+    ):  # no digests to compare: the box check
         record_world(rec, library=other)
 
 
@@ -81,7 +110,8 @@ def test_records_of_both_methods(tiny, results):
     ids = tiny.scene_ids("train")
     assert len(ids) == 2 and loaded.methods == ["graph-placement", "oracle-goal"]
     assert sorted((r.method, r.scene_id) for r in loaded.scenes) == sorted(
-        (m, s) for m in ("graph-placement", "oracle-goal") for s in ids)
+        (m, s) for m in ("graph-placement", "oracle-goal") for s in ids
+    )
     for r in loaded.scenes:
         rec = tiny.scene(r.scene_id)
         assert r.status == "ok" and r.split == "train" and isinstance(r.seed, int)
@@ -119,7 +149,9 @@ def test_fidelity_renders_of_final_and_goal_tables(tiny, results):
             final = read_png(results / "images" / m / f"{sid}.png")
             goal = read_png(results / "images" / "goal" / f"{sid}.png")
             assert final.shape == goal.shape == (256, 320, 3)
-            assert load_scene_result(result_path(results, m, sid)).extra["images"]["goal"].endswith(f"{sid}.png")
+            assert (
+                load_scene_result(result_path(results, m, sid)).extra["images"]["goal"].endswith(f"{sid}.png")
+            )
             diff.setdefault(m, []).append(np.mean(np.abs(final.astype(float) - goal.astype(float))))
     goals = sorted(p.name for p in (results / "images" / "goal").iterdir())
     assert goals == [f"{s}.png" for s in tiny.scene_ids("train")]
@@ -129,8 +161,22 @@ def test_fidelity_renders_of_final_and_goal_tables(tiny, results):
 
 def test_a_second_run_resumes_and_the_report_reads_the_output(tiny, results, capsys):
     before = {p: p.read_bytes() for p in results.rglob("*.json")}
-    rc = main(["evaluate", "--data", str(tiny.root), "--split", "train", "--method", "oracle-goal,graph-placement",
-               "--out", str(results), "--seed", "5", "--no-progress"])
+    rc = main(
+        [
+            "evaluate",
+            "--data",
+            str(tiny.root),
+            "--split",
+            "train",
+            "--method",
+            "oracle-goal,graph-placement",
+            "--out",
+            str(results),
+            "--seed",
+            "5",
+            "--no-progress",
+        ]
+    )
     out = capsys.readouterr().out
     assert rc == 0 and "(0 run now, 2 resumed)" in out and f"sgbot report {results}" in out
     assert {p: p.read_bytes() for p in results.rglob("*.json")} == before
@@ -142,8 +188,11 @@ def test_a_second_run_resumes_and_the_report_reads_the_output(tiny, results, cap
 def test_the_evaluate_function_is_picklable_and_seeded(tiny):
     from sgbot.evaluation.evaluate import EvaluationSettings, evaluate_dataset_scene
 
-    fn = pickle.loads(pickle.dumps(functools.partial(evaluate_dataset_scene, EvaluationSettings("graph-placement"),
-                                                     str(tiny.root))))
+    fn = pickle.loads(
+        pickle.dumps(
+            functools.partial(evaluate_dataset_scene, EvaluationSettings("graph-placement"), str(tiny.root))
+        )
+    )
     sid = tiny.scene_ids("train")[0]
     a, b = fn(sid, 11), fn(sid, 11)
     assert a.scene_id == sid and a.method == "graph-placement" and a.seed == 11
@@ -158,8 +207,14 @@ def _tiny_imagination_weights(folder: Path) -> Path:
     from sgbot.imagine.nets.atlasnet import AtlasConfig, AtlasNet
     from sgbot.imagine.nets.graph2box import Graph2Box, GraphConfig
 
-    a_cfg = AtlasConfig(input_points=64, encoder_widths=(16, 32), code_dim=8, patches=4, decoder_widths=(16,),
-                        train_points_per_patch=8)
+    a_cfg = AtlasConfig(
+        input_points=64,
+        encoder_widths=(16, 32),
+        code_dim=8,
+        patches=4,
+        decoder_widths=(16,),
+        train_points_per_patch=8,
+    )
     g_cfg = GraphConfig(embed_dim=8, hidden_dim=16, layers=2, latent_dim=4, code_dim=8)
     torch.manual_seed(0)
     models = {"atlas-shape": (AtlasNet(a_cfg).eval(), a_cfg), "atlas-prior": (AtlasNet(a_cfg).eval(), a_cfg)}
@@ -170,8 +225,9 @@ def _tiny_imagination_weights(folder: Path) -> Path:
         models[kind] = (g, cfg)
     folder.mkdir(parents=True, exist_ok=True)
     for kind, (model, cfg) in models.items():
-        ck = save_checkpoint(folder / f"{kind}.ckpt", kind=kind, model=model, model_config=cfg.to_dict(),
-                             complete=True)
+        ck = save_checkpoint(
+            folder / f"{kind}.ckpt", kind=kind, model=model, model_config=cfg.to_dict(), complete=True
+        )
         export_inference(ck, folder / WEIGHT_FILES[kind])
     return folder
 
@@ -186,12 +242,35 @@ def test_learned_methods_with_tiny_random_weights(tiny, tmp_path, capsys):
     weights = _tiny_imagination_weights(tmp_path / "weights")
     torch.manual_seed(0)
     sf = tmp_path / "sf.pt"
-    save_structformer(sf, StructFormerNet(StructFormerConfig(d_model=16, heads=2, layers=2, feedforward=32,
-                                                             point_widths=(16, 32), points=64)))
+    save_structformer(
+        sf,
+        StructFormerNet(
+            StructFormerConfig(
+                d_model=16, heads=2, layers=2, feedforward=32, point_widths=(16, 32), points=64
+            )
+        ),
+    )
     out = tmp_path / "res"
-    rc = main(["evaluate", "--data", str(tiny.root), "--split", "test", "--method", "sgbot,sgbot-dummy,structformer",
-               "--out", str(out), "--weights", str(weights), "--structformer", str(sf), "--max-moves", "2",
-               "--no-progress"])
+    rc = main(
+        [
+            "evaluate",
+            "--data",
+            str(tiny.root),
+            "--split",
+            "test",
+            "--method",
+            "sgbot,sgbot-dummy,structformer",
+            "--out",
+            str(out),
+            "--weights",
+            str(weights),
+            "--structformer",
+            str(sf),
+            "--max-moves",
+            "2",
+            "--no-progress",
+        ]
+    )
     assert rc == 0, capsys.readouterr().err
     loaded = load_results(out)
     assert loaded.methods == ["sgbot", "sgbot-dummy", "structformer"]
@@ -201,7 +280,9 @@ def test_learned_methods_with_tiny_random_weights(tiny, tmp_path, capsys):
         if r.method.startswith("sgbot"):
             assert r.extra["settings"]["weights"] == r.extra["goal_scene"]["meta"]["weights"] == str(weights)
         else:
-            assert r.extra["settings"]["structformer"] == r.extra["goal_scene"]["meta"]["checkpoint"] == str(sf)
+            assert (
+                r.extra["settings"]["structformer"] == r.extra["goal_scene"]["meta"]["checkpoint"] == str(sf)
+            )
 
 
 def test_bad_arguments_give_clear_errors(tiny, tmp_path, capsys):
@@ -211,17 +292,29 @@ def test_bad_arguments_give_clear_errors(tiny, tmp_path, capsys):
         assert main(argv) == 2
         return capsys.readouterr().err
 
-    assert "unknown method(s) 'sgbot-plus'; known: sgbot, sgbot-dummy" in err(base + ["--method", "sgbot-plus"])
-    msg = err(["evaluate", "--data", str(tmp_path / "nothing"), "--out", str(tmp_path / "r"),
-               "--method", "oracle-goal"])
+    assert "unknown method(s) 'sgbot-plus'; known: sgbot, sgbot-dummy" in err(
+        base + ["--method", "sgbot-plus"]
+    )
+    msg = err(
+        [
+            "evaluate",
+            "--data",
+            str(tmp_path / "nothing"),
+            "--out",
+            str(tmp_path / "r"),
+            "--method",
+            "oracle-goal",
+        ]
+    )
     assert "data:" in msg and "nothing" in msg
     # missing imagination weights: the file and the training command
     msg = err(base + ["--method", "sgbot-dummy", "--weights", str(tmp_path / "empty")])
     assert "atlas_shape.pt" in msg and "does not exist" in msg and "sgbot train all --data DIR" in msg
     msg = err(base + ["--method", "structformer", "--structformer", str(tmp_path / "none.pt")])
     assert "none.pt" in msg and "sgbot baseline-train structformer" in msg
-    assert "lift: only the oracle executor" in err(base + ["--method", "oracle-goal", "--executor", "pick_place",
-                                                           "--lift", "0.02"])
+    assert "lift: only the oracle executor" in err(
+        base + ["--method", "oracle-goal", "--executor", "pick_place", "--lift", "0.02"]
+    )
     # a split with no scenes (the same dataset with its test split emptied)
     empty = tmp_path / "no-test"
     empty.mkdir()
@@ -240,8 +333,21 @@ def test_ray_without_ray_is_a_clear_error(tiny, tmp_path, capsys):
         pass
     else:
         pytest.skip("Ray is installed: this checks the message without it")
-    rc = main(["evaluate", "--data", str(tiny.root), "--split", "train", "--method", "oracle-goal", "--out",
-               str(tmp_path / "r"), "--ray", "--no-progress"])
+    rc = main(
+        [
+            "evaluate",
+            "--data",
+            str(tiny.root),
+            "--split",
+            "train",
+            "--method",
+            "oracle-goal",
+            "--out",
+            str(tmp_path / "r"),
+            "--ray",
+            "--no-progress",
+        ]
+    )
     assert rc == 2 and "needs Ray" in capsys.readouterr().err
     assert not result_path(tmp_path / "r", "oracle-goal", tiny.scene_ids("train")[0]).exists()
 
@@ -251,8 +357,24 @@ def test_ray_tasks_write_the_local_records(tiny, results, tmp_path):
     out = tmp_path / "ray"
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
     try:
-        rc = main(["evaluate", "--data", str(tiny.root), "--split", "train", "--method", "graph-placement",
-                   "--out", str(out), "--seed", "5", "--images", "--ray", "--no-progress"])
+        rc = main(
+            [
+                "evaluate",
+                "--data",
+                str(tiny.root),
+                "--split",
+                "train",
+                "--method",
+                "graph-placement",
+                "--out",
+                str(out),
+                "--seed",
+                "5",
+                "--images",
+                "--ray",
+                "--no-progress",
+            ]
+        )
     finally:
         ray.shutdown()
     assert rc == 0
@@ -271,18 +393,42 @@ def test_ray_tasks_write_the_local_records(tiny, results, tmp_path):
 
 def test_ambiguity_command_on_a_tiny_dataset_and_its_report_section(tiny, results, tmp_path, capsys):
     out = tmp_path / "ambiguity.json"
-    assert main(["ambiguity", "--data", str(tiny.root), "--split", "train", "--draws", "2", "--out", str(out),
-                 "--no-progress"]) == 0
+    assert (
+        main(
+            [
+                "ambiguity",
+                "--data",
+                str(tiny.root),
+                "--split",
+                "train",
+                "--draws",
+                "2",
+                "--out",
+                str(out),
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
     amb = json.loads(out.read_text())
-    n_objects = sum(len([n for n in r.goal_spec.node_ids if r.goal_spec.node(n).cls != "support_table"])
-                    for r in (tiny.scene(s) for s in tiny.scene_ids("train")))
+    n_objects = sum(
+        len([n for n in r.goal_spec.node_ids if r.goal_spec.node(n).cls != "support_table"])
+        for r in (tiny.scene(s) for s in tiny.scene_ids("train"))
+    )
     assert amb["scenes"] == 2 and amb["objects"] == n_objects and amb["split"] == "train"
     assert amb["mean_of_draws"]["centre_cm"] <= amb["one_draw"]["centre_cm"] + 1e-9
     capsys.readouterr()
     assert main(["report", str(results), "--out", "-", "--ambiguity", str(out)]) == 0
     assert "## How much the goal graph leaves open" in capsys.readouterr().out
     # errors: exit code 2 and the reason
-    assert main(["ambiguity", "--data", str(tiny.root), "--out", str(tmp_path / "no" / "a.json"), "--no-progress"]) == 2
+    assert (
+        main(
+            ["ambiguity", "--data", str(tiny.root), "--out", str(tmp_path / "no" / "a.json"), "--no-progress"]
+        )
+        == 2
+    )
     assert "does not exist" in capsys.readouterr().err
-    assert main(["ambiguity", "--data", str(tiny.root), "--draws", "1", "--out", str(out), "--no-progress"]) == 2
+    assert (
+        main(["ambiguity", "--data", str(tiny.root), "--draws", "1", "--out", str(out), "--no-progress"]) == 2
+    )
     assert "draws" in capsys.readouterr().err

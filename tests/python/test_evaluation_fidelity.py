@@ -29,7 +29,7 @@ def test_identical_sets_give_zero(rng):
 @pytest.mark.parametrize("m1,s1,m2,s2", [(0.0, 1.0, 0.0, 1.0), (1.0, 2.0, -0.5, 0.5), (3.0, 0.1, 3.0, 4.0)])
 def test_one_dimensional_closed_form(m1, s1, m2, s2, rng):
     expected = (m1 - m2) ** 2 + (s1 - s2) ** 2
-    assert F.frechet_distance([m1], [[s1 ** 2]], [m2], [[s2 ** 2]]) == pytest.approx(expected, abs=1e-12)
+    assert F.frechet_distance([m1], [[s1**2]], [m2], [[s2**2]]) == pytest.approx(expected, abs=1e-12)
     z = standardised(rng, 50, 1)
     a, b = m1 + s1 * z, m2 + s2 * standardised(rng, 80, 1)
     assert F.frechet_distance_features(a, b) == pytest.approx(expected, abs=1e-9)
@@ -41,7 +41,7 @@ def test_shifted_diagonal_gaussians(rng):
     mu1, mu2 = np.array([0.0, 1.0, -2.0]), np.array([0.5, 1.0, 1.0])
     s1, s2 = np.array([1.0, 0.2, 3.0]), np.array([2.0, 0.2, 1.0])
     expected = np.sum((mu1 - mu2) ** 2) + np.sum((s1 - s2) ** 2)
-    assert F.frechet_distance(mu1, np.diag(s1 ** 2), mu2, np.diag(s2 ** 2)) == pytest.approx(expected, rel=1e-12)
+    assert F.frechet_distance(mu1, np.diag(s1**2), mu2, np.diag(s2**2)) == pytest.approx(expected, rel=1e-12)
     a = mu1 + standardised(rng, 100, 3) * s1
     b = mu2 + standardised(rng, 60, 3) * s2
     assert F.frechet_distance_features(a, b) == pytest.approx(expected, rel=1e-9)
@@ -115,10 +115,12 @@ def test_scene_cloud_moves_each_object():
 
 
 def scene(shift=0.0):
-    boxes = {1: [0.24, 0.24, 0.02, 0.0, 0.0, 0.01, 0.0],
-             2: [0.18, 0.02, 0.01, -0.2 + shift, 0.0, 0.005, math.pi / 2],
-             3: [0.2, 0.02, 0.01, 0.2, 0.0, 0.005, math.pi / 2],
-             4: [0.08, 0.08, 0.1, 0.0, 0.25, 0.05, 0.0]}
+    boxes = {
+        1: [0.24, 0.24, 0.02, 0.0, 0.0, 0.01, 0.0],
+        2: [0.18, 0.02, 0.01, -0.2 + shift, 0.0, 0.005, math.pi / 2],
+        3: [0.2, 0.02, 0.01, 0.2, 0.0, 0.005, math.pi / 2],
+        4: [0.08, 0.08, 0.1, 0.0, 0.25, 0.05, 0.0],
+    }
     return boxes, {1: "plate", 2: "fork", 3: "knife", 4: "cup"}
 
 
@@ -229,4 +231,6 @@ def test_exactly_singular_product_takes_the_offset_without_warnings():
     S1, S2 = np.diag([1.0, 0.0]), np.diag([4.0, 0.0])
     assert F.frechet_distance([0, 0], S1, [0, 0], S1) == pytest.approx(0.0, abs=1e-5)
     assert F.frechet_distance([0, 0], S1, [1, 0], S2) == pytest.approx(1 + (1 - 2) ** 2, abs=1e-5)
-    assert F.frechet_distance([0, 0], np.zeros((2, 2)), [3, 4], np.zeros((2, 2))) == pytest.approx(25.0, abs=1e-5)
+    assert F.frechet_distance([0, 0], np.zeros((2, 2)), [3, 4], np.zeros((2, 2))) == pytest.approx(
+        25.0, abs=1e-5
+    )

@@ -139,7 +139,11 @@ def test_final_pose_errors():
     assert (e.R, e.t) == (0.0, 0.0)
     Tf = pose(rz(0.1 + math.pi / 2), (0.2, 0.02, 0.02))
     e = M.final_pose_errors(Tf, Tg, cls="bowl")
-    assert e.R == pytest.approx(math.pi / 2) and e.t == pytest.approx(0.02) and e.R_sym == pytest.approx(0, abs=1e-12)
+    assert (
+        e.R == pytest.approx(math.pi / 2)
+        and e.t == pytest.approx(0.02)
+        and e.R_sym == pytest.approx(0, abs=1e-12)
+    )
     with pytest.raises(ValueError, match="T_world_final"):
         M.final_pose_errors(np.eye(3), Tg)
 
@@ -223,8 +227,10 @@ def test_iou_rejects_bad_boxes():
 
 
 def graph():
-    return SceneGraph({0: "support_table", 1: "plate", 2: "fork", 3: "knife"},
-                      [(2, "left", 1), (3, "right", 1), (1, "standing on", 0)])
+    return SceneGraph(
+        {0: "support_table", 1: "plate", 2: "fork", 3: "knife"},
+        [(2, "left", 1), (3, "right", 1), (1, "standing on", 0)],
+    )
 
 
 def test_constraint_accuracy_counts_edges():
@@ -289,11 +295,13 @@ def test_iou_sym_aligns_the_box_of_a_round_object():
 
 def test_footprint_overlaps_on_hand_computed_cases():
     unit = [0.1, 0.1, 0.05]
-    boxes = {1: [*unit, 0.0, 0.0, 0.025, 0.0],
-             2: [*unit, 0.05, 0.0, 0.025, 0.0],      # half over box 1: 0.005 m^2 shared
-             3: [*unit, 0.30, 0.0, 0.025, 0.0],      # far away
-             4: [*unit, 0.40, 0.0, 0.025, 0.0],      # edge to edge with box 3: area 0
-             5: [*unit, 0.30, 0.125, 0.025, math.pi / 4]}
+    boxes = {
+        1: [*unit, 0.0, 0.0, 0.025, 0.0],
+        2: [*unit, 0.05, 0.0, 0.025, 0.0],  # half over box 1: 0.005 m^2 shared
+        3: [*unit, 0.30, 0.0, 0.025, 0.0],  # far away
+        4: [*unit, 0.40, 0.0, 0.025, 0.0],  # edge to edge with box 3: area 0
+        5: [*unit, 0.30, 0.125, 0.025, math.pi / 4],
+    }
     assert B.footprint_overlaps(boxes) == [(1, 2)]
     # turned 45 deg, box 5's corner reaches 0.125 - 0.0707 = 0.054 m: clear of box 3 (top at 0.05); 2 cm lower it is not
     boxes[5][4] = 0.105

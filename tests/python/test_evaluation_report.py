@@ -51,7 +51,12 @@ def test_load_results_reads_every_record():
     res = load_results(RESULTS)
     assert res.files == 6
     assert [(r.method, r.scene_id) for r in res.scenes] == [
-        ("oracle-goal", "s1"), ("oracle-goal", "s2"), ("sgbot", "s1"), ("sgbot", "s2"), ("sgbot", "s3")]
+        ("oracle-goal", "s1"),
+        ("oracle-goal", "s2"),
+        ("sgbot", "s1"),
+        ("sgbot", "s2"),
+        ("sgbot", "s3"),
+    ]
     assert set(res.fidelity) == {"sgbot"} and res.fidelity["sgbot"].fid.status == "unavailable"
 
 
@@ -72,7 +77,9 @@ def test_summary_by_scene_matches_hand_computed_values():
     assert s.constraint_accuracy == pytest.approx((1.0 + 0.5) / 2)
     assert s.moves == pytest.approx(2.5) and s.seconds == pytest.approx(15.0)
     o = rows["oracle-goal"]
-    assert o["t_f"] == pytest.approx(0.0, abs=1e-12) and o["success_50"] == 1.0 and o.constraint_accuracy == 1.0
+    assert (
+        o["t_f"] == pytest.approx(0.0, abs=1e-12) and o["success_50"] == 1.0 and o.constraint_accuracy == 1.0
+    )
     assert o.layout_fd == pytest.approx(0.0, abs=1e-12) and o.chamfer == 0.0
     assert o.fid is None
 
@@ -113,8 +120,22 @@ def test_markdown_table(tmp_path):
     assert text == out.text
     lines = text.splitlines()
     header = next(line for line in lines if line.startswith("| Method"))
-    for col in ("R_e (rad)", "R_e sym", "t_e (cm)", "R_f (rad)", "R_f sym", "t_f (cm)", "IoU>0.25 (%)",
-                "IoU>0.5 (%)", "constraints (%)", "moves", "FID", "FID-CLIP", "layout FD (cm²)†", "chamfer (cm)†"):
+    for col in (
+        "R_e (rad)",
+        "R_e sym",
+        "t_e (cm)",
+        "R_f (rad)",
+        "R_f sym",
+        "t_f (cm)",
+        "IoU>0.25 (%)",
+        "IoU>0.5 (%)",
+        "constraints (%)",
+        "moves",
+        "FID",
+        "FID-CLIP",
+        "layout FD (cm²)†",
+        "chamfer (cm)†",
+    ):
         assert f"| {col} |" in header
     rows = [line for line in lines if line.startswith("| `")]
     assert rows[0].startswith("| `sgbot` |") and rows[1].startswith("| `oracle-goal` |")
@@ -125,11 +146,17 @@ def test_markdown_table(tmp_path):
     assert (row["R_e (rad)"], row["R_e sym"], row["t_e (cm)"]) == ("0.26", "0.00", "0.50")
     assert (row["R_f (rad)"], row["R_f sym"], row["t_f (cm)"]) == ("0.26", "0.00", "8.67")
     assert (row["IoU>0.25 (%)"], row["IoU>0.5 (%)"], row["constraints (%)"], row["moves"]) == (
-        "75.00", "58.33", "75.00", "2.50")
+        "75.00",
+        "58.33",
+        "75.00",
+        "2.50",
+    )
     assert row["FID"].startswith("n/a[^f") and row["FID-CLIP"].startswith("n/a[^f")
     assert "FID unavailable: clean-fid is not importable (fixture)" in text
     oracle = dict(zip(heads, [c.strip() for c in rows[1].strip("|").split("|")]))
-    assert oracle["FID"] == "not run" and oracle["t_f (cm)"] == "0.00" and oracle["layout FD (cm²)†"] == "0.000"
+    assert (
+        oracle["FID"] == "not run" and oracle["t_f (cm)"] == "0.00" and oracle["layout FD (cm²)†"] == "0.000"
+    )
     assert "not comparable to the paper's FID" in text
     assert "mean over each scene's objects, then over scenes" in text
     # the per-class table: the knife 30 cm off and never a success
@@ -190,17 +217,20 @@ def broken(tmp_path, mutate):
     return tmp_path
 
 
-@pytest.mark.parametrize("mutate,match", [
-    (lambda d: d["objects"][1].update(success_50=True), r"objects\[1\].success_50"),
-    (lambda d: d["objects"][0].update(iou=1.5), r"objects\[0\].iou"),
-    (lambda d: d["objects"][0].update(R_f_sym=0.5, R_f=0.1), "cannot exceed"),
-    (lambda d: d["objects"][0].update(t_e=None), "all numbers or all null"),
-    (lambda d: d["objects"][0].update(cls="spaceship"), "unknown class"),
-    (lambda d: d.update(version=2), "version"),
-    (lambda d: d.update(status="fine"), "status"),
-    (lambda d: d.pop("method"), "method"),
-    (lambda d: d["objects"].append(d["objects"][0]), "unique"),
-])
+@pytest.mark.parametrize(
+    "mutate,match",
+    [
+        (lambda d: d["objects"][1].update(success_50=True), r"objects\[1\].success_50"),
+        (lambda d: d["objects"][0].update(iou=1.5), r"objects\[0\].iou"),
+        (lambda d: d["objects"][0].update(R_f_sym=0.5, R_f=0.1), "cannot exceed"),
+        (lambda d: d["objects"][0].update(t_e=None), "all numbers or all null"),
+        (lambda d: d["objects"][0].update(cls="spaceship"), "unknown class"),
+        (lambda d: d.update(version=2), "version"),
+        (lambda d: d.update(status="fine"), "status"),
+        (lambda d: d.pop("method"), "method"),
+        (lambda d: d["objects"].append(d["objects"][0]), "unique"),
+    ],
+)
 def test_schema_errors_name_the_file_and_key(tmp_path, mutate, match):
     folder = broken(tmp_path, mutate)
     with pytest.raises(ValueError, match=match) as err:

@@ -30,8 +30,9 @@ def fake_evaluate(scene_id: str, seed: int, *, method: str = "fake", calls: list
     if scene_id.startswith("bad"):
         raise RuntimeError(f"no goal for {scene_id}")
     dx = float(np.random.default_rng(seed).uniform(0.0, 0.05))
-    o = ObjectOutcome(1, "cup", (0.08, 0.08, 0.1), pose(), pose(0.1, 0, 0.05), pose(0.1 + dx, 0, 0.05),
-                      pose(0.1, 0, 0.05))
+    o = ObjectOutcome(
+        1, "cup", (0.08, 0.08, 0.1), pose(), pose(0.1, 0, 0.05), pose(0.1 + dx, 0, 0.05), pose(0.1, 0, 0.05)
+    )
     return evaluate_scene(scene_id, method, [o], moves=1)
 
 
@@ -52,7 +53,8 @@ def test_run_writes_one_record_per_scene_and_resumes(tmp_path):
     assert bad.status == "error" and "RuntimeError: no goal for bad1" in bad.error and not bad.objects
     a = load_scene_result(result_path(tmp_path, "fake", "a"))
     assert a.seed == scene_seed(3, "a") and a.objects[0].t_f == pytest.approx(
-        np.random.default_rng(scene_seed(3, "a")).uniform(0.0, 0.05))
+        np.random.default_rng(scene_seed(3, "a")).uniform(0.0, 0.05)
+    )
     # a finished run is a no-op; a missing record is made again; errors are retried when asked
     calls.clear()
     s = run_benchmark(["a", "b", "bad1"], fn, tmp_path, method="fake", seed=3, progress=False)
@@ -93,7 +95,9 @@ def test_unreadable_record_is_evaluated_again(tmp_path):
 
 
 def test_worker_processes_give_the_same_records(tmp_path):
-    run_benchmark(["a", "b", "c"], fake_evaluate, tmp_path / "p", method="fake", seed=5, workers=2, progress=False)
+    run_benchmark(
+        ["a", "b", "c"], fake_evaluate, tmp_path / "p", method="fake", seed=5, workers=2, progress=False
+    )
     run_benchmark(["a", "b", "c"], fake_evaluate, tmp_path / "l", method="fake", seed=5, progress=False)
     for s in ("a", "b", "c"):
         x = load_scene_result(result_path(tmp_path / "p", "fake", s)).objects[0].to_dict()
@@ -138,23 +142,45 @@ def test_scene_result_from_a_pipeline_run():
     init = {1: pose(0.2, -0.2, 0.05), 2: pose(0.3, 0.2, 0.005), 3: pose(0, 0, 0.025)}
     goal_poses = {1: pose(0, 0.25, 0.05), 2: pose(-0.2, 0, 0.005, math.pi / 2), 3: pose(0, 0, -1)}
     goal = SimpleNamespace(poses=goal_poses, boxes={}, on_table={1: True, 2: True, 3: False})
-    record = SimpleNamespace(scene_id="s9", split="test", objects=objects, initial=SimpleNamespace(poses=init),
-                             goal=goal, goal_spec=SceneGraph({1: "can", 2: "fork"}, [(2, "left", 1)]))
+    record = SimpleNamespace(
+        scene_id="s9",
+        split="test",
+        objects=objects,
+        initial=SimpleNamespace(poses=init),
+        goal=goal,
+        goal_spec=SceneGraph({1: "can", 2: "fork"}, [(2, "left", 1)]),
+    )
     finals = {1: pose(0, 0.25, 0.05, 1.0), 2: pose(-0.19, 0, 0.005, math.pi / 2), 3: pose(1.5, 0, 0)}
     world = SimpleNamespace(pose=lambda n: finals[n], table=None)
     execution = SimpleNamespace(
         matches={1: {"T": (finals[1] @ np.linalg.inv(init[1])).tolist()}, 2: {"T": None}},
-        steps=[SimpleNamespace(node=1), SimpleNamespace(node=3)], moves=2, complete=True, reason="done",
-        status={1: SimpleNamespace(state="placed"), 2: SimpleNamespace(state="placed"),
-                3: SimpleNamespace(state="parked")})
+        steps=[SimpleNamespace(node=1), SimpleNamespace(node=3)],
+        moves=2,
+        complete=True,
+        reason="done",
+        status={
+            1: SimpleNamespace(state="placed"),
+            2: SimpleNamespace(state="placed"),
+            3: SimpleNamespace(state="parked"),
+        },
+    )
     run = SimpleNamespace(execution=execution, seconds={"observe": 0.5, "total": 2.0})
     r = scene_result_from_run(record, run, world, method="oracle-goal", seed=4)
-    assert (r.scene_id, r.method, r.split, r.seed, r.moves, r.removed) == ("s9", "oracle-goal", "test", 4, 2, [3])
+    assert (r.scene_id, r.method, r.split, r.seed, r.moves, r.removed) == (
+        "s9",
+        "oracle-goal",
+        "test",
+        4,
+        2,
+        [3],
+    )
     can, fork = r.objects
     assert can.moved and can.R_e == pytest.approx(1.0) and can.R_e_sym == pytest.approx(0.0, abs=1e-12)
     assert can.R_f == pytest.approx(1.0) and can.t_f == pytest.approx(0.0, abs=1e-12)
     # the fork never moved and was judged in place: its predicted move is the identity
-    assert not fork.moved and fork.t_e == pytest.approx(math.hypot(0.5, 0.2)) and fork.t_f == pytest.approx(0.01)
+    assert (
+        not fork.moved and fork.t_e == pytest.approx(math.hypot(0.5, 0.2)) and fork.t_f == pytest.approx(0.01)
+    )
     assert fork.R_e == pytest.approx(math.pi / 2)
     assert r.constraint_accuracy == 1.0
     assert r.extra == {"complete": True, "reason": "done", "removed_parked": [3]}

@@ -57,6 +57,7 @@ def _xy_error(world, node, T):
 
 # ----------------------------------------------------------------------------- matching
 
+
 def test_matching_an_oracle_goal_recovers_the_true_motion():
     import sgbot
     from sgbot.data.generate import GenerationConfig, generate_scene
@@ -64,8 +65,17 @@ def test_matching_an_oracle_goal_recovers_the_true_motion():
     from sgbot.native.kdtree import KDTree
     from sgbot.pipeline import goalscene_from_state
 
-    config = GenerationConfig(seed=1, scenes=3, test=0, width=160, height=120, min_objects=6, max_objects=8,
-                              instances=4, points=1024)
+    config = GenerationConfig(
+        seed=1,
+        scenes=3,
+        test=0,
+        width=160,
+        height=120,
+        min_objects=6,
+        max_objects=8,
+        instances=4,
+        points=1024,
+    )
     g = generate_scene(config, 2)
     goal = goalscene_from_state(g)
     with SimWorld.from_generated(g, noise=True, settle_steps=0) as world:
@@ -82,10 +92,13 @@ def test_matching_an_oracle_goal_recovers_the_true_motion():
             errors.append(float(d.mean()))
     assert len(errors) >= 4
     assert np.mean(np.array(errors) < 0.015) >= 0.8, errors
-    assert all(abs(r.T[2, 0]) < 1e-9 and abs(r.T[2, 1]) < 1e-9 for r in matches.values())  # upright projection
+    assert all(
+        abs(r.T[2, 0]) < 1e-9 and abs(r.T[2, 1]) < 1e-9 for r in matches.values()
+    )  # upright projection
 
 
 # ----------------------------------------------------------------------------- the planner on hand-made layouts
+
 
 def test_a_blocked_goal_waits_for_its_blocker(library, cameras):
     from sgbot.execute.loop import rearrange
@@ -167,7 +180,9 @@ def test_errors_for_an_empty_table_an_unknown_object_and_an_unreachable_goal(lib
         with pytest.raises(ValueError, match="unreachable"):
             rearrange(world, _goal(models, {1: _pose(can, 0.9, 0.2), 2: start[2]}))
         obs = world.observe()
-        result = rearrange(world, _goal(models, {1: _pose(can, 0.0, 0.2)}), config=ExecutionConfig(unknown="park"))
+        result = rearrange(
+            world, _goal(models, {1: _pose(can, 0.0, 0.2)}), config=ExecutionConfig(unknown="park")
+        )
         assert result.status[2].state == "parked"
         obs.objects.clear()
         with pytest.raises(ValueError, match="no objects were observed"):
@@ -177,6 +192,7 @@ def test_errors_for_an_empty_table_an_unknown_object_and_an_unreachable_goal(lib
 
 
 # ----------------------------------------------------------------------------- executors
+
 
 def test_oracle_executor_puts_an_object_within_1cm_of_its_target(library, cameras):
     from sgbot.base.transforms import pose_matrix

@@ -26,7 +26,11 @@ def test_register_adds_graph_with_funcs():
     register(sub)
     args = parser.parse_args(["graph", "check", "x.json"])
     assert callable(args.func) and args.file == "x.json"
-    for cmd in (["commonsense", "plate"], ["draw", "f", "--png", "o.png"], ["edit", "f", "--set", "a left of b"]):
+    for cmd in (
+        ["commonsense", "plate"],
+        ["draw", "f", "--png", "o.png"],
+        ["edit", "f", "--set", "a left of b"],
+    ):
         assert callable(parser.parse_args(["graph", *cmd]).func)
 
 
@@ -64,32 +68,63 @@ def test_check(capsys):
     assert code == 1 and "[opposite]" in out and "[mutual]" in out and "fork(id 1) left plate(id 0)" in out
     code, out, _ = run(capsys, "check", str(DATA / "broken.json"), "--json")
     rep = json.loads(out)
-    assert code == 1 and not rep["ok"] and {i["kind"] for i in rep["issues"]} == {
-        "unknown_class", "unknown_relation", "relation_mismatch"}
+    assert (
+        code == 1
+        and not rep["ok"]
+        and {i["kind"] for i in rep["issues"]} == {"unknown_class", "unknown_relation", "relation_mismatch"}
+    )
     code, _, err = run(capsys, "check", "/nonexistent.json")
     assert code == 2 and "cannot read" in err
 
 
 def test_edit_in_order_with_patch(capsys, tmp_path):
     out_file = tmp_path / "edited.json"
-    code, _, err = run(capsys, "edit", str(DATA / "goal_plate.json"), "--set", "fork right of plate",
-                       "--remove", "knife right of plate", "--add", "knife left of plate",
-                       "--add-node", "bowl=9", "--set", "bowl behind plate", "-o", str(out_file))
+    code, _, err = run(
+        capsys,
+        "edit",
+        str(DATA / "goal_plate.json"),
+        "--set",
+        "fork right of plate",
+        "--remove",
+        "knife right of plate",
+        "--add",
+        "knife left of plate",
+        "--add-node",
+        "bowl=9",
+        "--set",
+        "bowl behind plate",
+        "-o",
+        str(out_file),
+    )
     assert code == 0, err
     g = load_graph(out_file)
-    assert Edge(1, "right", 0) in g.edges and Edge(2, "left", 0) in g.edges and Edge(9, "behind", 0) in g.edges
+    assert (
+        Edge(1, "right", 0) in g.edges and Edge(2, "left", 0) in g.edges and Edge(9, "behind", 0) in g.edges
+    )
     assert "removed 'fork(id 1) left plate(id 0)'" in err
     assert g.node(1).attributes["instance"] == "fork_007"  # attributes survive edits
-    code, out, _ = run(capsys, "edit", str(DATA / "goal_plate.json"), "--patch", str(DATA / "patch_fixture.json"))
+    code, out, _ = run(
+        capsys, "edit", str(DATA / "goal_plate.json"), "--patch", str(DATA / "patch_fixture.json")
+    )
     assert code == 0 and json.loads(out)["objects"]["7"] == "bowl"
 
 
 def test_invalid_edit_writes_nothing_unless_forced(capsys, tmp_path):
     out_file = tmp_path / "bad.json"
-    code, _, err = run(capsys, "edit", str(DATA / "goal_plate.json"), "--add", "fork right of plate", "-o", str(out_file))
+    code, _, err = run(
+        capsys, "edit", str(DATA / "goal_plate.json"), "--add", "fork right of plate", "-o", str(out_file)
+    )
     assert code == 1 and not out_file.exists() and "[opposite]" in err and "nothing was written" in err
-    code, _, _ = run(capsys, "edit", str(DATA / "goal_plate.json"), "--add", "fork right of plate", "-o",
-                     str(out_file), "--force")
+    code, _, _ = run(
+        capsys,
+        "edit",
+        str(DATA / "goal_plate.json"),
+        "--add",
+        "fork right of plate",
+        "-o",
+        str(out_file),
+        "--force",
+    )
     assert code == 1 and out_file.exists()
 
 
@@ -105,10 +140,22 @@ def test_draw_and_solve(capsys, tmp_path):
     code, _, _ = run(capsys, "draw", str(DATA / "goal_plate.json"), "--png", str(png), "--layout", "circle")
     assert code == 0 and png.read_bytes()[:8] == PNG
     sizes = tmp_path / "sizes.json"
-    sizes.write_text(json.dumps({"0": [0.26, 0.26, 0.02], "1": [0.03, 0.19, 0.015], "2": [0.025, 0.21, 0.012],
-                                 "3": [0.03, 0.13, 0.015], "4": [0.09, 0.08, 0.1], "8": [0.1, 0.1, 0.1]}))
+    sizes.write_text(
+        json.dumps(
+            {
+                "0": [0.26, 0.26, 0.02],
+                "1": [0.03, 0.19, 0.015],
+                "2": [0.025, 0.21, 0.012],
+                "3": [0.03, 0.13, 0.015],
+                "4": [0.09, 0.08, 0.1],
+                "8": [0.1, 0.1, 0.1],
+            }
+        )
+    )
     lay_png = tmp_path / "lay.png"
-    code, out, err = run(capsys, "solve", str(DATA / "goal_plate.json"), "--sizes", str(sizes), "--png", str(lay_png))
+    code, out, err = run(
+        capsys, "solve", str(DATA / "goal_plate.json"), "--sizes", str(sizes), "--png", str(lay_png)
+    )
     assert code == 0, err
     d = json.loads(out)
     assert d["unsatisfied"] == [] and d["off_table"] == [8] and len(d["boxes"]["0"]) == 7
@@ -121,10 +168,20 @@ def test_python_dash_m(tmp_path):
     env = dict(os.environ)
     root = Path(__file__).resolve().parents[2]
     env["PYTHONPATH"] = str(root / "python") + os.pathsep + env.get("PYTHONPATH", "")
-    r = subprocess.run([sys.executable, "-m", "sgbot", "graph", "commonsense", "cup", "teaspoon"],
-                       capture_output=True, text=True, env=env, timeout=60)
+    r = subprocess.run(
+        [sys.executable, "-m", "sgbot", "graph", "commonsense", "cup", "teaspoon"],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=60,
+    )
     assert r.returncode == 0, r.stderr
     assert json.loads(r.stdout)["relationships"] == [[1, 0, 5, "close by"]]
-    r = subprocess.run([sys.executable, "-m", "sgbot", "graph", "--help"], capture_output=True, text=True, env=env,
-                       timeout=60)
+    r = subprocess.run(
+        [sys.executable, "-m", "sgbot", "graph", "--help"],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=60,
+    )
     assert r.returncode == 0 and "graph" in r.stdout

@@ -48,8 +48,17 @@ def test_construction_collects_every_structural_problem():
             [(3, "left", 0), (3, "left", 0), (3, "left", 9), (3, "right", 3), (3, "flying", 0)],
         )
     kinds = sorted(i.kind for i in exc.value.issues)
-    assert kinds == sorted(["duplicate_node", "unknown_class", "bad_node", "duplicate_edge", "dangling",
-                            "self_edge", "unknown_relation"])
+    assert kinds == sorted(
+        [
+            "duplicate_node",
+            "unknown_class",
+            "bad_node",
+            "duplicate_edge",
+            "dangling",
+            "self_edge",
+            "unknown_relation",
+        ]
+    )
     dangling = [i for i in exc.value.issues if i.kind == "dangling"][0]
     assert dangling.edges == (Edge(3, "left", 9),) and dangling.nodes == (9,)
     assert "flying" in str(exc.value) and "spork" in str(exc.value)
@@ -110,7 +119,9 @@ def test_json_round_trip_is_lossless(tmp_path):
 def test_authors_relationship_file_loads_and_round_trips(tmp_path):
     graphs = load_graphs(DATA / "relationships_fixture.json")
     assert [g.scene_id for g in graphs] == [
-        "table1_0001_5_scene-X-plate-X_type-left-right_goal", "table1_0002_3_scene-bowl-X-X_mid"]
+        "table1_0001_5_scene-X-plate-X_type-left-right_goal",
+        "table1_0002_3_scene-bowl-X-X_mid",
+    ]
     assert graphs[0].classes[12] == "fork"
     assert Edge(14, "close by", 11) in graphs[0].edges
     out = save_graphs(graphs, tmp_path / "rel.json")
@@ -214,8 +225,11 @@ def graphs(draw):
                 edges.add((a, draw(st.integers(0, 9)), b))
     attrs = {}
     if ids:
-        attrs = draw(st.dictionaries(st.sampled_from(ids), st.fixed_dictionaries({"name": st.text(max_size=5)}),
-                                     max_size=3))
+        attrs = draw(
+            st.dictionaries(
+                st.sampled_from(ids), st.fixed_dictionaries({"name": st.text(max_size=5)}), max_size=3
+            )
+        )
     nodes = [Node(i, c, attrs.get(i, {})) for i, c in zip(ids, cls)]
     return SceneGraph(nodes, sorted(edges), scene_id=draw(st.none() | st.text(max_size=8)))
 

@@ -8,7 +8,19 @@ import pytest
 
 from sgbot.graph import SceneGraph, TableSpec, commonsense_graph, draw_graph, draw_layout, solve_layout
 
-TEN = ["plate", "fork", "knife", "tablespoon", "teaspoon", "bowl", "cup", "teapot", "can", "support_table", "obstacle"]
+TEN = [
+    "plate",
+    "fork",
+    "knife",
+    "tablespoon",
+    "teaspoon",
+    "bowl",
+    "cup",
+    "teapot",
+    "can",
+    "support_table",
+    "obstacle",
+]
 
 
 def _png_size(path):
@@ -54,7 +66,11 @@ def test_circle_layout_and_empty_graph(tmp_path):
 
 def test_layout_drawing(tmp_path):
     g = commonsense_graph(["plate", "fork", "knife", "obstacle"])
-    lay = solve_layout(g, {0: (0.26, 0.26, 0.02), 1: (0.03, 0.19, 0.015), 2: (0.025, 0.21, 0.012),
-                           3: (0.1, 0.1, 0.1)}, TableSpec(), 0)
+    lay = solve_layout(
+        g,
+        {0: (0.26, 0.26, 0.02), 1: (0.03, 0.19, 0.015), 2: (0.025, 0.21, 0.012), 3: (0.1, 0.1, 0.1)},
+        TableSpec(),
+        0,
+    )
     draw_layout(lay, g, tmp_path / "lay.png", title="t")
     assert _png_size(tmp_path / "lay.png")[0] > 0

@@ -88,14 +88,28 @@ def test_set_replaces_contradicting_edges_and_logs_them(goal):
 
 
 def test_conflicts_cover_every_kind():
-    g = SceneGraph({0: "plate", 1: "cup"}, [(1, "left", 0), (0, "right", 1), (0, "left", 1), (1, "standing on", 0),
-                                             (1, "none", 0), (1, "close by", 0)])
+    g = SceneGraph(
+        {0: "plate", 1: "cup"},
+        [
+            (1, "left", 0),
+            (0, "right", 1),
+            (0, "left", 1),
+            (1, "standing on", 0),
+            (1, "none", 0),
+            (1, "close by", 0),
+        ],
+    )
     c = conflicting_edges(g, Edge(1, "right", 0))
     assert set(c) == {Edge(1, "left", 0), Edge(0, "right", 1), Edge(1, "standing on", 0), Edge(1, "none", 0)}
     assert Edge(0, "left", 1) not in c  # "plate left of cup" says the same as "cup right of plate"
     c2 = conflicting_edges(g, Edge(1, "lying in", 0))
-    assert set(c2) == {Edge(1, "left", 0), Edge(0, "right", 1), Edge(0, "left", 1), Edge(1, "standing on", 0),
-                       Edge(1, "none", 0)}
+    assert set(c2) == {
+        Edge(1, "left", 0),
+        Edge(0, "right", 1),
+        Edge(0, "left", 1),
+        Edge(1, "standing on", 0),
+        Edge(1, "none", 0),
+    }
 
 
 def test_set_existing_edge_is_kept(goal):
@@ -104,23 +118,30 @@ def test_set_existing_edge_is_kept(goal):
 
 
 def test_add_remove_nodes_and_edges(goal):
-    res = apply_edits(goal, [
-        EditOp("add", phrase="teaspoon close by cup#2"),
-        EditOp("remove", phrase="cup#2 any cup#1"),
-        EditOp("remove", phrase="cup#1"),
-        add_node_op("box=9"),
-        EditOp("set", phrase="box on top of plate"),
-        EditOp("set_class", node="teaspoon", cls="tablespoon"),
-    ])
+    res = apply_edits(
+        goal,
+        [
+            EditOp("add", phrase="teaspoon close by cup#2"),
+            EditOp("remove", phrase="cup#2 any cup#1"),
+            EditOp("remove", phrase="cup#1"),
+            add_node_op("box=9"),
+            EditOp("set", phrase="box on top of plate"),
+            EditOp("set_class", node="teaspoon", cls="tablespoon"),
+        ],
+    )
     g = res.graph
     assert 4 not in g and g.node(9).cls == "box" and g.node(3).cls == "tablespoon"
     assert Edge(9, "standing on", 0) in g.edges and Edge(3, "close by", 5) in g.edges
-    assert any("removed node cup#1(id 4) and its edges: 'cup#1(id 4) behind plate(id 0)'" in line for line in res.log)
+    assert any(
+        "removed node cup#1(id 4) and its edges: 'cup#1(id 4) behind plate(id 0)'" in line for line in res.log
+    )
 
 
 def test_failing_op_names_its_index_and_changes_nothing(goal):
     with pytest.raises(ValueError, match=r"edit #2 \(add 'fork left of plate'\)"):
-        apply_edits(goal, [EditOp("set", phrase="knife left of plate"), EditOp("add", phrase="fork left of plate")])
+        apply_edits(
+            goal, [EditOp("set", phrase="knife left of plate"), EditOp("add", phrase="fork left of plate")]
+        )
     with pytest.raises(ValueError, match="edit #1.*not in the graph"):
         apply_edits(goal, [EditOp("remove", phrase="fork right of plate")])
     with pytest.raises(ValueError, match="unknown edit kind"):
@@ -156,7 +177,9 @@ def test_bad_patches(patch, match):
 
 
 def test_patch_authors_row_form(goal):
-    ops = parse_patch({"ops": [{"op": "remove", "edge": [1, 0, 1, "left"]}, {"op": "remove", "node": "knife"}]})
+    ops = parse_patch(
+        {"ops": [{"op": "remove", "edge": [1, 0, 1, "left"]}, {"op": "remove", "node": "knife"}]}
+    )
     g = apply_edits(goal, ops).graph
     assert Edge(1, "left", 0) not in g.edges and 2 not in g
 

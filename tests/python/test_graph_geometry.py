@@ -27,7 +27,7 @@ PLATE = [0.26, 0.26, 0.02, 0.0, 0.0, 0.01]
 @pytest.mark.parametrize(
     "rel, a, expect",
     [
-        ("left", [0.03, 0.19, 0.015, -0.131, 0.0, 0.0075], True),   # cx < xmin(B) = -0.13
+        ("left", [0.03, 0.19, 0.015, -0.131, 0.0, 0.0075], True),  # cx < xmin(B) = -0.13
         ("left", [0.03, 0.19, 0.015, -0.129, 0.0, 0.0075], False),
         ("right", [0.03, 0.19, 0.015, 0.131, 0.0, 0.0075], True),
         ("right", [0.03, 0.19, 0.015, 0.12, 0.0, 0.0075], False),
@@ -39,14 +39,14 @@ PLATE = [0.26, 0.26, 0.02, 0.0, 0.0, 0.01]
         ("close by", [0.05, 0.05, 0.02, 0.23, 0.0, 0.01], True),
         ("close by", [0.05, 0.05, 0.02, 0.24, 0.0, 0.01], False),
         ("close by", [0.05, 0.05, 0.02, 0.2, 0.0, 0.2], False),  # 3-D: too high
-        ("symmetrical to", [0.05, 0.05, 0.02, 0.04, 0.31, 0.01], True),   # round(0.04, 1) == round(0, 1)
+        ("symmetrical to", [0.05, 0.05, 0.02, 0.04, 0.31, 0.01], True),  # round(0.04, 1) == round(0, 1)
         ("symmetrical to", [0.05, 0.05, 0.02, 0.31, 0.33, 0.01], False),
-        ("standing on", [0.09, 0.08, 0.1, 0.05, 0.05, 0.07], True),     # bottom 0.02 = top of plate
-        ("standing on", [0.09, 0.08, 0.1, 0.2, 0.05, 0.07], False),     # centre outside the plate
+        ("standing on", [0.09, 0.08, 0.1, 0.05, 0.05, 0.07], True),  # bottom 0.02 = top of plate
+        ("standing on", [0.09, 0.08, 0.1, 0.2, 0.05, 0.07], False),  # centre outside the plate
         ("standing on", [0.03, 0.19, 0.015, 0.0, 0.0, 0.0275], False),  # flat: lying
         ("lying on", [0.03, 0.19, 0.015, 0.0, 0.0, 0.0275], True),
         ("lying on", [0.09, 0.08, 0.1, 0.05, 0.05, 0.07], False),
-        ("lying in", [0.03, 0.15, 0.015, 0.0, 0.0, 0.0075], True),      # bottom at the plate's bottom
+        ("lying in", [0.03, 0.15, 0.015, 0.0, 0.0, 0.0075], True),  # bottom at the plate's bottom
         ("lying in", [0.03, 0.15, 0.015, 0.0, 0.0, 0.05], False),
         ("none", [0.03, 0.19, 0.015, -0.3, 0.0, 0.0075], False),
     ],
@@ -69,7 +69,9 @@ def test_yawed_object_as_b():
     assert relation_holds("left", fork, PLATE) and not relation_holds("left", fork, plate45)
 
 
-@pytest.mark.parametrize("bad", [[1, 2, 3], [0, 1, 1, 0, 0, 0], [1, 1, 1, 0, np.nan, 0], "abc", [[1, 2, 3, 4, 5, 6]] * 2])
+@pytest.mark.parametrize(
+    "bad", [[1, 2, 3], [0, 1, 1, 0, 0, 0], [1, 1, 1, 0, np.nan, 0], "abc", [[1, 2, 3, 4, 5, 6]] * 2]
+)
 def test_bad_boxes(bad):
     with pytest.raises(ValueError, match="box"):
         as_box(bad)
@@ -88,14 +90,25 @@ def test_holding_relations_lists_all():
 
 def test_label_graph_and_satisfied_agree():
     table = TableSpec()
-    boxes = {0: PLATE, 1: [0.03, 0.19, 0.015, -0.16, 0.0, 0.0075], 2: [0.025, 0.21, 0.012, 0.16, 0.0, 0.006],
-             3: [0.09, 0.08, 0.1, 0.0, 0.0, 0.07]}
+    boxes = {
+        0: PLATE,
+        1: [0.03, 0.19, 0.015, -0.16, 0.0, 0.0075],
+        2: [0.025, 0.21, 0.012, 0.16, 0.0, 0.006],
+        3: [0.09, 0.08, 0.1, 0.0, 0.0, 0.07],
+    }
     classes = {0: "plate", 1: "fork", 2: "knife", 3: "cup", 9: "support_table"}
     g = label_graph(boxes, classes, table=table)
     E = set(g.edges)
-    assert {Edge(1, "left", 0), Edge(2, "right", 0), Edge(0, "right", 1), Edge(3, "standing on", 0),
-            Edge(0, "lying on", 9), Edge(1, "lying on", 9), Edge(2, "lying on", 9)} <= E
-    assert Edge(3, "standing on", 9) not in E   # the cup is on the plate, not on the table
+    assert {
+        Edge(1, "left", 0),
+        Edge(2, "right", 0),
+        Edge(0, "right", 1),
+        Edge(3, "standing on", 0),
+        Edge(0, "lying on", 9),
+        Edge(1, "lying on", 9),
+        Edge(2, "lying on", 9),
+    } <= E
+    assert Edge(3, "standing on", 9) not in E  # the cup is on the plate, not on the table
     assert not [e for e in g.edges if e.subject == 9]
     assert not [e for e in g.edges if e.object == 9 and e.name not in ("standing on", "lying on", "lying in")]
     rep = satisfied(g, boxes, table=table)
@@ -104,7 +117,9 @@ def test_label_graph_and_satisfied_agree():
 
 def test_satisfied_counts_and_per_relation():
     boxes = {0: PLATE, 1: [0.03, 0.19, 0.015, -0.16, 0.0, 0.0075]}
-    g = SceneGraph({0: "plate", 1: "fork"}, [(1, "left", 0), (1, "right", 0), (1, "none", 0), (0, "right", 1)])
+    g = SceneGraph(
+        {0: "plate", 1: "fork"}, [(1, "left", 0), (1, "right", 0), (1, "none", 0), (0, "right", 1)]
+    )
     rep = satisfied(g, boxes)
     assert [c.holds for c in rep] == [True, False, None, True]
     assert rep.evaluated == 3 and rep.n_satisfied == 2 and rep.accuracy == pytest.approx(2 / 3)
@@ -132,8 +147,13 @@ def test_table_spec_checks():
 
 
 box_st = st.tuples(
-    st.floats(0.02, 0.3), st.floats(0.02, 0.3), st.floats(0.01, 0.2),
-    st.floats(-0.4, 0.4), st.floats(-0.4, 0.4), st.floats(0.0, 0.3), st.floats(-3.2, 3.2),
+    st.floats(0.02, 0.3),
+    st.floats(0.02, 0.3),
+    st.floats(0.01, 0.2),
+    st.floats(-0.4, 0.4),
+    st.floats(-0.4, 0.4),
+    st.floats(0.0, 0.3),
+    st.floats(-3.2, 3.2),
 )
 
 

@@ -152,10 +152,18 @@ def test_default_table_round_trips_and_covers_every_class():
 
 
 def test_extend_the_default_table(tmp_path):
-    ext = {"extends": "default", "name": "mine",
-           "classes": {"fork": {"repeat": "left", "otherwise": "row",
-                                "cases": [{"if": ["plate"], "edges": [["right", "plate"]]}]}},
-           "remove": ["obstacle", "box"]}
+    ext = {
+        "extends": "default",
+        "name": "mine",
+        "classes": {
+            "fork": {
+                "repeat": "left",
+                "otherwise": "row",
+                "cases": [{"if": ["plate"], "edges": [["right", "plate"]]}],
+            }
+        },
+        "remove": ["obstacle", "box"],
+    }
     p = tmp_path / "rules.json"
     p.write_text(json.dumps(ext))
     g = commonsense_graph(["plate", "fork", "knife", "box"], rules=p)
@@ -186,8 +194,15 @@ def test_bad_tables_name_every_problem():
     with pytest.raises(GraphError) as exc:
         CommonsenseRules.from_dict(bad)
     text = str(exc.value)
-    for needle in ["bogus", "flying", "must be listed in the case's 'if'", "own class", "otherwise",
-                   "spork", "missing: tablespoon"]:
+    for needle in [
+        "bogus",
+        "flying",
+        "must be listed in the case's 'if'",
+        "own class",
+        "otherwise",
+        "spork",
+        "missing: tablespoon",
+    ]:
         assert needle in text, needle
     with pytest.raises(ValueError, match="extends"):
         CommonsenseRules.from_dict({"extends": "other"})

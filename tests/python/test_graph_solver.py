@@ -22,10 +22,18 @@ from sgbot.graph import (
 
 # Real-world sizes (l, w, h) in metres; cutlery long axis along y (as laid beside a plate).
 SIZES = {
-    "plate": (0.26, 0.26, 0.02), "fork": (0.03, 0.19, 0.015), "knife": (0.025, 0.21, 0.012),
-    "tablespoon": (0.04, 0.18, 0.02), "teaspoon": (0.03, 0.13, 0.015), "bowl": (0.16, 0.16, 0.07),
-    "cup": (0.09, 0.08, 0.1), "teapot": (0.2, 0.14, 0.15), "pitcher": (0.15, 0.12, 0.2),
-    "can": (0.066, 0.066, 0.12), "box": (0.12, 0.08, 0.06), "obstacle": (0.1, 0.1, 0.1),
+    "plate": (0.26, 0.26, 0.02),
+    "fork": (0.03, 0.19, 0.015),
+    "knife": (0.025, 0.21, 0.012),
+    "tablespoon": (0.04, 0.18, 0.02),
+    "teaspoon": (0.03, 0.13, 0.015),
+    "bowl": (0.16, 0.16, 0.07),
+    "cup": (0.09, 0.08, 0.1),
+    "teapot": (0.2, 0.14, 0.15),
+    "pitcher": (0.15, 0.12, 0.2),
+    "can": (0.066, 0.066, 0.12),
+    "box": (0.12, 0.08, 0.06),
+    "obstacle": (0.1, 0.1, 0.1),
 }
 TABLE = TableSpec(length=1.0, width=0.8, height=0.0)
 
@@ -89,13 +97,22 @@ def test_many_seeds_mostly_perfect_and_fast():
     worst = 0.0
     n = 60
     for trial in range(n):
-        cl = [x for a, extra in (("plate", ["fork", "knife"]), ("bowl", ["tablespoon"]), ("cup", ["teaspoon"]))
-              if rng.random() < 0.5 for x in [a, *extra]]
+        cl = [
+            x
+            for a, extra in (("plate", ["fork", "knife"]), ("bowl", ["tablespoon"]), ("cup", ["teaspoon"]))
+            if rng.random() < 0.5
+            for x in [a, *extra]
+        ]
         while len(cl) < 3 or (len(cl) < 8 and rng.random() < 0.4):
             cl.append(str(rng.choice(["teapot", "pitcher", "can", "box", "obstacle"])))
         g = commonsense_graph(cl)
-        lay = solve_layout(g, sizes_for(cl, rng, 0.15), TABLE, trial,
-                           anchor_pose=(rng.uniform(-0.2, 0.2), rng.uniform(-0.1, 0.1)))
+        lay = solve_layout(
+            g,
+            sizes_for(cl, rng, 0.15),
+            TABLE,
+            trial,
+            anchor_pose=(rng.uniform(-0.2, 0.2), rng.uniform(-0.1, 0.1)),
+        )
         worst = max(worst, lay.attempts)
         assert_layout_realises(g, lay)
         ok += lay.ok
@@ -116,9 +133,17 @@ def test_same_seed_same_layout_other_seed_varies():
 
 
 def test_user_style_graphs():
-    g = SceneGraph({0: "plate", 1: "fork", 2: "knife", 3: "bowl", 4: "tablespoon", 5: "cup"},
-                   [(1, "right", 0), (2, "left", 0), (4, "behind", 3), (3, "left", 0), (5, "close by", 3),
-                    (5, "symmetrical to", 0)])
+    g = SceneGraph(
+        {0: "plate", 1: "fork", 2: "knife", 3: "bowl", 4: "tablespoon", 5: "cup"},
+        [
+            (1, "right", 0),
+            (2, "left", 0),
+            (4, "behind", 3),
+            (3, "left", 0),
+            (5, "close by", 3),
+            (5, "symmetrical to", 0),
+        ],
+    )
     lay = solve_layout(g, sizes_for(["plate", "fork", "knife", "bowl", "tablespoon", "cup"]), TABLE, 1)
     assert_layout_realises(g, lay)
     assert lay.ok, [(g.describe_edge(u.edge), u.reason) for u in lay.unsatisfied]
@@ -126,8 +151,10 @@ def test_user_style_graphs():
 
 def test_stacking_and_the_table_node():
     cl = ["plate", "cup", "support_table", "fork", "teaspoon"]
-    g = SceneGraph(dict(enumerate(cl)),
-                   [(0, "lying on", 2), (1, "standing on", 0), (3, "lying on", 2), (3, "left", 0), (4, "lying in", 1)])
+    g = SceneGraph(
+        dict(enumerate(cl)),
+        [(0, "lying on", 2), (1, "standing on", 0), (3, "lying on", 2), (3, "left", 0), (4, "lying in", 1)],
+    )
     lay = solve_layout(g, sizes_for(cl), TableSpec(height=0.7), 0)
     assert_layout_realises(g, lay, TableSpec(height=0.7))
     assert lay.ok, [(g.describe_edge(u.edge), u.reason) for u in lay.unsatisfied]
@@ -153,7 +180,9 @@ def test_no_room_on_an_axis_is_explained():
     lay = solve_layout(g, sizes_for(cl), TableSpec(length=0.9, width=0.8), 0, anchor_pose=(0.0, 0.0))
     assert_layout_realises(g, lay)
     assert lay.unsatisfied
-    assert any("not enough room along x" in u.reason for u in lay.unsatisfied), [u.reason for u in lay.unsatisfied]
+    assert any("not enough room along x" in u.reason for u in lay.unsatisfied), [
+        u.reason for u in lay.unsatisfied
+    ]
 
 
 def test_geometrically_impossible_edges_are_explained():
@@ -213,7 +242,9 @@ def test_layout_to_dict_is_json():
 @st.composite
 def random_problem(draw):
     n = draw(st.integers(1, 6))
-    classes = [draw(st.sampled_from([c for c in vocab.OBJECT_CLASSES if c != "support_table"])) for _ in range(n)]
+    classes = [
+        draw(st.sampled_from([c for c in vocab.OBJECT_CLASSES if c != "support_table"])) for _ in range(n)
+    ]
     if draw(st.booleans()):
         classes.append("support_table")
     ids = list(range(len(classes)))
@@ -224,8 +255,11 @@ def random_problem(draw):
             if a != b:
                 edges.add((a, draw(st.integers(0, 9)), b))
     g = SceneGraph(dict(enumerate(classes)), sorted(edges))
-    sizes = {i: (draw(st.floats(0.02, 0.3)), draw(st.floats(0.02, 0.3)), draw(st.floats(0.005, 0.25)))
-             for i, c in enumerate(classes) if c != "support_table"}
+    sizes = {
+        i: (draw(st.floats(0.02, 0.3)), draw(st.floats(0.02, 0.3)), draw(st.floats(0.005, 0.25)))
+        for i, c in enumerate(classes)
+        if c != "support_table"
+    }
     return g, sizes, draw(st.integers(0, 2**16))
 
 
@@ -245,20 +279,26 @@ def test_random_graphs_solve_or_are_reported(problem):
 
 
 def test_warm_start_keeps_a_layout_that_holds_and_repairs_one_that_does_not():
-    g = SceneGraph({0: "support_table", 1: "plate", 2: "fork", 3: "knife"},
-                   [(1, "lying on", 0), (2, "left", 1), (3, "right", 1)])
+    g = SceneGraph(
+        {0: "support_table", 1: "plate", 2: "fork", 3: "knife"},
+        [(1, "lying on", 0), (2, "left", 1), (3, "right", 1)],
+    )
     sizes = {1: SIZES["plate"], 2: SIZES["fork"], 3: SIZES["knife"]}
     good = {1: (0.0, 0.0), 2: (-0.17, 0.01), 3: (0.18, -0.01)}
     kw = dict(anchor=1, anchor_pose=(0.0, 0.0, 0.0), yaw_jitter=0.0, gap=(0.01, 0.01), align_jitter=0.0)
     lay = solve_layout(g, sizes, TABLE, 0, start=good, **kw)
     assert lay.ok and lay.attempts == 1
     for n, xy in good.items():
-        assert (lay.poses[n].x, lay.poses[n].y) == pytest.approx(xy, abs=1e-9)  # nothing to repair: nothing moves
+        assert (lay.poses[n].x, lay.poses[n].y) == pytest.approx(
+            xy, abs=1e-9
+        )  # nothing to repair: nothing moves
     bad = {**good, 2: (-0.05, 0.01)}  # the fork inside the plate's extent
     lay = solve_layout(g, sizes, TABLE, 0, start=bad, **kw)
     assert lay.ok
     assert_layout_realises(g, lay)
-    assert (lay.poses[3].x, lay.poses[3].y) == pytest.approx(good[3], abs=1e-6)  # the knife's edge held: it stays
+    assert (lay.poses[3].x, lay.poses[3].y) == pytest.approx(
+        good[3], abs=1e-6
+    )  # the knife's edge held: it stays
     # the fork moved just past the plate's edge (half widths 0.13 + 0.015 and the 1 cm margin), not far
     assert -0.17 <= lay.poses[2].x <= -0.145 and lay.poses[2].y == pytest.approx(0.01, abs=1e-3)
     with pytest.raises(ValueError, match=r"start\[2\]"):
@@ -269,6 +309,7 @@ def test_warm_start_keeps_a_layout_that_holds_and_repairs_one_that_does_not():
 
 def _random_terms(rng: np.random.Generator, n: int) -> dict:
     """Term arrays of every kind over n nodes (the solver's internal format), seeded."""
+
     def idx(k):
         a = rng.integers(0, n, size=k)
         b = (a + rng.integers(1, n, size=k)) % n  # never a == b
@@ -357,5 +398,7 @@ def test_native_layout_problem_rejects_bad_terms():
     with pytest.raises(ValueError, match=r"P must have shape \(4, 2\)"):
         p.cost(np.zeros((3, 2)), 0.0, 0.0, None, np.arange(4))
     with pytest.raises(ValueError, match="P0 must be finite"):
-        p.minimize(np.full((4, 2), np.nan), np.arange(4), np.zeros((4, 2)), np.ones((4, 2)), 0.0, 0.0, None, 10)
+        p.minimize(
+            np.full((4, 2), np.nan), np.arange(4), np.zeros((4, 2)), np.ones((4, 2)), 0.0, 0.0, None, 10
+        )
     assert isinstance(p, _core._LayoutProblem)

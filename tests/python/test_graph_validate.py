@@ -18,8 +18,17 @@ def errors(edges, kind=None):
 
 
 def test_valid_graph_is_ok():
-    rep, errs = errors([(1, "left", 0), (2, "right", 0), (0, "right", 1), (3, "behind", 0), (1, "close by", 0),
-                        (0, "lying on", 5), (4, "standing on", 0)])
+    rep, errs = errors(
+        [
+            (1, "left", 0),
+            (2, "right", 0),
+            (0, "right", 1),
+            (3, "behind", 0),
+            (1, "close by", 0),
+            (0, "lying on", 5),
+            (4, "standing on", 0),
+        ]
+    )
     assert rep.ok and not rep.issues, str(rep)
     assert "ok" in str(rep)
 
@@ -31,17 +40,43 @@ def test_valid_graph_is_ok():
         ([(1, "front", 0), (1, "behind", 0)], "opposite", [(1, "front", 0), (1, "behind", 0)]),
         ([(1, "left", 0), (0, "left", 1)], "mutual", [(1, "left", 0), (0, "left", 1)]),
         ([(3, "behind", 4), (4, "behind", 3)], "mutual", [(3, "behind", 4), (4, "behind", 3)]),
-        ([(1, "left", 0), (0, "left", 2), (2, "left", 1)], "cycle", [(1, "left", 0), (0, "left", 2), (2, "left", 1)]),
+        (
+            [(1, "left", 0), (0, "left", 2), (2, "left", 1)],
+            "cycle",
+            [(1, "left", 0), (0, "left", 2), (2, "left", 1)],
+        ),
         # a cycle mixing left and right: 1<0 (1 left 0), 0<2 (2 right 0), 2<1 (1 right 2)
-        ([(1, "left", 0), (2, "right", 0), (1, "right", 2)], "cycle", [(1, "left", 0), (2, "right", 0), (1, "right", 2)]),
-        ([(1, "front", 0), (0, "front", 3), (3, "front", 4), (4, "front", 1)], "cycle",
-         [(1, "front", 0), (0, "front", 3), (3, "front", 4), (4, "front", 1)]),
-        ([(3, "standing on", 0), (0, "standing on", 3)], "support_cycle", [(3, "standing on", 0), (0, "standing on", 3)]),
-        ([(3, "standing on", 0), (0, "lying in", 4), (4, "standing on", 3)], "support_cycle",
-         [(3, "standing on", 0), (0, "lying in", 4), (4, "standing on", 3)]),
-        ([(3, "standing on", 0), (3, "lying in", 0)], "support_kind", [(3, "standing on", 0), (3, "lying in", 0)]),
+        (
+            [(1, "left", 0), (2, "right", 0), (1, "right", 2)],
+            "cycle",
+            [(1, "left", 0), (2, "right", 0), (1, "right", 2)],
+        ),
+        (
+            [(1, "front", 0), (0, "front", 3), (3, "front", 4), (4, "front", 1)],
+            "cycle",
+            [(1, "front", 0), (0, "front", 3), (3, "front", 4), (4, "front", 1)],
+        ),
+        (
+            [(3, "standing on", 0), (0, "standing on", 3)],
+            "support_cycle",
+            [(3, "standing on", 0), (0, "standing on", 3)],
+        ),
+        (
+            [(3, "standing on", 0), (0, "lying in", 4), (4, "standing on", 3)],
+            "support_cycle",
+            [(3, "standing on", 0), (0, "lying in", 4), (4, "standing on", 3)],
+        ),
+        (
+            [(3, "standing on", 0), (3, "lying in", 0)],
+            "support_kind",
+            [(3, "standing on", 0), (3, "lying in", 0)],
+        ),
         ([(3, "standing on", 0), (3, "left", 0)], "support_spatial", [(3, "standing on", 0), (3, "left", 0)]),
-        ([(3, "standing on", 0), (0, "front", 3)], "support_spatial", [(3, "standing on", 0), (0, "front", 3)]),
+        (
+            [(3, "standing on", 0), (0, "front", 3)],
+            "support_spatial",
+            [(3, "standing on", 0), (0, "front", 3)],
+        ),
         ([(5, "standing on", 0)], "table_relation", [(5, "standing on", 0)]),
         ([(1, "left", 5)], "table_relation", [(1, "left", 5)]),
     ],
@@ -57,8 +92,10 @@ def test_contradiction_kinds(edges, kind, named):
 
 
 def test_several_independent_cycles_are_all_reported():
-    g = SceneGraph({i: "can" for i in range(6)},
-                   [(0, "left", 1), (1, "left", 2), (2, "left", 0), (3, "front", 4), (4, "front", 5), (5, "front", 3)])
+    g = SceneGraph(
+        {i: "can" for i in range(6)},
+        [(0, "left", 1), (1, "left", 2), (2, "left", 0), (3, "front", 4), (4, "front", 5), (5, "front", 3)],
+    )
     rep = validate(g)
     cycles = [i for i in rep.errors if i.kind == "cycle"]
     assert len(cycles) == 2
@@ -100,8 +137,12 @@ def test_structural_problems_of_documents():
     rep = validate_document((DATA / "broken.json").read_text())
     assert rep.graph is None and not rep.ok
     assert sorted(rep.kinds()) == ["relation_mismatch", "unknown_class", "unknown_relation"]
-    rep = validate_document({"objects": {"0": "fork", "1": "plate"},
-                             "relationships": [[0, 7, 1, "left"], [0, 0, 1, "left"], [0, 1, 1, "left"], [0, 1, 1, "left"]]})
+    rep = validate_document(
+        {
+            "objects": {"0": "fork", "1": "plate"},
+            "relationships": [[0, 7, 1, "left"], [0, 0, 1, "left"], [0, 1, 1, "left"], [0, 1, 1, "left"]],
+        }
+    )
     assert sorted(rep.kinds()) == ["dangling", "duplicate_edge", "self_edge"]
     dangling = [i for i in rep.issues if i.kind == "dangling"][0]
     assert dangling.edges == (Edge(0, "left", 7),)

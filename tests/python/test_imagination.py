@@ -28,8 +28,14 @@ from sgbot.imagine.train.toy import toy_surface
 from sgbot.scene.goal import GoalScene
 
 TABLE = TableSpec(length=1.0, width=0.8, height=0.7, cx=0.1, cy=-0.05, margin=0.03)
-A_CFG = AtlasConfig(input_points=64, encoder_widths=(16, 32), code_dim=8, patches=4, decoder_widths=(16,),
-                    train_points_per_patch=8)
+A_CFG = AtlasConfig(
+    input_points=64,
+    encoder_widths=(16, 32),
+    code_dim=8,
+    patches=4,
+    decoder_widths=(16,),
+    train_points_per_patch=8,
+)
 G_CFG = GraphConfig(embed_dim=8, hidden_dim=16, layers=2, latent_dim=4, code_dim=8)
 
 
@@ -58,9 +64,13 @@ class Obs:
 def _observation(seed: int = 0) -> Obs:
     """Plate, fork, knife, cup and an obstacle scattered on TABLE (upper halves seen)."""
     rng = np.random.default_rng(seed)
-    spec = [(1, "plate", (0.24, 0.24, 0.02), (0.25, 0.1)), (2, "fork", (0.19, 0.025, 0.012), (-0.2, -0.2)),
-            (3, "knife", (0.21, 0.02, 0.01), (0.0, 0.25)), (4, "cup", (0.11, 0.08, 0.1), (-0.25, 0.15)),
-            (5, "obstacle", (0.08, 0.06, 0.07), (0.35, -0.25))]
+    spec = [
+        (1, "plate", (0.24, 0.24, 0.02), (0.25, 0.1)),
+        (2, "fork", (0.19, 0.025, 0.012), (-0.2, -0.2)),
+        (3, "knife", (0.21, 0.02, 0.01), (0.0, 0.25)),
+        (4, "cup", (0.11, 0.08, 0.1), (-0.25, 0.15)),
+        (5, "obstacle", (0.08, 0.06, 0.07), (0.35, -0.25)),
+    ]
     objs = {}
     for node, cls, size, (x, y) in spec:
         yaw = float(rng.uniform(-math.pi, math.pi))
@@ -79,6 +89,7 @@ def _models(use_prior: bool = True, seed: int = 0):
 
 
 # ----------------------------------------------------------------------------- fix-ups
+
 
 def test_fit_points_to_box_fills_the_box():
     cube = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (0, 3)], float)
@@ -106,7 +117,9 @@ def test_rest_on_table_sets_bottoms_on_the_top():
 
 
 def test_table_supported_follows_the_graph():
-    g = SceneGraph({0: "support_table", 1: "plate", 2: "cup", 3: "fork"}, [(1, "lying on", 0), (2, "standing on", 1)])
+    g = SceneGraph(
+        {0: "support_table", 1: "plate", 2: "cup", 3: "fork"}, [(1, "lying on", 0), (2, "standing on", 1)]
+    )
     assert table_supported(g, [1, 2, 3]) == {1, 3}  # 2 stands on the plate; 3 has no support edge
     assert table_supported(SceneGraph({1: "plate", 2: "cup"}), [1, 2]) == {1, 2}  # no table node: all
 
@@ -117,11 +130,15 @@ def test_observed_height_uses_the_top_above_the_table():
 
 
 def test_scale_to_observed_height():
-    boxes = {1: [0.1, 0.08, 0.05, 0.2, 0.1, TABLE.height + 0.025, 0.3],  # cup imagined too short
-             2: [0.2, 0.02, 0.01, 0.0, 0.0, TABLE.height + 0.005, 0.0],  # fork: flat
-             3: [0.1, 0.1, 0.1, 0.0, 0.0, TABLE.height + 0.05, 0.0]}  # not observed
-    observed = {1: [0.1, 0.08, 0.1, 0.5, 0.5, TABLE.height + 0.05, 0.0],
-                2: [0.2, 0.02, 0.02, 0.0, 0.0, TABLE.height + 0.01, 0.0]}
+    boxes = {
+        1: [0.1, 0.08, 0.05, 0.2, 0.1, TABLE.height + 0.025, 0.3],  # cup imagined too short
+        2: [0.2, 0.02, 0.01, 0.0, 0.0, TABLE.height + 0.005, 0.0],  # fork: flat
+        3: [0.1, 0.1, 0.1, 0.0, 0.0, TABLE.height + 0.05, 0.0],
+    }  # not observed
+    observed = {
+        1: [0.1, 0.08, 0.1, 0.5, 0.5, TABLE.height + 0.05, 0.0],
+        2: [0.2, 0.02, 0.02, 0.0, 0.0, TABLE.height + 0.01, 0.0],
+    }
     out, f = scale_to_observed_height(boxes, observed, TABLE)
     assert f == {1: pytest.approx(2.0)}
     np.testing.assert_allclose(out[1][:3], [0.2, 0.16, 0.1])
@@ -150,6 +167,7 @@ def test_anchor_scene_keeps_the_anchor_where_it_was():
 
 
 # ----------------------------------------------------------------------------- whole scenes
+
 
 def _check_scene(gs: GoalScene, obs: Obs) -> None:
     assert isinstance(gs, GoalScene)
@@ -195,9 +213,12 @@ def test_imagine_follows_a_given_graph_and_checks_it():
     shape, prior, graph = _models()
     obs = _observation()
     im = Imaginer.from_models(shape, graph, prior, seed=0, points_per_object=64)
-    g = SceneGraph({0: "support_table", 1: "plate", 2: "fork", 3: "knife", 4: "cup"},
-                   [(2, "right", 1), (3, "left", 1), (4, "behind", 1)] + [(k, "lying on", 0) for k in (1, 2, 3)]
-                   + [(4, "standing on", 0)])
+    g = SceneGraph(
+        {0: "support_table", 1: "plate", 2: "fork", 3: "knife", 4: "cup"},
+        [(2, "right", 1), (3, "left", 1), (4, "behind", 1)]
+        + [(k, "lying on", 0) for k in (1, 2, 3)]
+        + [(4, "standing on", 0)],
+    )
     gs = im.imagine(obs, g)
     _check_scene(gs, obs)
     assert gs.graph is g and gs.meta["graph_source"] == "given"
@@ -255,9 +276,14 @@ def test_imaginer_loads_a_weights_folder_and_names_missing_files(tmp_path):
         Imaginer(tmp_path)
     shape, prior, graph = _models()
     graph.fit_latent(torch.randn(20, G_CFG.latent_dim, generator=torch.Generator().manual_seed(0)))
-    for kind, model, cfg in (("atlas-shape", shape, A_CFG), ("atlas-prior", prior, A_CFG), ("graph", graph, G_CFG)):
-        ck = save_checkpoint(tmp_path / f"{kind}.ckpt", kind=kind, model=model, model_config=cfg.to_dict(),
-                             complete=True)
+    for kind, model, cfg in (
+        ("atlas-shape", shape, A_CFG),
+        ("atlas-prior", prior, A_CFG),
+        ("graph", graph, G_CFG),
+    ):
+        ck = save_checkpoint(
+            tmp_path / f"{kind}.ckpt", kind=kind, model=model, model_config=cfg.to_dict(), complete=True
+        )
         export_inference(ck, tmp_path / WEIGHT_FILES[kind])
     obs = _observation()
     from_files = Imaginer(tmp_path, seed=2, points_per_object=64).imagine(obs)
@@ -294,10 +320,12 @@ def test_keep_on_table_moves_only_boxes_over_the_edge_back_inside():
     from sgbot.imagine.imaginer import keep_on_table
 
     table = TableSpec(margin=0.03)  # 1.0 x 0.8 m centred at 0
-    boxes = {1: [0.2, 0.1, 0.05, 0.0, 0.0, 0.025, 0.0],          # inside: untouched
-             2: [0.1, 0.1, 0.05, 0.0, -0.45, 0.025, 0.0],        # over the front edge
-             3: [0.2, 0.02, 0.01, -0.52, 0.1, 0.005, math.pi / 2],  # turned 90 deg, over the left edge
-             4: [0.1, 0.1, 0.05, 0.0, -0.6, 0.025, 0.0]}         # off the table on purpose (not kept)
+    boxes = {
+        1: [0.2, 0.1, 0.05, 0.0, 0.0, 0.025, 0.0],  # inside: untouched
+        2: [0.1, 0.1, 0.05, 0.0, -0.45, 0.025, 0.0],  # over the front edge
+        3: [0.2, 0.02, 0.01, -0.52, 0.1, 0.005, math.pi / 2],  # turned 90 deg, over the left edge
+        4: [0.1, 0.1, 0.05, 0.0, -0.6, 0.025, 0.0],
+    }  # off the table on purpose (not kept)
     out, moved = keep_on_table(boxes, table, nodes=[1, 2, 3])
     np.testing.assert_allclose(out[1], boxes[1])
     np.testing.assert_allclose(out[4], boxes[4])
@@ -312,13 +340,18 @@ def test_keep_on_table_moves_only_boxes_over_the_edge_back_inside():
 
 # ---- satisfy_graph: the layout solver repairs broken edges and overlaps, moving boxes as little as needed
 
+
 def _place_setting() -> tuple[SceneGraph, dict[int, list[float]]]:
-    g = SceneGraph({0: "support_table", 1: "plate", 2: "fork", 3: "knife", 4: "cup"},
-                   [(1, "lying on", 0), (2, "left", 1), (3, "right", 1), (4, "behind", 1)])
-    boxes = {1: [0.24, 0.24, 0.02, 0.0, 0.0, 0.01, 0.0],
-             2: [0.02, 0.18, 0.01, -0.17, 0.0, 0.005, 0.0],
-             3: [0.02, 0.2, 0.01, 0.17, 0.0, 0.005, 0.0],
-             4: [0.08, 0.08, 0.1, 0.0, 0.2, 0.05, 0.0]}
+    g = SceneGraph(
+        {0: "support_table", 1: "plate", 2: "fork", 3: "knife", 4: "cup"},
+        [(1, "lying on", 0), (2, "left", 1), (3, "right", 1), (4, "behind", 1)],
+    )
+    boxes = {
+        1: [0.24, 0.24, 0.02, 0.0, 0.0, 0.01, 0.0],
+        2: [0.02, 0.18, 0.01, -0.17, 0.0, 0.005, 0.0],
+        3: [0.02, 0.2, 0.01, 0.17, 0.0, 0.005, 0.0],
+        4: [0.08, 0.08, 0.1, 0.0, 0.2, 0.05, 0.0],
+    }
     return g, boxes
 
 
@@ -327,7 +360,13 @@ def test_satisfy_graph_leaves_a_layout_that_holds_untouched():
 
     g, boxes = _place_setting()
     out, rep = satisfy_graph(boxes, g, TableSpec(), anchor=1)
-    assert rep == {"broken_before": 0, "overlaps_before": 0, "applied": False, "broken_after": 0, "overlaps_after": 0}
+    assert rep == {
+        "broken_before": 0,
+        "overlaps_before": 0,
+        "applied": False,
+        "broken_after": 0,
+        "overlaps_after": 0,
+    }
     for n in boxes:
         np.testing.assert_array_equal(out[n], boxes[n])
 
@@ -336,13 +375,13 @@ def test_satisfy_graph_moves_the_offending_box_and_keeps_the_anchor():
     from sgbot.imagine.imaginer import satisfy_graph
 
     g, boxes = _place_setting()
-    boxes[2][3] = -0.10          # the fork's centre inside the plate's extent: "left" breaks
+    boxes[2][3] = -0.10  # the fork's centre inside the plate's extent: "left" breaks
     table = TableSpec()
     assert sum(c.holds is False for c in satisfied(g, boxes, table=table).checks) == 1
     out, rep = satisfy_graph(boxes, g, table, anchor=1)
     assert rep["applied"] and rep["broken_before"] == 1 and rep["broken_after"] == 0
     assert all(c.holds is not False for c in satisfied(g, out, table=table).checks)
-    np.testing.assert_allclose(out[1], boxes[1])                  # the anchor stays
+    np.testing.assert_allclose(out[1], boxes[1])  # the anchor stays
     for n in (1, 2, 3, 4):
         np.testing.assert_allclose(out[n][[0, 1, 2, 6]], boxes[n][:3] + [boxes[n][6]])  # sizes and yaws kept
     # the fork moved left by about what "left" needs (plate half-width + fork half-width + margin), not across the table
@@ -361,7 +400,7 @@ def test_satisfy_graph_separates_overlapping_boxes():
     assert rep["applied"] and rep["overlaps_before"] == 1 and rep["overlaps_after"] == 0
     np.testing.assert_allclose(out[1], boxes[1])
     gap_x = out[2][3] - out[1][3] - 0.08 - 0.04
-    assert abs(out[2][4]) < 0.01 and 0.0 <= gap_x < 0.015    # pushed just clear (1 cm gap), along the short way
+    assert abs(out[2][4]) < 0.01 and 0.0 <= gap_x < 0.015  # pushed just clear (1 cm gap), along the short way
 
 
 def test_satisfy_graph_reports_a_layout_it_cannot_mend():
@@ -389,5 +428,5 @@ def test_satisfy_graph_frees_a_box_pinned_against_the_table_edge():
     out, rep = satisfy_graph(boxes, g, TableSpec(), anchor=1)
     assert rep["applied"] and rep["overlaps_before"] == 1 and rep["overlaps_after"] == 0
     np.testing.assert_allclose(out[1], boxes[1])
-    assert out[2][3] >= 0.08 + 0.05 and out[2][4] <= 0.34 + 1e-9   # beside the bowl, still on the table
-    assert abs(out[2][3] - 0.02) < 0.15                            # the nearer side (+x), not across the table
+    assert out[2][3] >= 0.08 + 0.05 and out[2][4] <= 0.34 + 1e-9  # beside the bowl, still on the table
+    assert abs(out[2][3] - 0.02) < 0.15  # the nearer side (+x), not across the table

@@ -11,8 +11,11 @@ import torch
 from sgbot.imagine.imaginer import WEIGHT_FILES, Imaginer, shipped_weights_dir
 
 _MISSING = [n for n in WEIGHT_FILES.values() if not (shipped_weights_dir() / n).is_file()]
-pytestmark = pytest.mark.skipif(bool(_MISSING), reason=f"no shipped weights yet ({', '.join(_MISSING)}); "
-                                "make them with `sgbot train all --data DATASET --install`")
+pytestmark = pytest.mark.skipif(
+    bool(_MISSING),
+    reason=f"no shipped weights yet ({', '.join(_MISSING)}); "
+    "make them with `sgbot train all --data DATASET --install`",
+)
 
 
 @pytest.fixture(autouse=True)
@@ -29,9 +32,12 @@ def test_shipped_weights_imagine_a_fixed_graph():
     from sgbot.graph import SceneGraph, satisfied
 
     obs = _observation()
-    g = SceneGraph({0: "support_table", 1: "plate", 2: "fork", 3: "knife", 4: "cup"},
-                   [(2, "left", 1), (3, "right", 1), (4, "behind", 1)] + [(k, "lying on", 0) for k in (1, 2, 3)]
-                   + [(4, "standing on", 0)])
+    g = SceneGraph(
+        {0: "support_table", 1: "plate", 2: "fork", 3: "knife", 4: "cup"},
+        [(2, "left", 1), (3, "right", 1), (4, "behind", 1)]
+        + [(k, "lying on", 0) for k in (1, 2, 3)]
+        + [(4, "standing on", 0)],
+    )
     for dummy in (False, True):
         im = Imaginer(dummy=dummy, seed=0)
         gs = im.imagine(obs, g)

@@ -72,8 +72,12 @@ def imports_of(name: str, path: Path, modules: dict[str, Path]) -> list[tuple[st
             else:
                 source = node.module or ""
             # `from a import b` imports module a.b when there is one, else names of a
-            targets = [f"{source}.{alias.name}" if f"{source}.{alias.name}" in modules or alias.name == "_core"
-                       else source for alias in node.names]
+            targets = [
+                f"{source}.{alias.name}"
+                if f"{source}.{alias.name}" in modules or alias.name == "_core"
+                else source
+                for alias in node.names
+            ]
         for target in targets:
             if target == package or target.startswith(package + "."):
                 while target not in modules and "." in target and not target.endswith("._core"):
@@ -92,16 +96,20 @@ def upward_imports(root: Path) -> list[str]:
             if here == TOP:
                 continue
             if floor_of(target) > here:
-                problems.append(f"{path.relative_to(root.parent)}:{line}: {name} (floor {FLOORS[here][0]}) "
-                                f"imports {target} (floor {'the package' if floor_of(target) == TOP else FLOORS[floor_of(target)][0]})")
+                problems.append(
+                    f"{path.relative_to(root.parent)}:{line}: {name} (floor {FLOORS[here][0]}) "
+                    f"imports {target} (floor {'the package' if floor_of(target) == TOP else FLOORS[floor_of(target)][0]})"
+                )
     return problems
 
 
 def import_cycles(root: Path) -> list[list[str]]:
     """The strongly connected groups of more than one module in the import graph (Tarjan)."""
     modules = module_names(root)
-    graph = {name: sorted({t for t, _ in imports_of(name, path, modules) if t in modules and t != name})
-             for name, path in modules.items()}
+    graph = {
+        name: sorted({t for t, _ in imports_of(name, path, modules) if t in modules and t != name})
+        for name, path in modules.items()
+    }
     index: dict[str, int] = {}
     low: dict[str, int] = {}
     stack: list[str] = []
@@ -161,23 +169,40 @@ def _plant(tmp_path: Path, files: dict[str, str]) -> Path:
     return root
 
 
-@pytest.mark.parametrize("statement", [
-    "from sgbot.execute import loop",  # module level
-    "def f():\n    from sgbot.execute.loop import go\n",  # function-local
-    "from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n    from sgbot.execute.loop import go\n",
-    "def f():\n    from ..execute import loop\n",  # relative
-    "import sgbot\n",  # the package itself (everything, lazily)
-])
+@pytest.mark.parametrize(
+    "statement",
+    [
+        "from sgbot.execute import loop",  # module level
+        "def f():\n    from sgbot.execute.loop import go\n",  # function-local
+        "from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n    from sgbot.execute.loop import go\n",
+        "def f():\n    from ..execute import loop\n",  # relative
+        "import sgbot\n",  # the package itself (everything, lazily)
+    ],
+)
 def test_a_planted_upward_import_is_caught(tmp_path, statement):
-    root = _plant(tmp_path, {"__init__.py": "", "graph/__init__.py": "", "graph/core.py": statement,
-                             "execute/__init__.py": "", "execute/loop.py": "def go(): pass\n"})
+    root = _plant(
+        tmp_path,
+        {
+            "__init__.py": "",
+            "graph/__init__.py": "",
+            "graph/core.py": statement,
+            "execute/__init__.py": "",
+            "execute/loop.py": "def go(): pass\n",
+        },
+    )
     problems = upward_imports(root)
     assert len(problems) == 1 and "sgbot.graph.core (floor graph)" in problems[0], problems
 
 
 def test_a_planted_cycle_is_caught(tmp_path):
-    root = _plant(tmp_path, {"__init__.py": "", "graph/__init__.py": "",
-                             "graph/core.py": "def f():\n    from sgbot.graph import io\n",
-                             "graph/io.py": "from sgbot.graph.core import f\n"})
+    root = _plant(
+        tmp_path,
+        {
+            "__init__.py": "",
+            "graph/__init__.py": "",
+            "graph/core.py": "def f():\n    from sgbot.graph import io\n",
+            "graph/io.py": "from sgbot.graph.core import f\n",
+        },
+    )
     assert import_cycles(root) == [["sgbot.graph.core", "sgbot.graph.io"]]
     assert upward_imports(root) == []

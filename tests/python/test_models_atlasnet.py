@@ -29,8 +29,14 @@ def _one_torch_thread():
     torch.set_num_threads(n)
 
 
-TINY = AtlasConfig(input_points=64, encoder_widths=(16, 32), code_dim=8, patches=3, decoder_widths=(16, 8),
-                   train_points_per_patch=10)
+TINY = AtlasConfig(
+    input_points=64,
+    encoder_widths=(16, 32),
+    code_dim=8,
+    patches=3,
+    decoder_widths=(16, 8),
+    train_points_per_patch=10,
+)
 
 
 def _chamfer_oracle(a: np.ndarray, b: np.ndarray) -> float:
@@ -165,8 +171,14 @@ def test_a_few_training_steps_reduce_the_chamfer_loss(rng):
     from sgbot.imagine.train.training import TrainConfig, train_atlas
 
     clouds = [rng.normal(size=(80, 3)) * [0.1, 0.03, 0.02] for _ in range(6)]
-    cfg = AtlasConfig(input_points=64, encoder_widths=(16, 32), code_dim=8, patches=3, decoder_widths=(32, 16),
-                      train_points_per_patch=20)
+    cfg = AtlasConfig(
+        input_points=64,
+        encoder_widths=(16, 32),
+        code_dim=8,
+        patches=3,
+        decoder_widths=(32, 16),
+        train_points_per_patch=20,
+    )
     short = train_atlas(clouds, config=cfg, train=TrainConfig(epochs=1, batch_size=6, lr=3e-3))
     long = train_atlas(clouds, config=cfg, train=TrainConfig(epochs=60, batch_size=6, lr=3e-3))
     assert long.steps_run == 60

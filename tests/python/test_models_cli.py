@@ -11,8 +11,23 @@ import torch
 
 from sgbot.cli.train import main
 
-FAST = ["--toy", "3", "--size", "tiny", "--atlas-epochs", "3", "--prior-epochs", "1", "--graph-epochs", "3",
-        "--no-progress", "--threads", "1", "--jobs", "1"]
+FAST = [
+    "--toy",
+    "3",
+    "--size",
+    "tiny",
+    "--atlas-epochs",
+    "3",
+    "--prior-epochs",
+    "1",
+    "--graph-epochs",
+    "3",
+    "--no-progress",
+    "--threads",
+    "1",
+    "--jobs",
+    "1",
+]
 
 
 @pytest.fixture(autouse=True)
@@ -43,8 +58,24 @@ def test_train_all_then_resume_and_load(tmp_path, capsys):
     assert im.graph_model.config.use_prior and im.prior is not None
     assert Imaginer(out / "weights", dummy=True).prior is None
     # the evaluation runs on toy test scenes and writes eval.json
-    assert main(["train", "evaluate", "--toy", "6", "--out", str(out), "--novel", "1", "--no-progress",
-                 "--threads", "1"]) == 0
+    assert (
+        main(
+            [
+                "train",
+                "evaluate",
+                "--toy",
+                "6",
+                "--out",
+                str(out),
+                "--novel",
+                "1",
+                "--no-progress",
+                "--threads",
+                "1",
+            ]
+        )
+        == 0
+    )
     text = capsys.readouterr().out
     assert "| sgbot |" in text and "| dummy |" in text
     res = json.loads((out / "eval.json").read_text())
@@ -58,7 +89,9 @@ def test_bad_input_exits_2_with_a_message(tmp_path, capsys):
     assert main(["train", "graph", "--out", str(tmp_path / "empty"), *FAST]) == 2
     err = capsys.readouterr().err
     assert "atlas_shape.ckpt" in err and "sgbot train atlas" in err
-    assert main(["train", "all", "--epochs", "3", "--toy", "2", "--size", "tiny", "--out", str(tmp_path)]) == 2
+    assert (
+        main(["train", "all", "--epochs", "3", "--toy", "2", "--size", "tiny", "--out", str(tmp_path)]) == 2
+    )
     assert "--atlas-epochs" in capsys.readouterr().err
     assert main(["train", "atlas", "--out", str(tmp_path)]) == 2
     assert "--data" in capsys.readouterr().err
@@ -84,8 +117,18 @@ def tiny_dataset(tmp_path_factory):
     from sgbot.data import GenerationConfig, generate_dataset
 
     root = tmp_path_factory.mktemp("tinyds")
-    cfg = GenerationConfig(scenes=3, test=1, width=96, height=72, views=1, instances=2, points=500, settle_steps=300,
-                           min_objects=3, max_objects=5)
+    cfg = GenerationConfig(
+        scenes=3,
+        test=1,
+        width=96,
+        height=72,
+        views=1,
+        instances=2,
+        points=500,
+        settle_steps=300,
+        min_objects=3,
+        max_objects=5,
+    )
     generate_dataset(root, cfg, workers=1, progress=False)
     return root
 
@@ -96,12 +139,46 @@ def test_train_evaluate_and_imagine_on_a_generated_dataset(tiny_dataset, tmp_pat
     from sgbot.cli.imagine import main as imagine_main
 
     out = tmp_path / "models"
-    assert main(["train", "all", "--data", str(tiny_dataset), "--out", str(out), "--size", "tiny",
-                 "--no-progress", "--threads", "1", "--jobs", "1"]) == 0
+    assert (
+        main(
+            [
+                "train",
+                "all",
+                "--data",
+                str(tiny_dataset),
+                "--out",
+                str(out),
+                "--size",
+                "tiny",
+                "--no-progress",
+                "--threads",
+                "1",
+                "--jobs",
+                "1",
+            ]
+        )
+        == 0
+    )
     info = _json.loads((out / "weights" / "recipe.json").read_text())
     assert info["summary"]["graph"]["scenes"] == 2  # the two training scenes
-    assert main(["train", "evaluate", "--data", str(tiny_dataset), "--out", str(out), "--novel", "0",
-                 "--no-progress", "--threads", "1"]) == 0
+    assert (
+        main(
+            [
+                "train",
+                "evaluate",
+                "--data",
+                str(tiny_dataset),
+                "--out",
+                str(out),
+                "--novel",
+                "0",
+                "--no-progress",
+                "--threads",
+                "1",
+            ]
+        )
+        == 0
+    )
     res = _json.loads((out / "eval.json").read_text())
     assert res["test_scenes"] == 1 and res["sgbot"]["objects"] >= 1
     # the repair never breaks more edges than the network's raw layout
@@ -111,8 +188,24 @@ def test_train_evaluate_and_imagine_on_a_generated_dataset(tiny_dataset, tmp_pat
     manifest = _json.loads((tiny_dataset / "manifest.json").read_text())
     test_id = manifest["splits"]["test"][0]
     dest = tmp_path / "imagined"
-    assert imagine_main(["imagine", "--data", str(tiny_dataset), "--scene", test_id, "--weights", str(out / "weights"),
-                         "--out", str(dest), "--points", "64"]) == 0
+    assert (
+        imagine_main(
+            [
+                "imagine",
+                "--data",
+                str(tiny_dataset),
+                "--scene",
+                test_id,
+                "--weights",
+                str(out / "weights"),
+                "--out",
+                str(dest),
+                "--points",
+                "64",
+            ]
+        )
+        == 0
+    )
     goal = _json.loads((dest / "goal.json").read_text())
     assert goal["source"] == "sgbot" and goal["objects"]
     with np.load(dest / "points.npz") as z:
@@ -120,7 +213,22 @@ def test_train_evaluate_and_imagine_on_a_generated_dataset(tiny_dataset, tmp_pat
         assert all(z[k].shape[1] == 3 for k in z.files)
     assert (dest / "topdown.png").stat().st_size > 1000 and (dest / "perspective.png").stat().st_size > 1000
     # a scene folder works too; a bad one exits 2
-    assert imagine_main(["imagine", "--scene", str(tiny_dataset / "scenes" / test_id), "--weights",
-                         str(out / "weights"), "--out", str(tmp_path / "i2"), "--dummy", "--points", "64"]) == 0
+    assert (
+        imagine_main(
+            [
+                "imagine",
+                "--scene",
+                str(tiny_dataset / "scenes" / test_id),
+                "--weights",
+                str(out / "weights"),
+                "--out",
+                str(tmp_path / "i2"),
+                "--dummy",
+                "--points",
+                "64",
+            ]
+        )
+        == 0
+    )
     assert imagine_main(["imagine", "--scene", str(tmp_path), "--out", str(tmp_path / "i3")]) == 2
     assert "scene.json" in capsys.readouterr().err

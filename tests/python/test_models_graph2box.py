@@ -33,7 +33,9 @@ def _one_torch_thread():
 
 def _sample(rng: np.random.Generator, code_dim: int = 6, n_obj: int = 3) -> dict[str, np.ndarray]:
     """A goal graph with a table (node 0) and ``n_obj`` objects, with boxes, yaw, alpha, beta."""
-    g = SceneGraph({0: "support_table", **{i: c for i, c in zip(range(1, n_obj + 1), ["plate", "fork", "knife", "cup"])}})
+    g = SceneGraph(
+        {0: "support_table", **{i: c for i, c in zip(range(1, n_obj + 1), ["plate", "fork", "knife", "cup"])}}
+    )
     g.add_edge(2, "left", 1)
     if n_obj >= 3:
         g.add_edge(3, "right", 1)
@@ -42,13 +44,20 @@ def _sample(rng: np.random.Generator, code_dim: int = 6, n_obj: int = 3) -> dict
     t = g.to_tensors()
     n = len(t.node_ids)
     obj = np.array([c not in (0, vocab.class_id("support_table")) for c in t.classes.tolist()])
-    return {"classes": t.classes, "triples": t.triples, "obj_mask": obj,
-            # boxes follow the class (plus noise): learnable from the graph alone
-            "boxes": (0.02 * t.classes[:, None] * np.arange(1, 7) + rng.normal(0, 0.005, (n, 6))).astype(np.float32),
-            "yaw": rng.uniform(-math.pi, math.pi, n).astype(np.float32),
-            "alpha": rng.normal(size=(n, code_dim)).astype(np.float32),
-            "beta": rng.normal(size=(n, code_dim)).astype(np.float32),
-            "log_scale": rng.normal(-2, 0.3, n).astype(np.float32), "has_prior": obj.copy()}
+    return {
+        "classes": t.classes,
+        "triples": t.triples,
+        "obj_mask": obj,
+        # boxes follow the class (plus noise): learnable from the graph alone
+        "boxes": (0.02 * t.classes[:, None] * np.arange(1, 7) + rng.normal(0, 0.005, (n, 6))).astype(
+            np.float32
+        ),
+        "yaw": rng.uniform(-math.pi, math.pi, n).astype(np.float32),
+        "alpha": rng.normal(size=(n, code_dim)).astype(np.float32),
+        "beta": rng.normal(size=(n, code_dim)).astype(np.float32),
+        "log_scale": rng.normal(-2, 0.3, n).astype(np.float32),
+        "has_prior": obj.copy(),
+    }
 
 
 def test_yaw_bins_round_trip_and_centres():
@@ -88,7 +97,7 @@ def test_collate_offsets_triples(rng):
     assert batch.classes.shape == (na + len(b["classes"]),)
     assert batch.num_graphs == 2
     np.testing.assert_array_equal(batch.triples[: len(a["triples"])].numpy(), a["triples"])
-    tb = batch.triples[len(a["triples"]):].numpy()
+    tb = batch.triples[len(a["triples"]) :].numpy()
     np.testing.assert_array_equal(tb[:, [0, 2]], b["triples"][:, [0, 2]] + na)
     np.testing.assert_array_equal(tb[:, 1], b["triples"][:, 1])
     assert int(batch.obj_mask.sum()) == 5
@@ -108,8 +117,17 @@ def test_forward_shapes_loss_terms_and_determinism(rng):
     assert out["alpha_n"].shape == (n, TINY.code_dim)
     assert out["mu"].shape == (n, TINY.latent_dim)
     loss, terms = m.loss(b, out)
-    assert loss.ndim == 0 and set(terms) == {"box", "shape", "yaw_bin", "yaw_off", "kl", "relation", "overlap",
-                                             "prior", "total"}
+    assert loss.ndim == 0 and set(terms) == {
+        "box",
+        "shape",
+        "yaw_bin",
+        "yaw_off",
+        "kl",
+        "relation",
+        "overlap",
+        "prior",
+        "total",
+    }
     assert terms["total"] == pytest.approx(float(loss.detach()))
     again = m(b, generator=torch.Generator().manual_seed(0))
     assert torch.equal(again["box_n"], out["box_n"])
@@ -135,8 +153,15 @@ def test_training_steps_reduce_the_loss_and_fit_the_latent(rng):
 
     samples = [_sample(np.random.default_rng(i)) for i in range(6)]
     # the synthetic boxes ignore the edges and overlap: reconstruction terms only
-    cfg = GraphConfig(**{**TINY.to_dict(), "mirror_augment": False, "relation_weight": 0.0, "overlap_weight": 0.0,
-                         "prior_weight": 0.0})
+    cfg = GraphConfig(
+        **{
+            **TINY.to_dict(),
+            "mirror_augment": False,
+            "relation_weight": 0.0,
+            "overlap_weight": 0.0,
+            "prior_weight": 0.0,
+        }
+    )
     res0 = train_graph(samples, config=cfg, train=TrainConfig(epochs=1, batch_size=3, lr=3e-3))
     res = train_graph(samples, config=cfg, train=TrainConfig(epochs=40, batch_size=3, lr=3e-3, grad_clip=5.0))
     assert res.steps_run == 80
@@ -149,9 +174,13 @@ def test_training_steps_reduce_the_loss_and_fit_the_latent(rng):
         mu, _ = m.encode(GraphBatch.collate(samples))
         mu = mu[GraphBatch.collate(samples).obj_mask]
     torch.testing.assert_close(m.z_mean, mu.mean(0))
-    torch.testing.assert_close(m.z_cov, torch.cov(mu.T) + 1e-4 * torch.eye(TINY.latent_dim), rtol=1e-4, atol=1e-6)
+    torch.testing.assert_close(
+        m.z_cov, torch.cov(mu.T) + 1e-4 * torch.eye(TINY.latent_dim), rtol=1e-4, atol=1e-6
+    )
     draws = m.sample_latent(4000, torch.Generator().manual_seed(0))
-    torch.testing.assert_close(draws.mean(0), m.z_mean, atol=0.15 * float(m.z_cov.diag().max().sqrt()) + 1e-3, rtol=0)
+    torch.testing.assert_close(
+        draws.mean(0), m.z_mean, atol=0.15 * float(m.z_cov.diag().max().sqrt()) + 1e-3, rtol=0
+    )
 
 
 def test_generate_is_seeded_and_gives_positive_sizes(rng):
@@ -201,8 +230,11 @@ def test_graph_sample_from_toy_records():
     for n in objs:
         i = ids.index(n)
         gb = r.goal.boxes[n]
-        np.testing.assert_allclose(s["boxes"][i], [gb[0], gb[1], gb[2], gb[3] - r.table.cx, gb[4] - r.table.cy,
-                                                   gb[5] - r.table.height], atol=1e-6)
+        np.testing.assert_allclose(
+            s["boxes"][i],
+            [gb[0], gb[1], gb[2], gb[3] - r.table.cx, gb[4] - r.table.cy, gb[5] - r.table.height],
+            atol=1e-6,
+        )
         np.testing.assert_allclose(s["alpha"][i], alpha[str(r.objects[n].instance)])
     i0 = ids.index(node0)
     assert s["has_prior"][i0] and s["log_scale"][i0] == pytest.approx(math.log(0.05))
@@ -216,7 +248,9 @@ def test_graph_sample_from_toy_records():
     # node moves with them, heights and sizes stay
     c = graph_sample(r, alpha=alpha, beta=beta, table=r.table, code_dim=6, frame="centroid")
     m = s["obj_mask"]
-    centre = np.mean([[r.goal.boxes[n][3] - r.table.cx, r.goal.boxes[n][4] - r.table.cy] for n in objs], axis=0)
+    centre = np.mean(
+        [[r.goal.boxes[n][3] - r.table.cx, r.goal.boxes[n][4] - r.table.cy] for n in objs], axis=0
+    )
     np.testing.assert_allclose(c["boxes"][m][:, 3:5].mean(0), 0.0, atol=1e-6)
     placed = s["classes"] != vocab.SCENE_CLASS_ID
     np.testing.assert_allclose(c["boxes"][placed, 3:5], s["boxes"][placed, 3:5] - centre, atol=1e-6)
@@ -228,13 +262,20 @@ def test_graph_sample_from_toy_records():
 
 def _layout_sample() -> dict[str, np.ndarray]:
     """Plate at the centre, fork left of it, spoon in front, cup behind, with true boxes."""
-    g = SceneGraph({0: "support_table", 1: "plate", 2: "fork", 3: "tablespoon", 4: "cup"},
-                   [(2, "left", 1), (3, "front", 1), (4, "behind", 1), (3, "close by", 1)]
-                   + [(k, "lying on", 0) for k in (1, 2, 3)] + [(4, "standing on", 0)])
+    g = SceneGraph(
+        {0: "support_table", 1: "plate", 2: "fork", 3: "tablespoon", 4: "cup"},
+        [(2, "left", 1), (3, "front", 1), (4, "behind", 1), (3, "close by", 1)]
+        + [(k, "lying on", 0) for k in (1, 2, 3)]
+        + [(4, "standing on", 0)],
+    )
     t = g.to_tensors()
-    boxes = {0: [1.0, 0.8, 0.05, 0, 0, -0.025], 1: [0.24, 0.24, 0.02, 0.0, 0.0, 0.01],
-             2: [0.19, 0.025, 0.01, -0.16, 0.0, 0.005], 3: [0.18, 0.04, 0.01, 0.0, -0.16, 0.005],
-             4: [0.11, 0.08, 0.1, 0.05, 0.2, 0.05]}
+    boxes = {
+        0: [1.0, 0.8, 0.05, 0, 0, -0.025],
+        1: [0.24, 0.24, 0.02, 0.0, 0.0, 0.01],
+        2: [0.19, 0.025, 0.01, -0.16, 0.0, 0.005],
+        3: [0.18, 0.04, 0.01, 0.0, -0.16, 0.005],
+        4: [0.11, 0.08, 0.1, 0.05, 0.2, 0.05],
+    }
     yaw = {0: 0.0, 1: 0.0, 2: math.pi / 2, 3: 0.0, 4: 0.0}
     ids = t.node_ids.tolist()
     n = len(ids)
@@ -244,9 +285,18 @@ def _layout_sample() -> dict[str, np.ndarray]:
         if nid in boxes:
             b[i], y[i] = boxes[nid], yaw[nid]
     obj = np.array([nid in (1, 2, 3, 4) for nid in ids])
-    return {"classes": t.classes, "triples": t.triples, "obj_mask": obj, "boxes": b, "yaw": y,
-            "alpha": np.zeros((n, 6), np.float32), "beta": np.zeros((n, 6), np.float32),
-            "log_scale": np.zeros(n, np.float32), "has_prior": obj.copy(), "node_ids": t.node_ids}
+    return {
+        "classes": t.classes,
+        "triples": t.triples,
+        "obj_mask": obj,
+        "boxes": b,
+        "yaw": y,
+        "alpha": np.zeros((n, 6), np.float32),
+        "beta": np.zeros((n, 6), np.float32),
+        "log_scale": np.zeros(n, np.float32),
+        "has_prior": obj.copy(),
+        "node_ids": t.node_ids,
+    }
 
 
 def _holds_all(sample: dict[str, np.ndarray]) -> list[bool]:
@@ -271,7 +321,10 @@ def test_mirrored_samples_keep_every_relation_true():
     for x, y in ((True, False), (False, True), (True, True)):
         m = mirror_sample(s, x=x, y=y)
         assert _holds_all(m) == [True] * 4
-        swap = {**({"left": "right", "right": "left"} if x else {}), **({"front": "behind", "behind": "front"} if y else {})}
+        swap = {
+            **({"left": "right", "right": "left"} if x else {}),
+            **({"front": "behind", "behind": "front"} if y else {}),
+        }
         want = [swap.get(vocab.RELATIONS[r], vocab.RELATIONS[r]) for r in s["triples"][:, 1]]
         assert [vocab.RELATIONS[r] for r in m["triples"][:, 1]] == want
         np.testing.assert_array_equal(m["yaw"], s["yaw"])

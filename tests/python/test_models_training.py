@@ -22,8 +22,14 @@ from sgbot.imagine.nets.graph2box import GraphConfig
 from sgbot.imagine.train import training
 from sgbot.imagine.train.training import TrainConfig, train_atlas, train_graph
 
-TINY_A = AtlasConfig(input_points=32, encoder_widths=(8, 16), code_dim=6, patches=2, decoder_widths=(16,),
-                     train_points_per_patch=8)
+TINY_A = AtlasConfig(
+    input_points=32,
+    encoder_widths=(8, 16),
+    code_dim=6,
+    patches=2,
+    decoder_widths=(16,),
+    train_points_per_patch=8,
+)
 TINY_G = GraphConfig(embed_dim=8, hidden_dim=16, layers=1, latent_dim=4, code_dim=6)
 
 
@@ -95,12 +101,19 @@ def _graph_samples(n=4):
         t = g.to_tensors()
         m = np.array([c not in (0, 13) for c in t.classes.tolist()])
         nn_ = len(t.node_ids)
-        out.append({"classes": t.classes, "triples": t.triples, "obj_mask": m,
-                    "boxes": (0.1 + 0.01 * t.classes[:, None] + r.normal(0, 0.01, (nn_, 6))).astype(np.float32),
-                    "yaw": r.uniform(-3, 3, nn_).astype(np.float32),
-                    "alpha": r.normal(size=(nn_, 6)).astype(np.float32),
-                    "beta": r.normal(size=(nn_, 6)).astype(np.float32),
-                    "log_scale": r.normal(-2, 0.2, nn_).astype(np.float32), "has_prior": m.copy()})
+        out.append(
+            {
+                "classes": t.classes,
+                "triples": t.triples,
+                "obj_mask": m,
+                "boxes": (0.1 + 0.01 * t.classes[:, None] + r.normal(0, 0.01, (nn_, 6))).astype(np.float32),
+                "yaw": r.uniform(-3, 3, nn_).astype(np.float32),
+                "alpha": r.normal(size=(nn_, 6)).astype(np.float32),
+                "beta": r.normal(size=(nn_, 6)).astype(np.float32),
+                "log_scale": r.normal(-2, 0.2, nn_).astype(np.float32),
+                "has_prior": m.copy(),
+            }
+        )
     return out
 
 
@@ -130,7 +143,9 @@ def test_mismatched_checkpoint_is_refused_with_the_command(tmp_path):
     with pytest.raises(CheckpointError, match="model config"):
         train_atlas(clouds, config=other, train=tr, path=path, data_hash="aaa")
     with pytest.raises(CheckpointError, match="training config"):
-        train_atlas(clouds, config=TINY_A, train=TrainConfig(epochs=2, batch_size=5), path=path, data_hash="aaa")
+        train_atlas(
+            clouds, config=TINY_A, train=TrainConfig(epochs=2, batch_size=5), path=path, data_hash="aaa"
+        )
     # restart ignores it
     res = train_atlas(clouds, config=TINY_A, train=tr, path=path, data_hash="bbb", restart=True)
     assert res.steps_run == 1 and load_checkpoint(path)["data_hash"] == "bbb"
@@ -146,7 +161,9 @@ def test_corrupt_and_missing_checkpoints_name_the_file_and_the_command(tmp_path)
     path.write_bytes(b"this is not a torch file")
     with pytest.raises(CheckpointError, match=r"atlas_shape\.pt.*corrupt.*sgbot train atlas"):
         load_atlas(path, "atlas-shape")
-    res = train_atlas(_clouds(), config=TINY_A, train=TrainConfig(epochs=1, batch_size=5), path=tmp_path / "a.ckpt")
+    res = train_atlas(
+        _clouds(), config=TINY_A, train=TrainConfig(epochs=1, batch_size=5), path=tmp_path / "a.ckpt"
+    )
     data = (tmp_path / "a.ckpt").read_bytes()
     (tmp_path / "cut.ckpt").write_bytes(data[: len(data) // 2])
     with pytest.raises(CheckpointError, match=r"cut\.ckpt.*corrupt"):
@@ -170,7 +187,9 @@ def test_corrupt_and_missing_checkpoints_name_the_file_and_the_command(tmp_path)
 
 def test_inference_export_round_trip_gives_identical_outputs(tmp_path):
     clouds = _clouds()
-    a = train_atlas(clouds, config=TINY_A, train=TrainConfig(epochs=2, batch_size=5), path=tmp_path / "a.ckpt")
+    a = train_atlas(
+        clouds, config=TINY_A, train=TrainConfig(epochs=2, batch_size=5), path=tmp_path / "a.ckpt"
+    )
     f = export_inference(tmp_path / "a.ckpt", tmp_path / "atlas_shape.pt")
     shape, header = load_atlas(f, "atlas-shape")
     assert header["file"] == "inference" and shape.inference_part == "decoder"
@@ -178,14 +197,20 @@ def test_inference_export_round_trip_gives_identical_outputs(tmp_path):
     code = torch.randn(3, TINY_A.code_dim)
     with torch.no_grad():
         torch.testing.assert_close(shape.decode(code, 9), a.model.decode(code, 9), rtol=0, atol=0)
-    b = train_atlas(clouds, kind="atlas-prior", config=TINY_A, train=TrainConfig(epochs=2, batch_size=5),
-                    path=tmp_path / "b.ckpt")
+    b = train_atlas(
+        clouds,
+        kind="atlas-prior",
+        config=TINY_A,
+        train=TrainConfig(epochs=2, batch_size=5),
+        path=tmp_path / "b.ckpt",
+    )
     prior, _ = load_atlas(export_inference(tmp_path / "b.ckpt", tmp_path / "atlas_prior.pt"), "atlas-prior")
     x = torch.randn(2, 40, 3)
     with torch.no_grad():
         torch.testing.assert_close(prior.encode(x), b.model.encode(x), rtol=0, atol=0)
-    g = train_graph(_graph_samples(), config=TINY_G, train=TrainConfig(epochs=2, batch_size=2),
-                    path=tmp_path / "g.ckpt")
+    g = train_graph(
+        _graph_samples(), config=TINY_G, train=TrainConfig(epochs=2, batch_size=2), path=tmp_path / "g.ckpt"
+    )
     gm, _ = load_graph(export_inference(tmp_path / "g.ckpt", tmp_path / "graph.pt"), "graph")
     from sgbot.imagine.nets.graph2box import GraphBatch
 
@@ -194,8 +219,13 @@ def test_inference_export_round_trip_gives_identical_outputs(tmp_path):
     o2 = g.model.generate(batch, torch.Generator().manual_seed(0))
     assert torch.equal(o1["boxes"], o2["boxes"]) and torch.equal(o1["alpha"], o2["alpha"])
     # an unfinished graph run cannot be used for sampling
-    train_graph(_graph_samples(), config=TINY_G, train=TrainConfig(epochs=3, batch_size=2), path=tmp_path / "h.ckpt",
-                stop_after=1)
+    train_graph(
+        _graph_samples(),
+        config=TINY_G,
+        train=TrainConfig(epochs=3, batch_size=2),
+        path=tmp_path / "h.ckpt",
+        stop_after=1,
+    )
     with pytest.raises(CheckpointError, match="never fitted"):
         load_graph(tmp_path / "h.ckpt", "graph")
     with pytest.raises(CheckpointError, match="'graph' model, expected 'graph-dummy'"):
@@ -243,7 +273,9 @@ def test_partial_clouds_from_toy_views_lie_on_their_objects():
     ps = collect_partials(recs, PartialSettings(min_points=10))
     fused = ps.select(fused=True)
     assert len(fused) >= len(pcs) and len(ps) > len(fused)
-    np.testing.assert_allclose(ps.get(r.scene_id, next(iter(pcs)), -1), next(iter(pcs.values()))["fused"], atol=1e-6)
+    np.testing.assert_allclose(
+        ps.get(r.scene_id, next(iter(pcs)), -1), next(iter(pcs.values()))["fused"], atol=1e-6
+    )
     capped = collect_partials(recs, PartialSettings(min_points=10, max_points=20))
     assert capped.entries == ps.entries
     for i in range(len(ps)):

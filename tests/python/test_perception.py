@@ -12,8 +12,18 @@ import pytest
 def generated():
     from sgbot.data.generate import GenerationConfig, generate_scene
 
-    config = GenerationConfig(seed=3, scenes=2, test=0, width=160, height=120, min_objects=5, max_objects=6,
-                              instances=4, points=1024, noise=True)
+    config = GenerationConfig(
+        seed=3,
+        scenes=2,
+        test=0,
+        width=160,
+        height=120,
+        min_objects=5,
+        max_objects=6,
+        instances=4,
+        points=1024,
+        noise=True,
+    )
     return generate_scene(config, 1)
 
 
@@ -40,7 +50,9 @@ def test_observe_gives_one_object_per_visible_node_near_the_true_surface(generat
     seg = GroundTruthSegmenter({n: m.cls for n, m in generated.objects.items()})
     frames = generated.initial.frames
     obs = observe(frames, seg)
-    visible = {n for n in generated.objects if sum(int(np.count_nonzero(f.seg == n + 1)) for f in frames) >= 30}
+    visible = {
+        n for n in generated.objects if sum(int(np.count_nonzero(f.seg == n + 1)) for f in frames) >= 30
+    }
     assert visible and set(obs.objects) == visible
     for n, o in obs.objects.items():
         assert o.cls == generated.objects[n].cls
@@ -78,7 +90,10 @@ def test_box_from_points_recovers_a_rotated_rectangle():
     u = rng.uniform(-0.1, 0.1, 2000)
     v = rng.uniform(-0.03, 0.03, 2000)
     yaw = 0.6
-    xy = np.stack([u * math.cos(yaw) - v * math.sin(yaw), u * math.sin(yaw) + v * math.cos(yaw)], 1) + [0.2, -0.1]
+    xy = np.stack([u * math.cos(yaw) - v * math.sin(yaw), u * math.sin(yaw) + v * math.cos(yaw)], 1) + [
+        0.2,
+        -0.1,
+    ]
     z = rng.uniform(0.02, 0.05, 2000)  # the bottom 2 cm is hidden, as in a view from above
     box = box_from_points(np.column_stack([xy, z]), TableSpec(height=0.0))
     assert box[0] == pytest.approx(0.2, abs=0.003) and box[1] == pytest.approx(0.06, abs=0.003)

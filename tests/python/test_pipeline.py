@@ -12,8 +12,17 @@ import pytest
 def small():
     from sgbot.data.generate import GenerationConfig, generate_scene
 
-    config = GenerationConfig(seed=0, scenes=4, test=0, width=160, height=120, min_objects=3, max_objects=5,
-                              instances=4, points=1024)
+    config = GenerationConfig(
+        seed=0,
+        scenes=4,
+        test=0,
+        width=160,
+        height=120,
+        min_objects=3,
+        max_objects=5,
+        instances=4,
+        points=1024,
+    )
     return generate_scene(config, 0)
 
 
@@ -73,8 +82,10 @@ def test_imagination_without_weights_says_what_to_do(small):
     from sgbot.observe import GroundTruthSegmenter
     from sgbot.pipeline import TRAIN_COMMAND, ImaginationUnavailable, SGBot
 
-    bot = SGBot(weights="/nonexistent/sgbot-weights", segmenter=GroundTruthSegmenter(
-        {n: m.cls for n, m in small.objects.items()}))
+    bot = SGBot(
+        weights="/nonexistent/sgbot-weights",
+        segmenter=GroundTruthSegmenter({n: m.cls for n, m in small.objects.items()}),
+    )
     obs = bot.observe(small.initial.frames)
     assert set(obs.objects) <= set(small.objects) and obs.objects
     with pytest.raises(ImaginationUnavailable, match="sgbot-weights") as info:
@@ -110,10 +121,18 @@ def test_demo_writes_its_report(tmp_path):
     from sgbot.cli.demo import main, register, run_demo
 
     out = tmp_path / "report"
-    result = run_demo(out, seed=1, goal_source="oracle", width=160, height=120, min_objects=3, max_objects=4,
-                      verbose=False)
-    for name in ("before.png", "after.png", "imagined.png", "goal_graph.png", "steps.png", "action_log.txt",
-                 "metrics.json"):
+    result = run_demo(
+        out, seed=1, goal_source="oracle", width=160, height=120, min_objects=3, max_objects=4, verbose=False
+    )
+    for name in (
+        "before.png",
+        "after.png",
+        "imagined.png",
+        "goal_graph.png",
+        "steps.png",
+        "action_log.txt",
+        "metrics.json",
+    ):
         assert (out / name).is_file() and (out / name).stat().st_size > 0, name
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["goal_source"] == "oracle" and metrics["executor"] == "oracle"
@@ -124,6 +143,26 @@ def test_demo_writes_its_report(tmp_path):
     assert "report:" in result.summary
     sub = argparse.ArgumentParser().add_subparsers()
     register(sub)
-    assert main(["--out", str(tmp_path / "bad"), "--executor", "oracle", "--goal-source", "imagination",
-                 "--weights", str(tmp_path / "none"), "--size", "160", "120", "--objects", "3", "3", "--quiet"]) == 2
+    assert (
+        main(
+            [
+                "--out",
+                str(tmp_path / "bad"),
+                "--executor",
+                "oracle",
+                "--goal-source",
+                "imagination",
+                "--weights",
+                str(tmp_path / "none"),
+                "--size",
+                "160",
+                "120",
+                "--objects",
+                "3",
+                "3",
+                "--quiet",
+            ]
+        )
+        == 2
+    )
     assert not (tmp_path / "bad").exists()  # nothing written on failure

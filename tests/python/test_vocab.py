@@ -9,8 +9,20 @@ from sgbot.base import vocab
 
 def test_class_ids_match_the_authors_list():
     assert vocab.CLASSES == (
-        "_scene_", "fork", "knife", "tablespoon", "teaspoon", "plate", "bowl", "cup", "teapot",
-        "pitcher", "can", "box", "obstacle", "support_table",
+        "_scene_",
+        "fork",
+        "knife",
+        "tablespoon",
+        "teaspoon",
+        "plate",
+        "bowl",
+        "cup",
+        "teapot",
+        "pitcher",
+        "can",
+        "box",
+        "obstacle",
+        "support_table",
     )
     assert vocab.NUM_CLASSES == 14
     assert vocab.class_id("_scene_") == 0 and vocab.class_id("support_table") == 13
@@ -19,8 +31,16 @@ def test_class_ids_match_the_authors_list():
 
 def test_relation_ids_match_the_authors_list():
     assert vocab.RELATIONS == (
-        "none", "left", "right", "front", "behind", "close by", "standing on", "lying on",
-        "lying in", "symmetrical to",
+        "none",
+        "left",
+        "right",
+        "front",
+        "behind",
+        "close by",
+        "standing on",
+        "lying on",
+        "lying in",
+        "symmetrical to",
     )
     assert vocab.IN_SCENE == 0 and vocab.NUM_RELATIONS == 10
     for i, r in enumerate(vocab.RELATIONS):
@@ -29,8 +49,16 @@ def test_relation_ids_match_the_authors_list():
 
 @pytest.mark.parametrize(
     "spelling, name",
-    [("close_by", "close by"), ("Close By", "close by"), ("left of", "left"), ("in front of", "front"),
-     ("standing_on", "standing on"), (5, "close by"), ("near", "close by"), ("_in_scene_", "none")],
+    [
+        ("close_by", "close by"),
+        ("Close By", "close by"),
+        ("left of", "left"),
+        ("in front of", "front"),
+        ("standing_on", "standing on"),
+        (5, "close by"),
+        ("near", "close by"),
+        ("_in_scene_", "none"),
+    ],
 )
 def test_relation_spellings(spelling, name):
     assert vocab.normalise_relation(spelling) == name

@@ -27,13 +27,21 @@ def _export(tmp_path):
     for name, m in models.items():
         # millimetres, moved off-centre: the loader must scale and re-centre
         write_obj(folder / f"{name}.obj", m.mesh.scaled(1000.0).translated([10.0, -5.0, 40.0]))
-    manifest = {"objects": [
-        {"class": "cup", "mesh": "meshes/cup.obj", "scale": 0.001, "colour": "#3498db", "name": "My Mug"},
-        {"class": "box", "mesh": "meshes/box.obj", "scale": [0.001, 0.001, 0.001], "collision": "hull"},
-        # shallow plates are slow for V-HACD (about a minute) and nearly convex: a hull suits them
-        {"class": "plate", "mesh": "meshes/plate.obj", "scale": 0.001, "colour": [0.9, 0.9, 0.85], "mass": 0.4,
-         "collision": "hull"},
-    ]}
+    manifest = {
+        "objects": [
+            {"class": "cup", "mesh": "meshes/cup.obj", "scale": 0.001, "colour": "#3498db", "name": "My Mug"},
+            {"class": "box", "mesh": "meshes/box.obj", "scale": [0.001, 0.001, 0.001], "collision": "hull"},
+            # shallow plates are slow for V-HACD (about a minute) and nearly convex: a hull suits them
+            {
+                "class": "plate",
+                "mesh": "meshes/plate.obj",
+                "scale": 0.001,
+                "colour": [0.9, 0.9, 0.85],
+                "mass": 0.4,
+                "collision": "hull",
+            },
+        ]
+    }
     path = tmp_path / "objects.json"
     path.write_text(json.dumps(manifest))
     return path, models
@@ -99,13 +107,15 @@ def test_bad_meshes_and_entries_name_the_file(tmp_path):
     with pytest.raises(ValueError, match="noise.stl"):
         load_external_model({"class": "cup", "mesh": "noise.stl"}, base=tmp_path)
     write_obj(tmp_path / "ok.obj", make_object("box", 0).mesh)
-    for entry, word in [({"class": "spork", "mesh": "ok.obj"}, "class"),
-                        ({"class": "support_table", "mesh": "ok.obj"}, "class"),
-                        ({"class": "box", "mesh": "ok.obj", "scale": -1}, "scale"),
-                        ({"class": "box", "mesh": "ok.obj", "colour": "#12"}, "colour"),
-                        ({"class": "box", "mesh": "ok.obj", "collision": "magic"}, "collision"),
-                        ({"class": "box", "mesh": "ok.obj", "shininess": 3}, "unknown field"),
-                        ({"mesh": "ok.obj"}, "class")]:
+    for entry, word in [
+        ({"class": "spork", "mesh": "ok.obj"}, "class"),
+        ({"class": "support_table", "mesh": "ok.obj"}, "class"),
+        ({"class": "box", "mesh": "ok.obj", "scale": -1}, "scale"),
+        ({"class": "box", "mesh": "ok.obj", "colour": "#12"}, "colour"),
+        ({"class": "box", "mesh": "ok.obj", "collision": "magic"}, "collision"),
+        ({"class": "box", "mesh": "ok.obj", "shininess": 3}, "unknown field"),
+        ({"mesh": "ok.obj"}, "class"),
+    ]:
         with pytest.raises(ValueError, match=word):
             load_external_model(entry, base=tmp_path)
     man = tmp_path / "m.json"
@@ -122,8 +132,19 @@ def test_a_dataset_uses_the_external_meshes(exported, tmp_path):
     from sgbot.data.generate import GenerationConfig
 
     path, _ = exported
-    cfg = GenerationConfig(seed=1, scenes=2, test=0, width=48, height=36, views=1, instances=2, points=64,
-                           objects=str(path), prefer_external=True, vhacd_resolution=RES)
+    cfg = GenerationConfig(
+        seed=1,
+        scenes=2,
+        test=0,
+        width=48,
+        height=36,
+        views=1,
+        instances=2,
+        points=64,
+        objects=str(path),
+        prefer_external=True,
+        vhacd_resolution=RES,
+    )
     generate_dataset(tmp_path / "ds", cfg, progress=False)
     ds = load_dataset(tmp_path / "ds")
     instances = {o.instance for sid in ds.scene_ids() for o in ds.scene(sid).objects.values()}

@@ -93,7 +93,7 @@ def test_mesh_builders_are_closed():
     prof = np.array([[0.0, 0.0], [0.05, 0.0], [0.05, 0.1], [0.0, 0.1]])
     m = lathe(prof, sections=16)
     assert is_watertight(m)
-    assert abs(signed_volume(m) - np.pi * 0.05 ** 2 * 0.1) < 0.05 * np.pi * 0.05 ** 2 * 0.1
+    assert abs(signed_volume(m) - np.pi * 0.05**2 * 0.1) < 0.05 * np.pi * 0.05**2 * 0.1
     t = tube(np.array([[0, 0, 0], [0.05, 0, 0.02], [0.1, 0, 0]], dtype=float), 0.005)
     assert is_watertight(t) and signed_volume(t) > 0
     with pytest.raises(ValueError, match="profile"):

@@ -143,8 +143,9 @@ def test_depth_back_projects_onto_a_box_faces_with_k():
     v, u = np.nonzero(f.seg == node + 1)
     assert len(u) > 500
     z = f.depth[v, u].astype(np.float64)
-    X = cam.T_world_camera @ np.vstack([np.linalg.inv(cam.K) @ np.stack([u, v, np.ones_like(u)]) * z,
-                                        np.ones(len(z))])
+    X = cam.T_world_camera @ np.vstack(
+        [np.linalg.inv(cam.K) @ np.stack([u, v, np.ones_like(u)]) * z, np.ones(len(z))]
+    )
     local = (np.linalg.inv(T) @ X)[:3]
     half = model.size[:, None] / 2
     dist = np.max(np.abs(local) - half, axis=0)  # 0 on the surface

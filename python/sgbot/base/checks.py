@@ -50,7 +50,9 @@ def as_rigid(value: Any, name: str) -> np.ndarray:
     if not np.allclose(T[3], [0.0, 0.0, 0.0, 1.0], atol=1e-9):
         raise ValueError(f"{name} must have last row [0, 0, 0, 1], got {T[3].tolist()}")
     if not np.allclose(R.T @ R, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0:
-        raise ValueError(f"{name} must be a rigid transform: its 3x3 block must be a rotation (orthonormal, det +1)")
+        raise ValueError(
+            f"{name} must be a rigid transform: its 3x3 block must be a rotation (orthonormal, det +1)"
+        )
     return T
 
 
@@ -69,7 +71,9 @@ def as_positive(value: Any, name: str, *, allow_inf: bool = False, allow_zero: b
         number = float(value)
     except (TypeError, ValueError):
         raise TypeError(f"{name} must be a number, got {value!r}") from None
-    ok = (number >= 0.0 if allow_zero else number > 0.0) and (np.isfinite(number) or (allow_inf and number > 0))
+    ok = (number >= 0.0 if allow_zero else number > 0.0) and (
+        np.isfinite(number) or (allow_inf and number > 0)
+    )
     if not ok:
         bound = ">= 0" if allow_zero else "> 0"
         raise ValueError(f"{name} must be {bound}{'' if allow_inf else ' and finite'}, got {value!r}")

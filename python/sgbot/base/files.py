@@ -12,8 +12,13 @@ from typing import IO, Any
 __all__ = ["atomic_write", "atomic_write_bytes", "atomic_write_text", "atomic_savefig"]
 
 
-def atomic_write(path: str | os.PathLike[str], write: Callable[[IO[bytes]], Any], *, make_parents: bool = True,
-                 durable: bool = False) -> Path:
+def atomic_write(
+    path: str | os.PathLike[str],
+    write: Callable[[IO[bytes]], Any],
+    *,
+    make_parents: bool = True,
+    durable: bool = False,
+) -> Path:
     """Call ``write(file)`` on a temporary file beside ``path``, then rename it over ``path``.
 
     Args:
@@ -64,7 +69,6 @@ def atomic_write_text(path: str | os.PathLike[str], text: str, **kwargs: Any) ->
 def atomic_savefig(fig: Any, path: str | os.PathLike[str], **kwargs: Any) -> Path:
     """Save a matplotlib figure as PNG at ``path`` atomically (:func:`atomic_write`)."""
     return atomic_write(path, lambda fh: fig.savefig(fh, format="png"), **kwargs)
-
 
 
 def cache_dir(sub: str = "") -> Path:

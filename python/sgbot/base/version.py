@@ -17,8 +17,13 @@ def code_version() -> str:
     root = Path(__file__).resolve().parents[3]  # python/sgbot/base/version.py -> the repository
     if (root / ".git").exists():
         try:
-            out = subprocess.run(["git", "-C", str(root), "describe", "--always", "--dirty"],
-                                 capture_output=True, text=True, timeout=5, check=False)
+            out = subprocess.run(
+                ["git", "-C", str(root), "describe", "--always", "--dirty"],
+                capture_output=True,
+                text=True,
+                timeout=5,
+                check=False,
+            )
             if out.returncode == 0 and out.stdout.strip():
                 version += "+" + out.stdout.strip()
         except (OSError, subprocess.SubprocessError):

@@ -184,9 +184,7 @@ def normalise_class(name: object, *, argument: str = "class") -> str:
     key = name.strip().lower().replace(" ", "_").replace("-", "_")
     if key in _CLASS_IDS:
         return key
-    raise ValueError(
-        f"{argument}: unknown class {name!r}; known classes: {', '.join(CLASSES)}"
-    )
+    raise ValueError(f"{argument}: unknown class {name!r}; known classes: {', '.join(CLASSES)}")
 
 
 def normalise_relation(name: object, *, argument: str = "relation") -> str:
@@ -209,9 +207,7 @@ def normalise_relation(name: object, *, argument: str = "relation") -> str:
     key2 = key.replace(" ", "_")
     if key2 in _RELATION_SPELLINGS:
         return _RELATION_SPELLINGS[key2]
-    raise ValueError(
-        f"{argument}: unknown relation {name!r}; known relations: {', '.join(RELATIONS)}"
-    )
+    raise ValueError(f"{argument}: unknown relation {name!r}; known relations: {', '.join(RELATIONS)}")
 
 
 def class_id(name: str, *, argument: str = "class") -> int:
@@ -237,14 +233,10 @@ def relation_id(name: str | int, *, argument: str = "relation") -> int:
 def relation_name(index: int, *, argument: str = "relation id") -> str:
     """Relation name of a relation id (0..9)."""
     if isinstance(index, bool) or not isinstance(index, int) and not hasattr(index, "__index__"):
-        raise ValueError(
-            f"{argument}: expected an int in [0, {NUM_RELATIONS - 1}], got {index!r}"
-        )
+        raise ValueError(f"{argument}: expected an int in [0, {NUM_RELATIONS - 1}], got {index!r}")
     i = int(index)
     if not 0 <= i < NUM_RELATIONS:
-        raise ValueError(
-            f"{argument}: expected an int in [0, {NUM_RELATIONS - 1}], got {index!r}"
-        )
+        raise ValueError(f"{argument}: expected an int in [0, {NUM_RELATIONS - 1}], got {index!r}")
     return RELATIONS[i]
 
 

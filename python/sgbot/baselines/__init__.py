@@ -16,14 +16,26 @@ import importlib
 from typing import Any
 
 _EXPORTS = {
-    "GraphPlacement": "graph_placement", "GOAL_YAW": "graph_placement",
-    "StructFormerBaseline": "structformer", "StructFormerConfig": "structformer", "StructFormerNet": "structformer",
-    "StructFormerTrainConfig": "structformer", "StructFormerUnavailable": "structformer",
-    "train_structformer": "structformer", "structformer_samples": "structformer", "save_structformer": "structformer",
-    "load_structformer": "structformer", "observe_record": "structformer", "DEFAULT_CHECKPOINT": "structformer",
-    "TRAIN_COMMAND": "structformer", "train_structformer_on_dataset": "structformer",
-    "evaluate_samples": "structformer", "StructFormerSamples": "structformer", "rotation_order": "structformer",
-    "move_cloud": "common", "observation_goal_graph": "common",
+    "GraphPlacement": "graph_placement",
+    "GOAL_YAW": "graph_placement",
+    "StructFormerBaseline": "structformer",
+    "StructFormerConfig": "structformer",
+    "StructFormerNet": "structformer",
+    "StructFormerTrainConfig": "structformer",
+    "StructFormerUnavailable": "structformer",
+    "train_structformer": "structformer",
+    "structformer_samples": "structformer",
+    "save_structformer": "structformer",
+    "load_structformer": "structformer",
+    "observe_record": "structformer",
+    "DEFAULT_CHECKPOINT": "structformer",
+    "TRAIN_COMMAND": "structformer",
+    "train_structformer_on_dataset": "structformer",
+    "evaluate_samples": "structformer",
+    "StructFormerSamples": "structformer",
+    "rotation_order": "structformer",
+    "move_cloud": "common",
+    "observation_goal_graph": "common",
 }
 
 #: Method names of the evaluation -> the goal source classes here.

@@ -21,16 +21,27 @@ import numpy as np
 from sgbot.base import vocab
 from sgbot.graph.validate import check_graph_against_observation
 
-__all__ = ["observation_objects", "observation_goal_graph", "fix_table_support", "observed_anchor",
-           "yaw_matrix", "move_cloud", "wrap_angle", "check_graph_against_observation", "clamp_to_table"]
+__all__ = [
+    "observation_objects",
+    "observation_goal_graph",
+    "fix_table_support",
+    "observed_anchor",
+    "yaw_matrix",
+    "move_cloud",
+    "wrap_angle",
+    "check_graph_against_observation",
+    "clamp_to_table",
+]
 
 
 def observation_objects(observation: Any) -> dict[int, Any]:
     """``{node: ObjectObservation}`` of an observation, checked (``cls``, ``points``, ``box``, a table)."""
     objs = getattr(observation, "objects", None)
     if not isinstance(objs, Mapping):
-        raise ValueError("observation: expected an object with .objects {node: ObjectObservation} and .table, "
-                         f"got {type(observation).__name__}")
+        raise ValueError(
+            "observation: expected an object with .objects {node: ObjectObservation} and .table, "
+            f"got {type(observation).__name__}"
+        )
     if getattr(observation, "table", None) is None:
         raise ValueError("observation: .table (a TableSpec) is missing")
     out: dict[int, Any] = {}
@@ -42,11 +53,15 @@ def observation_objects(observation: Any) -> dict[int, Any]:
                 raise ValueError(f"observation.objects[{n}]: has no .{attr}")
         pts = np.asarray(o.points)
         if pts.ndim != 2 or pts.shape[1] != 3 or pts.shape[0] == 0:
-            raise ValueError(f"observation.objects[{n}].points: expected a non-empty (N, 3) array, got shape {pts.shape}")
+            raise ValueError(
+                f"observation.objects[{n}].points: expected a non-empty (N, 3) array, got shape {pts.shape}"
+            )
         box = np.asarray(o.box, dtype=np.float64).reshape(-1)
         if box.shape != (7,) or not np.all(np.isfinite(box)) or np.any(box[:3] <= 0):
-            raise ValueError(f"observation.objects[{n}].box: expected 7 finite values [l, w, h, cx, cy, cz, yaw] "
-                             f"with l, w, h > 0, got {o.box!r}")
+            raise ValueError(
+                f"observation.objects[{n}].box: expected 7 finite values [l, w, h, cx, cy, cz, yaw] "
+                f"with l, w, h > 0, got {o.box!r}"
+            )
         out[int(n)] = o
     return out
 
@@ -62,8 +77,11 @@ def fix_table_support(graph: Any, sizes: Mapping[int, Any]) -> Any:
 
     g = graph.copy()
     for e in list(g.edges):
-        if e.name in ("standing on", "lying on") and g.node(e.object).cls == vocab.SUPPORT_CLASS \
-                and e.subject in sizes:
+        if (
+            e.name in ("standing on", "lying on")
+            and g.node(e.object).cls == vocab.SUPPORT_CLASS
+            and e.subject in sizes
+        ):
             size = np.asarray(sizes[e.subject], dtype=np.float64)
             want = "lying on" if size[2] < DEFAULT_TESTS.flat_ratio * max(size[0], size[1]) else "standing on"
             if want != e.name:
@@ -79,7 +97,9 @@ def observation_goal_graph(observation: Any, *, rules: Any = None, fix_support: 
     from sgbot.graph import commonsense_graph
 
     objs = observation_objects(observation)
-    classes = {n: vocab.normalise_class(o.cls, argument=f"observation.objects[{n}].cls") for n, o in objs.items()}
+    classes = {
+        n: vocab.normalise_class(o.cls, argument=f"observation.objects[{n}].cls") for n, o in objs.items()
+    }
     table_id = 0 if 0 not in classes else max(classes) + 1
     g = commonsense_graph({table_id: vocab.SUPPORT_CLASS, **classes}, rules=rules)
     if fix_support:
@@ -107,7 +127,9 @@ def yaw_matrix(yaw: float) -> np.ndarray:
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
-def move_cloud(points: Any, from_centre: Any, to_centre: Any, delta_yaw: float) -> tuple[np.ndarray, np.ndarray]:
+def move_cloud(
+    points: Any, from_centre: Any, to_centre: Any, delta_yaw: float
+) -> tuple[np.ndarray, np.ndarray]:
     """Move a cloud rigidly: turn it by ``delta_yaw`` about world +z through ``from_centre`` and
     carry ``from_centre`` to ``to_centre``.
 

@@ -54,8 +54,12 @@ __all__ = ["GraphPlacement", "GOAL_YAW"]
 
 #: Goal heading of an object's long side per class (radians about +z; the dataset generator's
 #: goal yaw: cutlery points away from the viewer).  Classes not listed: 0.
-GOAL_YAW: Mapping[str, float] = {"fork": math.pi / 2, "knife": math.pi / 2, "tablespoon": math.pi / 2,
-                                 "teaspoon": math.pi / 2}
+GOAL_YAW: Mapping[str, float] = {
+    "fork": math.pi / 2,
+    "knife": math.pi / 2,
+    "tablespoon": math.pi / 2,
+    "teaspoon": math.pi / 2,
+}
 
 
 class GraphPlacement:
@@ -72,8 +76,16 @@ class GraphPlacement:
 
     name = "graph-placement"
 
-    def __init__(self, *, seed: int = 0, rules: Any = None, goal_yaw: Mapping[str, float] | None = None,
-                 restarts: int = 6, max_iter: int = 200, solver_options: Mapping[str, Any] | None = None) -> None:
+    def __init__(
+        self,
+        *,
+        seed: int = 0,
+        rules: Any = None,
+        goal_yaw: Mapping[str, float] | None = None,
+        restarts: int = 6,
+        max_iter: int = 200,
+        solver_options: Mapping[str, Any] | None = None,
+    ) -> None:
         if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
             raise ValueError(f"seed: expected an int, got {seed!r}")
         self.seed = int(seed)
@@ -119,7 +131,9 @@ class GraphPlacement:
         g = self.goal_graph(observation) if graph is None else graph
         kept, removed = check_graph_against_observation(g, objs)
         if not kept:
-            return GoalScene({}, removed, g, self.name, {"seed": seed, "note": "no object stays on the table"})
+            return GoalScene(
+                {}, removed, g, self.name, {"seed": seed, "note": "no object stays on the table"}
+            )
         boxes = {n: np.asarray(objs[n].box, dtype=np.float64).reshape(7) for n in kept}
         sizes = {n: b[:3] for n, b in boxes.items()}
         anchor = observed_anchor(g, objs)
@@ -132,8 +146,18 @@ class GraphPlacement:
             anchor_shift = float(math.hypot(ax - ab[3], ay - ab[4]))
             anchor_pose = (ax, ay, float(ab[6]))
             yaw[anchor] = float(ab[6])
-        layout = solve_layout(g, sizes, table, np.random.default_rng(seed), anchor=anchor, anchor_pose=anchor_pose,
-                              yaw=yaw, restarts=self.restarts, max_iter=self.max_iter, **self.solver_options)
+        layout = solve_layout(
+            g,
+            sizes,
+            table,
+            np.random.default_rng(seed),
+            anchor=anchor,
+            anchor_pose=anchor_pose,
+            yaw=yaw,
+            restarts=self.restarts,
+            max_iter=self.max_iter,
+            **self.solver_options,
+        )
         objects: dict[int, GoalObject] = {}
         for n in kept:
             ob, gb = boxes[n], np.array(layout.boxes[n], dtype=np.float64)
@@ -150,11 +174,14 @@ class GraphPlacement:
             box = np.array([ob[0], ob[1], ob[2], gb[3], gb[4], gb[5], wrap_angle(float(ob[6]) + delta)])
             objects[n] = GoalObject(n, vocab.normalise_class(objs[n].cls), box, pts)
         meta = {
-            "seed": seed, "anchor": anchor, "anchor_shift": round(anchor_shift, 5),
+            "seed": seed,
+            "anchor": anchor,
+            "anchor_shift": round(anchor_shift, 5),
             "graph_source": "commonsense" if graph is None else "given",
             "goal_points": "observed partial cloud moved rigidly to the goal box",
             "unsatisfied": [f"{u.edge}: {u.reason}" for u in layout.unsatisfied],
-            "overlaps": [list(p) for p in layout.overlaps], "solver_attempts": layout.attempts,
+            "overlaps": [list(p) for p in layout.overlaps],
+            "solver_attempts": layout.attempts,
             "ms": {"total": round((time.perf_counter() - t0) * 1e3, 2)},
         }
         return GoalScene(objects, removed, g, self.name, meta)

@@ -74,11 +74,28 @@ from sgbot.baselines.common import (
 )
 from sgbot.scene.goal import GoalObject, GoalScene
 
-__all__ = ["StructFormerConfig", "StructFormerTrainConfig", "StructFormerNet", "StructFormerSamples",
-           "StructFormerBaseline", "StructFormerUnavailable", "observe_record", "structformer_samples",
-           "train_structformer", "train_structformer_on_dataset", "evaluate_samples", "save_structformer",
-           "load_structformer", "rotation_order",
-           "DEFAULT_CHECKPOINT", "TRAIN_COMMAND", "POS_SCALE", "CLOUD_SCALE", "FORMAT", "FORMAT_VERSION"]
+__all__ = [
+    "StructFormerConfig",
+    "StructFormerTrainConfig",
+    "StructFormerNet",
+    "StructFormerSamples",
+    "StructFormerBaseline",
+    "StructFormerUnavailable",
+    "observe_record",
+    "structformer_samples",
+    "train_structformer",
+    "train_structformer_on_dataset",
+    "evaluate_samples",
+    "save_structformer",
+    "load_structformer",
+    "rotation_order",
+    "DEFAULT_CHECKPOINT",
+    "TRAIN_COMMAND",
+    "POS_SCALE",
+    "CLOUD_SCALE",
+    "FORMAT",
+    "FORMAT_VERSION",
+]
 
 #: Metres per unit of the relative positions the model sees and predicts.
 POS_SCALE = 0.3
@@ -130,12 +147,16 @@ class StructFormerConfig:
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
                 raise ValueError(f"StructFormerConfig.{name}: expected an int >= 1, got {v!r}")
         if self.d_model % self.heads:
-            raise ValueError(f"StructFormerConfig.heads: must divide d_model ({self.d_model}), got {self.heads}")
+            raise ValueError(
+                f"StructFormerConfig.heads: must divide d_model ({self.d_model}), got {self.heads}"
+            )
         if not (0.0 <= self.dropout < 1.0):
             raise ValueError(f"StructFormerConfig.dropout: expected a number in [0, 1), got {self.dropout!r}")
         w = tuple(self.point_widths)
         if not w or any(isinstance(x, bool) or not isinstance(x, (int, np.integer)) or x < 1 for x in w):
-            raise ValueError(f"StructFormerConfig.point_widths: expected ints >= 1, got {self.point_widths!r}")
+            raise ValueError(
+                f"StructFormerConfig.point_widths: expected ints >= 1, got {self.point_widths!r}"
+            )
         object.__setattr__(self, "point_widths", tuple(int(x) for x in w))
 
     def to_dict(self) -> dict[str, Any]:
@@ -198,10 +219,13 @@ class StructFormerTrainConfig:
         for name in ("yaw_augment", "flip"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and 0.0 <= v <= 1.0):
-                raise ValueError(f"StructFormerTrainConfig.{name}: expected a probability in [0, 1], got {v!r}")
+                raise ValueError(
+                    f"StructFormerTrainConfig.{name}: expected a probability in [0, 1], got {v!r}"
+                )
         if not (isinstance(self.val_fraction, (int, float)) and 0.0 <= self.val_fraction < 1.0):
-            raise ValueError(f"StructFormerTrainConfig.val_fraction: expected a share in [0, 1), "
-                             f"got {self.val_fraction!r}")
+            raise ValueError(
+                f"StructFormerTrainConfig.val_fraction: expected a share in [0, 1), got {self.val_fraction!r}"
+            )
         object.__setattr__(self, "goal_sources", tuple(str(s) for s in self.goal_sources))
 
     def to_dict(self) -> dict[str, Any]:
@@ -270,8 +294,9 @@ def _make_net_class() -> Any:
             self.point_out = nn.Linear(widths[-1], d)
             self.class_embedding = nn.Embedding(vocab.NUM_CLASSES, d)
             self.placement = nn.Sequential(nn.Linear(N_FEATURES, d), nn.ReLU(), nn.Linear(d, d))
-            layer = nn.TransformerEncoderLayer(d, config.heads, config.feedforward, config.dropout,
-                                               batch_first=True, norm_first=True)
+            layer = nn.TransformerEncoderLayer(
+                d, config.heads, config.feedforward, config.dropout, batch_first=True, norm_first=True
+            )
             self.encoder = nn.TransformerEncoder(layer, config.layers, enable_nested_tensor=False)
             self.norm = nn.LayerNorm(d)
             self.head = nn.Sequential(nn.Linear(d, d), nn.ReLU(), nn.Linear(d, N_OUTPUTS))
@@ -293,10 +318,15 @@ def _make_net_class() -> Any:
             if clouds.dim() != 4 or clouds.shape[-1] != 3:
                 raise ValueError(f"clouds: expected (B, M, P, 3), got {tuple(clouds.shape)}")
             B, M = clouds.shape[:2]
-            if tuple(classes.shape) != (B, M) or tuple(mask.shape) != (B, M) \
-                    or tuple(features.shape) != (B, M, N_FEATURES):
-                raise ValueError(f"classes, mask: expected ({B}, {M}), features ({B}, {M}, {N_FEATURES}); got "
-                                 f"{tuple(classes.shape)}, {tuple(mask.shape)}, {tuple(features.shape)}")
+            if (
+                tuple(classes.shape) != (B, M)
+                or tuple(mask.shape) != (B, M)
+                or tuple(features.shape) != (B, M, N_FEATURES)
+            ):
+                raise ValueError(
+                    f"classes, mask: expected ({B}, {M}), features ({B}, {M}, {N_FEATURES}); got "
+                    f"{tuple(classes.shape)}, {tuple(mask.shape)}, {tuple(features.shape)}"
+                )
             pooled = self.point_mlp(clouds).amax(dim=2)
             tokens = self.point_out(pooled) + self.class_embedding(classes) + self.placement(features)
             out = self.encoder(tokens, src_key_padding_mask=~mask)
@@ -326,8 +356,14 @@ def _heading_pair(yaw: np.ndarray) -> np.ndarray:
     return np.stack([np.sin(2 * yaw), np.cos(2 * yaw)], axis=-1)
 
 
-def _tokens(objs: Mapping[int, Any], nodes: Sequence[int], anchor: int, table: Any, points: int,
-            rng: np.random.Generator) -> dict[str, np.ndarray]:
+def _tokens(
+    objs: Mapping[int, Any],
+    nodes: Sequence[int],
+    anchor: int,
+    table: Any,
+    points: int,
+    rng: np.random.Generator,
+) -> dict[str, np.ndarray]:
     """Model inputs of one scene's objects ``nodes`` (in that order): ``clouds (M, points, 3)``,
     ``classes (M,)``, ``base (M, 8)`` placement features without the heading, ``yaw (M,)`` the
     observed heading, ``centre (M, 3)`` the observed box centres (metres)."""
@@ -347,11 +383,20 @@ def _tokens(objs: Mapping[int, Any], nodes: Sequence[int], anchor: int, table: A
         P = np.asarray(o.points, dtype=np.float64)
         q = resample_points(P, points, rng) - b[3:6]
         c, sn = math.cos(b[6]), math.sin(b[6])  # into the observed box's frame: x along its long side
-        clouds[i] = np.stack([c * q[:, 0] + sn * q[:, 1], -sn * q[:, 0] + c * q[:, 1], q[:, 2]], axis=1) / CLOUD_SCALE
+        clouds[i] = (
+            np.stack([c * q[:, 0] + sn * q[:, 1], -sn * q[:, 0] + c * q[:, 1], q[:, 2]], axis=1) / CLOUD_SCALE
+        )
         classes[i] = vocab.class_id(vocab.normalise_class(o.cls))
-        base[i] = [(b[3] - ab[3]) / POS_SCALE, (b[4] - ab[4]) / POS_SCALE, (b[3] - table.cx) / hx,
-                   (b[4] - table.cy) / hy, b[0] / CLOUD_SCALE, b[1] / CLOUD_SCALE, b[2] / CLOUD_SCALE,
-                   1.0 if n == anchor else 0.0]
+        base[i] = [
+            (b[3] - ab[3]) / POS_SCALE,
+            (b[4] - ab[4]) / POS_SCALE,
+            (b[3] - table.cx) / hx,
+            (b[4] - table.cy) / hy,
+            b[0] / CLOUD_SCALE,
+            b[1] / CLOUD_SCALE,
+            b[2] / CLOUD_SCALE,
+            1.0 if n == anchor else 0.0,
+        ]
         yaw[i] = b[6]
         centre[i] = b[3:6]
     return {"clouds": clouds, "classes": classes, "base": base, "yaw": yaw, "centre": centre}
@@ -402,14 +447,20 @@ class StructFormerSamples:
 
     def subset(self, idx: Any) -> StructFormerSamples:
         idx = np.asarray(idx, dtype=np.int64)
-        return StructFormerSamples(*(getattr(self, a)[idx] for a in self._ARRAYS), key=self.key, stats=dict(self.stats))
+        return StructFormerSamples(
+            *(getattr(self, a)[idx] for a in self._ARRAYS), key=self.key, stats=dict(self.stats)
+        )
 
     def save(self, path: str | os.PathLike[str]) -> None:
         import io
 
         buf = io.BytesIO()
-        np.savez(buf, key=np.asarray(self.key), stats=np.asarray(json.dumps(self.stats)),
-                 **{a: getattr(self, a) for a in self._ARRAYS})
+        np.savez(
+            buf,
+            key=np.asarray(self.key),
+            stats=np.asarray(json.dumps(self.stats)),
+            **{a: getattr(self, a) for a in self._ARRAYS},
+        )
         _atomic_write(buf.getvalue(), Path(path))
 
     @classmethod
@@ -427,22 +478,45 @@ class StructFormerSamples:
             return None
 
 
-def _samples_key(records: Sequence[Any], points: int, seed: int, goal_sources: Sequence[str], table: Any,
-                 manifest: Mapping[str, Any] | None) -> str:
+def _samples_key(
+    records: Sequence[Any],
+    points: int,
+    seed: int,
+    goal_sources: Sequence[str],
+    table: Any,
+    manifest: Mapping[str, Any] | None,
+) -> str:
     import hashlib
 
     from sgbot.imagine.train.data import records_hash
 
     h = hashlib.sha256(records_hash(records, manifest).encode())
-    h.update(json.dumps({"points": int(points), "seed": int(seed), "goal_sources": list(goal_sources),
-                         "table": table.to_dict(), "samples_version": SAMPLES_VERSION}, sort_keys=True).encode())
+    h.update(
+        json.dumps(
+            {
+                "points": int(points),
+                "seed": int(seed),
+                "goal_sources": list(goal_sources),
+                "table": table.to_dict(),
+                "samples_version": SAMPLES_VERSION,
+            },
+            sort_keys=True,
+        ).encode()
+    )
     return h.hexdigest()
 
 
-def structformer_samples(records: Sequence[Any], *, table: Any = None, points: int = 384, seed: int = 0,
-                         goal_sources: Sequence[str] = ("commonsense",), progress: bool = False,
-                         manifest: Mapping[str, Any] | None = None,
-                         observe_options: Mapping[str, Any] | None = None) -> StructFormerSamples:
+def structformer_samples(
+    records: Sequence[Any],
+    *,
+    table: Any = None,
+    points: int = 384,
+    seed: int = 0,
+    goal_sources: Sequence[str] = ("commonsense",),
+    progress: bool = False,
+    manifest: Mapping[str, Any] | None = None,
+    observe_options: Mapping[str, Any] | None = None,
+) -> StructFormerSamples:
     """Training samples of dataset records: the observation of each initial state
     (:func:`observe_record`), one token per observed object of the goal graph, and the targets
     from the true motion (module docstring).
@@ -464,8 +538,14 @@ def structformer_samples(records: Sequence[Any], *, table: Any = None, points: i
     table = DEFAULT_TABLE if table is None else table
     keep_sources = tuple(goal_sources)
     rows: list[tuple[str, list[int], dict[str, np.ndarray], np.ndarray, np.ndarray, np.ndarray]] = []
-    stats = {"records": len(records), "other_goal_source": 0, "anchor_unseen": 0, "empty": 0, "objects": 0,
-             "unobserved_objects": 0}
+    stats = {
+        "records": len(records),
+        "other_goal_source": 0,
+        "anchor_unseen": 0,
+        "empty": 0,
+        "objects": 0,
+        "unobserved_objects": 0,
+    }
     for r in tqdm(records, desc="observing", unit="scene", disable=not progress):
         if keep_sources and str(getattr(r, "goal_source", "")) not in keep_sources:
             stats["other_goal_source"] += 1
@@ -490,7 +570,9 @@ def structformer_samples(records: Sequence[Any], *, table: Any = None, points: i
         txy = np.zeros((len(seen), 2))
         order = np.zeros(len(seen), np.int64)
         for i, n in enumerate(seen):
-            T = np.asarray(r.goal.poses[n], dtype=np.float64) @ np.linalg.inv(np.asarray(r.initial.poses[n], dtype=np.float64))
+            T = np.asarray(r.goal.poses[n], dtype=np.float64) @ np.linalg.inv(
+                np.asarray(r.initial.poses[n], dtype=np.float64)
+            )
             c = T[:3, :3] @ tok["centre"][i] + T[:3, 3]
             delta[i] = math.atan2(T[1, 0], T[0, 0])
             txy[i] = (c[:2] - ab[3:5]) / POS_SCALE
@@ -498,15 +580,24 @@ def structformer_samples(records: Sequence[Any], *, table: Any = None, points: i
         stats["objects"] += len(seen)
         rows.append((str(r.scene_id), seen, tok, delta, txy, order))
     if not rows:
-        raise ValueError(f"records: no usable training scene among {len(records)} (goal sources kept: "
-                         f"{list(keep_sources) or 'all'}; {stats})")
+        raise ValueError(
+            f"records: no usable training scene among {len(records)} (goal sources kept: "
+            f"{list(keep_sources) or 'all'}; {stats})"
+        )
     S, M = len(rows), max(len(x[1]) for x in rows)
     out = StructFormerSamples(
-        scene_ids=np.asarray([x[0] for x in rows], dtype=str), mask=np.zeros((S, M), bool),
-        clouds=np.zeros((S, M, points, 3), np.float32), classes=np.zeros((S, M), np.int64),
-        base=np.zeros((S, M, _N_BASE), np.float32), yaw=np.zeros((S, M)), delta=np.zeros((S, M)),
-        order=np.zeros((S, M), np.int64), target_xy=np.zeros((S, M, 2), np.float32),
-        key=_samples_key(records, points, seed, keep_sources, table, manifest), stats=stats)
+        scene_ids=np.asarray([x[0] for x in rows], dtype=str),
+        mask=np.zeros((S, M), bool),
+        clouds=np.zeros((S, M, points, 3), np.float32),
+        classes=np.zeros((S, M), np.int64),
+        base=np.zeros((S, M, _N_BASE), np.float32),
+        yaw=np.zeros((S, M)),
+        delta=np.zeros((S, M)),
+        order=np.zeros((S, M), np.int64),
+        target_xy=np.zeros((S, M, 2), np.float32),
+        key=_samples_key(records, points, seed, keep_sources, table, manifest),
+        stats=stats,
+    )
     for s, (_, seen, tok, delta, txy, order) in enumerate(rows):
         m = len(seen)
         out.mask[s, :m] = True
@@ -528,8 +619,13 @@ def _features(base: Any, yaw: Any) -> Any:
     return torch.cat([base, torch.sin(2 * yaw)[..., None], torch.cos(2 * yaw)[..., None]], dim=-1).float()
 
 
-def _batch(s: StructFormerSamples, idx: np.ndarray, cfg: StructFormerConfig, train: StructFormerTrainConfig | None,
-           gen: Any) -> dict[str, Any]:
+def _batch(
+    s: StructFormerSamples,
+    idx: np.ndarray,
+    cfg: StructFormerConfig,
+    train: StructFormerTrainConfig | None,
+    gen: Any,
+) -> dict[str, Any]:
     """Tensors of the scenes ``idx``; with ``train`` (and a torch Generator ``gen``): random point
     subsets, jitter and turn augmentation; without: the first ``cfg.points`` stored points."""
     torch = _torch()
@@ -544,7 +640,7 @@ def _batch(s: StructFormerSamples, idx: np.ndarray, cfg: StructFormerConfig, tra
     order = torch.from_numpy(s.order[idx])
     if train is not None:
         B, M = mask.shape
-        sel = torch.argsort(torch.rand(B, M, P, generator=gen), dim=-1)[..., :cfg.points]
+        sel = torch.argsort(torch.rand(B, M, P, generator=gen), dim=-1)[..., : cfg.points]
         clouds = torch.gather(clouds, 2, sel[..., None].expand(B, M, cfg.points, 3))
         if train.jitter > 0:
             clouds = clouds + torch.randn(clouds.shape, generator=gen) * (train.jitter / CLOUD_SCALE)
@@ -559,13 +655,28 @@ def _batch(s: StructFormerSamples, idx: np.ndarray, cfg: StructFormerConfig, tra
             clouds = torch.cat([clouds[..., :2] * sign, clouds[..., 2:]], dim=-1)
             heading = heading + torch.where(use, math.pi, 0.0).double()
     else:
-        clouds = clouds[:, :, :cfg.points]
-    target = torch.cat([torch.from_numpy(s.target_xy[idx]),
-                        torch.stack([torch.sin(2 * heading), torch.cos(2 * heading), torch.sin(heading),
-                                     torch.cos(heading)], dim=-1).float()], dim=-1)
-    return {"clouds": clouds.contiguous().float(), "classes": torch.from_numpy(s.classes[idx]),
-            "features": _features(base, yaw), "mask": mask, "target": target,
-            "axis_mask": (order > 0) & mask, "dir_mask": (order == 1) & mask, "order": order, "heading": heading}
+        clouds = clouds[:, :, : cfg.points]
+    target = torch.cat(
+        [
+            torch.from_numpy(s.target_xy[idx]),
+            torch.stack(
+                [torch.sin(2 * heading), torch.cos(2 * heading), torch.sin(heading), torch.cos(heading)],
+                dim=-1,
+            ).float(),
+        ],
+        dim=-1,
+    )
+    return {
+        "clouds": clouds.contiguous().float(),
+        "classes": torch.from_numpy(s.classes[idx]),
+        "features": _features(base, yaw),
+        "mask": mask,
+        "target": target,
+        "axis_mask": (order > 0) & mask,
+        "dir_mask": (order == 1) & mask,
+        "order": order,
+        "heading": heading,
+    }
 
 
 def _loss(pred: Any, b: Mapping[str, Any], rotation_weight: float) -> tuple[Any, dict[str, float]]:
@@ -589,10 +700,15 @@ def _loss(pred: Any, b: Mapping[str, Any], rotation_weight: float) -> tuple[Any,
         dd = torch.remainder(psi - b["heading"] + math.pi / k, 2 * math.pi / k) - math.pi / k
         da = torch.remainder(psi - b["heading"] + math.pi / 2, math.pi) - math.pi / 2
         na = ra.sum().clamp_min(1.0)
-        stats = {"loss": float(loss), "pos": float(loss_pos), "axis": float(loss_axis), "dir": float(loss_dir),
-                 "pos_err_cm": float((err * m).sum() / n * 100),
-                 "yaw_err_deg": float((dd.abs() * ra).sum() / na * 180 / math.pi),
-                 "axis_err_deg": float((da.abs() * ra).sum() / na * 180 / math.pi)}
+        stats = {
+            "loss": float(loss),
+            "pos": float(loss_pos),
+            "axis": float(loss_axis),
+            "dir": float(loss_dir),
+            "pos_err_cm": float((err * m).sum() / n * 100),
+            "yaw_err_deg": float((dd.abs() * ra).sum() / na * 180 / math.pi),
+            "axis_err_deg": float((da.abs() * ra).sum() / na * 180 / math.pi),
+        }
     return loss, stats
 
 
@@ -606,10 +722,17 @@ def _decode_heading(pred: Any, order: Any) -> Any:
     return torch.where(flip, a + math.pi, a)
 
 
-def train_structformer(samples: StructFormerSamples, *, config: StructFormerConfig | None = None,
-                       train: StructFormerTrainConfig | None = None, progress: bool = False,
-                       max_steps: int | None = None, log: Any = None, log_every: int = 1,
-                       num_threads: int | None = 1) -> tuple[Any, dict[str, Any]]:
+def train_structformer(
+    samples: StructFormerSamples,
+    *,
+    config: StructFormerConfig | None = None,
+    train: StructFormerTrainConfig | None = None,
+    progress: bool = False,
+    max_steps: int | None = None,
+    log: Any = None,
+    log_every: int = 1,
+    num_threads: int | None = 1,
+) -> tuple[Any, dict[str, Any]]:
     """Train a fresh model on ``samples`` (see the module docstring).
 
     Args:
@@ -635,8 +758,15 @@ def train_structformer(samples: StructFormerSamples, *, config: StructFormerConf
         return _train(samples, cfg, tc, progress, max_steps, log, log_every)
 
 
-def _train(samples: StructFormerSamples, cfg: StructFormerConfig, tc: StructFormerTrainConfig, progress: bool,
-           max_steps: int | None, log: Any, log_every: int) -> tuple[Any, dict[str, Any]]:
+def _train(
+    samples: StructFormerSamples,
+    cfg: StructFormerConfig,
+    tc: StructFormerTrainConfig,
+    progress: bool,
+    max_steps: int | None,
+    log: Any,
+    log_every: int,
+) -> tuple[Any, dict[str, Any]]:
     torch = _torch()
     rng = np.random.default_rng([tc.seed, 0x57F])
     S = len(samples)
@@ -651,7 +781,8 @@ def _train(samples: StructFormerSamples, cfg: StructFormerConfig, tc: StructForm
     per_epoch = -(-len(train_idx) // tc.batch_size)
     total = per_epoch * tc.epochs if max_steps is None else min(per_epoch * tc.epochs, int(max_steps))
     sched = torch.optim.lr_scheduler.LambdaLR(
-        opt, lambda step: 0.05 + 0.95 * 0.5 * (1 + math.cos(math.pi * min(step, total) / max(total, 1))))
+        opt, lambda step: 0.05 + 0.95 * 0.5 * (1 + math.cos(math.pi * min(step, total) / max(total, 1)))
+    )
     history: list[dict[str, Any]] = []
     steps = 0
     t0 = time.perf_counter()
@@ -668,7 +799,7 @@ def _train(samples: StructFormerSamples, cfg: StructFormerConfig, tc: StructForm
         for j in range(0, len(order), tc.batch_size):
             if steps >= total:
                 break
-            b = _batch(samples, order[j:j + tc.batch_size], cfg, tc, gen)
+            b = _batch(samples, order[j : j + tc.batch_size], cfg, tc, gen)
             pred = model(b["clouds"], b["classes"], b["features"], b["mask"])
             loss, st = _loss(pred, b, tc.rotation_weight)
             opt.zero_grad()
@@ -682,36 +813,61 @@ def _train(samples: StructFormerSamples, cfg: StructFormerConfig, tc: StructForm
             for k_, v in st.items():
                 acc[k_] = acc.get(k_, 0.0) + v
             bar.update(1)
-        row: dict[str, Any] = {"epoch": epoch + 1, "steps": steps, **{f"train_{k_}": round(v / max(nb, 1), 5)
-                                                                     for k_, v in acc.items()}}
+        row: dict[str, Any] = {
+            "epoch": epoch + 1,
+            "steps": steps,
+            **{f"train_{k_}": round(v / max(nb, 1), 5) for k_, v in acc.items()},
+        }
         if len(val_idx):
-            row.update({f"val_{k_}": round(v, 5) for k_, v in _evaluate(model, samples.subset(val_idx), cfg,
-                                                                       tc.rotation_weight, 64).items()})
+            row.update(
+                {
+                    f"val_{k_}": round(v, 5)
+                    for k_, v in _evaluate(
+                        model, samples.subset(val_idx), cfg, tc.rotation_weight, 64
+                    ).items()
+                }
+            )
         history.append(row)
-        if log is not None and ((epoch + 1) % max(1, log_every) == 0 or epoch + 1 == tc.epochs or steps >= total):
+        if log is not None and (
+            (epoch + 1) % max(1, log_every) == 0 or epoch + 1 == tc.epochs or steps >= total
+        ):
             log(_epoch_line(row, tc.epochs))
     bar.close()
     seconds = time.perf_counter() - t0
     model.eval()
-    info = {"history": history, "steps": steps, "seconds": round(seconds, 2),
-            "seconds_per_step": round(seconds / max(steps, 1), 4),
-            "train_scenes": [str(x) for x in samples.scene_ids[train_idx]],
-            "val_scenes": [str(x) for x in samples.scene_ids[val_idx]], "stats": dict(samples.stats)}
+    info = {
+        "history": history,
+        "steps": steps,
+        "seconds": round(seconds, 2),
+        "seconds_per_step": round(seconds / max(steps, 1), 4),
+        "train_scenes": [str(x) for x in samples.scene_ids[train_idx]],
+        "val_scenes": [str(x) for x in samples.scene_ids[val_idx]],
+        "stats": dict(samples.stats),
+    }
     return model, info
 
 
 def _epoch_line(row: Mapping[str, Any], epochs: int) -> str:
-    line = (f"epoch {row['epoch']}/{epochs} step {row['steps']}: train loss {row.get('train_loss', float('nan')):.4f} "
-            f"pos {row.get('train_pos_err_cm', float('nan')):.1f} cm")
+    line = (
+        f"epoch {row['epoch']}/{epochs} step {row['steps']}: train loss {row.get('train_loss', float('nan')):.4f} "
+        f"pos {row.get('train_pos_err_cm', float('nan')):.1f} cm"
+    )
     if "val_loss" in row:
-        line += (f" | val loss {row['val_loss']:.4f} pos {row['val_pos_err_cm']:.1f} cm "
-                 f"axis {row['val_axis_err_deg']:.1f} deg yaw {row['val_yaw_err_deg']:.1f} deg")
+        line += (
+            f" | val loss {row['val_loss']:.4f} pos {row['val_pos_err_cm']:.1f} cm "
+            f"axis {row['val_axis_err_deg']:.1f} deg yaw {row['val_yaw_err_deg']:.1f} deg"
+        )
     return line
 
 
-def evaluate_samples(model: Any, samples: StructFormerSamples, config: StructFormerConfig | None = None,
-                     rotation_weight: float = 1.0, batch_size: int = 64,
-                     num_threads: int | None = 1) -> dict[str, float]:
+def evaluate_samples(
+    model: Any,
+    samples: StructFormerSamples,
+    config: StructFormerConfig | None = None,
+    rotation_weight: float = 1.0,
+    batch_size: int = 64,
+    num_threads: int | None = 1,
+) -> dict[str, float]:
     """Loss, position error (cm) and yaw error (degrees, modulo the class's rotation order) of
     ``model`` on ``samples`` (no augmentation; the first ``points`` stored points; torch on
     ``num_threads`` threads, restored after)."""
@@ -719,8 +875,13 @@ def evaluate_samples(model: Any, samples: StructFormerSamples, config: StructFor
         return _evaluate(model, samples, config, rotation_weight, batch_size)
 
 
-def _evaluate(model: Any, samples: StructFormerSamples, config: StructFormerConfig | None, rotation_weight: float,
-              batch_size: int) -> dict[str, float]:
+def _evaluate(
+    model: Any,
+    samples: StructFormerSamples,
+    config: StructFormerConfig | None,
+    rotation_weight: float,
+    batch_size: int,
+) -> dict[str, float]:
     torch = _torch()
     cfg = model.config if config is None else config
     was = model.training
@@ -749,8 +910,14 @@ def _atomic_write(data: bytes, path: Path) -> None:
     atomic_write_bytes(path, data, durable=True)
 
 
-def save_structformer(path: str | os.PathLike[str], model: Any, *, train: StructFormerTrainConfig | None = None,
-                      info: Mapping[str, Any] | None = None, data: Mapping[str, Any] | None = None) -> Path:
+def save_structformer(
+    path: str | os.PathLike[str],
+    model: Any,
+    *,
+    train: StructFormerTrainConfig | None = None,
+    info: Mapping[str, Any] | None = None,
+    data: Mapping[str, Any] | None = None,
+) -> Path:
     """Write a checkpoint (atomically): the model config and weights, the training config, the
     training history and what data it saw.  Returns the path."""
     import io
@@ -760,12 +927,23 @@ def save_structformer(path: str | os.PathLike[str], model: Any, *, train: Struct
 
     info = dict(info or {})
     payload = {
-        "format": FORMAT, "format_version": FORMAT_VERSION, "kind": KIND, "code_version": code_version(),
-        "config": model.config.to_dict(), "train": (train or StructFormerTrainConfig()).to_dict(),
+        "format": FORMAT,
+        "format_version": FORMAT_VERSION,
+        "kind": KIND,
+        "code_version": code_version(),
+        "config": model.config.to_dict(),
+        "train": (train or StructFormerTrainConfig()).to_dict(),
         "state_dict": {k: v.detach().cpu().clone() for k, v in model.state_dict().items()},
         "history": json.loads(json.dumps(info.get("history", []))),
-        "summary": json.loads(json.dumps({k: info[k] for k in ("steps", "seconds", "seconds_per_step", "stats",
-                                                               "val_scenes") if k in info})),
+        "summary": json.loads(
+            json.dumps(
+                {
+                    k: info[k]
+                    for k in ("steps", "seconds", "seconds_per_step", "stats", "val_scenes")
+                    if k in info
+                }
+            )
+        ),
         "data": json.loads(json.dumps(dict(data or {}))),
     }
     buf = io.BytesIO()
@@ -787,26 +965,35 @@ def load_structformer(path: str | os.PathLike[str]) -> tuple[Any, dict[str, Any]
     if not p.is_file():
         raise StructFormerUnavailable(
             f"StructFormer checkpoint not found: {str(p)!r}. Train it with `{TRAIN_COMMAND}` "
-            f"(e.g. `sgbot baseline-train structformer --data DIR --out {p}`), or pass checkpoint=PATH")
+            f"(e.g. `sgbot baseline-train structformer --data DIR --out {p}`), or pass checkpoint=PATH"
+        )
     try:
         payload = torch.load(p, map_location="cpu", weights_only=True)
     except Exception as exc:  # a truncated or foreign file
-        raise StructFormerUnavailable(f"StructFormer checkpoint {str(p)!r} cannot be read ({type(exc).__name__}: "
-                                      f"{exc}); retrain it with `{TRAIN_COMMAND}`") from None
+        raise StructFormerUnavailable(
+            f"StructFormer checkpoint {str(p)!r} cannot be read ({type(exc).__name__}: "
+            f"{exc}); retrain it with `{TRAIN_COMMAND}`"
+        ) from None
     if not isinstance(payload, dict) or payload.get("format") != FORMAT or payload.get("kind") != KIND:
-        raise StructFormerUnavailable(f"{str(p)!r} is not a StructFormer checkpoint (format "
-                                      f"{payload.get('format') if isinstance(payload, dict) else type(payload).__name__!r}); "
-                                      f"make one with `{TRAIN_COMMAND}`")
+        raise StructFormerUnavailable(
+            f"{str(p)!r} is not a StructFormer checkpoint (format "
+            f"{payload.get('format') if isinstance(payload, dict) else type(payload).__name__!r}); "
+            f"make one with `{TRAIN_COMMAND}`"
+        )
     if payload.get("format_version") != FORMAT_VERSION:
-        raise StructFormerUnavailable(f"{str(p)!r} has format_version {payload.get('format_version')!r}, this sgbot "
-                                      f"reads {FORMAT_VERSION}; retrain it with `{TRAIN_COMMAND}`")
+        raise StructFormerUnavailable(
+            f"{str(p)!r} has format_version {payload.get('format_version')!r}, this sgbot "
+            f"reads {FORMAT_VERSION}; retrain it with `{TRAIN_COMMAND}`"
+        )
     try:
         cfg = StructFormerConfig.from_dict(payload["config"])
         model = StructFormerNet(cfg)
         model.load_state_dict(payload["state_dict"])
     except (KeyError, ValueError, RuntimeError) as exc:  # a config or weights of another layout
-        raise StructFormerUnavailable(f"StructFormer checkpoint {str(p)!r} does not match this sgbot's model "
-                                      f"({type(exc).__name__}: {str(exc)[:300]}); retrain it with `{TRAIN_COMMAND}`") from None
+        raise StructFormerUnavailable(
+            f"StructFormer checkpoint {str(p)!r} does not match this sgbot's model "
+            f"({type(exc).__name__}: {str(exc)[:300]}); retrain it with `{TRAIN_COMMAND}`"
+        ) from None
     model.eval()
     header = {k: v for k, v in payload.items() if k != "state_dict"}
     return model, header
@@ -834,8 +1021,16 @@ class StructFormerBaseline:
 
     name = "structformer"
 
-    def __init__(self, checkpoint: str | os.PathLike[str] | None = None, *, model: Any = None, seed: int = 0,
-                 rules: Any = None, keep_anchor: bool = True, num_threads: int | None = 1) -> None:
+    def __init__(
+        self,
+        checkpoint: str | os.PathLike[str] | None = None,
+        *,
+        model: Any = None,
+        seed: int = 0,
+        rules: Any = None,
+        keep_anchor: bool = True,
+        num_threads: int | None = 1,
+    ) -> None:
         _threads(num_threads)  # checks the value
         self.num_threads = num_threads
         if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
@@ -861,7 +1056,9 @@ class StructFormerBaseline:
         """The commonsense goal graph of the observation (which objects stay, and the anchor)."""
         return observation_goal_graph(observation, rules=self.rules)
 
-    def predict(self, observation: Any, nodes: Sequence[int], anchor: int, *, seed: int | None = None) -> dict[int, tuple[np.ndarray, float]]:
+    def predict(
+        self, observation: Any, nodes: Sequence[int], anchor: int, *, seed: int | None = None
+    ) -> dict[int, tuple[np.ndarray, float]]:
         """``{node: (goal box centre (3,) metres, turn Delta radians)}`` for the observed ``nodes``."""
         torch = _torch()
         objs = observation_objects(observation)
@@ -872,8 +1069,16 @@ class StructFormerBaseline:
         tok = _tokens(objs, list(nodes), anchor, table, cfg.points, rng)
         with torch.no_grad(), _threads(self.num_threads):
             feats = _features(torch.from_numpy(tok["base"])[None], torch.from_numpy(tok["yaw"])[None])
-            out = self.model(torch.from_numpy(tok["clouds"])[None], torch.from_numpy(tok["classes"])[None], feats,
-                             torch.ones(1, len(nodes), dtype=torch.bool))[0].double().numpy()
+            out = (
+                self.model(
+                    torch.from_numpy(tok["clouds"])[None],
+                    torch.from_numpy(tok["classes"])[None],
+                    feats,
+                    torch.ones(1, len(nodes), dtype=torch.bool),
+                )[0]
+                .double()
+                .numpy()
+            )
         ab = np.asarray(objs[anchor].box, dtype=np.float64)
         orders = [rotation_order(objs[n].cls) for n in nodes]
         psi = _decode_heading(torch.from_numpy(out), torch.tensor(orders)).numpy()
@@ -912,7 +1117,9 @@ class StructFormerBaseline:
         g = self.goal_graph(observation) if graph is None else graph
         kept, removed = check_graph_against_observation(g, objs)
         if not kept:
-            return GoalScene({}, removed, g, self.name, {"seed": seed, "note": "no object stays on the table"})
+            return GoalScene(
+                {}, removed, g, self.name, {"seed": seed, "note": "no object stays on the table"}
+            )
         anchor = observed_anchor(g, objs)
         if anchor is None:  # pragma: no cover - a graph with objects always has one
             anchor = kept[0]
@@ -925,25 +1132,39 @@ class StructFormerBaseline:
             if n == anchor and self.keep_anchor:
                 centre, delta = np.array([ob[3], ob[4], centre[2]]), 0.0
             pts, _ = move_cloud(objs[n].points, ob[3:6], centre, delta)
-            box = np.array([ob[0], ob[1], ob[2], centre[0], centre[1], centre[2], wrap_angle(float(ob[6]) + delta)])
+            box = np.array(
+                [ob[0], ob[1], ob[2], centre[0], centre[1], centre[2], wrap_angle(float(ob[6]) + delta)]
+            )
             objects[n] = GoalObject(n, vocab.normalise_class(objs[n].cls), box, pts)
             turns[str(n)] = round(float(delta), 5)
-        meta = {"seed": seed, "anchor": anchor, "keep_anchor": self.keep_anchor,
-                "graph_source": "commonsense" if graph is None else "given", "turns": turns,
-                "goal_points": "observed partial cloud moved rigidly to the predicted pose",
-                "checkpoint": None if self.checkpoint is None else str(self.checkpoint),
-                "ms": {"total": round((time.perf_counter() - t0) * 1e3, 2)}}
+        meta = {
+            "seed": seed,
+            "anchor": anchor,
+            "keep_anchor": self.keep_anchor,
+            "graph_source": "commonsense" if graph is None else "given",
+            "turns": turns,
+            "goal_points": "observed partial cloud moved rigidly to the predicted pose",
+            "checkpoint": None if self.checkpoint is None else str(self.checkpoint),
+            "ms": {"total": round((time.perf_counter() - t0) * 1e3, 2)},
+        }
         return GoalScene(objects, removed, g, self.name, meta)
 
 
 # ---------------------------------------------------------------------------------------------
 # from a dataset folder to a checkpoint
-def train_structformer_on_dataset(data: str | os.PathLike[str], out: str | os.PathLike[str] = DEFAULT_CHECKPOINT, *,
-                                  config: StructFormerConfig | None = None,
-                                  train: StructFormerTrainConfig | None = None,
-                                  cache: str | os.PathLike[str] | None = None, max_scenes: int | None = None,
-                                  store_points: int = 384, progress: bool = False, log: Any = None,
-                                  num_threads: int | None = 1) -> dict[str, Any]:
+def train_structformer_on_dataset(
+    data: str | os.PathLike[str],
+    out: str | os.PathLike[str] = DEFAULT_CHECKPOINT,
+    *,
+    config: StructFormerConfig | None = None,
+    train: StructFormerTrainConfig | None = None,
+    cache: str | os.PathLike[str] | None = None,
+    max_scenes: int | None = None,
+    store_points: int = 384,
+    progress: bool = False,
+    log: Any = None,
+    num_threads: int | None = 1,
+) -> dict[str, Any]:
     """Observe the train split of the dataset at ``data`` (cached in ``cache``, default
     ``OUT.samples.npz``), train, and write the checkpoint ``out``.
 
@@ -956,7 +1177,9 @@ def train_structformer_on_dataset(data: str | os.PathLike[str], out: str | os.Pa
     cfg = StructFormerConfig() if config is None else config
     tc = StructFormerTrainConfig() if train is None else train
     if store_points < cfg.points:
-        raise ValueError(f"store_points: expected at least config.points ({cfg.points}), got {store_points!r}")
+        raise ValueError(
+            f"store_points: expected at least config.points ({cfg.points}), got {store_points!r}"
+        )
     records, manifest = load_records(data, "train")
     if max_scenes is not None:
         if isinstance(max_scenes, bool) or not isinstance(max_scenes, int) or max_scenes < 1:
@@ -970,18 +1193,50 @@ def train_structformer_on_dataset(data: str | os.PathLike[str], out: str | os.Pa
     samples = StructFormerSamples.load(cache_p, key)
     hit = samples is not None
     if samples is None:
-        samples = structformer_samples(records, table=table, points=store_points, seed=tc.seed,
-                                       goal_sources=tc.goal_sources, progress=progress, manifest=manifest)
+        samples = structformer_samples(
+            records,
+            table=table,
+            points=store_points,
+            seed=tc.seed,
+            goal_sources=tc.goal_sources,
+            progress=progress,
+            manifest=manifest,
+        )
         samples.save(cache_p)
     t_obs = time.perf_counter() - t0
     if log is not None:
-        log(f"samples: {len(samples)} scenes, {int(samples.mask.sum())} objects ({'cache' if hit else 'observed'}, "
-            f"{t_obs:.1f} s) {samples.stats}")
-    model, info = train_structformer(samples, config=cfg, train=tc, progress=progress, log=log,
-                                     log_every=max(1, tc.epochs // 10), num_threads=num_threads)
-    save_structformer(out_p, model, train=tc, info=info,
-                      data={"dataset": str(data), "key": key, "scenes": len(samples),
-                            "goal_sources": list(tc.goal_sources), "max_scenes": max_scenes})
+        log(
+            f"samples: {len(samples)} scenes, {int(samples.mask.sum())} objects ({'cache' if hit else 'observed'}, "
+            f"{t_obs:.1f} s) {samples.stats}"
+        )
+    model, info = train_structformer(
+        samples,
+        config=cfg,
+        train=tc,
+        progress=progress,
+        log=log,
+        log_every=max(1, tc.epochs // 10),
+        num_threads=num_threads,
+    )
+    save_structformer(
+        out_p,
+        model,
+        train=tc,
+        info=info,
+        data={
+            "dataset": str(data),
+            "key": key,
+            "scenes": len(samples),
+            "goal_sources": list(tc.goal_sources),
+            "max_scenes": max_scenes,
+        },
+    )
     last = info["history"][-1] if info["history"] else {}
-    return {"checkpoint": str(out_p), "cache": str(cache_p), "cache_hit": hit, "observe_seconds": round(t_obs, 2),
-            "info": info, "final": last}
+    return {
+        "checkpoint": str(out_p),
+        "cache": str(cache_p),
+        "cache_hit": hit,
+        "observe_seconds": round(t_obs, 2),
+        "info": info,
+        "final": last,
+    }

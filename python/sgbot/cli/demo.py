@@ -61,7 +61,9 @@ def _save_png(rgb: np.ndarray, path: Path) -> None:
 
 def _box_corners(b: np.ndarray) -> np.ndarray:
     c, s = math.cos(b[6]), math.sin(b[6])
-    corners = np.array([[-b[0] / 2, -b[1] / 2], [b[0] / 2, -b[1] / 2], [b[0] / 2, b[1] / 2], [-b[0] / 2, b[1] / 2]])
+    corners = np.array(
+        [[-b[0] / 2, -b[1] / 2], [b[0] / 2, -b[1] / 2], [b[0] / 2, b[1] / 2], [-b[0] / 2, b[1] / 2]]
+    )
     return corners @ np.array([[c, s], [-s, c]]) + b[3:5]
 
 
@@ -101,8 +103,9 @@ def _strip(steps: Sequence[Any], before: np.ndarray | None, path: Path, columns:
     matplotlib.use("Agg", force=False)
     import matplotlib.pyplot as plt
 
-    panels = ([("start", before)] if before is not None else []) + \
-        [(f"{s.index + 1}. {s.sentence}", s.image) for s in steps if s.image is not None]
+    panels = ([("start", before)] if before is not None else []) + [
+        (f"{s.index + 1}. {s.sentence}", s.image) for s in steps if s.image is not None
+    ]
     if not panels:
         panels = [("no moves", before if before is not None else np.zeros((8, 8, 3), np.uint8))]
     rows = int(math.ceil(len(panels) / columns))
@@ -146,9 +149,22 @@ def _errors(world: Any, generated: Any) -> dict[int, dict[str, Any]]:
     return out
 
 
-def run_demo(out_dir: str | os.PathLike[str], seed: int = 0, *, goal_source: str = "auto", executor: str = "oracle",
-             width: int = 320, height: int = 240, min_objects: int = 6, max_objects: int = 8, lift: float = 0.05,
-             weights: str | None = None, max_moves: int = 40, noise: bool = True, verbose: bool = True) -> DemoResult:
+def run_demo(
+    out_dir: str | os.PathLike[str],
+    seed: int = 0,
+    *,
+    goal_source: str = "auto",
+    executor: str = "oracle",
+    width: int = 320,
+    height: int = 240,
+    min_objects: int = 6,
+    max_objects: int = 8,
+    lift: float = 0.05,
+    weights: str | None = None,
+    max_moves: int = 40,
+    noise: bool = True,
+    verbose: bool = True,
+) -> DemoResult:
     """Run the demo (module docstring) and write its report folder.
 
     Args:
@@ -200,18 +216,31 @@ def run_demo(out_dir: str | os.PathLike[str], seed: int = 0, *, goal_source: str
                 raise
             note = str(exc)
             source_used = "oracle"
-            say(f"sgbot demo: imagination unavailable: {note}\n  using the scene's true goal "
-                f"(as --goal-source oracle)")
+            say(
+                f"sgbot demo: imagination unavailable: {note}\n  using the scene's true goal "
+                f"(as --goal-source oracle)"
+            )
     seconds["load"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
-    config = GenerationConfig(seed=int(seed), scenes=1, test=0, width=int(width), height=int(height),
-                              min_objects=int(min_objects), max_objects=int(max_objects), noise=bool(noise),
-                              commonsense_fraction=1.0, points=2048)
+    config = GenerationConfig(
+        seed=int(seed),
+        scenes=1,
+        test=0,
+        width=int(width),
+        height=int(height),
+        min_objects=int(min_objects),
+        max_objects=int(max_objects),
+        noise=bool(noise),
+        commonsense_fraction=1.0,
+        points=2048,
+    )
     generated = generate_scene(config, 0)
     seconds["scene"] = time.perf_counter() - t0
-    say(f"sgbot demo: scene seed {seed}, {len(generated.objects)} objects "
-        f"({', '.join(m.cls for m in generated.objects.values())}), report in {out}")
+    say(
+        f"sgbot demo: scene seed {seed}, {len(generated.objects)} objects "
+        f"({', '.join(m.cls for m in generated.objects.values())}), report in {out}"
+    )
     if source_used == "oracle":
         bot.goal_source = OracleGoalSource(generated)
     world = SimWorld.from_generated(generated, noise=noise, seed=seed)
@@ -224,8 +253,9 @@ def run_demo(out_dir: str | os.PathLike[str], seed: int = 0, *, goal_source: str
         t0 = time.perf_counter()
         observation = world.observe()
         seconds["observe"] = time.perf_counter() - t0
-        graph = commonsense_graph({0: "support_table", **observation.classes},
-                                  scene_id=f"{generated.scene_id}_goal")
+        graph = commonsense_graph(
+            {0: "support_table", **observation.classes}, scene_id=f"{generated.scene_id}_goal"
+        )
         t0 = time.perf_counter()
         goal = bot.imagine(observation, graph)
         seconds["imagine"] = time.perf_counter() - t0
@@ -247,34 +277,73 @@ def run_demo(out_dir: str | os.PathLike[str], seed: int = 0, *, goal_source: str
     goal_errs = [e["position_error_m"] for e in errors.values() if "position_error_m" in e]
     plan = [s.seconds["match"] + s.seconds["decide"] for s in result.steps]
     metrics = {
-        "scene": {"seed": int(seed), "scene_id": generated.scene_id, "objects": len(generated.objects),
-                  "classes": {str(n): m.cls for n, m in generated.objects.items()}, "tag": generated.tag},
-        "goal_source": source_used, "goal_source_note": note, "executor": ex.name,
-        "complete": result.complete, "reason": result.reason, "moves": result.moves,
-        "placed": len(result.placed), "parked": len(result.parked), "failed": len(result.failed),
-        "within_2cm": int(sum(e < 0.02 for e in goal_errs)), "with_goal_on_table": len(goal_errs),
+        "scene": {
+            "seed": int(seed),
+            "scene_id": generated.scene_id,
+            "objects": len(generated.objects),
+            "classes": {str(n): m.cls for n, m in generated.objects.items()},
+            "tag": generated.tag,
+        },
+        "goal_source": source_used,
+        "goal_source_note": note,
+        "executor": ex.name,
+        "complete": result.complete,
+        "reason": result.reason,
+        "moves": result.moves,
+        "placed": len(result.placed),
+        "parked": len(result.parked),
+        "failed": len(result.failed),
+        "within_2cm": int(sum(e < 0.02 for e in goal_errs)),
+        "with_goal_on_table": len(goal_errs),
         "mean_position_error_m": round(float(np.mean(goal_errs)), 5) if goal_errs else None,
         "goal_graph_accuracy": accuracy,
         "objects": {str(k): v for k, v in errors.items()},
-        "seconds": {**{k: round(v, 4) for k, v in seconds.items()},
-                    **{f"loop_{k}": round(v, 4) for k, v in result.seconds.items()}},
-        "planning_ms_per_step": {"mean": round(1e3 * float(np.mean(plan)), 2) if plan else None,
-                                 "max": round(1e3 * float(np.max(plan)), 2) if plan else None},
-        "settings": {"width": width, "height": height, "lift": lift, "noise": noise,
-                     "sigma": exec_config.sigma, "seeds": exec_config.seeds, "max_moves": max_moves},
+        "seconds": {
+            **{k: round(v, 4) for k, v in seconds.items()},
+            **{f"loop_{k}": round(v, 4) for k, v in result.seconds.items()},
+        },
+        "planning_ms_per_step": {
+            "mean": round(1e3 * float(np.mean(plan)), 2) if plan else None,
+            "max": round(1e3 * float(np.max(plan)), 2) if plan else None,
+        },
+        "settings": {
+            "width": width,
+            "height": height,
+            "lift": lift,
+            "noise": noise,
+            "sigma": exec_config.sigma,
+            "seeds": exec_config.seeds,
+            "max_moves": max_moves,
+        },
         "execution": result.to_dict(),
     }
     # -- the report (written at the end, so that a failure leaves no half report)
     out.mkdir(parents=True, exist_ok=True)
-    files = {k: out / f for k, f in (("before", "before.png"), ("imagined", "imagined.png"),
-                                     ("goal_graph", "goal_graph.png"), ("steps", "steps.png"), ("after", "after.png"),
-                                     ("action_log", "action_log.txt"), ("metrics", "metrics.json"))}
+    files = {
+        k: out / f
+        for k, f in (
+            ("before", "before.png"),
+            ("imagined", "imagined.png"),
+            ("goal_graph", "goal_graph.png"),
+            ("steps", "steps.png"),
+            ("after", "after.png"),
+            ("action_log", "action_log.txt"),
+            ("metrics", "metrics.json"),
+        )
+    }
     _save_png(before, files["before"])
     _save_png(after, files["after"])
-    _plot_goal(goal, observation, files["imagined"],
-               f"goal scene ({goal.source or source_used}) over the observed clouds (grey)")
-    draw_graph(graph, files["goal_graph"],
-               title=f"goal graph ({'scene goal' if source_used == 'oracle' else 'commonsense'})")
+    _plot_goal(
+        goal,
+        observation,
+        files["imagined"],
+        f"goal scene ({goal.source or source_used}) over the observed clouds (grey)",
+    )
+    draw_graph(
+        graph,
+        files["goal_graph"],
+        title=f"goal graph ({'scene goal' if source_used == 'oracle' else 'commonsense'})",
+    )
     _strip(result.steps, _resized(before, step_cam), files["steps"])
     files["action_log"].write_text(result.action_log())
     seconds["total"] = time.perf_counter() - t_start
@@ -284,7 +353,9 @@ def run_demo(out_dir: str | os.PathLike[str], seed: int = 0, *, goal_source: str
     say(summary)
     from sgbot.pipeline import RunResult
 
-    return DemoResult(out, files, metrics, summary, RunResult(observation, graph, goal, result, dict(seconds)))
+    return DemoResult(
+        out, files, metrics, summary, RunResult(observation, graph, goal, result, dict(seconds))
+    )
 
 
 def _resized(before: np.ndarray, camera: Any) -> np.ndarray:
@@ -314,35 +385,66 @@ def _summary(m: dict[str, Any], out: Path) -> str:
             where = "removed"
         lines.append(f"  {rec['cls'] + ' #' + n:<16} {where:<10} {st:<8} {err:>9}")
     s = m["seconds"]
-    lines.append(f"  {m['moves']} moves, {m['placed']} placed, {m['parked']} parked, {m['failed']} failed; "
-                 f"{m['within_2cm']}/{m['with_goal_on_table']} within 2 cm of the true goal; goal-graph accuracy "
-                 f"{m['goal_graph_accuracy']:.2f}")
-    lines.append(f"  goal: {m['goal_source']}; executor: {m['executor']}; "
-                 f"{'complete' if m['complete'] else 'INCOMPLETE'}: {m['reason']}")
-    lines.append(f"  time: scene {s.get('scene', 0):.1f} s, observe {s.get('observe', 0):.2f} s, imagine "
-                 f"{s.get('imagine', 0):.2f} s, execute {s.get('execute', 0):.1f} s (planning "
-                 f"{m['planning_ms_per_step']['mean']} ms/step), total {s.get('total', 0):.1f} s")
-    lines.append(f"  report: {out}/ (before.png imagined.png goal_graph.png steps.png after.png action_log.txt "
-                 f"metrics.json)")
+    lines.append(
+        f"  {m['moves']} moves, {m['placed']} placed, {m['parked']} parked, {m['failed']} failed; "
+        f"{m['within_2cm']}/{m['with_goal_on_table']} within 2 cm of the true goal; goal-graph accuracy "
+        f"{m['goal_graph_accuracy']:.2f}"
+    )
+    lines.append(
+        f"  goal: {m['goal_source']}; executor: {m['executor']}; "
+        f"{'complete' if m['complete'] else 'INCOMPLETE'}: {m['reason']}"
+    )
+    lines.append(
+        f"  time: scene {s.get('scene', 0):.1f} s, observe {s.get('observe', 0):.2f} s, imagine "
+        f"{s.get('imagine', 0):.2f} s, execute {s.get('execute', 0):.1f} s (planning "
+        f"{m['planning_ms_per_step']['mean']} ms/step), total {s.get('total', 0):.1f} s"
+    )
+    lines.append(
+        f"  report: {out}/ (before.png imagined.png goal_graph.png steps.png after.png action_log.txt "
+        f"metrics.json)"
+    )
     return "\n".join(lines)
 
 
 # ----------------------------------------------------------------------------- command line
 
+
 def _add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", default="sgbot-demo", help="report folder (default ./sgbot-demo)")
     p.add_argument("--seed", type=int, default=0, help="scene seed (default 0)")
-    p.add_argument("--goal-source", choices=("auto", "imagination", "oracle"), default="auto",
-                   help="imagination (shipped weights), oracle (the scene's true goal), or auto: imagination "
-                        "when its weights exist, else oracle (default)")
-    p.add_argument("--executor", choices=("oracle", "pick_place"), default="oracle",
-                   help="oracle: teleport + settle, as the paper (default); pick_place: the Franka Panda")
+    p.add_argument(
+        "--goal-source",
+        choices=("auto", "imagination", "oracle"),
+        default="auto",
+        help="imagination (shipped weights), oracle (the scene's true goal), or auto: imagination "
+        "when its weights exist, else oracle (default)",
+    )
+    p.add_argument(
+        "--executor",
+        choices=("oracle", "pick_place"),
+        default="oracle",
+        help="oracle: teleport + settle, as the paper (default); pick_place: the Franka Panda",
+    )
     p.add_argument("--weights", default=None, help="imagination weights folder (default: the shipped ones)")
-    p.add_argument("--lift", type=float, default=0.05, help="oracle drop height in metres (default 0.05, the authors')")
-    p.add_argument("--size", nargs=2, type=int, default=(320, 240), metavar=("W", "H"),
-                   help="camera image size in pixels (default 320 240)")
-    p.add_argument("--objects", nargs=2, type=int, default=(6, 8), metavar=("MIN", "MAX"),
-                   help="object count range of the scene (default 6 8)")
+    p.add_argument(
+        "--lift", type=float, default=0.05, help="oracle drop height in metres (default 0.05, the authors')"
+    )
+    p.add_argument(
+        "--size",
+        nargs=2,
+        type=int,
+        default=(320, 240),
+        metavar=("W", "H"),
+        help="camera image size in pixels (default 320 240)",
+    )
+    p.add_argument(
+        "--objects",
+        nargs=2,
+        type=int,
+        default=(6, 8),
+        metavar=("MIN", "MAX"),
+        help="object count range of the scene (default 6 8)",
+    )
     p.add_argument("--max-moves", type=int, default=40, help="bound on the moves (default 40)")
     p.add_argument("--no-noise", action="store_true", help="render without sensor noise")
     p.add_argument("--quiet", action="store_true", help="print nothing but errors")
@@ -352,10 +454,21 @@ def _run(args: argparse.Namespace) -> int:
     from sgbot.pipeline import ImaginationUnavailable
 
     try:
-        result = run_demo(args.out, args.seed, goal_source=args.goal_source, executor=args.executor,
-                          width=args.size[0], height=args.size[1], min_objects=args.objects[0],
-                          max_objects=args.objects[1], lift=args.lift, weights=args.weights,
-                          max_moves=args.max_moves, noise=not args.no_noise, verbose=not args.quiet)
+        result = run_demo(
+            args.out,
+            args.seed,
+            goal_source=args.goal_source,
+            executor=args.executor,
+            width=args.size[0],
+            height=args.size[1],
+            min_objects=args.objects[0],
+            max_objects=args.objects[1],
+            lift=args.lift,
+            weights=args.weights,
+            max_moves=args.max_moves,
+            noise=not args.no_noise,
+            verbose=not args.quiet,
+        )
     except (ImaginationUnavailable, ValueError) as exc:
         print(f"sgbot demo: error: {exc}", file=sys.stderr)
         return 2
@@ -364,16 +477,23 @@ def _run(args: argparse.Namespace) -> int:
 
 def register(subparsers: Any) -> None:
     """Add the ``demo`` command to an argparse sub-parsers object."""
-    p = subparsers.add_parser("demo", help="rearrange one cluttered table end to end and write a report folder",
-                              description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = subparsers.add_parser(
+        "demo",
+        help="rearrange one cluttered table end to end and write a report folder",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     _add_arguments(p)
     p.set_defaults(func=_run)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """``python -m sgbot.cli.demo [options]`` (the same options as ``sgbot demo``)."""
-    parser = argparse.ArgumentParser(prog="python -m sgbot.cli.demo", description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        prog="python -m sgbot.cli.demo",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     _add_arguments(parser)
     return _run(parser.parse_args(argv))
 

@@ -74,8 +74,10 @@ def cmd_commonsense(args: argparse.Namespace) -> int:
     g = commonsense_graph(list(args.classes), rules=args.rules, scene_id=args.scene_id)
     removed = g.meta.get("removed", {})
     if removed:
-        print("removed from the table: " + ", ".join(f"{c} (id {i})" for i, c in removed.items()),
-              file=sys.stderr)
+        print(
+            "removed from the table: " + ", ".join(f"{c} (id {i})" for i, c in removed.items()),
+            file=sys.stderr,
+        )
     rep = validate(g)
     if not rep.ok:  # a user rule table can contradict itself
         _err(f"the rules produced an invalid graph:\n{rep}")
@@ -194,32 +196,52 @@ def _add_commands(parser: argparse.ArgumentParser) -> None:
     sub = parser.add_subparsers(dest="graph_command", metavar="COMMAND")
     sub.required = True
 
-    p = sub.add_parser("commonsense", help="goal graph from observed classes (commonsense mode)",
-                       description="Print the commonsense goal graph (3DSSG-style JSON) of the observed classes; "
-                                   "node ids follow the order given, obstacles are removed.")
-    p.add_argument("classes", nargs="+", metavar="CLASS", help="observed object classes, e.g. plate fork knife cup")
+    p = sub.add_parser(
+        "commonsense",
+        help="goal graph from observed classes (commonsense mode)",
+        description="Print the commonsense goal graph (3DSSG-style JSON) of the observed classes; "
+        "node ids follow the order given, obstacles are removed.",
+    )
+    p.add_argument(
+        "classes", nargs="+", metavar="CLASS", help="observed object classes, e.g. plate fork knife cup"
+    )
     p.add_argument("--rules", metavar="FILE", help="rule table (JSON) replacing or extending the shipped one")
     p.add_argument("--png", metavar="FILE", help="also draw the graph to this PNG")
     p.add_argument("--scene-id", metavar="ID", help="scene_id of the graph")
     p.add_argument("-o", "--output", metavar="OUT", help="write the JSON here instead of standard output")
     p.set_defaults(func=cmd_commonsense)
 
-    p = sub.add_parser("check", help="validate a graph file", description="Validate a graph file and list every problem.")
+    p = sub.add_parser(
+        "check", help="validate a graph file", description="Validate a graph file and list every problem."
+    )
     p.add_argument("file", metavar="FILE", help="graph JSON ('-' for standard input)")
     p.add_argument("--strict", action="store_true", help="fail on warnings too")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     p.set_defaults(func=cmd_check)
 
-    p = sub.add_parser("edit", help="edit a graph (user-defined mode)", epilog=_EPILOG_EDIT,
-                       formatter_class=argparse.RawDescriptionHelpFormatter,
-                       description="Apply edits to a graph file and write the result.")
+    p = sub.add_parser(
+        "edit",
+        help="edit a graph (user-defined mode)",
+        epilog=_EPILOG_EDIT,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        description="Apply edits to a graph file and write the result.",
+    )
     p.add_argument("file", metavar="FILE", help="graph JSON to start from ('-' for standard input)")
     p.add_argument("--set", dest="set", metavar="PHRASE", action=_Ordered, help='e.g. "fork right of plate"')
-    p.add_argument("--add", dest="add", metavar="PHRASE", action=_Ordered, help='e.g. "teaspoon close by cup"')
-    p.add_argument("--remove", dest="remove", metavar="PHRASE", action=_Ordered,
-                   help='an edge ("knife right of plate", "knife any plate") or a node ("box")')
+    p.add_argument(
+        "--add", dest="add", metavar="PHRASE", action=_Ordered, help='e.g. "teaspoon close by cup"'
+    )
+    p.add_argument(
+        "--remove",
+        dest="remove",
+        metavar="PHRASE",
+        action=_Ordered,
+        help='an edge ("knife right of plate", "knife any plate") or a node ("box")',
+    )
     p.add_argument("--add-node", dest="add_node", metavar="CLASS[=ID]", action=_Ordered, help="add a node")
-    p.add_argument("--patch", dest="patch", metavar="PATCH.json", action=_Ordered, help="JSON list of operations")
+    p.add_argument(
+        "--patch", dest="patch", metavar="PATCH.json", action=_Ordered, help="JSON list of operations"
+    )
     p.add_argument("-o", "--output", metavar="OUT", help="write the result here instead of standard output")
     p.add_argument("--force", action="store_true", help="write the result even if it does not validate")
     p.add_argument("--png", metavar="FILE", help="also draw the result")
@@ -228,18 +250,31 @@ def _add_commands(parser: argparse.ArgumentParser) -> None:
     p = sub.add_parser("draw", help="draw a graph as a PNG", description="Draw a graph file as a PNG.")
     p.add_argument("file", metavar="FILE", help="graph JSON")
     p.add_argument("--png", metavar="OUT", required=True, help="PNG to write")
-    p.add_argument("--layout", choices=("spatial", "circle"), default="spatial",
-                   help="node positions from the relations (default) or on a circle")
+    p.add_argument(
+        "--layout",
+        choices=("spatial", "circle"),
+        default="spatial",
+        help="node positions from the relations (default) or on a circle",
+    )
     p.add_argument("--title", help="title of the drawing")
     p.set_defaults(func=cmd_draw)
 
-    p = sub.add_parser("solve", help="place a graph's objects on a table (graph-only placement)",
-                       description="Solve a layout realising the graph; prints boxes [l, w, h, cx, cy, cz, yaw] "
-                                   "and the unsatisfied edges with reasons.")
+    p = sub.add_parser(
+        "solve",
+        help="place a graph's objects on a table (graph-only placement)",
+        description="Solve a layout realising the graph; prints boxes [l, w, h, cx, cy, cz, yaw] "
+        "and the unsatisfied edges with reasons.",
+    )
     p.add_argument("file", metavar="FILE", help="graph JSON")
     p.add_argument("--sizes", metavar="SIZES.json", required=True, help='{"node id": [l, w, h]} in metres')
-    p.add_argument("--table", nargs=2, type=float, metavar=("LENGTH", "WIDTH"), default=(1.0, 0.8),
-                   help="table size along x and y in metres (default 1.0 0.8)")
+    p.add_argument(
+        "--table",
+        nargs=2,
+        type=float,
+        metavar=("LENGTH", "WIDTH"),
+        default=(1.0, 0.8),
+        help="table size along x and y in metres (default 1.0 0.8)",
+    )
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     p.add_argument("-o", "--output", metavar="OUT", help="write the layout JSON here")
     p.add_argument("--png", metavar="FILE", help="also draw the layout top-down")
@@ -248,8 +283,11 @@ def _add_commands(parser: argparse.ArgumentParser) -> None:
 
 def register(subparsers: Any) -> None:
     """Add the ``graph`` command (with its sub-commands) to an argparse sub-parsers object."""
-    p = subparsers.add_parser("graph", help="scene graphs: commonsense goals, checks, edits, drawings",
-                              description="Scene graphs (SG-Bot's coarse stage).")
+    p = subparsers.add_parser(
+        "graph",
+        help="scene graphs: commonsense goals, checks, edits, drawings",
+        description="Scene graphs (SG-Bot's coarse stage).",
+    )
     _add_commands(p)
 
 

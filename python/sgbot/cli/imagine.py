@@ -37,8 +37,10 @@ def _record(data: str | None, scene: str) -> tuple[Any, Any]:
     p = Path(scene)
     if data is None:
         if not (p / "scene.json").is_file():
-            raise ValueError(f"scene: {scene!r} is not a scene folder (no scene.json); or pass --data DATASET "
-                             "--scene SCENE_ID")
+            raise ValueError(
+                f"scene: {scene!r} is not a scene folder (no scene.json); or pass --data DATASET "
+                "--scene SCENE_ID"
+            )
         root, sid = p.parent.parent, p.name
     else:
         root, sid = Path(data), scene
@@ -46,7 +48,9 @@ def _record(data: str | None, scene: str) -> tuple[Any, Any]:
     return ds.scene(sid), manifest_table(ds.manifest)
 
 
-def draw_goal_scene(goal: Any, table: Any, path_topdown: Path, path_perspective: Path, *, title: str = "") -> None:
+def draw_goal_scene(
+    goal: Any, table: Any, path_topdown: Path, path_perspective: Path, *, title: str = ""
+) -> None:
     """Top-down (footprints and points) and perspective (points) PNGs of a GoalScene."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
@@ -57,12 +61,16 @@ def draw_goal_scene(goal: Any, table: Any, path_topdown: Path, path_perspective:
     fig = Figure(figsize=(7, 7 * (table.width + 0.2) / (table.length + 0.2)), dpi=110)
     FigureCanvasAgg(fig)
     ax = fig.add_subplot(1, 1, 1)
-    ax.add_patch(Rectangle((table.xmin, table.ymin), table.length, table.width, fc="#efe2c8", ec="#8b6d3f", lw=1.5))
+    ax.add_patch(
+        Rectangle((table.xmin, table.ymin), table.length, table.width, fc="#efe2c8", ec="#8b6d3f", lw=1.5)
+    )
     for n, o in sorted(goal.objects.items(), key=lambda kv: kv[1].box[5]):
         b = o.box
         colour = vocab.CLASS_COLOURS.get(o.cls, "#4d4d4d")
         c, s = math.cos(b[6]), math.sin(b[6])
-        corners = np.array([[-b[0] / 2, -b[1] / 2], [b[0] / 2, -b[1] / 2], [b[0] / 2, b[1] / 2], [-b[0] / 2, b[1] / 2]])
+        corners = np.array(
+            [[-b[0] / 2, -b[1] / 2], [b[0] / 2, -b[1] / 2], [b[0] / 2, b[1] / 2], [-b[0] / 2, b[1] / 2]]
+        )
         world = corners @ np.array([[c, s], [-s, c]]) + b[3:5]
         ax.add_patch(Polygon(world, closed=True, fc="none", ec=colour, lw=1.5))
         pts = o.points[:: max(1, len(o.points) // 800)]
@@ -101,8 +109,15 @@ def write_goal_scene(goal: Any, table: Any, out: str | Path, *, title: str = "")
     out.mkdir(parents=True, exist_ok=True)
     doc = {
         "source": goal.source,
-        "objects": {str(n): {"class": o.cls, "box": [float(x) for x in o.box], "yaw": float(o.box[6]),
-                             "points": int(len(o.points))} for n, o in sorted(goal.objects.items())},
+        "objects": {
+            str(n): {
+                "class": o.cls,
+                "box": [float(x) for x in o.box],
+                "yaw": float(o.box[6]),
+                "points": int(len(o.points)),
+            }
+            for n, o in sorted(goal.objects.items())
+        },
         "removed": [int(n) for n in goal.removed],
         "graph": graph_to_dict(goal.graph) if goal.graph is not None else None,
         "table": table.to_dict(),
@@ -144,20 +159,28 @@ def _run(args: argparse.Namespace) -> int:
     except (CheckpointError, ValueError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    print(f"{record.scene_id}: {len(goal.objects)} objects imagined, removed {list(goal.removed)}, "
-          f"{goal.meta['ms']['total']:.1f} ms")
+    print(
+        f"{record.scene_id}: {len(goal.objects)} objects imagined, removed {list(goal.removed)}, "
+        f"{goal.meta['ms']['total']:.1f} ms"
+    )
     for n, o in sorted(goal.objects.items()):
         b = o.box
-        print(f"  {n:3d} {o.cls:<12} box l,w,h {b[0]:.3f} {b[1]:.3f} {b[2]:.3f}  centre {b[3]:+.3f} {b[4]:+.3f} "
-              f"{b[5]:+.3f}  yaw {b[6]:+.2f}")
+        print(
+            f"  {n:3d} {o.cls:<12} box l,w,h {b[0]:.3f} {b[1]:.3f} {b[2]:.3f}  centre {b[3]:+.3f} {b[4]:+.3f} "
+            f"{b[5]:+.3f}  yaw {b[6]:+.2f}"
+        )
     print("wrote " + ", ".join(str(p) for p in paths))
     return 0
 
 
 def register(subparsers: Any) -> argparse.ArgumentParser:
     """Add ``imagine`` to an ``argparse`` sub-parser set."""
-    p = subparsers.add_parser("imagine", help="imagine the goal scene of a dataset scene (JSON, NPZ, PNGs)",
-                              description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = subparsers.add_parser(
+        "imagine",
+        help="imagine the goal scene of a dataset scene (JSON, NPZ, PNGs)",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     p.add_argument("--scene", required=True, help="scene id (with --data) or a scene folder")
     p.add_argument("--data", help="dataset folder")
     p.add_argument("--graph", help="goal graph JSON (default: the commonsense graph of the observed classes)")

@@ -31,8 +31,16 @@ class RearrangeResult:
     final_frame: Any
 
 
-def rearrange_scene(data: str, scene: str, *, graph: str | None = None, executor: str = "oracle",
-                    oracle: bool = False, seed: int = 0, weights: str | None = None) -> RearrangeResult:
+def rearrange_scene(
+    data: str,
+    scene: str,
+    *,
+    graph: str | None = None,
+    executor: str = "oracle",
+    oracle: bool = False,
+    seed: int = 0,
+    weights: str | None = None,
+) -> RearrangeResult:
     """Rearrange dataset scene ``scene`` of ``data`` (module docstring).
 
     Raises:
@@ -54,12 +62,22 @@ def rearrange_scene(data: str, scene: str, *, graph: str | None = None, executor
         report = validate(goal_graph)
         if not report.ok:
             raise ValueError(f"graph: {graph} is not a valid goal graph:\n{report}")
-        unknown = [n for n in goal_graph.node_ids if n not in record.objects and goal_graph.node(n).cls != "support_table"]
+        unknown = [
+            n
+            for n in goal_graph.node_ids
+            if n not in record.objects and goal_graph.node(n).cls != "support_table"
+        ]
         if unknown:
-            raise ValueError(f"graph: nodes {unknown} of {graph} are not objects of {scene} "
-                             f"(objects: {sorted(record.objects)})")
-    bot = SGBot(goal_source=OracleGoalSource(record) if oracle else None, executor=executor, seed=seed,
-                weights=weights)
+            raise ValueError(
+                f"graph: nodes {unknown} of {graph} are not objects of {scene} "
+                f"(objects: {sorted(record.objects)})"
+            )
+    bot = SGBot(
+        goal_source=OracleGoalSource(record) if oracle else None,
+        executor=executor,
+        seed=seed,
+        weights=weights,
+    )
     with record_world(record, manifest=ds.manifest, root=ds.root, seed=seed) as world:
         observation = record_observation(record, world)
         goal = bot.imagine(observation, goal_graph)
@@ -70,16 +88,25 @@ def rearrange_scene(data: str, scene: str, *, graph: str | None = None, executor
 
 def _run(args: argparse.Namespace) -> int:
     try:
-        result = rearrange_scene(args.data, args.scene, graph=args.graph, executor=args.executor,
-                                 oracle=args.oracle, seed=args.seed, weights=args.weights)
+        result = rearrange_scene(
+            args.data,
+            args.scene,
+            graph=args.graph,
+            executor=args.executor,
+            oracle=args.oracle,
+            seed=args.seed,
+            weights=args.weights,
+        )
     except (ValueError, FileNotFoundError) as exc:
         print(f"sgbot rearrange: {exc}", file=sys.stderr)
         return 2
     ex = result.run.execution
     log = ex.action_log()
     print(log)
-    print(f"{args.scene}: {len(ex.placed)} placed, {len(ex.parked)} parked, {len(ex.failed)} failed; "
-          f"complete: {ex.complete}")
+    print(
+        f"{args.scene}: {len(ex.placed)} placed, {len(ex.parked)} parked, {len(ex.failed)} failed; "
+        f"complete: {ex.complete}"
+    )
     if args.out is not None:
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
@@ -96,11 +123,17 @@ def _run(args: argparse.Namespace) -> int:
 
 def register(subparsers: Any) -> argparse.ArgumentParser:
     """Add ``rearrange`` to an argparse sub-parsers object."""
-    p = subparsers.add_parser("rearrange", help="rearrange one dataset scene (commonsense or a given goal graph)",
-                              description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = subparsers.add_parser(
+        "rearrange",
+        help="rearrange one dataset scene (commonsense or a given goal graph)",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     p.add_argument("--data", required=True, help="dataset folder (sgbot dataset generate)")
     p.add_argument("--scene", required=True, help="scene id, e.g. scene_00042")
-    p.add_argument("--graph", default=None, help="goal graph JSON (default: the commonsense graph of what is seen)")
+    p.add_argument(
+        "--graph", default=None, help="goal graph JSON (default: the commonsense graph of what is seen)"
+    )
     p.add_argument("--executor", choices=("oracle", "pick_place"), default="oracle")
     p.add_argument("--oracle", action="store_true", help="the scene's true goal instead of imagination")
     p.add_argument("--weights", default=None, help="imagination weights folder (default: the shipped ones)")

@@ -53,8 +53,10 @@ from sgbot.sim.meshes import MeshData, sample_surface
 
 __all__ = ["load_authors_dataset", "AuthorsDataset", "parse_scene_name", "safe_unpickle"]
 
-_NAME = re.compile(r"^(?P<prefix>(?P<table>[^_]+)_(?P<sid>\d+)_(?P<n>\d+)_(?P<tag>scene-[A-Za-z]+-[A-Za-z]+-[A-Za-z]+))"
-                   r"(?P<state>(_type-[A-Za-z]+-[A-Za-z]+-[A-Za-z]+)?_goal|_mid)?$")
+_NAME = re.compile(
+    r"^(?P<prefix>(?P<table>[^_]+)_(?P<sid>\d+)_(?P<n>\d+)_(?P<tag>scene-[A-Za-z]+-[A-Za-z]+-[A-Za-z]+))"
+    r"(?P<state>(_type-[A-Za-z]+-[A-Za-z]+-[A-Za-z]+)?_goal|_mid)?$"
+)
 
 
 def parse_scene_name(name: str) -> dict[str, Any] | None:
@@ -65,17 +67,32 @@ def parse_scene_name(name: str) -> dict[str, Any] | None:
         return None
     st = m.group("state") or ""
     state = "goal" if st.endswith("_goal") else ("mid" if st == "_mid" else "initial")
-    return {"prefix": m.group("prefix"), "table": m.group("table"), "scene_number": int(m.group("sid")),
-            "num_objects": int(m.group("n")), "tag": m.group("tag"), "state": state, "suffix": st}
+    return {
+        "prefix": m.group("prefix"),
+        "table": m.group("table"),
+        "scene_number": int(m.group("sid")),
+        "num_objects": int(m.group("n")),
+        "tag": m.group("tag"),
+        "state": state,
+        "suffix": st,
+    }
 
 
 class _NumpyOnly(pickle.Unpickler):
     """Unpickles numpy arrays and plain containers only (a depth ``.pkl`` needs no more)."""
 
-    _ALLOWED = {("numpy.core.multiarray", "_reconstruct"), ("numpy._core.multiarray", "_reconstruct"),
-                ("numpy", "ndarray"), ("numpy", "dtype"), ("numpy.core.multiarray", "scalar"),
-                ("numpy._core.multiarray", "scalar"), ("builtins", "list"), ("builtins", "dict"),
-                ("builtins", "tuple"), ("_codecs", "encode")}
+    _ALLOWED = {
+        ("numpy.core.multiarray", "_reconstruct"),
+        ("numpy._core.multiarray", "_reconstruct"),
+        ("numpy", "ndarray"),
+        ("numpy", "dtype"),
+        ("numpy.core.multiarray", "scalar"),
+        ("numpy._core.multiarray", "scalar"),
+        ("builtins", "list"),
+        ("builtins", "dict"),
+        ("builtins", "tuple"),
+        ("_codecs", "encode"),
+    }
 
     def find_class(self, module: str, name: str) -> Any:
         if (module, name) in self._ALLOWED:
@@ -209,9 +226,14 @@ class AuthorsDataset:
         if train_file.is_file():
             self._train = {ln.strip() for ln in train_file.read_text().splitlines() if ln.strip()}
         self.manifest: dict[str, Any] = {
-            "format": "sgbot-authors-layout", "root": str(self.root), "complete": True,
-            "counts": {"scenes": len(self._ids), "train": len(self.scene_ids("train")),
-                       "test": len(self.scene_ids("test"))},
+            "format": "sgbot-authors-layout",
+            "root": str(self.root),
+            "complete": True,
+            "counts": {
+                "scenes": len(self._ids),
+                "train": len(self.scene_ids("train")),
+                "test": len(self.scene_ids("test")),
+            },
             "splits": {s: self.scene_ids(s) for s in ("train", "test")},
         }
 
@@ -270,7 +292,9 @@ class AuthorsDataset:
         if not isinstance(objs, list) or not objs:
             raise ValueError(f"{states['initial']}_view-1.json: 'objects' must be a non-empty list")
         table = [o for o in objs if o.get("class") == vocab.SUPPORT_CLASS]
-        others = sorted((o for o in objs if o.get("class") != vocab.SUPPORT_CLASS), key=lambda o: int(o["global_id"]))
+        others = sorted(
+            (o for o in objs if o.get("class") != vocab.SUPPORT_CLASS), key=lambda o: int(o["global_id"])
+        )
         node_of = {int(o["global_id"]): k + 1 for k, o in enumerate(others)}
         for t in table:
             node_of[int(t["global_id"])] = 0
@@ -287,21 +311,47 @@ class AuthorsDataset:
                 rng = np.random.default_rng([0x5047, int(mesh.digest()[:15], 16), self.points])
                 return sample_surface(mesh, self.points, rng)
 
-            size = local.extents if local is not None else np.asarray(o.get("param6", [0, 0, 0])[:3], dtype=float)
+            size = (
+                local.extents
+                if local is not None
+                else np.asarray(o.get("param6", [0, 0, 0])[:3], dtype=float)
+            )
             cls = vocab.normalise_class(o["class"], argument=f"{scene_id}: objects class")
-            objects[n] = ObjectRecord(n, cls, str(o["name"]), f"models/{cls}/{o['name']}.obj", size,
-                                      points_loader=loader,
-                                      info={"global_id": int(o["global_id"]), "colour": o.get("color"),
-                                            "scale": o.get("scale"), "class_id": o.get("class_id")})
+            objects[n] = ObjectRecord(
+                n,
+                cls,
+                str(o["name"]),
+                f"models/{cls}/{o['name']}.obj",
+                size,
+                points_loader=loader,
+                info={
+                    "global_id": int(o["global_id"]),
+                    "colour": o.get("color"),
+                    "scale": o.get("scale"),
+                    "class_id": o.get("class_id"),
+                },
+            )
         spec = goal.graph.copy()  # the authors' goal graph is the goal specification
-        return SceneRecord(scene_id, self._ids.index(scene_id), self._split(scene_id), parts["tag"], "authors",
-                           objects, initial, goal, spec,
-                           meta={"table": parts["table"], "states": sorted(states),
-                                 "goal_name": states["goal"].name})
+        return SceneRecord(
+            scene_id,
+            self._ids.index(scene_id),
+            self._split(scene_id),
+            parts["tag"],
+            "authors",
+            objects,
+            initial,
+            goal,
+            spec,
+            meta={"table": parts["table"], "states": sorted(states), "goal_name": states["goal"].name},
+        )
 
-    def _state(self, name: str, stem: Path, node_of: Mapping[int, int]) -> tuple[dict[int, MeshData], StateRecord]:
-        view_files = sorted(stem.parent.glob(f"{stem.name}_view-*.json"),
-                            key=lambda p: int(re.search(r"_view-(\d+)\.json$", p.name).group(1)))  # type: ignore[union-attr]
+    def _state(
+        self, name: str, stem: Path, node_of: Mapping[int, int]
+    ) -> tuple[dict[int, MeshData], StateRecord]:
+        view_files = sorted(
+            stem.parent.glob(f"{stem.name}_view-*.json"),
+            key=lambda p: int(re.search(r"_view-(\d+)\.json$", p.name).group(1)),
+        )  # type: ignore[union-attr]
         docs = [self._json(p) for p in view_files]
         objs = {int(o["global_id"]): o for o in docs[0]["objects"]}
         meshes = {}
@@ -319,7 +369,9 @@ class AuthorsDataset:
                     p6 = np.asarray(o["param6"], dtype=np.float64)
                     table_top = p6[5] + p6[2] / 2
                 continue
-            T = _rigid(_matrix(o["local_to_world_matrix"], f"{stem.name}: {o.get('name')}.local_to_world_matrix"))
+            T = _rigid(
+                _matrix(o["local_to_world_matrix"], f"{stem.name}: {o.get('name')}.local_to_world_matrix")
+            )
             world = groups.get(str(o["name"]))
             if world is not None:
                 meshes[n] = world
@@ -338,7 +390,9 @@ class AuthorsDataset:
                     boxes[n] = np.concatenate([p6, [0.0]])
         for n in poses:
             b = param6.get(n, boxes.get(n))
-            on_table[n] = bool(b is not None and table_top is not None and abs((b[5] - b[2] / 2) - table_top) < 0.02)
+            on_table[n] = bool(
+                b is not None and table_top is not None and abs((b[5] - b[2] / 2) - table_top) < 0.02
+            )
         graph = self._graph(stem.name, node_of, objs)
         views = []
         for k, (path, doc) in enumerate(zip(view_files, docs)):
@@ -353,7 +407,9 @@ class AuthorsDataset:
                 d = self._json(path)
                 doc = d.get("scenes", [d])[0] if isinstance(d, dict) and "scenes" in d else d
         if doc is None:
-            raise ValueError(f"scene {state_id!r}: no scene graph (not in relationships_*.json, no _scene_graph.json)")
+            raise ValueError(
+                f"scene {state_id!r}: no scene graph (not in relationships_*.json, no _scene_graph.json)"
+            )
         nodes = []
         for gid, cls in doc["objects"].items():
             g = int(gid)
@@ -372,14 +428,22 @@ class AuthorsDataset:
     def _view(self, k: int, path: Path, doc: Mapping[str, Any], node_of: Mapping[int, int]) -> ViewRecord:
         cam = doc["camera_data"]
         intr = cam["intrinsics"]
-        K = np.array([[float(intr["fx"]), 0.0, float(intr["cx"])], [0.0, float(intr["fy"]), float(intr["cy"])],
-                      [0.0, 0.0, 1.0]])
+        K = np.array(
+            [
+                [float(intr["fx"]), 0.0, float(intr["cx"])],
+                [0.0, float(intr["fy"]), float(intr["cy"])],
+                [0.0, 0.0, 1.0],
+            ]
+        )
         T_gl = _matrix(cam["camera_local_to_world_matrix"], f"{path.name}: camera_local_to_world_matrix")
         camera = FixedCamera(int(cam["width"]), int(cam["height"]), K, T_gl @ np.diag([1.0, -1.0, -1.0, 1.0]))
         base = str(path)[: -len(".json")]
         files = {"rgb": f"{base}.png", "depth": f"{base}_depth.pkl", "seg": f"{base}_seg.exr"}
-        seg_map = {int(o["class_id"]): node_of[int(o["global_id"])] + 1 for o in doc["objects"]
-                   if "class_id" in o and int(o["global_id"]) in node_of}
+        seg_map = {
+            int(o["class_id"]): node_of[int(o["global_id"])] + 1
+            for o in doc["objects"]
+            if "class_id" in o and int(o["global_id"]) in node_of
+        }
         H, W = camera.height, camera.width
 
         def rgb() -> np.ndarray:

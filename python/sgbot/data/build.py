@@ -29,8 +29,17 @@ from sgbot.data.generate import GenerationConfig, generate_scene, make_library, 
 
 __all__ = ["GenerationSummary", "generate_dataset", "prepare_output"]
 
-_OURS = {"manifest.json", "scenes", "objects", "classes.txt", "relationships.txt", "relationships_train.json",
-         "relationships_test.json", "obj_boxes_train.json", "obj_boxes_test.json"}
+_OURS = {
+    "manifest.json",
+    "scenes",
+    "objects",
+    "classes.txt",
+    "relationships.txt",
+    "relationships_train.json",
+    "relationships_test.json",
+    "obj_boxes_train.json",
+    "obj_boxes_test.json",
+}
 _LIBRARIES: dict[tuple[Any, ...], Any] = {}
 
 
@@ -59,7 +68,13 @@ class GenerationSummary:
 
 
 def _library(config: GenerationConfig) -> Any:
-    key = (config.instances, config.library_seed, config.objects, config.prefer_external, config.vhacd_resolution)
+    key = (
+        config.instances,
+        config.library_seed,
+        config.objects,
+        config.prefer_external,
+        config.vhacd_resolution,
+    )
     if key not in _LIBRARIES:
         _LIBRARIES[key] = make_library(config)
     return _LIBRARIES[key]
@@ -100,8 +115,10 @@ def prepare_output(out: str | os.PathLike[str], config: GenerationConfig) -> tup
     if not (root / "manifest.json").exists():
         foreign = sorted(p.name for p in root.iterdir() if p.name not in _OURS and not p.name.startswith("."))
         if foreign:
-            raise ValueError(f"out: {str(root)!r} is not empty and holds no sgbot dataset "
-                             f"(found {', '.join(foreign[:5])}); choose a new or empty folder")
+            raise ValueError(
+                f"out: {str(root)!r} is not empty and holds no sgbot dataset "
+                f"(found {', '.join(foreign[:5])}); choose a new or empty folder"
+            )
         return root, False
     manifest = read_manifest(root)
     old = dict(manifest.get("config", {}))
@@ -113,15 +130,25 @@ def prepare_output(out: str | os.PathLike[str], config: GenerationConfig) -> tup
     if old != new:
         diff = sorted(k for k in set(old) | set(new) if old.get(k) != new.get(k))
         detail = ", ".join(f"{k}: {old.get(k)!r} on disk, {new.get(k)!r} now" for k in diff[:6])
-        raise ValueError(f"out: {str(root)!r} holds a dataset generated with other settings ({detail}); "
-                         "use the same settings to resume it, or choose another folder")
+        raise ValueError(
+            f"out: {str(root)!r} holds a dataset generated with other settings ({detail}); "
+            "use the same settings to resume it, or choose another folder"
+        )
     return root, bool(manifest.get("complete"))
 
 
-def generate_dataset(out: str | os.PathLike[str], config: GenerationConfig, *, workers: int = 1,
-                     progress: bool = True, ray_address: str | None = None, use_ray: bool = False,
-                     stop_after: int | None = None, verify: bool = False,
-                     on_scene: Callable[[int], None] | None = None) -> GenerationSummary:
+def generate_dataset(
+    out: str | os.PathLike[str],
+    config: GenerationConfig,
+    *,
+    workers: int = 1,
+    progress: bool = True,
+    ray_address: str | None = None,
+    use_ray: bool = False,
+    stop_after: int | None = None,
+    verify: bool = False,
+    on_scene: Callable[[int], None] | None = None,
+) -> GenerationSummary:
     """Generate (or resume) the dataset ``config`` describes into the folder ``out``.
 
     Args:
@@ -144,7 +171,9 @@ def generate_dataset(out: str | os.PathLike[str], config: GenerationConfig, *, w
         raise ValueError(f"config: expected a GenerationConfig, got {type(config).__name__}")
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise ValueError(f"workers: expected an int >= 1, got {workers!r}")
-    if stop_after is not None and (isinstance(stop_after, bool) or not isinstance(stop_after, int) or stop_after < 0):
+    if stop_after is not None and (
+        isinstance(stop_after, bool) or not isinstance(stop_after, int) or stop_after < 0
+    ):
         raise ValueError(f"stop_after: expected an int >= 0 or None, got {stop_after!r}")
     t0 = time.perf_counter()
     root, complete = prepare_output(out, config)
@@ -167,10 +196,18 @@ def generate_dataset(out: str | os.PathLike[str], config: GenerationConfig, *, w
 
     from tqdm import tqdm
 
-    bar = tqdm(total=config.scenes, initial=skipped, unit="scene", desc="scenes", disable=not progress,
-               dynamic_ncols=True, smoothing=0.1)
+    bar = tqdm(
+        total=config.scenes,
+        initial=skipped,
+        unit="scene",
+        desc="scenes",
+        disable=not progress,
+        dynamic_ncols=True,
+        smoothing=0.1,
+    )
     done = 0
     try:
+
         def finished(index: int) -> None:
             nonlocal done
             done += 1
@@ -195,7 +232,9 @@ def generate_dataset(out: str | os.PathLike[str], config: GenerationConfig, *, w
                     finished(index)
     finally:
         bar.close()
-    complete = all(scene_is_complete(scenes_dir / s) for s in ids) if done + skipped >= config.scenes else False
+    complete = (
+        all(scene_is_complete(scenes_dir / s) for s in ids) if done + skipped >= config.scenes else False
+    )
     if complete:
         finalize(root, config, ids)
     return GenerationSummary(root, config.scenes, done, skipped, complete, time.perf_counter() - t0)
@@ -211,15 +250,27 @@ def _ray_scene(config_dict: Mapping[str, Any], index: int, split: str) -> dict[s
     return _make_files(config_dict, index, split)
 
 
-def _run_ray(root: Path, cfg: dict[str, Any], todo: list[int], splits: Mapping[int, str], address: str | None,
-             finished: Callable[[int], None]) -> None:
+def _run_ray(
+    root: Path,
+    cfg: dict[str, Any],
+    todo: list[int],
+    splits: Mapping[int, str],
+    address: str | None,
+    finished: Callable[[int], None],
+) -> None:
     try:
         import ray
     except ImportError:
-        raise ValueError("ray: the --ray option needs Ray (pip install 'sgbot[ray]' or pip install ray)") from None
+        raise ValueError(
+            "ray: the --ray option needs Ray (pip install 'sgbot[ray]' or pip install ray)"
+        ) from None
     started = False
     if not ray.is_initialized():
-        kwargs: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False, "ignore_reinit_error": True}
+        kwargs: dict[str, Any] = {
+            "include_dashboard": False,
+            "log_to_driver": False,
+            "ignore_reinit_error": True,
+        }
         if address:
             kwargs["address"] = address
         ray.init(**kwargs)

@@ -25,7 +25,9 @@ class Dataset:
         manifest: ``manifest.json`` (version, seed, config, counts, splits, checksums).
     """
 
-    def __init__(self, root: str | os.PathLike[str], manifest: dict[str, Any], splits: dict[str, list[str]]) -> None:
+    def __init__(
+        self, root: str | os.PathLike[str], manifest: dict[str, Any], splits: dict[str, list[str]]
+    ) -> None:
         self.root = Path(root)
         self.manifest = manifest
         self._splits = splits
@@ -43,8 +45,10 @@ class Dataset:
     def scene(self, scene_id: str) -> SceneRecord:
         """The record of one scene (images and point clouds load on first use)."""
         if scene_id not in self._split_of:
-            raise ValueError(f"scene_id: {scene_id!r} is not in the dataset {str(self.root)!r} "
-                             f"({len(self._split_of)} scenes, e.g. {self.scene_ids()[:3]})")
+            raise ValueError(
+                f"scene_id: {scene_id!r} is not in the dataset {str(self.root)!r} "
+                f"({len(self._split_of)} scenes, e.g. {self.scene_ids()[:3]})"
+            )
         return read_scene(self.root / "scenes" / scene_id, root=self.root, points_cache=self._points)
 
     def scenes(self, split: str | None = None) -> Iterator[SceneRecord]:
@@ -102,8 +106,10 @@ def load_dataset(path: str | os.PathLike[str], *, allow_incomplete: bool = False
         splits = {s: list(v) for s, v in manifest.get("splits", {}).items()}
         return Dataset(root, manifest, splits)
     if not allow_incomplete:
-        raise ValueError(f"path: the dataset in {str(root)!r} is incomplete (its generation was interrupted); "
-                         "run the same `sgbot dataset generate` again to resume it, or pass allow_incomplete=True")
+        raise ValueError(
+            f"path: the dataset in {str(root)!r} is incomplete (its generation was interrupted); "
+            "run the same `sgbot dataset generate` again to resume it, or pass allow_incomplete=True"
+        )
     splits = {s: [] for s in _SPLITS}
     scenes = root / "scenes"
     for folder in sorted(scenes.iterdir()) if scenes.is_dir() else []:

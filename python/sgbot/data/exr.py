@@ -62,14 +62,16 @@ def decode_exr(data: bytes, *, where: str = "exr") -> dict[str, np.ndarray]:
             raise ValueError("not an OpenEXR file")
         version = struct.unpack("<I", data[4:8])[0]
         if version & 0xFF != 2 or version & 0x1E00:
-            raise ValueError("only single-part scanline images are supported (tiled, deep or multi-part found)")
+            raise ValueError(
+                "only single-part scanline images are supported (tiled, deep or multi-part found)"
+            )
         pos = 8
         attrs: dict[str, tuple[str, bytes]] = {}
         while data[pos] != 0:
             name, pos = _cstr(data, pos)
             kind, pos = _cstr(data, pos)
-            (size,) = struct.unpack("<i", data[pos:pos + 4])
-            attrs[name] = (kind, data[pos + 4:pos + 4 + size])
+            (size,) = struct.unpack("<i", data[pos : pos + 4])
+            attrs[name] = (kind, data[pos + 4 : pos + 4 + size])
             pos += 4 + size
         pos += 1
         chans: list[tuple[str, int]] = []
@@ -77,7 +79,7 @@ def decode_exr(data: bytes, *, where: str = "exr") -> dict[str, np.ndarray]:
         p = 0
         while raw[p] != 0:
             cname, p = _cstr(raw, p)
-            ptype, _, xs, ys = struct.unpack("<iB3xii", raw[p:p + 16])
+            ptype, _, xs, ys = struct.unpack("<iB3xii", raw[p : p + 16])
             if (xs, ys) != (1, 1):
                 raise ValueError(f"channel {cname!r} is subsampled")
             chans.append((cname, ptype))
@@ -89,12 +91,12 @@ def decode_exr(data: bytes, *, where: str = "exr") -> dict[str, np.ndarray]:
         x0, y0, x1, y1 = struct.unpack("<iiii", attrs["dataWindow"][1])
         w, h = x1 - x0 + 1, y1 - y0 + 1
         nblocks = (h + lines - 1) // lines
-        offsets = struct.unpack(f"<{nblocks}Q", data[pos:pos + 8 * nblocks])
+        offsets = struct.unpack(f"<{nblocks}Q", data[pos : pos + 8 * nblocks])
         out = {c: np.zeros((h, w), dtype=_TYPES[t]) for c, t in chans}
         order = sorted(chans)
         for off in offsets:
-            y, size = struct.unpack("<ii", data[off:off + 8])
-            block = data[off + 8:off + 8 + size]
+            y, size = struct.unpack("<ii", data[off : off + 8])
+            block = data[off + 8 : off + 8 + size]
             n = min(lines, y1 - y + 1)
             expect = n * w * sum(_TYPES[t].itemsize for _, t in order)
             if comp != 0 and size < expect:
@@ -105,7 +107,7 @@ def decode_exr(data: bytes, *, where: str = "exr") -> dict[str, np.ndarray]:
             for r in range(n):
                 for cname, t in order:
                     nbytes = w * _TYPES[t].itemsize
-                    out[cname][y - y0 + r] = np.frombuffer(block[q:q + nbytes], dtype=_TYPES[t])
+                    out[cname][y - y0 + r] = np.frombuffer(block[q : q + nbytes], dtype=_TYPES[t])
                     q += nbytes
         return out
     except ValueError as exc:
@@ -145,24 +147,34 @@ def encode_exr(channels: Mapping[str, np.ndarray], *, compression: str = "zip") 
             raise ValueError(f"channels[{k!r}]: expected uint32, float16 or float32, got {a.dtype}")
     h, w = next(iter(shapes))
     order = sorted(arrays)
-    chlist = b"".join(k.encode() + b"\x00" + struct.pack("<iB3xii", _TYPE_OF[arrays[k].dtype], 0, 1, 1)
-                      for k in order) + b"\x00"
+    chlist = (
+        b"".join(
+            k.encode() + b"\x00" + struct.pack("<iB3xii", _TYPE_OF[arrays[k].dtype], 0, 1, 1) for k in order
+        )
+        + b"\x00"
+    )
     code = codes[compression]
     lines = _COMPRESSION[code][1]
-    header = (_MAGIC + struct.pack("<I", 2)
-              + _attr("channels", "chlist", chlist)
-              + _attr("compression", "compression", bytes([code]))
-              + _attr("dataWindow", "box2i", struct.pack("<iiii", 0, 0, w - 1, h - 1))
-              + _attr("displayWindow", "box2i", struct.pack("<iiii", 0, 0, w - 1, h - 1))
-              + _attr("lineOrder", "lineOrder", b"\x00")
-              + _attr("pixelAspectRatio", "float", struct.pack("<f", 1.0))
-              + _attr("screenWindowCenter", "v2f", struct.pack("<ff", 0.0, 0.0))
-              + _attr("screenWindowWidth", "float", struct.pack("<f", 1.0))
-              + b"\x00")
+    header = (
+        _MAGIC
+        + struct.pack("<I", 2)
+        + _attr("channels", "chlist", chlist)
+        + _attr("compression", "compression", bytes([code]))
+        + _attr("dataWindow", "box2i", struct.pack("<iiii", 0, 0, w - 1, h - 1))
+        + _attr("displayWindow", "box2i", struct.pack("<iiii", 0, 0, w - 1, h - 1))
+        + _attr("lineOrder", "lineOrder", b"\x00")
+        + _attr("pixelAspectRatio", "float", struct.pack("<f", 1.0))
+        + _attr("screenWindowCenter", "v2f", struct.pack("<ff", 0.0, 0.0))
+        + _attr("screenWindowWidth", "float", struct.pack("<f", 1.0))
+        + b"\x00"
+    )
     blocks = []
     for y in range(0, h, lines):
-        raw = b"".join(arrays[k][r].astype(arrays[k].dtype.newbyteorder("<")).tobytes()
-                       for r in range(y, min(y + lines, h)) for k in order)
+        raw = b"".join(
+            arrays[k][r].astype(arrays[k].dtype.newbyteorder("<")).tobytes()
+            for r in range(y, min(y + lines, h))
+            for k in order
+        )
         body = raw if code == 0 else zlib.compress(_predict(raw), 6)
         if code != 0 and len(body) >= len(raw):
             body = raw  # stored uncompressed when zlib does not help (as OpenEXR does)

@@ -56,9 +56,22 @@ from sgbot.sim.camera import camera_from_dict
 from sgbot.sim.meshes import obj_text
 from sgbot.sim.objects import ObjectModel
 
-__all__ = ["FORMAT_VERSION", "STATES", "encode_scene", "commit_scene", "write_scene", "read_scene",
-           "scene_is_complete", "record_of", "instance_points", "finalize", "write_manifest_stub",
-           "read_manifest", "sha256", "view_file"]
+__all__ = [
+    "FORMAT_VERSION",
+    "STATES",
+    "encode_scene",
+    "commit_scene",
+    "write_scene",
+    "read_scene",
+    "scene_is_complete",
+    "record_of",
+    "instance_points",
+    "finalize",
+    "write_manifest_stub",
+    "read_manifest",
+    "sha256",
+    "view_file",
+]
 
 FORMAT_VERSION = 1
 #: zlib level of the dataset's PNGs: level 1 is 3-4x faster than 6 on noisy 640x480 images and
@@ -114,6 +127,7 @@ def _normalised_graph(g: SceneGraph) -> SceneGraph:
 
 # ----------------------------------------------------------------------------- instances
 
+
 def instance_points(model: ObjectModel, count: int) -> np.ndarray:
     """The dense canonical cloud of an instance: ``count`` surface points, (count, 3) float64,
     seeded by the mesh digest (the same mesh always gives the same points)."""
@@ -136,15 +150,25 @@ def _npy_bytes(a: np.ndarray) -> bytes:
 def _instance_files(model: ObjectModel, count: int) -> dict[str, bytes]:
     base = f"objects/{model.key}"
     info = model.describe()
-    info.update({"mesh": f"{base}/mesh.obj", "points": f"{base}/points.npy", "point_count": int(count),
-                 "mesh_digest": model.mesh.digest(),
-                 "vertices": int(len(model.mesh.vertices)), "faces": int(len(model.mesh.faces))})
-    return {f"{base}/model.json": _json_bytes(info),
-            f"{base}/mesh.obj": obj_text(model.mesh, name=model.key).encode("ascii"),
-            f"{base}/points.npy": _npy_bytes(instance_points(model, count))}
+    info.update(
+        {
+            "mesh": f"{base}/mesh.obj",
+            "points": f"{base}/points.npy",
+            "point_count": int(count),
+            "mesh_digest": model.mesh.digest(),
+            "vertices": int(len(model.mesh.vertices)),
+            "faces": int(len(model.mesh.faces)),
+        }
+    )
+    return {
+        f"{base}/model.json": _json_bytes(info),
+        f"{base}/mesh.obj": obj_text(model.mesh, name=model.key).encode("ascii"),
+        f"{base}/points.npy": _npy_bytes(instance_points(model, count)),
+    }
 
 
 # ----------------------------------------------------------------------------- scenes
+
 
 def encode_scene(generated: Any, *, points: int = 5625) -> dict[str, bytes]:
     """Every file of a generated scene (:class:`sgbot.data.generate.GeneratedScene`), as
@@ -163,11 +187,18 @@ def encode_scene(generated: Any, *, points: int = 5625) -> dict[str, bytes]:
             seg = seg.astype(np.uint8) if seg.max() < 256 else seg.astype(np.uint16)
             rgb = np.asarray(frame.rgb, dtype=np.uint8)
             scene_files[view_file(name, k, "rgb")] = encode_png(rgb, level=PNG_LEVEL)
-            scene_files[view_file(name, k, "depth")] = encode_png(quantise_depth(frame.depth, DEPTH_SCALE),
-                                                                  level=PNG_LEVEL)
+            scene_files[view_file(name, k, "depth")] = encode_png(
+                quantise_depth(frame.depth, DEPTH_SCALE), level=PNG_LEVEL
+            )
             scene_files[view_file(name, k, "seg")] = encode_png(seg, level=PNG_LEVEL)
-    doc = {"format": _SCENE_FORMAT, "version": FORMAT_VERSION, **_scene_doc_only(g),
-           "files": {name: {"bytes": len(data), "sha256": sha256(data)} for name, data in sorted(scene_files.items())}}
+    doc = {
+        "format": _SCENE_FORMAT,
+        "version": FORMAT_VERSION,
+        **_scene_doc_only(g),
+        "files": {
+            name: {"bytes": len(data), "sha256": sha256(data)} for name, data in sorted(scene_files.items())
+        },
+    }
     scene_files["scene.json"] = _json_bytes(doc)
     for name, data in scene_files.items():
         files[f"scenes/{sid}/{name}"] = data
@@ -192,7 +223,7 @@ def commit_scene(root: str | os.PathLike[str], files: Mapping[str, bytes]) -> Pa
             raise ValueError(f"files: unexpected path {rel!r}")
     if len(scene_parts) != 1:
         raise ValueError(f"files: expected the files of one scene, got {sorted(scene_parts)}")
-    (sid, content), = scene_parts.items()
+    ((sid, content),) = scene_parts.items()
     scenes = root / "scenes"
     scenes.mkdir(parents=True, exist_ok=True)
     tmp = scenes / f".tmp-{sid}-{os.getpid()}-{uuid.uuid4().hex[:8]}"
@@ -235,7 +266,11 @@ def scene_is_complete(folder: str | os.PathLike[str], *, verify: bool = False) -
         doc = _read_json(folder / "scene.json")
     except ValueError:
         return False
-    if not isinstance(doc, dict) or doc.get("format") != _SCENE_FORMAT or not isinstance(doc.get("files"), dict):
+    if (
+        not isinstance(doc, dict)
+        or doc.get("format") != _SCENE_FORMAT
+        or not isinstance(doc.get("files"), dict)
+    ):
         return False
     for name, info in doc["files"].items():
         p = folder / name
@@ -253,10 +288,14 @@ def _int_keys(d: Mapping[str, Any]) -> dict[int, Any]:
     return {int(k): v for k, v in d.items()}
 
 
-def _view_from_doc(v: Mapping[str, Any], folder: Path | None, arrays: Mapping[str, np.ndarray] | None) -> ViewRecord:
+def _view_from_doc(
+    v: Mapping[str, Any], folder: Path | None, arrays: Mapping[str, np.ndarray] | None
+) -> ViewRecord:
     camera = camera_from_dict(v["camera"])
     if arrays is not None:
-        return ViewRecord(int(v["index"]), camera, rgb=arrays["rgb"], depth=arrays["depth"], seg=arrays["seg"])
+        return ViewRecord(
+            int(v["index"]), camera, rgb=arrays["rgb"], depth=arrays["depth"], seg=arrays["seg"]
+        )
     assert folder is not None
     scale = float(v.get("depth_scale", DEPTH_SCALE))
     paths = {kind: str(folder / v[kind]) for kind in ("rgb", "depth", "seg")}
@@ -276,19 +315,27 @@ def _rgb(a: np.ndarray, where: str) -> np.ndarray:
     return np.ascontiguousarray(a)
 
 
-def _scene_from_doc(doc: Mapping[str, Any], *, folder: Path | None, root: Path | None,
-                    points_of: Any, arrays: Mapping[tuple[str, int], Mapping[str, np.ndarray]] | None = None
-                    ) -> SceneRecord:
+def _scene_from_doc(
+    doc: Mapping[str, Any],
+    *,
+    folder: Path | None,
+    root: Path | None,
+    points_of: Any,
+    arrays: Mapping[tuple[str, int], Mapping[str, np.ndarray]] | None = None,
+) -> SceneRecord:
     objects: dict[int, ObjectRecord] = {}
     for n, o in _int_keys(doc["objects"]).items():
         info = {k: v for k, v in o.items() if k not in ("class", "instance", "mesh", "size", "points")}
-        objects[n] = ObjectRecord(n, o["class"], o["instance"], o["mesh"], o["size"],
-                                  points_loader=points_of(o), info=info)
+        objects[n] = ObjectRecord(
+            n, o["class"], o["instance"], o["mesh"], o["size"], points_loader=points_of(o), info=info
+        )
     states = {}
     for name in STATES:
         s = doc["states"][name]
-        views = [_view_from_doc(v, folder, None if arrays is None else arrays[(name, int(v["index"]))])
-                 for v in s["views"]]
+        views = [
+            _view_from_doc(v, folder, None if arrays is None else arrays[(name, int(v["index"]))])
+            for v in s["views"]
+        ]
         states[name] = StateRecord(
             name=name,
             poses={n: np.asarray(T, dtype=np.float64) for n, T in _int_keys(s["poses"]).items()},
@@ -298,14 +345,26 @@ def _scene_from_doc(doc: Mapping[str, Any], *, folder: Path | None, root: Path |
             views=views,
             param6={n: np.asarray(b, dtype=np.float64) for n, b in _int_keys(s.get("param6", {})).items()},
         )
-    return SceneRecord(doc["scene_id"], int(doc["index"]), doc["split"], doc["tag"], doc["goal_source"], objects,
-                       states["initial"], states["goal"],
-                       graph_from_dict(doc["goal_spec"], where=f"{doc['scene_id']}.goal_spec"),
-                       meta=dict(doc.get("report", {})))
+    return SceneRecord(
+        doc["scene_id"],
+        int(doc["index"]),
+        doc["split"],
+        doc["tag"],
+        doc["goal_source"],
+        objects,
+        states["initial"],
+        states["goal"],
+        graph_from_dict(doc["goal_spec"], where=f"{doc['scene_id']}.goal_spec"),
+        meta=dict(doc.get("report", {})),
+    )
 
 
-def read_scene(folder: str | os.PathLike[str], *, root: str | os.PathLike[str] | None = None,
-               points_cache: dict[str, np.ndarray] | None = None) -> SceneRecord:
+def read_scene(
+    folder: str | os.PathLike[str],
+    *,
+    root: str | os.PathLike[str] | None = None,
+    points_cache: dict[str, np.ndarray] | None = None,
+) -> SceneRecord:
     """The :class:`SceneRecord` of a scene folder (images and points load lazily).
 
     Raises:
@@ -314,10 +373,14 @@ def read_scene(folder: str | os.PathLike[str], *, root: str | os.PathLike[str] |
     folder = Path(folder)
     doc = _read_json(folder / "scene.json")
     if not isinstance(doc, dict) or doc.get("format") != _SCENE_FORMAT:
-        raise ValueError(f"folder: {str(folder)!r} is not an sgbot scene (scene.json lacks format {_SCENE_FORMAT!r})")
+        raise ValueError(
+            f"folder: {str(folder)!r} is not an sgbot scene (scene.json lacks format {_SCENE_FORMAT!r})"
+        )
     if int(doc.get("version", -1)) > FORMAT_VERSION:
-        raise ValueError(f"folder: {str(folder)!r} has format version {doc.get('version')}, newer than this "
-                         f"sgbot reads ({FORMAT_VERSION})")
+        raise ValueError(
+            f"folder: {str(folder)!r} has format version {doc.get('version')}, newer than this "
+            f"sgbot reads ({FORMAT_VERSION})"
+        )
     base = Path(root) if root is not None else folder.parent.parent
     cache = points_cache if points_cache is not None else {}
 
@@ -345,7 +408,9 @@ def read_scene(folder: str | os.PathLike[str], *, root: str | os.PathLike[str] |
     try:
         return _scene_from_doc(doc, folder=folder, root=base, points_of=points_of)
     except (KeyError, TypeError) as exc:
-        raise ValueError(f"folder: {str(folder)!r} has a malformed scene.json (missing or bad {exc})") from None
+        raise ValueError(
+            f"folder: {str(folder)!r} has a malformed scene.json (missing or bad {exc})"
+        ) from None
 
 
 def record_of(generated: Any, *, points: int = 5625) -> SceneRecord:
@@ -356,8 +421,11 @@ def record_of(generated: Any, *, points: int = 5625) -> SceneRecord:
     for name in STATES:
         for k, f in enumerate(getattr(g, name).frames):
             seg = np.asarray(f.seg).astype(np.int32)
-            arrays[(name, k)] = {"rgb": np.ascontiguousarray(f.rgb, dtype=np.uint8),
-                                 "depth": dequantise_depth(quantise_depth(f.depth)), "seg": seg}
+            arrays[(name, k)] = {
+                "rgb": np.ascontiguousarray(f.rgb, dtype=np.uint8),
+                "depth": dequantise_depth(quantise_depth(f.depth)),
+                "seg": seg,
+            }
     models = {m.key: m for m in g.objects.values()}
     doc = json.loads(_json_bytes(_scene_doc_only(g)))
 
@@ -373,24 +441,53 @@ def _scene_doc_only(g: Any) -> dict[str, Any]:
     states: dict[str, Any] = {}
     for name in STATES:
         st = getattr(g, name)
-        views = [{"index": k, "camera": f.camera.to_dict(), "depth_scale": DEPTH_SCALE,
-                  **{kind: view_file(name, k, kind) for kind in ("rgb", "depth", "seg")}}
-                 for k, f in enumerate(st.frames)]
-        states[name] = {"poses": st.poses, "boxes": st.boxes, "param6": st.param6,
-                        "on_table": {n: bool(v) for n, v in st.on_table.items()},
-                        "graph": _graph_doc(st.graph), "views": views}
-    objects = {n: {"class": m.cls, "instance": m.key, "mesh": f"objects/{m.key}/mesh.obj",
-                   "points": f"objects/{m.key}/points.npy", "size": m.size, "colour": m.colour,
-                   "mass": m.physics.mass, "lateral_friction": m.physics.lateral_friction,
-                   "restitution": m.physics.restitution, "source": m.source}
-               for n, m in sorted(g.objects.items())}
-    return {"scene_id": g.scene_id, "index": int(g.index), "split": g.split, "tag": g.tag,
-            "goal_source": str(g.goal_spec.meta.get("source", "commonsense")), "objects": objects,
-            "goal_spec": _graph_doc(g.goal_spec), "states": states,
-            "report": {k: v for k, v in dict(g.report).items() if k != "seconds"}}
+        views = [
+            {
+                "index": k,
+                "camera": f.camera.to_dict(),
+                "depth_scale": DEPTH_SCALE,
+                **{kind: view_file(name, k, kind) for kind in ("rgb", "depth", "seg")},
+            }
+            for k, f in enumerate(st.frames)
+        ]
+        states[name] = {
+            "poses": st.poses,
+            "boxes": st.boxes,
+            "param6": st.param6,
+            "on_table": {n: bool(v) for n, v in st.on_table.items()},
+            "graph": _graph_doc(st.graph),
+            "views": views,
+        }
+    objects = {
+        n: {
+            "class": m.cls,
+            "instance": m.key,
+            "mesh": f"objects/{m.key}/mesh.obj",
+            "points": f"objects/{m.key}/points.npy",
+            "size": m.size,
+            "colour": m.colour,
+            "mass": m.physics.mass,
+            "lateral_friction": m.physics.lateral_friction,
+            "restitution": m.physics.restitution,
+            "source": m.source,
+        }
+        for n, m in sorted(g.objects.items())
+    }
+    return {
+        "scene_id": g.scene_id,
+        "index": int(g.index),
+        "split": g.split,
+        "tag": g.tag,
+        "goal_source": str(g.goal_spec.meta.get("source", "commonsense")),
+        "objects": objects,
+        "goal_spec": _graph_doc(g.goal_spec),
+        "states": states,
+        "report": {k: v for k, v in dict(g.report).items() if k != "seconds"},
+    }
 
 
 # ----------------------------------------------------------------------------- dataset level
+
 
 def read_manifest(root: str | os.PathLike[str]) -> dict[str, Any]:
     """``manifest.json`` of a dataset folder.
@@ -410,8 +507,13 @@ def read_manifest(root: str | os.PathLike[str]) -> dict[str, Any]:
 
 def _manifest_head(config: Any) -> dict[str, Any]:
 
-    return {"format": _DATASET_FORMAT, "version": FORMAT_VERSION, "sgbot_version": __version__,
-            "seed": int(config.seed), "config": config.to_dict()}
+    return {
+        "format": _DATASET_FORMAT,
+        "version": FORMAT_VERSION,
+        "sgbot_version": __version__,
+        "seed": int(config.seed),
+        "config": config.to_dict(),
+    }
 
 
 def write_manifest_stub(root: str | os.PathLike[str], config: Any) -> Path:
@@ -422,7 +524,12 @@ def write_manifest_stub(root: str | os.PathLike[str], config: Any) -> Path:
 
 def _corners(p6: Iterable[float]) -> list[list[float]]:
     l, w, h, cx, cy, cz = (float(v) for v in p6)
-    return [[cx + sx * l / 2, cy + sy * w / 2, cz + sz * h / 2] for sz in (-1, 1) for sy in (-1, 1) for sx in (-1, 1)]
+    return [
+        [cx + sx * l / 2, cy + sy * w / 2, cz + sz * h / 2]
+        for sz in (-1, 1)
+        for sy in (-1, 1)
+        for sx in (-1, 1)
+    ]
 
 
 def finalize(root: str | os.PathLike[str], config: Any, scene_ids: Iterable[str]) -> dict[str, Any]:
@@ -453,7 +560,8 @@ def finalize(root: str | os.PathLike[str], config: Any, scene_ids: Iterable[str]
             scans.setdefault(split, []).append(st["graph"])
             state_id = st["graph"].get("scene_id") or (sid if name == "initial" else f"{sid}_{name}")
             boxes.setdefault(split, {})[state_id] = {
-                n: {"param6": p6, "8points": _corners(p6)} for n, p6 in st["param6"].items()}
+                n: {"param6": p6, "8points": _corners(p6)} for n, p6 in st["param6"].items()
+            }
         for name, info in sorted(doc["files"].items()):
             checksums[f"scenes/{sid}/{name}"] = info["sha256"]
         checksums[f"scenes/{sid}/scene.json"] = sha256((folder / "scene.json").read_bytes())
@@ -471,9 +579,14 @@ def finalize(root: str | os.PathLike[str], config: Any, scene_ids: Iterable[str]
     for name in ("classes.txt", "relationships.txt"):
         checksums[name] = sha256((root / name).read_bytes())
     manifest = {
-        **_manifest_head(config), "complete": True,
-        "counts": {"scenes": len(ids), **{s: len(v) for s, v in sorted(splits.items())},
-                   "instances": len(instances), **counts},
+        **_manifest_head(config),
+        "complete": True,
+        "counts": {
+            "scenes": len(ids),
+            **{s: len(v) for s, v in sorted(splits.items())},
+            "instances": len(instances),
+            **counts,
+        },
         "splits": {s: v for s, v in sorted(splits.items())},
         "checksums": dict(sorted(checksums.items())),
     }

@@ -41,8 +41,19 @@ from sgbot.sim.camera import Camera, Frame, add_noise, table_cameras
 from sgbot.sim.objects import DEFAULT_INSTANCES_PER_CLASS, ObjectLibrary, ObjectModel
 from sgbot.sim.scene import TABLE_NODE, Scene
 
-__all__ = ["GenerationConfig", "GeneratedState", "GeneratedScene", "sample_classes", "generate_scene", "make_library",
-           "scene_name", "split_of", "MAX_SCENE_TRIES", "MAX_GOAL_TRIES", "OTHER_CLASSES"]
+__all__ = [
+    "GenerationConfig",
+    "GeneratedState",
+    "GeneratedScene",
+    "sample_classes",
+    "generate_scene",
+    "make_library",
+    "scene_name",
+    "split_of",
+    "MAX_SCENE_TRIES",
+    "MAX_GOAL_TRIES",
+    "OTHER_CLASSES",
+]
 
 MAX_SCENE_TRIES = 4
 MAX_GOAL_TRIES = 5
@@ -114,8 +125,20 @@ class GenerationConfig:
     vhacd_resolution: int = 50_000
 
     def __post_init__(self) -> None:
-        ints = {"seed": 0, "scenes": 1, "test": 0, "width": 8, "height": 8, "views": 1, "min_objects": 1,
-                "max_objects": 1, "instances": 1, "library_seed": 0, "points": 16, "settle_steps": 0}
+        ints = {
+            "seed": 0,
+            "scenes": 1,
+            "test": 0,
+            "width": 8,
+            "height": 8,
+            "views": 1,
+            "min_objects": 1,
+            "max_objects": 1,
+            "instances": 1,
+            "library_seed": 0,
+            "points": 16,
+            "settle_steps": 0,
+        }
         for name, lo in ints.items():
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < lo:
@@ -123,20 +146,31 @@ class GenerationConfig:
         if self.test > self.scenes:
             raise ValueError(f"test: expected at most scenes ({self.scenes}), got {self.test!r}")
         if self.min_objects > self.max_objects or self.max_objects > 12:
-            raise ValueError(f"min_objects, max_objects: expected 1 <= min <= max <= 12, got "
-                             f"{self.min_objects!r}, {self.max_objects!r}")
+            raise ValueError(
+                f"min_objects, max_objects: expected 1 <= min <= max <= 12, got "
+                f"{self.min_objects!r}, {self.max_objects!r}"
+            )
         if not 0.0 <= self.commonsense_fraction <= 1.0:
-            raise ValueError(f"commonsense_fraction: expected a number in [0, 1], got {self.commonsense_fraction!r}")
+            raise ValueError(
+                f"commonsense_fraction: expected a number in [0, 1], got {self.commonsense_fraction!r}"
+            )
         if self.depth_sigma < 0 or self.rgb_sigma < 0:
-            raise ValueError(f"depth_sigma, rgb_sigma: expected >= 0, got {self.depth_sigma!r}, {self.rgb_sigma!r}")
+            raise ValueError(
+                f"depth_sigma, rgb_sigma: expected >= 0, got {self.depth_sigma!r}, {self.rgb_sigma!r}"
+            )
         if self.objects is not None and not isinstance(self.objects, str):
             raise ValueError(f"objects: expected a manifest path (str) or None, got {self.objects!r}")
         from sgbot.sim.external import VHACD_RESOLUTION_RANGE
 
         lo, hi = VHACD_RESOLUTION_RANGE
-        if isinstance(self.vhacd_resolution, bool) or not isinstance(self.vhacd_resolution, int) or \
-                not lo <= self.vhacd_resolution <= hi:
-            raise ValueError(f"vhacd_resolution: expected an int in [{lo}, {hi}], got {self.vhacd_resolution!r}")
+        if (
+            isinstance(self.vhacd_resolution, bool)
+            or not isinstance(self.vhacd_resolution, int)
+            or not lo <= self.vhacd_resolution <= hi
+        ):
+            raise ValueError(
+                f"vhacd_resolution: expected an int in [{lo}, {hi}], got {self.vhacd_resolution!r}"
+            )
         if not isinstance(self.table, TableSpec):
             raise ValueError(f"table: expected a TableSpec, got {type(self.table).__name__}")
 
@@ -201,7 +235,9 @@ class GeneratedScene:
 def make_library(config: GenerationConfig) -> ObjectLibrary:
     """The object library a config describes: its procedural instances, plus the models of its
     external manifest (``config.objects``) when given."""
-    lib = ObjectLibrary(config.instances, library_seed=config.library_seed, prefer_external=config.prefer_external)
+    lib = ObjectLibrary(
+        config.instances, library_seed=config.library_seed, prefer_external=config.prefer_external
+    )
     if config.objects is not None:
         from sgbot.sim.external import load_manifest
 
@@ -221,7 +257,9 @@ def split_of(config: GenerationConfig) -> dict[int, str]:
     return {i: ("test" if i in test else "train") for i in range(config.scenes)}
 
 
-def sample_classes(rng: np.random.Generator, min_objects: int = 3, max_objects: int = 8) -> tuple[list[str], str]:
+def sample_classes(
+    rng: np.random.Generator, min_objects: int = 3, max_objects: int = 8
+) -> tuple[list[str], str]:
     """Classes of one scene and its tag ``scene-{bowl|X}-{plate|X}-{cup|X}``.
 
     The count is uniform in ``[min_objects, max_objects]``; the plate group (plate, fork,
@@ -230,11 +268,15 @@ def sample_classes(rng: np.random.Generator, min_objects: int = 3, max_objects: 
     the rest are drawn from :data:`OTHER_CLASSES` (at most two obstacles).
     """
     if not 1 <= min_objects <= max_objects:
-        raise ValueError(f"min_objects, max_objects: expected 1 <= min <= max, got {min_objects!r}, {max_objects!r}")
+        raise ValueError(
+            f"min_objects, max_objects: expected 1 <= min <= max, got {min_objects!r}, {max_objects!r}"
+        )
     n = int(rng.integers(min_objects, max_objects + 1))
-    groups = {"plate": ["plate", "fork", "knife"],
-              "bowl": ["bowl"] + (["tablespoon"] if rng.random() < 0.85 else []),
-              "cup": ["cup"] + (["teaspoon"] if rng.random() < 0.85 else [])}
+    groups = {
+        "plate": ["plate", "fork", "knife"],
+        "bowl": ["bowl"] + (["tablespoon"] if rng.random() < 0.85 else []),
+        "cup": ["cup"] + (["teaspoon"] if rng.random() < 0.85 else []),
+    }
     order = [str(g) for g in rng.permutation(list(groups))]
     chosen: list[str] = []
     present: set[str] = set()
@@ -283,8 +325,9 @@ def _variant_graph(base: SceneGraph, rng: np.random.Generator) -> tuple[SceneGra
     return g, changes
 
 
-def _state(scene: Scene, frames: list[Frame], classes: Mapping[int, str], table: TableSpec,
-           scene_id: str) -> GeneratedState:
+def _state(
+    scene: Scene, frames: list[Frame], classes: Mapping[int, str], table: TableSpec, scene_id: str
+) -> GeneratedState:
     nodes = sorted(scene.objects)
     poses = {n: scene.pose(n) for n in nodes}
     boxes = {n: scene.box(n) for n in nodes}
@@ -295,7 +338,9 @@ def _state(scene: Scene, frames: list[Frame], classes: Mapping[int, str], table:
     return GeneratedState(poses, boxes, param6, on_table, frames, graph)
 
 
-def _render(scene: Scene, cameras: list[Camera], config: GenerationConfig, rng: np.random.Generator) -> list[Frame]:
+def _render(
+    scene: Scene, cameras: list[Camera], config: GenerationConfig, rng: np.random.Generator
+) -> list[Frame]:
     frames = []
     for cam in cameras:
         f = scene.render(cam, shadow=config.shadow)
@@ -305,8 +350,14 @@ def _render(scene: Scene, cameras: list[Camera], config: GenerationConfig, rng: 
     return frames
 
 
-def generate_scene(config: GenerationConfig, index: int, *, library: ObjectLibrary | None = None,
-                   split: str | None = None, cache_dir: str | None = None) -> GeneratedScene:
+def generate_scene(
+    config: GenerationConfig,
+    index: int,
+    *,
+    library: ObjectLibrary | None = None,
+    split: str | None = None,
+    cache_dir: str | None = None,
+) -> GeneratedScene:
     """Generate scene ``index`` of the dataset described by ``config`` (see the module docstring).
 
     Raises:
@@ -333,7 +384,9 @@ def generate_scene(config: GenerationConfig, index: int, *, library: ObjectLibra
         # big objects first: they are the hardest to fit
         order = sorted(range(len(models)), key=lambda k: -float(models[k].size[0] * models[k].size[1]))
         s = Scene(table, cache_dir=cache_dir)
-        rep = s.scatter([models[k] for k in order], rng, nodes=[k + 1 for k in order], max_steps=config.settle_steps)
+        rep = s.scatter(
+            [models[k] for k in order], rng, nodes=[k + 1 for k in order], max_steps=config.settle_steps
+        )
         report["replaced"] += rep.replaced
         report["initial_steps"] = rep.steps
         if not rep.dropped:
@@ -342,12 +395,20 @@ def generate_scene(config: GenerationConfig, index: int, *, library: ObjectLibra
         report["dropped"].append([list(d) for d in rep.dropped])
         s.close()
     if scene is None:
-        raise RuntimeError(f"scene {sid}: could not place the objects in {MAX_SCENE_TRIES} draws "
-                           f"(last problems: {report['dropped'][-1]})")
+        raise RuntimeError(
+            f"scene {sid}: could not place the objects in {MAX_SCENE_TRIES} draws "
+            f"(last problems: {report['dropped'][-1]})"
+        )
     objects = {n: scene.objects[n].model for n in sorted(scene.objects)}
     cls_of = {n: m.cls for n, m in objects.items()}
-    cameras = table_cameras(rng, views=config.views, table_centre=(table.cx, table.cy, table.height),
-                            width=config.width, height=config.height, fov_y=config.fov_y)
+    cameras = table_cameras(
+        rng,
+        views=config.views,
+        table_centre=(table.cx, table.cy, table.height),
+        width=config.width,
+        height=config.height,
+        fov_y=config.fov_y,
+    )
     try:
         initial = _state(scene, _render(scene, cameras, config, rng), cls_of, table, sid)
     finally:
@@ -370,7 +431,11 @@ def generate_scene(config: GenerationConfig, index: int, *, library: ObjectLibra
             spec, _ = _variant_graph(base, rng)
         elif use_variant:
             spec = base.copy()
-            spec.meta = {**dict(base.meta), "source": "commonsense", "note": "variant fell back to commonsense"}
+            spec.meta = {
+                **dict(base.meta),
+                "source": "commonsense",
+                "note": "variant fell back to commonsense",
+            }
         anchor_pose = None
         from sgbot.graph.solver import choose_anchor
 
@@ -384,8 +449,9 @@ def generate_scene(config: GenerationConfig, index: int, *, library: ObjectLibra
             ay = (1 - pull) * float(ab[4]) + pull * table.cy
             anchor_pose = (ax, ay, float(ab[6]))
             yaw = {**yaw, anchor: float(ab[6])}
-        layout = solve_layout(spec, {n: sizes[n] for n in sizes}, table, rng, anchor=anchor,
-                              anchor_pose=anchor_pose, yaw=yaw)
+        layout = solve_layout(
+            spec, {n: sizes[n] for n in sizes}, table, rng, anchor=anchor, anchor_pose=anchor_pose, yaw=yaw
+        )
         g = Scene(table, cache_dir=cache_dir)
         try:
             for n, m in objects.items():
@@ -399,7 +465,10 @@ def generate_scene(config: GenerationConfig, index: int, *, library: ObjectLibra
             boxes_now = {n: g.box(n) for n in g.objects if n in spec}
             sat = satisfied(spec, boxes_now, table=table)
             on_ok = all(g.on_table(n) for n in spec.node_ids if n != TABLE_NODE)
-            score = (len(sat.unsatisfied) + (0 if on_ok else 100) + len(layout.overlaps), -float(sat.accuracy))
+            score = (
+                len(sat.unsatisfied) + (0 if on_ok else 100) + len(layout.overlaps),
+                -float(sat.accuracy),
+            )
             moved = float(np.hypot(ax - float(ab[3]), ay - float(ab[4]))) if anchor is not None else 0.0
             if best is None or score < best[0]:
                 if best is not None:
@@ -418,11 +487,29 @@ def generate_scene(config: GenerationConfig, index: int, *, library: ObjectLibra
     finally:
         gscene.close()
     spec.meta = {**dict(spec.meta), "anchor": layout.anchor}
-    report.update({
-        "goal_tries": goal_tries, "goal_source": spec.meta.get("source"), "goal_steps": res.steps,
-        "goal_settled": res.settled, "goal_unsatisfied": [str(e) for e in sat.unsatisfied],
-        "goal_accuracy": float(sat.accuracy), "layout_unsatisfied": [u.reason for u in layout.unsatisfied],
-        "off_table": list(layout.off_table), "anchor_moved": round(moved, 6), "seconds": round(time.perf_counter() - t0, 3),
-    })
-    return GeneratedScene(sid, int(index), split or split_of(config)[int(index)], tag, objects, initial, goal,
-                          spec, cameras, report)
+    report.update(
+        {
+            "goal_tries": goal_tries,
+            "goal_source": spec.meta.get("source"),
+            "goal_steps": res.steps,
+            "goal_settled": res.settled,
+            "goal_unsatisfied": [str(e) for e in sat.unsatisfied],
+            "goal_accuracy": float(sat.accuracy),
+            "layout_unsatisfied": [u.reason for u in layout.unsatisfied],
+            "off_table": list(layout.off_table),
+            "anchor_moved": round(moved, 6),
+            "seconds": round(time.perf_counter() - t0, 3),
+        }
+    )
+    return GeneratedScene(
+        sid,
+        int(index),
+        split or split_of(config)[int(index)],
+        tag,
+        objects,
+        initial,
+        goal,
+        spec,
+        cameras,
+        report,
+    )

@@ -24,7 +24,9 @@ _CHANNELS = {0: 1, 2: 3, 4: 2, 6: 4}  # PNG colour type -> channels
 
 
 def _chunk(kind: bytes, data: bytes) -> bytes:
-    return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data) & 0xFFFFFFFF)
+    return (
+        struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data) & 0xFFFFFFFF)
+    )
 
 
 def encode_png(image: Any, *, level: int = 6) -> bytes:
@@ -46,7 +48,9 @@ def encode_png(image: Any, *, level: int = 6) -> bytes:
         depth = 8
         raw = np.ascontiguousarray(a).reshape(a.shape[0], -1)
     else:
-        raise ValueError(f"image: expected uint8 (or uint16 grey), got {a.dtype} with {a.shape[2]} channel(s)")
+        raise ValueError(
+            f"image: expected uint8 (or uint16 grey), got {a.dtype} with {a.shape[2]} channel(s)"
+        )
     h, w = a.shape[:2]
     filtered = raw.copy()
     filtered[1:] -= raw[:-1]  # Up filter: each byte minus the byte above (mod 256)
@@ -54,8 +58,12 @@ def encode_png(image: Any, *, level: int = 6) -> bytes:
     body[:, 0] = 2
     body[:, 1:] = filtered
     ihdr = struct.pack(">IIBBBBB", w, h, depth, _COLOUR_TYPE[a.shape[2]], 0, 0, 0)
-    return (PNG_SIGNATURE + _chunk(b"IHDR", ihdr) + _chunk(b"IDAT", zlib.compress(body.tobytes(), level))
-            + _chunk(b"IEND", b""))
+    return (
+        PNG_SIGNATURE
+        + _chunk(b"IHDR", ihdr)
+        + _chunk(b"IDAT", zlib.compress(body.tobytes(), level))
+        + _chunk(b"IEND", b"")
+    )
 
 
 def decode_png(data: bytes, *, where: str = "png") -> np.ndarray:
@@ -71,9 +79,9 @@ def decode_png(data: bytes, *, where: str = "png") -> np.ndarray:
     idat: list[bytes] = []
     try:
         while pos < len(data):
-            (n,) = struct.unpack(">I", data[pos:pos + 4])
-            kind = data[pos + 4:pos + 8]
-            body = data[pos + 8:pos + 8 + n]
+            (n,) = struct.unpack(">I", data[pos : pos + 4])
+            kind = data[pos + 4 : pos + 8]
+            body = data[pos + 8 : pos + 8 + n]
             if len(body) != n:
                 raise ValueError("truncated chunk")
             pos += 12 + n
@@ -86,7 +94,9 @@ def decode_png(data: bytes, *, where: str = "png") -> np.ndarray:
         if header is None:
             raise ValueError("no IHDR chunk")
         w, h, depth, ctype, _, _, interlace = header
-        simple = interlace == 0 and depth in (8, 16) and ctype in _CHANNELS and not (depth == 16 and ctype != 0)
+        simple = (
+            interlace == 0 and depth in (8, 16) and ctype in _CHANNELS and not (depth == 16 and ctype != 0)
+        )
         if simple:
             ch = _CHANNELS[ctype]
             rowbytes = w * ch * depth // 8

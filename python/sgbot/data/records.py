@@ -24,8 +24,16 @@ from sgbot.base import vocab
 from sgbot.graph import SceneGraph
 from sgbot.sim.camera import Camera, FixedCamera, Frame
 
-__all__ = ["ObjectRecord", "ViewRecord", "StateRecord", "SceneRecord", "compare_records", "DEPTH_SCALE",
-           "quantise_depth", "dequantise_depth"]
+__all__ = [
+    "ObjectRecord",
+    "ViewRecord",
+    "StateRecord",
+    "SceneRecord",
+    "compare_records",
+    "DEPTH_SCALE",
+    "quantise_depth",
+    "dequantise_depth",
+]
 
 #: Metres per unit of the stored 16-bit depth (0.1 mm; at most 6.5535 m; 0 = no depth).
 DEPTH_SCALE: float = 1e-4
@@ -80,8 +88,18 @@ class ObjectRecord:
         info: further per-object facts (colour, mass, friction, ...), JSON values.
     """
 
-    def __init__(self, node: int, cls: str, instance: str, mesh: str, size: Any, points: Any = None, *,
-                 points_loader: Callable[[], np.ndarray] | None = None, info: Mapping[str, Any] | None = None) -> None:
+    def __init__(
+        self,
+        node: int,
+        cls: str,
+        instance: str,
+        mesh: str,
+        size: Any,
+        points: Any = None,
+        *,
+        points_loader: Callable[[], np.ndarray] | None = None,
+        info: Mapping[str, Any] | None = None,
+    ) -> None:
         self.node = int(node)
         self.cls = str(cls)
         self.instance = str(instance)
@@ -116,9 +134,17 @@ class ViewRecord:
         files: ``{"rgb"|"depth"|"seg": path}`` where the images live on disk (empty in memory).
     """
 
-    def __init__(self, index: int, camera: Camera | FixedCamera, *, rgb: Any = None, depth: Any = None,
-                 seg: Any = None, loaders: Mapping[str, Callable[[], np.ndarray]] | None = None,
-                 files: Mapping[str, str] | None = None) -> None:
+    def __init__(
+        self,
+        index: int,
+        camera: Camera | FixedCamera,
+        *,
+        rgb: Any = None,
+        depth: Any = None,
+        seg: Any = None,
+        loaders: Mapping[str, Callable[[], np.ndarray]] | None = None,
+        files: Mapping[str, str] | None = None,
+    ) -> None:
         self.index = int(index)
         self.camera = camera
         loaders = dict(loaders or {})
@@ -232,14 +258,18 @@ def _cmp_arrays(where: str, a: Any, b: Any, out: list[str], atol: float = 0.0) -
     if A.shape != B.shape:
         out.append(f"{where}: shape {A.shape} != {B.shape}")
     elif atol == 0.0 and not np.array_equal(A, B):
-        out.append(f"{where}: values differ (max |diff| {np.max(np.abs(A.astype(float) - B.astype(float))):.3g})")
+        out.append(
+            f"{where}: values differ (max |diff| {np.max(np.abs(A.astype(float) - B.astype(float))):.3g})"
+        )
     elif atol > 0.0 and not np.allclose(A, B, rtol=0.0, atol=atol):
         out.append(f"{where}: values differ by more than {atol}")
     elif A.dtype != B.dtype:
         out.append(f"{where}: dtype {A.dtype} != {B.dtype}")
 
 
-def _cmp_dict(where: str, a: Mapping[int, Any], b: Mapping[int, Any], out: list[str], atol: float = 0.0) -> None:
+def _cmp_dict(
+    where: str, a: Mapping[int, Any], b: Mapping[int, Any], out: list[str], atol: float = 0.0
+) -> None:
     if sorted(a) != sorted(b):
         out.append(f"{where}: keys {sorted(a)} != {sorted(b)}")
         return
@@ -247,8 +277,9 @@ def _cmp_dict(where: str, a: Mapping[int, Any], b: Mapping[int, Any], out: list[
         _cmp_arrays(f"{where}[{k}]", a[k], b[k], out, atol)
 
 
-def compare_records(a: SceneRecord, b: SceneRecord, *, images: bool = True, points: bool = True,
-                    atol: float = 0.0) -> list[str]:
+def compare_records(
+    a: SceneRecord, b: SceneRecord, *, images: bool = True, points: bool = True, atol: float = 0.0
+) -> list[str]:
     """Differences between two scene records (empty when equal): every field, graphs, cameras,
     and (``images``) every pixel, (``points``) every point; ``atol`` metres for poses and boxes."""
     out: list[str] = []

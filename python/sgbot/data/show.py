@@ -35,8 +35,12 @@ def neighbour_graph(graph: Any) -> Any:
     from sgbot.graph import SceneGraph
 
     close = {frozenset((e.subject, e.object)) for e in graph.edges if e.name == "close by"}
-    keep = [e for e in graph.edges if e.name in vocab.SUPPORT_RELATIONS
-            or (e.name != "symmetrical to" and frozenset((e.subject, e.object)) in close)]
+    keep = [
+        e
+        for e in graph.edges
+        if e.name in vocab.SUPPORT_RELATIONS
+        or (e.name != "symmetrical to" and frozenset((e.subject, e.object)) in close)
+    ]
     return SceneGraph(list(graph.nodes), keep, scene_id=graph.scene_id, meta=dict(graph.meta))
 
 
@@ -75,7 +79,9 @@ def scene_sheet(record: SceneRecord, path: str | os.PathLike[str], *, view: int 
             v = st.views[view]
             depth = np.ma.masked_equal(v.depth, 0.0)
             near = v.depth[(v.seg > 0) & (v.depth > 0)]  # the colour range of the table and objects
-            lo, hi = (float(np.percentile(near, 1)), float(np.percentile(near, 99))) if near.size else (None, None)
+            lo, hi = (
+                (float(np.percentile(near, 1)), float(np.percentile(near, 99))) if near.size else (None, None)
+            )
             axes[row, 0].imshow(v.rgb)
             axes[row, 0].set_title(f"{st.name}: RGB (view {view + 1})")
             im = axes[row, 1].imshow(depth, cmap="viridis", vmin=lo, vmax=hi)
@@ -96,8 +102,10 @@ def scene_sheet(record: SceneRecord, path: str | os.PathLike[str], *, view: int 
             for ax in axes[row]:
                 ax.axis("off")
         objs = ", ".join(f"{n}:{o.cls}" for n, o in sorted(record.objects.items()))
-        fig.suptitle(f"{record.scene_id} ({record.split}, {record.tag}, goal {record.goal_source}) - {objs}",
-                     fontsize=12)
+        fig.suptitle(
+            f"{record.scene_id} ({record.split}, {record.tag}, goal {record.goal_source}) - {objs}",
+            fontsize=12,
+        )
         fig.tight_layout()
         atomic_savefig(fig, p)
     finally:

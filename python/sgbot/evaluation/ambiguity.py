@@ -43,15 +43,28 @@ from sgbot.base import vocab
 __all__ = ["layout_ambiguity", "format_ambiguity"]
 
 
-def _summary(dist: np.ndarray, hit25: np.ndarray, hit50: np.ndarray, anchor: np.ndarray) -> dict[str, float | None]:
+def _summary(
+    dist: np.ndarray, hit25: np.ndarray, hit50: np.ndarray, anchor: np.ndarray
+) -> dict[str, float | None]:
     """Means over objects: ``dist (n,)`` metres, ``hit25 / hit50 (n,)`` success fractions."""
-    return {"centre_cm": float(np.mean(dist) * 100), "centre_cm_median": float(np.median(dist) * 100),
-            "centre_cm_without_anchor": float(np.mean(dist[~anchor]) * 100) if (~anchor).any() else None,
-            "iou_gt_0.25": float(np.mean(hit25)), "iou_gt_0.5": float(np.mean(hit50))}
+    return {
+        "centre_cm": float(np.mean(dist) * 100),
+        "centre_cm_median": float(np.median(dist) * 100),
+        "centre_cm_without_anchor": float(np.mean(dist[~anchor]) * 100) if (~anchor).any() else None,
+        "iou_gt_0.25": float(np.mean(hit25)),
+        "iou_gt_0.5": float(np.mean(hit50)),
+    }
 
 
-def layout_ambiguity(records: Sequence[Any], *, table: Any = None, draws: int = 8, seed: int = 0,
-                     progress: bool = True, log: Callable[[str], None] | None = print) -> dict[str, Any]:
+def layout_ambiguity(
+    records: Sequence[Any],
+    *,
+    table: Any = None,
+    draws: int = 8,
+    seed: int = 0,
+    progress: bool = True,
+    log: Callable[[str], None] | None = print,
+) -> dict[str, Any]:
     """The spread of the goal layouts the generator could have drawn (module docstring).
 
     Args:
@@ -107,8 +120,18 @@ def layout_ambiguity(records: Sequence[Any], *, table: Any = None, draws: int = 
             anchor_pose = (float(a[3]), float(a[4]), float(a[6]))
             yaw[anchor] = anchor_pose[2]
         tbl = table_of(r, table)
-        layouts = [solve_layout(spec, sizes, tbl, np.random.default_rng(stable_seed(seed, "ambiguity", r.scene_id, k)),
-                                anchor=anchor, anchor_pose=anchor_pose, yaw=yaw).boxes for k in range(int(draws))]
+        layouts = [
+            solve_layout(
+                spec,
+                sizes,
+                tbl,
+                np.random.default_rng(stable_seed(seed, "ambiguity", r.scene_id, k)),
+                anchor=anchor,
+                anchor_pose=anchor_pose,
+                yaw=yaw,
+            ).boxes
+            for k in range(int(draws))
+        ]
         one, mean = [], []
         for n in nodes:
             t = truth[n]
@@ -125,17 +148,28 @@ def layout_ambiguity(records: Sequence[Any], *, table: Any = None, draws: int = 
             is_anchor.append(n == anchor)
         d_one += one
         d_mean += mean
-        per_scene.append({"scene_id": str(r.scene_id), "objects": len(nodes),
-                          "one_draw_cm": round(float(np.mean(one)) * 100, 3),
-                          "mean_of_draws_cm": round(float(np.mean(mean)) * 100, 3)})
+        per_scene.append(
+            {
+                "scene_id": str(r.scene_id),
+                "objects": len(nodes),
+                "one_draw_cm": round(float(np.mean(one)) * 100, 3),
+                "mean_of_draws_cm": round(float(np.mean(mean)) * 100, 3),
+            }
+        )
     if not d_one:
         raise ValueError("records: no scene has objects in its goal graph")
     anchor_mask = np.asarray(is_anchor, dtype=bool)
     h1, hm = np.asarray(hit_one, dtype=np.float64), np.asarray(hit_mean, dtype=np.float64)
-    res = {"draws": int(draws), "seed": int(seed), "scenes": len(per_scene), "objects": len(d_one),
-           "one_draw": _summary(np.asarray(d_one), h1[:, 0], h1[:, 1], anchor_mask),
-           "mean_of_draws": _summary(np.asarray(d_mean), hm[:, 0], hm[:, 1], anchor_mask),
-           "per_scene": per_scene, "seconds": round(time.perf_counter() - t0, 1)}
+    res = {
+        "draws": int(draws),
+        "seed": int(seed),
+        "scenes": len(per_scene),
+        "objects": len(d_one),
+        "one_draw": _summary(np.asarray(d_one), h1[:, 0], h1[:, 1], anchor_mask),
+        "mean_of_draws": _summary(np.asarray(d_mean), hm[:, 0], hm[:, 1], anchor_mask),
+        "per_scene": per_scene,
+        "seconds": round(time.perf_counter() - t0, 1),
+    }
     if log:
         log(format_ambiguity(res))
     return res
@@ -151,12 +185,20 @@ def _cm(x: float | None) -> str:
 
 def format_ambiguity(res: Mapping[str, Any]) -> str:
     """A Markdown table of :func:`layout_ambiguity`'s result."""
-    lines = [f"Layout ambiguity of the data ({res['scenes']} scenes, {res['objects']} objects, {res['draws']} draws "
-             "of the generator's solver per scene with the true sizes and anchor):", "",
-             "| against the true goal | centre (cm) | median (cm) | without the anchor (cm) | IoU>0.25 | IoU>0.5 |",
-             "|:---|---:|---:|---:|---:|---:|"]
-    for key, label in (("one_draw", "another draw of the generator"), ("mean_of_draws", "the mean of the draws")):
+    lines = [
+        f"Layout ambiguity of the data ({res['scenes']} scenes, {res['objects']} objects, {res['draws']} draws "
+        "of the generator's solver per scene with the true sizes and anchor):",
+        "",
+        "| against the true goal | centre (cm) | median (cm) | without the anchor (cm) | IoU>0.25 | IoU>0.5 |",
+        "|:---|---:|---:|---:|---:|---:|",
+    ]
+    for key, label in (
+        ("one_draw", "another draw of the generator"),
+        ("mean_of_draws", "the mean of the draws"),
+    ):
         s = res[key]
-        lines.append(f"| {label} | {_cm(s['centre_cm'])} | {_cm(s['centre_cm_median'])} | "
-                     f"{_cm(s['centre_cm_without_anchor'])} | {_pct(s['iou_gt_0.25'])} | {_pct(s['iou_gt_0.5'])} |")
+        lines.append(
+            f"| {label} | {_cm(s['centre_cm'])} | {_cm(s['centre_cm_median'])} | "
+            f"{_cm(s['centre_cm_without_anchor'])} | {_pct(s['iou_gt_0.25'])} | {_pct(s['iou_gt_0.5'])} |"
+        )
     return "\n".join(lines) + "\n"

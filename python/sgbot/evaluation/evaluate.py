@@ -57,10 +57,24 @@ import numpy as np
 
 from sgbot.evaluation.results import SceneResult, load_scene_result, result_path
 
-__all__ = ["METHODS", "EXECUTORS", "FIRST_OBSERVATIONS", "EvaluationSettings", "MethodUnavailable",
-           "goal_source", "check_method", "evaluation_graph", "evaluate_record", "evaluate_dataset_scene",
-           "image_camera", "scene_images",
-           "EvaluationRun", "run_evaluation", "summary_line", "IMAGINATION_TRAIN_COMMAND"]
+__all__ = [
+    "METHODS",
+    "EXECUTORS",
+    "FIRST_OBSERVATIONS",
+    "EvaluationSettings",
+    "MethodUnavailable",
+    "goal_source",
+    "check_method",
+    "evaluation_graph",
+    "evaluate_record",
+    "evaluate_dataset_scene",
+    "image_camera",
+    "scene_images",
+    "EvaluationRun",
+    "run_evaluation",
+    "summary_line",
+    "IMAGINATION_TRAIN_COMMAND",
+]
 
 #: The method names, in the order of the paper's table.
 METHODS: tuple[str, ...] = ("sgbot", "sgbot-dummy", "graph-placement", "structformer", "oracle-goal")
@@ -116,8 +130,10 @@ class EvaluationSettings:
         if self.executor not in EXECUTORS:
             raise ValueError(f"executor: expected one of {', '.join(EXECUTORS)}, got {self.executor!r}")
         if self.first_observation not in FIRST_OBSERVATIONS:
-            raise ValueError(f"first_observation: expected one of {', '.join(FIRST_OBSERVATIONS)}, "
-                             f"got {self.first_observation!r}")
+            raise ValueError(
+                f"first_observation: expected one of {', '.join(FIRST_OBSERVATIONS)}, "
+                f"got {self.first_observation!r}"
+            )
         if self.lift is not None:
             if self.executor != "oracle":
                 raise ValueError(f"lift: only the oracle executor drops objects (executor {self.executor!r})")
@@ -129,7 +145,9 @@ class EvaluationSettings:
                 raise ValueError(f"{name}: expected an int >= 1, got {v!r}")
         w, h = self.image_size
         if any(isinstance(v, bool) or not isinstance(v, int) or not 16 <= v <= 4096 for v in (w, h)):
-            raise ValueError(f"image_size: expected (width, height) pixels in [16, 4096], got {self.image_size!r}")
+            raise ValueError(
+                f"image_size: expected (width, height) pixels in [16, 4096], got {self.image_size!r}"
+            )
         for name in ("weights", "structformer", "images"):
             v = getattr(self, name)
             if v is not None and not isinstance(v, (str, os.PathLike)):
@@ -139,8 +157,12 @@ class EvaluationSettings:
 
     def describe(self) -> dict[str, Any]:
         """The settings as JSON values (kept in each record's ``extra.settings``)."""
-        d: dict[str, Any] = {"method": self.method, "executor": self.executor,
-                             "first_observation": self.first_observation, "max_moves": self.max_moves}
+        d: dict[str, Any] = {
+            "method": self.method,
+            "executor": self.executor,
+            "first_observation": self.first_observation,
+            "max_moves": self.max_moves,
+        }
         if self.method in ("sgbot", "sgbot-dummy"):
             d["weights"] = self.weights
         if self.method == "structformer":
@@ -186,8 +208,9 @@ def _imaginer(settings: EvaluationSettings) -> Any:
             from sgbot.imagine.checkpoints import CheckpointError
             from sgbot.imagine.imaginer import WEIGHT_FILES, Imaginer, shipped_weights_dir
         except ImportError as exc:  # pragma: no cover - ships with the package
-            raise MethodUnavailable(f"method {settings.method!r}: the imagination module cannot be imported "
-                                    f"({exc})") from None
+            raise MethodUnavailable(
+                f"method {settings.method!r}: the imagination module cannot be imported ({exc})"
+            ) from None
         folder = Path(settings.weights) if settings.weights is not None else shipped_weights_dir()
         dummy = settings.method == "sgbot-dummy"
         try:
@@ -198,7 +221,8 @@ def _imaginer(settings: EvaluationSettings) -> Any:
             raise MethodUnavailable(
                 f"method {settings.method!r}: imagination weights missing or unusable in {str(folder)!r}: {exc}. "
                 f"The method needs {files} there: train them with `{IMAGINATION_TRAIN_COMMAND}` (it exports "
-                f"OUT/weights; --install copies them into the package) and pass --weights OUT/weights") from None
+                f"OUT/weights; --install copies them into the package) and pass --weights OUT/weights"
+            ) from None
     return _SOURCES[key]
 
 
@@ -213,8 +237,10 @@ def _structformer(settings: EvaluationSettings) -> Any:
             _SOURCES[key] = make_baseline("structformer", seed=0, **opts)
         except StructFormerUnavailable as exc:
             where = "default " if settings.structformer is None else ""
-            raise MethodUnavailable(f"method 'structformer': {exc} [{where}checkpoint; on the command line pass "
-                                    f"--structformer FILE, the --out of `{TRAIN_COMMAND}`]") from None
+            raise MethodUnavailable(
+                f"method 'structformer': {exc} [{where}checkpoint; on the command line pass "
+                f"--structformer FILE, the --out of `{TRAIN_COMMAND}`]"
+            ) from None
     return _SOURCES[key]
 
 
@@ -266,6 +292,7 @@ def check_method(settings: EvaluationSettings) -> None:
 
 
 # ----------------------------------------------------------------------------- one scene
+
 
 def evaluation_graph(record: Any, observation: Any) -> tuple[Any, list[int]]:
     """``(goal graph, unobserved nodes)``: the record's ``goal_spec`` without the objects the
@@ -325,9 +352,16 @@ def _render_on_table(world: Any, nodes: Sequence[int], camera: Any) -> np.ndarra
     return world.scene.render(camera, shadow=True).rgb
 
 
-def scene_images(record: Any, world: Any, folder: str | os.PathLike[str], method: str, *,
-                 manifest: Mapping[str, Any] | None = None, root: str | os.PathLike[str] | None = None,
-                 size: tuple[int, int] = (320, 256)) -> dict[str, Path]:
+def scene_images(
+    record: Any,
+    world: Any,
+    folder: str | os.PathLike[str],
+    method: str,
+    *,
+    manifest: Mapping[str, Any] | None = None,
+    root: str | os.PathLike[str] | None = None,
+    size: tuple[int, int] = (320, 256),
+) -> dict[str, Path]:
     """Write the fidelity renders of one scene: the final table ``folder/<method>/<scene_id>.png``
     (from ``world``, after execution) and the true goal ``folder/goal/<scene_id>.png`` (the
     record's goal state rebuilt; written once, shared by the methods).  Both show only the
@@ -341,7 +375,10 @@ def scene_images(record: Any, world: Any, folder: str | os.PathLike[str], method
     keep = [n for n, on in record.goal.on_table.items() if on]
     cam = image_camera(world.table, size)
     base = Path(folder)
-    paths = {"final": base / method / f"{record.scene_id}.png", "goal": base / "goal" / f"{record.scene_id}.png"}
+    paths = {
+        "final": base / method / f"{record.scene_id}.png",
+        "goal": base / "goal" / f"{record.scene_id}.png",
+    }
     atomic_write_bytes(paths["final"], encode_png(_render_on_table(world, keep, cam), level=1))
     if not paths["goal"].is_file():
         with record_world(record, manifest=manifest, root=root, state="goal") as goal_world:
@@ -349,9 +386,15 @@ def scene_images(record: Any, world: Any, folder: str | os.PathLike[str], method
     return paths
 
 
-def evaluate_record(record: Any, settings: EvaluationSettings, *, seed: int = 0,
-                    manifest: Mapping[str, Any] | None = None, root: str | os.PathLike[str] | None = None,
-                    library: Any = None) -> SceneResult:
+def evaluate_record(
+    record: Any,
+    settings: EvaluationSettings,
+    *,
+    seed: int = 0,
+    manifest: Mapping[str, Any] | None = None,
+    root: str | os.PathLike[str] | None = None,
+    library: Any = None,
+) -> SceneResult:
     """Run one method on one scene record and measure it (module docstring).
 
     Args:
@@ -389,21 +432,33 @@ def evaluate_record(record: Any, settings: EvaluationSettings, *, seed: int = 0,
         graph, unobserved = evaluation_graph(record, observation)
         t2 = time.perf_counter()
         config = ExecutionConfig(max_moves=settings.max_moves, unknown="ignore")
-        bot = SGBot(goal_source=lambda obs, g: make_goal(record, obs, g, int(seed)), executor=_executor(settings),
-                    config=config, seed=int(seed))
+        bot = SGBot(
+            goal_source=lambda obs, g: make_goal(record, obs, g, int(seed)),
+            executor=_executor(settings),
+            config=config,
+            seed=int(seed),
+        )
         goal = bot.imagine(observation, graph)
         t3 = time.perf_counter()
         execution = bot.execute(world, goal, observation=observation)
         t4 = time.perf_counter()
-        run = RunResult(observation, graph, goal, execution,
-                        {"observe": t2 - t1, "imagine": t3 - t2, "execute": t4 - t3})
+        run = RunResult(
+            observation, graph, goal, execution, {"observe": t2 - t1, "imagine": t3 - t2, "execute": t4 - t3}
+        )
         result = scene_result_from_run(record, run, world, method=settings.method, seed=int(seed))
         world_check = float(getattr(world, "record_check", float("nan")))
         t5 = time.perf_counter()
         images = None
         if settings.images is not None:
-            images = scene_images(record, world, settings.images, settings.method, manifest=manifest, root=root,
-                                  size=settings.image_size)
+            images = scene_images(
+                record,
+                world,
+                settings.images,
+                settings.method,
+                manifest=manifest,
+                root=root,
+                size=settings.image_size,
+            )
     finally:
         world.close()
     t6 = time.perf_counter()
@@ -412,18 +467,25 @@ def evaluate_record(record: Any, settings: EvaluationSettings, *, seed: int = 0,
         result.timings["images"] = t6 - t5
         result.extra["images"] = {k: str(v) for k, v in images.items()}
     meta = {k: v for k, v in dict(goal.meta or {}).items() if k not in ("ms",)}
-    result.extra.update({
-        "settings": settings.describe(),
-        "goal_spec_source": str(getattr(record, "goal_source", "")),
-        "first_observation": settings.first_observation,
-        "world_check": world_check,
-        "unobserved": unobserved,
-        "goal_scene": {"source": goal.source, "removed": [int(n) for n in goal.removed],
-                       "boxes": {str(n): [round(float(x), 6) for x in o.box] for n, o in sorted(goal.objects.items())},
-                       "meta": _jsonable(meta)},
-        "status": {str(n): str(getattr(st, "state", st)) for n, st in sorted(execution.status.items())},
-        "log": list(execution.log),
-    })
+    result.extra.update(
+        {
+            "settings": settings.describe(),
+            "goal_spec_source": str(getattr(record, "goal_source", "")),
+            "first_observation": settings.first_observation,
+            "world_check": world_check,
+            "unobserved": unobserved,
+            "goal_scene": {
+                "source": goal.source,
+                "removed": [int(n) for n in goal.removed],
+                "boxes": {
+                    str(n): [round(float(x), 6) for x in o.box] for n, o in sorted(goal.objects.items())
+                },
+                "meta": _jsonable(meta),
+            },
+            "status": {str(n): str(getattr(st, "state", st)) for n, st in sorted(execution.status.items())},
+            "log": list(execution.log),
+        }
+    )
     json.dumps(result.extra, allow_nan=False)  # fails here, not in the writer
     return result
 
@@ -455,6 +517,7 @@ def evaluate_dataset_scene(settings: EvaluationSettings, data: str, scene_id: st
 
 
 # ----------------------------------------------------------------------------- a whole run
+
 
 @dataclass
 class EvaluationRun:
@@ -492,10 +555,12 @@ def summary_line(method: str, summary: Any, bench: Any = None) -> str:
         head += f" ({len(bench.written)} run now, {len(bench.skipped)} resumed)"
     if s.errors:
         head += f", {s.errors} error(s)"
-    return (f"{head}; t_f {num(s['t_f'], 100, ' cm')}, R_f {num(s['R_f'], 1, ' rad')}, "
-            f"IoU>0.25 {pct(s['success_25'])}, IoU>0.5 {pct(s['success_50'])}, "
-            f"constraints {pct(s.constraint_accuracy)}, moves {num(s.moves, 1, '', 1)}, "
-            f"{num(s.seconds, 1, ' s', 1)}/scene")
+    return (
+        f"{head}; t_f {num(s['t_f'], 100, ' cm')}, R_f {num(s['R_f'], 1, ' rad')}, "
+        f"IoU>0.25 {pct(s['success_25'])}, IoU>0.5 {pct(s['success_50'])}, "
+        f"constraints {pct(s.constraint_accuracy)}, moves {num(s.moves, 1, '', 1)}, "
+        f"{num(s.seconds, 1, ' s', 1)}/scene"
+    )
 
 
 def run_evaluation(
@@ -556,18 +621,28 @@ def run_evaluation(
         raise ValueError(f"methods: expected at least one of {', '.join(METHODS)}")
     bad = [m for m in methods if m not in METHODS]
     if bad:
-        raise ValueError(f"method: unknown method(s) {', '.join(map(repr, bad))}; known: {', '.join(METHODS)}")
+        raise ValueError(
+            f"method: unknown method(s) {', '.join(map(repr, bad))}; known: {', '.join(METHODS)}"
+        )
     if len(set(methods)) != len(methods):
         raise ValueError(f"methods: each method once, got {methods}")
     if split not in ("train", "test", None):
         raise ValueError(f"split: expected 'train', 'test' or None (all scenes), got {split!r}")
     if scenes is not None and (isinstance(scenes, bool) or not isinstance(scenes, int) or scenes < 1):
         raise ValueError(f"scenes: expected an int >= 1 or None, got {scenes!r}")
-    all_settings = [EvaluationSettings(m, executor=executor, weights=None if weights is None else os.fspath(weights),
-                                       structformer=None if structformer is None else os.fspath(structformer),
-                                       first_observation=first_observation, lift=lift, max_moves=max_moves,
-                                       images=os.fspath(Path(out) / "images") if images else None)
-                    for m in methods]
+    all_settings = [
+        EvaluationSettings(
+            m,
+            executor=executor,
+            weights=None if weights is None else os.fspath(weights),
+            structformer=None if structformer is None else os.fspath(structformer),
+            first_observation=first_observation,
+            lift=lift,
+            max_moves=max_moves,
+            images=os.fspath(Path(out) / "images") if images else None,
+        )
+        for m in methods
+    ]
     try:
         ds = load_dataset(data)
     except ValueError as exc:
@@ -584,8 +659,19 @@ def run_evaluation(
     run = EvaluationRun(Path(out), Path(data), split, ids)
     for s in all_settings:
         fn = functools.partial(evaluate_dataset_scene, s, os.fspath(data))
-        bench = run_benchmark(ids, fn, out, method=s.method, seed=seed, resume=resume, retry_errors=retry_errors,
-                              workers=workers, progress=progress, use_ray=use_ray, ray_address=ray_address)
+        bench = run_benchmark(
+            ids,
+            fn,
+            out,
+            method=s.method,
+            seed=seed,
+            resume=resume,
+            retry_errors=retry_errors,
+            workers=workers,
+            progress=progress,
+            use_ray=use_ray,
+            ray_address=ray_address,
+        )
         records = []
         for sid in ids:
             p = result_path(out, s.method, sid)

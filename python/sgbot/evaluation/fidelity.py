@@ -74,7 +74,9 @@ def _gaussian_args(mu: Any, sigma: Any, name: str) -> tuple[np.ndarray, np.ndarr
     m = np.atleast_1d(np.asarray(mu, dtype=np.float64))
     s = np.atleast_2d(np.asarray(sigma, dtype=np.float64))
     if m.ndim != 1 or s.shape != (m.shape[0], m.shape[0]):
-        raise ValueError(f"mu{name}, sigma{name}: expected shapes (D,) and (D, D), got {m.shape} and {s.shape}")
+        raise ValueError(
+            f"mu{name}, sigma{name}: expected shapes (D,) and (D, D), got {m.shape} and {s.shape}"
+        )
     if not (np.all(np.isfinite(m)) and np.all(np.isfinite(s))):
         raise ValueError(f"mu{name}, sigma{name}: values must be finite")
     if not np.allclose(s, s.T, rtol=1e-6, atol=1e-12 * max(1.0, float(np.abs(s).max()))):
@@ -128,7 +130,9 @@ def frechet_distance(mu1: Any, sigma1: Any, mu2: Any, sigma2: Any, *, eps: float
     m1, s1 = _gaussian_args(mu1, sigma1, "1")
     m2, s2 = _gaussian_args(mu2, sigma2, "2")
     if m1.shape != m2.shape:
-        raise ValueError(f"mu1, mu2: the two Gaussians must have the same dimension, got {m1.shape} and {m2.shape}")
+        raise ValueError(
+            f"mu1, mu2: the two Gaussians must have the same dimension, got {m1.shape} and {m2.shape}"
+        )
     if not (isinstance(eps, (int, float)) and eps > 0 and math.isfinite(eps)):
         raise ValueError(f"eps: expected a finite number > 0, got {eps!r}")
     diff = m1 - m2
@@ -155,7 +159,9 @@ def frechet_distance_features(features_a: Any, features_b: Any, *, eps: float = 
     ma, sa = gaussian_fit(features_a, argument="features_a")
     mb, sb = gaussian_fit(features_b, argument="features_b")
     if ma.shape != mb.shape:
-        raise ValueError(f"features_a, features_b: feature dimensions differ ({ma.shape[0]} vs {mb.shape[0]})")
+        raise ValueError(
+            f"features_a, features_b: feature dimensions differ ({ma.shape[0]} vs {mb.shape[0]})"
+        )
     return frechet_distance(ma, sa, mb, sb, eps=eps)
 
 
@@ -183,7 +189,9 @@ def chamfer_distance(points_a: Any, points_b: Any) -> float:
     return float((da.mean() + db.mean()) / 2)
 
 
-def scene_cloud(points: Mapping[int, Any], poses: Mapping[int, Any], *, nodes: Iterable[int] | None = None) -> np.ndarray:
+def scene_cloud(
+    points: Mapping[int, Any], poses: Mapping[int, Any], *, nodes: Iterable[int] | None = None
+) -> np.ndarray:
     """One world-frame cloud of a scene: each node's canonical ``(N_i, 3)`` points (object frame)
     moved by its ``(4, 4)`` ``T_world_object``, stacked in node order.
 
@@ -234,7 +242,9 @@ def layout_anchor(boxes: Mapping[int, Any], classes: Mapping[int, str]) -> int:
     return sorted(area, key=lambda n: (-area[n], n))[0]
 
 
-def layout_descriptors(boxes: Mapping[int, Any], classes: Mapping[int, str], *, anchor: int | None = None) -> np.ndarray:
+def layout_descriptors(
+    boxes: Mapping[int, Any], classes: Mapping[int, str], *, anchor: int | None = None
+) -> np.ndarray:
     """``(M, 7)`` descriptors (:data:`LAYOUT_FEATURES`) of every object but the anchor, in node order.
 
     Args:
@@ -279,7 +289,9 @@ def layout_frechet_distance(
     xa = np.vstack(fa) if fa else np.zeros((0, len(LAYOUT_FEATURES)))
     xb = np.vstack(fb) if fb else np.zeros((0, len(LAYOUT_FEATURES)))
     if len(xa) < 2 or len(xb) < 2:
-        raise ValueError(f"scenes_a, scenes_b: need >= 2 non-anchor objects on each side, got {len(xa)} and {len(xb)}")
+        raise ValueError(
+            f"scenes_a, scenes_b: need >= 2 non-anchor objects on each side, got {len(xa)} and {len(xb)}"
+        )
     return frechet_distance_features(xa, xb, eps=eps)
 
 
@@ -319,8 +331,14 @@ class FidResult:
         return self.status == "ok"
 
     def to_dict(self) -> dict[str, Any]:
-        return {"name": self.name, "value": self.value, "status": self.status, "reason": self.reason,
-                "weights": self.weights, "images": list(self.images)}
+        return {
+            "name": self.name,
+            "value": self.value,
+            "status": self.status,
+            "reason": self.reason,
+            "weights": self.weights,
+            "images": list(self.images),
+        }
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any], *, where: str = "fid") -> FidResult:
@@ -331,19 +349,34 @@ class FidResult:
             raise ValueError(f"{where}.status: expected 'ok', 'unavailable' or 'error', got {status!r}")
         value = d.get("value")
         if status == "ok":
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
-                raise ValueError(f"{where}.value: expected a finite number >= 0 with status 'ok', got {value!r}")
+            if (
+                isinstance(value, bool)
+                or not isinstance(value, (int, float))
+                or not math.isfinite(value)
+                or value < 0
+            ):
+                raise ValueError(
+                    f"{where}.value: expected a finite number >= 0 with status 'ok', got {value!r}"
+                )
             value = float(value)
         elif value is not None:
             raise ValueError(f"{where}.value: expected null with status {status!r}, got {value!r}")
         images = d.get("images") or [0, 0]
-        if not (isinstance(images, (list, tuple)) and len(images) == 2 and all(isinstance(i, int) for i in images)):
+        if not (
+            isinstance(images, (list, tuple)) and len(images) == 2 and all(isinstance(i, int) for i in images)
+        ):
             raise ValueError(f"{where}.images: expected [n_a, n_b], got {images!r}")
         name = d.get("name")
         if name not in _NAMES.values():
             raise ValueError(f"{where}.name: expected 'FID' or 'FID-CLIP', got {name!r}")
-        return cls(name=name, value=value, status=status, reason=str(d.get("reason") or ""),
-                   weights=d.get("weights"), images=(int(images[0]), int(images[1])))
+        return cls(
+            name=name,
+            value=value,
+            status=status,
+            reason=str(d.get("reason") or ""),
+            weights=d.get("weights"),
+            images=(int(images[0]), int(images[1])),
+        )
 
 
 def _model(model: str) -> str:
@@ -365,8 +398,12 @@ def weight_folders(model: str) -> list[Path]:
     return out
 
 
-def find_fid_weights(model: str, weights: str | os.PathLike[str] | None = None, *,
-                     search: Sequence[str | os.PathLike[str]] | None = None) -> tuple[Path | None, str]:
+def find_fid_weights(
+    model: str,
+    weights: str | os.PathLike[str] | None = None,
+    *,
+    search: Sequence[str | os.PathLike[str]] | None = None,
+) -> tuple[Path | None, str]:
     """Look for ``model``'s weight file on disk; never downloads.
 
     Args:
@@ -387,8 +424,10 @@ def find_fid_weights(model: str, weights: str | os.PathLike[str] | None = None, 
             return (cand, "") if cand.is_file() else (None, f"no {fname} in {str(p)!r}")
         if p.is_file():
             if model == "inception" and p.name != fname:
-                return None, (f"clean-fid loads the Inception weights by the file name {fname}; "
-                              f"put {str(p)!r} in a folder under that name")
+                return None, (
+                    f"clean-fid loads the Inception weights by the file name {fname}; "
+                    f"put {str(p)!r} in a folder under that name"
+                )
             return p, ""
         return None, f"{str(p)!r} does not exist"
     folders = [Path(s).expanduser() for s in (weight_folders(model) if search is None else search)]
@@ -407,8 +446,10 @@ def _import_problem(model: str) -> str:
     try:
         importlib.import_module("cleanfid.fid")
     except Exception as exc:  # ImportError, or a broken torchvision underneath
-        problems.append(f"clean-fid is not importable ({type(exc).__name__}: {exc}); "
-                        "it needs `pip install clean-fid` with torchvision")
+        problems.append(
+            f"clean-fid is not importable ({type(exc).__name__}: {exc}); "
+            "it needs `pip install clean-fid` with torchvision"
+        )
     if model == "clip":
         try:
             importlib.import_module("clip")
@@ -475,17 +516,33 @@ def compute_fid(
             except TypeError:  # older clean-fid without resize_inside
                 net = InceptionV3W(str(path.parent), download=False)
             net = net.to(dev).eval()
-            value = cfid.compute_fid(str(a), str(b), mode="clean", model_name="inception_v3",
-                                     custom_feat_extractor=net, device=dev, batch_size=batch_size,
-                                     num_workers=num_workers, verbose=False)
+            value = cfid.compute_fid(
+                str(a),
+                str(b),
+                mode="clean",
+                model_name="inception_v3",
+                custom_feat_extractor=net,
+                device=dev,
+                batch_size=batch_size,
+                num_workers=num_workers,
+                verbose=False,
+            )
         else:
             from cleanfid.clip_features import CLIP_fx, img_preprocess_clip
 
             fx = CLIP_fx(str(path), device=device)  # clip.load accepts a file path: no download
-            value = cfid.compute_fid(str(a), str(b), mode="clean", model_name="clip_vit_b_32",
-                                     custom_feat_extractor=fx, custom_fn_resize=img_preprocess_clip,
-                                     device=dev, batch_size=batch_size, num_workers=num_workers,
-                                     verbose=False)
+            value = cfid.compute_fid(
+                str(a),
+                str(b),
+                mode="clean",
+                model_name="clip_vit_b_32",
+                custom_feat_extractor=fx,
+                custom_fn_resize=img_preprocess_clip,
+                device=dev,
+                batch_size=batch_size,
+                num_workers=num_workers,
+                verbose=False,
+            )
     except Exception as exc:  # a broken weight file, a version mismatch ...
         return FidResult(name, None, "error", f"{type(exc).__name__}: {exc}", str(path), (na, nb))
     return FidResult(name, float(value), "ok", "", str(path), (na, nb))

@@ -159,7 +159,9 @@ def symmetric_rotation_error(R_pred: Any, R_true: Any, symmetry: str | None) -> 
             ``"z"`` gives the angle between the two object z axes (the minimum over all turns
             about the object's z); ``"d2"`` the minimum over the four rotations of a cuboid.
     """
-    return _symmetric_angle(as_rotation(R_pred, "R_pred"), as_rotation(R_true, "R_true"), symmetry_of(symmetry))
+    return _symmetric_angle(
+        as_rotation(R_pred, "R_pred"), as_rotation(R_true, "R_true"), symmetry_of(symmetry)
+    )
 
 
 @dataclass(frozen=True)
@@ -267,7 +269,9 @@ def constraint_accuracy(
     used = {i for e in graph.edges if e.relation != vocab.NONE_RELATION for i in (e.subject, e.object)}
     tables = [i for i in used if cls.get(i) == vocab.SUPPORT_CLASS and i not in boxes]
     if tables and table is None:
-        raise ValueError(f"table: the graph's edges use the support_table node(s) {sorted(tables)}; pass table=")
+        raise ValueError(
+            f"table: the graph's edges use the support_table node(s) {sorted(tables)}; pass table="
+        )
     have = set(boxes) | set(tables)
     missing = tuple(sorted(used - have))
     kept = [e for e in graph.edges if e.subject not in missing and e.object not in missing]
@@ -328,8 +332,16 @@ def evaluate_object(o: ObjectOutcome) -> ObjectResult:
     thresholds = IOU_THRESHOLDS
     cls = vocab.normalise_class(o.cls, argument=f"objects[{o.node}].cls")
     size = as_vector3(o.size, f"objects[{o.node}].size")
-    gb = box_from_pose(size, o.T_world_goal) if o.goal_box is None else as_box(o.goal_box, argument=f"objects[{o.node}].goal_box")
-    fb = box_from_pose(size, o.T_world_final) if o.final_box is None else as_box(o.final_box, argument=f"objects[{o.node}].final_box")
+    gb = (
+        box_from_pose(size, o.T_world_goal)
+        if o.goal_box is None
+        else as_box(o.goal_box, argument=f"objects[{o.node}].goal_box")
+    )
+    fb = (
+        box_from_pose(size, o.T_world_final)
+        if o.final_box is None
+        else as_box(o.final_box, argument=f"objects[{o.node}].final_box")
+    )
     fin = final_pose_errors(o.T_world_final, o.T_world_goal, cls=cls)
     rel = None
     if o.T_goal_initial_pred is not None:
@@ -341,13 +353,22 @@ def evaluate_object(o: ObjectOutcome) -> ObjectResult:
         aligned[6] = gb[6]
         iou_sym = max(iou, box_iou(aligned, gb))
     return ObjectResult(
-        node=int(o.node), cls=cls,
-        R_e=None if rel is None else rel.R, t_e=None if rel is None else rel.t,
+        node=int(o.node),
+        cls=cls,
+        R_e=None if rel is None else rel.R,
+        t_e=None if rel is None else rel.t,
         R_e_sym=None if rel is None else rel.R_sym,
-        R_f=fin.R, t_f=fin.t, R_f_sym=fin.R_sym,
-        iou=iou, iom=box_iom(fb, gb), iou_sym=iou_sym,
-        success_25=bool(iou > thresholds[0]), success_50=bool(iou > thresholds[1]),
-        moved=o.moved, final_box=fb, goal_box=gb,
+        R_f=fin.R,
+        t_f=fin.t,
+        R_f_sym=fin.R_sym,
+        iou=iou,
+        iom=box_iom(fb, gb),
+        iou_sym=iou_sym,
+        success_25=bool(iou > thresholds[0]),
+        success_50=bool(iou > thresholds[1]),
+        moved=o.moved,
+        final_box=fb,
+        goal_box=gb,
     )
 
 
@@ -391,10 +412,19 @@ def evaluate_scene(
     if goal_graph is not None:
         acc = constraint_accuracy(goal_graph, {o.node: o.final_box for o in objs}, table=table)
     return SceneResult(
-        scene_id=scene_id, method=method, objects=objs, removed=[int(r) for r in removed],
+        scene_id=scene_id,
+        method=method,
+        objects=objs,
+        removed=[int(r) for r in removed],
         constraint_accuracy=None if acc is None else acc.accuracy,
         constraints_satisfied=None if acc is None else acc.satisfied,
         constraints_evaluated=None if acc is None else acc.evaluated,
-        moves=moves, timings=dict(timings or {}), chamfer=chamfer, seed=seed, split=split,
-        status=status, error=error, extra=dict(extra or {}),
+        moves=moves,
+        timings=dict(timings or {}),
+        chamfer=chamfer,
+        seed=seed,
+        split=split,
+        status=status,
+        error=error,
+        extra=dict(extra or {}),
     )

@@ -49,8 +49,14 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["record_config", "record_models", "record_world", "record_observation", "WorldMismatch",
-           "DEFAULT_TOLERANCE"]
+__all__ = [
+    "record_config",
+    "record_models",
+    "record_world",
+    "record_observation",
+    "WorldMismatch",
+    "DEFAULT_TOLERANCE",
+]
 
 #: Largest allowed difference between a rebuilt object's box and the recorded one (metres, radians).
 DEFAULT_TOLERANCE = 1e-6
@@ -86,15 +92,22 @@ def _library(config: Any) -> Any:
         if key not in _LIBRARIES:
             _LIBRARIES[key] = ObjectLibrary()
         return _LIBRARIES[key]
-    key = (config.instances, config.library_seed, config.prefer_external, config.objects, config.vhacd_resolution)
+    key = (
+        config.instances,
+        config.library_seed,
+        config.prefer_external,
+        config.objects,
+        config.vhacd_resolution,
+    )
     if key not in _LIBRARIES:
         try:
             _LIBRARIES[key] = make_library(config)
         except ValueError:
             # the external-mesh manifest moved away: procedural instances only; external ones
             # come from the dataset's copy of their mesh (record_models)
-            _LIBRARIES[key] = ObjectLibrary(config.instances, library_seed=config.library_seed,
-                                            prefer_external=config.prefer_external)
+            _LIBRARIES[key] = ObjectLibrary(
+                config.instances, library_seed=config.library_seed, prefer_external=config.prefer_external
+            )
     return _LIBRARIES[key]
 
 
@@ -110,7 +123,9 @@ def _stored_model(obj: Any, root: Path, resolution: int) -> Any:
             entry[k] = float(info[k])
     if "colour" in info:
         entry["colour"] = [float(c) for c in info["colour"]]
-    model = load_external_model(entry, base=".", where=f"object {obj.node} ({obj.instance})", resolution=resolution)
+    model = load_external_model(
+        entry, base=".", where=f"object {obj.node} ({obj.instance})", resolution=resolution
+    )
     return dataclasses.replace(model, key=obj.instance)
 
 
@@ -124,8 +139,9 @@ def _digest_of(root: Path | None, instance: str) -> str | None:
         return None
 
 
-def record_models(record: Any, *, config: Any = None, root: str | os.PathLike[str] | None = None,
-                  library: Any = None) -> dict[int, Any]:
+def record_models(
+    record: Any, *, config: Any = None, root: str | os.PathLike[str] | None = None, library: Any = None
+) -> dict[int, Any]:
     """``{node: ObjectModel}`` of a record's objects (module docstring).
 
     Args:
@@ -152,26 +168,43 @@ def record_models(record: Any, *, config: Any = None, root: str | os.PathLike[st
         if model is None and source != "procedural" and base is not None and (base / o.mesh).is_file():
             model = _stored_model(o, base, resolution)
         if model is None:
-            raise ValueError(f"record: object {n} ({o.cls}, instance {o.instance!r}, source {source!r}) is neither an "
-                             f"instance of the dataset's object library nor an external mesh found on disk; "
-                             f"it cannot be simulated")
+            raise ValueError(
+                f"record: object {n} ({o.cls}, instance {o.instance!r}, source {source!r}) is neither an "
+                f"instance of the dataset's object library nor an external mesh found on disk; "
+                f"it cannot be simulated"
+            )
         if model.cls != o.cls:
-            raise WorldMismatch(f"record: object {n}: instance {o.instance!r} is a {model.cls!r} in the library, "
-                                f"the record says {o.cls!r}")
+            raise WorldMismatch(
+                f"record: object {n}: instance {o.instance!r} is a {model.cls!r} in the library, "
+                f"the record says {o.cls!r}"
+            )
         want = _digest_of(base, o.instance) if model.source == "procedural" else None
         if want is not None and want != model.mesh.digest():
-            raise WorldMismatch(f"record: object {n}: the library's mesh of {o.instance!r} differs from the dataset's "
-                                f"(objects/{o.instance}/model.json mesh_digest); the object library changed since "
-                                f"the dataset was generated")
+            raise WorldMismatch(
+                f"record: object {n}: the library's mesh of {o.instance!r} differs from the dataset's "
+                f"(objects/{o.instance}/model.json mesh_digest); the object library changed since "
+                f"the dataset was generated"
+            )
         out[n] = model
     return out
 
 
-def record_world(record: Any, *, manifest: Mapping[str, Any] | None = None, root: str | os.PathLike[str] | None = None,
-                 state: str = "initial", library: Any = None, table: Any = None, noise: bool | None = None,
-                 shadow: bool | None = None, seed: int = 0, settle_steps: int = 0,
-                 tolerance: float = DEFAULT_TOLERANCE, cache_dir: str | None = None,
-                 observe_options: Mapping[str, Any] | None = None) -> Any:
+def record_world(
+    record: Any,
+    *,
+    manifest: Mapping[str, Any] | None = None,
+    root: str | os.PathLike[str] | None = None,
+    state: str = "initial",
+    library: Any = None,
+    table: Any = None,
+    noise: bool | None = None,
+    shadow: bool | None = None,
+    seed: int = 0,
+    settle_steps: int = 0,
+    tolerance: float = DEFAULT_TOLERANCE,
+    cache_dir: str | None = None,
+    observe_options: Mapping[str, Any] | None = None,
+) -> Any:
     """The :class:`~sgbot.execute.loop.SimWorld` of a record's state (module docstring).
 
     Args:
@@ -218,12 +251,20 @@ def record_world(record: Any, *, manifest: Mapping[str, Any] | None = None, root
     kwargs: dict[str, Any] = {
         "noise": bool(config.noise if (noise is None and config is not None) else bool(noise)),
         "shadow": bool(config.shadow if (shadow is None and config is not None) else bool(shadow)),
-        "seed": int(seed), "observe_options": observe_options,
+        "seed": int(seed),
+        "observe_options": observe_options,
     }
     if config is not None:
         kwargs.update(depth_sigma=config.depth_sigma, rgb_sigma=config.rgb_sigma)
-    world = SimWorld.from_state(models, st.poses, [v.camera for v in st.views], table=table,
-                                settle_steps=int(settle_steps), cache_dir=cache_dir, **kwargs)
+    world = SimWorld.from_state(
+        models,
+        st.poses,
+        [v.camera for v in st.views],
+        table=table,
+        settle_steps=int(settle_steps),
+        cache_dir=cache_dir,
+        **kwargs,
+    )
     try:
         worst, where = 0.0, None
         for n in models:
@@ -234,9 +275,11 @@ def record_world(record: Any, *, manifest: Mapping[str, Any] | None = None, root
             if float(d.max()) > worst:
                 worst, where = float(d.max()), n
         if tolerance is not None and worst > tolerance:
-            raise WorldMismatch(f"record: scene {record.scene_id}: object {where} ({record.objects[where].cls}) is "
-                                f"{worst:.3g} m/rad from its recorded {state} box after setting it (tolerance "
-                                f"{tolerance:g}); the mesh or the pose differs from the dataset's")
+            raise WorldMismatch(
+                f"record: scene {record.scene_id}: object {where} ({record.objects[where].cls}) is "
+                f"{worst:.3g} m/rad from its recorded {state} box after setting it (tolerance "
+                f"{tolerance:g}); the mesh or the pose differs from the dataset's"
+            )
     except Exception:
         world.close()
         raise

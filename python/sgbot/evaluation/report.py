@@ -48,17 +48,57 @@ __all__ = [
 #: Row order of the tables (other methods follow alphabetically).
 METHOD_ORDER: tuple[str, ...] = ("sgbot", "sgbot-dummy", "graph-placement", "structformer", "oracle-goal")
 #: Per-object metrics averaged in the tables (radians and metres as stored).
-OBJECT_METRICS: tuple[str, ...] = ("R_e", "R_e_sym", "t_e", "R_f", "R_f_sym", "t_f", "iou", "iou_sym", "success_25",
-                                   "success_50")
+OBJECT_METRICS: tuple[str, ...] = (
+    "R_e",
+    "R_e_sym",
+    "t_e",
+    "R_f",
+    "R_f_sym",
+    "t_f",
+    "iou",
+    "iou_sym",
+    "success_25",
+    "success_50",
+)
 
 #: The paper's Table I / II on the authors' data (not ours), for orientation only.
 PAPER_TABLE: Mapping[str, Mapping[str, float]] = {
-    "StructFormer": {"R_e": 0.28, "t_e": 10.58, "R_f": 0.18, "t_f": 11.17, "iou25": 28.03, "iou50": 14.01,
-                     "fid": 91.46, "fid_clip": 6.32},
-    "Socratic Models": {"t_e": 12.09, "t_f": 13.36, "iou25": 43.71, "iou50": 36.58, "fid": 86.46, "fid_clip": 6.96},
-    "SG-Bot": {"R_e": 0.38, "t_e": 4.49, "R_f": 0.09, "t_f": 4.61, "iou25": 53.92, "iou50": 34.20,
-               "fid": 58.29, "fid_clip": 3.91},
-    "SG-Bot-dummy": {"R_f": 0.09, "t_f": 4.86, "iou25": 46.32, "iou50": 27.08, "fid": 64.28, "fid_clip": 4.20},
+    "StructFormer": {
+        "R_e": 0.28,
+        "t_e": 10.58,
+        "R_f": 0.18,
+        "t_f": 11.17,
+        "iou25": 28.03,
+        "iou50": 14.01,
+        "fid": 91.46,
+        "fid_clip": 6.32,
+    },
+    "Socratic Models": {
+        "t_e": 12.09,
+        "t_f": 13.36,
+        "iou25": 43.71,
+        "iou50": 36.58,
+        "fid": 86.46,
+        "fid_clip": 6.96,
+    },
+    "SG-Bot": {
+        "R_e": 0.38,
+        "t_e": 4.49,
+        "R_f": 0.09,
+        "t_f": 4.61,
+        "iou25": 53.92,
+        "iou50": 34.20,
+        "fid": 58.29,
+        "fid_clip": 3.91,
+    },
+    "SG-Bot-dummy": {
+        "R_f": 0.09,
+        "t_f": 4.86,
+        "iou25": 46.32,
+        "iou50": 27.08,
+        "fid": 64.28,
+        "fid_clip": 4.20,
+    },
 }
 
 
@@ -69,7 +109,9 @@ def _order(methods: Iterable[str]) -> list[str]:
 
 def _check_by(by: str) -> str:
     if by not in ("scene", "object"):
-        raise ValueError(f"by: expected 'scene' (mean over objects, then scenes) or 'object' (pooled), got {by!r}")
+        raise ValueError(
+            f"by: expected 'scene' (mean over objects, then scenes) or 'object' (pooled), got {by!r}"
+        )
     return by
 
 
@@ -158,8 +200,12 @@ def summarise(
         ss = [s for s in scenes if s.method == m]
         measured = [s for s in ss if s.objects]
         row = MethodSummary(
-            method=m, by=by, scenes=len(ss), errors=sum(s.status == "error" for s in ss),
-            empty=len(ss) - len(measured), objects=sum(len(s.objects) for s in measured),
+            method=m,
+            by=by,
+            scenes=len(ss),
+            errors=sum(s.status == "error" for s in ss),
+            empty=len(ss) - len(measured),
+            objects=sum(len(s.objects) for s in measured),
             metrics={k: _aggregate(measured, k, by) for k in OBJECT_METRICS},
         )
         if by == "object":
@@ -167,7 +213,9 @@ def summarise(
             sat = sum(s.constraints_satisfied or 0 for s in measured if s.constraint_accuracy is not None)
             row.constraint_accuracy = sat / ev if ev else None
         else:
-            row.constraint_accuracy = _mean([s.constraint_accuracy for s in measured if s.constraint_accuracy is not None])
+            row.constraint_accuracy = _mean(
+                [s.constraint_accuracy for s in measured if s.constraint_accuracy is not None]
+            )
         row.moves = _mean([float(s.moves) for s in measured if s.moves is not None])
         row.seconds = _mean([s.timings["total"] for s in ss if "total" in s.timings])
         row.chamfer = _mean([s.chamfer for s in measured if s.chamfer is not None])
@@ -181,7 +229,9 @@ def summarise(
     return out
 
 
-def success_curve(scenes: Sequence[SceneResult], thresholds: Sequence[float], *, by: str = "scene") -> np.ndarray:
+def success_curve(
+    scenes: Sequence[SceneResult], thresholds: Sequence[float], *, by: str = "scene"
+) -> np.ndarray:
     """Success rate (fraction) at each threshold ``t`` (success: ``iou > t``), aggregated ``by``."""
     by = _check_by(by)
     thr = np.asarray(thresholds, dtype=np.float64).reshape(-1)
@@ -242,22 +292,58 @@ def markdown_report(
     by = summaries[0].by if summaries else "scene"
     lines = ["# Rearrangement results", ""]
     if source:
-        lines += [f"Results: `{source}`. Aggregation: "
-                  + ("mean over each scene's objects, then over scenes." if by == "scene"
-                     else "all objects pooled (constraint counts summed over scenes)."), ""]
-    head = ["Method", "scenes", "objects", "R_e (rad)", "R_e sym", "t_e (cm)", "R_f (rad)", "R_f sym",
-            "t_f (cm)", "IoU>0.25 (%)", "IoU>0.5 (%)", "constraints (%)", "moves", "FID", "FID-CLIP",
-            "layout FD (cm²)†", "chamfer (cm)†"]
+        lines += [
+            f"Results: `{source}`. Aggregation: "
+            + (
+                "mean over each scene's objects, then over scenes."
+                if by == "scene"
+                else "all objects pooled (constraint counts summed over scenes)."
+            ),
+            "",
+        ]
+    head = [
+        "Method",
+        "scenes",
+        "objects",
+        "R_e (rad)",
+        "R_e sym",
+        "t_e (cm)",
+        "R_f (rad)",
+        "R_f sym",
+        "t_f (cm)",
+        "IoU>0.25 (%)",
+        "IoU>0.5 (%)",
+        "constraints (%)",
+        "moves",
+        "FID",
+        "FID-CLIP",
+        "layout FD (cm²)†",
+        "chamfer (cm)†",
+    ]
     lines.append("| " + " | ".join(head) + " |")
     lines.append("|" + "|".join([":---"] + ["---:"] * (len(head) - 1)) + "|")
     notes: list[str] = []
     for s in summaries:
         scenes = str(s.scenes) + (f" ({s.empty} unmeasured)" if s.empty else "")
-        cells = [f"`{s.method}`", scenes, str(s.objects),
-                 _f(s["R_e"]), _f(s["R_e_sym"]), _f(s["t_e"], 100), _f(s["R_f"]), _f(s["R_f_sym"]),
-                 _f(s["t_f"], 100), _f(s["success_25"], 100), _f(s["success_50"], 100),
-                 _f(s.constraint_accuracy, 100), _f(s.moves), _fid_cell(s.fid, notes), _fid_cell(s.fid_clip, notes),
-                 _f(s.layout_fd, 1e4, 3), _f(s.chamfer, 100)]
+        cells = [
+            f"`{s.method}`",
+            scenes,
+            str(s.objects),
+            _f(s["R_e"]),
+            _f(s["R_e_sym"]),
+            _f(s["t_e"], 100),
+            _f(s["R_f"]),
+            _f(s["R_f_sym"]),
+            _f(s["t_f"], 100),
+            _f(s["success_25"], 100),
+            _f(s["success_50"], 100),
+            _f(s.constraint_accuracy, 100),
+            _f(s.moves),
+            _fid_cell(s.fid, notes),
+            _fid_cell(s.fid_clip, notes),
+            _f(s.layout_fd, 1e4, 3),
+            _f(s.chamfer, 100),
+        ]
         lines.append("| " + " | ".join(cells) + " |")
     lines += [
         "",
@@ -282,25 +368,43 @@ def markdown_report(
         if s.layout_fd is None and s.layout_fd_reason:
             lines.append(f"- layout FD of `{s.method}`: {s.layout_fd_reason}.")
     if any(s["iou"] is not None for s in summaries):
-        lines.append("- mean IoU (and with round objects' box turned to the goal yaw, `iou_sym`): " + ", ".join(
-            f"`{s.method}` {_f(s['iou'])} ({_f(s['iou_sym'])})" for s in summaries if s["iou"] is not None) + ".")
+        lines.append(
+            "- mean IoU (and with round objects' box turned to the goal yaw, `iou_sym`): "
+            + ", ".join(
+                f"`{s.method}` {_f(s['iou'])} ({_f(s['iou_sym'])})" for s in summaries if s["iou"] is not None
+            )
+            + "."
+        )
     if any(s.seconds is not None for s in summaries):
-        lines.append("- mean seconds per scene: " + ", ".join(
-            f"`{s.method}` {s.seconds:.1f}" for s in summaries if s.seconds is not None) + ".")
+        lines.append(
+            "- mean seconds per scene: "
+            + ", ".join(f"`{s.method}` {s.seconds:.1f}" for s in summaries if s.seconds is not None)
+            + "."
+        )
     for i, n in enumerate(notes):
         lines.append(f"\n[^f{i + 1}]: {n}")
     if ambiguity:
         from sgbot.evaluation.ambiguity import format_ambiguity
 
-        lines += ["", "## How much the goal graph leaves open", "", format_ambiguity(ambiguity).rstrip(), "",
-                  "A method that sees the initial scene and the goal graph but not the generator's random draw cannot "
-                  "tell which admitted layout is the true goal: the mean of the draws is about the best single guess "
-                  "per object (`sgbot ambiguity`, `sgbot.evaluation.ambiguity`)."]
+        lines += [
+            "",
+            "## How much the goal graph leaves open",
+            "",
+            format_ambiguity(ambiguity).rstrip(),
+            "",
+            "A method that sees the initial scene and the goal graph but not the generator's random draw cannot "
+            "tell which admitted layout is the true goal: the mean of the draws is about the best single guess "
+            "per object (`sgbot ambiguity`, `sgbot.evaluation.ambiguity`).",
+        ]
     if classes:
         cls_names = sorted({c for d in classes.values() for c in d})
-        lines += ["", "## Per class (objects pooled): t_f (cm) / IoU>0.25 (%) / n", "",
-                  "| Method | " + " | ".join(cls_names) + " |",
-                  "|:---|" + "|".join(["---:"] * len(cls_names)) + "|"]
+        lines += [
+            "",
+            "## Per class (objects pooled): t_f (cm) / IoU>0.25 (%) / n",
+            "",
+            "| Method | " + " | ".join(cls_names) + " |",
+            "|:---|" + "|".join(["---:"] * len(cls_names)) + "|",
+        ]
         for s in summaries:
             d = classes.get(s.method, {})
             cells = []
@@ -311,11 +415,24 @@ def markdown_report(
                 else:
                     cells.append("")
             lines.append(f"| `{s.method}` | " + " | ".join(cells) + " |")
-    labels = {"R_e": "R_e", "t_e": "t_e (cm)", "R_f": "R_f", "t_f": "t_f (cm)", "iou25": "IoU>0.25 %",
-              "iou50": "IoU>0.5 %", "fid": "FID", "fid_clip": "FID-CLIP"}
-    lines += ["", "For orientation only, the paper's Table I/II on the authors' data (not ours): "
-              + "; ".join(f"{k}: " + ", ".join(f"{labels[m]} {v:.2f}" for m, v in d.items())
-                          for k, d in PAPER_TABLE.items()) + "."]
+    labels = {
+        "R_e": "R_e",
+        "t_e": "t_e (cm)",
+        "R_f": "R_f",
+        "t_f": "t_f (cm)",
+        "iou25": "IoU>0.25 %",
+        "iou50": "IoU>0.5 %",
+        "fid": "FID",
+        "fid_clip": "FID-CLIP",
+    }
+    lines += [
+        "",
+        "For orientation only, the paper's Table I/II on the authors' data (not ours): "
+        + "; ".join(
+            f"{k}: " + ", ".join(f"{labels[m]} {v:.2f}" for m, v in d.items()) for k, d in PAPER_TABLE.items()
+        )
+        + ".",
+    ]
     if plots:
         lines.append("")
         for caption, rel in plots.items():
@@ -339,18 +456,34 @@ def plot_errors(scenes: Sequence[SceneResult], path: str | os.PathLike[str]) -> 
     methods = _order({s.method for s in scenes})
     fig = Figure(figsize=(max(8.0, 1.6 * len(methods) + 4), 7.5), dpi=100, layout="constrained")
     axes = fig.subplots(2, 2)
-    for ax, (key, label, scale) in zip(axes.ravel(), [
-            ("R_e", "R_e (rad)", 1.0), ("t_e", "t_e (cm)", 100.0), ("R_f", "R_f (rad)", 1.0),
-            ("t_f", "t_f (cm)", 100.0)]):
-        data = [np.array(_values([o for s in scenes if s.method == m for o in s.objects], key)) * scale
-                for m in methods]
+    for ax, (key, label, scale) in zip(
+        axes.ravel(),
+        [
+            ("R_e", "R_e (rad)", 1.0),
+            ("t_e", "t_e (cm)", 100.0),
+            ("R_f", "R_f (rad)", 1.0),
+            ("t_f", "t_f (cm)", 100.0),
+        ],
+    ):
+        data = [
+            np.array(_values([o for s in scenes if s.method == m for o in s.objects], key)) * scale
+            for m in methods
+        ]
         pos = [i + 1 for i, d in enumerate(data) if len(d)]
         if pos:
             ax.boxplot([data[i - 1] for i in pos], positions=pos, widths=0.6, showmeans=True)
         for i, d in enumerate(data):
             if not len(d):
-                ax.text(i + 1, 0.5, "not measured", transform=ax.get_xaxis_transform(), ha="center",
-                        va="center", fontsize=8, color="grey")
+                ax.text(
+                    i + 1,
+                    0.5,
+                    "not measured",
+                    transform=ax.get_xaxis_transform(),
+                    ha="center",
+                    va="center",
+                    fontsize=8,
+                    color="grey",
+                )
         ax.set_xticks(range(1, len(methods) + 1), methods, rotation=20, fontsize=8)
         ax.set_xlim(0.4, len(methods) + 0.6)
         ax.set_ylabel(label)
@@ -359,7 +492,9 @@ def plot_errors(scenes: Sequence[SceneResult], path: str | os.PathLike[str]) -> 
     return _save(fig, Path(path))
 
 
-def plot_success_curve(scenes: Sequence[SceneResult], path: str | os.PathLike[str], *, by: str = "scene") -> Path:
+def plot_success_curve(
+    scenes: Sequence[SceneResult], path: str | os.PathLike[str], *, by: str = "scene"
+) -> Path:
     """Success rate (%) against the IoU threshold (0..1) per method, with the paper's 0.25 and 0.5
     marked; writes a PNG."""
     from matplotlib.figure import Figure
@@ -441,8 +576,12 @@ def write_report(
     summaries = summarise(loaded, by=by)
     classes = per_class(loaded.scenes)
     if out is not None and str(out) == "-":
-        return ReportFiles(markdown_report(summaries, classes=classes, source=str(results_dir), ambiguity=amb), None, [],
-                           summaries)
+        return ReportFiles(
+            markdown_report(summaries, classes=classes, source=str(results_dir), ambiguity=amb),
+            None,
+            [],
+            summaries,
+        )
     md = Path(results_dir) / "report.md" if out is None else Path(out)
     if not md.parent.is_dir():
         raise ValueError(f"out: folder {str(md.parent)!r} does not exist")

@@ -80,8 +80,15 @@ SCHEMA_VERSION = 1
 _LOW, _HIGH = 0.25, 0.5
 
 
-def _num(d: Mapping[str, Any], key: str, where: str, *, optional: bool = False, lo: float | None = None,
-         hi: float | None = None) -> float | None:
+def _num(
+    d: Mapping[str, Any],
+    key: str,
+    where: str,
+    *,
+    optional: bool = False,
+    lo: float | None = None,
+    hi: float | None = None,
+) -> float | None:
     if key not in d:
         if optional:
             return None
@@ -152,10 +159,19 @@ class ObjectResult:
 
     def to_dict(self) -> dict[str, Any]:
         return {
-            "node": self.node, "cls": self.cls,
-            "R_e": self.R_e, "t_e": self.t_e, "R_e_sym": self.R_e_sym,
-            "R_f": self.R_f, "t_f": self.t_f, "R_f_sym": self.R_f_sym,
-            "iou": self.iou, "iom": self.iom, "iou_sym": self.iou_sym, "success_25": self.success_25, "success_50": self.success_50,
+            "node": self.node,
+            "cls": self.cls,
+            "R_e": self.R_e,
+            "t_e": self.t_e,
+            "R_e_sym": self.R_e_sym,
+            "R_f": self.R_f,
+            "t_f": self.t_f,
+            "R_f_sym": self.R_f_sym,
+            "iou": self.iou,
+            "iom": self.iom,
+            "iou_sym": self.iou_sym,
+            "success_25": self.success_25,
+            "success_50": self.success_50,
             "moved": self.moved,
             "final_box": None if self.final_box is None else [float(x) for x in self.final_box],
             "goal_box": None if self.goal_box is None else [float(x) for x in self.goal_box],
@@ -173,7 +189,8 @@ class ObjectResult:
         name = vocab.normalise_class(_str(d, "cls", where), argument=f"{where}.cls")
         pi = math.pi + 1e-9
         r = cls(
-            node=node, cls=name,
+            node=node,
+            cls=name,
             R_e=_num(d, "R_e", where, optional=True, lo=0.0, hi=pi),
             t_e=_num(d, "t_e", where, optional=True, lo=0.0),
             R_e_sym=_num(d, "R_e_sym", where, optional=True, lo=0.0, hi=pi),
@@ -183,7 +200,8 @@ class ObjectResult:
             iou=_num(d, "iou", where, lo=0.0, hi=1.0),  # type: ignore[arg-type]
             iom=_num(d, "iom", where, optional=True, lo=0.0, hi=1.0),
             iou_sym=_num(d, "iou_sym", where, optional=True, lo=0.0, hi=1.0),
-            success_25=d.get("success_25"), success_50=d.get("success_50"),  # type: ignore[arg-type]
+            success_25=d.get("success_25"),
+            success_50=d.get("success_50"),  # type: ignore[arg-type]
             moved=d.get("moved"),
             final_box=_box7(d.get("final_box"), f"{where}.final_box"),
             goal_box=_box7(d.get("goal_box"), f"{where}.goal_box"),
@@ -193,7 +211,9 @@ class ObjectResult:
             if not isinstance(flag, bool):
                 raise ValueError(f"{where}.{key}: expected true or false, got {flag!r}")
             if flag != (r.iou > thr):
-                raise ValueError(f"{where}.{key}: {flag} disagrees with iou {r.iou} (success means iou > {thr})")
+                raise ValueError(
+                    f"{where}.{key}: {flag} disagrees with iou {r.iou} (success means iou > {thr})"
+                )
         if r.moved is not None and not isinstance(r.moved, bool):
             raise ValueError(f"{where}.moved: expected true, false or null, got {r.moved!r}")
         if (r.R_e is None) != (r.t_e is None) or (r.R_e is None) != (r.R_e_sym is None):
@@ -225,16 +245,23 @@ class SceneResult:
 
     def to_dict(self) -> dict[str, Any]:
         return {
-            "schema": SCENE_SCHEMA, "version": SCHEMA_VERSION,
-            "scene_id": self.scene_id, "method": self.method, "split": self.split, "seed": self.seed,
-            "status": self.status, "error": self.error,
+            "schema": SCENE_SCHEMA,
+            "version": SCHEMA_VERSION,
+            "scene_id": self.scene_id,
+            "method": self.method,
+            "split": self.split,
+            "seed": self.seed,
+            "status": self.status,
+            "error": self.error,
             "objects": [o.to_dict() for o in self.objects],
             "removed": [int(r) for r in self.removed],
             "constraint_accuracy": self.constraint_accuracy,
             "constraints_satisfied": self.constraints_satisfied,
             "constraints_evaluated": self.constraints_evaluated,
-            "moves": self.moves, "timings": {k: float(v) for k, v in self.timings.items()},
-            "chamfer": self.chamfer, "extra": self.extra,
+            "moves": self.moves,
+            "timings": {k: float(v) for k, v in self.timings.items()},
+            "chamfer": self.chamfer,
+            "extra": self.extra,
         }
 
     def to_json(self) -> str:
@@ -260,7 +287,9 @@ class SceneResult:
         if len(set(nodes)) != len(nodes):
             raise ValueError(f"{where}.objects: node ids must be unique, got {nodes}")
         removed = d.get("removed", [])
-        if not isinstance(removed, list) or not all(isinstance(r, int) and not isinstance(r, bool) for r in removed):
+        if not isinstance(removed, list) or not all(
+            isinstance(r, int) and not isinstance(r, bool) for r in removed
+        ):
             raise ValueError(f"{where}.removed: expected a list of node ids, got {removed!r}")
         timings = d.get("timings") or {}
         if not isinstance(timings, Mapping):
@@ -276,18 +305,25 @@ class SceneResult:
         r = cls(
             scene_id=_str(d, "scene_id", where),  # type: ignore[arg-type]
             method=_str(d, "method", where),  # type: ignore[arg-type]
-            objects=objects, removed=list(removed),
+            objects=objects,
+            removed=list(removed),
             constraint_accuracy=_num(d, "constraint_accuracy", where, optional=True, lo=0.0, hi=1.0),
             constraints_satisfied=_int(d, "constraints_satisfied", where, optional=True),
             constraints_evaluated=_int(d, "constraints_evaluated", where, optional=True),
             moves=_int(d, "moves", where, optional=True),
             timings={k: float(v) for k, v in timings.items()},
             chamfer=_num(d, "chamfer", where, optional=True, lo=0.0),
-            seed=seed, split=_str(d, "split", where, optional=True),
-            status=status, error=d.get("error"), extra=dict(extra),
+            seed=seed,
+            split=_str(d, "split", where, optional=True),
+            status=status,
+            error=d.get("error"),
+            extra=dict(extra),
         )
-        if (r.constraints_satisfied is not None and r.constraints_evaluated is not None
-                and r.constraints_satisfied > r.constraints_evaluated):
+        if (
+            r.constraints_satisfied is not None
+            and r.constraints_evaluated is not None
+            and r.constraints_satisfied > r.constraints_evaluated
+        ):
             raise ValueError(f"{where}: constraints_satisfied > constraints_evaluated")
         return r
 
@@ -301,9 +337,13 @@ class FidelityRecord:
     fid_clip: Any = None
 
     def to_dict(self) -> dict[str, Any]:
-        return {"schema": FIDELITY_SCHEMA, "version": SCHEMA_VERSION, "method": self.method,
-                "fid": None if self.fid is None else self.fid.to_dict(),
-                "fid_clip": None if self.fid_clip is None else self.fid_clip.to_dict()}
+        return {
+            "schema": FIDELITY_SCHEMA,
+            "version": SCHEMA_VERSION,
+            "method": self.method,
+            "fid": None if self.fid is None else self.fid.to_dict(),
+            "fid_clip": None if self.fid_clip is None else self.fid_clip.to_dict(),
+        }
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any], *, where: str = "fidelity") -> FidelityRecord:
@@ -416,5 +456,7 @@ def load_results(root: str | os.PathLike[str]) -> LoadedResults:
             fidelity[f.method] = f
             files += 1
     if not scenes:
-        raise ValueError(f"RESULTS_DIR: no scene result files (JSON with \"schema\": {SCENE_SCHEMA!r}) under {str(base)!r}")
+        raise ValueError(
+            f'RESULTS_DIR: no scene result files (JSON with "schema": {SCENE_SCHEMA!r}) under {str(base)!r}'
+        )
     return LoadedResults([scenes[k][1] for k in sorted(scenes)], fidelity, files)

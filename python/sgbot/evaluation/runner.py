@@ -61,8 +61,14 @@ class BenchmarkSummary:
 
 
 def _error_record(scene_id: str, method: str, seed: int, exc: BaseException, seconds: float) -> SceneResult:
-    return SceneResult(scene_id=scene_id, method=method, seed=seed, status="error",
-                       error=f"{type(exc).__name__}: {exc}", timings={"total": seconds})
+    return SceneResult(
+        scene_id=scene_id,
+        method=method,
+        seed=seed,
+        status="error",
+        error=f"{type(exc).__name__}: {exc}",
+        timings={"total": seconds},
+    )
 
 
 def _one(job: tuple[SceneFn, str, str, int]) -> SceneResult:
@@ -74,8 +80,10 @@ def _one(job: tuple[SceneFn, str, str, int]) -> SceneResult:
         if not isinstance(r, SceneResult):
             raise TypeError(f"evaluate returned {type(r).__name__}, expected a SceneResult")
         if r.scene_id != scene_id or r.method != method:
-            raise ValueError(f"evaluate returned the record of ({r.method!r}, {r.scene_id!r}), "
-                             f"expected ({method!r}, {scene_id!r})")
+            raise ValueError(
+                f"evaluate returned the record of ({r.method!r}, {r.scene_id!r}), "
+                f"expected ({method!r}, {scene_id!r})"
+            )
     except Exception as exc:  # recorded, and the run goes on
         return _error_record(scene_id, method, seed, exc, time.perf_counter() - t0)
     if r.seed is None:
@@ -141,8 +149,15 @@ def run_benchmark(
 
     from tqdm import tqdm
 
-    bar = tqdm(total=len(ids), initial=len(summary.skipped), unit="scene", desc=method, disable=not progress,
-               dynamic_ncols=True, smoothing=0.1)
+    bar = tqdm(
+        total=len(ids),
+        initial=len(summary.skipped),
+        unit="scene",
+        desc=method,
+        disable=not progress,
+        dynamic_ncols=True,
+        smoothing=0.1,
+    )
 
     def finished(r: SceneResult) -> None:
         save_scene_result(r, paths[r.scene_id])
@@ -169,15 +184,24 @@ def run_benchmark(
     return summary
 
 
-def _run_ray(jobs: Sequence[tuple[SceneFn, str, str, int]], address: str | None,
-             finished: Callable[[SceneResult], None]) -> None:
+def _run_ray(
+    jobs: Sequence[tuple[SceneFn, str, str, int]],
+    address: str | None,
+    finished: Callable[[SceneResult], None],
+) -> None:
     try:
         import ray
     except ImportError:
-        raise ValueError("ray: running on Ray needs Ray (pip install 'sgbot[ray]' or pip install ray)") from None
+        raise ValueError(
+            "ray: running on Ray needs Ray (pip install 'sgbot[ray]' or pip install ray)"
+        ) from None
     started = False
     if not ray.is_initialized():
-        kwargs: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False, "ignore_reinit_error": True}
+        kwargs: dict[str, Any] = {
+            "include_dashboard": False,
+            "log_to_driver": False,
+            "ignore_reinit_error": True,
+        }
         if address:
             kwargs["address"] = address
         ray.init(**kwargs)
@@ -247,8 +271,11 @@ def scene_result_from_run(
     from sgbot.evaluation.metrics import ObjectOutcome, evaluate_scene
 
     goal = _get(record, "goal", "record")
-    initial = initial_poses if initial_poses is not None else _get(_get(record, "initial", "record"), "poses",
-                                                                     "record.initial")
+    initial = (
+        initial_poses
+        if initial_poses is not None
+        else _get(_get(record, "initial", "record"), "poses", "record.initial")
+    )
     execution = _get(run, "execution", "run")
     matches = getattr(execution, "matches", {}) or {}
     moved_nodes = {int(s.node) for s in getattr(execution, "steps", [])}
@@ -267,12 +294,20 @@ def scene_result_from_run(
             T_pred = matches[n]["T"]
         else:
             T_pred = None
-        outcomes.append(ObjectOutcome(
-            node=int(n), cls=obj.cls, size=obj.size, T_world_initial=initial[n], T_world_goal=goal.poses[n],
-            T_world_final=world.pose(n), T_goal_initial_pred=T_pred,
-            goal_box=goal.boxes[n] if n in getattr(goal, "boxes", {}) else None,
-            final_box=world.scene.box(n) if hasattr(world, "scene") else None,
-            moved=n in moved_nodes))
+        outcomes.append(
+            ObjectOutcome(
+                node=int(n),
+                cls=obj.cls,
+                size=obj.size,
+                T_world_initial=initial[n],
+                T_world_goal=goal.poses[n],
+                T_world_final=world.pose(n),
+                T_goal_initial_pred=T_pred,
+                goal_box=goal.boxes[n] if n in getattr(goal, "boxes", {}) else None,
+                final_box=world.scene.box(n) if hasattr(world, "scene") else None,
+                moved=n in moved_nodes,
+            )
+        )
     chamfer = None
     if chamfer_points and outcomes:
         rng_pts = {}
@@ -283,14 +318,26 @@ def scene_result_from_run(
 
                 pts = pts[farthest_point_sample(pts, chamfer_points)]
             rng_pts[o.node] = pts
-        chamfer = chamfer_distance(scene_cloud(rng_pts, {o.node: o.T_world_final for o in outcomes}),
-                                   scene_cloud(rng_pts, {o.node: o.T_world_goal for o in outcomes}))
+        chamfer = chamfer_distance(
+            scene_cloud(rng_pts, {o.node: o.T_world_final for o in outcomes}),
+            scene_cloud(rng_pts, {o.node: o.T_world_goal for o in outcomes}),
+        )
     parked = [int(n) for n in removed if getattr(status.get(n), "state", None) == "parked"]
     return evaluate_scene(
-        str(_get(record, "scene_id", "record")), method, outcomes,
-        goal_graph=getattr(record, "goal_spec", None), table=getattr(world, "table", None), removed=removed,
-        moves=int(getattr(execution, "moves", 0)), timings={k: float(v) for k, v in (getattr(run, "seconds", {}) or {}).items()},
-        chamfer=chamfer, seed=seed, split=split if split is not None else getattr(record, "split", None),
-        extra={"complete": bool(getattr(execution, "complete", False)), "reason": str(getattr(execution, "reason", "")),
-               "removed_parked": parked},
+        str(_get(record, "scene_id", "record")),
+        method,
+        outcomes,
+        goal_graph=getattr(record, "goal_spec", None),
+        table=getattr(world, "table", None),
+        removed=removed,
+        moves=int(getattr(execution, "moves", 0)),
+        timings={k: float(v) for k, v in (getattr(run, "seconds", {}) or {}).items()},
+        chamfer=chamfer,
+        seed=seed,
+        split=split if split is not None else getattr(record, "split", None),
+        extra={
+            "complete": bool(getattr(execution, "complete", False)),
+            "reason": str(getattr(execution, "reason", "")),
+            "removed_parked": parked,
+        },
     )

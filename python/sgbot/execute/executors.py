@@ -69,9 +69,16 @@ class Executor(Protocol):
 
     name: str
 
-    def move(self, world: Any, node: int, T_delta: np.ndarray, *, kind: str = "move", observation: Any = None,
-             points: np.ndarray | None = None) -> MoveOutcome:
-        ...
+    def move(
+        self,
+        world: Any,
+        node: int,
+        T_delta: np.ndarray,
+        *,
+        kind: str = "move",
+        observation: Any = None,
+        points: np.ndarray | None = None,
+    ) -> MoveOutcome: ...
 
 
 def _check_T(T: Any) -> np.ndarray:
@@ -129,10 +136,18 @@ class OracleExecutor:
 
     name = "oracle"
 
-    def __init__(self, *, lift: float = 0.05, steps: int = 1000, timestep: float = 1.0 / 480.0,
-                 tolerance: tuple[float, float] = (0.02, math.radians(20.0)), max_extra_lift: float = 0.15,
-                 retry_lift: float | None = 0.01, upright_snap: float = math.radians(30.0),
-                 overlap_tolerance: float = 0.01) -> None:
+    def __init__(
+        self,
+        *,
+        lift: float = 0.05,
+        steps: int = 1000,
+        timestep: float = 1.0 / 480.0,
+        tolerance: tuple[float, float] = (0.02, math.radians(20.0)),
+        max_extra_lift: float = 0.15,
+        retry_lift: float | None = 0.01,
+        upright_snap: float = math.radians(30.0),
+        overlap_tolerance: float = 0.01,
+    ) -> None:
         if not (lift >= 0 and math.isfinite(lift)):
             raise ValueError(f"lift: expected metres >= 0, got {lift!r}")
         if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 0:
@@ -154,8 +169,16 @@ class OracleExecutor:
     def __repr__(self) -> str:
         return f"OracleExecutor(lift={self.lift}, steps={self.steps}, timestep={self.timestep:.6g})"
 
-    def move(self, world: Any, node: int, T_delta: np.ndarray, *, kind: str = "move", observation: Any = None,
-             points: np.ndarray | None = None) -> MoveOutcome:
+    def move(
+        self,
+        world: Any,
+        node: int,
+        T_delta: np.ndarray,
+        *,
+        kind: str = "move",
+        observation: Any = None,
+        points: np.ndarray | None = None,
+    ) -> MoveOutcome:
         import pybullet as p
 
         t0 = time.perf_counter()
@@ -174,11 +197,17 @@ class OracleExecutor:
             if blockers:
                 world.set_pose(node, current)
                 worst = max(hits[n] for n in blockers)
-                return MoveOutcome(False, target, current, float(np.linalg.norm(current[:3, 3] - target[:3, 3])),
-                                   rotation_angle(current[:3, :3] @ target[:3, :3].T), 0, time.perf_counter() - t0,
-                                   f"refused: the target overlaps node(s) {list(blockers)} by up to "
-                                   f"{worst * 100:.1f} cm",
-                                   blockers)
+                return MoveOutcome(
+                    False,
+                    target,
+                    current,
+                    float(np.linalg.norm(current[:3, 3] - target[:3, 3])),
+                    rotation_angle(current[:3, :3] @ target[:3, :3].T),
+                    0,
+                    time.perf_counter() - t0,
+                    f"refused: the target overlaps node(s) {list(blockers)} by up to {worst * 100:.1f} cm",
+                    blockers,
+                )
         lifted = target.copy()
         lifted[2, 3] += lift
         world.set_pose(node, lifted)
@@ -194,7 +223,9 @@ class OracleExecutor:
         ok = pe < self.tolerance[0] and re < self.tolerance[1]
         msg = "" if ok else f"settled {pe * 100:.1f} cm / {math.degrees(re):.0f} deg from the target"
         if extra > 0:
-            msg = (msg + "; " if msg else "") + f"dropped from {100 * (lift + extra):.0f} cm to clear an overlap"
+            msg = (
+                msg + "; " if msg else ""
+            ) + f"dropped from {100 * (lift + extra):.0f} cm to clear an overlap"
         if lift != self.lift:
             msg = (msg + "; " if msg else "") + f"retry dropped from {100 * lift:.0f} cm"
         if ok:
@@ -236,8 +267,9 @@ class OracleExecutor:
         extra = 0.0
         T = lifted.copy()
         while extra < self.max_extra_lift:
-            hit = any(pt[8] < -0.002 for b in others
-                      for pt in p.getClosestPoints(body, b, 0.0, physicsClientId=c))
+            hit = any(
+                pt[8] < -0.002 for b in others for pt in p.getClosestPoints(body, b, 0.0, physicsClientId=c)
+            )
             if not hit:
                 break
             extra += 0.01
@@ -275,11 +307,20 @@ class PickPlaceExecutor:
     LOWER = (-2.9671, -1.8326, -2.9671, -3.1416, -2.9671, -0.0873, -2.9671)
     UPPER = (2.9671, 1.8326, 2.9671, 0.0, 2.9671, 3.8223, 2.9671)
 
-    def __init__(self, *, base: tuple[float, float, float] | None = None, max_opening: float = 0.08,
-                 grip_force: float = 60.0, finger_friction: float = 2.0, transit_height: float = 0.25,
-                 segment_steps: int = 4, settle_steps: int = 120,
-                 tolerance: tuple[float, float] = (0.03, math.radians(25.0)), max_steps: int = 6000,
-                 width_margin: float = 0.01) -> None:
+    def __init__(
+        self,
+        *,
+        base: tuple[float, float, float] | None = None,
+        max_opening: float = 0.08,
+        grip_force: float = 60.0,
+        finger_friction: float = 2.0,
+        transit_height: float = 0.25,
+        segment_steps: int = 4,
+        settle_steps: int = 120,
+        tolerance: tuple[float, float] = (0.03, math.radians(25.0)),
+        max_steps: int = 6000,
+        width_margin: float = 0.01,
+    ) -> None:
         self.base = base
         self.max_opening = float(max_opening)
         self.grip_force = float(grip_force)
@@ -311,14 +352,26 @@ class PickPlaceExecutor:
         import os
 
         path = os.path.join(pybullet_data.getDataPath(), self.URDF)
-        body = p.loadURDF(path, list(base), p.getQuaternionFromEuler([0.0, 0.0, yaw]), useFixedBase=True,
-                          flags=p.URDF_USE_SELF_COLLISION_EXCLUDE_PARENT, physicsClientId=c)
+        body = p.loadURDF(
+            path,
+            list(base),
+            p.getQuaternionFromEuler([0.0, 0.0, yaw]),
+            useFixedBase=True,
+            flags=p.URDF_USE_SELF_COLLISION_EXCLUDE_PARENT,
+            physicsClientId=c,
+        )
         for j, q in zip(self.ARM, self.HOME):
             p.resetJointState(body, j, q, physicsClientId=c)
         for j in self.FINGERS:
             p.resetJointState(body, j, self.max_opening / 2, physicsClientId=c)
-            p.changeDynamics(body, j, lateralFriction=self.finger_friction, spinningFriction=0.01,
-                             frictionAnchor=True, physicsClientId=c)
+            p.changeDynamics(
+                body,
+                j,
+                lateralFriction=self.finger_friction,
+                spinningFriction=0.01,
+                frictionAnchor=True,
+                physicsClientId=c,
+            )
         self._robots[c] = body
         self._base_yaw = yaw
         self._hold(world, body, list(self.HOME), self.max_opening / 2)
@@ -328,11 +381,18 @@ class PickPlaceExecutor:
         import pybullet as p
 
         c = world.scene.client
-        p.setJointMotorControlArray(body, list(self.ARM), p.POSITION_CONTROL, targetPositions=q,
-                                    forces=[240.0] * 7, physicsClientId=c)
+        p.setJointMotorControlArray(
+            body, list(self.ARM), p.POSITION_CONTROL, targetPositions=q, forces=[240.0] * 7, physicsClientId=c
+        )
         f = self.grip_force if force is None else force
-        p.setJointMotorControlArray(body, list(self.FINGERS), p.POSITION_CONTROL, targetPositions=[finger, finger],
-                                    forces=[f, f], physicsClientId=c)
+        p.setJointMotorControlArray(
+            body,
+            list(self.FINGERS),
+            p.POSITION_CONTROL,
+            targetPositions=[finger, finger],
+            forces=[f, f],
+            physicsClientId=c,
+        )
 
     def _step(self, world: Any, n: int) -> None:
         world.scene.step(n)
@@ -349,10 +409,19 @@ class PickPlaceExecutor:
 
         orn = p.getQuaternionFromEuler([math.pi, 0.0, yaw])
         ranges = [u - l for l, u in zip(self.LOWER, self.UPPER)]
-        q = p.calculateInverseKinematics(body, self.TCP, list(map(float, pos)), orn, lowerLimits=list(self.LOWER),
-                                         upperLimits=list(self.UPPER), jointRanges=ranges, restPoses=list(self.REST),
-                                         maxNumIterations=200, residualThreshold=1e-4,
-                                         physicsClientId=world.scene.client)
+        q = p.calculateInverseKinematics(
+            body,
+            self.TCP,
+            list(map(float, pos)),
+            orn,
+            lowerLimits=list(self.LOWER),
+            upperLimits=list(self.UPPER),
+            jointRanges=ranges,
+            restPoses=list(self.REST),
+            maxNumIterations=200,
+            residualThreshold=1e-4,
+            physicsClientId=world.scene.client,
+        )
         return list(q[:7])
 
     def _finger_gap(self, world: Any, body: int) -> float:
@@ -361,8 +430,17 @@ class PickPlaceExecutor:
         c = world.scene.client
         return float(sum(p.getJointState(body, j, physicsClientId=c)[0] for j in self.FINGERS))
 
-    def _go(self, world: Any, body: int, pos: np.ndarray, yaw: float, finger: float, *, step: float = 0.01,
-            tol: float = 0.01) -> bool:
+    def _go(
+        self,
+        world: Any,
+        body: int,
+        pos: np.ndarray,
+        yaw: float,
+        finger: float,
+        *,
+        step: float = 0.01,
+        tol: float = 0.01,
+    ) -> bool:
         """Follow a straight line from the current TCP to ``pos`` (waypoints ``step`` apart)."""
         start = self._tcp(world, body)
         n = max(1, int(math.ceil(np.linalg.norm(pos - start) / step)))
@@ -399,8 +477,16 @@ class PickPlaceExecutor:
         return np.array([cx, cy, z]), _wrap(yaw), float(w)
 
     # -- the move
-    def move(self, world: Any, node: int, T_delta: np.ndarray, *, kind: str = "move", observation: Any = None,
-             points: np.ndarray | None = None) -> MoveOutcome:
+    def move(
+        self,
+        world: Any,
+        node: int,
+        T_delta: np.ndarray,
+        *,
+        kind: str = "move",
+        observation: Any = None,
+        points: np.ndarray | None = None,
+    ) -> MoveOutcome:
         t0 = time.perf_counter()
         T_delta = _check_T(T_delta)
         self._steps = 0
@@ -413,9 +499,14 @@ class PickPlaceExecutor:
         table = world.table
         g, gyaw, width = self.grasp(P, table)
         if width > self.max_opening - self.width_margin:
-            out = self._outcome(world, node, target, t0,
-                                f"too wide for the gripper ({width * 100:.1f} cm across, opening "
-                                f"{self.max_opening * 100:.0f} cm)")
+            out = self._outcome(
+                world,
+                node,
+                target,
+                t0,
+                f"too wide for the gripper ({width * 100:.1f} cm across, opening "
+                f"{self.max_opening * 100:.0f} cm)",
+            )
             out.retry = False
             return out
         # the grasp yaw is defined modulo pi: pick the one nearer the wrist's rest
@@ -442,7 +533,9 @@ class PickPlaceExecutor:
         self._go(world, body, np.array([g[0], g[1], up]), gyaw, 0.0, tol=0.03)
         lifted = world.pose(node)[2, 3] - start[2, 3]
         if lifted < 0.5 * (up - g[2]):
-            return self._home_and(world, body, node, target, t0, f"the object slipped (lifted {lifted * 100:.1f} cm)")
+            return self._home_and(
+                world, body, node, target, t0, f"the object slipped (lifted {lifted * 100:.1f} cm)"
+            )
         ok = self._go(world, body, np.array([place[0], place[1], up]), pyaw, 0.0, step=0.02, tol=0.03)
         if not ok:
             self._open_and_retreat(world, body, pyaw)
@@ -456,10 +549,19 @@ class PickPlaceExecutor:
         q = self._ik(world, body, tcp, yaw)
         self._hold(world, body, q, self.max_opening / 2)
         self._step(world, self.settle_steps // 2)
-        self._go(world, body, np.array([tcp[0], tcp[1], world.table.height + self.transit_height]), yaw,
-                 self.max_opening / 2, step=0.02, tol=0.05)
+        self._go(
+            world,
+            body,
+            np.array([tcp[0], tcp[1], world.table.height + self.transit_height]),
+            yaw,
+            self.max_opening / 2,
+            step=0.02,
+            tol=0.05,
+        )
 
-    def _home_and(self, world: Any, body: int, node: int, target: np.ndarray, t0: float, message: str) -> MoveOutcome:
+    def _home_and(
+        self, world: Any, body: int, node: int, target: np.ndarray, t0: float, message: str
+    ) -> MoveOutcome:
         self._hold(world, body, list(self.HOME), self.max_opening / 2)
         self._step(world, 240)
         world.scene.settle(240)
@@ -472,8 +574,9 @@ class PickPlaceExecutor:
         tilt_ok = final[2, 2] > math.cos(math.radians(30.0))
         ok = not message and pe < self.tolerance[0] and re < self.tolerance[1] and tilt_ok
         if not message and not ok:
-            message = f"ended {pe * 100:.1f} cm / {math.degrees(re):.0f} deg from the target" + \
-                ("" if tilt_ok else " and tipped over")
+            message = f"ended {pe * 100:.1f} cm / {math.degrees(re):.0f} deg from the target" + (
+                "" if tilt_ok else " and tipped over"
+            )
         return MoveOutcome(ok, target, final, pe, re, self._steps, time.perf_counter() - t0, message)
 
 

@@ -70,14 +70,33 @@ from sgbot.scene.goal import GoalScene
 from sgbot.scene.table import TableSpec
 
 __all__ = [
-    "ExecutionConfig", "ParkingArea", "Verdict", "Decision", "StepRecord", "ExecutionResult", "ObjectStatus",
-    "SimWorld", "match_objects", "decide", "rearrange", "top_camera", "rotation_angle",
+    "ExecutionConfig",
+    "ParkingArea",
+    "Verdict",
+    "Decision",
+    "StepRecord",
+    "ExecutionResult",
+    "ObjectStatus",
+    "SimWorld",
+    "match_objects",
+    "decide",
+    "rearrange",
+    "top_camera",
+    "rotation_angle",
 ]
 
 #: Relation phrases for the action log ("moving the knife to the right of the plate").
-_PHRASES = {"left": "to the left of", "right": "to the right of", "front": "in front of", "behind": "behind",
-            "close by": "close to", "standing on": "onto", "lying on": "onto", "lying in": "into",
-            "symmetrical to": "symmetrical to"}
+_PHRASES = {
+    "left": "to the left of",
+    "right": "to the right of",
+    "front": "in front of",
+    "behind": "behind",
+    "close by": "close to",
+    "standing on": "onto",
+    "lying on": "onto",
+    "lying in": "into",
+    "symmetrical to": "symmetrical to",
+}
 
 
 def rotation_angle(R: np.ndarray) -> float:
@@ -93,6 +112,7 @@ def _translation(dx: float, dy: float, dz: float = 0.0) -> np.ndarray:
 
 
 # ----------------------------------------------------------------------------- configuration
+
 
 @dataclass(frozen=True)
 class ParkingArea:
@@ -116,16 +136,26 @@ class ParkingArea:
     extent: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
 
     @classmethod
-    def beside(cls, table: TableSpec, *, gap: float = 0.02, depth: float = 0.6, spacing: float = 0.27,
-               rows: int = 3) -> ParkingArea:
+    def beside(
+        cls, table: TableSpec, *, gap: float = 0.02, depth: float = 0.6, spacing: float = 0.27, rows: int = 3
+    ) -> ParkingArea:
         """A shelf ``depth`` metres deep along x, ``gap`` metres right of the table, as wide as the
         table, its top level with the table top; ``rows`` slots along y."""
         xmin = table.xmax + gap
         xmax = xmin + depth
         columns = max(1, int((depth - 0.02) // spacing))
-        y0 = table.cy + (rows - 1) * spacing / 2  # the first slot at the back, nearest a robot behind the table
-        return cls(xmin + 0.01 + spacing / 2, y0, table.height, spacing, rows, columns,
-                   (xmin, xmax, table.ymin, table.ymax))
+        y0 = (
+            table.cy + (rows - 1) * spacing / 2
+        )  # the first slot at the back, nearest a robot behind the table
+        return cls(
+            xmin + 0.01 + spacing / 2,
+            y0,
+            table.height,
+            spacing,
+            rows,
+            columns,
+            (xmin, xmax, table.ymin, table.ymax),
+        )
 
     @property
     def slots(self) -> int:
@@ -229,8 +259,10 @@ class ExecutionConfig:
         if self.unknown not in ("error", "park", "ignore"):
             raise ValueError(f"unknown: expected 'error', 'park' or 'ignore', got {self.unknown!r}")
         if not (self.temporary_step > 0 and self.temporary_clearance >= 0):
-            raise ValueError(f"temporary_step, temporary_clearance: expected > 0 and >= 0 metres, got "
-                             f"{self.temporary_step!r}, {self.temporary_clearance!r}")
+            raise ValueError(
+                f"temporary_step, temporary_clearance: expected > 0 and >= 0 metres, got "
+                f"{self.temporary_step!r}, {self.temporary_clearance!r}"
+            )
         from sgbot.native.match import seed_rotations
 
         seed_rotations(self.seeds)
@@ -241,6 +273,7 @@ class ExecutionConfig:
 
 
 # ----------------------------------------------------------------------------- records
+
 
 @dataclass
 class Verdict:
@@ -266,10 +299,15 @@ class Verdict:
     reason: str = ""
 
     def to_dict(self) -> dict[str, Any]:
-        return {"node": self.node, "free": self.free, "blocked_by": list(self.blocked_by),
-                "touching": list(self.touching), "collides_with": list(self.collides_with),
-                "min_distance": None if not math.isfinite(self.min_distance) else round(self.min_distance, 6),
-                "reason": self.reason}
+        return {
+            "node": self.node,
+            "free": self.free,
+            "blocked_by": list(self.blocked_by),
+            "touching": list(self.touching),
+            "collides_with": list(self.collides_with),
+            "min_distance": None if not math.isfinite(self.min_distance) else round(self.min_distance, 6),
+            "reason": self.reason,
+        }
 
 
 @dataclass
@@ -336,15 +374,26 @@ class StepRecord:
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-serialisable summary (no image)."""
-        return {"index": self.index, "node": self.node, "cls": self.cls, "action": self.action,
-                "T_delta": np.round(self.T_delta, 6).tolist(),
-                "target": None if self.target is None else np.round(self.target, 6).tolist(),
-                "final": None if self.final is None else np.round(self.final, 6).tolist(),
-                "match": self.match, "verdict": None if self.verdict is None else self.verdict.to_dict(),
-                "skipped": [v.to_dict() for v in self.skipped], "sentence": self.sentence, "notes": self.notes,
-                "success": self.success, "error_m": round(self.error[0], 6), "error_rad": round(self.error[1], 6),
-                "placed": self.placed, "refused_by": list(self.refused_by),
-                "seconds": {k: round(v, 6) for k, v in self.seconds.items()}}
+        return {
+            "index": self.index,
+            "node": self.node,
+            "cls": self.cls,
+            "action": self.action,
+            "T_delta": np.round(self.T_delta, 6).tolist(),
+            "target": None if self.target is None else np.round(self.target, 6).tolist(),
+            "final": None if self.final is None else np.round(self.final, 6).tolist(),
+            "match": self.match,
+            "verdict": None if self.verdict is None else self.verdict.to_dict(),
+            "skipped": [v.to_dict() for v in self.skipped],
+            "sentence": self.sentence,
+            "notes": self.notes,
+            "success": self.success,
+            "error_m": round(self.error[0], 6),
+            "error_rad": round(self.error[1], 6),
+            "placed": self.placed,
+            "refused_by": list(self.refused_by),
+            "seconds": {k: round(v, 6) for k, v in self.seconds.items()},
+        }
 
 
 @dataclass
@@ -409,21 +458,45 @@ class ExecutionResult:
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-serialisable summary."""
-        return {"complete": self.complete, "reason": self.reason, "moves": self.moves,
-                "placed": self.placed, "parked": self.parked, "failed": {str(k): v for k, v in self.failed.items()},
-                "blocked": {str(k): list(v) for k, v in self.blocked.items()},
-                "status": {str(n): {"cls": s.cls, "role": s.role, "state": s.state, "attempts": s.attempts,
-                                    "temporary": s.temporary, "anchor": s.anchor, "note": s.note}
-                           for n, s in self.status.items()},
-                "matches": {str(k): v for k, v in self.matches.items()},
-                "seconds": {k: round(v, 6) for k, v in self.seconds.items()},
-                "steps": [s.to_dict() for s in self.steps], "log": self.log}
+        return {
+            "complete": self.complete,
+            "reason": self.reason,
+            "moves": self.moves,
+            "placed": self.placed,
+            "parked": self.parked,
+            "failed": {str(k): v for k, v in self.failed.items()},
+            "blocked": {str(k): list(v) for k, v in self.blocked.items()},
+            "status": {
+                str(n): {
+                    "cls": s.cls,
+                    "role": s.role,
+                    "state": s.state,
+                    "attempts": s.attempts,
+                    "temporary": s.temporary,
+                    "anchor": s.anchor,
+                    "note": s.note,
+                }
+                for n, s in self.status.items()
+            },
+            "matches": {str(k): v for k, v in self.matches.items()},
+            "seconds": {k: round(v, 6) for k, v in self.seconds.items()},
+            "steps": [s.to_dict() for s in self.steps],
+            "log": self.log,
+        }
 
 
 # ----------------------------------------------------------------------------- the world
 
-def top_camera(table: TableSpec, *, width: int = 320, height: int = 240, distance: float = 1.6,
-               fov_y: float = 42.0, x_offset: float = 0.0) -> Any:
+
+def top_camera(
+    table: TableSpec,
+    *,
+    width: int = 320,
+    height: int = 240,
+    distance: float = 1.6,
+    fov_y: float = 42.0,
+    x_offset: float = 0.0,
+) -> Any:
     """A camera looking straight down at the table centre (image up = world +y, right = +x)."""
     from sgbot.sim.camera import Camera
 
@@ -447,10 +520,20 @@ class SimWorld:
         shadow: render shadows.
     """
 
-    def __init__(self, scene: Any, cameras: Sequence[Any], *, segmenter: Any = None, noise: bool = False,
-                 depth_sigma: float = 0.003, rgb_sigma: float = 3.0, seed: int = 0,
-                 parking: ParkingArea | None = None, observe_options: Mapping[str, Any] | None = None,
-                 shadow: bool = False) -> None:
+    def __init__(
+        self,
+        scene: Any,
+        cameras: Sequence[Any],
+        *,
+        segmenter: Any = None,
+        noise: bool = False,
+        depth_sigma: float = 0.003,
+        rgb_sigma: float = 3.0,
+        seed: int = 0,
+        parking: ParkingArea | None = None,
+        observe_options: Mapping[str, Any] | None = None,
+        shadow: bool = False,
+    ) -> None:
         from sgbot.observe import GroundTruthSegmenter
 
         if not cameras:
@@ -458,8 +541,11 @@ class SimWorld:
         self.scene = scene
         self.table: TableSpec = scene.table
         self.cameras = list(cameras)
-        self.segmenter = segmenter if segmenter is not None else GroundTruthSegmenter(
-            {n: o.model.cls for n, o in scene.objects.items()})
+        self.segmenter = (
+            segmenter
+            if segmenter is not None
+            else GroundTruthSegmenter({n: o.model.cls for n, o in scene.objects.items()})
+        )
         self.noise = bool(noise)
         self.depth_sigma, self.rgb_sigma = float(depth_sigma), float(rgb_sigma)
         self.rng = np.random.default_rng(seed)
@@ -479,15 +565,26 @@ class SimWorld:
         half = [(x1 - x0) / 2, (y1 - y0) / 2, th / 2]
         c = self.scene.client
         col = p.createCollisionShape(p.GEOM_BOX, halfExtents=half, physicsClientId=c)
-        vis = p.createVisualShape(p.GEOM_BOX, halfExtents=half, rgbaColor=[0.55, 0.55, 0.6, 1.0], physicsClientId=c)
-        self.shelf_body = p.createMultiBody(0.0, col, vis, [(x0 + x1) / 2, (y0 + y1) / 2, self.parking.z - th / 2],
-                                            physicsClientId=c)
+        vis = p.createVisualShape(
+            p.GEOM_BOX, halfExtents=half, rgbaColor=[0.55, 0.55, 0.6, 1.0], physicsClientId=c
+        )
+        self.shelf_body = p.createMultiBody(
+            0.0, col, vis, [(x0 + x1) / 2, (y0 + y1) / 2, self.parking.z - th / 2], physicsClientId=c
+        )
         p.changeDynamics(self.shelf_body, -1, lateralFriction=0.8, physicsClientId=c)
 
     @classmethod
-    def from_state(cls, models: Mapping[int, Any], poses: Mapping[int, np.ndarray], cameras: Sequence[Any], *,
-                   table: TableSpec | None = None, settle_steps: int = 120, cache_dir: str | None = None,
-                   **kwargs: Any) -> SimWorld:
+    def from_state(
+        cls,
+        models: Mapping[int, Any],
+        poses: Mapping[int, np.ndarray],
+        cameras: Sequence[Any],
+        *,
+        table: TableSpec | None = None,
+        settle_steps: int = 120,
+        cache_dir: str | None = None,
+        **kwargs: Any,
+    ) -> SimWorld:
         """A world with ``models[node]`` at ``poses[node]`` (``T_world_object``), settled for at most
         ``settle_steps`` steps. ``kwargs`` go to the constructor."""
         from sgbot.scene.table import DEFAULT_TABLE
@@ -569,6 +666,7 @@ class SimWorld:
 
 # ----------------------------------------------------------------------------- matching
 
+
 def _thin(points: np.ndarray, count: int) -> np.ndarray:
     """At most ``count`` points by an even stride through the array (deterministic and cheap;
     observed clouds come in voxel order and goal clouds in random order, so a stride spreads)."""
@@ -591,8 +689,14 @@ def _fix_target(P: np.ndarray, Q: np.ndarray) -> np.ndarray:
     return Q2
 
 
-def match_objects(observation: Observation, goal: GoalScene, config: ExecutionConfig = ExecutionConfig(), *,
-                  nodes: Iterable[int] | None = None, points: Mapping[int, np.ndarray] | None = None) -> dict[int, Any]:
+def match_objects(
+    observation: Observation,
+    goal: GoalScene,
+    config: ExecutionConfig = ExecutionConfig(),
+    *,
+    nodes: Iterable[int] | None = None,
+    points: Mapping[int, np.ndarray] | None = None,
+) -> dict[int, Any]:
     """``{node: MatchResult}``: ``T_goal_current`` of every observed object that has a goal.
 
     Args:
@@ -627,21 +731,33 @@ def match_objects(observation: Observation, goal: GoalScene, config: ExecutionCo
                 Q = _fix_target(P, Q)
             Ps.append(P)
             Qs.append(Q)
-        results = match_batch(Ps, Qs, seeds=seeds, max_correspondence_distance=config.max_correspondence_distance,
-                              num_threads=config.num_threads)
+        results = match_batch(
+            Ps,
+            Qs,
+            seeds=seeds,
+            max_correspondence_distance=config.max_correspondence_distance,
+            num_threads=config.num_threads,
+        )
         if config.fallback_seeds is not None and config.fallback_seeds != seeds:
             for k, r in enumerate(results):
                 if r.inlier_fraction < config.fallback_below[0] or r.rmse > config.fallback_below[1]:
-                    r2 = match(Ps[k], Qs[k], seeds=config.fallback_seeds,
-                               max_correspondence_distance=config.max_correspondence_distance,
-                               num_threads=config.num_threads)
+                    r2 = match(
+                        Ps[k],
+                        Qs[k],
+                        seeds=config.fallback_seeds,
+                        max_correspondence_distance=config.max_correspondence_distance,
+                        num_threads=config.num_threads,
+                    )
                     if r2.score < r.score:
                         results[k] = r2
         if config.upright:
             support = float(observation.table.height)
-            results = [_upright(r, P, float(Q[:, 2].min()), support)
-                       if math.acos(max(-1.0, min(1.0, float(r.T[2, 2])))) <= config.upright_max_tilt else r
-                       for r, P, Q in zip(results, Ps, Qs)]
+            results = [
+                _upright(r, P, float(Q[:, 2].min()), support)
+                if math.acos(max(-1.0, min(1.0, float(r.T[2, 2])))) <= config.upright_max_tilt
+                else r
+                for r, P, Q in zip(results, Ps, Qs)
+            ]
         out.update(dict(zip(ns, results)))
     return out
 
@@ -665,9 +781,15 @@ def _upright(result: Any, P: np.ndarray, goal_bottom: float, current_bottom: flo
 
 
 def _match_summary(result: Any) -> dict[str, Any]:
-    return {"T": np.round(result.T, 6).tolist(), "score": float(result.score), "rmse": float(result.rmse),
-            "inlier_fraction": float(result.inlier_fraction), "seed_index": int(result.seed_index),
-            "translation": float(np.linalg.norm(result.T[:3, 3])), "rotation": rotation_angle(result.T[:3, :3])}
+    return {
+        "T": np.round(result.T, 6).tolist(),
+        "score": float(result.score),
+        "rmse": float(result.rmse),
+        "inlier_fraction": float(result.inlier_fraction),
+        "seed_index": int(result.seed_index),
+        "translation": float(np.linalg.norm(result.T[:3, 3])),
+        "rotation": rotation_angle(result.T[:3, :3]),
+    }
 
 
 def _mean_distance(P: np.ndarray, Q: np.ndarray, cache: dict[int, Any]) -> float:
@@ -680,8 +802,14 @@ def _mean_distance(P: np.ndarray, Q: np.ndarray, cache: dict[int, Any]) -> float
     return float(cache[key].query(_thin(P, 300))[0].mean())
 
 
-def _in_place(P: np.ndarray, Q: np.ndarray, T: np.ndarray, tolerance: tuple[float, float], fit_margin: float,
-              tree: Any = None) -> tuple[bool, float]:
+def _in_place(
+    P: np.ndarray,
+    Q: np.ndarray,
+    T: np.ndarray,
+    tolerance: tuple[float, float],
+    fit_margin: float,
+    tree: Any = None,
+) -> tuple[bool, float]:
     """Whether the cloud P already sits on its goal Q under the match T; also the centroid motion."""
     from sgbot.native.kdtree import KDTree
 
@@ -702,6 +830,7 @@ def _in_place(P: np.ndarray, Q: np.ndarray, T: np.ndarray, tolerance: tuple[floa
 
 
 # ----------------------------------------------------------------------------- deciding
+
 
 class _Names:
     def __init__(self, classes: Mapping[int, str]) -> None:
@@ -728,13 +857,25 @@ class _Names:
 def _move_sentence(node: int, goal: GoalScene, names: _Names) -> str:
     g = goal.graph
     if g is not None and node in g:
-        edges = [e for e in g.edges if e.subject == node and e.object in g
-                 and g.node(e.object).cls != vocab.SUPPORT_CLASS and e.name in _PHRASES]
+        edges = [
+            e
+            for e in g.edges
+            if e.subject == node
+            and e.object in g
+            and g.node(e.object).cls != vocab.SUPPORT_CLASS
+            and e.name in _PHRASES
+        ]
         if edges:
             e = edges[0]
             return f"moving {names(node)} {_PHRASES[e.name]} {names(e.object)}"
-        inverse = [e for e in g.edges if e.object == node and e.subject in g and e.name in vocab.INVERSE_RELATION
-                   and g.node(e.subject).cls != vocab.SUPPORT_CLASS]
+        inverse = [
+            e
+            for e in g.edges
+            if e.object == node
+            and e.subject in g
+            and e.name in vocab.INVERSE_RELATION
+            and g.node(e.subject).cls != vocab.SUPPORT_CLASS
+        ]
         if inverse:
             e = inverse[0]
             return f"moving {names(node)} {_PHRASES[vocab.INVERSE_RELATION[e.name]]} {names(e.subject)}"
@@ -758,7 +899,9 @@ class _Hulls:
         except ValueError:
             lo, hi = points.min(axis=0), points.max(axis=0)
             hi = np.maximum(hi, lo + 2e-3)
-            corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+            corners = np.array(
+                [[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])]
+            )
             return ConvexHull(corners)
 
     def of_goal(self, node: int, points: np.ndarray) -> Any:
@@ -776,9 +919,18 @@ class _Hulls:
         return self.current[node]
 
 
-def _goal_verdict(node: int, Q: np.ndarray, others: Mapping[int, np.ndarray], movable: set[int],
-                  config: ExecutionConfig, hulls: _Hulls, names: _Names, *, ignore_static_occupancy: bool = True,
-                  own_kind: str = "goal") -> Verdict:
+def _goal_verdict(
+    node: int,
+    Q: np.ndarray,
+    others: Mapping[int, np.ndarray],
+    movable: set[int],
+    config: ExecutionConfig,
+    hulls: _Hulls,
+    names: _Names,
+    *,
+    ignore_static_occupancy: bool = True,
+    own_kind: str = "goal",
+) -> Verdict:
     """Occupancy (projected nearest distance < sigma) and collision (hull vs hull) of cloud Q."""
     from sgbot.native.occupancy import nearest_distances
 
@@ -817,11 +969,19 @@ def _goal_verdict(node: int, Q: np.ndarray, others: Mapping[int, np.ndarray], mo
 def _footprint_polygon(points: np.ndarray, buffer: float) -> Any:
     from shapely.geometry import MultiPoint
 
-    return MultiPoint([tuple(p) for p in np.unique(np.round(points[:, :2], 4), axis=0)]).convex_hull.buffer(buffer)
+    return MultiPoint([tuple(p) for p in np.unique(np.round(points[:, :2], 4), axis=0)]).convex_hull.buffer(
+        buffer
+    )
 
 
-def _temporary_spot(node: int, P: np.ndarray, others: Mapping[int, np.ndarray], avoid_goals: Sequence[np.ndarray],
-                    table: TableSpec, config: ExecutionConfig) -> tuple[float, float] | None:
+def _temporary_spot(
+    node: int,
+    P: np.ndarray,
+    others: Mapping[int, np.ndarray],
+    avoid_goals: Sequence[np.ndarray],
+    table: TableSpec,
+    config: ExecutionConfig,
+) -> tuple[float, float] | None:
     """A translation (dx, dy) that puts cloud P on a free part of the table: its footprint (plus
     the clearance) inside the top and clear of every other object and of the goals to avoid.
     Grid candidates are tried nearest first."""
@@ -853,10 +1013,19 @@ def _temporary_spot(node: int, P: np.ndarray, others: Mapping[int, np.ndarray], 
     return None
 
 
-def decide(observation: Observation, goal: GoalScene, matches: Mapping[int, Any], status: Mapping[int, ObjectStatus],
-           config: ExecutionConfig, *, parking: ParkingArea, used_slots: set[int], hulls: Any = None,
-           clouds: Mapping[int, np.ndarray] | None = None,
-           learned: Mapping[int, Iterable[int]] | None = None) -> Decision:
+def decide(
+    observation: Observation,
+    goal: GoalScene,
+    matches: Mapping[int, Any],
+    status: Mapping[int, ObjectStatus],
+    config: ExecutionConfig,
+    *,
+    parking: ParkingArea,
+    used_slots: set[int],
+    hulls: Any = None,
+    clouds: Mapping[int, np.ndarray] | None = None,
+    learned: Mapping[int, Iterable[int]] | None = None,
+) -> Decision:
     """Choose the next move from the current observation (module docstring, step 4).
 
     Args:
@@ -926,8 +1095,15 @@ def decide(observation: Observation, goal: GoalScene, matches: Mapping[int, Any]
             dz = parking.z - table.height
             T = _translation(x - c[0], y - c[1], dz)
             what = "an obstacle" if s.cls == vocab.OBSTACLE_CLASS else "not in the goal"
-            return Decision("park", n, T, Verdict(n, True), skipped,
-                            f"taking {names(n)} off the table ({what}) to parking spot {slot + 1}", slot)
+            return Decision(
+                "park",
+                n,
+                T,
+                Verdict(n, True),
+                skipped,
+                f"taking {names(n)} off the table ({what}) to parking spot {slot + 1}",
+                slot,
+            )
         if n not in matches:
             skipped.append(Verdict(n, False, reason=f"{names(n)} could not be matched"))
             continue
@@ -937,12 +1113,19 @@ def decide(observation: Observation, goal: GoalScene, matches: Mapping[int, Any]
         if extra:
             blocked = v.blocked_by + tuple(b for b in extra if b in movable)
             collides = v.collides_with + tuple(b for b in extra if b not in movable)
-            reason = (v.reason + " and " if v.reason else f"{names.possessive(n)} goal ") + \
-                f"overlaps {names.join(extra)} (found by the executor)"
+            reason = (
+                v.reason + " and " if v.reason else f"{names.possessive(n)} goal "
+            ) + f"overlaps {names.join(extra)} (found by the executor)"
             v = Verdict(n, False, blocked, v.touching, collides, v.min_distance, reason)
         if v.free:
-            return Decision("move", n, np.asarray(matches[n].T, dtype=np.float64), v, skipped,
-                            _move_sentence(n, goal, names))
+            return Decision(
+                "move",
+                n,
+                np.asarray(matches[n].T, dtype=np.float64),
+                v,
+                skipped,
+                _move_sentence(n, goal, names),
+            )
         skipped.append(v)
 
     # Nothing can move. A blocker that could itself move breaks the deadlock with a temporary move.
@@ -950,9 +1133,13 @@ def decide(observation: Observation, goal: GoalScene, matches: Mapping[int, Any]
     for v in skipped:
         for b in v.blocked_by + tuple(c for c in v.collides_with if c in movable):
             blocks.setdefault(v.node, set()).add(b)
-    blockers = sorted({b for bs in blocks.values() for b in bs},
-                      key=lambda b: (0 if any(b in blocks.get(a, ()) and a in blocks.get(b, ()) for a in blocks) else 1,
-                                     priority(b)))
+    blockers = sorted(
+        {b for bs in blocks.values() for b in bs},
+        key=lambda b: (
+            0 if any(b in blocks.get(a, ()) and a in blocks.get(b, ()) for a in blocks) else 1,
+            priority(b),
+        ),
+    )
     for b in blockers:
         sb = status[b]
         if sb.temporary >= config.max_temporary or b not in cur:
@@ -961,48 +1148,78 @@ def decide(observation: Observation, goal: GoalScene, matches: Mapping[int, Any]
         pending_goals = [goal.objects[a].points for a in pending if a in goal.objects and a != b]
         spot = _temporary_spot(b, cur[b], others, pending_goals, table, config)
         if spot is None:
-            spot = _temporary_spot(b, cur[b], others, [goal.objects[a].points for a in victims], table, config)
+            spot = _temporary_spot(
+                b, cur[b], others, [goal.objects[a].points for a in victims], table, config
+            )
         why = f"it stands on {' and '.join(names.possessive(a) + ' goal' for a in victims)}"
         if spot is not None:
-            return Decision("temporary", b, _translation(spot[0], spot[1]), Verdict(b, True), skipped,
-                            f"moving {names(b)} out of the way to a free spot: {why}")
+            return Decision(
+                "temporary",
+                b,
+                _translation(spot[0], spot[1]),
+                Verdict(b, True),
+                skipped,
+                f"moving {names(b)} out of the way to a free spot: {why}",
+            )
         slot = next((k for k in range(parking.slots) if k not in used_slots), None)
         if slot is not None:
             c = cur[b].mean(axis=0)
             x, y = parking.slot(slot)
-            return Decision("temporary", b, _translation(x - c[0], y - c[1], parking.z - table.height),
-                            Verdict(b, True), skipped,
-                            f"moving {names(b)} off the table for now (parking spot {slot + 1}): {why}", slot)
+            return Decision(
+                "temporary",
+                b,
+                _translation(x - c[0], y - c[1], parking.z - table.height),
+                Verdict(b, True),
+                skipped,
+                f"moving {names(b)} off the table for now (parking spot {slot + 1}): {why}",
+                slot,
+            )
     return Decision("stuck", skipped=skipped, sentence="no move is possible")
 
 
 # ----------------------------------------------------------------------------- the loop
 
+
 def _validate(observation: Observation, goal: GoalScene, config: ExecutionConfig) -> None:
     if not isinstance(goal, GoalScene):
         raise ValueError(f"goal: expected a GoalScene, got {type(goal).__name__}")
     if not observation.objects:
-        raise ValueError("observation: no objects were observed on the table; there is nothing to rearrange "
-                         "(check the cameras and the segmenter)")
+        raise ValueError(
+            "observation: no objects were observed on the table; there is nothing to rearrange "
+            "(check the cameras and the segmenter)"
+        )
     removed = set(goal.removed)
     if config.unknown == "error":
         unknown = [n for n in observation.objects if n not in goal.objects and n not in removed]
         if unknown:
             desc = ", ".join(f"{observation.objects[n].cls} (node {n})" for n in unknown)
-            raise ValueError(f"goal: observed object(s) {desc} have no goal in the goal scene and are not listed as "
-                             f"removed; add them to the goal graph, list them in GoalScene.removed, or pass "
-                             f"ExecutionConfig(unknown='park')")
+            raise ValueError(
+                f"goal: observed object(s) {desc} have no goal in the goal scene and are not listed as "
+                f"removed; add them to the goal graph, list them in GoalScene.removed, or pass "
+                f"ExecutionConfig(unknown='park')"
+            )
     t = observation.table
     for n, g in goal.objects.items():
         b = g.box
-        if not (t.xmin <= b[3] <= t.xmax and t.ymin <= b[4] <= t.ymax) or abs((b[5] - b[2] / 2) - t.height) > 0.1:
-            raise ValueError(f"goal: the goal of {g.cls} (node {n}) at x={b[3]:.3f}, y={b[4]:.3f}, bottom "
-                             f"z={b[5] - b[2] / 2:.3f} m is not on the table top (x in [{t.xmin:.2f}, {t.xmax:.2f}], "
-                             f"y in [{t.ymin:.2f}, {t.ymax:.2f}], z {t.height:.2f}); it is unreachable")
+        if (
+            not (t.xmin <= b[3] <= t.xmax and t.ymin <= b[4] <= t.ymax)
+            or abs((b[5] - b[2] / 2) - t.height) > 0.1
+        ):
+            raise ValueError(
+                f"goal: the goal of {g.cls} (node {n}) at x={b[3]:.3f}, y={b[4]:.3f}, bottom "
+                f"z={b[5] - b[2] / 2:.3f} m is not on the table top (x in [{t.xmin:.2f}, {t.xmax:.2f}], "
+                f"y in [{t.ymin:.2f}, {t.ymax:.2f}], z {t.height:.2f}); it is unreachable"
+            )
 
 
-def _complete(clouds: Mapping[int, np.ndarray], matches: Mapping[int, Any], status: Mapping[int, ObjectStatus],
-              goal: GoalScene, config: ExecutionConfig, cache: dict[int, np.ndarray]) -> dict[int, np.ndarray]:
+def _complete(
+    clouds: Mapping[int, np.ndarray],
+    matches: Mapping[int, Any],
+    status: Mapping[int, ObjectStatus],
+    goal: GoalScene,
+    config: ExecutionConfig,
+    cache: dict[int, np.ndarray],
+) -> dict[int, np.ndarray]:
     """Each object's observed cloud plus its goal cloud brought back to where it stands now
     (``T^-1`` of its match; the goal cloud itself once it is placed): a partial view misses the
     object's far side, which would let a goal overlap it unnoticed. Objects without a trusted
@@ -1018,7 +1235,10 @@ def _complete(clouds: Mapping[int, np.ndarray], matches: Mapping[int, Any], stat
             Q = cache[n]
             if s.state == "placed":
                 extra = Q
-            elif n in matches and math.acos(max(-1.0, min(1.0, float(matches[n].T[2, 2])))) <= config.upright_max_tilt:
+            elif (
+                n in matches
+                and math.acos(max(-1.0, min(1.0, float(matches[n].T[2, 2])))) <= config.upright_max_tilt
+            ):
                 Ti = np.linalg.inv(np.asarray(matches[n].T))
                 extra = Q @ Ti[:3, :3].T + Ti[:3, 3]
         out[n] = P if extra is None else np.vstack([P, extra])
@@ -1031,8 +1251,13 @@ def _anchor_of(goal: GoalScene, observation: Observation) -> int | None:
     sizes = {n: o.box[:3] for n, o in observation.objects.items() if n in goal.objects}
     if goal.graph is not None:
         try:
-            graph = goal.graph.subgraph([n for n in goal.graph.node_ids if n in sizes or
-                                         goal.graph.node(n).cls == vocab.SUPPORT_CLASS])
+            graph = goal.graph.subgraph(
+                [
+                    n
+                    for n in goal.graph.node_ids
+                    if n in sizes or goal.graph.node(n).cls == vocab.SUPPORT_CLASS
+                ]
+            )
             a = choose_anchor(graph, sizes)
             if a is not None:
                 return int(a)
@@ -1046,8 +1271,15 @@ def _anchor_of(goal: GoalScene, observation: Observation) -> int | None:
     return sorted(sizes, key=lambda n: (-float(sizes[n][0] * sizes[n][1]), n))[0]
 
 
-def rearrange(world: Any, goal: GoalScene, *, executor: Any = "oracle", config: ExecutionConfig = ExecutionConfig(),
-              observation: Observation | None = None, image_camera: Any = None) -> ExecutionResult:
+def rearrange(
+    world: Any,
+    goal: GoalScene,
+    *,
+    executor: Any = "oracle",
+    config: ExecutionConfig = ExecutionConfig(),
+    observation: Observation | None = None,
+    image_camera: Any = None,
+) -> ExecutionResult:
     """Run the closed loop (module docstring) until every object is placed or no move is possible.
 
     Args:
@@ -1120,16 +1352,25 @@ def rearrange(world: Any, goal: GoalScene, *, executor: Any = "oracle", config: 
         clouds = {n: memory[n] for n in status if n in memory}
         # placed objects that were pushed away (by a falling neighbour, by the robot) go back to pending
         for n, s_ in status.items():
-            if (s_.state == "placed" and s_.role == "goal" and n in observation.objects
-                    and config.displaced_tolerance > 0):
+            if (
+                s_.state == "placed"
+                and s_.role == "goal"
+                and n in observation.objects
+                and config.displaced_tolerance > 0
+            ):
                 d = _mean_distance(observation.objects[n].points, goal.objects[n].points, trees)
                 if d > s_.fit + config.displaced_tolerance:
                     s_.state = "pending"
                     log.append(f"{names(n)} was pushed away from its goal; it will be moved again")
         t0 = time.perf_counter()
         todo = [n for n, s in status.items() if s.state == "pending" and s.role == "goal" and n in clouds]
-        matches = match_objects(observation, goal, config, nodes=todo,
-                                points={n: clouds[n] for n in todo if n not in observation.objects})
+        matches = match_objects(
+            observation,
+            goal,
+            config,
+            nodes=todo,
+            points={n: clouds[n] for n in todo if n not in observation.objects},
+        )
         t_match = time.perf_counter() - t0
         totals["match"] += t_match
         # -- who is in place?
@@ -1151,7 +1392,9 @@ def rearrange(world: Any, goal: GoalScene, *, executor: Any = "oracle", config: 
                 if last == "move":
                     pass  # the move's own sentence says it
                 elif s.anchor:
-                    log.append(f"{names(n)} stays where it is (the anchor; its goal is {moved * 100:.1f} cm away)")
+                    log.append(
+                        f"{names(n)} stays where it is (the anchor; its goal is {moved * 100:.1f} cm away)"
+                    )
                 else:
                     log.append(f"{names(n)} is already at its goal")
             elif last == "move":
@@ -1159,14 +1402,30 @@ def rearrange(world: Any, goal: GoalScene, *, executor: Any = "oracle", config: 
                 if s.attempts >= config.max_attempts:
                     s.state = "failed"
                     s.note = f"not at its goal after {s.attempts} move(s) ({moved * 100:.1f} cm off)"
-                    log.append(f"{names(n)} did not reach its goal ({moved * 100:.1f} cm off); giving up on it")
+                    log.append(
+                        f"{names(n)} did not reach its goal ({moved * 100:.1f} cm off); giving up on it"
+                    )
                 else:
-                    log.append(f"{names(n)} did not reach its goal ({moved * 100:.1f} cm off); it will be retried")
+                    log.append(
+                        f"{names(n)} did not reach its goal ({moved * 100:.1f} cm off); it will be retried"
+                    )
         if steps and steps[-1].node in pending_after:
             pending_after.pop(steps[-1].node, None)
-        shapes = _complete(clouds, matches, status, goal, config, sampled) if config.complete_shapes else clouds
-        decision = decide(observation, goal, matches, status, config, parking=parking, used_slots=used_slots,
-                          hulls=hulls, clouds=shapes, learned=learned)
+        shapes = (
+            _complete(clouds, matches, status, goal, config, sampled) if config.complete_shapes else clouds
+        )
+        decision = decide(
+            observation,
+            goal,
+            matches,
+            status,
+            config,
+            parking=parking,
+            used_slots=used_slots,
+            hulls=hulls,
+            clouds=shapes,
+            learned=learned,
+        )
         t_decide = time.perf_counter() - t0
         totals["decide"] += t_decide
         notes = []
@@ -1177,10 +1436,15 @@ def rearrange(world: Any, goal: GoalScene, *, executor: Any = "oracle", config: 
         if decision.kind in ("done", "stuck"):
             log.extend(notes)
             if decision.kind == "done":
-                reason = "every object is placed" if not any(s.state == "failed" for s in status.values()) else \
-                    "no object is left to move (some failed)"
+                reason = (
+                    "every object is placed"
+                    if not any(s.state == "failed" for s in status.values())
+                    else "no object is left to move (some failed)"
+                )
             else:
-                blocked = {v.node: tuple(dict.fromkeys(v.blocked_by + v.collides_with)) for v in decision.skipped}
+                blocked = {
+                    v.node: tuple(dict.fromkeys(v.blocked_by + v.collides_with)) for v in decision.skipped
+                }
                 lines = [v.reason for v in decision.skipped if v.reason]
                 reason = "no move is possible: " + "; ".join(lines) if lines else "no move is possible"
             break
@@ -1193,19 +1457,29 @@ def rearrange(world: Any, goal: GoalScene, *, executor: Any = "oracle", config: 
         node = int(decision.node)  # type: ignore[arg-type]
         s = status[node]
         t0 = time.perf_counter()
-        outcome = ex.move(world, node, decision.T_delta, kind=decision.kind,
-                          observation=observation.objects.get(node), points=clouds.get(node))
+        outcome = ex.move(
+            world,
+            node,
+            decision.T_delta,
+            kind=decision.kind,
+            observation=observation.objects.get(node),
+            points=clouds.get(node),
+        )
         t_exec = time.perf_counter() - t0
         totals["execute"] += t_exec
         moves += 1
         refused = bool(getattr(outcome, "blocked_by", ()))
         if refused:
             learned.setdefault(node, set()).update(int(b) for b in outcome.blocked_by)
-            log.append(f"{names(node)} cannot go to its goal yet: it would overlap "
-                       f"{names.join(sorted(outcome.blocked_by))}")
+            log.append(
+                f"{names(node)} cannot go to its goal yet: it would overlap "
+                f"{names.join(sorted(outcome.blocked_by))}"
+            )
         else:
-            log.append(decision.sentence + ("" if outcome.success else
-                                            f" — the {ex.name} executor failed: {outcome.message}"))
+            log.append(
+                decision.sentence
+                + ("" if outcome.success else f" — the {ex.name} executor failed: {outcome.message}")
+            )
             for a in list(learned):  # whatever blocked others here has moved now
                 learned[a].discard(node)
                 if not learned[a]:
@@ -1257,16 +1531,37 @@ def rearrange(world: Any, goal: GoalScene, *, executor: Any = "oracle", config: 
             t_img = time.perf_counter() - t0
             totals["image"] += t_img
         m = matches.get(node)
-        steps.append(StepRecord(
-            index=len(steps), node=node, cls=s.cls, action=decision.kind, T_delta=np.asarray(decision.T_delta),
-            target=outcome.target, final=outcome.final, match={} if m is None else _match_summary(m),
-            verdict=decision.verdict, skipped=list(decision.skipped), sentence=sentence, notes=notes,
-            success=bool(outcome.success), error=(float(outcome.position_error), float(outcome.rotation_error)),
-            placed=None, seconds={"match": t_match, "decide": t_decide, "execute": t_exec, "observe": t_obs,
-                                  "image": t_img}, image=image,
-            refused_by=tuple(int(b) for b in getattr(outcome, "blocked_by", ()))))
+        steps.append(
+            StepRecord(
+                index=len(steps),
+                node=node,
+                cls=s.cls,
+                action=decision.kind,
+                T_delta=np.asarray(decision.T_delta),
+                target=outcome.target,
+                final=outcome.final,
+                match={} if m is None else _match_summary(m),
+                verdict=decision.verdict,
+                skipped=list(decision.skipped),
+                sentence=sentence,
+                notes=notes,
+                success=bool(outcome.success),
+                error=(float(outcome.position_error), float(outcome.rotation_error)),
+                placed=None,
+                seconds={
+                    "match": t_match,
+                    "decide": t_decide,
+                    "execute": t_exec,
+                    "observe": t_obs,
+                    "image": t_img,
+                },
+                image=image,
+                refused_by=tuple(int(b) for b in getattr(outcome, "blocked_by", ())),
+            )
+        )
     complete = all(s.state in ("placed", "parked", "ignored") for s in status.values())
     log.append(("done: " if complete else "stopped: ") + reason)
     totals["total"] = time.perf_counter() - t_start
-    return ExecutionResult(steps, status, complete, reason, blocked, log, first_matches, moves, totals, observation)
-
+    return ExecutionResult(
+        steps, status, complete, reason, blocked, log, first_matches, moves, totals, observation
+    )

@@ -71,9 +71,7 @@ class Node:
         object.__setattr__(self, "id", _check_id(self.id, "Node.id"))
         cls = vocab.normalise_class(self.cls, argument=f"Node({self.id}).cls")
         if cls == vocab.SCENE_CLASS:
-            raise ValueError(
-                f"Node({self.id}).cls: '_scene_' is the implicit root and cannot be a node"
-            )
+            raise ValueError(f"Node({self.id}).cls: '_scene_' is the implicit root and cannot be a node")
         object.__setattr__(self, "cls", cls)
         if not isinstance(self.attributes, Mapping):
             raise ValueError(f"Node({self.id}).attributes: expected a mapping, got {self.attributes!r}")
@@ -111,9 +109,7 @@ class Edge:
     def __post_init__(self) -> None:
         object.__setattr__(self, "subject", _check_id(self.subject, "Edge.subject"))
         object.__setattr__(self, "object", _check_id(self.object, "Edge.object"))
-        object.__setattr__(
-            self, "relation", vocab.relation_id(self.relation, argument="Edge.relation")
-        )
+        object.__setattr__(self, "relation", vocab.relation_id(self.relation, argument="Edge.relation"))
 
     @property
     def name(self) -> str:
@@ -174,9 +170,7 @@ def _coerce_node(item: Any, index: int) -> Node:
         return Node(item.get("id"), cls, item.get("attributes", {}))  # type: ignore[arg-type]
     if isinstance(item, Sequence) and not isinstance(item, str) and len(item) in (2, 3):
         return Node(*item)
-    raise ValueError(
-        f"nodes[{index}]: expected a Node, (id, class[, attributes]) or a mapping, got {item!r}"
-    )
+    raise ValueError(f"nodes[{index}]: expected a Node, (id, class[, attributes]) or a mapping, got {item!r}")
 
 
 def _coerce_edge(item: Any, index: int) -> Edge:
@@ -244,9 +238,7 @@ class SceneGraph:
                 issues.append(Issue(kind, f"nodes[{i}]: {exc}"))
                 continue
             if node.id in self._nodes:
-                issues.append(
-                    Issue("duplicate_node", f"node id {node.id} appears twice", nodes=(node.id,))
-                )
+                issues.append(Issue("duplicate_node", f"node id {node.id} appears twice", nodes=(node.id,)))
                 continue
             self._nodes[node.id] = node
         for i, item in enumerate(edges):
@@ -299,9 +291,7 @@ class SceneGraph:
         try:
             return self._nodes[node_id]
         except (KeyError, TypeError):
-            raise ValueError(
-                f"node_id: no node {node_id!r} in the graph (ids: {self.node_ids})"
-            ) from None
+            raise ValueError(f"node_id: no node {node_id!r} in the graph (ids: {self.node_ids})") from None
 
     def has_edge(self, subject: int, relation: str | int, obj: int) -> bool:
         return Edge(subject, relation, obj) in self._edge_set
@@ -315,8 +305,7 @@ class SceneGraph:
         return [
             e
             for e in self._edges
-            if (e.subject, e.object) == (a, b)
-            or (both_directions and (e.subject, e.object) == (b, a))
+            if (e.subject, e.object) == (a, b) or (both_directions and (e.subject, e.object) == (b, a))
         ]
 
     def nodes_of_class(self, cls: str) -> list[int]:
@@ -421,9 +410,7 @@ class SceneGraph:
         if edge not in self._edge_set:
             between = self.edges_between(subject, obj, both_directions=False)
             have = ", ".join(f"'{self.describe_edge(e)}'" for e in between) or "none"
-            raise ValueError(
-                f"edge: '{edge}' is not in the graph (edges from {subject} to {obj}: {have})"
-            )
+            raise ValueError(f"edge: '{edge}' is not in the graph (edges from {subject} to {obj}: {have})")
         self._edge_set.discard(edge)
         self._edges.remove(edge)
         return edge
@@ -473,10 +460,7 @@ class SceneGraph:
         return self.classes == other.classes and set(self._edges) == set(other._edges)
 
     def __repr__(self) -> str:
-        return (
-            f"SceneGraph(scene_id={self.scene_id!r}, nodes={len(self._nodes)}, "
-            f"edges={len(self._edges)})"
-        )
+        return f"SceneGraph(scene_id={self.scene_id!r}, nodes={len(self._nodes)}, edges={len(self._edges)})"
 
     # ------------------------------------------------------------------ conversions
     def to_dict(self) -> dict[str, Any]:
@@ -635,5 +619,3 @@ def _to_numpy(x: Any) -> Any:
     if hasattr(x, "detach") and hasattr(x, "cpu"):
         return x.detach().cpu().numpy()
     return x
-
-

@@ -68,16 +68,30 @@ def _spatial_positions(graph: SceneGraph) -> dict[int, np.ndarray]:
     side = max(1.0, 0.45 * math.sqrt(max(len(objs), 1)))
     table = TableSpec(length=side * 1.4, width=side, margin=0.01)
     sizes = {i: (0.2, 0.12, 0.05) for i in objs}
-    lay = solve_layout(sub, sizes, table, 0, anchor=None, gap=(0.2, 0.2), yaw_jitter=0.0,
-                       align_jitter=0.0, restarts=2, max_iter=150)
+    lay = solve_layout(
+        sub,
+        sizes,
+        table,
+        0,
+        anchor=None,
+        gap=(0.2, 0.2),
+        yaw_jitter=0.0,
+        align_jitter=0.0,
+        restarts=2,
+        max_iter=150,
+    )
     return {i: np.array([lay.poses[i].x, lay.poses[i].y]) for i in objs}
 
 
 def _circle_positions(graph: SceneGraph) -> dict[int, np.ndarray]:
     objs = [n.id for n in graph.nodes if n.cls != vocab.SUPPORT_CLASS]
     k = max(len(objs), 1)
-    return {i: np.array([math.cos(math.pi / 2 - 2 * math.pi * j / k), math.sin(math.pi / 2 - 2 * math.pi * j / k)])
-            for j, i in enumerate(objs)}
+    return {
+        i: np.array(
+            [math.cos(math.pi / 2 - 2 * math.pi * j / k), math.sin(math.pi / 2 - 2 * math.pi * j / k)]
+        )
+        for j, i in enumerate(objs)
+    }
 
 
 def draw_graph(
@@ -123,9 +137,13 @@ def draw_graph(
     captions: dict[int, list[tuple[str, str]]] = {}
     for e in graph.edges:
         if e.object in tables:
-            captions.setdefault(e.subject, []).append((f"{e.name} {graph.node(e.object).cls.replace('_', ' ')}"
-                                                       + (f" (id {e.object})" if len(tables) > 1 else ""),
-                                                       RELATION_COLOURS[e.name]))
+            captions.setdefault(e.subject, []).append(
+                (
+                    f"{e.name} {graph.node(e.object).cls.replace('_', ' ')}"
+                    + (f" (id {e.object})" if len(tables) > 1 else ""),
+                    RELATION_COLOURS[e.name],
+                )
+            )
             used.add(e.name)
     for nd in graph.nodes:
         if nd.id in tables:
@@ -134,13 +152,31 @@ def draw_graph(
         colour = vocab.CLASS_COLOURS[nd.cls]
         same = graph.nodes_of_class(nd.cls)
         name = nd.cls if len(same) == 1 else f"{nd.cls}#{same.index(nd.id) + 1}"
-        t = ax.text(p[0], p[1], f"{name}\nid {nd.id}", ha="center", va="center", fontsize=10,
-                    color=_text_colour(colour), fontweight="bold", zorder=4,
-                    bbox=dict(boxstyle="round,pad=0.45", fc=colour, ec="#333333", lw=1.2))
+        t = ax.text(
+            p[0],
+            p[1],
+            f"{name}\nid {nd.id}",
+            ha="center",
+            va="center",
+            fontsize=10,
+            color=_text_colour(colour),
+            fontweight="bold",
+            zorder=4,
+            bbox=dict(boxstyle="round,pad=0.45", fc=colour, ec="#333333", lw=1.2),
+        )
         patches[nd.id] = t.get_bbox_patch()
         for j, (cap, col) in enumerate(captions.get(nd.id, [])):
-            ax.text(p[0], p[1] - 0.115 - 0.05 * j, cap, ha="center", va="top", fontsize=7.5, color=col,
-                    zorder=4, style="italic")
+            ax.text(
+                p[0],
+                p[1] - 0.115 - 0.05 * j,
+                cap,
+                ha="center",
+                va="top",
+                fontsize=7.5,
+                color=col,
+                zorder=4,
+                style="italic",
+            )
     fig.canvas.draw()  # size the label patches so that arrows clip at their borders
 
     pair_count: dict[frozenset[int], int] = {}
@@ -149,8 +185,14 @@ def draw_graph(
         if e.object in tables or e.subject in tables:
             if e.subject in tables:  # invalid, but drawn: nothing is hidden
                 used.add(e.name)
-                ax.text(pos[e.object][0], pos[e.object][1] + 0.12, f"invalid: table {e.name} this", fontsize=7,
-                        color="red", ha="center")
+                ax.text(
+                    pos[e.object][0],
+                    pos[e.object][1] + 0.12,
+                    f"invalid: table {e.name} this",
+                    fontsize=7,
+                    color="red",
+                    ha="center",
+                )
             continue
         key = frozenset((e.subject, e.object))
         k = pair_count.get(key, 0)
@@ -159,40 +201,92 @@ def draw_graph(
         rad = 0.15 + 0.2 * k
         colour = RELATION_COLOURS[e.name]
         used.add(e.name)
-        ax.add_patch(FancyArrowPatch(
-            tuple(a), tuple(b), connectionstyle=f"arc3,rad={rad}", arrowstyle="-|>", mutation_scale=15,
-            patchA=patches.get(e.subject), patchB=patches.get(e.object), shrinkA=2, shrinkB=2,
-            color=colour, lw=1.5, zorder=1, linestyle="--" if e.relation == vocab.NONE_RELATION else "-",
-        ))
+        ax.add_patch(
+            FancyArrowPatch(
+                tuple(a),
+                tuple(b),
+                connectionstyle=f"arc3,rad={rad}",
+                arrowstyle="-|>",
+                mutation_scale=15,
+                patchA=patches.get(e.subject),
+                patchB=patches.get(e.object),
+                shrinkA=2,
+                shrinkB=2,
+                color=colour,
+                lw=1.5,
+                zorder=1,
+                linestyle="--" if e.relation == vocab.NONE_RELATION else "-",
+            )
+        )
         d = b - a
         # a point on the curve (quadratic Bezier with control point mid + rad * normal)
         t = 0.5
         ctrl = (a + b) / 2 + np.array([d[1], -d[0]]) * rad
-        lab = (1 - t) ** 2 * a + 2 * (1 - t) * t * ctrl + t ** 2 * b
+        lab = (1 - t) ** 2 * a + 2 * (1 - t) * t * ctrl + t**2 * b
         labels.append([lab, e.name, colour, a, ctrl, b])
     _spread_labels(labels, [pos[i] for i in patches])
     for lab, text, colour, *_ in labels:
-        ax.text(lab[0], lab[1], text, fontsize=8, color=colour, ha="center", va="center", zorder=3,
-                bbox=dict(boxstyle="round,pad=0.15", fc="white", ec=colour, lw=0.6, alpha=0.92))
+        ax.text(
+            lab[0],
+            lab[1],
+            text,
+            fontsize=8,
+            color=colour,
+            ha="center",
+            va="center",
+            zorder=3,
+            bbox=dict(boxstyle="round,pad=0.15", fc="white", ec=colour, lw=0.6, alpha=0.92),
+        )
     for j, tid in enumerate(tables):
         yb = y0 - 0.12 - 0.14 * j
         n_on = sum(1 for e in graph.edges if e.object == tid)
-        ax.add_patch(FancyBboxPatch((x0 + 0.1, yb - 0.04), x1 - x0 - 0.2, 0.08, boxstyle="round,pad=0.01",
-                                    fc=vocab.CLASS_COLOURS[vocab.SUPPORT_CLASS], ec="#333333", lw=1.0, zorder=2))
-        ax.text((x0 + x1) / 2, yb, f"support table (id {tid}): {n_on} object(s) rest on it", ha="center",
-                va="center", fontsize=9, zorder=3)
+        ax.add_patch(
+            FancyBboxPatch(
+                (x0 + 0.1, yb - 0.04),
+                x1 - x0 - 0.2,
+                0.08,
+                boxstyle="round,pad=0.01",
+                fc=vocab.CLASS_COLOURS[vocab.SUPPORT_CLASS],
+                ec="#333333",
+                lw=1.0,
+                zorder=2,
+            )
+        )
+        ax.text(
+            (x0 + x1) / 2,
+            yb,
+            f"support table (id {tid}): {n_on} object(s) rest on it",
+            ha="center",
+            va="center",
+            fontsize=9,
+            zorder=3,
+        )
     ax.set_xlim(x0, x1)
     ax.set_ylim(y0 - 0.2 - 0.14 * max(len(tables) - 1, 0) if tables else y0, y1)
     ax.set_aspect("equal")
-    handles = [Line2D([0], [0], color=RELATION_COLOURS[r_], lw=2, label=r_) for r_ in vocab.RELATIONS if r_ in used]
+    handles = [
+        Line2D([0], [0], color=RELATION_COLOURS[r_], lw=2, label=r_) for r_ in vocab.RELATIONS if r_ in used
+    ]
     if handles:
-        ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.0, 1.0), fontsize=9, title="relation",
-                  frameon=False)
+        ax.legend(
+            handles=handles,
+            loc="upper left",
+            bbox_to_anchor=(1.0, 1.0),
+            fontsize=9,
+            title="relation",
+            frameon=False,
+        )
     head = title or graph.scene_id or "scene graph"
     ax.set_title(f"{head}  ({len(graph)} nodes, {len(graph.edges)} edges)", fontsize=12)
     if layout == "spatial":
-        fig.text(0.5, 0.015, "seen from the viewer: left is left, behind is up, front is down",
-                 ha="center", fontsize=8, color="#555555")
+        fig.text(
+            0.5,
+            0.015,
+            "seen from the viewer: left is left, behind is up, front is down",
+            ha="center",
+            fontsize=8,
+            color="#555555",
+        )
     fig.tight_layout()
     if path is not None:
         _save(fig, path)
@@ -207,7 +301,7 @@ def _spread_labels(labels: list[list[Any]], nodes: list[np.ndarray], rounds: int
     ts = np.linspace(0.2, 0.8, 15)
     cands = []
     for _, _, _, a, c, b in labels:
-        cands.append(np.array([(1 - t) ** 2 * a + 2 * (1 - t) * t * c + t ** 2 * b for t in ts]))
+        cands.append(np.array([(1 - t) ** 2 * a + 2 * (1 - t) * t * c + t**2 * b for t in ts]))
     choice = [7] * len(labels)
     half = np.array([0.13, 0.045])  # label half-size in drawing units
     node_half = np.array([0.16, 0.1])
@@ -238,8 +332,14 @@ def _spread_labels(labels: list[list[Any]], nodes: list[np.ndarray], rounds: int
         labels[k][0] = cands[k][choice[k]]
 
 
-def draw_layout(layout: Any, graph: SceneGraph | None = None, path: str | os.PathLike[str] | None = None, *,
-                title: str | None = None, dpi: int = 120):
+def draw_layout(
+    layout: Any,
+    graph: SceneGraph | None = None,
+    path: str | os.PathLike[str] | None = None,
+    *,
+    title: str | None = None,
+    dpi: int = 120,
+):
     """Top-down drawing of a :class:`~sgbot.graph.solver.Layout` (table, footprints, and the
     graph's unsatisfied edges in red when ``graph`` is given).  Returns the Figure."""
     plt = _pyplot()
@@ -256,13 +356,22 @@ def draw_layout(layout: Any, graph: SceneGraph | None = None, path: str | os.Pat
         if cls == vocab.SUPPORT_CLASS:
             continue
         c, s = math.cos(b[6]), math.sin(b[6])
-        corners = np.array([[-b[0] / 2, -b[1] / 2], [b[0] / 2, -b[1] / 2], [b[0] / 2, b[1] / 2], [-b[0] / 2, b[1] / 2]])
+        corners = np.array(
+            [[-b[0] / 2, -b[1] / 2], [b[0] / 2, -b[1] / 2], [b[0] / 2, b[1] / 2], [-b[0] / 2, b[1] / 2]]
+        )
         world = corners @ np.array([[c, s], [-s, c]]) + b[3:5]
         colour = vocab.CLASS_COLOURS.get(cls, "#4d4d4d")
         ax.add_patch(Polygon(world, closed=True, fc=colour, ec="#333333", lw=1, alpha=0.9))
         label = graph.label(i) if graph is not None and i in graph else f"id {i}"
-        ax.text(b[3], b[4], label.replace("(id ", "\n("), ha="center", va="center", fontsize=7,
-                color=_text_colour(colour))
+        ax.text(
+            b[3],
+            b[4],
+            label.replace("(id ", "\n("),
+            ha="center",
+            va="center",
+            fontsize=7,
+            color=_text_colour(colour),
+        )
     if graph is not None:
         for u in layout.unsatisfied:
             e = u.edge

@@ -89,8 +89,25 @@ _register(_ANY, "any", "*", "all")
 
 _PHRASES_BY_LEN = sorted(RELATION_PHRASES, key=len, reverse=True)
 _ARTICLES = {"the", "a", "an"}
-_VERBS = {"is", "are", "goes", "go", "should", "be", "must", "placed", "put", "sits", "sit",
-          "stays", "stay", "lies_", "to", "being", "set"}
+_VERBS = {
+    "is",
+    "are",
+    "goes",
+    "go",
+    "should",
+    "be",
+    "must",
+    "placed",
+    "put",
+    "sits",
+    "sit",
+    "stays",
+    "stay",
+    "lies_",
+    "to",
+    "being",
+    "set",
+}
 
 
 def _tokens(text: str) -> list[str]:
@@ -160,7 +177,9 @@ def resolve_node(graph: SceneGraph, ref: str | int, *, argument: str = "node") -
         if nid not in graph:
             raise ValueError(f"{argument}: {ref!r}: no node with id {nid} (ids: {graph.node_ids})")
         if graph.node(nid).cls not in classes_for(m.group(1)):
-            raise ValueError(f"{argument}: {ref!r}: node {nid} is a {graph.node(nid).cls}, not a {m.group(1)}")
+            raise ValueError(
+                f"{argument}: {ref!r}: node {nid} is a {graph.node(nid).cls}, not a {m.group(1)}"
+            )
         return nid
     cls = classes_for(key)
     if not cls:
@@ -170,7 +189,9 @@ def resolve_node(graph: SceneGraph, ref: str | int, *, argument: str = "node") -
         )
     ids = candidates(key)
     if not ids:
-        raise ValueError(f"{argument}: the graph has no {key} (nodes: {', '.join(graph.label(i) for i in graph.node_ids) or 'none'})")
+        raise ValueError(
+            f"{argument}: the graph has no {key} (nodes: {', '.join(graph.label(i) for i in graph.node_ids) or 'none'})"
+        )
     if len(ids) > 1:
         opts = ", ".join(f"{graph.node(i).cls}#{k + 1} (id {i})" for k, i in enumerate(ids))
         raise ValueError(f"{argument}: {ref!r} is ambiguous; say which one: {opts}")
@@ -247,7 +268,9 @@ def conflicting_edges(graph: SceneGraph, edge: Edge) -> list[Edge]:
     return out
 
 
-def set_relation(graph: SceneGraph, subject: int, relation: str | int, obj: int) -> tuple[Edge | None, list[Edge]]:
+def set_relation(
+    graph: SceneGraph, subject: int, relation: str | int, obj: int
+) -> tuple[Edge | None, list[Edge]]:
     """Make ``subject REL obj`` hold in place: remove the contradicting edges of the pair and
     add the edge unless present.  Returns ``(added edge or None, removed edges)``."""
     edge = Edge(subject, relation, obj)
@@ -315,8 +338,9 @@ def _remove_node_logged(g: SceneGraph, nid: int, log: list[str]) -> None:
     label = g.label(nid)
     texts = [g.describe_edge(e) for e in g.edges_of(nid)]
     g.remove_node(nid)
-    log.append(f"removed node {label}" + (
-        f" and its edges: {'; '.join(repr(t) for t in texts)}" if texts else ""))
+    log.append(
+        f"removed node {label}" + (f" and its edges: {'; '.join(repr(t) for t in texts)}" if texts else "")
+    )
 
 
 def _apply_one(g: SceneGraph, op: EditOp, log: list[str]) -> None:
@@ -393,7 +417,9 @@ def _patch_edge(op: Mapping[str, Any], kind: str, loc: str) -> EditOp:
     if isinstance(e, list) and len(e) == 3:
         return EditOp(kind, subject=e[0], relation=e[1], object=e[2])
     if isinstance(e, list) and len(e) == 4:  # the authors' [s, o, rel id, name] row
-        if vocab.relation_id(e[2], argument=f"{loc}.edge[2]") != vocab.relation_id(e[3], argument=f"{loc}.edge[3]"):
+        if vocab.relation_id(e[2], argument=f"{loc}.edge[2]") != vocab.relation_id(
+            e[3], argument=f"{loc}.edge[3]"
+        ):
             raise ValueError(f"{loc}.edge: relation id {e[2]!r} disagrees with name {e[3]!r}")
         return EditOp(kind, subject=e[0], relation=e[2], object=e[1])
     if isinstance(e, Mapping) and set(e) == {"subject", "relation", "object"}:
@@ -408,14 +434,17 @@ def parse_patch(data: Any, *, where: str = "patch") -> list[EditOp]:
     """Edit operations from a JSON patch (see the module docstring)."""
     if isinstance(data, Mapping):
         if set(data) != {"ops"}:
-            raise ValueError(f"{where}: expected a list of operations or {{\"ops\": [...]}}")
+            raise ValueError(f'{where}: expected a list of operations or {{"ops": [...]}}')
         data = data["ops"]
     if not isinstance(data, list):
         raise ValueError(f"{where}: expected a list of operations, got {type(data).__name__}")
     ops: list[EditOp] = []
     allowed = {
-        "set": {"op", "edge"}, "add": {"op", "edge"}, "remove": {"op", "edge", "node"},
-        "add_node": {"op", "class", "id", "attributes"}, "remove_node": {"op", "node"},
+        "set": {"op", "edge"},
+        "add": {"op", "edge"},
+        "remove": {"op", "edge", "node"},
+        "add_node": {"op", "class", "id", "attributes"},
+        "remove_node": {"op", "node"},
         "set_class": {"op", "node", "class"},
     }
     for i, op in enumerate(data):

@@ -82,7 +82,9 @@ def _parse_id(key: Any, where: str, issues: list[Issue]) -> int | None:
 def graph_from_dict(data: Mapping[str, Any], *, where: str = "graph") -> SceneGraph:
     """Parse one graph object; ``GraphError`` lists every problem found (with its location)."""
     if not isinstance(data, Mapping):
-        raise GraphError([Issue("bad_document", f"{where}: expected a JSON object, got {type(data).__name__}")])
+        raise GraphError(
+            [Issue("bad_document", f"{where}: expected a JSON object, got {type(data).__name__}")]
+        )
     issues: list[Issue] = []
     scene_id = data.get("scene_id")
     if scene_id is not None and not isinstance(scene_id, str):
@@ -93,7 +95,12 @@ def graph_from_dict(data: Mapping[str, Any], *, where: str = "graph") -> SceneGr
         issues.append(Issue("bad_document", f"{where}: missing 'objects' ({{id: class}})"))
         objects = {}
     if not isinstance(objects, Mapping):
-        issues.append(Issue("bad_document", f"{where}.objects: expected an object {{id: class}}, got {type(objects).__name__}"))
+        issues.append(
+            Issue(
+                "bad_document",
+                f"{where}.objects: expected an object {{id: class}}, got {type(objects).__name__}",
+            )
+        )
         objects = {}
     attrs = data.get("attributes", {})
     if not isinstance(attrs, Mapping):
@@ -107,7 +114,9 @@ def graph_from_dict(data: Mapping[str, Any], *, where: str = "graph") -> SceneGr
         if nid is None:
             continue
         if nid in seen:
-            issues.append(Issue("duplicate_node", f"{where}.objects: node id {nid} appears twice", nodes=(nid,)))
+            issues.append(
+                Issue("duplicate_node", f"{where}.objects: node id {nid} appears twice", nodes=(nid,))
+            )
             continue
         seen.add(nid)
         try:
@@ -121,17 +130,23 @@ def graph_from_dict(data: Mapping[str, Any], *, where: str = "graph") -> SceneGr
     for key in attrs:
         nid = _parse_id(key, f"{where}.attributes", issues)
         if nid is not None and nid not in seen:
-            issues.append(Issue("dangling", f"{where}.attributes: node {nid} is not in 'objects'", nodes=(nid,)))
+            issues.append(
+                Issue("dangling", f"{where}.attributes: node {nid} is not in 'objects'", nodes=(nid,))
+            )
 
     edges: list[Edge] = []
     rels = data.get("relationships", [])
     if not isinstance(rels, list):
-        issues.append(Issue("bad_document", f"{where}.relationships: expected a list of [s, o, rel_id, name]"))
+        issues.append(
+            Issue("bad_document", f"{where}.relationships: expected a list of [s, o, rel_id, name]")
+        )
         rels = []
     for i, row in enumerate(rels):
         loc = f"{where}.relationships[{i}]"
         if not isinstance(row, list) or len(row) not in (3, 4):
-            issues.append(Issue("bad_edge", f"{loc}: expected [subject, object, relation id, name], got {row!r}"))
+            issues.append(
+                Issue("bad_edge", f"{loc}: expected [subject, object, relation id, name], got {row!r}")
+            )
             continue
         s = _parse_id(row[0], loc, issues)
         o = _parse_id(row[1], loc, issues)
@@ -140,15 +155,19 @@ def graph_from_dict(data: Mapping[str, Any], *, where: str = "graph") -> SceneGr
             if isinstance(rel, str):
                 rid = vocab.relation_id(rel, argument=f"{loc} relation")
             else:
-                rid = vocab.relation_id(int(rel) if isinstance(rel, int) and not isinstance(rel, bool) else rel,
-                                        argument=f"{loc} relation id")
+                rid = vocab.relation_id(
+                    int(rel) if isinstance(rel, int) and not isinstance(rel, bool) else rel,
+                    argument=f"{loc} relation id",
+                )
             if len(row) == 4:
                 name_id = vocab.relation_id(row[3], argument=f"{loc} relation name")
                 if name_id != rid:
-                    issues.append(Issue(
-                        "relation_mismatch",
-                        f"{loc}: relation id {rel!r} ({vocab.RELATIONS[rid]}) disagrees with name {row[3]!r}",
-                    ))
+                    issues.append(
+                        Issue(
+                            "relation_mismatch",
+                            f"{loc}: relation id {rel!r} ({vocab.RELATIONS[rid]}) disagrees with name {row[3]!r}",
+                        )
+                    )
                     continue
         except ValueError as exc:
             issues.append(Issue("unknown_relation", str(exc)))
@@ -204,7 +223,9 @@ def loads(text: str, *, where: str = "graph") -> SceneGraph:
         scans = data["scans"]
         if not isinstance(scans, list) or len(scans) != 1:
             n = len(scans) if isinstance(scans, list) else "?"
-            raise GraphError([Issue("bad_document", f"{where}: holds {n} scans; use load_graphs() for several")])
+            raise GraphError(
+                [Issue("bad_document", f"{where}: holds {n} scans; use load_graphs() for several")]
+            )
         return graph_from_dict(scans[0], where=f"{where}.scans[0]")
     return graph_from_dict(data, where=where)
 
@@ -256,7 +277,9 @@ def load_graphs(path: str | os.PathLike[str]) -> list[SceneGraph]:
     return [graph_from_dict(s, where=f"{where}[{i}]") for i, s in enumerate(scans)]
 
 
-def save_graphs(graphs: Iterable[SceneGraph], path: str | os.PathLike[str], *, indent: int | None = None) -> Path:
+def save_graphs(
+    graphs: Iterable[SceneGraph], path: str | os.PathLike[str], *, indent: int | None = None
+) -> Path:
     """Write ``{"scans": [graph, ...]}`` (the authors' relationships file layout), atomically."""
     doc = {"scans": [graph_to_dict(g) for g in graphs]}
     return atomic_write_text(path, json.dumps(doc, indent=indent, allow_nan=False) + "\n")

@@ -128,7 +128,10 @@ def relation_holds(
 
 
 def holding_relations(
-    box_a: Any, box_b: Any, *, relations: Iterable[str] = GEOMETRIC_RELATIONS,
+    box_a: Any,
+    box_b: Any,
+    *,
+    relations: Iterable[str] = GEOMETRIC_RELATIONS,
     tests: RelationTests = DEFAULT_TESTS,
 ) -> list[str]:
     """Names of the relations that hold for ``A REL B``, in vocabulary order."""
@@ -199,10 +202,10 @@ def label_graph(
     if extra:
         raise ValueError(f"boxes: node(s) {extra} have boxes but no class in 'classes'")
     table_ids = [i for i, c in classes.items() if vocab.normalise_class(c) == vocab.SUPPORT_CLASS]
-    edges = label_relations({i: bx[i] for i in classes}, relations=relations, tests=tests,
-                            exclude_subjects=table_ids)
-    edges = [e for e in edges
-             if e.object not in table_ids or e.name in vocab.SUPPORT_RELATIONS]
+    edges = label_relations(
+        {i: bx[i] for i in classes}, relations=relations, tests=tests, exclude_subjects=table_ids
+    )
+    edges = [e for e in edges if e.object not in table_ids or e.name in vocab.SUPPORT_RELATIONS]
     return SceneGraph(dict(classes), edges, scene_id=scene_id, meta={"source": "geometry"})
 
 
@@ -281,12 +284,17 @@ def satisfied(
     for nid, c in cls.items():
         if nid not in bx and c == vocab.SUPPORT_CLASS and table is not None:
             bx[nid] = as_box(table.box())
-    need = sorted({i for e in graph.edges if e.relation != vocab.NONE_RELATION
-                   for i in (e.subject, e.object)} - set(bx))
+    need = sorted(
+        {i for e in graph.edges if e.relation != vocab.NONE_RELATION for i in (e.subject, e.object)} - set(bx)
+    )
     if need:
         raise ValueError(
             f"boxes: no box for node(s) {need} used by edges of the graph"
-            + (" (pass table= for the support_table node)" if any(cls[i] == vocab.SUPPORT_CLASS for i in need) else "")
+            + (
+                " (pass table= for the support_table node)"
+                if any(cls[i] == vocab.SUPPORT_CLASS for i in need)
+                else ""
+            )
         )
     aabb = {k: world_aabb(v) for k, v in bx.items()}
     checks = []

@@ -106,7 +106,7 @@ class CommonsenseRules:
         ext = data.pop("extends", None)
         if ext is not None:
             if ext != "default":
-                raise ValueError(f"{where}.extends: only \"default\" can be extended, got {ext!r}")
+                raise ValueError(f'{where}.extends: only "default" can be extended, got {ext!r}')
             base = _default_dict()
             merged = {k: v for k, v in base.items()}
             for k, v in data.items():
@@ -120,7 +120,8 @@ class CommonsenseRules:
             if isinstance(removed, list) and isinstance(merged.get("classes"), dict):
                 # A class the extension removes no longer needs its base entry.
                 merged["classes"] = {
-                    k: v for k, v in merged["classes"].items()
+                    k: v
+                    for k, v in merged["classes"].items()
                     if k not in removed or k in data.get("classes", {})
                 }
             data = merged
@@ -178,7 +179,7 @@ class CommonsenseRules:
         sup = data.get("support")
         if sup is not None:
             if not isinstance(sup, Mapping) or set(sup) - {"class", "relation"}:
-                bad(f"{where}.support: expected {{\"class\": ..., \"relation\": {{class or '*': relation}}}}")
+                bad(f'{where}.support: expected {{"class": ..., "relation": {{class or \'*\': relation}}}}')
             else:
                 support_class = cls_name(sup.get("class"), f"{where}.support.class")
                 rel_map = sup.get("relation", {})
@@ -216,7 +217,7 @@ class CommonsenseRules:
             repeat = rel_name(entry.get("repeat"), f"{loc}.repeat", allow_none=True)
             otherwise = entry.get("otherwise", "none")
             if otherwise not in ("row", "none"):
-                bad(f"{loc}.otherwise: expected \"row\" or \"none\", got {otherwise!r}")
+                bad(f'{loc}.otherwise: expected "row" or "none", got {otherwise!r}')
             cases: list[Case] = []
             raw_cases = entry.get("cases", [])
             if not isinstance(raw_cases, list):
@@ -230,7 +231,9 @@ class CommonsenseRules:
                 for k in sorted(set(case) - _CASE_KEYS):
                     bad(f"{cl}: unknown key {k!r} (known: {', '.join(sorted(_CASE_KEYS))})")
                 ifp = [cls_name(x, f"{cl}.if") for x in _as_list(case.get("if", []), f"{cl}.if", bad)]
-                unl = [cls_name(x, f"{cl}.unless") for x in _as_list(case.get("unless", []), f"{cl}.unless", bad)]
+                unl = [
+                    cls_name(x, f"{cl}.unless") for x in _as_list(case.get("unless", []), f"{cl}.unless", bad)
+                ]
                 edges: list[tuple[str, str]] = []
                 for m, pair in enumerate(_as_list(case.get("edges", []), f"{cl}.edges", bad)):
                     el = f"{cl}.edges[{m}]"
@@ -257,7 +260,9 @@ class CommonsenseRules:
             classes[c] = ClassRule(c, tuple(cases), repeat, otherwise)
         missing = [c for c in vocab.OBJECT_CLASSES if c not in classes and c not in remove]
         if missing:
-            bad(f"{where}.classes: every class needs a rule or a place in 'remove'; missing: {', '.join(missing)}")
+            bad(
+                f"{where}.classes: every class needs a rule or a place in 'remove'; missing: {', '.join(missing)}"
+            )
         if issues:
             raise GraphError(issues, prefix=f"invalid commonsense rules {where}")
         return cls(
@@ -287,8 +292,11 @@ class CommonsenseRules:
                 "repeat": r.repeat,
                 "otherwise": r.otherwise,
                 "cases": [
-                    {"if": list(k.if_present), **({"unless": list(k.unless)} if k.unless else {}),
-                     "edges": [list(e) for e in k.edges]}
+                    {
+                        "if": list(k.if_present),
+                        **({"unless": list(k.unless)} if k.unless else {}),
+                        "edges": [list(e) for e in k.edges],
+                    }
                     for k in r.cases
                 ],
             }
@@ -372,7 +380,8 @@ class CommonsenseRules:
                 add(nid, rule.repeat, ids[k - 1])
         if self.row is not None:
             members = [
-                first[c] for c in sorted(instances, key=vocab.class_id)
+                first[c]
+                for c in sorted(instances, key=vocab.class_id)
                 if self.classes[c].otherwise == "row" and first[c] not in placed
             ]
             for a, b in zip(members[1:], members[:-1]):

@@ -129,7 +129,9 @@ class Layout:
 
     def satisfaction(self, graph: SceneGraph, tests: RelationTests = DEFAULT_TESTS) -> SatisfactionReport:
         """:func:`~sgbot.graph.relations.satisfied` of ``graph`` on this layout."""
-        return satisfied(graph, {k: v for k, v in self.boxes.items() if k in graph}, table=self.table, tests=tests)
+        return satisfied(
+            graph, {k: v for k, v in self.boxes.items() if k in graph}, table=self.table, tests=tests
+        )
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-serialisable summary (boxes as lists)."""
@@ -168,8 +170,11 @@ def _check_size(v: Any, key: Any) -> np.ndarray:
 def choose_anchor(graph: SceneGraph, sizes: Mapping[int, Any]) -> int | None:
     """The default anchor: the first plate (lowest id) not resting on another object, else the
     object with the largest footprint ``l * w`` (ties: lowest id); ``None`` for no objects."""
-    stacked = {e.subject for e in graph.edges if e.name in vocab.SUPPORT_RELATIONS
-               and graph.node(e.object).cls != vocab.SUPPORT_CLASS}
+    stacked = {
+        e.subject
+        for e in graph.edges
+        if e.name in vocab.SUPPORT_RELATIONS and graph.node(e.object).cls != vocab.SUPPORT_CLASS
+    }
     cands = [n.id for n in graph.nodes if n.cls != vocab.SUPPORT_CLASS and n.id not in stacked]
     plates = sorted(i for i in cands if graph.node(i).cls == "plate")
     if plates:
@@ -305,25 +310,33 @@ def solve_layout(
         s, o = e.subject, e.object
         flat = size[s][2] < tests.flat_ratio * max(size[s][0], size[s][1])
         if e.name == "standing on" and flat:
-            static[e] = (f"{graph.label(s)} is flat (h {size[s][2]:.3f} m < {tests.flat_ratio} x its longest side): "
-                         "it lies, it cannot stand")
+            static[e] = (
+                f"{graph.label(s)} is flat (h {size[s][2]:.3f} m < {tests.flat_ratio} x its longest side): "
+                "it lies, it cannot stand"
+            )
         elif e.name == "lying on" and not flat:
-            static[e] = (f"{graph.label(s)} is not flat (h {size[s][2]:.3f} m >= {tests.flat_ratio} x its longest side): "
-                         "it stands, it cannot lie")
+            static[e] = (
+                f"{graph.label(s)} is not flat (h {size[s][2]:.3f} m >= {tests.flat_ratio} x its longest side): "
+                "it stands, it cannot lie"
+            )
         if o in table_nodes:
             if e.name == "lying in":
                 static[e] = f"objects rest on the table top; {graph.label(s)} cannot lie in the table"
             continue
         if s in parent:
             p = parent[s][0]
-            static[e] = f"{graph.label(s)} already rests on {graph.label(p)}; the solver gives each object one support"
+            static[e] = (
+                f"{graph.label(s)} already rests on {graph.label(p)}; the solver gives each object one support"
+            )
             continue
         if e.name == "lying in" and size[o][2] <= tests.support_tol:
             static[e] = f"{graph.label(o)} is too shallow (h {size[o][2]:.3f} m) for anything to lie in it"
         parent[s] = (o, e.name)
     for e in active:
         if e.name in vocab.SUPPORT_RELATIONS and e.object in table_nodes and e.subject in parent:
-            static.setdefault(e, f"{graph.label(e.subject)} rests on {graph.label(parent[e.subject][0])}, not on the table")
+            static.setdefault(
+                e, f"{graph.label(e.subject)} rests on {graph.label(parent[e.subject][0])}, not on the table"
+            )
 
     bottom: dict[int, float] = {}
 
@@ -347,11 +360,19 @@ def solve_layout(
     elif anchor is None:
         anchor_id = None
     else:
-        if isinstance(anchor, bool) or not isinstance(anchor, (int, np.integer)) or int(anchor) not in objects:
-            raise ValueError(f"anchor: expected 'auto', None or an object node id of the graph {objects}, got {anchor!r}")
+        if (
+            isinstance(anchor, bool)
+            or not isinstance(anchor, (int, np.integer))
+            or int(anchor) not in objects
+        ):
+            raise ValueError(
+                f"anchor: expected 'auto', None or an object node id of the graph {objects}, got {anchor!r}"
+            )
         anchor_id = int(anchor)
         if anchor_id in parent:
-            raise ValueError(f"anchor: node {anchor_id} rests on another object; anchor an object on the table")
+            raise ValueError(
+                f"anchor: node {anchor_id} rests on another object; anchor an object on the table"
+            )
     if anchor_id is not None and anchor_id in parent:
         anchor_id = None
     if anchor_pose is not None and anchor_id is None:
@@ -385,7 +406,9 @@ def solve_layout(
             )
     if apose is not None:
         k = idx[anchor_id]
-        if not (lo[k, 0] - 1e-9 <= apose.x <= hi[k, 0] + 1e-9 and lo[k, 1] - 1e-9 <= apose.y <= hi[k, 1] + 1e-9):
+        if not (
+            lo[k, 0] - 1e-9 <= apose.x <= hi[k, 0] + 1e-9 and lo[k, 1] - 1e-9 <= apose.y <= hi[k, 1] + 1e-9
+        ):
             raise ValueError(
                 f"anchor_pose: the anchor {graph.label(anchor_id)} at ({apose.x:.3f}, {apose.y:.3f}) does not lie on the "
                 f"table x [{lo[k, 0]:.3f}, {hi[k, 0]:.3f}], y [{lo[k, 1]:.3f}, {hi[k, 1]:.3f}] (centre limits)"
@@ -424,8 +447,10 @@ def solve_layout(
                 T = math.hypot(2 * H[b, 0], 2 * H[b, 1]) / 2 + tests.close_by_margin - margin
                 dz = zc[a] - zc[b]
                 if T <= abs(dz):
-                    static[e] = (f"the centres of {graph.label(e.subject)} and {graph.label(e.object)} differ by "
-                                 f"{abs(dz):.3f} m in height, more than the close-by limit {T + margin:.3f} m")
+                    static[e] = (
+                        f"the centres of {graph.label(e.subject)} and {graph.label(e.object)} differ by "
+                        f"{abs(dz):.3f} m in height, more than the close-by limit {T + margin:.3f} m"
+                    )
                     continue
                 ca.append(a)
                 cb.append(b)
@@ -436,7 +461,9 @@ def solve_layout(
                 sb.append(b)
         pa = [idx[i] for i in ids if i in parent]
         pb = [idx[parent[i][0]] for i in ids if i in parent]
-        plim = np.array([[max(H[b, k] - min(margin, H[b, k] / 2), 0.0) for k in (0, 1)] for b in pb]).reshape(-1, 2)
+        plim = np.array([[max(H[b, k] - min(margin, H[b, k] / 2), 0.0) for k in (0, 1)] for b in pb]).reshape(
+            -1, 2
+        )
 
         # Overlap pairs (same support level), with a smaller gap where close-by needs it.
         close_pairs: dict[frozenset[int], float] = {}
@@ -449,15 +476,22 @@ def solve_layout(
             close_pairs[key] = min(close_pairs.get(key, g_gap), max(slack, 0.0))
             close_init.append((a, b, reach, slack))
         for e in use:
-            if e.name == "close by" and e not in static and e.subject not in table_nodes and e.object not in table_nodes:
+            if (
+                e.name == "close by"
+                and e not in static
+                and e.subject not in table_nodes
+                and e.object not in table_nodes
+            ):
                 a, b = idx[e.subject], idx[e.object]
                 if level[e.subject] == level[e.object]:
                     T = math.hypot(2 * H[b, 0], 2 * H[b, 1]) / 2 + tests.close_by_margin
                     dz = zc[a] - zc[b]
                     touch = math.sqrt(min(H[a, 0] + H[b, 0], H[a, 1] + H[b, 1]) ** 2 + dz * dz)
                     if touch > T:
-                        static[e] = (f"{graph.label(e.subject)} and {graph.label(e.object)} are too large to be close by "
-                                     f"without overlapping: touching centres are {touch:.3f} m apart, the limit is {T:.3f} m")
+                        static[e] = (
+                            f"{graph.label(e.subject)} and {graph.label(e.object)} are too large to be close by "
+                            f"without overlapping: touching centres are {touch:.3f} m apart, the limit is {T:.3f} m"
+                        )
         qa, qb, qgx, qgy = [], [], [], []
         for x in range(n):
             for y in range(x + 1, n):
@@ -470,7 +504,14 @@ def solve_layout(
                 qgy.append(H[x, 1] + H[y, 1] + gp)
 
         A = lambda v, dt=np.float64: np.asarray(v, dtype=dt)  # noqa: E731
-        oa_, ob_, ok2, os2, oc2, spt2 = A(oa, np.int64), A(ob, np.int64), A(ok_, np.int64), A(os_), A(oc), A(spt)
+        oa_, ob_, ok2, os2, oc2, spt2 = (
+            A(oa, np.int64),
+            A(ob, np.int64),
+            A(ok_, np.int64),
+            A(os_),
+            A(oc),
+            A(spt),
+        )
         ala, alb, alk, aloff = A(al_a, np.int64), A(al_b, np.int64), A(al_k, np.int64), A(al_off)
         ca_, cb_, cT_, cdz_ = A(ca, np.int64), A(cb, np.int64), A(cT), A(cdz)
         sa_, sb_ = A(sa, np.int64), A(sb, np.int64)
@@ -479,11 +520,31 @@ def solve_layout(
         free_top = np.array([k for k in var if ids[k] not in parent], dtype=np.int64)
 
         terms: dict[str, Any] = {
-            "order_a": oa_, "order_b": ob_, "order_axis": ok2, "order_sign": os2, "order_clear": oc2,
-            "order_space": spt2, "align_a": ala, "align_b": alb, "align_axis": alk, "align_offset": aloff,
-            "close_a": ca_, "close_b": cb_, "close_limit": cT_, "close_dz": cdz_, "sym_a": sa_, "sym_b": sb_,
-            "support_a": pa_, "support_b": pb_, "support_limit": plim, "pair_a": qa_, "pair_b": qb_,
-            "pair_gap_x": qgx_, "pair_gap_y": qgy_, "pull_nodes": free_top, "centre": centre,
+            "order_a": oa_,
+            "order_b": ob_,
+            "order_axis": ok2,
+            "order_sign": os2,
+            "order_clear": oc2,
+            "order_space": spt2,
+            "align_a": ala,
+            "align_b": alb,
+            "align_axis": alk,
+            "align_offset": aloff,
+            "close_a": ca_,
+            "close_b": cb_,
+            "close_limit": cT_,
+            "close_dz": cdz_,
+            "sym_a": sa_,
+            "sym_b": sb_,
+            "support_a": pa_,
+            "support_b": pb_,
+            "support_limit": plim,
+            "pair_a": qa_,
+            "pair_b": qb_,
+            "pair_gap_x": qgx_,
+            "pair_gap_y": qgy_,
+            "pull_nodes": free_top,
+            "centre": centre,
         }
         native: list[Any] = []  # the native problem, built on first use (warm starts only)
 
@@ -492,8 +553,9 @@ def solve_layout(
                 native.append(_native_problem(n, terms))
             return native[0]
 
-        def cost(xv: np.ndarray, P0: np.ndarray, soft: float, pull: float,
-                 home: np.ndarray | None) -> tuple[float, np.ndarray]:
+        def cost(
+            xv: np.ndarray, P0: np.ndarray, soft: float, pull: float, home: np.ndarray | None
+        ) -> tuple[float, np.ndarray]:
             P = P0.copy()
             P[var] = xv.reshape(-1, 2)
             c, G = _penalty(terms, var, P, soft, pull, home)
@@ -527,15 +589,21 @@ def solve_layout(
         best: tuple[tuple[int, int, int, float], np.ndarray] | None = None
         attempts = 0
 
-        def run(P0: np.ndarray, soft: float, pull: float = _W_PULL,
-                home: np.ndarray | None = None) -> tuple[tuple[int, int, int, float], np.ndarray]:
+        def run(
+            P0: np.ndarray, soft: float, pull: float = _W_PULL, home: np.ndarray | None = None
+        ) -> tuple[tuple[int, int, int, float], np.ndarray]:
             if var.size and home is not None:
                 # warm starts (repairs of a given layout) run natively: same cost, same algorithm,
                 # without NumPy's per-call overhead, which dominated the imagination time
                 P, pen, _, _ = native_problem().minimize(P0, var, lo, hi, soft, pull, home, max_iter)
             elif var.size:
-                xr, pen = _minimize_box(lambda xv: cost(xv, P0, soft, pull, home), P0[var].ravel(),
-                                        bounds_lo.ravel(), bounds_hi.ravel(), max_iter)
+                xr, pen = _minimize_box(
+                    lambda xv: cost(xv, P0, soft, pull, home),
+                    P0[var].ravel(),
+                    bounds_lo.ravel(),
+                    bounds_hi.ravel(),
+                    max_iter,
+                )
                 P = P0.copy()
                 P[var] = xr.reshape(-1, 2)
             else:
@@ -552,8 +620,9 @@ def solve_layout(
                 boxes[t] = table.box()
             sat = satisfied(graph, boxes, tests=tests)
             use_set = set(use)
-            n_bad = sum(1 for c_ in sat.checks if c_.holds is False and c_.edge in use_set
-                        and c_.edge not in static)
+            n_bad = sum(
+                1 for c_ in sat.checks if c_.holds is False and c_.edge in use_set and c_.edge not in static
+            )
             n_all = sum(1 for c_ in sat.checks if c_.holds is False)
             n_ov = len(_overlaps(ids, level, boxes))
             return (n_bad, n_ov, n_all, pen), P
@@ -643,8 +712,11 @@ def solve_layout(
         bx = _boxes(ids, size, P, zc, yaws)
         for t in table_nodes:
             bx[t] = table.box()
-        return [c_.edge for c_ in satisfied(graph, bx, tests=tests).checks
-                if c_.holds is False and c_.edge not in set_aside and c_.edge not in static]
+        return [
+            c_.edge
+            for c_ in satisfied(graph, bx, tests=tests).checks
+            if c_.holds is False and c_.edge not in set_aside and c_.edge not in static
+        ]
 
     use = list(active)
     score, P, attempts = optimise(use, restarts)
@@ -663,8 +735,10 @@ def solve_layout(
         bad2 = failing(P2)
         if (len(bad2), s2[2]) < (len(bad_now), score[2]):
             use, P, score, bad_now = trial, P2, s2, bad2
-            dropped[e_drop] = ('it conflicts with the other edges: no placement found satisfies it together with '
-                               'them, non-overlap and the table bounds, so it was set aside to satisfy the rest')
+            dropped[e_drop] = (
+                "it conflicts with the other edges: no placement found satisfies it together with "
+                "them, non-overlap and the table bounds, so it was set aside to satisfy the rest"
+            )
         else:
             break
 
@@ -705,16 +779,24 @@ def solve_layout(
                     lo_k, hi_k = room[k][idx[node]]
                     if lo_k > hi_k + 1e-9:
                         axis = "x (left/right)" if k == 0 else "y (front/behind)"
-                        fixed = (f"; the anchor {graph.label(anchor_id)} is fixed at "
-                                 f"({apose.x:.3f}, {apose.y:.3f})" if apose is not None else "")
-                        reason = (f"not enough room along {axis}: the chain of order relations through "
-                                  f"{graph.label(node)} needs its centre at >= {lo_k:.3f} m and <= {hi_k:.3f} m "
-                                  f"on a table spanning {table.xmin if k == 0 else table.ymin:.3f}.."
-                                  f"{table.xmax if k == 0 else table.ymax:.3f} m{fixed}")
+                        fixed = (
+                            f"; the anchor {graph.label(anchor_id)} is fixed at "
+                            f"({apose.x:.3f}, {apose.y:.3f})"
+                            if apose is not None
+                            else ""
+                        )
+                        reason = (
+                            f"not enough room along {axis}: the chain of order relations through "
+                            f"{graph.label(node)} needs its centre at >= {lo_k:.3f} m and <= {hi_k:.3f} m "
+                            f"on a table spanning {table.xmin if k == 0 else table.ymin:.3f}.."
+                            f"{table.xmax if k == 0 else table.ymax:.3f} m{fixed}"
+                        )
                         break
             if not reason:
-                reason = (f"no placement found that satisfies it together with the other edges, non-overlap "
-                          f"(gap {g_gap:.3f} m) and the table bounds in {attempts} attempt(s)")
+                reason = (
+                    f"no placement found that satisfies it together with the other edges, non-overlap "
+                    f"(gap {g_gap:.3f} m) and the table bounds in {attempts} attempt(s)"
+                )
         unsat.append(UnsatisfiedEdge(e, reason))
 
     # ---- off-table objects: parked in a row beyond the +x edge of the table
@@ -731,8 +813,9 @@ def solve_layout(
     return Layout(poses, boxes, unsat, overlaps, list(off_ids), anchor_id, table, attempts)
 
 
-def _penalty(t: Mapping[str, Any], var: np.ndarray, P: np.ndarray, soft: float, pull: float,
-             home: np.ndarray | None) -> tuple[float, np.ndarray]:
+def _penalty(
+    t: Mapping[str, Any], var: np.ndarray, P: np.ndarray, soft: float, pull: float, home: np.ndarray | None
+) -> tuple[float, np.ndarray]:
     """The layout penalty at centres ``P`` (n, 2) and its gradient (n, 2): the NumPy reference.
 
     ``t`` holds the term arrays (names as in ``cpp/include/sgbot/layout.hpp``, whose native twin
@@ -740,8 +823,14 @@ def _penalty(t: Mapping[str, Any], var: np.ndarray, P: np.ndarray, soft: float, 
     warm start, whose spring acts on the rows ``var``. This is the path that builds the dataset's
     layouts: its arithmetic is kept as it was so that a regenerated dataset matches bit for bit.
     """
-    oa_, ob_, ok2, os2, oc2, spt2 = (t["order_a"], t["order_b"], t["order_axis"], t["order_sign"],
-                                     t["order_clear"], t["order_space"])
+    oa_, ob_, ok2, os2, oc2, spt2 = (
+        t["order_a"],
+        t["order_b"],
+        t["order_axis"],
+        t["order_sign"],
+        t["order_clear"],
+        t["order_space"],
+    )
     ala, alb, alk, aloff = t["align_a"], t["align_b"], t["align_axis"], t["align_offset"]
     ca_, cb_, cT_, cdz_ = t["close_a"], t["close_b"], t["close_limit"], t["close_dz"]
     sa_, sb_ = t["sym_a"], t["sym_b"]
@@ -752,7 +841,7 @@ def _penalty(t: Mapping[str, Any], var: np.ndarray, P: np.ndarray, soft: float, 
     c = 0.0
     if home is not None:
         D = P[var] - home[var]
-        c += _W_HOME * float(np.sum(D ** 2))
+        c += _W_HOME * float(np.sum(D**2))
         G[var] += 2 * _W_HOME * D
     if oa_.size:
         v = os2 * (P[oa_, ok2] - P[ob_, ok2]) + oc2
@@ -762,18 +851,18 @@ def _penalty(t: Mapping[str, Any], var: np.ndarray, P: np.ndarray, soft: float, 
         np.add.at(G, (oa_, ok2), g)
         np.add.at(G, (ob_, ok2), -g)
         v = os2 * (P[ob_, ok2] - P[oa_, ok2]) - spt2
-        c += soft * _W_SPACE * float(np.sum(v ** 2))
+        c += soft * _W_SPACE * float(np.sum(v**2))
         g = 2 * soft * _W_SPACE * v * os2
         np.add.at(G, (ob_, ok2), g)
         np.add.at(G, (oa_, ok2), -g)
     if ala.size:
         v = P[ala, alk] - P[alb, alk] - aloff
-        c += soft * _W_ALIGN * float(np.sum(v ** 2))
+        c += soft * _W_ALIGN * float(np.sum(v**2))
         np.add.at(G, (ala, alk), 2 * soft * _W_ALIGN * v)
         np.add.at(G, (alb, alk), -2 * soft * _W_ALIGN * v)
     if ca_.size:
         D = P[ca_] - P[cb_]
-        d = np.sqrt(np.sum(D ** 2, axis=1) + cdz_ ** 2 + 1e-12)
+        d = np.sqrt(np.sum(D**2, axis=1) + cdz_**2 + 1e-12)
         v = d - cT_
         m = v > 0
         c += _W_HARD * float(np.sum(v[m] ** 2))
@@ -785,14 +874,14 @@ def _penalty(t: Mapping[str, Any], var: np.ndarray, P: np.ndarray, soft: float, 
         j = np.argmin(np.abs(D), axis=1)
         r = np.arange(len(j))
         v = D[r, j]
-        c += _W_HARD * float(np.sum(v ** 2))
+        c += _W_HARD * float(np.sum(v**2))
         np.add.at(G, (sa_, j), 2 * _W_HARD * v)
         np.add.at(G, (sb_, j), -2 * _W_HARD * v)
     if pa_.size:
         D = P[pa_] - P[pb_]
         v = np.abs(D) - plim
         m = v > 0
-        c += _W_HARD * float(np.sum(v[m] ** 2)) + soft * _W_CENTRE * float(np.sum(D ** 2))
+        c += _W_HARD * float(np.sum(v[m] ** 2)) + soft * _W_CENTRE * float(np.sum(D**2))
         g = 2 * _W_HARD * v * m * np.where(D >= 0, 1.0, -1.0) + 2 * soft * _W_CENTRE * D
         np.add.at(G, pa_, g)
         np.add.at(G, pb_, -g)
@@ -804,7 +893,7 @@ def _penalty(t: Mapping[str, Any], var: np.ndarray, P: np.ndarray, soft: float, 
         if np.any(m):
             use_x = px <= py
             v = np.where(use_x, px, py) * m
-            c += _W_HARD * float(np.sum(v ** 2))
+            c += _W_HARD * float(np.sum(v**2))
             sgn = np.where(D >= 0, 1.0, -1.0)
             axis = np.where(use_x, 0, 1)
             g = -2 * _W_HARD * v * sgn[np.arange(len(v)), axis]
@@ -812,7 +901,7 @@ def _penalty(t: Mapping[str, Any], var: np.ndarray, P: np.ndarray, soft: float, 
             np.add.at(G, (qb_, axis), -g)
     if free_top.size:
         D = P[free_top] - centre
-        c += pull * float(np.sum(D ** 2))
+        c += pull * float(np.sum(D**2))
         np.add.at(G, free_top, 2 * pull * D)
     return c, G
 
@@ -829,8 +918,16 @@ def _native_problem(n: int, t: Mapping[str, Any]) -> Any:
 
 
 def _minimize_box(
-    fun: Any, x0: np.ndarray, lo: np.ndarray, hi: np.ndarray, max_iter: int, *, memory: int = 8,
-    max_step: float = 0.1, gtol: float = 1e-7, ftol: float = 1e-10,
+    fun: Any,
+    x0: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    max_iter: int,
+    *,
+    memory: int = 8,
+    max_step: float = 0.1,
+    gtol: float = 1e-7,
+    ftol: float = 1e-10,
 ) -> tuple[np.ndarray, float]:
     """Minimise ``fun(x) -> (f, grad)`` over the box ``lo <= x <= hi``: projected L-BFGS with a
     backtracking (Armijo) line search, at most ``max_iter`` iterations and 20 line-search steps
@@ -892,15 +989,18 @@ def _minimize_box(
     return x, float(f)
 
 
-def _boxes(ids: list[int], size: Mapping[int, np.ndarray], P: np.ndarray, zc: np.ndarray,
-           yaws: Mapping[int, float]) -> dict[int, np.ndarray]:
+def _boxes(
+    ids: list[int], size: Mapping[int, np.ndarray], P: np.ndarray, zc: np.ndarray, yaws: Mapping[int, float]
+) -> dict[int, np.ndarray]:
     return {
         i: np.array([size[i][0], size[i][1], size[i][2], P[k, 0], P[k, 1], zc[k], yaws[i]])
         for k, i in enumerate(ids)
     }
 
 
-def _overlaps(ids: list[int], level: Mapping[int, int], boxes: Mapping[int, np.ndarray]) -> list[tuple[int, int]]:
+def _overlaps(
+    ids: list[int], level: Mapping[int, int], boxes: Mapping[int, np.ndarray]
+) -> list[tuple[int, int]]:
     """Pairs on the same support whose world footprints overlap by more than 1e-6 m."""
     aabb = {i: world_aabb(boxes[i]) for i in ids}
     out = []
@@ -910,14 +1010,26 @@ def _overlaps(ids: list[int], level: Mapping[int, int], boxes: Mapping[int, np.n
             if level[a] != level[b]:
                 continue
             A, B = aabb[a], aabb[b]
-            if (abs(A[3] - B[3]) < (A[0] + B[0]) / 2 - 1e-6 and abs(A[4] - B[4]) < (A[1] + B[1]) / 2 - 1e-6):
+            if abs(A[3] - B[3]) < (A[0] + B[0]) / 2 - 1e-6 and abs(A[4] - B[4]) < (A[1] + B[1]) / 2 - 1e-6:
                 out.append((a, b))
     return out
 
 
-def _room(graph: SceneGraph, ids: list[int], idx: Mapping[int, int], oa: list[int], ob: list[int],
-          ok_: list[int], os_: list[int], H: np.ndarray, lo: np.ndarray, hi: np.ndarray, margin: float,
-          anchor_id: int | None, apose: Pose2D | None) -> dict[int, list[tuple[float, float]]]:
+def _room(
+    graph: SceneGraph,
+    ids: list[int],
+    idx: Mapping[int, int],
+    oa: list[int],
+    ob: list[int],
+    ok_: list[int],
+    os_: list[int],
+    H: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    margin: float,
+    anchor_id: int | None,
+    apose: Pose2D | None,
+) -> dict[int, list[tuple[float, float]]]:
     """Per axis and node, the interval its centre can take given the table bounds, the anchor and
     the order relations alone (longest-path propagation, bounded to n rounds)."""
     n = len(ids)

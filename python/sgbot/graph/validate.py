@@ -30,7 +30,14 @@ from typing import Any
 from sgbot.base import vocab
 from sgbot.graph.core import Edge, GraphError, Issue, SceneGraph
 
-__all__ = ["ValidationReport", "validate", "validate_document", "order_arcs", "find_contradictions", "check_graph_against_observation"]
+__all__ = [
+    "ValidationReport",
+    "validate",
+    "validate_document",
+    "order_arcs",
+    "find_contradictions",
+    "check_graph_against_observation",
+]
 
 
 @dataclass
@@ -183,7 +190,7 @@ def _cycles(
     found: list[list[tuple[int, int]]] = []
     while len(found) < limit:
         succ: dict[int, list[int]] = defaultdict(list)
-        for (u, v) in remaining:
+        for u, v in remaining:
             succ[u].append(v)
         nodes = sorted({u for u, _ in remaining} | {v for _, v in remaining})
         comps = [c for c in _sccs(nodes, succ) if len(c) > 1]
@@ -221,18 +228,24 @@ def find_contradictions(graph: SceneGraph) -> list[Issue]:
     # Support table misuse.
     for e in graph.edges:
         if classes[e.subject] == vocab.SUPPORT_CLASS and e.name != "none":
-            issues.append(Issue(
-                "table_relation",
-                f"'{d(e)}': the support table carries the objects; it cannot be the subject of "
-                f"'{e.name}'",
-                edges=(e,), nodes=(e.subject,),
-            ))
+            issues.append(
+                Issue(
+                    "table_relation",
+                    f"'{d(e)}': the support table carries the objects; it cannot be the subject of "
+                    f"'{e.name}'",
+                    edges=(e,),
+                    nodes=(e.subject,),
+                )
+            )
         elif classes[e.object] == vocab.SUPPORT_CLASS and e.name in vocab.ORDER_RELATIONS:
-            issues.append(Issue(
-                "table_relation",
-                f"'{d(e)}': an object on the table cannot be '{e.name}' of the table itself",
-                edges=(e,), nodes=(e.subject, e.object),
-            ))
+            issues.append(
+                Issue(
+                    "table_relation",
+                    f"'{d(e)}': an object on the table cannot be '{e.name}' of the table itself",
+                    edges=(e,),
+                    nodes=(e.subject, e.object),
+                )
+            )
 
     # Order relations: pairwise conflicts, then longer cycles, per axis.
     arcs = order_arcs(graph.edges)
@@ -248,31 +261,36 @@ def find_contradictions(graph: SceneGraph) -> list[Issue]:
             involved = sort_edges(es + ax[(v, u)])
             two_cycle_arcs.update({(u, v), (v, u)})
             same_pair = any(
-                a.subject == b.subject and a.object == b.object and a != b
-                for a in involved for b in involved
+                a.subject == b.subject and a.object == b.object and a != b for a in involved for b in involved
             )
             kind = "opposite" if same_pair else "mutual"
             what = (
-                "the same pair is related both ways" if kind == "opposite"
+                "the same pair is related both ways"
+                if kind == "opposite"
                 else "each object is placed on the same side of the other"
             )
-            issues.append(Issue(
-                kind,
-                f"{_AXIS_NAME[axis]} contradiction, {what}: "
-                + "; ".join(f"'{d(e)}'" for e in involved),
-                edges=involved, nodes=tuple(sorted(key)),
-            ))
+            issues.append(
+                Issue(
+                    kind,
+                    f"{_AXIS_NAME[axis]} contradiction, {what}: " + "; ".join(f"'{d(e)}'" for e in involved),
+                    edges=involved,
+                    nodes=tuple(sorted(key)),
+                )
+            )
         rest = {a: es for a, es in ax.items() if a not in two_cycle_arcs}
         for cyc in _cycles(rest, order):
             involved = tuple(min(rest[a], key=order.__getitem__) for a in cyc)
             nodes_in = tuple(a[0] for a in cyc)
-            issues.append(Issue(
-                "cycle",
-                f"cycle in the {_AXIS_NAME[axis]} order: "
-                + " -> ".join(f"'{d(e)}'" for e in involved)
-                + f" (nodes {', '.join(graph.label(n) for n in nodes_in)} cannot all be ordered)",
-                edges=involved, nodes=nodes_in,
-            ))
+            issues.append(
+                Issue(
+                    "cycle",
+                    f"cycle in the {_AXIS_NAME[axis]} order: "
+                    + " -> ".join(f"'{d(e)}'" for e in involved)
+                    + f" (nodes {', '.join(graph.label(n) for n in nodes_in)} cannot all be ordered)",
+                    edges=involved,
+                    nodes=nodes_in,
+                )
+            )
 
     # Support relations.
     support = [e for e in graph.edges if e.name in vocab.SUPPORT_RELATIONS]
@@ -281,12 +299,15 @@ def find_contradictions(graph: SceneGraph) -> list[Issue]:
         by_pair[(e.subject, e.object)].append(e)
     for pair, es in by_pair.items():
         if len(es) > 1:
-            issues.append(Issue(
-                "support_kind",
-                "one object is supported by another in more than one way: "
-                + "; ".join(f"'{d(e)}'" for e in es),
-                edges=sort_edges(es), nodes=pair,
-            ))
+            issues.append(
+                Issue(
+                    "support_kind",
+                    "one object is supported by another in more than one way: "
+                    + "; ".join(f"'{d(e)}'" for e in es),
+                    edges=sort_edges(es),
+                    nodes=pair,
+                )
+            )
     sup_arcs = {pair: es for pair, es in by_pair.items()}
     done_pairs: set[frozenset[int]] = set()
     two = set()
@@ -295,32 +316,38 @@ def find_contradictions(graph: SceneGraph) -> list[Issue]:
             done_pairs.add(frozenset((u, v)))
             two.update({(u, v), (v, u)})
             involved = sort_edges(es + sup_arcs[(v, u)])
-            issues.append(Issue(
-                "support_cycle",
-                "two objects support each other: " + "; ".join(f"'{d(e)}'" for e in involved),
-                edges=involved, nodes=tuple(sorted((u, v))),
-            ))
+            issues.append(
+                Issue(
+                    "support_cycle",
+                    "two objects support each other: " + "; ".join(f"'{d(e)}'" for e in involved),
+                    edges=involved,
+                    nodes=tuple(sorted((u, v))),
+                )
+            )
     rest_sup = {a: es for a, es in sup_arcs.items() if a not in two}
     for cyc in _cycles(rest_sup, order):
         involved = tuple(min(rest_sup[a], key=order.__getitem__) for a in cyc)
-        issues.append(Issue(
-            "support_cycle",
-            "cycle of support relations: " + " -> ".join(f"'{d(e)}'" for e in involved),
-            edges=involved, nodes=tuple(a[0] for a in cyc),
-        ))
+        issues.append(
+            Issue(
+                "support_cycle",
+                "cycle of support relations: " + " -> ".join(f"'{d(e)}'" for e in involved),
+                edges=involved,
+                nodes=tuple(a[0] for a in cyc),
+            )
+        )
     for e in support:
-        spatial = [
-            f for f in graph.edges_between(e.subject, e.object)
-            if f.name in vocab.ORDER_RELATIONS
-        ]
+        spatial = [f for f in graph.edges_between(e.subject, e.object) if f.name in vocab.ORDER_RELATIONS]
         if spatial:
             involved = sort_edges([e, *spatial])
-            issues.append(Issue(
-                "support_spatial",
-                f"'{d(e)}' puts the subject over the object, which contradicts "
-                + "; ".join(f"'{d(f)}'" for f in spatial),
-                edges=involved, nodes=(e.subject, e.object),
-            ))
+            issues.append(
+                Issue(
+                    "support_spatial",
+                    f"'{d(e)}' puts the subject over the object, which contradicts "
+                    + "; ".join(f"'{d(f)}'" for f in spatial),
+                    edges=involved,
+                    nodes=(e.subject, e.object),
+                )
+            )
     return issues
 
 
@@ -337,12 +364,15 @@ def validate(graph: SceneGraph | Mapping[str, Any]) -> ValidationReport:
     issues = find_contradictions(graph)
     for e in graph.edges:
         if e.relation == vocab.NONE_RELATION:
-            issues.append(Issue(
-                "none_edge",
-                f"'{graph.describe_edge(e)}' has relation 'none' (id 0), which constrains nothing; "
-                "it is kept as given",
-                edges=(e,), severity="warning",
-            ))
+            issues.append(
+                Issue(
+                    "none_edge",
+                    f"'{graph.describe_edge(e)}' has relation 'none' (id 0), which constrains nothing; "
+                    "it is kept as given",
+                    edges=(e,),
+                    severity="warning",
+                )
+            )
     errors = [i for i in issues if i.severity == "error"]
     warnings = [i for i in issues if i.severity != "error"]
     return ValidationReport(errors + warnings, graph)
@@ -374,10 +404,15 @@ def check_graph_against_observation(graph: Any, objs: Mapping[int, Any]) -> tupl
     kept = sorted(n for n, c in cls_of.items() if c != vocab.SUPPORT_CLASS)
     unseen = [n for n in kept if n not in objs]
     if unseen:
-        raise ValueError(f"graph: node(s) {unseen} are not observed (observed: {sorted(objs)}); the goal can only "
-                         "hold objects that are on the table")
-    wrong = [f"{n}: graph {cls_of[n]!r} vs observed {objs[n].cls!r}" for n in kept
-             if vocab.normalise_class(objs[n].cls) != cls_of[n]]
+        raise ValueError(
+            f"graph: node(s) {unseen} are not observed (observed: {sorted(objs)}); the goal can only "
+            "hold objects that are on the table"
+        )
+    wrong = [
+        f"{n}: graph {cls_of[n]!r} vs observed {objs[n].cls!r}"
+        for n in kept
+        if vocab.normalise_class(objs[n].cls) != cls_of[n]
+    ]
     if wrong:
         raise ValueError(f"graph: classes differ from the observation ({'; '.join(wrong)})")
     removed = tuple(sorted(n for n in objs if n not in cls_of))

@@ -54,9 +54,25 @@ FORMAT_VERSION = 1
 #: ``kind`` values: the shape auto-encoder A, the prior auto-encoder B, Graph-to-3D with shape
 #: priors and its dummy ablation (no beta).
 KINDS = ("atlas-shape", "atlas-prior", "graph", "graph-dummy")
-_GRAPH_INFERENCE = ("class_embedding.", "relation_embedding.", "dec_layout.", "dec_shape.", "box_head.",
-                    "shape_head.", "box_mean", "box_std", "alpha_mean", "alpha_std", "beta_mean", "beta_std",
-                    "scale_mean", "scale_std", "z_mean", "z_cov", "z_fitted")
+_GRAPH_INFERENCE = (
+    "class_embedding.",
+    "relation_embedding.",
+    "dec_layout.",
+    "dec_shape.",
+    "box_head.",
+    "shape_head.",
+    "box_mean",
+    "box_std",
+    "alpha_mean",
+    "alpha_std",
+    "beta_mean",
+    "beta_std",
+    "scale_mean",
+    "scale_std",
+    "z_mean",
+    "z_cov",
+    "z_fitted",
+)
 #: State-dict key prefixes kept by :func:`export_inference`, per kind.
 INFERENCE_PREFIXES: Mapping[str, tuple[str, ...]] = {
     "atlas-shape": ("decoder.",),
@@ -98,7 +114,6 @@ def hint(kind: str) -> str:
     return _TRAIN_HINT.get(kind, "sgbot train all --data DATASET")
 
 
-
 def hash_json(value: Any) -> str:
     """sha256 hex digest of a JSON-serialisable value (sorted keys, compact)."""
     text = json.dumps(value, sort_keys=True, separators=(",", ":"), default=str)
@@ -114,11 +129,21 @@ def _atomic_torch_save(obj: Any, path: Path) -> None:
     atomic_write(path, lambda fh: torch.save(obj, fh), durable=True)
 
 
-def save_checkpoint(path: str | os.PathLike[str], *, kind: str, model: torch.nn.Module,
-                    model_config: Mapping[str, Any], train_config: Mapping[str, Any] | None = None,
-                    optimizer: torch.optim.Optimizer | None = None, step: int = 0, total_steps: int = 0,
-                    complete: bool = False, data_hash: str = "", history: list[list[float]] | None = None,
-                    extra: Mapping[str, Any] | None = None) -> Path:
+def save_checkpoint(
+    path: str | os.PathLike[str],
+    *,
+    kind: str,
+    model: torch.nn.Module,
+    model_config: Mapping[str, Any],
+    train_config: Mapping[str, Any] | None = None,
+    optimizer: torch.optim.Optimizer | None = None,
+    step: int = 0,
+    total_steps: int = 0,
+    complete: bool = False,
+    data_hash: str = "",
+    history: list[list[float]] | None = None,
+    extra: Mapping[str, Any] | None = None,
+) -> Path:
     """Write a training checkpoint (atomically); returns its path."""
     if kind not in KINDS:
         raise ValueError(f"kind: expected one of {KINDS}, got {kind!r}")
@@ -154,17 +179,22 @@ def _read(path: str | os.PathLike[str], kind: str | None, what: str) -> dict[str
     except Exception as exc:  # truncated zip, random bytes, pickle of something else ...
         raise CheckpointError(
             f"{what} {str(p)!r} is corrupt or not a torch file ({type(exc).__name__}: {exc}); "
-            f"delete it and run `{make}`") from None
+            f"delete it and run `{make}`"
+        ) from None
     if not isinstance(data, dict) or data.get("format") != FORMAT:
-        raise CheckpointError(f"{what} {str(p)!r} is not an sgbot model file (no format {FORMAT!r}); "
-                              f"run `{make}`")
+        raise CheckpointError(
+            f"{what} {str(p)!r} is not an sgbot model file (no format {FORMAT!r}); run `{make}`"
+        )
     if data.get("format_version") != FORMAT_VERSION:
         raise CheckpointError(
             f"{what} {str(p)!r} has format version {data.get('format_version')!r}, this sgbot reads "
-            f"{FORMAT_VERSION}; re-make it with `{make}`")
+            f"{FORMAT_VERSION}; re-make it with `{make}`"
+        )
     if kind is not None and data.get("kind") != kind:
-        raise CheckpointError(f"{what} {str(p)!r} holds a {data.get('kind')!r} model, expected {kind!r}; "
-                              f"check the path or run `{make}`")
+        raise CheckpointError(
+            f"{what} {str(p)!r} holds a {data.get('kind')!r} model, expected {kind!r}; "
+            f"check the path or run `{make}`"
+        )
     for key in ("model", "model_config"):
         if not isinstance(data.get(key), dict):
             raise CheckpointError(f"{what} {str(p)!r} has no {key!r} entry; it is damaged: run `{make}`")
@@ -179,12 +209,16 @@ def load_checkpoint(path: str | os.PathLike[str], kind: str | None = None) -> di
     """
     data = _read(path, kind, "checkpoint")
     if data.get("file") != "checkpoint":
-        raise CheckpointError(f"checkpoint {str(path)!r} is an inference file, not a training checkpoint; "
-                              f"load it with sgbot.imagine.checkpoints.load_inference")
+        raise CheckpointError(
+            f"checkpoint {str(path)!r} is an inference file, not a training checkpoint; "
+            f"load it with sgbot.imagine.checkpoints.load_inference"
+        )
     return data
 
 
-def export_inference(checkpoint: Mapping[str, Any] | str | os.PathLike[str], path: str | os.PathLike[str]) -> Path:
+def export_inference(
+    checkpoint: Mapping[str, Any] | str | os.PathLike[str], path: str | os.PathLike[str]
+) -> Path:
     """Write the inference file of a (complete) training checkpoint: the state-dict entries of
     :data:`INFERENCE_PREFIXES` only, float32, with the config, data hash and code version."""
     ck = load_checkpoint(checkpoint) if not isinstance(checkpoint, Mapping) else dict(checkpoint)
@@ -224,8 +258,14 @@ def load_inference(path: str | os.PathLike[str], kind: str) -> tuple[dict[str, A
     return data, state
 
 
-def load_module_state(module: torch.nn.Module, state: Mapping[str, torch.Tensor], *, kind: str,
-                      path: str | os.PathLike[str], partial: bool) -> None:
+def load_module_state(
+    module: torch.nn.Module,
+    state: Mapping[str, torch.Tensor],
+    *,
+    kind: str,
+    path: str | os.PathLike[str],
+    partial: bool,
+) -> None:
     """Load ``state`` into ``module``; with ``partial`` only the inference entries must be
     present.  Any missing, unexpected or mis-shaped entry raises :class:`CheckpointError`
     naming the file (a config that does not match its weights)."""
@@ -234,8 +274,11 @@ def load_module_state(module: torch.nn.Module, state: Mapping[str, torch.Tensor]
     need = [k for k in own if (k.startswith(keep) if partial else True)]
     missing = [k for k in need if k not in state]
     unexpected = [k for k in state if k not in own]
-    shapes = [f"{k} {tuple(state[k].shape)} vs {tuple(own[k].shape)}" for k in need
-              if k in state and tuple(state[k].shape) != tuple(own[k].shape)]
+    shapes = [
+        f"{k} {tuple(state[k].shape)} vs {tuple(own[k].shape)}"
+        for k in need
+        if k in state and tuple(state[k].shape) != tuple(own[k].shape)
+    ]
     if missing or unexpected or shapes:
         parts = []
         if missing:
@@ -244,8 +287,10 @@ def load_module_state(module: torch.nn.Module, state: Mapping[str, torch.Tensor]
             parts.append(f"unexpected {unexpected[:5]}{' ...' if len(unexpected) > 5 else ''}")
         if shapes:
             parts.append(f"wrong shapes {shapes[:3]}")
-        raise CheckpointError(f"model file {str(path)!r} does not match its {kind!r} config "
-                              f"({'; '.join(parts)}); re-make it with `{hint(kind)}`")
+        raise CheckpointError(
+            f"model file {str(path)!r} does not match its {kind!r} config "
+            f"({'; '.join(parts)}); re-make it with `{hint(kind)}`"
+        )
     module.load_state_dict({**own, **{k: state[k] for k in need}}, strict=True)
 
 
@@ -263,7 +308,9 @@ def load_atlas(path: str | os.PathLike[str], kind: str = "atlas-shape") -> tuple
     try:
         config = AtlasConfig.from_dict(header["model_config"])
     except (TypeError, ValueError) as exc:
-        raise CheckpointError(f"model file {str(path)!r}: bad model config ({exc}); re-make it with `{hint(kind)}`") from None
+        raise CheckpointError(
+            f"model file {str(path)!r}: bad model config ({exc}); re-make it with `{hint(kind)}`"
+        ) from None
     model = AtlasNet(config)
     partial = header.get("file") == "inference"
     load_module_state(model, header["model"], kind=kind, path=path, partial=partial)
@@ -284,15 +331,21 @@ def load_graph(path: str | os.PathLike[str], kind: str = "graph") -> tuple[Any, 
     try:
         config = GraphConfig.from_dict(header["model_config"])
     except (TypeError, ValueError) as exc:
-        raise CheckpointError(f"model file {str(path)!r}: bad model config ({exc}); re-make it with `{hint(kind)}`") from None
+        raise CheckpointError(
+            f"model file {str(path)!r}: bad model config ({exc}); re-make it with `{hint(kind)}`"
+        ) from None
     if config.use_prior != (kind == "graph"):
-        raise CheckpointError(f"model file {str(path)!r}: a {kind!r} file whose config has use_prior="
-                              f"{config.use_prior}; re-make it with `{hint(kind)}`")
+        raise CheckpointError(
+            f"model file {str(path)!r}: a {kind!r} file whose config has use_prior="
+            f"{config.use_prior}; re-make it with `{hint(kind)}`"
+        )
     model = Graph2Box(config)
     partial = header.get("file") == "inference"
     load_module_state(model, header["model"], kind=kind, path=path, partial=partial)
     if not bool(model.z_fitted):
-        raise CheckpointError(f"model file {str(path)!r}: the latent Gaussian was never fitted (training did "
-                              f"not finish); finish it with `{hint(kind)}`")
+        raise CheckpointError(
+            f"model file {str(path)!r}: the latent Gaussian was never fitted (training did "
+            f"not finish); finish it with `{hint(kind)}`"
+        )
     model.eval()
     return model, header

@@ -68,11 +68,20 @@ __all__ = [
 ]
 
 #: Fix-ups applied by default, in this order.
-DEFAULT_FIXUPS: tuple[str, ...] = ("scale_to_observed_height", "rest_on_table", "anchor_scene", "keep_on_table",
-                                   "satisfy_graph")
+DEFAULT_FIXUPS: tuple[str, ...] = (
+    "scale_to_observed_height",
+    "rest_on_table",
+    "anchor_scene",
+    "keep_on_table",
+    "satisfy_graph",
+)
 #: File names of a weights folder.
-WEIGHT_FILES: Mapping[str, str] = {"atlas-shape": "atlas_shape.pt", "atlas-prior": "atlas_prior.pt",
-                                   "graph": "graph.pt", "graph-dummy": "graph_dummy.pt"}
+WEIGHT_FILES: Mapping[str, str] = {
+    "atlas-shape": "atlas_shape.pt",
+    "atlas-prior": "atlas_prior.pt",
+    "graph": "graph.pt",
+    "graph-dummy": "graph_dummy.pt",
+}
 
 
 def shipped_weights_dir() -> Path:
@@ -82,10 +91,13 @@ def shipped_weights_dir() -> Path:
 
 # ----------------------------------------------------------------------------- fix-ups
 
+
 def _box(b: Any, name: str) -> np.ndarray:
     a = np.asarray(b, dtype=np.float64).reshape(-1)
     if a.shape != (7,) or not np.all(np.isfinite(a)) or np.any(a[:3] <= 0):
-        raise ValueError(f"{name}: expected a finite box [l, w, h, cx, cy, cz, yaw] with l, w, h > 0, got {b!r}")
+        raise ValueError(
+            f"{name}: expected a finite box [l, w, h, cx, cy, cz, yaw] with l, w, h > 0, got {b!r}"
+        )
     return a
 
 
@@ -130,7 +142,9 @@ def table_supported(graph: Any, nodes: Iterable[int]) -> set[int]:
     return {n for n in nodes if n in on_table or n not in on_other}
 
 
-def rest_on_table(boxes: Mapping[int, Any], table: Any, nodes: Iterable[int] | None = None) -> dict[int, np.ndarray]:
+def rest_on_table(
+    boxes: Mapping[int, Any], table: Any, nodes: Iterable[int] | None = None
+) -> dict[int, np.ndarray]:
     """Boxes with every node of ``nodes`` (default: all) standing on the table top:
     ``cz = table.height + h / 2``.  The authors shift the whole imagined scene so that the
     imagined table top meets the real one; setting each table-supported object on the top is
@@ -138,7 +152,7 @@ def rest_on_table(boxes: Mapping[int, Any], table: Any, nodes: Iterable[int] | N
 
     Returns a new ``{node: (7,)}``; other boxes are copied unchanged."""
     out = {n: _box(b, f"boxes[{n}]").copy() for n, b in boxes.items()}
-    for n in (out if nodes is None else nodes):
+    for n in out if nodes is None else nodes:
         if n in out:
             out[n][5] = float(table.height) + out[n][2] / 2
     return out
@@ -153,9 +167,14 @@ def observed_height(observed_box: Any, table: Any) -> float:
     return float(top) if top > 1e-3 else float(b[2])
 
 
-def scale_to_observed_height(boxes: Mapping[int, Any], observed: Mapping[int, Any], table: Any, *,
-                             min_height: float = 0.03, limits: tuple[float, float] = (0.5, 2.0)
-                             ) -> tuple[dict[int, np.ndarray], dict[int, float]]:
+def scale_to_observed_height(
+    boxes: Mapping[int, Any],
+    observed: Mapping[int, Any],
+    table: Any,
+    *,
+    min_height: float = 0.03,
+    limits: tuple[float, float] = (0.5, 2.0),
+) -> tuple[dict[int, np.ndarray], dict[int, float]]:
     """Scale each imagined box uniformly about its bottom centre so that its height is the
     observed height (:func:`observed_height`) - the authors' target scaling, done on the box so
     that the cloud fitted to it afterwards agrees.
@@ -186,8 +205,9 @@ def scale_to_observed_height(boxes: Mapping[int, Any], observed: Mapping[int, An
     return out, factors
 
 
-def anchor_scene(boxes: Mapping[int, Any], anchor: int | None, observed_box: Any | None, *,
-                 keep_yaw: bool = False) -> tuple[dict[int, np.ndarray], np.ndarray]:
+def anchor_scene(
+    boxes: Mapping[int, Any], anchor: int | None, observed_box: Any | None, *, keep_yaw: bool = False
+) -> tuple[dict[int, np.ndarray], np.ndarray]:
     """Shift every box in x, y so that the anchor's centre is where the anchor was observed
     (the authors' plate anchoring: the anchor never moves and the scene is built around it).
 
@@ -213,8 +233,9 @@ def anchor_scene(boxes: Mapping[int, Any], anchor: int | None, observed_box: Any
     return out, shift
 
 
-def keep_on_table(boxes: Mapping[int, Any], table: Any, nodes: Iterable[int] | None = None, *,
-                  margin: float | None = None) -> tuple[dict[int, np.ndarray], dict[int, list[float]]]:
+def keep_on_table(
+    boxes: Mapping[int, Any], table: Any, nodes: Iterable[int] | None = None, *, margin: float | None = None
+) -> tuple[dict[int, np.ndarray], dict[int, list[float]]]:
     """Move every box whose footprint leaves the table top back inside it, by the least x, y shift.
 
     Anchoring the scene to where the anchor was observed (:func:`anchor_scene`) can push the far
@@ -252,9 +273,19 @@ def keep_on_table(boxes: Mapping[int, Any], table: Any, nodes: Iterable[int] | N
     return out, moved
 
 
-def satisfy_graph(boxes: Mapping[int, Any], graph: Any, table: Any, *, anchor: int | None = None, seed: int = 0,
-                  restarts: int = 0, drop_rounds: int = 0, max_iter: int = 200, gap: float = 0.01,
-                  min_overlap_area: float = 1e-4) -> tuple[dict[int, np.ndarray], dict[str, Any]]:
+def satisfy_graph(
+    boxes: Mapping[int, Any],
+    graph: Any,
+    table: Any,
+    *,
+    anchor: int | None = None,
+    seed: int = 0,
+    restarts: int = 0,
+    drop_rounds: int = 0,
+    max_iter: int = 200,
+    gap: float = 0.01,
+    min_overlap_area: float = 1e-4,
+) -> tuple[dict[int, np.ndarray], dict[str, Any]]:
     """Repair imagined boxes that break edges of the goal graph or overlap, moving them as little as needed.
 
     A generative layout satisfies most edges but not all (a few centimetres on the wrong side of
@@ -303,7 +334,9 @@ def satisfy_graph(boxes: Mapping[int, Any], graph: Any, table: Any, *, anchor: i
         levels: dict[float, list[int]] = {}
         for n in objects:
             levels.setdefault(floor[n], []).append(n)
-        return broken, sum(len(footprint_overlaps({n: bx[n] for n in ns}, min_overlap_area)) for ns in levels.values())
+        return broken, sum(
+            len(footprint_overlaps({n: bx[n] for n in ns}, min_overlap_area)) for ns in levels.values()
+        )
 
     broken0, overlaps0 = judge(out)
     report: dict[str, Any] = {"broken_before": broken0, "overlaps_before": overlaps0, "applied": False}
@@ -315,11 +348,22 @@ def satisfy_graph(boxes: Mapping[int, Any], graph: Any, table: Any, *, anchor: i
     if anchor is not None and anchor in out:
         anchor_pose = (float(out[anchor][3]), float(out[anchor][4]), float(out[anchor][6]))
     try:
-        layout = solve_layout(graph, sizes, table, seed, anchor=anchor if anchor_pose is not None else None,
-                              anchor_pose=anchor_pose, yaw={n: float(out[n][6]) for n in objects}, yaw_jitter=0.0,
-                              start={n: out[n][3:5] for n in objects}, restarts=restarts, gap=(gap, gap),
-                              drop_rounds=drop_rounds, max_iter=max_iter,
-                              align_jitter=0.0)
+        layout = solve_layout(
+            graph,
+            sizes,
+            table,
+            seed,
+            anchor=anchor if anchor_pose is not None else None,
+            anchor_pose=anchor_pose,
+            yaw={n: float(out[n][6]) for n in objects},
+            yaw_jitter=0.0,
+            start={n: out[n][3:5] for n in objects},
+            restarts=restarts,
+            gap=(gap, gap),
+            drop_rounds=drop_rounds,
+            max_iter=max_iter,
+            align_jitter=0.0,
+        )
     except ValueError as exc:  # e.g. a box larger than the table, or an anchor over its edge
         report.update(broken_after=broken0, overlaps_after=overlaps0, skipped=str(exc))
         return out, report
@@ -328,23 +372,33 @@ def satisfy_graph(boxes: Mapping[int, Any], graph: Any, table: Any, *, anchor: i
         repaired[n][3:6] = layout.boxes[n][3:6]
     broken1, overlaps1 = judge(repaired)
     better = (broken1 < broken0 and overlaps1 <= overlaps0) or (broken1 == broken0 and overlaps1 < overlaps0)
-    report.update(broken_after=broken1 if better else broken0, overlaps_after=overlaps1 if better else overlaps0)
+    report.update(
+        broken_after=broken1 if better else broken0, overlaps_after=overlaps1 if better else overlaps0
+    )
     if not better:
-        report["skipped"] = f"the solver's layout breaks {broken1} edge(s) with {overlaps1} overlap(s): not better"
+        report["skipped"] = (
+            f"the solver's layout breaks {broken1} edge(s) with {overlaps1} overlap(s): not better"
+        )
         return out, report
     report["applied"] = True
-    report["moved_cm"] = {str(n): round(float(np.linalg.norm(repaired[n][3:6] - out[n][3:6])) * 100, 2)
-                          for n in objects if np.linalg.norm(repaired[n][3:6] - out[n][3:6]) > 1e-6}
+    report["moved_cm"] = {
+        str(n): round(float(np.linalg.norm(repaired[n][3:6] - out[n][3:6])) * 100, 2)
+        for n in objects
+        if np.linalg.norm(repaired[n][3:6] - out[n][3:6]) > 1e-6
+    }
     return repaired, report
 
 
 # ----------------------------------------------------------------------------- the stage
 
+
 def _observation_objects(observation: Any) -> dict[int, Any]:
     objs = getattr(observation, "objects", None)
     if not isinstance(objs, Mapping):
-        raise ValueError("observation: expected an object with .objects {node: ObjectObservation} and .table, "
-                         f"got {type(observation).__name__}")
+        raise ValueError(
+            "observation: expected an object with .objects {node: ObjectObservation} and .table, "
+            f"got {type(observation).__name__}"
+        )
     if getattr(observation, "table", None) is None:
         raise ValueError("observation: .table (a TableSpec) is missing")
     out = {}
@@ -383,15 +437,27 @@ class Imaginer:
             match (the message names the file and the command that makes it).
     """
 
-    def __init__(self, weights: str | os.PathLike[str] | None = None, dummy: bool = False, seed: int = 0, *,
-                 points_per_object: int = 2500, fixups: Sequence[str] = DEFAULT_FIXUPS, rules: Any = None,
-                 keep_anchor_yaw: bool = False, _models: Mapping[str, Any] | None = None) -> None:
+    def __init__(
+        self,
+        weights: str | os.PathLike[str] | None = None,
+        dummy: bool = False,
+        seed: int = 0,
+        *,
+        points_per_object: int = 2500,
+        fixups: Sequence[str] = DEFAULT_FIXUPS,
+        rules: Any = None,
+        keep_anchor_yaw: bool = False,
+        _models: Mapping[str, Any] | None = None,
+    ) -> None:
         from sgbot.imagine.checkpoints import load_atlas, load_graph
 
         if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
             raise ValueError(f"seed: expected an int, got {seed!r}")
-        if isinstance(points_per_object, bool) or not isinstance(points_per_object, (int, np.integer)) \
-                or points_per_object < 1:
+        if (
+            isinstance(points_per_object, bool)
+            or not isinstance(points_per_object, (int, np.integer))
+            or points_per_object < 1
+        ):
             raise ValueError(f"points_per_object: expected an int >= 1, got {points_per_object!r}")
         bad = [f for f in fixups if f not in DEFAULT_FIXUPS]
         if bad:
@@ -423,16 +489,22 @@ class Imaginer:
         gc = self.graph_model.config
         if gc.use_prior == self.dummy:
             raise ValueError(f"dummy={self.dummy} but the graph model has use_prior={gc.use_prior}")
-        if gc.code_dim != self.shape.config.code_dim or (self.prior is not None and gc.code_dim != self.prior.config.code_dim):
+        if gc.code_dim != self.shape.config.code_dim or (
+            self.prior is not None and gc.code_dim != self.prior.config.code_dim
+        ):
             raise ValueError("models: the graph model's code_dim does not match the auto-encoders'")
         if not self.dummy and self.prior is None:
             raise ValueError("models: a prior encoder (B) is needed unless dummy=True")
 
     @classmethod
-    def from_models(cls, shape: Any, graph: Any, prior: Any = None, *, seed: int = 0, **kwargs: Any) -> Imaginer:
+    def from_models(
+        cls, shape: Any, graph: Any, prior: Any = None, *, seed: int = 0, **kwargs: Any
+    ) -> Imaginer:
         """An imaginer of in-memory models (A, the graph model, B; e.g. fresh tiny ones in tests)."""
         dummy = not graph.config.use_prior
-        return cls(None, dummy=dummy, seed=seed, _models={"shape": shape, "graph": graph, "prior": prior}, **kwargs)
+        return cls(
+            None, dummy=dummy, seed=seed, _models={"shape": shape, "graph": graph, "prior": prior}, **kwargs
+        )
 
     # ------------------------------------------------------------------
     def goal_graph(self, observation: Any) -> Any:
@@ -441,7 +513,9 @@ class Imaginer:
         from sgbot.graph import commonsense_graph
 
         objs = _observation_objects(observation)
-        classes = {n: vocab.normalise_class(o.cls, argument=f"observation.objects[{n}].cls") for n, o in objs.items()}
+        classes = {
+            n: vocab.normalise_class(o.cls, argument=f"observation.objects[{n}].cls") for n, o in objs.items()
+        }
         table_id = 0 if 0 not in classes else max(classes) + 1
         return commonsense_graph({table_id: vocab.SUPPORT_CLASS, **classes}, rules=self.rules)
 
@@ -479,8 +553,13 @@ class Imaginer:
         object_nodes, removed = check_graph_against_observation(g, objs)
         cls_of = g.classes
         if not object_nodes:
-            return GoalScene({}, removed, g, "sgbot-dummy" if self.dummy else "sgbot",
-                             {"seed": seed, "note": "no object stays on the table"})
+            return GoalScene(
+                {},
+                removed,
+                g,
+                "sgbot-dummy" if self.dummy else "sgbot",
+                {"seed": seed, "note": "no object stays on the table"},
+            )
 
         # ---- shape priors
         t = g.to_tensors(add_root=True)
@@ -489,7 +568,9 @@ class Imaginer:
         beta = np.zeros((n_all, C), np.float32)
         log_scale = np.zeros(n_all, np.float32)
         has_prior = np.zeros(n_all, bool)
-        obj_mask = np.array([int(i) in objs and cls_of.get(int(i)) != vocab.SUPPORT_CLASS for i in t.node_ids])
+        obj_mask = np.array(
+            [int(i) in objs and cls_of.get(int(i)) != vocab.SUPPORT_CLASS for i in t.node_ids]
+        )
         obj_mask[t.root] = False
         if self.prior is not None:
             rows, clouds = [], []
@@ -498,7 +579,9 @@ class Imaginer:
                     continue
                 pts = np.asarray(objs[nid].points, dtype=np.float64)
                 if pts.ndim != 2 or pts.shape[1] != 3:
-                    raise ValueError(f"observation.objects[{nid}].points: expected (N, 3), got shape {pts.shape}")
+                    raise ValueError(
+                        f"observation.objects[{nid}].points: expected (N, 3), got shape {pts.shape}"
+                    )
                 if pts.shape[0] == 0:
                     continue
                 p, _, scale = normalise_partial(pts)
@@ -515,10 +598,17 @@ class Imaginer:
 
         # ---- Graph-to-3D
         n_ = n_all
-        sample = {"classes": t.classes, "triples": t.triples, "obj_mask": obj_mask,
-                  "boxes": np.zeros((n_, 6), np.float32), "yaw": np.zeros(n_, np.float32),
-                  "alpha": np.zeros((n_, C), np.float32), "beta": beta, "log_scale": log_scale,
-                  "has_prior": has_prior}
+        sample = {
+            "classes": t.classes,
+            "triples": t.triples,
+            "obj_mask": obj_mask,
+            "boxes": np.zeros((n_, 6), np.float32),
+            "yaw": np.zeros(n_, np.float32),
+            "alpha": np.zeros((n_, C), np.float32),
+            "beta": beta,
+            "log_scale": log_scale,
+            "has_prior": has_prior,
+        }
         batch = GraphBatch.collate([sample])
         gen = torch.Generator().manual_seed(stable_seed(seed, "latent"))
         out = self.graph_model.generate(batch, gen)
@@ -532,8 +622,9 @@ class Imaginer:
         for i, nid in enumerate(t.node_ids.tolist()):
             if obj_mask[i]:
                 b = rel[i]
-                boxes[nid] = np.array([b[0], b[1], b[2], b[3] + table.cx, b[4] + table.cy, b[5] + table.height,
-                                       yaw[i]])
+                boxes[nid] = np.array(
+                    [b[0], b[1], b[2], b[3] + table.cx, b[4] + table.cy, b[5] + table.height, yaw[i]]
+                )
                 index_of[nid] = i
 
         # ---- fix-ups
@@ -551,18 +642,29 @@ class Imaginer:
             on = table_supported(g, boxes)
             boxes = rest_on_table(boxes, table, on)
             meta_fix["rest_on_table"] = sorted(on)
-        anchor = choose_anchor(g, {n: (observed_boxes[n] if n in observed_boxes else boxes[n])[:3] for n in boxes})
+        anchor = choose_anchor(
+            g, {n: (observed_boxes[n] if n in observed_boxes else boxes[n])[:3] for n in boxes}
+        )
         if "anchor_scene" in self.fixups:
-            boxes, shift = anchor_scene(boxes, anchor, observed_boxes.get(anchor) if anchor is not None else None,
-                                        keep_yaw=self.keep_anchor_yaw)
+            boxes, shift = anchor_scene(
+                boxes,
+                anchor,
+                observed_boxes.get(anchor) if anchor is not None else None,
+                keep_yaw=self.keep_anchor_yaw,
+            )
             meta_fix["anchor_scene"] = {"anchor": anchor, "shift": [round(float(s), 5) for s in shift]}
         if "keep_on_table" in self.fixups:
             boxes, moved = keep_on_table(boxes, table, table_supported(g, boxes))
             meta_fix["keep_on_table"] = {str(k): v for k, v in moved.items()}
         if "satisfy_graph" in self.fixups:
             # every object of g has a box here (check_graph_against_observation)
-            boxes, rep_fix = satisfy_graph(boxes, g, table, anchor=anchor if "anchor_scene" in self.fixups else None,
-                                           seed=stable_seed(seed, "satisfy_graph"))
+            boxes, rep_fix = satisfy_graph(
+                boxes,
+                g,
+                table,
+                anchor=anchor if "anchor_scene" in self.fixups else None,
+                seed=stable_seed(seed, "satisfy_graph"),
+            )
             meta_fix["satisfy_graph"] = rep_fix
 
         # ---- shapes
@@ -578,13 +680,21 @@ class Imaginer:
             objects[n] = GoalObject(n, cls_of[n], boxes[n], pts)
         t_end = time.perf_counter()
         meta = {
-            "seed": seed, "dummy": self.dummy, "anchor": anchor, "fixups": meta_fix,
+            "seed": seed,
+            "dummy": self.dummy,
+            "anchor": anchor,
+            "fixups": meta_fix,
             "frame": self.graph_model.config.frame,
             "graph_source": "commonsense" if graph is None else "given",
-            "weights": None if self.weights_dir is None else str(self.weights_dir), "versions": dict(self.versions),
+            "weights": None if self.weights_dir is None else str(self.weights_dir),
+            "versions": dict(self.versions),
             "prior_observed": sorted(int(t.node_ids[i]) for i in np.flatnonzero(has_prior)),
             "alpha": {int(n): [float(x) for x in alpha[index_of[n]].tolist()] for n in order},
-            "ms": {"prior": round((t_prior - t0) * 1e3, 2), "graph": round((t_graph - t_prior) * 1e3, 2),
-                   "assembly": round((t_end - t_graph) * 1e3, 2), "total": round((t_end - t0) * 1e3, 2)},
+            "ms": {
+                "prior": round((t_prior - t0) * 1e3, 2),
+                "graph": round((t_graph - t_prior) * 1e3, 2),
+                "assembly": round((t_end - t_graph) * 1e3, 2),
+                "total": round((t_end - t0) * 1e3, 2),
+            },
         }
         return GoalScene(objects, removed, g, "sgbot-dummy" if self.dummy else "sgbot", meta)

@@ -20,6 +20,7 @@ def _pose(T: np.ndarray, name: str) -> np.ndarray:
         return T
     return as_rigid(T, name)
 
+
 __all__ = ["ConvexHull"]
 
 
@@ -62,20 +63,25 @@ class ConvexHull:
 
     def collide(self, T_world_self: np.ndarray, other: ConvexHull, T_world_other: np.ndarray) -> bool:
         """Whether the two hulls intersect at these poses."""
-        return self._hull.collide(_pose(T_world_self, "T_world_self"), other._hull,
-                                  _pose(T_world_other, "T_world_other"))
+        return self._hull.collide(
+            _pose(T_world_self, "T_world_self"), other._hull, _pose(T_world_other, "T_world_other")
+        )
 
     def distance(self, T_world_self: np.ndarray, other: ConvexHull, T_world_other: np.ndarray) -> float:
         """Separation distance in metres at these poses; 0.0 when they intersect."""
-        return self._hull.distance(_pose(T_world_self, "T_world_self"), other._hull,
-                                   _pose(T_world_other, "T_world_other"))
+        return self._hull.distance(
+            _pose(T_world_self, "T_world_self"), other._hull, _pose(T_world_other, "T_world_other")
+        )
 
-    def collide_many(self, T_world_self: np.ndarray, others: Sequence[ConvexHull],
-                     T_world_others: np.ndarray) -> np.ndarray:
+    def collide_many(
+        self, T_world_self: np.ndarray, others: Sequence[ConvexHull], T_world_others: np.ndarray
+    ) -> np.ndarray:
         """(K,) bool: whether this hull at ``T_world_self`` hits each of ``others`` at (K, 4, 4) poses."""
         poses = np.ascontiguousarray(np.asarray(T_world_others, dtype=np.float64))
         if poses.shape != (len(others), 4, 4):
             raise ValueError(f"T_world_others must have shape ({len(others)}, 4, 4), got {poses.shape}")
         for k, pose in enumerate(poses):
             as_rigid(pose, f"T_world_others[{k}]")
-        return self._hull.collide_many(as_rigid(T_world_self, "T_world_self"), [o._hull for o in others], poses)
+        return self._hull.collide_many(
+            as_rigid(T_world_self, "T_world_self"), [o._hull for o in others], poses
+        )

@@ -14,8 +14,13 @@ import numpy as np
 from sgbot import _core
 from sgbot.base.checks import as_int, as_matrix, as_points, as_positive, as_rigid, as_threads
 
-__all__ = ["backproject", "voxel_downsample", "remove_statistical_outliers", "farthest_point_sample",
-           "transform_points"]
+__all__ = [
+    "backproject",
+    "voxel_downsample",
+    "remove_statistical_outliers",
+    "farthest_point_sample",
+    "transform_points",
+]
 
 
 def _depth_arg(depth: Any) -> np.ndarray:
@@ -32,16 +37,25 @@ def _depth_arg(depth: Any) -> np.ndarray:
 def _K_arg(K: Any) -> np.ndarray:
     K = as_matrix(K, "K", (3, 3))
     if not (K[0, 0] > 0 and K[1, 1] > 0):
-        raise ValueError(f"K must have positive focal lengths K[0,0] and K[1,1], got fx={K[0, 0]}, fy={K[1, 1]}")
+        raise ValueError(
+            f"K must have positive focal lengths K[0,0] and K[1,1], got fx={K[0, 0]}, fy={K[1, 1]}"
+        )
     if K[1, 0] != 0 or K[2, 0] != 0 or K[2, 1] != 0 or K[2, 2] != 1:
         raise ValueError(f"K must be upper triangular with last row [0, 0, 1], got {K.tolist()}")
     return K
 
 
-def backproject(depth: np.ndarray, K: np.ndarray, *, T_world_camera: np.ndarray | None = None,
-                depth_range: tuple[float, float] = (0.2, 1.8), depth_scale: float | None = None,
-                labels: np.ndarray | None = None, erode_pixels: int = 0,
-                ignore_labels: Iterable[int] = ()) -> np.ndarray | dict[int, np.ndarray]:
+def backproject(
+    depth: np.ndarray,
+    K: np.ndarray,
+    *,
+    T_world_camera: np.ndarray | None = None,
+    depth_range: tuple[float, float] = (0.2, 1.8),
+    depth_scale: float | None = None,
+    labels: np.ndarray | None = None,
+    erode_pixels: int = 0,
+    ignore_labels: Iterable[int] = (),
+) -> np.ndarray | dict[int, np.ndarray]:
     """Back-projects a depth image to 3-D points, optionally split per instance label in one pass.
 
     Args:
@@ -72,8 +86,11 @@ def backproject(depth: np.ndarray, K: np.ndarray, *, T_world_camera: np.ndarray 
     lo, hi = float(depth_range[0]), float(depth_range[1])
     if not (np.isfinite(lo) and np.isfinite(hi) and 0.0 <= lo < hi):
         raise ValueError(f"depth_range must be finite with 0 <= min < max (metres), got {depth_range!r}")
-    scale = (0.001 if depth.dtype == np.uint16 else 1.0) if depth_scale is None else \
-        as_positive(depth_scale, "depth_scale")
+    scale = (
+        (0.001 if depth.dtype == np.uint16 else 1.0)
+        if depth_scale is None
+        else as_positive(depth_scale, "depth_scale")
+    )
     if labels is None:
         if erode_pixels:
             raise ValueError("erode_pixels needs labels: erosion works on instance mask borders")
@@ -90,9 +107,11 @@ def backproject(depth: np.ndarray, K: np.ndarray, *, T_world_camera: np.ndarray 
     labels_array = np.ascontiguousarray(labels_array, dtype=np.int32)
     erode = as_int(erode_pixels, "erode_pixels", minimum=0)
     ignore = [int(label) for label in ignore_labels]
-    points, found, offsets = _core._backproject_instances(depth, labels_array, K, T, lo, hi, scale, erode, ignore)
+    points, found, offsets = _core._backproject_instances(
+        depth, labels_array, K, T, lo, hi, scale, erode, ignore
+    )
     # Views into one buffer: no copy per instance.
-    return {int(label): points[offsets[k]:offsets[k + 1]] for k, label in enumerate(found.tolist())}
+    return {int(label): points[offsets[k] : offsets[k + 1]] for k, label in enumerate(found.tolist())}
 
 
 def voxel_downsample(points: np.ndarray, voxel_size: float) -> np.ndarray:
@@ -110,8 +129,9 @@ def voxel_downsample(points: np.ndarray, voxel_size: float) -> np.ndarray:
     return _core._voxel_downsample(as_points(points, "points"), size)
 
 
-def remove_statistical_outliers(points: np.ndarray, k: int = 20, std_ratio: float = 2.0, *,
-                                num_threads: int = 1) -> tuple[np.ndarray, np.ndarray]:
+def remove_statistical_outliers(
+    points: np.ndarray, k: int = 20, std_ratio: float = 2.0, *, num_threads: int = 1
+) -> tuple[np.ndarray, np.ndarray]:
     """Drops points far from their neighbours (PCL's StatisticalOutlierRemoval rule).
 
     A point is kept when the mean distance to its ``k`` nearest neighbours is at most
@@ -121,8 +141,11 @@ def remove_statistical_outliers(points: np.ndarray, k: int = 20, std_ratio: floa
         (kept points (M, 3), their indices into ``points`` (M,) int64), both in input order.
     """
     kept, index, _ = _core._remove_statistical_outliers(
-        as_points(points, "points"), as_int(k, "k", minimum=1),
-        as_positive(std_ratio, "std_ratio", allow_zero=True), as_threads(num_threads))
+        as_points(points, "points"),
+        as_int(k, "k", minimum=1),
+        as_positive(std_ratio, "std_ratio", allow_zero=True),
+        as_threads(num_threads),
+    )
     return kept, index
 
 

@@ -35,8 +35,9 @@ class KDTree:
         """(N, 3) read-only view of the tree's points."""
         return self._tree.points
 
-    def query(self, x: np.ndarray, k: int = 1, *, max_distance: float = np.inf,
-              num_threads: int = 1) -> tuple[np.ndarray, np.ndarray]:
+    def query(
+        self, x: np.ndarray, k: int = 1, *, max_distance: float = np.inf, num_threads: int = 1
+    ) -> tuple[np.ndarray, np.ndarray]:
         """The ``k`` nearest points to every row of ``x``, nearest first.
 
         Args:
@@ -49,12 +50,22 @@ class KDTree:
             (distances (M, k) float64 metres, indices (M, k) int64); missing neighbours (k > N or
             beyond max_distance) are +inf and -1.
         """
-        return self._tree.query(as_points(x, "x"), as_int(k, "k", minimum=1),
-                                as_positive(max_distance, "max_distance", allow_inf=True),
-                                as_threads(num_threads))
+        return self._tree.query(
+            as_points(x, "x"),
+            as_int(k, "k", minimum=1),
+            as_positive(max_distance, "max_distance", allow_inf=True),
+            as_threads(num_threads),
+        )
 
-    def query_radius(self, x: np.ndarray, r: float, *, sort: bool = True, return_distances: bool = False,
-                     num_threads: int = 1) -> list[np.ndarray] | tuple[list[np.ndarray], list[np.ndarray]]:
+    def query_radius(
+        self,
+        x: np.ndarray,
+        r: float,
+        *,
+        sort: bool = True,
+        return_distances: bool = False,
+        num_threads: int = 1,
+    ) -> list[np.ndarray] | tuple[list[np.ndarray], list[np.ndarray]]:
         """Indices of every point strictly closer than ``r`` (metres) to each row of ``x``.
 
         Returns:
@@ -62,7 +73,8 @@ class KDTree:
             ``return_distances`` a matching list of distance arrays. The arrays are views of one buffer.
         """
         indices, distances, offsets = self._tree.query_radius(
-            as_points(x, "x"), as_positive(r, "r", allow_zero=True), bool(sort), as_threads(num_threads))
+            as_points(x, "x"), as_positive(r, "r", allow_zero=True), bool(sort), as_threads(num_threads)
+        )
         split_at = offsets[1:-1]
         index_lists = np.split(indices, split_at)
         if return_distances:

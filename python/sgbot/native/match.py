@@ -56,7 +56,9 @@ def seed_rotations(seeds: str | np.ndarray = "euler125") -> np.ndarray:
             return _core._yaw_rotations(20, True)
         if seeds == "identity":
             return np.eye(3)[None].copy()
-        raise ValueError(f"seeds must be one of {', '.join(SEED_PRESETS)} or a (K, 3, 3) array, got {seeds!r}")
+        raise ValueError(
+            f"seeds must be one of {', '.join(SEED_PRESETS)} or a (K, 3, 3) array, got {seeds!r}"
+        )
     array = np.asarray(seeds)
     if array.dtype.kind not in "fiu":
         raise TypeError(f"seeds must hold real numbers, got dtype {array.dtype}")
@@ -68,7 +70,9 @@ def seed_rotations(seeds: str | np.ndarray = "euler125") -> np.ndarray:
     gram = np.einsum("kji,kjl->kil", array, array)
     bad = ~(np.abs(gram - np.eye(3)).max(axis=(1, 2)) <= 1e-6) | (np.linalg.det(array) < 0)
     if bad.any():
-        raise ValueError(f"seeds[{int(np.flatnonzero(bad)[0])}] must be a rotation matrix (orthonormal, det +1)")
+        raise ValueError(
+            f"seeds[{int(np.flatnonzero(bad)[0])}] must be a rotation matrix (orthonormal, det +1)"
+        )
     return array
 
 
@@ -118,11 +122,23 @@ class MatchResult:
         return as_points(points, "points") @ self.R.T + self.t
 
 
-def _options(max_correspondence_distance: float, max_iterations: int, translation_tolerance: float,
-             rotation_tolerance: float, relative_score_tolerance: float, coarse_points: int, coarse_iterations: int,
-             coarse_distance_factor: float, refine_top: int, num_threads: int, align_centroids: bool = True) -> Any:
+def _options(
+    max_correspondence_distance: float,
+    max_iterations: int,
+    translation_tolerance: float,
+    rotation_tolerance: float,
+    relative_score_tolerance: float,
+    coarse_points: int,
+    coarse_iterations: int,
+    coarse_distance_factor: float,
+    refine_top: int,
+    num_threads: int,
+    align_centroids: bool = True,
+) -> Any:
     o = _core._MatchOptions()
-    o.relative_score_tolerance = as_positive(relative_score_tolerance, "relative_score_tolerance", allow_zero=True)
+    o.relative_score_tolerance = as_positive(
+        relative_score_tolerance, "relative_score_tolerance", allow_zero=True
+    )
     factor = as_positive(coarse_distance_factor, "coarse_distance_factor")
     if factor < 1.0:
         raise ValueError(f"coarse_distance_factor must be >= 1, got {coarse_distance_factor!r}")
@@ -140,18 +156,36 @@ def _options(max_correspondence_distance: float, max_iterations: int, translatio
 
 
 def _result(raw: dict, seeds: np.ndarray) -> MatchResult:
-    return MatchResult(T=raw["T"], score=raw["score"], residual=raw["residual"],
-                       inlier_fraction=raw["inlier_fraction"], seed_index=raw["seed_index"],
-                       seed_rotation=seeds[raw["seed_index"]].copy(), iterations=raw["iterations"],
-                       converged=raw["converged"], seeds_tried=raw["seeds_tried"])
+    return MatchResult(
+        T=raw["T"],
+        score=raw["score"],
+        residual=raw["residual"],
+        inlier_fraction=raw["inlier_fraction"],
+        seed_index=raw["seed_index"],
+        seed_rotation=seeds[raw["seed_index"]].copy(),
+        iterations=raw["iterations"],
+        converged=raw["converged"],
+        seeds_tried=raw["seeds_tried"],
+    )
 
 
-def match(P: np.ndarray, Q: np.ndarray, *, seeds: str | np.ndarray = "euler125",
-          max_correspondence_distance: float = 0.02, max_iterations: int = 100,
-          translation_tolerance: float = 1e-6, rotation_tolerance: float = 1e-6,
-          relative_score_tolerance: float = 1e-3, coarse_points: int = 100, coarse_iterations: int = 30,
-          coarse_distance_factor: float = 3.0, refine_top: int = 3,
-          num_threads: int = 1, T_init: np.ndarray | None = None) -> MatchResult:
+def match(
+    P: np.ndarray,
+    Q: np.ndarray,
+    *,
+    seeds: str | np.ndarray = "euler125",
+    max_correspondence_distance: float = 0.02,
+    max_iterations: int = 100,
+    translation_tolerance: float = 1e-6,
+    rotation_tolerance: float = 1e-6,
+    relative_score_tolerance: float = 1e-3,
+    coarse_points: int = 100,
+    coarse_iterations: int = 30,
+    coarse_distance_factor: float = 3.0,
+    refine_top: int = 3,
+    num_threads: int = 1,
+    T_init: np.ndarray | None = None,
+) -> MatchResult:
     """Aligns P onto Q by multi-seed point-to-point ICP; returns ``T_goal_initial``.
 
     Args:
@@ -186,9 +220,19 @@ def match(P: np.ndarray, Q: np.ndarray, *, seeds: str | np.ndarray = "euler125",
         True
     """
     seed_array = seed_rotations(seeds)
-    options = _options(max_correspondence_distance, max_iterations, translation_tolerance, rotation_tolerance,
-                       relative_score_tolerance, coarse_points, coarse_iterations, coarse_distance_factor, refine_top, num_threads,
-                       align_centroids=T_init is None)
+    options = _options(
+        max_correspondence_distance,
+        max_iterations,
+        translation_tolerance,
+        rotation_tolerance,
+        relative_score_tolerance,
+        coarse_points,
+        coarse_iterations,
+        coarse_distance_factor,
+        refine_top,
+        num_threads,
+        align_centroids=T_init is None,
+    )
     P = as_points(P, "P", min_points=1)
     if T_init is not None:
         T0 = as_rigid(T_init, "T_init")
@@ -199,12 +243,22 @@ def match(P: np.ndarray, Q: np.ndarray, *, seeds: str | np.ndarray = "euler125",
     return _result(raw, seed_array)
 
 
-def match_batch(Ps: Sequence[np.ndarray], Qs: Sequence[np.ndarray], *, seeds: str | np.ndarray = "euler125",
-                max_correspondence_distance: float = 0.02, max_iterations: int = 100,
-                translation_tolerance: float = 1e-6, rotation_tolerance: float = 1e-6,
-                relative_score_tolerance: float = 1e-3, coarse_points: int = 100, coarse_iterations: int = 30,
-          coarse_distance_factor: float = 3.0, refine_top: int = 3,
-                num_threads: int = 1) -> list[MatchResult]:
+def match_batch(
+    Ps: Sequence[np.ndarray],
+    Qs: Sequence[np.ndarray],
+    *,
+    seeds: str | np.ndarray = "euler125",
+    max_correspondence_distance: float = 0.02,
+    max_iterations: int = 100,
+    translation_tolerance: float = 1e-6,
+    rotation_tolerance: float = 1e-6,
+    relative_score_tolerance: float = 1e-3,
+    coarse_points: int = 100,
+    coarse_iterations: int = 30,
+    coarse_distance_factor: float = 3.0,
+    refine_top: int = 3,
+    num_threads: int = 1,
+) -> list[MatchResult]:
     """:func:`match` for every pair (Ps[i], Qs[i]) of a scene in one call, parallel over pairs.
 
     Results are in input order and identical to calling :func:`match` pair by pair.
@@ -212,8 +266,18 @@ def match_batch(Ps: Sequence[np.ndarray], Qs: Sequence[np.ndarray], *, seeds: st
     if len(Ps) != len(Qs):
         raise ValueError(f"Ps and Qs must have the same length, got {len(Ps)} and {len(Qs)}")
     seed_array = seed_rotations(seeds)
-    options = _options(max_correspondence_distance, max_iterations, translation_tolerance, rotation_tolerance,
-                       relative_score_tolerance, coarse_points, coarse_iterations, coarse_distance_factor, refine_top, num_threads)
+    options = _options(
+        max_correspondence_distance,
+        max_iterations,
+        translation_tolerance,
+        rotation_tolerance,
+        relative_score_tolerance,
+        coarse_points,
+        coarse_iterations,
+        coarse_distance_factor,
+        refine_top,
+        num_threads,
+    )
     P_list = [as_points(p, f"Ps[{i}]", min_points=1) for i, p in enumerate(Ps)]
     Q_list = [as_points(q, f"Qs[{i}]", min_points=1) for i, q in enumerate(Qs)]
     return [_result(raw, seed_array) for raw in _core._match_batch(P_list, Q_list, seed_array, options)]

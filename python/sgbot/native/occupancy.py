@@ -25,9 +25,15 @@ def _clouds(values: Sequence[np.ndarray], name: str) -> list[np.ndarray]:
     return [as_points(v, f"{name}[{i}]") for i, v in enumerate(values)]
 
 
-def nearest_distances(goals: Sequence[np.ndarray], others: Sequence[np.ndarray], *, projected: bool = True,
-                      max_distance: float = np.inf, skip: np.ndarray | None = None,
-                      num_threads: int = 1) -> np.ndarray:
+def nearest_distances(
+    goals: Sequence[np.ndarray],
+    others: Sequence[np.ndarray],
+    *,
+    projected: bool = True,
+    max_distance: float = np.inf,
+    skip: np.ndarray | None = None,
+    num_threads: int = 1,
+) -> np.ndarray:
     """Closest distance from every goal cloud to every other cloud.
 
     Args:
@@ -51,11 +57,14 @@ def nearest_distances(goals: Sequence[np.ndarray], others: Sequence[np.ndarray],
         if skip_array.dtype != np.bool_:
             raise TypeError(f"skip must be a bool array, got dtype {skip_array.dtype}")
         if skip_array.shape != (len(goal_list), len(other_list)):
-            raise ValueError(f"skip must have shape (len(goals), len(others)) = "
-                             f"{(len(goal_list), len(other_list))}, got {skip_array.shape}")
+            raise ValueError(
+                f"skip must have shape (len(goals), len(others)) = "
+                f"{(len(goal_list), len(other_list))}, got {skip_array.shape}"
+            )
         skip_array = np.ascontiguousarray(skip_array)
-    return _core._occupancy_distances(goal_list, other_list, bool(projected), bound, skip_array,
-                                      as_threads(num_threads))
+    return _core._occupancy_distances(
+        goal_list, other_list, bool(projected), bound, skip_array, as_threads(num_threads)
+    )
 
 
 @dataclass(frozen=True)
@@ -75,8 +84,15 @@ class Occupancy:
     sigma: float
 
 
-def check_occupancy(goal: np.ndarray, others: Sequence[np.ndarray], sigma: float = 0.01, *, projected: bool = True,
-              max_distance: float | None = None, num_threads: int = 1) -> Occupancy:
+def check_occupancy(
+    goal: np.ndarray,
+    others: Sequence[np.ndarray],
+    sigma: float = 0.01,
+    *,
+    projected: bool = True,
+    max_distance: float | None = None,
+    num_threads: int = 1,
+) -> Occupancy:
     """Whether ``goal`` (an object's goal cloud) is free of ``others`` at threshold ``sigma``.
 
     Args:
@@ -90,9 +106,11 @@ def check_occupancy(goal: np.ndarray, others: Sequence[np.ndarray], sigma: float
     sigma = as_positive(sigma, "sigma")
     bound = sigma if max_distance is None else as_positive(max_distance, "max_distance", allow_inf=True)
     bound = max(bound, sigma)
-    distances = nearest_distances([goal], others, projected=projected, max_distance=bound,
-                                  num_threads=num_threads)[0]
+    distances = nearest_distances(
+        [goal], others, projected=projected, max_distance=bound, num_threads=num_threads
+    )[0]
     blocking = np.flatnonzero(distances < sigma)
     order = blocking[np.argsort(distances[blocking], kind="stable")]
-    return Occupancy(free=order.size == 0, blocked_by=tuple(int(i) for i in order), distances=distances,
-                     sigma=sigma)
+    return Occupancy(
+        free=order.size == 0, blocked_by=tuple(int(i) for i in order), distances=distances, sigma=sigma
+    )

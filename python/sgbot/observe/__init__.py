@@ -11,13 +11,20 @@ Any object with ``segment(frame) -> {node: (mask, cls)}`` is a :class:`Segmenter
 from __future__ import annotations
 
 from sgbot.observe.observation import (
-           ObjectObservation,
-           Observation,
-           box_from_points,
-           min_area_rectangle,
-           observe,
+    ObjectObservation,
+    Observation,
+    box_from_points,
+    min_area_rectangle,
+    observe,
 )
 from sgbot.observe.segmenters import GroundTruthSegmenter, Segmenter
 
-__all__ = ["Segmenter", "GroundTruthSegmenter", "ObjectObservation", "Observation", "observe",
-           "box_from_points", "min_area_rectangle"]
+__all__ = [
+    "Segmenter",
+    "GroundTruthSegmenter",
+    "ObjectObservation",
+    "Observation",
+    "observe",
+    "box_from_points",
+    "min_area_rectangle",
+]

@@ -157,8 +157,9 @@ def min_area_rectangle(xy: np.ndarray) -> tuple[float, float, float, float, floa
     return du, dv, float(cx), float(cy), float(yaw)
 
 
-def box_from_points(points: np.ndarray, table: TableSpec | None = None, *,
-                    ground_tolerance: float = 0.06) -> np.ndarray:
+def box_from_points(
+    points: np.ndarray, table: TableSpec | None = None, *, ground_tolerance: float = 0.06
+) -> np.ndarray:
     """A box ``[l, w, h, cx, cy, cz, yaw]`` around an object's observed points.
 
     The footprint is the minimum-area rectangle of the points projected on the table plane
@@ -189,17 +190,28 @@ def _labels_of(masks: Mapping[int, tuple[np.ndarray, str]], shape: tuple[int, in
     for node in sorted(masks):
         mask = np.asarray(masks[node][0])
         if mask.shape != shape or mask.dtype != np.bool_:
-            raise ValueError(f"segmenter: mask of node {node} must be an (H, W) = {shape} bool image, "
-                             f"got shape {mask.shape} dtype {mask.dtype}")
+            raise ValueError(
+                f"segmenter: mask of node {node} must be an (H, W) = {shape} bool image, "
+                f"got shape {mask.shape} dtype {mask.dtype}"
+            )
         labels[mask] = node
     return labels
 
 
-def observe(frames: Sequence[Any] | Any, segmenter: Segmenter, *, table: TableSpec | None = None,
-            erode_pixels: int = 1, keep_fraction: float = 0.5, depth_range: tuple[float, float] = (0.2, 1.8),
-            voxel_size: float = 0.003,
-            outlier_neighbours: int = 16, outlier_std_ratio: float = 2.0, min_points: int = 10,
-            num_threads: int = 1) -> Observation:
+def observe(
+    frames: Sequence[Any] | Any,
+    segmenter: Segmenter,
+    *,
+    table: TableSpec | None = None,
+    erode_pixels: int = 1,
+    keep_fraction: float = 0.5,
+    depth_range: tuple[float, float] = (0.2, 1.8),
+    voxel_size: float = 0.003,
+    outlier_neighbours: int = 16,
+    outlier_std_ratio: float = 2.0,
+    min_points: int = 10,
+    num_threads: int = 1,
+) -> Observation:
     """Observe one table state from its views (see the module docstring).
 
     Args:
@@ -253,15 +265,29 @@ def observe(frames: Sequence[Any] | Any, segmenter: Segmenter, *, table: TableSp
         depth = np.asarray(frame.depth)
         labels = _labels_of(masks, depth.shape[:2])
         T = frame.T_world_camera
-        eroded = geometry.backproject(depth, frame.K, T_world_camera=T, depth_range=depth_range, labels=labels,
-                                      erode_pixels=int(erode_pixels)) if erode_pixels else {}
+        eroded = (
+            geometry.backproject(
+                depth,
+                frame.K,
+                T_world_camera=T,
+                depth_range=depth_range,
+                labels=labels,
+                erode_pixels=int(erode_pixels),
+            )
+            if erode_pixels
+            else {}
+        )
         full = None
         full = geometry.backproject(depth, frame.K, T_world_camera=T, depth_range=depth_range, labels=labels)
         for node, (_mask, cls) in masks.items():
             pts = full.get(node)
             if erode_pixels:
                 kept = eroded.get(node)
-                if kept is not None and pts is not None and len(kept) >= max(min_points, keep_fraction * len(pts)):
+                if (
+                    kept is not None
+                    and pts is not None
+                    and len(kept) >= max(min_points, keep_fraction * len(pts))
+                ):
                     pts = kept
             if pts is None or len(pts) == 0:
                 continue
@@ -275,22 +301,34 @@ def observe(frames: Sequence[Any] | Any, segmenter: Segmenter, *, table: TableSp
     for node in sorted(clouds):
         P = np.concatenate(clouds[node], axis=0)
         if outlier_neighbours and len(P) > outlier_neighbours:
-            P, _ = geometry.remove_statistical_outliers(P, k=int(outlier_neighbours), std_ratio=outlier_std_ratio,
-                                                        num_threads=num_threads)
+            P, _ = geometry.remove_statistical_outliers(
+                P, k=int(outlier_neighbours), std_ratio=outlier_std_ratio, num_threads=num_threads
+            )
         if voxel_size > 0 and len(P):
             P = geometry.voxel_downsample(P, voxel_size)
         if len(P) < min_points:
             dropped.append(node)
             continue
         box = box_from_points(P, table)
-        on = bool(table.xmin <= box[3] <= table.xmax and table.ymin <= box[4] <= table.ymax
-                  and abs((box[5] - box[2] / 2) - table.height) < 0.03)
+        on = bool(
+            table.xmin <= box[3] <= table.xmax
+            and table.ymin <= box[4] <= table.ymax
+            and abs((box[5] - box[2] / 2) - table.height) < 0.03
+        )
         objects[node] = ObjectObservation(node, classes[node], P, box, tuple(pixels[node]), on)
     t3 = time.perf_counter()
-    meta = {"seconds": {"segment": t_seg, "backproject": t_bp, "filter": t3 - t2}, "dropped": dropped,
-            "views": len(frames),
-            "settings": {"erode_pixels": int(erode_pixels), "keep_fraction": float(keep_fraction),
-                         "depth_range": list(depth_range),
-                         "voxel_size": float(voxel_size), "outlier_neighbours": int(outlier_neighbours),
-                         "outlier_std_ratio": float(outlier_std_ratio), "min_points": int(min_points)}}
+    meta = {
+        "seconds": {"segment": t_seg, "backproject": t_bp, "filter": t3 - t2},
+        "dropped": dropped,
+        "views": len(frames),
+        "settings": {
+            "erode_pixels": int(erode_pixels),
+            "keep_fraction": float(keep_fraction),
+            "depth_range": list(depth_range),
+            "voxel_size": float(voxel_size),
+            "outlier_neighbours": int(outlier_neighbours),
+            "outlier_std_ratio": float(outlier_std_ratio),
+            "min_points": int(min_points),
+        },
+    }
     return Observation(objects, frames, table, meta)

@@ -33,8 +33,7 @@ class Segmenter(Protocol):
     overlap; where they do, the observation gives the pixel to the larger node id.
     """
 
-    def segment(self, frame: Any) -> dict[int, tuple[np.ndarray, str]]:
-        ...
+    def segment(self, frame: Any) -> dict[int, tuple[np.ndarray, str]]: ...
 
 
 class GroundTruthSegmenter:
@@ -53,15 +52,19 @@ class GroundTruthSegmenter:
 
     def __init__(self, classes: Mapping[int, str], *, ignore: Iterable[int] = ()) -> None:
         if not isinstance(classes, Mapping):
-            raise ValueError(f"classes: expected a mapping {{node: class name}}, got {type(classes).__name__}")
+            raise ValueError(
+                f"classes: expected a mapping {{node: class name}}, got {type(classes).__name__}"
+            )
         checked: dict[int, str] = {}
         for node, cls in classes.items():
             if isinstance(node, bool) or not isinstance(node, (int, np.integer)) or node < 0:
                 raise ValueError(f"classes: node ids must be ints >= 0, got {node!r}")
             name = vocab.normalise_class(cls, argument=f"classes[{node}]")
             if name not in vocab.OBJECT_CLASSES:
-                raise ValueError(f"classes[{node}]: {cls!r} is not an object class "
-                                 f"(known: {', '.join(vocab.OBJECT_CLASSES)})")
+                raise ValueError(
+                    f"classes[{node}]: {cls!r} is not an object class "
+                    f"(known: {', '.join(vocab.OBJECT_CLASSES)})"
+                )
             if name == vocab.SUPPORT_CLASS:
                 continue  # the table is not an object to observe
             checked[int(node)] = name
@@ -75,10 +78,14 @@ class GroundTruthSegmenter:
         """``{node: (mask, cls)}`` of every listed object with at least one pixel in ``frame.seg``."""
         seg = getattr(frame, "seg", None)
         if seg is None:
-            raise ValueError("frame: GroundTruthSegmenter needs a frame with a 'seg' image (node + 1 per pixel)")
+            raise ValueError(
+                "frame: GroundTruthSegmenter needs a frame with a 'seg' image (node + 1 per pixel)"
+            )
         seg = np.asarray(seg)
         if seg.ndim != 2 or seg.dtype.kind not in "iu":
-            raise ValueError(f"frame.seg: expected an (H, W) integer image, got shape {seg.shape} dtype {seg.dtype}")
+            raise ValueError(
+                f"frame.seg: expected an (H, W) integer image, got shape {seg.shape} dtype {seg.dtype}"
+            )
         present = np.unique(seg)
         out: dict[int, tuple[np.ndarray, str]] = {}
         for sid in present.tolist():

@@ -18,7 +18,24 @@ import numpy as np
 from sgbot.base import vocab
 from sgbot.base.transforms import yaw_of as _yaw_of
 
-__all__ = ["as_box", "world_aabb", "SYMMETRY_KINDS", "SYMMETRY", "symmetry_of", "as_rotation", "as_pose", "as_vector3", "yaw_of", "box_from_pose", "box_footprint", "footprint_overlaps", "box_volume", "box_intersection_volume", "box_iou", "box_iom"]
+__all__ = [
+    "as_box",
+    "world_aabb",
+    "SYMMETRY_KINDS",
+    "SYMMETRY",
+    "symmetry_of",
+    "as_rotation",
+    "as_pose",
+    "as_vector3",
+    "yaw_of",
+    "box_from_pose",
+    "box_footprint",
+    "footprint_overlaps",
+    "box_volume",
+    "box_intersection_volume",
+    "box_iou",
+    "box_iom",
+]
 
 
 def as_box(box: Any, *, argument: str = "box") -> np.ndarray:
@@ -30,7 +47,9 @@ def as_box(box: Any, *, argument: str = "box") -> np.ndarray:
     try:
         a = np.asarray(box, dtype=np.float64).reshape(-1)
     except (TypeError, ValueError):
-        raise ValueError(f"{argument}: expected 6 or 7 numbers [l, w, h, cx, cy, cz(, yaw)], got {box!r}") from None
+        raise ValueError(
+            f"{argument}: expected 6 or 7 numbers [l, w, h, cx, cy, cz(, yaw)], got {box!r}"
+        ) from None
     if a.shape[0] == 6:
         a = np.concatenate([a, [0.0]])
     if a.shape != (7,):
@@ -169,7 +188,7 @@ def footprint_overlaps(boxes: Mapping[int, Any], min_area: float = 1e-4) -> list
     keys = sorted(bx)
     out = []
     for i, a in enumerate(keys):
-        for b in keys[i + 1:]:
+        for b in keys[i + 1 :]:
             A, B = bx[a], bx[b]
             # footprints farther apart than their circumradii cannot meet
             if math.hypot(A[3] - B[3], A[4] - B[4]) > (math.hypot(A[0], A[1]) + math.hypot(B[0], B[1])) / 2:

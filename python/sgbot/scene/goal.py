@@ -18,7 +18,10 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["GoalObject", "GoalScene",]
+__all__ = [
+    "GoalObject",
+    "GoalScene",
+]
 
 
 @dataclass
@@ -67,5 +70,3 @@ class GoalScene:
     def boxes(self) -> dict[int, np.ndarray]:
         """``{node: box (7,)}`` of every goal object."""
         return {n: o.box for n, o in self.objects.items()}
-
-

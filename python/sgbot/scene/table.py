@@ -68,8 +68,7 @@ class TableSpec:
     def box(self) -> np.ndarray:
         """The table slab as a box ``[l, w, h, cx, cy, cz, yaw]`` whose top is at ``height``."""
         return np.array(
-            [self.length, self.width, self.thickness, self.cx, self.cy,
-             self.height - self.thickness / 2, 0.0]
+            [self.length, self.width, self.thickness, self.cx, self.cy, self.height - self.thickness / 2, 0.0]
         )
 
     def contains(self, box: Any) -> bool:
@@ -85,8 +84,10 @@ class TableSpec:
         )
 
     def to_dict(self) -> dict[str, float]:
-        return {k: float(getattr(self, k)) for k in
-                ("length", "width", "height", "cx", "cy", "margin", "thickness")}
+        return {
+            k: float(getattr(self, k))
+            for k in ("length", "width", "height", "cx", "cy", "margin", "thickness")
+        }
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> TableSpec:

@@ -72,14 +72,20 @@ class Camera:
         """PyBullet's (OpenGL, column-major) view matrix."""
         import pybullet as p
 
-        return list(p.computeViewMatrix(list(map(float, self.eye)), list(map(float, self.target)),
-                                        list(map(float, self.up))))
+        return list(
+            p.computeViewMatrix(
+                list(map(float, self.eye)), list(map(float, self.target)), list(map(float, self.up))
+            )
+        )
 
     def projection_matrix(self) -> list[float]:
         import pybullet as p
 
-        return list(p.computeProjectionMatrixFOV(float(self.fov_y), self.width / self.height, float(self.near),
-                                                 float(self.far)))
+        return list(
+            p.computeProjectionMatrixFOV(
+                float(self.fov_y), self.width / self.height, float(self.near), float(self.far)
+            )
+        )
 
     @property
     def T_world_camera(self) -> np.ndarray:
@@ -90,16 +96,30 @@ class Camera:
     def to_dict(self) -> dict[str, Any]:
         """JSON record: intrinsics, pose and the look-at parameters."""
         return {
-            "width": int(self.width), "height": int(self.height), "fov_y": float(self.fov_y),
-            "eye": [float(x) for x in self.eye], "target": [float(x) for x in self.target],
-            "up": [float(x) for x in self.up], "near": float(self.near), "far": float(self.far),
-            "K": self.K.tolist(), "T_world_camera": self.T_world_camera.tolist(),
+            "width": int(self.width),
+            "height": int(self.height),
+            "fov_y": float(self.fov_y),
+            "eye": [float(x) for x in self.eye],
+            "target": [float(x) for x in self.target],
+            "up": [float(x) for x in self.up],
+            "near": float(self.near),
+            "far": float(self.far),
+            "K": self.K.tolist(),
+            "T_world_camera": self.T_world_camera.tolist(),
         }
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> Camera:
-        return cls(int(d["width"]), int(d["height"]), float(d["fov_y"]), tuple(d["eye"]), tuple(d["target"]),
-                   tuple(d.get("up", (0.0, 0.0, 1.0))), float(d.get("near", 0.01)), float(d.get("far", 10.0)))
+        return cls(
+            int(d["width"]),
+            int(d["height"]),
+            float(d["fov_y"]),
+            tuple(d["eye"]),
+            tuple(d["target"]),
+            tuple(d.get("up", (0.0, 0.0, 1.0))),
+            float(d.get("near", 0.01)),
+            float(d.get("far", 10.0)),
+        )
 
 
 @dataclass(frozen=True, eq=False)
@@ -167,13 +187,24 @@ class FixedCamera:
         return [float(x) for x in P.T.reshape(-1)]
 
     def to_dict(self) -> dict[str, Any]:
-        return {"type": "fixed", "width": int(self.width), "height": int(self.height), "near": float(self.near),
-                "far": float(self.far), "K": self.K_matrix.tolist(), "T_world_camera": self.T_matrix.tolist()}
+        return {
+            "type": "fixed",
+            "width": int(self.width),
+            "height": int(self.height),
+            "near": float(self.near),
+            "far": float(self.far),
+            "K": self.K_matrix.tolist(),
+            "T_world_camera": self.T_matrix.tolist(),
+        }
 
     def __eq__(self, other: object) -> bool:
-        return (isinstance(other, FixedCamera) and (self.width, self.height, self.near, self.far)
-                == (other.width, other.height, other.near, other.far)
-                and np.array_equal(self.K_matrix, other.K_matrix) and np.array_equal(self.T_matrix, other.T_matrix))
+        return (
+            isinstance(other, FixedCamera)
+            and (self.width, self.height, self.near, self.far)
+            == (other.width, other.height, other.near, other.far)
+            and np.array_equal(self.K_matrix, other.K_matrix)
+            and np.array_equal(self.T_matrix, other.T_matrix)
+        )
 
     __hash__ = None  # type: ignore[assignment]
 
@@ -186,16 +217,30 @@ def camera_from_dict(d: dict[str, Any]) -> Camera | FixedCamera:
     if d.get("type") != "fixed" and "eye" in d and "target" in d:
         return Camera.from_dict(d)
     try:
-        return FixedCamera(int(d["width"]), int(d["height"]), np.asarray(d["K"], dtype=np.float64),
-                           np.asarray(d["T_world_camera"], dtype=np.float64), float(d.get("near", 0.01)),
-                           float(d.get("far", 10.0)))
+        return FixedCamera(
+            int(d["width"]),
+            int(d["height"]),
+            np.asarray(d["K"], dtype=np.float64),
+            np.asarray(d["T_world_camera"], dtype=np.float64),
+            float(d.get("near", 0.01)),
+            float(d.get("far", 10.0)),
+        )
     except KeyError as exc:
         raise ValueError(f"camera: missing key {exc.args[0]!r}") from None
 
 
-def look_at(target: Sequence[float], distance: float, azimuth_deg: float, elevation_deg: float, *,
-            width: int = 640, height: int = 480, fov_y: float = 50.0, near: float = 0.01,
-            far: float = 10.0) -> Camera:
+def look_at(
+    target: Sequence[float],
+    distance: float,
+    azimuth_deg: float,
+    elevation_deg: float,
+    *,
+    width: int = 640,
+    height: int = 480,
+    fov_y: float = 50.0,
+    near: float = 0.01,
+    far: float = 10.0,
+) -> Camera:
     """A camera ``distance`` metres from ``target``, at ``azimuth_deg`` about +z from +x
     (-90 = on the viewer's side, -y) and ``elevation_deg`` above the horizon."""
     if distance <= 0:
@@ -203,12 +248,26 @@ def look_at(target: Sequence[float], distance: float, azimuth_deg: float, elevat
     a, e = math.radians(azimuth_deg), math.radians(elevation_deg)
     t = np.asarray(target, dtype=np.float64)
     eye = t + distance * np.array([math.cos(e) * math.cos(a), math.cos(e) * math.sin(a), math.sin(e)])
-    return Camera(int(width), int(height), float(fov_y), tuple(float(x) for x in eye), tuple(float(x) for x in t),
-                  near=near, far=far)
+    return Camera(
+        int(width),
+        int(height),
+        float(fov_y),
+        tuple(float(x) for x in eye),
+        tuple(float(x) for x in t),
+        near=near,
+        far=far,
+    )
 
 
-def table_cameras(rng: np.random.Generator, *, views: int = 2, table_centre: Sequence[float] = (0.0, 0.0, 0.0),
-                  width: int = 640, height: int = 480, fov_y: float = 50.0) -> list[Camera]:
+def table_cameras(
+    rng: np.random.Generator,
+    *,
+    views: int = 2,
+    table_centre: Sequence[float] = (0.0, 0.0, 0.0),
+    width: int = 640,
+    height: int = 480,
+    fov_y: float = 50.0,
+) -> list[Camera]:
     """``views`` cameras on the viewer's side of the table (-y), spread in azimuth from left to
     right, 0.95-1.15 m from a point near the table centre, 45-62 degrees above the horizon
     (seeded jitter)."""
@@ -251,7 +310,9 @@ class Frame:
         return self.camera.T_world_camera
 
 
-def add_noise(frame: Frame, rng: np.random.Generator, *, depth_sigma: float = 0.003, rgb_sigma: float = 3.0) -> Frame:
+def add_noise(
+    frame: Frame, rng: np.random.Generator, *, depth_sigma: float = 0.003, rgb_sigma: float = 3.0
+) -> Frame:
     """A copy of ``frame`` with Gaussian sensor noise: depth + N(0, depth_sigma) metres, RGB +
     N(0, rgb_sigma) levels (rounded, clipped to 0..255)."""
     if depth_sigma < 0 or rgb_sigma < 0:

@@ -41,8 +41,14 @@ from sgbot.base.files import atomic_write_bytes, cache_dir
 from sgbot.sim.meshes import MeshData, convex_mesh, obj_text
 from sgbot.sim.objects import PHYSICS, ObjectModel, Physics
 
-__all__ = ["load_manifest", "load_external_model", "load_mesh_file", "vhacd_pieces", "VHACD_RESOLUTION_RANGE",
-           "DEFAULT_VHACD_RESOLUTION"]
+__all__ = [
+    "load_manifest",
+    "load_external_model",
+    "load_mesh_file",
+    "vhacd_pieces",
+    "VHACD_RESOLUTION_RANGE",
+    "DEFAULT_VHACD_RESOLUTION",
+]
 
 VHACD_RESOLUTION_RANGE = (10_000, 1_000_000)
 DEFAULT_VHACD_RESOLUTION = 50_000
@@ -118,8 +124,13 @@ def _quiet_call(fn: Any, *args: Any, **kwargs: Any) -> Any:
         os.close(devnull)
 
 
-def vhacd_pieces(mesh: MeshData, *, resolution: int = DEFAULT_VHACD_RESOLUTION, max_vertices: int = 32,
-                 cache: str | os.PathLike[str] | None = None) -> tuple[list[MeshData], Path]:
+def vhacd_pieces(
+    mesh: MeshData,
+    *,
+    resolution: int = DEFAULT_VHACD_RESOLUTION,
+    max_vertices: int = 32,
+    cache: str | os.PathLike[str] | None = None,
+) -> tuple[list[MeshData], Path]:
     """Convex decomposition of ``mesh`` with PyBullet's V-HACD, cached by mesh digest and
     parameters.  Returns the pieces and the cached OBJ (one ``o`` object per piece).
 
@@ -127,9 +138,17 @@ def vhacd_pieces(mesh: MeshData, *, resolution: int = DEFAULT_VHACD_RESOLUTION, 
         ValueError: for a resolution outside :data:`VHACD_RESOLUTION_RANGE` or a failed run.
     """
     lo, hi = VHACD_RESOLUTION_RANGE
-    if isinstance(resolution, bool) or not isinstance(resolution, (int, np.integer)) or not lo <= resolution <= hi:
+    if (
+        isinstance(resolution, bool)
+        or not isinstance(resolution, (int, np.integer))
+        or not lo <= resolution <= hi
+    ):
         raise ValueError(f"resolution: expected an int in [{lo}, {hi}] voxels, got {resolution!r}")
-    if isinstance(max_vertices, bool) or not isinstance(max_vertices, (int, np.integer)) or not 4 <= max_vertices <= 1024:
+    if (
+        isinstance(max_vertices, bool)
+        or not isinstance(max_vertices, (int, np.integer))
+        or not 4 <= max_vertices <= 1024
+    ):
         raise ValueError(f"max_vertices: expected an int in [4, 1024], got {max_vertices!r}")
     folder = Path(cache) if cache is not None else cache_dir("vhacd")
     folder.mkdir(parents=True, exist_ok=True)
@@ -142,8 +161,14 @@ def vhacd_pieces(mesh: MeshData, *, resolution: int = DEFAULT_VHACD_RESOLUTION, 
         with tempfile.TemporaryDirectory(dir=folder) as tmp:
             src, dst, log = Path(tmp) / "in.obj", Path(tmp) / "out.obj", Path(tmp) / "log.txt"
             src.write_text(obj_text(mesh, name="in"), encoding="ascii")
-            _quiet_call(p.vhacd, str(src), str(dst), str(log), resolution=int(resolution),
-                        maxNumVerticesPerCH=int(max_vertices))
+            _quiet_call(
+                p.vhacd,
+                str(src),
+                str(dst),
+                str(log),
+                resolution=int(resolution),
+                maxNumVerticesPerCH=int(max_vertices),
+            )
             if not dst.is_file() or dst.stat().st_size == 0:
                 raise ValueError("mesh: V-HACD produced no convex pieces")
             atomic_write_bytes(out, dst.read_bytes())
@@ -162,7 +187,9 @@ def _colour(value: Any, where: str) -> tuple[float, float, float, float]:
     try:
         c = [float(x) for x in value]
     except (TypeError, ValueError):
-        raise ValueError(f"{where}.colour: expected '#rrggbb' or 3-4 numbers in [0, 1], got {value!r}") from None
+        raise ValueError(
+            f"{where}.colour: expected '#rrggbb' or 3-4 numbers in [0, 1], got {value!r}"
+        ) from None
     if len(c) not in (3, 4) or not all(0.0 <= x <= 1.0 for x in c):
         raise ValueError(f"{where}.colour: expected 3-4 numbers in [0, 1], got {value!r}")
     return (c[0], c[1], c[2], c[3] if len(c) == 4 else 1.0)
@@ -178,9 +205,14 @@ def _scale(value: Any, where: str) -> np.ndarray:
     return s
 
 
-def load_external_model(entry: Mapping[str, Any], *, base: str | os.PathLike[str] = ".", where: str = "entry",
-                        resolution: int = DEFAULT_VHACD_RESOLUTION, cache: str | os.PathLike[str] | None = None
-                        ) -> ObjectModel:
+def load_external_model(
+    entry: Mapping[str, Any],
+    *,
+    base: str | os.PathLike[str] = ".",
+    where: str = "entry",
+    resolution: int = DEFAULT_VHACD_RESOLUTION,
+    cache: str | os.PathLike[str] | None = None,
+) -> ObjectModel:
     """One manifest entry (see the module docstring) as an :class:`ObjectModel`.
 
     Raises:
@@ -188,8 +220,18 @@ def load_external_model(entry: Mapping[str, Any], *, base: str | os.PathLike[str
     """
     if not isinstance(entry, Mapping):
         raise ValueError(f"{where}: expected an object with 'class' and 'mesh', got {type(entry).__name__}")
-    unknown = set(entry) - {"class", "mesh", "scale", "colour", "color", "name", "collision", "mass",
-                            "lateral_friction", "restitution"}
+    unknown = set(entry) - {
+        "class",
+        "mesh",
+        "scale",
+        "colour",
+        "color",
+        "name",
+        "collision",
+        "mass",
+        "lateral_friction",
+        "restitution",
+    }
     if unknown:
         raise ValueError(f"{where}: unknown field(s) {sorted(unknown)}")
     for key in ("class", "mesh"):
@@ -218,23 +260,44 @@ def load_external_model(entry: Mapping[str, Any], *, base: str | os.PathLike[str
     else:
         raise ValueError(f"{where}.collision: expected 'vhacd' or 'hull', got {mode!r}")
     base_phys = PHYSICS[cls]
-    phys = Physics(float(entry.get("mass", base_phys.mass)),
-                   float(entry.get("lateral_friction", base_phys.lateral_friction)),
-                   float(entry.get("restitution", base_phys.restitution)))
+    phys = Physics(
+        float(entry.get("mass", base_phys.mass)),
+        float(entry.get("lateral_friction", base_phys.lateral_friction)),
+        float(entry.get("restitution", base_phys.restitution)),
+    )
     if phys.mass <= 0 or phys.lateral_friction < 0 or not 0 <= phys.restitution <= 1:
-        raise ValueError(f"{where}: expected mass > 0, lateral_friction >= 0, restitution in [0, 1], got {phys}")
+        raise ValueError(
+            f"{where}: expected mass > 0, lateral_friction >= 0, restitution in [0, 1], got {phys}"
+        )
     colour_value = entry.get("colour", entry.get("color"))
     colour = _colour(colour_value, where) if colour_value is not None else vocab.class_colour(cls) + (1.0,)
     name = entry.get("name") or path.stem
     key = "ext_" + (_KEY.sub("_", str(name).lower()).strip("_") or "mesh")
-    return ObjectModel(cls=cls, key=key, index=-1, mesh=mesh, collision=tuple(pieces), colour=colour, physics=phys,
-                       params={"file": str(entry["mesh"]), "scale": _scale(entry.get("scale", 1.0), where).tolist(),
-                               "collision": mode, "pieces": len(pieces)},
-                       source=str(path), collision_file=collision_file)
+    return ObjectModel(
+        cls=cls,
+        key=key,
+        index=-1,
+        mesh=mesh,
+        collision=tuple(pieces),
+        colour=colour,
+        physics=phys,
+        params={
+            "file": str(entry["mesh"]),
+            "scale": _scale(entry.get("scale", 1.0), where).tolist(),
+            "collision": mode,
+            "pieces": len(pieces),
+        },
+        source=str(path),
+        collision_file=collision_file,
+    )
 
 
-def load_manifest(path: str | os.PathLike[str], *, resolution: int = DEFAULT_VHACD_RESOLUTION,
-                  cache: str | os.PathLike[str] | None = None) -> list[ObjectModel]:
+def load_manifest(
+    path: str | os.PathLike[str],
+    *,
+    resolution: int = DEFAULT_VHACD_RESOLUTION,
+    cache: str | os.PathLike[str] | None = None,
+) -> list[ObjectModel]:
     """Every object of a manifest file, in its order (keys must be unique).
 
     Raises:
@@ -253,8 +316,9 @@ def load_manifest(path: str | os.PathLike[str], *, resolution: int = DEFAULT_VHA
     models = []
     seen: set[str] = set()
     for i, entry in enumerate(entries):
-        m = load_external_model(entry, base=p.parent, where=f"{p.name}: objects[{i}]", resolution=resolution,
-                                cache=cache)
+        m = load_external_model(
+            entry, base=p.parent, where=f"{p.name}: objects[{i}]", resolution=resolution, cache=cache
+        )
         if m.key in seen:
             raise ValueError(f"manifest: {p.name}: objects[{i}]: duplicate name {m.key!r} (set 'name')")
         seen.add(m.key)

@@ -124,7 +124,9 @@ def volume_centroid(mesh: MeshData) -> np.ndarray:
 
     Falls back to the vertex mean for a mesh that encloses no volume."""
     t = mesh.vertices[mesh.faces]
-    vol = np.einsum("ij,ij->i", t[:, 0], np.cross(t[:, 1], t[:, 2])) / 6.0  # signed tetrahedra with the origin
+    vol = (
+        np.einsum("ij,ij->i", t[:, 0], np.cross(t[:, 1], t[:, 2])) / 6.0
+    )  # signed tetrahedra with the origin
     total = float(vol.sum())
     if abs(total) < 1e-15:
         return mesh.vertices.mean(axis=0)
@@ -245,7 +247,9 @@ def tube(path: Any, radius: Any, sides: int = 14) -> MeshData:
         u /= np.linalg.norm(u)
         frames.append((u, np.cross(T[k], u)))
     a = 2 * np.pi * np.arange(sides) / sides
-    rings = [C[k] + R[k] * (np.cos(a)[:, None] * fu + np.sin(a)[:, None] * fv) for k, (fu, fv) in enumerate(frames)]
+    rings = [
+        C[k] + R[k] * (np.cos(a)[:, None] * fu + np.sin(a)[:, None] * fv) for k, (fu, fv) in enumerate(frames)
+    ]
     v = np.concatenate([*rings, C[:1], C[-1:]])
     s = np.arange(sides)
     s1 = (s + 1) % sides
@@ -335,8 +339,13 @@ def obj_text(mesh: MeshData, *, name: str | None = None, pieces: Sequence[MeshDa
     return buf.getvalue()
 
 
-def write_obj(path: str | os.PathLike[str], mesh: MeshData, *, name: str | None = None,
-              pieces: Sequence[MeshData] | None = None) -> Path:
+def write_obj(
+    path: str | os.PathLike[str],
+    mesh: MeshData,
+    *,
+    name: str | None = None,
+    pieces: Sequence[MeshData] | None = None,
+) -> Path:
     """Write :func:`obj_text` to ``path`` atomically (temporary file + rename)."""
     from sgbot.base.files import atomic_write_bytes
 

@@ -72,43 +72,56 @@ class Physics:
 
 
 #: The authors' per-class dynamics (``initial.py`` of ymxlzgy/SG-Bot).
-PHYSICS: Mapping[str, Physics] = MappingProxyType({
-    "fork": Physics(0.15, 0.75, 0.7), "knife": Physics(0.15, 0.75, 0.7),
-    "tablespoon": Physics(0.15, 0.75, 0.7), "teaspoon": Physics(0.15, 0.75, 0.7),
-    "bowl": Physics(0.25, 0.7, 0.7), "box": Physics(0.25, 0.7, 0.5), "can": Physics(0.2, 0.7, 0.5),
-    "cup": Physics(0.25, 0.7, 0.7), "pitcher": Physics(0.3, 0.7, 0.7), "plate": Physics(0.3, 0.7, 0.5),
-    "teapot": Physics(0.3, 0.7, 0.7), "obstacle": Physics(0.2, 0.7, 0.5),
-})
+PHYSICS: Mapping[str, Physics] = MappingProxyType(
+    {
+        "fork": Physics(0.15, 0.75, 0.7),
+        "knife": Physics(0.15, 0.75, 0.7),
+        "tablespoon": Physics(0.15, 0.75, 0.7),
+        "teaspoon": Physics(0.15, 0.75, 0.7),
+        "bowl": Physics(0.25, 0.7, 0.7),
+        "box": Physics(0.25, 0.7, 0.5),
+        "can": Physics(0.2, 0.7, 0.5),
+        "cup": Physics(0.25, 0.7, 0.7),
+        "pitcher": Physics(0.3, 0.7, 0.7),
+        "plate": Physics(0.3, 0.7, 0.5),
+        "teapot": Physics(0.3, 0.7, 0.7),
+        "obstacle": Physics(0.2, 0.7, 0.5),
+    }
+)
 
 #: Real-world size ranges per class: ``{cls: ((lmin, lmax), (wmin, wmax), (hmin, hmax))}`` metres,
 #: the canonical-frame extents every generated instance falls in (tested).
-SIZE_RANGES: Mapping[str, tuple[tuple[float, float], ...]] = MappingProxyType({
-    "fork": ((0.16, 0.22), (0.018, 0.032), (0.005, 0.025)),
-    "knife": ((0.18, 0.25), (0.013, 0.03), (0.003, 0.02)),
-    "tablespoon": ((0.16, 0.22), (0.035, 0.05), (0.007, 0.025)),
-    "teaspoon": ((0.11, 0.16), (0.024, 0.036), (0.005, 0.02)),
-    "plate": ((0.19, 0.29), (0.19, 0.29), (0.014, 0.035)),
-    "bowl": ((0.11, 0.19), (0.11, 0.19), (0.04, 0.09)),
-    "cup": ((0.08, 0.14), (0.06, 0.10), (0.07, 0.12)),
-    "teapot": ((0.17, 0.30), (0.11, 0.20), (0.10, 0.22)),
-    "pitcher": ((0.12, 0.22), (0.08, 0.15), (0.14, 0.25)),
-    "can": ((0.05, 0.08), (0.05, 0.08), (0.07, 0.15)),
-    "box": ((0.05, 0.21), (0.04, 0.16), (0.025, 0.16)),
-    "obstacle": ((0.04, 0.16), (0.02, 0.16), (0.02, 0.16)),
-})
+SIZE_RANGES: Mapping[str, tuple[tuple[float, float], ...]] = MappingProxyType(
+    {
+        "fork": ((0.16, 0.22), (0.018, 0.032), (0.005, 0.025)),
+        "knife": ((0.18, 0.25), (0.013, 0.03), (0.003, 0.02)),
+        "tablespoon": ((0.16, 0.22), (0.035, 0.05), (0.007, 0.025)),
+        "teaspoon": ((0.11, 0.16), (0.024, 0.036), (0.005, 0.02)),
+        "plate": ((0.19, 0.29), (0.19, 0.29), (0.014, 0.035)),
+        "bowl": ((0.11, 0.19), (0.11, 0.19), (0.04, 0.09)),
+        "cup": ((0.08, 0.14), (0.06, 0.10), (0.07, 0.12)),
+        "teapot": ((0.17, 0.30), (0.11, 0.20), (0.10, 0.22)),
+        "pitcher": ((0.12, 0.22), (0.08, 0.15), (0.14, 0.25)),
+        "can": ((0.05, 0.08), (0.05, 0.08), (0.07, 0.15)),
+        "box": ((0.05, 0.21), (0.04, 0.16), (0.025, 0.16)),
+        "obstacle": ((0.04, 0.16), (0.02, 0.16), (0.02, 0.16)),
+    }
+)
 
 # Colour palettes (sRGB in [0, 1]); an instance takes one and a small seeded jitter.
-_PALETTES: Mapping[str, tuple[str, ...]] = MappingProxyType({
-    "cutlery": ("#c0c3c8", "#b5b8bd", "#d0d2d6", "#a9acb2", "#c9b98f"),
-    "plate": ("#f4f1ea", "#ffffff", "#e8eef4", "#dfe9dc", "#f3e3c3", "#c9d6e8"),
-    "bowl": ("#f2f0eb", "#c0392b", "#2e86c1", "#27ae60", "#f1c40f", "#8e5a3c", "#7d3c98"),
-    "cup": ("#fdfefe", "#e74c3c", "#3498db", "#1abc9c", "#f39c12", "#34495e", "#d35400"),
-    "teapot": ("#f8f9f9", "#6e2c00", "#1f618d", "#196f3d", "#922b21", "#b7950b"),
-    "pitcher": ("#d6eaf8", "#fef9e7", "#a9cce3", "#f5cba7", "#d5f5e3"),
-    "can": ("#c0392b", "#2874a6", "#229954", "#aab7b8", "#f4d03f", "#6c3483"),
-    "box": ("#c8a165", "#b9770e", "#e59866", "#5dade2", "#58d68d", "#ec7063"),
-    "obstacle": ("#e74c3c", "#8e44ad", "#16a085", "#f39c12", "#2c3e50", "#d4ac0d", "#cb4335"),
-})
+_PALETTES: Mapping[str, tuple[str, ...]] = MappingProxyType(
+    {
+        "cutlery": ("#c0c3c8", "#b5b8bd", "#d0d2d6", "#a9acb2", "#c9b98f"),
+        "plate": ("#f4f1ea", "#ffffff", "#e8eef4", "#dfe9dc", "#f3e3c3", "#c9d6e8"),
+        "bowl": ("#f2f0eb", "#c0392b", "#2e86c1", "#27ae60", "#f1c40f", "#8e5a3c", "#7d3c98"),
+        "cup": ("#fdfefe", "#e74c3c", "#3498db", "#1abc9c", "#f39c12", "#34495e", "#d35400"),
+        "teapot": ("#f8f9f9", "#6e2c00", "#1f618d", "#196f3d", "#922b21", "#b7950b"),
+        "pitcher": ("#d6eaf8", "#fef9e7", "#a9cce3", "#f5cba7", "#d5f5e3"),
+        "can": ("#c0392b", "#2874a6", "#229954", "#aab7b8", "#f4d03f", "#6c3483"),
+        "box": ("#c8a165", "#b9770e", "#e59866", "#5dade2", "#58d68d", "#ec7063"),
+        "obstacle": ("#e74c3c", "#8e44ad", "#16a085", "#f39c12", "#2c3e50", "#d4ac0d", "#cb4335"),
+    }
+)
 
 
 @dataclass(frozen=True, eq=False)
@@ -158,15 +171,21 @@ class ObjectModel:
     def describe(self) -> dict[str, Any]:
         """JSON-serialisable summary (no mesh arrays)."""
         return {
-            "class": self.cls, "key": self.key, "index": self.index, "source": self.source,
+            "class": self.cls,
+            "key": self.key,
+            "index": self.index,
+            "source": self.source,
             "size": [round(float(x), 6) for x in self.size],
             "colour": [round(float(c), 4) for c in self.colour],
-            "mass": self.physics.mass, "lateral_friction": self.physics.lateral_friction,
-            "restitution": self.physics.restitution, "params": dict(self.params),
+            "mass": self.physics.mass,
+            "lateral_friction": self.physics.lateral_friction,
+            "restitution": self.physics.restitution,
+            "params": dict(self.params),
         }
 
 
 # ----------------------------------------------------------------------------- helpers
+
 
 def _u(rng: np.random.Generator, lo: float, hi: float) -> float:
     return float(rng.uniform(lo, hi))
@@ -175,7 +194,7 @@ def _u(rng: np.random.Generator, lo: float, hi: float) -> float:
 def _colour(rng: np.random.Generator, palette: str) -> tuple[float, float, float, float]:
     options = _PALETTES[palette]
     h = options[int(rng.integers(len(options)))].lstrip("#")
-    base = np.array([int(h[i:i + 2], 16) / 255.0 for i in (0, 2, 4)])
+    base = np.array([int(h[i : i + 2], 16) / 255.0 for i in (0, 2, 4)])
     rgb = np.clip(base + rng.normal(0.0, 0.025, size=3), 0.0, 1.0)
     return (float(rgb[0]), float(rgb[1]), float(rgb[2]), 1.0)
 
@@ -185,8 +204,9 @@ def _circle(r: float, z: float, n: int = 16) -> np.ndarray:
     return np.stack([r * np.cos(a), r * np.sin(a), np.full(n, z)], axis=1)
 
 
-def _vessel_pieces(outer: np.ndarray, thickness: float, floor_top: float, *, wedges: int = 12,
-                   bands: int = 3) -> list[MeshData]:
+def _vessel_pieces(
+    outer: np.ndarray, thickness: float, floor_top: float, *, wedges: int = 12, bands: int = 3
+) -> list[MeshData]:
     """Convex pieces of a revolved open vessel: a base frustum and ``wedges x bands`` wall bricks."""
     O = np.asarray(outer, dtype=np.float64)
     inner = offset_inwards(O, thickness)
@@ -201,8 +221,9 @@ def _vessel_pieces(outer: np.ndarray, thickness: float, floor_top: float, *, wed
         prof[:, 1] = np.maximum(prof[:, 1], 0.0)
         for j in range(wedges):
             angs = np.linspace(a[j], a[j + 1], 3)
-            pts = np.concatenate([np.stack([r * np.cos(angs), r * np.sin(angs), np.full(3, z)], axis=1)
-                                  for r, z in prof])
+            pts = np.concatenate(
+                [np.stack([r * np.cos(angs), r * np.sin(angs), np.full(3, z)], axis=1) for r, z in prof]
+            )
             pieces.append(convex_mesh(pts))
     return pieces
 
@@ -214,13 +235,14 @@ def _tube_pieces(path: np.ndarray, radius: Any, step: int = 2) -> list[MeshData]
     pieces = []
     for k in range(0, M - 1, step):
         k1 = min(k + step, M - 1)
-        sub = tube(path[k:k1 + 1], R[k:k1 + 1], sides=10)
+        sub = tube(path[k : k1 + 1], R[k : k1 + 1], sides=10)
         pieces.append(convex_mesh(sub.vertices))
     return pieces
 
 
-def _handle_path(r_top: float, z_top: float, r_bot: float, z_bot: float, reach: float, n: int = 13,
-                 squareness: float = 0.0) -> np.ndarray:
+def _handle_path(
+    r_top: float, z_top: float, r_bot: float, z_bot: float, reach: float, n: int = 13, squareness: float = 0.0
+) -> np.ndarray:
     """A C-shaped handle centre line in the xz-plane on the +x side, from (r_top, z_top) out by
     ``reach`` and back to (r_bot, z_bot); ``squareness`` in [0, 1) flattens the bow."""
     phi = np.linspace(np.pi / 2, -np.pi / 2, n)
@@ -232,8 +254,9 @@ def _handle_path(r_top: float, z_top: float, r_bot: float, z_bot: float, reach: 
     return np.stack([x, np.zeros(n), z], axis=1)
 
 
-def _cutlery_z(mesh: MeshData, thick_fn: Callable[[np.ndarray], np.ndarray],
-               lift_fn: Callable[[np.ndarray], np.ndarray]) -> MeshData:
+def _cutlery_z(
+    mesh: MeshData, thick_fn: Callable[[np.ndarray], np.ndarray], lift_fn: Callable[[np.ndarray], np.ndarray]
+) -> MeshData:
     """Reshape a flat extrusion (z in [0, t]): scale its thickness by ``thick_fn(x)`` and lift
     it by ``lift_fn(x)`` (both functions of the vertex x)."""
     v = mesh.vertices.copy()
@@ -281,9 +304,18 @@ def _fork(rng: np.random.Generator) -> Built:
     t = _u(rng, 0.0022, 0.0032)
     x0 = L - head_l
     xt = x0 + head_l * (1 - tine_frac)
-    parts = [_rounded_handle(handle_l, w_end, w_neck),
-             Polygon([(handle_l - 0.001, -w_neck / 2), (x0, -head_w / 2), (x0, head_w / 2), (handle_l - 0.001, w_neck / 2)]),
-             sbox(x0 - 0.0005, -head_w / 2, xt + 0.0005, head_w / 2)]
+    parts = [
+        _rounded_handle(handle_l, w_end, w_neck),
+        Polygon(
+            [
+                (handle_l - 0.001, -w_neck / 2),
+                (x0, -head_w / 2),
+                (x0, head_w / 2),
+                (handle_l - 0.001, w_neck / 2),
+            ]
+        ),
+        sbox(x0 - 0.0005, -head_w / 2, xt + 0.0005, head_w / 2),
+    ]
     for i in range(tines):
         yc = -head_w / 2 + tine_w / 2 + i * (head_w - tine_w) / (tines - 1)
         parts.append(sbox(xt, yc - tine_w / 2, L, yc + tine_w / 2))
@@ -291,10 +323,20 @@ def _fork(rng: np.random.Generator) -> Built:
     bend = _u(rng, 0.004, 0.009)
     thick = _u(rng, 1.2, 2.0)
     xm = x0 - 0.01
-    mesh = _cutlery_z(flat, lambda x: 1 + (thick - 1) * np.clip((handle_l - x) / handle_l * 1.6, 0, 1),
-                      lambda x: bend * ((x - xm) / (L / 2)) ** 2)
-    params = {"length": L, "tines": tines, "head_width": head_w, "head_length": head_l, "tine_fraction": tine_frac,
-              "thickness": t, "bend": bend}
+    mesh = _cutlery_z(
+        flat,
+        lambda x: 1 + (thick - 1) * np.clip((handle_l - x) / handle_l * 1.6, 0, 1),
+        lambda x: bend * ((x - xm) / (L / 2)) ** 2,
+    )
+    params = {
+        "length": L,
+        "tines": tines,
+        "head_width": head_w,
+        "head_length": head_l,
+        "tine_fraction": tine_frac,
+        "thickness": t,
+        "bend": bend,
+    }
     return [mesh], [convex_mesh(mesh.vertices)], params, "cutlery"
 
 
@@ -307,26 +349,55 @@ def _knife(rng: np.random.Generator) -> Built:
     w_blade = _u(rng, 0.016, 0.024)
     tip = _u(rng, 0.1, 0.4)
     t = _u(rng, 0.0022, 0.003)
-    blade = Polygon([(handle_l - 0.002, -w_handle / 2), (handle_l + 0.006, -w_blade / 2), (L - 0.015, -w_blade / 2),
-                     (L, -w_blade / 2 + tip * w_blade), (L - (L - handle_l) * _u(rng, 0.15, 0.35), w_blade / 2),
-                     (handle_l + 0.006, w_blade / 2), (handle_l - 0.002, w_handle / 2)])
+    blade = Polygon(
+        [
+            (handle_l - 0.002, -w_handle / 2),
+            (handle_l + 0.006, -w_blade / 2),
+            (L - 0.015, -w_blade / 2),
+            (L, -w_blade / 2 + tip * w_blade),
+            (L - (L - handle_l) * _u(rng, 0.15, 0.35), w_blade / 2),
+            (handle_l + 0.006, w_blade / 2),
+            (handle_l - 0.002, w_handle / 2),
+        ]
+    )
     flat = extrude(_polygon(_rounded_handle(handle_l, w_handle, w_handle * 0.92).union(blade)), t)
     thick = _u(rng, 2.2, 3.6)
     bend = _u(rng, 0.001, 0.005)
-    mesh = _cutlery_z(flat, lambda x: 1 + (thick - 1) * np.clip((handle_l - x) / 0.02, 0, 1),
-                      lambda x: bend * ((x - handle_l) / (L / 2)) ** 2)
-    params = {"length": L, "handle_length": handle_l, "blade_width": w_blade, "thickness": t,
-              "handle_thickness_ratio": thick, "bend": bend}
+    mesh = _cutlery_z(
+        flat,
+        lambda x: 1 + (thick - 1) * np.clip((handle_l - x) / 0.02, 0, 1),
+        lambda x: bend * ((x - handle_l) / (L / 2)) ** 2,
+    )
+    params = {
+        "length": L,
+        "handle_length": handle_l,
+        "blade_width": w_blade,
+        "thickness": t,
+        "handle_thickness_ratio": thick,
+        "bend": bend,
+    }
     return [mesh], [convex_mesh(mesh.vertices)], params, "cutlery"
 
 
 def _spoon(rng: np.random.Generator, tea: bool) -> Built:
     if tea:
-        L, a, b, d = _u(rng, 0.125, 0.145), _u(rng, 0.018, 0.022), _u(rng, 0.0125, 0.016), _u(rng, 0.006, 0.009)
+        L, a, b, d = (
+            _u(rng, 0.125, 0.145),
+            _u(rng, 0.018, 0.022),
+            _u(rng, 0.0125, 0.016),
+            _u(rng, 0.006, 0.009),
+        )
     else:
-        L, a, b, d = _u(rng, 0.175, 0.205), _u(rng, 0.03, 0.036), _u(rng, 0.0185, 0.023), _u(rng, 0.008, 0.012)
+        L, a, b, d = (
+            _u(rng, 0.175, 0.205),
+            _u(rng, 0.03, 0.036),
+            _u(rng, 0.0185, 0.023),
+            _u(rng, 0.008, 0.012),
+        )
     t = 0.0015
-    outer = np.stack([b * np.array([0.3, 0.62, 0.84, 0.96, 1.0]), d * np.array([0.0, 0.3, 0.6, 0.85, 1.0])], axis=1)
+    outer = np.stack(
+        [b * np.array([0.3, 0.62, 0.84, 0.96, 1.0]), d * np.array([0.0, 0.3, 0.6, 0.85, 1.0])], axis=1
+    )
     head = lathe(shell_profile(outer, t, t * 1.2), sections=32).scaled([a / b, 1.0, 1.0])
     xc = L - a
     head = head.translated([xc, 0.0, 0.0])
@@ -387,8 +458,16 @@ def _cup(rng: np.random.Generator) -> Built:
     hr = _u(rng, 0.004, 0.006)
     path = _handle_path(r_at(z_top), z_top, r_at(z_bot), z_bot, reach, squareness=_u(rng, 0.0, 0.6))
     handle = tube(path, hr)
-    params = {"radius": R, "height": H, "bottom_radius": rb, "thickness": t, "handle_top": z_top,
-              "handle_bottom": z_bot, "handle_reach": reach, "handle_radius": hr}
+    params = {
+        "radius": R,
+        "height": H,
+        "bottom_radius": rb,
+        "thickness": t,
+        "handle_top": z_top,
+        "handle_bottom": z_bot,
+        "handle_reach": reach,
+        "handle_radius": hr,
+    }
     return [body, handle], _vessel_pieces(outer, t, floor, wedges=10) + _tube_pieces(path, hr), params, "cup"
 
 
@@ -403,9 +482,19 @@ def _teapot(rng: np.random.Generator) -> Built:
     r = np.where(a < 0, R * (0.7 + 0.3 * np.cos(a)), rl + (R - rl) * np.cos(a))
     knob_r, knob_h = _u(rng, 0.008, 0.014), _u(rng, 0.012, 0.02)
     dome = _u(rng, 0.006, 0.016)
-    prof = np.vstack([[[0.0, 0.0]], np.stack([r, z], axis=1), [[rl * 0.9, Hb + dome * 0.4], [rl * 0.5, Hb + dome],
-                                                              [knob_r, Hb + dome], [knob_r * 1.2, Hb + dome + knob_h],
-                                                              [0.0, Hb + dome + knob_h + 0.002]]])
+    prof = np.vstack(
+        [
+            [[0.0, 0.0]],
+            np.stack([r, z], axis=1),
+            [
+                [rl * 0.9, Hb + dome * 0.4],
+                [rl * 0.5, Hb + dome],
+                [knob_r, Hb + dome],
+                [knob_r * 1.2, Hb + dome + knob_h],
+                [0.0, Hb + dome + knob_h + 0.002],
+            ],
+        ]
+    )
     body = lathe(prof, sections=48)
     r_at = lambda zz: float(np.interp(zz, z, r))  # noqa: E731
     # spout on -x: from inside the body, out and up
@@ -415,16 +504,25 @@ def _teapot(rng: np.random.Generator) -> Built:
     P2 = np.array([-(R + ls), 0.0, z_tip])
     P1 = np.array([-(R + ls * 0.35), 0.0, z0 + 0.15 * (z_tip - z0)])
     s = np.linspace(0, 1, 10)[:, None]
-    spath = (1 - s) ** 2 * P0 + 2 * (1 - s) * s * P1 + s ** 2 * P2
+    spath = (1 - s) ** 2 * P0 + 2 * (1 - s) * s * P1 + s**2 * P2
     sr = np.linspace(_u(rng, 0.011, 0.015), _u(rng, 0.005, 0.007), 10)
     spout = tube(spath, sr)
     z_top, z_bot = Hb * _u(rng, 0.75, 0.9), Hb * _u(rng, 0.2, 0.35)
     reach = _u(rng, 0.03, 0.05)
     hr = _u(rng, 0.005, 0.0075)
-    hpath = _handle_path(r_at(z_top) - 0.004, z_top, r_at(z_bot) - 0.004, z_bot, reach, squareness=_u(rng, 0.0, 0.5))
+    hpath = _handle_path(
+        r_at(z_top) - 0.004, z_top, r_at(z_bot) - 0.004, z_bot, reach, squareness=_u(rng, 0.0, 0.5)
+    )
     handle = tube(hpath, hr)
-    params = {"radius": R, "body_height": Hb, "lid_radius": rl, "spout_length": ls, "spout_base": z0,
-              "spout_tip": z_tip, "handle_reach": reach}
+    params = {
+        "radius": R,
+        "body_height": Hb,
+        "lid_radius": rl,
+        "spout_length": ls,
+        "spout_base": z0,
+        "spout_tip": z_tip,
+        "handle_reach": reach,
+    }
     pieces = [convex_mesh(body.vertices)] + _tube_pieces(spath, sr, step=3) + _tube_pieces(hpath, hr)
     return [body, spout, handle], pieces, params, "teapot"
 
@@ -449,13 +547,28 @@ def _pitcher(rng: np.random.Generator) -> Built:
     R_top = float(outer[-1, 0])
     ls = _u(rng, 0.015, 0.028)
     ang = math.radians(_u(rng, 18, 30))
-    lip = np.array([[-R_top * math.cos(ang), sgn * R_top * math.sin(ang), zz]
-                    for sgn in (-1, 1) for zz in (H - 0.012, H)]
-                   + [[-(R_top + ls), 0.0, H + 0.004], [-(R_top + ls * 0.3), 0.0, H - 0.025],
-                      [-(R_top - t), 0.0, H - 0.004]])
+    lip = np.array(
+        [
+            [-R_top * math.cos(ang), sgn * R_top * math.sin(ang), zz]
+            for sgn in (-1, 1)
+            for zz in (H - 0.012, H)
+        ]
+        + [
+            [-(R_top + ls), 0.0, H + 0.004],
+            [-(R_top + ls * 0.3), 0.0, H - 0.025],
+            [-(R_top - t), 0.0, H - 0.004],
+        ]
+    )
     spout = convex_mesh(lip)
-    params = {"height": H, "bottom_radius": rb, "top_radius": rt, "bulge": bulge, "thickness": t,
-              "handle_reach": reach, "spout_length": ls}
+    params = {
+        "height": H,
+        "bottom_radius": rb,
+        "top_radius": rt,
+        "bulge": bulge,
+        "thickness": t,
+        "handle_reach": reach,
+        "spout_length": ls,
+    }
     pieces = _vessel_pieces(outer, t, floor, wedges=10) + _tube_pieces(hpath, hr) + [spout]
     return [body, handle, spout], pieces, params, "pitcher"
 
@@ -464,9 +577,20 @@ def _can(rng: np.random.Generator) -> Built:
     R = _u(rng, 0.029, 0.037)
     H = _u(rng, 0.08, 0.135)
     c = _u(rng, 0.003, 0.006)
-    prof = np.array([[0.0, 0.0], [R - c, 0.0], [R - 0.0008, c * 0.6], [R, c * 1.5], [R, H - c * 1.5],
-                     [R - 0.0015, H - 0.003], [R - 0.002, H], [R - 0.0035, H], [R - 0.0035, H - 0.002],
-                     [0.0, H - 0.002]])
+    prof = np.array(
+        [
+            [0.0, 0.0],
+            [R - c, 0.0],
+            [R - 0.0008, c * 0.6],
+            [R, c * 1.5],
+            [R, H - c * 1.5],
+            [R - 0.0015, H - 0.003],
+            [R - 0.002, H],
+            [R - 0.0035, H],
+            [R - 0.0035, H - 0.002],
+            [0.0, H - 0.002],
+        ]
+    )
     mesh = lathe(prof, sections=48)
     return [mesh], [convex_mesh(mesh.vertices)], {"radius": R, "height": H}, "can"
 
@@ -495,19 +619,25 @@ def _obstacle(rng: np.random.Generator) -> Built:
         rad = rng.uniform(0.025, 0.065, k)
         base = np.stack([rad * np.cos(ang), rad * np.sin(ang)], axis=1)
         h = _u(rng, 0.03, 0.12)
-        pts = np.vstack([np.hstack([base, np.zeros((k, 1))]), np.hstack([base * _u(rng, 0.6, 1.0), np.full((k, 1), h)])])
+        pts = np.vstack(
+            [np.hstack([base, np.zeros((k, 1))]), np.hstack([base * _u(rng, 0.6, 1.0), np.full((k, 1), h)])]
+        )
         if k == 3:
             pts = np.vstack([pts, [[0.0, 0.0, h * 0.5]]])
     elif kind == "dome":
         r = _u(rng, 0.03, 0.065)
         h = _u(rng, 0.03, 0.09)
         a = np.linspace(0, np.pi / 2, 8)
-        pts = np.concatenate([_circle(r * math.cos(t_), h * math.sin(t_), 24) for t_ in a[:-1]] + [[[0, 0, h]]])
+        pts = np.concatenate(
+            [_circle(r * math.cos(t_), h * math.sin(t_), 24) for t_ in a[:-1]] + [[[0, 0, h]]]
+        )
     else:
         l, w, h = _u(rng, 0.05, 0.14), _u(rng, 0.04, 0.1), _u(rng, 0.03, 0.09)
         top = _u(rng, 0.1, 0.5)
-        pts = np.array([[x, y, 0.0] for x in (-l / 2, l / 2) for y in (-w / 2, w / 2)]
-                       + [[x, y, h] for x in (-l / 2, -l / 2 + l * top) for y in (-w / 2, w / 2)])
+        pts = np.array(
+            [[x, y, 0.0] for x in (-l / 2, l / 2) for y in (-w / 2, w / 2)]
+            + [[x, y, h] for x in (-l / 2, -l / 2 + l * top) for y in (-w / 2, w / 2)]
+        )
     mesh = convex_mesh(pts)
     mesh = mesh.translated([0.0, 0.0, -mesh.vertices[:, 2].min()])
     # rest it on its flattest side: the hull face with the largest area becomes the bottom for blobs
@@ -526,11 +656,22 @@ def _flatten_bottom(mesh: MeshData) -> MeshData:
     return out.translated([0.0, 0.0, -zc])
 
 
-_GENERATORS: Mapping[str, Callable[[np.random.Generator], Built]] = MappingProxyType({
-    "fork": _fork, "knife": _knife, "tablespoon": lambda r: _spoon(r, False), "teaspoon": lambda r: _spoon(r, True),
-    "plate": _plate, "bowl": _bowl, "cup": _cup, "teapot": _teapot, "pitcher": _pitcher, "can": _can,
-    "box": _box, "obstacle": _obstacle,
-})
+_GENERATORS: Mapping[str, Callable[[np.random.Generator], Built]] = MappingProxyType(
+    {
+        "fork": _fork,
+        "knife": _knife,
+        "tablespoon": lambda r: _spoon(r, False),
+        "teaspoon": lambda r: _spoon(r, True),
+        "plate": _plate,
+        "bowl": _bowl,
+        "cup": _cup,
+        "teapot": _teapot,
+        "pitcher": _pitcher,
+        "can": _can,
+        "box": _box,
+        "obstacle": _obstacle,
+    }
+)
 
 
 def _round_params(p: Mapping[str, Any]) -> dict[str, Any]:
@@ -545,7 +686,9 @@ def make_object(cls: str, index: int, *, library_seed: int = 0) -> ObjectModel:
     """
     name = vocab.normalise_class(cls, argument="cls")
     if name not in _GENERATORS:
-        raise ValueError(f"cls: the library has no generator for {name!r}; choose from {', '.join(LIBRARY_CLASSES)}")
+        raise ValueError(
+            f"cls: the library has no generator for {name!r}; choose from {', '.join(LIBRARY_CLASSES)}"
+        )
     for arg, val in (("index", index), ("library_seed", library_seed)):
         if isinstance(val, bool) or not isinstance(val, (int, np.integer)) or val < 0:
             raise ValueError(f"{arg}: expected an int >= 0, got {val!r}")
@@ -557,8 +700,16 @@ def make_object(cls: str, index: int, *, library_seed: int = 0) -> ObjectModel:
     mesh = mesh.translated(-centre)
     pieces = tuple(p.translated(-centre) for p in pieces)
     colour = _colour(rng, palette)
-    return ObjectModel(cls=name, key=f"{name}_{int(index):03d}", index=int(index), mesh=mesh, collision=pieces,
-                       colour=colour, physics=PHYSICS[name], params=_round_params(params))
+    return ObjectModel(
+        cls=name,
+        key=f"{name}_{int(index):03d}",
+        index=int(index),
+        mesh=mesh,
+        collision=pieces,
+        colour=colour,
+        physics=PHYSICS[name],
+        params=_round_params(params),
+    )
 
 
 class ObjectLibrary:
@@ -572,13 +723,23 @@ class ObjectLibrary:
         prefer_external: a class with external models offers only those (else both kinds).
     """
 
-    def __init__(self, instances: int = DEFAULT_INSTANCES_PER_CLASS, *, library_seed: int = 0,
-                 classes: Sequence[str] | None = None, prefer_external: bool = False) -> None:
+    def __init__(
+        self,
+        instances: int = DEFAULT_INSTANCES_PER_CLASS,
+        *,
+        library_seed: int = 0,
+        classes: Sequence[str] | None = None,
+        prefer_external: bool = False,
+    ) -> None:
         if isinstance(instances, bool) or not isinstance(instances, (int, np.integer)) or instances < 1:
             raise ValueError(f"instances: expected an int >= 1, got {instances!r}")
         self.instances = int(instances)
         self.library_seed = int(library_seed)
-        names = LIBRARY_CLASSES if classes is None else [vocab.normalise_class(c, argument="classes") for c in classes]
+        names = (
+            LIBRARY_CLASSES
+            if classes is None
+            else [vocab.normalise_class(c, argument="classes") for c in classes]
+        )
         self.classes: tuple[str, ...] = tuple(names)
         self.prefer_external = bool(prefer_external)
         self._cache: dict[str, ObjectModel] = {}

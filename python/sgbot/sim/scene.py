@@ -32,7 +32,13 @@ from sgbot.sim.camera import Camera, Frame
 from sgbot.sim.meshes import obj_text, volume_centroid
 from sgbot.sim.objects import ObjectModel
 
-__all__ = ["TABLE_NODE", "SceneObject", "SettleResult", "PlacementReport", "Scene",]
+__all__ = [
+    "TABLE_NODE",
+    "SceneObject",
+    "SettleResult",
+    "PlacementReport",
+    "Scene",
+]
 
 TABLE_NODE: int = 0
 
@@ -94,8 +100,14 @@ class Scene:
     Use as a context manager or call :meth:`close`.
     """
 
-    def __init__(self, table: TableSpec = DEFAULT_TABLE, *, timestep: float = 1.0 / 240.0,
-                 floor_depth: float = 0.75, cache_dir: str | Path | None = None) -> None:
+    def __init__(
+        self,
+        table: TableSpec = DEFAULT_TABLE,
+        *,
+        timestep: float = 1.0 / 240.0,
+        floor_depth: float = 0.75,
+        cache_dir: str | Path | None = None,
+    ) -> None:
         import pybullet as p
 
         if not isinstance(table, TableSpec):
@@ -112,17 +124,24 @@ class Scene:
         self.client: int = p.connect(p.DIRECT)
         c = self.client
         p.resetSimulation(physicsClientId=c)
-        p.setPhysicsEngineParameter(fixedTimeStep=self.timestep, numSolverIterations=50,
-                                    deterministicOverlappingPairs=1, physicsClientId=c)
+        p.setPhysicsEngineParameter(
+            fixedTimeStep=self.timestep,
+            numSolverIterations=50,
+            deterministicOverlappingPairs=1,
+            physicsClientId=c,
+        )
         p.setGravity(0.0, 0.0, -9.81, physicsClientId=c)
         half = [table.length / 2, table.width / 2, table.thickness / 2]
         col = p.createCollisionShape(p.GEOM_BOX, halfExtents=half, physicsClientId=c)
         vis = p.createVisualShape(p.GEOM_BOX, halfExtents=half, rgbaColor=_TABLE_RGBA, physicsClientId=c)
-        self.table_body: int = p.createMultiBody(0.0, col, vis, [table.cx, table.cy, table.height - table.thickness / 2],
-                                                 physicsClientId=c)
+        self.table_body: int = p.createMultiBody(
+            0.0, col, vis, [table.cx, table.cy, table.height - table.thickness / 2], physicsClientId=c
+        )
         p.changeDynamics(self.table_body, -1, lateralFriction=0.8, restitution=0.3, physicsClientId=c)
         fcol = p.createCollisionShape(p.GEOM_PLANE, physicsClientId=c)
-        fvis = p.createVisualShape(p.GEOM_BOX, halfExtents=[6.0, 6.0, 0.001], rgbaColor=_FLOOR_RGBA, physicsClientId=c)
+        fvis = p.createVisualShape(
+            p.GEOM_BOX, halfExtents=[6.0, 6.0, 0.001], rgbaColor=_FLOOR_RGBA, physicsClientId=c
+        )
         self.floor_body: int = p.createMultiBody(0.0, fcol, fvis, [0.0, 0.0, self.floor_z], physicsClientId=c)
         self.objects: dict[int, SceneObject] = {}
         self._next_node = TABLE_NODE + 1
@@ -156,8 +175,9 @@ class Scene:
         if model.collision_file is not None:
             return p.createCollisionShape(p.GEOM_MESH, fileName=str(model.collision_file), physicsClientId=c)
         if len(model.collision) == 1:
-            return p.createCollisionShape(p.GEOM_MESH, vertices=model.collision[0].vertices.tolist(),
-                                          physicsClientId=c)
+            return p.createCollisionShape(
+                p.GEOM_MESH, vertices=model.collision[0].vertices.tolist(), physicsClientId=c
+            )
         h = hashlib.sha256()
         for piece in model.collision:
             h.update(piece.vertices.tobytes())
@@ -167,7 +187,9 @@ class Scene:
         folder = self._cache_dir if self._cache_dir is not None else cache_dir("collision")
         path = Path(folder) / f"{key}.obj"
         if not path.exists():
-            atomic_write_bytes(path, obj_text(model.collision[0], name="piece", pieces=model.collision).encode("ascii"))
+            atomic_write_bytes(
+                path, obj_text(model.collision[0], name="piece", pieces=model.collision).encode("ascii")
+            )
         return p.createCollisionShape(p.GEOM_MESH, fileName=str(path), physicsClientId=c)
 
     def add(self, model: ObjectModel, pose: Any, *, node: int | None = None) -> int:
@@ -184,17 +206,39 @@ class Scene:
         p, c = self._p, self.client
         col = self._collision_shape(model)
         rv, ri, rn = model.mesh.render_arrays()
-        vis = p.createVisualShape(p.GEOM_MESH, vertices=rv.tolist(), indices=ri.tolist(), normals=rn.tolist(),
-                                  rgbaColor=list(model.colour), specularColor=[0.25, 0.25, 0.25], physicsClientId=c)
+        vis = p.createVisualShape(
+            p.GEOM_MESH,
+            vertices=rv.tolist(),
+            indices=ri.tolist(),
+            normals=rn.tolist(),
+            rgbaColor=list(model.colour),
+            specularColor=[0.25, 0.25, 0.25],
+            physicsClientId=c,
+        )
         # The centre of mass is the solid's, not the frame origin (the box centre): a cup's handle
         # moves the box centre off the body's axis and up, and with it there every cup dropped 5 cm
         # tipped over; with the true centre none should.
         com = volume_centroid(model.mesh)
-        body = p.createMultiBody(model.physics.mass, col, vis, T[:3, 3].tolist(), quaternion_xyzw(T[:3, :3]),
-                                 baseInertialFramePosition=com.tolist(), physicsClientId=c)
-        p.changeDynamics(body, -1, lateralFriction=model.physics.lateral_friction,
-                         restitution=model.physics.restitution, spinningFriction=0.001, rollingFriction=0.0005,
-                         linearDamping=0.04, angularDamping=0.04, physicsClientId=c)
+        body = p.createMultiBody(
+            model.physics.mass,
+            col,
+            vis,
+            T[:3, 3].tolist(),
+            quaternion_xyzw(T[:3, :3]),
+            baseInertialFramePosition=com.tolist(),
+            physicsClientId=c,
+        )
+        p.changeDynamics(
+            body,
+            -1,
+            lateralFriction=model.physics.lateral_friction,
+            restitution=model.physics.restitution,
+            spinningFriction=0.001,
+            rollingFriction=0.0005,
+            linearDamping=0.04,
+            angularDamping=0.04,
+            physicsClientId=c,
+        )
         self.objects[node] = SceneObject(node, model, body, com)
         return node
 
@@ -226,7 +270,9 @@ class Scene:
         T = self._as_pose(obj.model, pose)
         p, c = self._p, self.client
         com_world = T[:3, :3] @ obj.com + T[:3, 3]  # PyBullet places the centre of mass
-        p.resetBasePositionAndOrientation(obj.body, com_world.tolist(), quaternion_xyzw(T[:3, :3]), physicsClientId=c)
+        p.resetBasePositionAndOrientation(
+            obj.body, com_world.tolist(), quaternion_xyzw(T[:3, :3]), physicsClientId=c
+        )
         p.resetBaseVelocity(obj.body, [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], physicsClientId=c)
 
     def pose(self, node: int) -> np.ndarray:
@@ -284,12 +330,21 @@ class Scene:
         for _ in range(int(steps)):
             self._p.stepSimulation(physicsClientId=self.client)
 
-    def settle(self, max_steps: int = 1200, *, check_every: int = 30, linear_tol: float = 0.004,
-               angular_tol: float = 0.04, min_steps: int = 60) -> SettleResult:
+    def settle(
+        self,
+        max_steps: int = 1200,
+        *,
+        check_every: int = 30,
+        linear_tol: float = 0.004,
+        angular_tol: float = 0.04,
+        min_steps: int = 60,
+    ) -> SettleResult:
         """Step until every object is at rest (speed below ``linear_tol`` m/s and ``angular_tol``
         rad/s at a check) or ``max_steps`` steps have run."""
         if max_steps < 0 or check_every < 1:
-            raise ValueError(f"max_steps, check_every: expected >= 0 and >= 1, got {max_steps!r}, {check_every!r}")
+            raise ValueError(
+                f"max_steps, check_every: expected >= 0 and >= 1, got {max_steps!r}, {check_every!r}"
+            )
         p, c = self._p, self.client
         steps = 0
         moving: list[int] = list(self.objects)
@@ -313,9 +368,16 @@ class Scene:
         corners = np.array([[-l, -w], [l, -w], [l, w], [-l, w]])
         return corners @ np.array([[c, s], [-s, c]]) + [x, y]
 
-    def free_spot(self, model: ObjectModel, rng: np.random.Generator, *, tries: int = 60, clearance: float = 0.01,
-                  region: tuple[float, float, float, float] | None = None,
-                  others: Iterable[np.ndarray] | None = None) -> tuple[float, float, float] | None:
+    def free_spot(
+        self,
+        model: ObjectModel,
+        rng: np.random.Generator,
+        *,
+        tries: int = 60,
+        clearance: float = 0.01,
+        region: tuple[float, float, float, float] | None = None,
+        others: Iterable[np.ndarray] | None = None,
+    ) -> tuple[float, float, float] | None:
         """A random ``(x, y, yaw)`` on the table where ``model``'s footprint (its box plus
         ``clearance`` metres) overlaps no other object's, or ``None`` after ``tries`` draws.
         ``region`` ``(xmin, xmax, ymin, ymax)`` limits the centre; ``others`` overrides the
@@ -344,9 +406,17 @@ class Scene:
                 return (x, y, yaw)
         return None
 
-    def scatter(self, models: Sequence[ObjectModel], rng: np.random.Generator, *, tries: int = 60,
-                rounds: int = 3, clearance: float = 0.01, max_steps: int = 1200,
-                nodes: Sequence[int] | None = None) -> PlacementReport:
+    def scatter(
+        self,
+        models: Sequence[ObjectModel],
+        rng: np.random.Generator,
+        *,
+        tries: int = 60,
+        rounds: int = 3,
+        clearance: float = 0.01,
+        max_steps: int = 1200,
+        nodes: Sequence[int] | None = None,
+    ) -> PlacementReport:
         """Place ``models`` at random collision-free poses (yaw uniform) on the table, settle, and
         re-place (up to ``rounds`` times) the ones that fell off, tipped over or did not come to
         rest; objects still failing, or with no free spot in ``tries`` draws, are dropped and
@@ -375,7 +445,9 @@ class Scene:
                 model = self.objects[n].model
                 self.remove(n)
                 if rnd == rounds:
-                    report.dropped.append((model.key, f"still off the table or moving after {rounds} re-placements"))
+                    report.dropped.append(
+                        (model.key, f"still off the table or moving after {rounds} re-placements")
+                    )
                     continue
                 spot = self.free_spot(model, rng, tries=tries, clearance=clearance)
                 if spot is None:
@@ -400,10 +472,20 @@ class Scene:
         p = self._p
         W, H = camera.width, camera.height
         _, _, rgba, depth_buf, seg = p.getCameraImage(
-            W, H, camera.view_matrix(), camera.projection_matrix(), renderer=p.ER_TINY_RENDERER,
-            shadow=int(bool(shadow)), lightDirection=[0.6, -0.9, 1.6], lightColor=[1.0, 1.0, 1.0],
-            lightDistance=3.0, lightAmbientCoeff=0.55, lightDiffuseCoeff=0.55, lightSpecularCoeff=0.08,
-            physicsClientId=self.client)
+            W,
+            H,
+            camera.view_matrix(),
+            camera.projection_matrix(),
+            renderer=p.ER_TINY_RENDERER,
+            shadow=int(bool(shadow)),
+            lightDirection=[0.6, -0.9, 1.6],
+            lightColor=[1.0, 1.0, 1.0],
+            lightDistance=3.0,
+            lightAmbientCoeff=0.55,
+            lightDiffuseCoeff=0.55,
+            lightSpecularCoeff=0.08,
+            physicsClientId=self.client,
+        )
         rgb = np.asarray(rgba, dtype=np.uint8).reshape(H, W, 4)[:, :, :3].copy()
         d = np.asarray(depth_buf, dtype=np.float64).reshape(H, W)
         near, far = camera.near, camera.far

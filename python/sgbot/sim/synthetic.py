@@ -14,8 +14,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Mesh", "RegistrationCase", "load_obj", "mesh_library", "sample_surface", "random_rotation",
-           "render_partial_view", "make_cases", "add_s"]
+__all__ = [
+    "Mesh",
+    "RegistrationCase",
+    "load_obj",
+    "mesh_library",
+    "sample_surface",
+    "random_rotation",
+    "render_partial_view",
+    "make_cases",
+    "add_s",
+]
 
 # pybullet_data meshes and the size (largest extent, metres) we scale each to.
 _PYBULLET_MESHES = {
@@ -90,10 +99,27 @@ def _normalised(name: str, vertices: np.ndarray, faces: np.ndarray, size: float)
 
 def _bowl(size: float = 0.15, sections: int = 48) -> Mesh:
     # A revolved profile (r, z): a bowl with a foot, a rim and an inner wall (watertight).
-    profile = np.array([[0.0, 0.0], [0.30, 0.0], [0.32, 0.03], [0.42, 0.10], [0.50, 0.30], [0.50, 0.33],
-                        [0.46, 0.33], [0.37, 0.14], [0.25, 0.07], [0.0, 0.07]]) * size
+    profile = (
+        np.array(
+            [
+                [0.0, 0.0],
+                [0.30, 0.0],
+                [0.32, 0.03],
+                [0.42, 0.10],
+                [0.50, 0.30],
+                [0.50, 0.33],
+                [0.46, 0.33],
+                [0.37, 0.14],
+                [0.25, 0.07],
+                [0.0, 0.07],
+            ]
+        )
+        * size
+    )
     angles = 2 * np.pi * np.arange(sections) / sections
-    rings = [np.stack([r * np.cos(angles), r * np.sin(angles), np.full(sections, z)], axis=1) for r, z in profile]
+    rings = [
+        np.stack([r * np.cos(angles), r * np.sin(angles), np.full(sections, z)], axis=1) for r, z in profile
+    ]
     vertices = np.concatenate(rings)
     faces = []
     for k in range(len(profile) - 1):
@@ -145,9 +171,13 @@ def random_rotation(rng: np.random.Generator, kind: str = "any") -> np.ndarray:
         raise ValueError(f"kind must be 'any' or 'yaw', got {kind!r}")
     q = rng.normal(size=4)
     w, x, y, z = q / np.linalg.norm(q)
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
 
 
 def _pose(R: np.ndarray, t: np.ndarray) -> np.ndarray:
@@ -156,9 +186,16 @@ def _pose(R: np.ndarray, t: np.ndarray) -> np.ndarray:
     return T
 
 
-def render_partial_view(mesh: Mesh, T_world_object: np.ndarray, *, width: int = 640, height: int = 480,
-                        noise: float = 0.001, rng: np.random.Generator | None = None,
-                        erode_pixels: int = 1) -> np.ndarray:
+def render_partial_view(
+    mesh: Mesh,
+    T_world_object: np.ndarray,
+    *,
+    width: int = 640,
+    height: int = 480,
+    noise: float = 0.001,
+    rng: np.random.Generator | None = None,
+    erode_pixels: int = 1,
+) -> np.ndarray:
     """The object's cloud as a tabletop RGB-D camera sees it: PyBullet TinyRenderer depth and
     segmentation, back-projected with :func:`sgbot.backproject` (world frame, metres).
 
@@ -172,19 +209,28 @@ def render_partial_view(mesh: Mesh, T_world_object: np.ndarray, *, width: int = 
     rng = np.random.default_rng(0) if rng is None else rng
     client = p.connect(p.DIRECT)
     try:
-        visual = p.createVisualShape(p.GEOM_MESH, vertices=mesh.vertices.tolist(),
-                                     indices=mesh.faces.reshape(-1).tolist(), physicsClientId=client)
+        visual = p.createVisualShape(
+            p.GEOM_MESH,
+            vertices=mesh.vertices.tolist(),
+            indices=mesh.faces.reshape(-1).tolist(),
+            physicsClientId=client,
+        )
         R = T_world_object[:3, :3]
-        body = p.createMultiBody(baseMass=0, baseVisualShapeIndex=visual,
-                                 basePosition=T_world_object[:3, 3].tolist(),
-                                 baseOrientation=_quaternion_xyzw(R), physicsClientId=client)
+        body = p.createMultiBody(
+            baseMass=0,
+            baseVisualShapeIndex=visual,
+            basePosition=T_world_object[:3, 3].tolist(),
+            baseOrientation=_quaternion_xyzw(R),
+            physicsClientId=client,
+        )
         target = T_world_object[:3, 3]
         eye = target + np.array([0.0, -0.6 * np.cos(np.pi / 4), 0.6 * np.sin(np.pi / 4)])
         near, far, fov = 0.05, 3.0, 60.0
         view = p.computeViewMatrix(eye.tolist(), target.tolist(), [0, 0, 1])
         proj = p.computeProjectionMatrixFOV(fov, width / height, near, far)
-        _, _, _, depth_buffer, seg = p.getCameraImage(width, height, view, proj, renderer=p.ER_TINY_RENDERER,
-                                                      physicsClientId=client)
+        _, _, _, depth_buffer, seg = p.getCameraImage(
+            width, height, view, proj, renderer=p.ER_TINY_RENDERER, physicsClientId=client
+        )
     finally:
         p.disconnect(client)
     depth_buffer = np.asarray(depth_buffer, dtype=np.float64).reshape(height, width)
@@ -198,8 +244,14 @@ def render_partial_view(mesh: Mesh, T_world_object: np.ndarray, *, width: int = 
     V = np.asarray(view).reshape(4, 4).T  # OpenGL camera: x right, y up, looking down -z
     T_world_gl = np.linalg.inv(V)
     T_world_camera = T_world_gl @ np.diag([1.0, -1.0, -1.0, 1.0])  # OpenCV camera: y down, z forward
-    clouds = backproject(depth.astype(np.float32), K, T_world_camera=T_world_camera, depth_range=(near, far),
-                         labels=seg, erode_pixels=erode_pixels)
+    clouds = backproject(
+        depth.astype(np.float32),
+        K,
+        T_world_camera=T_world_camera,
+        depth_range=(near, far),
+        labels=seg,
+        erode_pixels=erode_pixels,
+    )
     return clouds.get(body, np.zeros((0, 3)))
 
 
@@ -214,9 +266,18 @@ def _quaternion_xyzw(R: np.ndarray) -> list[float]:
     return [float(x), float(y), float(z), float(w)]
 
 
-def make_cases(count_per_mesh: int = 6, *, meshes: list[str] | None = None, rotation: str = "any",
-               p_points: int = 1000, q_points: int = 2048, noise: float = 0.001, seed: int = 0,
-               width: int = 640, height: int = 480) -> list[RegistrationCase]:
+def make_cases(
+    count_per_mesh: int = 6,
+    *,
+    meshes: list[str] | None = None,
+    rotation: str = "any",
+    p_points: int = 1000,
+    q_points: int = 2048,
+    noise: float = 0.001,
+    seed: int = 0,
+    width: int = 640,
+    height: int = 480,
+) -> list[RegistrationCase]:
     """``count_per_mesh`` cases for every mesh: a partial view at a random initial pose (P, FPS-sampled
     to ``p_points``) against ``q_points`` surface samples at a random goal pose (Q), goal displaced by
     up to 0.3 m and rotated by ``rotation`` ("any": uniform on SO(3); "yaw": about z only)."""
@@ -228,8 +289,10 @@ def make_cases(count_per_mesh: int = 6, *, meshes: list[str] | None = None, rota
         for k in range(count_per_mesh):
             R_init = random_rotation(rng, rotation) if rotation == "any" else random_rotation(rng, "yaw")
             T_init = _pose(R_init, np.array([rng.uniform(-0.2, 0.2), rng.uniform(0.3, 0.5), 0.1]))
-            T_goal = _pose(random_rotation(rng, rotation) @ R_init,
-                           T_init[:3, 3] + np.array([rng.uniform(-0.3, 0.3), rng.uniform(-0.3, 0.3), 0.0]))
+            T_goal = _pose(
+                random_rotation(rng, rotation) @ R_init,
+                T_init[:3, 3] + np.array([rng.uniform(-0.3, 0.3), rng.uniform(-0.3, 0.3), 0.0]),
+            )
             view = render_partial_view(mesh, T_init, width=width, height=height, noise=noise, rng=rng)
             if len(view) < 50:
                 raise RuntimeError(f"the view of {mesh.name} holds only {len(view)} points")

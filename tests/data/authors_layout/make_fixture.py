@@ -43,13 +43,23 @@ def meshes():
 
 def poses():
     """World pose of each object's (scaled) mesh frame per state."""
-    return {"initial": {"bowl": pose_matrix(-0.12, 0.05, 0.0, 0.4), "tablespoon": pose_matrix(0.15, -0.05, 0.0, 0.5)},
-            "goal": {"bowl": pose_matrix(-0.12, 0.05, 0.0, 0.4), "tablespoon": pose_matrix(-0.12, -0.14, 0.0, 0.0)}}
+    return {
+        "initial": {
+            "bowl": pose_matrix(-0.12, 0.05, 0.0, 0.4),
+            "tablespoon": pose_matrix(0.15, -0.05, 0.0, 0.5),
+        },
+        "goal": {
+            "bowl": pose_matrix(-0.12, 0.05, 0.0, 0.4),
+            "tablespoon": pose_matrix(-0.12, -0.14, 0.0, 0.0),
+        },
+    }
 
 
 def cams():
-    return [look_at((0.0, 0.0, 0.0), 0.9, -90.0, 55.0, width=W, height=H, fov_y=45.0),
-            look_at((0.0, 0.0, 0.0), 0.9, -60.0, 50.0, width=W, height=H, fov_y=45.0)]
+    return [
+        look_at((0.0, 0.0, 0.0), 0.9, -90.0, 55.0, width=W, height=H, fov_y=45.0),
+        look_at((0.0, 0.0, 0.0), 0.9, -60.0, 50.0, width=W, height=H, fov_y=45.0),
+    ]
 
 
 def col_major(T):
@@ -71,7 +81,9 @@ def write_exr(path, mask):
         import OpenEXR
 
         chans = {c: mask.astype(np.float32) for c in "RGB"}
-        with OpenEXR.File({"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}, chans) as f:
+        with OpenEXR.File(
+            {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}, chans
+        ) as f:
             f.write(str(path))
     except ImportError:
         path.write_bytes(encode_exr({c: mask.astype(np.float32) for c in "RGB"}, compression="zip"))
@@ -96,58 +108,108 @@ def main():
             world[f"{cls}_1"] = wm
             lo, hi = wm.bounds
             p6 = [*(hi - lo), *((lo + hi) / 2)]
-            objs.append({"class": cls, "name": f"{cls}_1", "global_id": GID[cls], "class_id": CLASS_ID[cls],
-                         "segmentation_id": len(objs) + 1, "color": "#80a261", "scale": SCALE,
-                         "local_to_world_matrix": col_major(M), "param6": [float(v) for v in p6],
-                         "8points": [[float(x), float(y), float(z)] for z in (lo[2], hi[2]) for y in (lo[1], hi[1])
-                                     for x in (lo[0], hi[0])]})
+            objs.append(
+                {
+                    "class": cls,
+                    "name": f"{cls}_1",
+                    "global_id": GID[cls],
+                    "class_id": CLASS_ID[cls],
+                    "segmentation_id": len(objs) + 1,
+                    "color": "#80a261",
+                    "scale": SCALE,
+                    "local_to_world_matrix": col_major(M),
+                    "param6": [float(v) for v in p6],
+                    "8points": [
+                        [float(x), float(y), float(z)]
+                        for z in (lo[2], hi[2])
+                        for y in (lo[1], hi[1])
+                        for x in (lo[0], hi[0])
+                    ],
+                }
+            )
         world["2362ec48_support_table"] = table
-        objs.append({"class": "support_table", "name": "2362ec48_support_table", "global_id": GID["support_table"],
-                     "class_id": CLASS_ID["support_table"], "segmentation_id": 3, "color": "#a0522d", "scale": 1.0,
-                     "local_to_world_matrix": col_major(np.eye(4)), "param6": [1.0, 0.8, 0.05, 0.0, 0.0, -0.025]})
+        objs.append(
+            {
+                "class": "support_table",
+                "name": "2362ec48_support_table",
+                "global_id": GID["support_table"],
+                "class_id": CLASS_ID["support_table"],
+                "segmentation_id": 3,
+                "color": "#a0522d",
+                "scale": 1.0,
+                "local_to_world_matrix": col_major(np.eye(4)),
+                "param6": [1.0, 0.8, 0.05, 0.0, 0.0, -0.025],
+            }
+        )
         (raw / f"{name}.obj").write_text(obj_text(world))
-        boxes[name] = {str(o["global_id"]): {"param6": o["param6"], "8points": o.get("8points", [])} for o in objs}
+        boxes[name] = {
+            str(o["global_id"]): {"param6": o["param6"], "8points": o.get("8points", [])} for o in objs
+        }
         with Scene() as s:
             nodes = {}
             for cls in ("bowl", "tablespoon"):
                 lo, hi = world[f"{cls}_1"].bounds
                 c = (lo + hi) / 2
-                model = ObjectModel(cls, cls, 0, world[f"{cls}_1"].translated(-c), (box_mesh(hi - lo),),
-                                    (0.8, 0.3, 0.2, 1.0) if cls == "bowl" else (0.75, 0.75, 0.78, 1.0), PHYSICS[cls])
+                model = ObjectModel(
+                    cls,
+                    cls,
+                    0,
+                    world[f"{cls}_1"].translated(-c),
+                    (box_mesh(hi - lo),),
+                    (0.8, 0.3, 0.2, 1.0) if cls == "bowl" else (0.75, 0.75, 0.78, 1.0),
+                    PHYSICS[cls],
+                )
                 nodes[cls] = s.add(model, pose_matrix(c[0], c[1], c[2], 0.0))
             views = cams() if state == "initial" else cams()[:1]
             for k, cam in enumerate(views, start=1):
                 fixed = FixedCamera(W, H, cam.K, cam.T_world_camera)
                 f = s.render(fixed, shadow=False)
-                seg_ids = {nodes["bowl"] + 1: CLASS_ID["bowl"], nodes["tablespoon"] + 1: CLASS_ID["tablespoon"],
-                           1: CLASS_ID["support_table"]}
+                seg_ids = {
+                    nodes["bowl"] + 1: CLASS_ID["bowl"],
+                    nodes["tablespoon"] + 1: CLASS_ID["tablespoon"],
+                    1: CLASS_ID["support_table"],
+                }
                 mask = np.zeros((H, W), dtype=np.float32)
                 for sid, cid in seg_ids.items():
                     mask[f.seg == sid] = cid
                 depth = np.where(f.seg > 0, f.depth, 0.0).astype(np.float32)
                 K = cam.K
                 T_gl = cam.T_world_camera @ np.diag([1.0, -1.0, -1.0, 1.0])
-                doc = {"camera_data": {"width": W, "height": H, "segmentation_id": 0,
-                                       "camera_look_at": {"at": list(cam.target), "eye": list(cam.eye),
-                                                          "up": list(cam.up)},
-                                       "camera_view_matrix": col_major(np.linalg.inv(T_gl)),
-                                       "camera_local_to_world_matrix": col_major(T_gl),
-                                       "location_world": T_gl[:3, 3].tolist(),
-                                       "intrinsics": {"fx": K[0, 0], "fy": K[1, 1], "cx": K[0, 2], "cy": K[1, 2]}},
-                       "objects": objs}
+                doc = {
+                    "camera_data": {
+                        "width": W,
+                        "height": H,
+                        "segmentation_id": 0,
+                        "camera_look_at": {"at": list(cam.target), "eye": list(cam.eye), "up": list(cam.up)},
+                        "camera_view_matrix": col_major(np.linalg.inv(T_gl)),
+                        "camera_local_to_world_matrix": col_major(T_gl),
+                        "location_world": T_gl[:3, 3].tolist(),
+                        "intrinsics": {"fx": K[0, 0], "fy": K[1, 1], "cx": K[0, 2], "cy": K[1, 2]},
+                    },
+                    "objects": objs,
+                }
                 base = raw / f"{name}_view-{k}"
                 Path(f"{base}.json").write_text(json.dumps(doc, indent=1))
                 Path(f"{base}.png").write_bytes(encode_png(f.rgb))
                 with open(f"{base}_depth.pkl", "wb") as fh:
                     pickle.dump(depth, fh, protocol=2)
                 write_exr(Path(f"{base}_seg.exr"), mask)
-        rels = ([[GID["bowl"], GID["support_table"], 6, "standing on"],
-                 [GID["tablespoon"], GID["support_table"], 7, "lying on"]]
-                + ([[GID["tablespoon"], GID["bowl"], 2, "right"], [GID["bowl"], GID["tablespoon"], 1, "left"]]
-                   if state == "initial" else
-                   [[GID["tablespoon"], GID["bowl"], 3, "front"], [GID["tablespoon"], GID["bowl"], 5, "close by"]]))
-        graphs[name] = {"scene_id": name, "relationships": rels,
-                        "objects": {str(GID[c]): c for c in ("bowl", "tablespoon", "support_table")}}
+        rels = [
+            [GID["bowl"], GID["support_table"], 6, "standing on"],
+            [GID["tablespoon"], GID["support_table"], 7, "lying on"],
+        ] + (
+            [[GID["tablespoon"], GID["bowl"], 2, "right"], [GID["bowl"], GID["tablespoon"], 1, "left"]]
+            if state == "initial"
+            else [
+                [GID["tablespoon"], GID["bowl"], 3, "front"],
+                [GID["tablespoon"], GID["bowl"], 5, "close by"],
+            ]
+        )
+        graphs[name] = {
+            "scene_id": name,
+            "relationships": rels,
+            "objects": {str(GID[c]): c for c in ("bowl", "tablespoon", "support_table")},
+        }
         (raw / f"{name}_scene_graph.json").write_text(json.dumps(graphs[name], indent=1))
     (HERE / "relationships_train.json").write_text(json.dumps({"scenes": list(graphs.values())}, indent=1))
     (HERE / "obj_boxes_train.json").write_text(json.dumps(boxes, indent=1))

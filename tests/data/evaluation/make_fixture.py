@@ -48,19 +48,48 @@ def box_points(size) -> np.ndarray:
 def scenes():
     s1 = [
         (1, "plate", (0.24, 0.24, 0.02), pose(0, 0, 0.01), pose(0, 0, 0.01), pose(0, 0, 0.01), None),
-        (2, "fork", (0.18, 0.02, 0.01), pose(0.3, 0.2, 0.005), pose(-0.2, 0, 0.005, math.pi / 2),
-         pose(-0.19, 0, 0.005, math.pi / 2), None),
-        (3, "can", (0.066, 0.066, 0.1), pose(0.2, -0.2, 0.05), pose(0, 0.25, 0.05),
-         pose(0, 0.25, 0.05, math.pi / 2), "turned"),
+        (
+            2,
+            "fork",
+            (0.18, 0.02, 0.01),
+            pose(0.3, 0.2, 0.005),
+            pose(-0.2, 0, 0.005, math.pi / 2),
+            pose(-0.19, 0, 0.005, math.pi / 2),
+            None,
+        ),
+        (
+            3,
+            "can",
+            (0.066, 0.066, 0.1),
+            pose(0.2, -0.2, 0.05),
+            pose(0, 0.25, 0.05),
+            pose(0, 0.25, 0.05, math.pi / 2),
+            "turned",
+        ),
     ]
     s2 = [
-        (1, "bowl", (0.16, 0.16, 0.06), pose(-0.2, 0.1, 0.03, 0.5), pose(0.1, 0, 0.03), pose(0.1, 0.04, 0.03),
-         "shifted"),
-        (2, "knife", (0.2, 0.02, 0.01), pose(-0.3, -0.2, 0.005), pose(0.3, 0, 0.005, math.pi / 2),
-         pose(0.3, 0.3, 0.005, math.pi / 2), None),
+        (
+            1,
+            "bowl",
+            (0.16, 0.16, 0.06),
+            pose(-0.2, 0.1, 0.03, 0.5),
+            pose(0.1, 0, 0.03),
+            pose(0.1, 0.04, 0.03),
+            "shifted",
+        ),
+        (
+            2,
+            "knife",
+            (0.2, 0.02, 0.01),
+            pose(-0.3, -0.2, 0.005),
+            pose(0.3, 0, 0.005, math.pi / 2),
+            pose(0.3, 0.3, 0.005, math.pi / 2),
+            None,
+        ),
     ]
-    g1 = SceneGraph({1: "plate", 2: "fork", 3: "can"}, [(2, "left", 1), (3, "behind", 1), (1, "front", 3)],
-                    scene_id="s1")
+    g1 = SceneGraph(
+        {1: "plate", 2: "fork", 3: "can"}, [(2, "left", 1), (3, "behind", 1), (1, "front", 3)], scene_id="s1"
+    )
     g2 = SceneGraph({1: "bowl", 2: "knife"}, [(2, "right", 1), (2, "symmetrical to", 1)], scene_id="s2")
     return [("s1", s1, g1, 3, 10.0), ("s2", s2, g2, 2, 20.0)]
 
@@ -89,17 +118,38 @@ def build(root: Path) -> list[Path]:
                 finals[node], goals[node], pts[node] = f, goal, box_points(size)
             cd = chamfer_distance(scene_cloud(pts, finals), scene_cloud(pts, goals))
             total = seconds / 2 if oracle else seconds
-            r = evaluate_scene(sid, method, outcomes, goal_graph=graph, moves=2 if oracle else moves,
-                               timings={"observe": 0.1 * total, "imagine": 0.2 * total, "execute": 0.7 * total,
-                                        "total": total},
-                               chamfer=cd, seed=0, split="test")
+            r = evaluate_scene(
+                sid,
+                method,
+                outcomes,
+                goal_graph=graph,
+                moves=2 if oracle else moves,
+                timings={
+                    "observe": 0.1 * total,
+                    "imagine": 0.2 * total,
+                    "execute": 0.7 * total,
+                    "total": total,
+                },
+                chamfer=cd,
+                seed=0,
+                split="test",
+            )
             written.append(save_scene_result(r, result_path(root, method, sid)))
-    failed = SceneResult(scene_id="s3", method="sgbot", seed=0, split="test", status="error",
-                         error="RuntimeError: imagination produced no goal (fixture)")
+    failed = SceneResult(
+        scene_id="s3",
+        method="sgbot",
+        seed=0,
+        split="test",
+        status="error",
+        error="RuntimeError: imagination produced no goal (fixture)",
+    )
     written.append(save_scene_result(failed, result_path(root, "sgbot", "s3")))
     reason = "clean-fid is not importable (fixture)"
-    rec = FidelityRecord("sgbot", FidResult("FID", None, "unavailable", reason, None, (2, 2)),
-                         FidResult("FID-CLIP", None, "unavailable", reason, None, (2, 2)))
+    rec = FidelityRecord(
+        "sgbot",
+        FidResult("FID", None, "unavailable", reason, None, (2, 2)),
+        FidResult("FID-CLIP", None, "unavailable", reason, None, (2, 2)),
+    )
     written.append(save_fidelity(rec, root / "sgbot" / "fidelity.json"))
     return written
 

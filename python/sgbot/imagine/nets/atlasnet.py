@@ -90,8 +90,12 @@ class AtlasConfig:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
                 raise ValueError(f"AtlasConfig.{name}: expected an int >= 1, got {v!r}")
-        object.__setattr__(self, "encoder_widths", _check_widths(self.encoder_widths, "AtlasConfig.encoder_widths"))
-        object.__setattr__(self, "decoder_widths", _check_widths(self.decoder_widths, "AtlasConfig.decoder_widths"))
+        object.__setattr__(
+            self, "encoder_widths", _check_widths(self.encoder_widths, "AtlasConfig.encoder_widths")
+        )
+        object.__setattr__(
+            self, "decoder_widths", _check_widths(self.decoder_widths, "AtlasConfig.decoder_widths")
+        )
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
@@ -116,7 +120,9 @@ def _as_cloud_batch(points: Any, name: str = "points") -> torch.Tensor:
     if x.ndim == 2:
         x = x.unsqueeze(0)
     if x.ndim != 3 or x.shape[-1] != 3 or x.shape[1] == 0:
-        raise ValueError(f"{name}: expected a (B, N, 3) or (N, 3) tensor with N >= 1, got shape {tuple(x.shape)}")
+        raise ValueError(
+            f"{name}: expected a (B, N, 3) or (N, 3) tensor with N >= 1, got shape {tuple(x.shape)}"
+        )
     if not torch.is_floating_point(x):
         x = x.float()
     return x
@@ -204,8 +210,10 @@ class PatchDecoder(nn.Module):
         if uv.ndim == 3:
             uv = uv.unsqueeze(0).expand(code.shape[0], -1, -1, -1)
         if uv.ndim != 4 or uv.shape[1] != self.patches or uv.shape[-1] != 2 or uv.shape[0] != code.shape[0]:
-            raise ValueError(f"uv: expected shape (B={code.shape[0]}, K={self.patches}, P, 2) or (K, P, 2), "
-                             f"got {tuple(uv.shape)}")
+            raise ValueError(
+                f"uv: expected shape (B={code.shape[0]}, K={self.patches}, P, 2) or (K, P, 2), "
+                f"got {tuple(uv.shape)}"
+            )
         # (B, K, 1, h0): the code's part of the first layer, once per patch
         code_part = torch.einsum("bc,kch->bkh", code, self.w_code).unsqueeze(2)
         n = len(self.weights)
@@ -260,8 +268,13 @@ class AtlasNet(nn.Module):
     def encode(self, points: Any) -> torch.Tensor:
         return self.encoder(_as_cloud_batch(points).to(self._dtype()))
 
-    def decode(self, code: torch.Tensor, points_per_patch: int | None = None, *,
-               generator: torch.Generator | None = None) -> torch.Tensor:
+    def decode(
+        self,
+        code: torch.Tensor,
+        points_per_patch: int | None = None,
+        *,
+        generator: torch.Generator | None = None,
+    ) -> torch.Tensor:
         c = self.config
         p = c.train_points_per_patch if points_per_patch is None else int(points_per_patch)
         if p < 1:
@@ -308,6 +321,7 @@ def chamfer_distance(a: torch.Tensor, b: torch.Tensor, *, reduce: bool = True) -
 
 
 # ----------------------------------------------------------------------------- normalisation
+
 
 def _points_np(points: Any, name: str) -> np.ndarray:
     p = np.asarray(points, dtype=np.float64)

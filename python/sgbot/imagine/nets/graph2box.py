@@ -55,7 +55,15 @@ from torch.nn import functional as F
 
 from sgbot.base import vocab
 
-__all__ = ["GraphConfig", "TripletGCN", "Graph2Box", "GraphBatch", "yaw_to_bins", "bins_to_yaw", "mirror_sample"]
+__all__ = [
+    "GraphConfig",
+    "TripletGCN",
+    "Graph2Box",
+    "GraphBatch",
+    "yaw_to_bins",
+    "bins_to_yaw",
+    "mirror_sample",
+]
 
 
 #: Frames of the training targets' box centres (:attr:`GraphConfig.frame`).
@@ -126,8 +134,16 @@ class GraphConfig:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
                 raise ValueError(f"GraphConfig.{name}: expected an int >= 1, got {v!r}")
-        for name in ("kl_weight", "box_weight", "shape_weight", "yaw_weight", "relation_weight", "relation_margin",
-                     "overlap_weight", "prior_weight"):
+        for name in (
+            "kl_weight",
+            "box_weight",
+            "shape_weight",
+            "yaw_weight",
+            "relation_weight",
+            "relation_margin",
+            "overlap_weight",
+            "prior_weight",
+        ):
             v = getattr(self, name)
             if not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
                 raise ValueError(f"GraphConfig.{name}: expected a finite number >= 0, got {v!r}")
@@ -160,6 +176,7 @@ class GraphConfig:
 
 # ----------------------------------------------------------------------------- yaw bins
 
+
 def _wrap(yaw: torch.Tensor) -> torch.Tensor:
     return torch.remainder(yaw + math.pi, 2 * math.pi) - math.pi
 
@@ -181,6 +198,7 @@ def bins_to_yaw(k: torch.Tensor, offset: torch.Tensor, bins: int) -> torch.Tenso
 
 # ----------------------------------------------------------------------------- layers
 
+
 def _mlp(dims: Sequence[int], final_relu: bool) -> nn.Sequential:
     layers: list[nn.Module] = []
     for i, (a, b) in enumerate(zip(dims[:-1], dims[1:])):
@@ -193,8 +211,9 @@ def _mlp(dims: Sequence[int], final_relu: bool) -> nn.Sequential:
 class TripletConv(nn.Module):
     """One triplet graph convolution (sg2im's GraphTripleConv with average pooling)."""
 
-    def __init__(self, obj_in: int, pred_in: int, hidden: int, obj_out: int, pred_out: int,
-                 residual: bool = True) -> None:
+    def __init__(
+        self, obj_in: int, pred_in: int, hidden: int, obj_out: int, pred_out: int, residual: bool = True
+    ) -> None:
         super().__init__()
         self.hidden = hidden
         self.pred_out = pred_out
@@ -202,11 +221,13 @@ class TripletConv(nn.Module):
         self.net2 = _mlp([hidden, hidden, obj_out], final_relu=True)
         self.residual = residual and obj_in == obj_out
 
-    def forward(self, obj: torch.Tensor, pred: torch.Tensor, edges: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    def forward(
+        self, obj: torch.Tensor, pred: torch.Tensor, edges: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
         s, o = edges[:, 0], edges[:, 1]
         t = self.net1(torch.cat([obj[s], pred, obj[o]], dim=1))
         h, p = self.hidden, self.pred_out
-        new_s, new_p, new_o = t[:, :h], t[:, h:h + p], t[:, h + p:]
+        new_s, new_p, new_o = t[:, :h], t[:, h : h + p], t[:, h + p :]
         pooled = obj.new_zeros((obj.shape[0], h))
         pooled = pooled.index_add(0, s, new_s).index_add(0, o, new_o)
         count = obj.new_zeros(obj.shape[0]).index_add(0, s, torch.ones_like(s, dtype=obj.dtype))
@@ -225,17 +246,23 @@ class TripletGCN(nn.Module):
         super().__init__()
         convs = []
         for i in range(layers):
-            convs.append(TripletConv(obj_in if i == 0 else hidden, pred_in if i == 0 else hidden,
-                                     hidden, hidden, hidden))
+            convs.append(
+                TripletConv(
+                    obj_in if i == 0 else hidden, pred_in if i == 0 else hidden, hidden, hidden, hidden
+                )
+            )
         self.convs = nn.ModuleList(convs)
 
-    def forward(self, obj: torch.Tensor, pred: torch.Tensor, edges: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    def forward(
+        self, obj: torch.Tensor, pred: torch.Tensor, edges: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
         for conv in self.convs:
             obj, pred = conv(obj, pred, edges)
         return obj, pred
 
 
 # ----------------------------------------------------------------------------- batch
+
 
 @dataclass
 class GraphBatch:
@@ -333,6 +360,7 @@ def mirror_sample(sample: Mapping[str, np.ndarray], *, x: bool, y: bool) -> dict
 
 # ----------------------------------------------------------------------------- model
 
+
 class Graph2Box(nn.Module):
     """Graph-to-3D with shape priors (see the module docstring).
 
@@ -375,10 +403,17 @@ class Graph2Box(nn.Module):
         self.register_buffer("z_fitted", torch.zeros((), dtype=torch.bool))
 
     # ------------------------------------------------------------------ statistics
-    def set_statistics(self, *, boxes: torch.Tensor, alpha: torch.Tensor, beta: torch.Tensor | None,
-                       log_scale: torch.Tensor | None) -> None:
+    def set_statistics(
+        self,
+        *,
+        boxes: torch.Tensor,
+        alpha: torch.Tensor,
+        beta: torch.Tensor | None,
+        log_scale: torch.Tensor | None,
+    ) -> None:
         """Fit the normalisation of boxes ``(N, 6)``, alpha ``(N, C)``, beta ``(M, C)`` and
         ``log_scale (M,)`` on training object nodes (beta only where observed)."""
+
         def mstd(x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
             x = x.float()
             if x.shape[0] < 2:
@@ -423,8 +458,10 @@ class Graph2Box(nn.Module):
         cls = self.class_embedding(b.classes)
         rel = self.relation_embedding(b.triples[:, 1])
         mask = b.obj_mask.unsqueeze(1).float()
-        box_feat = torch.cat([self.normalise_boxes(b.boxes), torch.sin(b.yaw).unsqueeze(1),
-                              torch.cos(b.yaw).unsqueeze(1)], dim=1)
+        box_feat = torch.cat(
+            [self.normalise_boxes(b.boxes), torch.sin(b.yaw).unsqueeze(1), torch.cos(b.yaw).unsqueeze(1)],
+            dim=1,
+        )
         is_ctx = (~b.obj_mask) & (b.classes != vocab.SCENE_CLASS_ID)  # table: its box is known
         box_feat = box_feat * (mask + is_ctx.unsqueeze(1).float())
         lay, lay_p = self.enc_layout(torch.cat([cls, self.box_in(box_feat)], 1), rel, edges)
@@ -454,8 +491,8 @@ class Graph2Box(nn.Module):
         nb = c.yaw_bins
         return {
             "box_n": out[:, :6],
-            "yaw_logits": out[:, 6:6 + nb],
-            "yaw_offset": 0.5 * torch.tanh(out[:, 6 + nb:6 + 2 * nb]),
+            "yaw_logits": out[:, 6 : 6 + nb],
+            "yaw_offset": 0.5 * torch.tanh(out[:, 6 + nb : 6 + 2 * nb]),
             "alpha_n": self.shape_head(shp),
         }
 
@@ -493,13 +530,32 @@ class Graph2Box(nn.Module):
         l_ov = self.overlap_loss(b, out["box_n"]) if c.overlap_weight > 0 else zero
         l_prior = zero
         if c.prior_weight > 0 and "box_n_prior" in out:
-            l_prior = (c.relation_weight * self.relation_loss(b, out["box_n_prior"])
-                       + c.overlap_weight * self.overlap_loss(b, out["box_n_prior"]))
-        total = (c.box_weight * l_box + c.shape_weight * l_shape + c.yaw_weight * (l_bin + l_off)
-                 + c.kl_weight * kl + c.relation_weight * l_rel + c.overlap_weight * l_ov + c.prior_weight * l_prior)
-        terms = {k: float(v.detach()) for k, v in (("box", l_box), ("shape", l_shape), ("yaw_bin", l_bin),
-                                                    ("yaw_off", l_off), ("kl", kl), ("relation", l_rel),
-                                                    ("overlap", l_ov), ("prior", l_prior), ("total", total))}
+            l_prior = c.relation_weight * self.relation_loss(
+                b, out["box_n_prior"]
+            ) + c.overlap_weight * self.overlap_loss(b, out["box_n_prior"])
+        total = (
+            c.box_weight * l_box
+            + c.shape_weight * l_shape
+            + c.yaw_weight * (l_bin + l_off)
+            + c.kl_weight * kl
+            + c.relation_weight * l_rel
+            + c.overlap_weight * l_ov
+            + c.prior_weight * l_prior
+        )
+        terms = {
+            k: float(v.detach())
+            for k, v in (
+                ("box", l_box),
+                ("shape", l_shape),
+                ("yaw_bin", l_bin),
+                ("yaw_off", l_off),
+                ("kl", kl),
+                ("relation", l_rel),
+                ("overlap", l_ov),
+                ("prior", l_prior),
+                ("total", total),
+            )
+        }
         return total, terms
 
     def overlap_loss(self, b: GraphBatch, box_n: torch.Tensor) -> torch.Tensor:
@@ -543,13 +599,18 @@ class Graph2Box(nn.Module):
         ex = box[o, 0] * cos + box[o, 1] * sin
         ey = box[o, 0] * sin + box[o, 1] * cos
         m = self.config.relation_margin
-        v = torch.stack([
-            ca[:, 0] - (cb[:, 0] - ex / 2) + m,  # left
-            (cb[:, 0] + ex / 2) - ca[:, 0] + m,  # right
-            ca[:, 1] - (cb[:, 1] - ey / 2) + m,  # front
-            (cb[:, 1] + ey / 2) - ca[:, 1] + m,  # behind
-            (ca - cb).norm(dim=1) - (torch.sqrt(box[o, 0] ** 2 + box[o, 1] ** 2) / 2 + 0.05) + m,  # close by
-        ], dim=1)
+        v = torch.stack(
+            [
+                ca[:, 0] - (cb[:, 0] - ex / 2) + m,  # left
+                (cb[:, 0] + ex / 2) - ca[:, 0] + m,  # right
+                ca[:, 1] - (cb[:, 1] - ey / 2) + m,  # front
+                (cb[:, 1] + ey / 2) - ca[:, 1] + m,  # behind
+                (ca - cb).norm(dim=1)
+                - (torch.sqrt(box[o, 0] ** 2 + box[o, 1] ** 2) / 2 + 0.05)
+                + m,  # close by
+            ],
+            dim=1,
+        )
         pick = v.gather(1, (r - _REL["left"]).unsqueeze(1)).squeeze(1)
         return torch.relu(pick).mean() / 0.1
 
@@ -576,7 +637,9 @@ class Graph2Box(nn.Module):
         return self.z_mean + eps @ chol.T
 
     @torch.no_grad()
-    def generate(self, b: GraphBatch, generator: torch.Generator, z: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
+    def generate(
+        self, b: GraphBatch, generator: torch.Generator, z: torch.Tensor | None = None
+    ) -> dict[str, torch.Tensor]:
         """Test-time decoding: ``z`` drawn from the fitted Gaussian for every node (used on
         object nodes only) unless given.  Returns the :meth:`decode` outputs plus
         ``boxes (N, 6)`` table-relative metres (sizes at least 1 mm), ``yaw (N,)`` radians and

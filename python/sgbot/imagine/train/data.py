@@ -83,8 +83,9 @@ class RecordList(_SequenceABC):
             yield self.dataset.scene(sid)
 
 
-def load_records(data_dir: str | os.PathLike[str], split: str | None = "train", *,
-                 allow_incomplete: bool = False) -> tuple[RecordList, dict[str, Any]]:
+def load_records(
+    data_dir: str | os.PathLike[str], split: str | None = "train", *, allow_incomplete: bool = False
+) -> tuple[RecordList, dict[str, Any]]:
     """The records of one split of the dataset at ``data_dir`` (a :class:`RecordList`) and its
     manifest.
 
@@ -164,8 +165,10 @@ def canonical_instances(records: Iterable[Any]) -> dict[str, tuple[str, np.ndarr
                 continue
             pts = np.asarray(o.points, dtype=np.float32)
             if pts.ndim != 2 or pts.shape[1] != 3 or pts.shape[0] == 0:
-                raise ValueError(f"records: scene {r.scene_id} node {node} ({key}): points must be a "
-                                 f"non-empty (N, 3) array, got shape {pts.shape}")
+                raise ValueError(
+                    f"records: scene {r.scene_id} node {node} ({key}): points must be a "
+                    f"non-empty (N, 3) array, got shape {pts.shape}"
+                )
             out[key] = (vocab.normalise_class(o.cls), pts)
     return dict(sorted(out.items()))
 
@@ -213,8 +216,13 @@ def _clean(points: np.ndarray, s: PartialSettings) -> np.ndarray:
     return points
 
 
-def partial_clouds(record: Any, settings: PartialSettings | None = None, *, state: str = "initial",
-                   nodes: Iterable[int] | None = None) -> dict[int, dict[str, Any]]:
+def partial_clouds(
+    record: Any,
+    settings: PartialSettings | None = None,
+    *,
+    state: str = "initial",
+    nodes: Iterable[int] | None = None,
+) -> dict[int, dict[str, Any]]:
     """Observed partial clouds of a record's objects in one state, world frame (metres).
 
     Every view is back-projected with its segmentation (label = node + 1), eroded (unless that
@@ -233,8 +241,11 @@ def partial_clouds(record: Any, settings: PartialSettings | None = None, *, stat
     labels = {n + 1: n for n in want}
     per: dict[int, list[np.ndarray]] = {n: [] for n in want}
     for view in st.views:
-        args = dict(T_world_camera=np.asarray(view.T_world_camera), depth_range=tuple(s.depth_range),
-                    labels=np.asarray(view.seg))
+        args = dict(
+            T_world_camera=np.asarray(view.T_world_camera),
+            depth_range=tuple(s.depth_range),
+            labels=np.asarray(view.seg),
+        )
         depth, K = np.asarray(view.depth), np.asarray(view.K)
         full = backproject(depth, K, **args)
         eroded = backproject(depth, K, erode_pixels=s.erode_pixels, **args) if s.erode_pixels else full
@@ -281,7 +292,7 @@ class PartialSet:
         return len(self.entries)
 
     def cloud(self, i: int) -> np.ndarray:
-        return self.points[self.offsets[i]:self.offsets[i + 1]]
+        return self.points[self.offsets[i] : self.offsets[i + 1]]
 
     def get(self, scene_id: str, node: int, view: int = -1) -> np.ndarray | None:
         i = self._index.get((str(scene_id), int(node), int(view)))
@@ -307,11 +318,15 @@ class PartialSet:
         from sgbot.imagine.checkpoints import _atomic_bytes
 
         buf = io.BytesIO()
-        np.savez(buf, points=self.points, offsets=self.offsets,
-                 scenes=np.asarray([e[0] for e in self.entries], dtype=str),
-                 nodes=np.asarray([e[1] for e in self.entries], dtype=np.int64),
-                 views=np.asarray([e[2] for e in self.entries], dtype=np.int64),
-                 key=np.asarray(key))
+        np.savez(
+            buf,
+            points=self.points,
+            offsets=self.offsets,
+            scenes=np.asarray([e[0] for e in self.entries], dtype=str),
+            nodes=np.asarray([e[1] for e in self.entries], dtype=np.int64),
+            views=np.asarray([e[2] for e in self.entries], dtype=np.int64),
+            key=np.asarray(key),
+        )
         _atomic_bytes(buf.getvalue(), Path(path))
 
     @classmethod
@@ -330,8 +345,13 @@ class PartialSet:
             return None
 
 
-def collect_partials(records: Sequence[Any], settings: PartialSettings | None = None, *,
-                     progress: bool = False, desc: str = "partial clouds") -> PartialSet:
+def collect_partials(
+    records: Sequence[Any],
+    settings: PartialSettings | None = None,
+    *,
+    progress: bool = False,
+    desc: str = "partial clouds",
+) -> PartialSet:
     """:func:`partial_clouds` of the initial state of every record, as one :class:`PartialSet`
     (per view and fused), each cloud cut to at most ``settings.max_points`` points."""
     from tqdm import tqdm
@@ -359,8 +379,15 @@ def _graph_arrays(graph: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return t.node_ids, t.classes, t.triples
 
 
-def graph_sample(record: Any, *, alpha: Mapping[str, np.ndarray], beta: Mapping[tuple[str, int], tuple[np.ndarray, float]],
-                 table: Any, code_dim: int, frame: str = "table") -> dict[str, np.ndarray]:
+def graph_sample(
+    record: Any,
+    *,
+    alpha: Mapping[str, np.ndarray],
+    beta: Mapping[tuple[str, int], tuple[np.ndarray, float]],
+    table: Any,
+    code_dim: int,
+    frame: str = "table",
+) -> dict[str, np.ndarray]:
     """One Graph-to-3D training sample (the mapping :meth:`GraphBatch.collate` takes) from a
     record: the goal graph with the ``_scene_`` root, table-relative goal boxes and yaw of the
     object nodes, alpha per instance key and ``beta[(scene_id, node)] = (beta, scale)``
@@ -407,7 +434,9 @@ def graph_sample(record: Any, *, alpha: Mapping[str, np.ndarray], beta: Mapping[
         yaw[i] = math.remainder(float(gb[6]), 2 * math.pi)
         key = str(record.objects[nid].instance)
         if key not in alpha:
-            raise ValueError(f"record {record.scene_id}: no shape code alpha for instance {key!r} (node {nid})")
+            raise ValueError(
+                f"record {record.scene_id}: no shape code alpha for instance {key!r} (node {nid})"
+            )
         a[i] = alpha[key]
         pr = beta.get((str(record.scene_id), int(nid)))
         if pr is not None:
@@ -419,5 +448,15 @@ def graph_sample(record: Any, *, alpha: Mapping[str, np.ndarray], beta: Mapping[
         centre = boxes[obj_mask, 3:5].astype(np.float64).mean(0)
         placed = classes != vocab.SCENE_CLASS_ID  # objects and the table node alike (the root has no box)
         boxes[placed, 3:5] -= centre.astype(np.float32)
-    return {"classes": classes, "triples": triples, "obj_mask": obj_mask, "boxes": boxes, "yaw": yaw,
-            "alpha": a, "beta": b, "log_scale": log_scale, "has_prior": has_prior, "node_ids": ids}
+    return {
+        "classes": classes,
+        "triples": triples,
+        "obj_mask": obj_mask,
+        "boxes": boxes,
+        "yaw": yaw,
+        "alpha": a,
+        "beta": b,
+        "log_scale": log_scale,
+        "has_prior": has_prior,
+        "node_ids": ids,
+    }

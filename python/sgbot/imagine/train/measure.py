@@ -79,8 +79,9 @@ def _mean(xs: Sequence[float]) -> float | None:
     return float(np.mean(xs)) if xs else None
 
 
-def _eval_shape(out: Path, records: Sequence[Any], *, novel_per_class: int, seed: int,
-                log: Callable[[str], None]) -> dict[str, Any]:
+def _eval_shape(
+    out: Path, records: Sequence[Any], *, novel_per_class: int, seed: int, log: Callable[[str], None]
+) -> dict[str, Any]:
     import torch
 
     from sgbot.imagine.checkpoints import load_atlas
@@ -92,8 +93,10 @@ def _eval_shape(out: Path, records: Sequence[Any], *, novel_per_class: int, seed
     if getattr(A, "inference_part", None) is not None:
         # an inference file holds A's decoder only: its encoder is untrained, so a
         # reconstruction score of it would be meaningless
-        log(f"[eval] A: skipped: {out / 'atlas_shape.ckpt'} is an inference file (decoder only); "
-            "A's reconstruction needs the training checkpoint (`sgbot train atlas`)")
+        log(
+            f"[eval] A: skipped: {out / 'atlas_shape.ckpt'} is an inference file (decoder only); "
+            "A's reconstruction needs the training checkpoint (`sgbot train atlas`)"
+        )
         return {"skipped": "A's training checkpoint is not there: an inference file holds the decoder only"}
     n_in = A.config.input_points
     per_patch = max(1, -(-n_in // A.config.patches))
@@ -103,8 +106,12 @@ def _eval_shape(out: Path, records: Sequence[Any], *, novel_per_class: int, seed
             return None
         vals = []
         for i in range(0, len(clouds), 64):
-            xs = [resample_points(normalise_canonical(c)[0], n_in, np.random.default_rng(stable_seed(seed, tag, i + k)))
-                  for k, c in enumerate(clouds[i:i + 64])]
+            xs = [
+                resample_points(
+                    normalise_canonical(c)[0], n_in, np.random.default_rng(stable_seed(seed, tag, i + k))
+                )
+                for k, c in enumerate(clouds[i : i + 64])
+            ]
             x = torch.from_numpy(np.stack(xs).astype(np.float32))
             with torch.no_grad():
                 y = A.decode(A.encode(x), per_patch)
@@ -124,17 +131,37 @@ def _eval_shape(out: Path, records: Sequence[Any], *, novel_per_class: int, seed
                 m = make_object(cls, start + k, library_seed=lib_seed)
                 novel.append(m.sample_surface(5625, np.random.default_rng(stable_seed(seed, cls, k))))
     novel_cd = cd(novel, "novel")
-    log(f"[eval] A: chamfer train {train_cd:.4g} ({len(inst)} instances), novel {novel_cd if novel_cd is None else round(novel_cd, 5)} "
-        f"({len(novel)})")
-    return {"chamfer_train": train_cd, "train_instances": len(inst), "chamfer_novel": novel_cd,
-            "novel_instances": len(novel), "novel_first_index": start, "units": "normalised (unit sphere), squared"}
+    log(
+        f"[eval] A: chamfer train {train_cd:.4g} ({len(inst)} instances), novel {novel_cd if novel_cd is None else round(novel_cd, 5)} "
+        f"({len(novel)})"
+    )
+    return {
+        "chamfer_train": train_cd,
+        "train_instances": len(inst),
+        "chamfer_novel": novel_cd,
+        "novel_instances": len(novel),
+        "novel_first_index": start,
+        "units": "normalised (unit sphere), squared",
+    }
 
 
-def evaluate(data: str | Path | None, out: str | Path, *, train_records: Sequence[Any] | None = None,
-             test_records: Sequence[Any] | None = None, manifest: Mapping[str, Any] | None = None,
-             table: Any = None, max_scenes: int | None = None, gallery_scenes: int = 300, novel_per_class: int = 3,
-             seed: int = 0, progress: bool = True, log: Callable[[str], None] | None = print,
-             write: bool = True, allow_incomplete: bool = False) -> dict[str, Any]:
+def evaluate(
+    data: str | Path | None,
+    out: str | Path,
+    *,
+    train_records: Sequence[Any] | None = None,
+    test_records: Sequence[Any] | None = None,
+    manifest: Mapping[str, Any] | None = None,
+    table: Any = None,
+    max_scenes: int | None = None,
+    gallery_scenes: int = 300,
+    novel_per_class: int = 3,
+    seed: int = 0,
+    progress: bool = True,
+    log: Callable[[str], None] | None = print,
+    write: bool = True,
+    allow_incomplete: bool = False,
+) -> dict[str, Any]:
     """Measure the models in the training folder ``out`` on the dataset ``data`` (see the
     module docstring); writes ``out/eval.json`` when ``write``.
 
@@ -168,7 +195,7 @@ def evaluate(data: str | Path | None, out: str | Path, *, train_records: Sequenc
         raise ValueError("data: give a dataset folder or both train_records and test_records")
     default_table = table if table is not None else manifest_table(manifest)
     # a RecordList reads each scene afresh on access: no scene's images stay in memory
-    tests = test_records[: max_scenes] if max_scenes else test_records
+    tests = test_records[:max_scenes] if max_scenes else test_records
     result: dict[str, Any] = {"seed": seed, "test_scenes": len(tests)}
     gallery_scenes = int(gallery_scenes)
 
@@ -190,9 +217,14 @@ def evaluate(data: str | Path | None, out: str | Path, *, train_records: Sequenc
     def betas(clouds: list[np.ndarray], tag: str) -> np.ndarray:
         out = []
         for start in range(0, len(clouds), 64):  # chunks: the encoder's widest layer is (B, N, 1024)
-            xs = [resample_points(normalise_partial(c)[0], B.config.input_points,
-                                  np.random.default_rng(stable_seed(seed, tag, start + i)))
-                  for i, c in enumerate(clouds[start:start + 64])]
+            xs = [
+                resample_points(
+                    normalise_partial(c)[0],
+                    B.config.input_points,
+                    np.random.default_rng(stable_seed(seed, tag, start + i)),
+                )
+                for i, c in enumerate(clouds[start : start + 64])
+            ]
             with torch.no_grad():
                 out.append(B.encode(torch.from_numpy(np.stack(xs).astype(np.float32))).numpy())
         return np.concatenate(out, 0)
@@ -200,7 +232,9 @@ def evaluate(data: str | Path | None, out: str | Path, *, train_records: Sequenc
     gal_keys, gal_cls, gal_clouds = [], [], []
     n_gal = min(len(train_records), gallery_scenes)
     step = max(1, len(train_records) // max(n_gal, 1))
-    for i in tqdm(range(0, len(train_records), step)[:n_gal], desc="beta gallery", disable=not progress, unit="scene"):
+    for i in tqdm(
+        range(0, len(train_records), step)[:n_gal], desc="beta gallery", disable=not progress, unit="scene"
+    ):
         r = train_records[i]
         o = observation_of(r, table_of(r, default_table))
         for n, ob in o.objects.items():
@@ -220,19 +254,29 @@ def evaluate(data: str | Path | None, out: str | Path, *, train_records: Sequenc
         inst_acc = float(np.mean([gal_keys[j] == q_keys[i] for i, j in enumerate(nn_)]))
         cls_acc = float(np.mean([gal_cls[j] == q_cls[i] for i, j in enumerate(nn_)]))
         seen = float(np.mean([k in set(gal_keys) for k in q_keys]))
-        result["prior"] = {"instance_top1": inst_acc, "class_top1": cls_acc, "queries": len(q_keys),
-                           "gallery": len(gal_keys), "queries_whose_instance_is_in_gallery": seen}
-        say(f"[eval] B: nearest-beta retrieval, instance {inst_acc:.3f}, class {cls_acc:.3f} "
-            f"({len(q_keys)} queries, {len(gal_keys)} gallery objects)")
+        result["prior"] = {
+            "instance_top1": inst_acc,
+            "class_top1": cls_acc,
+            "queries": len(q_keys),
+            "gallery": len(gal_keys),
+            "queries_whose_instance_is_in_gallery": seen,
+        }
+        say(
+            f"[eval] B: nearest-beta retrieval, instance {inst_acc:.3f}, class {cls_acc:.3f} "
+            f"({len(q_keys)} queries, {len(gal_keys)} gallery objects)"
+        )
 
     # ---- Graph-to-3D: SG-Bot and dummy, each with and without the satisfy_graph repair
     # "-raw": without the satisfy_graph repair, i.e. the network plus the authors' fix-ups only
     from sgbot.imagine.imaginer import DEFAULT_FIXUPS
 
     raw = tuple(f for f in DEFAULT_FIXUPS if f != "satisfy_graph")
-    variants = {"sgbot": sg, "dummy": Imaginer(out / "weights", dummy=True, seed=seed),
-                "sgbot-raw": Imaginer(out / "weights", seed=seed, fixups=raw),
-                "dummy-raw": Imaginer(out / "weights", dummy=True, seed=seed, fixups=raw)}
+    variants = {
+        "sgbot": sg,
+        "dummy": Imaginer(out / "weights", dummy=True, seed=seed),
+        "sgbot-raw": Imaginer(out / "weights", seed=seed, fixups=raw),
+        "dummy-raw": Imaginer(out / "weights", dummy=True, seed=seed, fixups=raw),
+    }
     for name, im in variants.items():
         ious, centre, size, yaw_err, shape_cd, ms = [], [], [], [], [], []
         n_edges = n_sat = 0
@@ -294,14 +338,22 @@ def evaluate(data: str | Path | None, out: str | Path, *, train_records: Sequenc
                         ed_edges += 1
                         ed_sat += bool(c.holds)
         res = {
-            "iou_mean": _mean(ious), "iou_gt_0.25": float(np.mean(np.asarray(ious) > 0.25)) if ious else None,
+            "iou_mean": _mean(ious),
+            "iou_gt_0.25": float(np.mean(np.asarray(ious) > 0.25)) if ious else None,
             "iou_gt_0.5": float(np.mean(np.asarray(ious) > 0.5)) if ious else None,
-            "centre_error_m": _mean(centre), "size_error_m": _mean(size), "yaw_error_rad": _mean(yaw_err),
-            "constraint_accuracy": n_sat / n_edges if n_edges else None, "edges": n_edges,
-            "variant_graph_accuracy": var_sat / var_edges if var_edges else None, "variant_edges": var_edges,
-            "edited_edge_accuracy": ed_sat / ed_edges if ed_edges else None, "edited_edges": ed_edges,
-            "shape_chamfer_vs_true": _mean(shape_cd), "objects": len(ious),
-            "overlapping_pairs": ov_hit / ov_pairs if ov_pairs else None, "pairs": ov_pairs,
+            "centre_error_m": _mean(centre),
+            "size_error_m": _mean(size),
+            "yaw_error_rad": _mean(yaw_err),
+            "constraint_accuracy": n_sat / n_edges if n_edges else None,
+            "edges": n_edges,
+            "variant_graph_accuracy": var_sat / var_edges if var_edges else None,
+            "variant_edges": var_edges,
+            "edited_edge_accuracy": ed_sat / ed_edges if ed_edges else None,
+            "edited_edges": ed_edges,
+            "shape_chamfer_vs_true": _mean(shape_cd),
+            "objects": len(ious),
+            "overlapping_pairs": ov_hit / ov_pairs if ov_pairs else None,
+            "pairs": ov_pairs,
             "overlapping_pairs_true_goal": ov_true / ov_pairs if ov_pairs else None,
             "iou_by_class": {c: float(np.mean(v)) for c, v in sorted(by_cls.items())},
             "imagine_ms_median": float(np.median(ms)) if ms else None,
@@ -310,12 +362,14 @@ def evaluate(data: str | Path | None, out: str | Path, *, train_records: Sequenc
         res["imagine_ms_median_8_objects"] = float(np.median(big)) if big else None
         res["scenes_8_objects"] = len(big)
         result[name] = res
-        say(f"[eval] {name}: IoU {res['iou_mean']:.3f} (>0.25 {res['iou_gt_0.25']:.3f}, >0.5 {res['iou_gt_0.5']:.3f}), "
+        say(
+            f"[eval] {name}: IoU {res['iou_mean']:.3f} (>0.25 {res['iou_gt_0.25']:.3f}, >0.5 {res['iou_gt_0.5']:.3f}), "
             f"centre {res['centre_error_m'] * 100:.2f} cm, size {res['size_error_m'] * 100:.2f} cm, "
             f"yaw {res['yaw_error_rad']:.3f} rad, constraints {res['constraint_accuracy']:.3f}, "
             f"edited {res['edited_edge_accuracy']}, overlapping pairs {res['overlapping_pairs']}, "
             f"shape CD {res['shape_chamfer_vs_true']:.4f}, "
-            f"{res['imagine_ms_median']:.1f} ms/scene")
+            f"{res['imagine_ms_median']:.1f} ms/scene"
+        )
     if write:
         from sgbot.imagine.checkpoints import _atomic_bytes
 
@@ -325,28 +379,42 @@ def evaluate(data: str | Path | None, out: str | Path, *, train_records: Sequenc
 
 def format_report(result: Mapping[str, Any]) -> str:
     """Markdown tables of an :func:`evaluate` result (for the model card)."""
+
     def f(x: Any, nd: int = 3, scale: float = 1.0) -> str:
         return "-" if x is None else f"{x * scale:.{nd}f}"
 
     lines = []
     s = result.get("shape", {})
-    lines += ["| A: reconstruction chamfer (normalised) | train instances | novel instances |", "|---|---|---|",
-              f"| mean | {f(s.get('chamfer_train'), 4)} ({s.get('train_instances')}) | "
-              f"{f(s.get('chamfer_novel'), 4)} ({s.get('novel_instances')}) |", ""]
+    lines += [
+        "| A: reconstruction chamfer (normalised) | train instances | novel instances |",
+        "|---|---|---|",
+        f"| mean | {f(s.get('chamfer_train'), 4)} ({s.get('train_instances')}) | "
+        f"{f(s.get('chamfer_novel'), 4)} ({s.get('novel_instances')}) |",
+        "",
+    ]
     p = result.get("prior")
     if p:
-        lines += ["| B: nearest-beta retrieval | instance top-1 | class top-1 | queries | gallery |", "|---|---|---|---|---|",
-                  f"| test objects vs training objects | {f(p['instance_top1'])} | {f(p['class_top1'])} | "
-                  f"{p['queries']} | {p['gallery']} |", ""]
-    lines += ["| Graph-to-3D | IoU | IoU>0.25 | IoU>0.5 | centre cm | size cm | yaw rad | constraints | "
-              "variant graphs | edited edges | overlapping pairs | shape CD | ms/scene |", "|---|" + "---|" * 12]
+        lines += [
+            "| B: nearest-beta retrieval | instance top-1 | class top-1 | queries | gallery |",
+            "|---|---|---|---|---|",
+            f"| test objects vs training objects | {f(p['instance_top1'])} | {f(p['class_top1'])} | "
+            f"{p['queries']} | {p['gallery']} |",
+            "",
+        ]
+    lines += [
+        "| Graph-to-3D | IoU | IoU>0.25 | IoU>0.5 | centre cm | size cm | yaw rad | constraints | "
+        "variant graphs | edited edges | overlapping pairs | shape CD | ms/scene |",
+        "|---|" + "---|" * 12,
+    ]
     for name in ("sgbot", "dummy", "sgbot-raw", "dummy-raw"):
         g = result.get(name)
         if not g:
             continue
-        lines.append(f"| {name} | {f(g['iou_mean'])} | {f(g['iou_gt_0.25'])} | {f(g['iou_gt_0.5'])} | "
-                     f"{f(g['centre_error_m'], 2, 100)} | {f(g['size_error_m'], 2, 100)} | {f(g['yaw_error_rad'])} | "
-                     f"{f(g['constraint_accuracy'])} | {f(g['variant_graph_accuracy'])} | "
-                     f"{f(g['edited_edge_accuracy'])} | {f(g['overlapping_pairs'])} | {f(g['shape_chamfer_vs_true'], 4)} | "
-                     f"{f(g['imagine_ms_median'], 1)} |")
+        lines.append(
+            f"| {name} | {f(g['iou_mean'])} | {f(g['iou_gt_0.25'])} | {f(g['iou_gt_0.5'])} | "
+            f"{f(g['centre_error_m'], 2, 100)} | {f(g['size_error_m'], 2, 100)} | {f(g['yaw_error_rad'])} | "
+            f"{f(g['constraint_accuracy'])} | {f(g['variant_graph_accuracy'])} | "
+            f"{f(g['edited_edge_accuracy'])} | {f(g['overlapping_pairs'])} | {f(g['shape_chamfer_vs_true'], 4)} | "
+            f"{f(g['imagine_ms_median'], 1)} |"
+        )
     return "\n".join(lines)

@@ -60,13 +60,23 @@ from sgbot.imagine.train.training import (
 __all__ = ["Recipe", "STAGES", "CHECKPOINTS", "run_recipe", "DEFAULT_SHAPE", "DEFAULT_PRIOR", "DEFAULT_GRAPH"]
 
 STAGES = ("atlas", "prior", "graph", "dummy")
-CHECKPOINTS = {"atlas": "atlas_shape.ckpt", "prior": "atlas_prior.ckpt", "graph": "graph.ckpt",
-               "dummy": "graph_dummy.ckpt"}
+CHECKPOINTS = {
+    "atlas": "atlas_shape.ckpt",
+    "prior": "atlas_prior.ckpt",
+    "graph": "graph.ckpt",
+    "dummy": "graph_dummy.ckpt",
+}
 _KIND = {"atlas": "atlas-shape", "prior": "atlas-prior", "graph": "graph", "dummy": "graph-dummy"}
 
 #: Shipped sizes (docs/models.md explains each change from the authors').
-DEFAULT_SHAPE = AtlasConfig(input_points=512, encoder_widths=(64, 128, 1024), code_dim=128, patches=25,
-                            decoder_widths=(130, 65, 32), train_points_per_patch=20)
+DEFAULT_SHAPE = AtlasConfig(
+    input_points=512,
+    encoder_widths=(64, 128, 1024),
+    code_dim=128,
+    patches=25,
+    decoder_widths=(130, 65, 32),
+    train_points_per_patch=20,
+)
 DEFAULT_PRIOR = DEFAULT_SHAPE
 DEFAULT_GRAPH = GraphConfig(frame="centroid")
 
@@ -83,22 +93,34 @@ class Recipe:
     graph_train: TrainConfig = GRAPH_TRAIN
     partial: PartialSettings = field(default_factory=PartialSettings)
 
-    def with_epochs(self, atlas: int | None = None, prior: int | None = None, graph: int | None = None) -> Recipe:
+    def with_epochs(
+        self, atlas: int | None = None, prior: int | None = None, graph: int | None = None
+    ) -> Recipe:
         """A copy with other epoch counts (the lr decay epoch scaled along)."""
+
         def scaled(t: TrainConfig, e: int | None) -> TrainConfig:
             if e is None:
                 return t
             dec = None if t.lr_decay_epoch is None else int(round(t.lr_decay_epoch * e / t.epochs))
             return replace(t, epochs=int(e), lr_decay_epoch=dec)
 
-        return replace(self, shape_train=scaled(self.shape_train, atlas), prior_train=scaled(self.prior_train, prior),
-                       graph_train=scaled(self.graph_train, graph))
+        return replace(
+            self,
+            shape_train=scaled(self.shape_train, atlas),
+            prior_train=scaled(self.prior_train, prior),
+            graph_train=scaled(self.graph_train, graph),
+        )
 
     def to_dict(self) -> dict[str, Any]:
-        return {"shape": self.shape.to_dict(), "shape_train": self.shape_train.to_dict(),
-                "prior": self.prior.to_dict(), "prior_train": self.prior_train.to_dict(),
-                "graph": self.graph.to_dict(), "graph_train": self.graph_train.to_dict(),
-                "partial": self.partial.to_dict()}
+        return {
+            "shape": self.shape.to_dict(),
+            "shape_train": self.shape_train.to_dict(),
+            "prior": self.prior.to_dict(),
+            "prior_train": self.prior_train.to_dict(),
+            "graph": self.graph.to_dict(),
+            "graph_train": self.graph_train.to_dict(),
+            "partial": self.partial.to_dict(),
+        }
 
 
 def _say(log: Callable[[str], None] | None, msg: str) -> None:
@@ -109,8 +131,10 @@ def _say(log: Callable[[str], None] | None, msg: str) -> None:
 def _header_id(path: Path, kind: str) -> dict[str, Any]:
     ck = load_checkpoint(path, kind)
     if not ck.get("complete"):
-        raise CheckpointError(f"checkpoint {str(path)!r} is not complete (step {ck['step']} of {ck['total_steps']}); "
-                              f"finish it with `sgbot train {'atlas' if kind == 'atlas-shape' else 'prior'} ...`")
+        raise CheckpointError(
+            f"checkpoint {str(path)!r} is not complete (step {ck['step']} of {ck['total_steps']}); "
+            f"finish it with `sgbot train {'atlas' if kind == 'atlas-shape' else 'prior'} ...`"
+        )
     return {"data_hash": ck["data_hash"], "step": ck["step"], "config": ck["model_config"]}
 
 
@@ -165,10 +189,21 @@ class _Runner:
         return self.pool.submit(_child, name, dict(kwargs, position=1), self.threads)
 
 
-def run_recipe(records: Sequence[Any], out: str | Path, *, recipe: Recipe | None = None,
-               stages: Sequence[str] = STAGES, manifest: Mapping[str, Any] | None = None, table: Any = None,
-               progress: bool = True, restart: bool = False, export: bool = True, jobs: int = 1, threads: int = 1,
-               log: Callable[[str], None] | None = print) -> dict[str, Any]:
+def run_recipe(
+    records: Sequence[Any],
+    out: str | Path,
+    *,
+    recipe: Recipe | None = None,
+    stages: Sequence[str] = STAGES,
+    manifest: Mapping[str, Any] | None = None,
+    table: Any = None,
+    progress: bool = True,
+    restart: bool = False,
+    export: bool = True,
+    jobs: int = 1,
+    threads: int = 1,
+    log: Callable[[str], None] | None = print,
+) -> dict[str, Any]:
     """Run the recipe's ``stages`` on training ``records`` (SceneRecord-like) into ``out``.
 
     With ``jobs=2`` the independent stages run side by side, each in its own process with
@@ -223,25 +258,48 @@ def run_recipe(records: Sequence[Any], out: str | Path, *, recipe: Recipe | None
                 t = time.perf_counter()
                 partials = collect_partials(records, rc.partial, progress=progress)
                 partials.save(cache, key=key)
-                _say(log, f"[prior] {len(partials)} partial clouds from the initial views in "
-                          f"{time.perf_counter() - t:.0f} s (cached in {cache})")
+                _say(
+                    log,
+                    f"[prior] {len(partials)} partial clouds from the initial views in "
+                    f"{time.perf_counter() - t:.0f} s (cached in {cache})",
+                )
         return partials
 
     with _Runner(jobs, threads) as run:
         pending = None
         if "atlas" in stages:
             _say(log, f"[atlas] A on {len(keys)} canonical instance clouds -> {out / CHECKPOINTS['atlas']}")
-            pending = run.side("atlas", dict(
-                clouds=[instances[k][1] for k in keys], kind="atlas-shape", config=rc.shape, train=rc.shape_train,
-                path=out / CHECKPOINTS["atlas"], data_hash=hash_json([data_hash, keys]), progress=progress,
-                restart=restart, extra={"instances": len(keys)}))
+            pending = run.side(
+                "atlas",
+                dict(
+                    clouds=[instances[k][1] for k in keys],
+                    kind="atlas-shape",
+                    config=rc.shape,
+                    train=rc.shape_train,
+                    path=out / CHECKPOINTS["atlas"],
+                    data_hash=hash_json([data_hash, keys]),
+                    progress=progress,
+                    restart=restart,
+                    extra={"instances": len(keys)},
+                ),
+            )
         if "prior" in stages:
             ps = get_partials()
-            _say(log, f"[prior] B on {len(ps)} partial clouds (per view and fused) -> {out / CHECKPOINTS['prior']}")
-            res = train_atlas([ps.cloud(i) for i in range(len(ps))], kind="atlas-prior", config=rc.prior,
-                              train=rc.prior_train, path=out / CHECKPOINTS["prior"],
-                              data_hash=hash_json([data_hash, rc.partial.to_dict()]), progress=progress,
-                              restart=restart, extra={"clouds": len(ps)})
+            _say(
+                log,
+                f"[prior] B on {len(ps)} partial clouds (per view and fused) -> {out / CHECKPOINTS['prior']}",
+            )
+            res = train_atlas(
+                [ps.cloud(i) for i in range(len(ps))],
+                kind="atlas-prior",
+                config=rc.prior,
+                train=rc.prior_train,
+                path=out / CHECKPOINTS["prior"],
+                data_hash=hash_json([data_hash, rc.partial.to_dict()]),
+                progress=progress,
+                restart=restart,
+                extra={"clouds": len(ps)},
+            )
             summary["prior"] = _summary(res)
         if pending is not None:
             summary["atlas"] = pending.result()
@@ -258,23 +316,48 @@ def run_recipe(records: Sequence[Any], out: str | Path, *, recipe: Recipe | None
             ps = get_partials()
             fused = ps.select(fused=True)
             bcodes, scales = encode_clouds(B, [ps.cloud(i) for i in fused], kind="atlas-prior", seed=0)
-            beta = {(ps.entries[i][0], ps.entries[i][1]): (bcodes[k], float(scales[k])) for k, i in enumerate(fused)}
-            samples = [graph_sample(r, alpha=alpha, beta=beta, table=table_of(r, default_table),
-                                    code_dim=rc.graph.code_dim, frame=rc.graph.frame) for r in records]
+            beta = {
+                (ps.entries[i][0], ps.entries[i][1]): (bcodes[k], float(scales[k]))
+                for k, i in enumerate(fused)
+            }
+            samples = [
+                graph_sample(
+                    r,
+                    alpha=alpha,
+                    beta=beta,
+                    table=table_of(r, default_table),
+                    code_dim=rc.graph.code_dim,
+                    frame=rc.graph.frame,
+                )
+                for r in records
+            ]
             n_obj = int(sum(s["obj_mask"].sum() for s in samples))
             n_prior = int(sum((s["obj_mask"] & s["has_prior"]).sum() for s in samples))
-            _say(log, f"[graph] {len(samples)} goal graphs, {n_obj} objects ({n_prior} with an observed prior); "
-                      f"alpha/beta in {time.perf_counter() - t:.0f} s")
+            _say(
+                log,
+                f"[graph] {len(samples)} goal graphs, {n_obj} objects ({n_prior} with an observed prior); "
+                f"alpha/beta in {time.perf_counter() - t:.0f} s",
+            )
             ghash = hash_json([data_hash, ids])
 
             def kwargs(stage: str) -> dict[str, Any]:
-                return dict(samples=samples, config=replace(rc.graph, use_prior=(stage == "graph")),
-                            train=rc.graph_train, path=out / CHECKPOINTS[stage], data_hash=ghash, progress=progress,
-                            restart=restart, extra={"scenes": len(samples), "objects": n_obj, "with_prior": n_prior})
+                return dict(
+                    samples=samples,
+                    config=replace(rc.graph, use_prior=(stage == "graph")),
+                    train=rc.graph_train,
+                    path=out / CHECKPOINTS[stage],
+                    data_hash=ghash,
+                    progress=progress,
+                    restart=restart,
+                    extra={"scenes": len(samples), "objects": n_obj, "with_prior": n_prior},
+                )
 
             for stage in graph_stages:
-                _say(log, f"[{stage}] Graph-to-3D{' (dummy, no beta)' if stage == 'dummy' else ''} -> "
-                          f"{out / CHECKPOINTS[stage]}")
+                _say(
+                    log,
+                    f"[{stage}] Graph-to-3D{' (dummy, no beta)' if stage == 'dummy' else ''} -> "
+                    f"{out / CHECKPOINTS[stage]}",
+                )
             pending = run.side("graph", kwargs("dummy")) if "dummy" in graph_stages else None
             if "graph" in graph_stages:
                 summary["graph"] = _summary(train_graph(**kwargs("graph")))
@@ -288,8 +371,14 @@ def run_recipe(records: Sequence[Any], out: str | Path, *, recipe: Recipe | None
     return summary
 
 
-def export_weights(out: str | Path, *, recipe: Recipe | None = None, data_hash: str = "",
-                   summary: Mapping[str, Any] | None = None, log: Callable[[str], None] | None = print) -> list[str]:
+def export_weights(
+    out: str | Path,
+    *,
+    recipe: Recipe | None = None,
+    data_hash: str = "",
+    summary: Mapping[str, Any] | None = None,
+    log: Callable[[str], None] | None = print,
+) -> list[str]:
     """Write the inference files of the complete checkpoints in ``out`` to ``out/weights`` and
     ``recipe.json``; returns the files written."""
     from sgbot.imagine.imaginer import WEIGHT_FILES
@@ -297,8 +386,12 @@ def export_weights(out: str | Path, *, recipe: Recipe | None = None, data_hash: 
     out = Path(out)
     dest = out / "weights"
     written = []
-    info: dict[str, Any] = {"code_version": code_version(), "data_hash": data_hash,
-                            "recipe": (recipe or Recipe()).to_dict(), "files": {}}
+    info: dict[str, Any] = {
+        "code_version": code_version(),
+        "data_hash": data_hash,
+        "recipe": (recipe or Recipe()).to_dict(),
+        "files": {},
+    }
     for stage, name in CHECKPOINTS.items():
         p = out / name
         if not p.exists():
@@ -309,9 +402,14 @@ def export_weights(out: str | Path, *, recipe: Recipe | None = None, data_hash: 
             continue
         f = export_inference(ck, dest / WEIGHT_FILES[_KIND[stage]])
         written.append(str(f))
-        info["files"][f.name] = {"kind": ck["kind"], "step": ck["step"], "data_hash": ck["data_hash"],
-                                 "bytes": f.stat().st_size, "extra": ck.get("extra", {}),
-                                 "final_loss": ck["history"][-1][1] if ck.get("history") else None}
+        info["files"][f.name] = {
+            "kind": ck["kind"],
+            "step": ck["step"],
+            "data_hash": ck["data_hash"],
+            "bytes": f.stat().st_size,
+            "extra": ck.get("extra", {}),
+            "final_loss": ck["history"][-1][1] if ck.get("history") else None,
+        }
     if summary is not None:
         info["summary"] = {k: v for k, v in summary.items() if k != "exported"}
     if written:
@@ -319,5 +417,8 @@ def export_weights(out: str | Path, *, recipe: Recipe | None = None, data_hash: 
 
         _atomic_bytes(json.dumps(info, indent=2, default=str).encode(), dest / "recipe.json")
         written.append(str(dest / "recipe.json"))
-        _say(log, f"[export] {len(written) - 1} inference file(s) in {dest}; copy them to python/sgbot/weights/ to ship")
+        _say(
+            log,
+            f"[export] {len(written) - 1} inference file(s) in {dest}; copy them to python/sgbot/weights/ to ship",
+        )
     return written

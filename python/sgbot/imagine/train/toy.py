@@ -22,13 +22,33 @@ import numpy as np
 
 from sgbot.base import vocab
 
-__all__ = ["ToyObject", "ToyCamera", "ToyView", "ToyState", "ToyScene", "toy_records", "toy_surface", "look_at_camera",
-           "render_points"]
+__all__ = [
+    "ToyObject",
+    "ToyCamera",
+    "ToyView",
+    "ToyState",
+    "ToyScene",
+    "toy_records",
+    "toy_surface",
+    "look_at_camera",
+    "render_points",
+]
 
 TOY_TABLE_NODE = 0
-_SHAPE = {"fork": "cuboid", "knife": "cuboid", "tablespoon": "cuboid", "teaspoon": "cuboid", "plate": "cylinder",
-          "bowl": "cylinder", "can": "cylinder", "cup": "handle", "teapot": "handle", "pitcher": "handle",
-          "box": "cuboid", "obstacle": "cuboid"}
+_SHAPE = {
+    "fork": "cuboid",
+    "knife": "cuboid",
+    "tablespoon": "cuboid",
+    "teaspoon": "cuboid",
+    "plate": "cylinder",
+    "bowl": "cylinder",
+    "can": "cylinder",
+    "cup": "handle",
+    "teapot": "handle",
+    "pitcher": "handle",
+    "box": "cuboid",
+    "obstacle": "cuboid",
+}
 
 
 @dataclass
@@ -65,7 +85,9 @@ class ToyView:
         from sgbot.sim.camera import Frame
 
         rgb = self.rgb if self.rgb is not None else np.zeros((self.height, self.width, 3), np.uint8)
-        return Frame(rgb, self.depth, self.seg, ToyCamera(self.K, self.T_world_camera, self.width, self.height))
+        return Frame(
+            rgb, self.depth, self.seg, ToyCamera(self.K, self.T_world_camera, self.width, self.height)
+        )
 
 
 @dataclass
@@ -116,7 +138,9 @@ def toy_surface(cls: str, size: Sequence[float], count: int, rng: np.random.Gene
     side = np.c_[r_x * np.cos(t), r_y * np.sin(t), rng.uniform(-h / 2, h / 2, n_side)]
     rr = np.sqrt(rng.uniform(0, 1, n_cap))
     tc = rng.uniform(0, 2 * math.pi, n_cap)
-    cap = np.c_[r_x * rr * np.cos(tc), r_y * rr * np.sin(tc), np.where(rng.random(n_cap) < 0.5, -h / 2, h / 2)]
+    cap = np.c_[
+        r_x * rr * np.cos(tc), r_y * rr * np.sin(tc), np.where(rng.random(n_cap) < 0.5, -h / 2, h / 2)
+    ]
     parts = [side, cap]
     cx = 0.0
     if kind == "handle":
@@ -132,8 +156,9 @@ def toy_surface(cls: str, size: Sequence[float], count: int, rng: np.random.Gene
     return p - (lo + hi) / 2
 
 
-def look_at_camera(eye: Sequence[float], target: Sequence[float], width: int, height: int,
-                   fov_y: float = 50.0) -> tuple[np.ndarray, np.ndarray]:
+def look_at_camera(
+    eye: Sequence[float], target: Sequence[float], width: int, height: int, fov_y: float = 50.0
+) -> tuple[np.ndarray, np.ndarray]:
     """``(K (3, 3), T_world_camera (4, 4))`` of an OpenCV camera (x right, y down, z forward)
     at ``eye`` looking at ``target`` with world +z up."""
     e, t = np.asarray(eye, float), np.asarray(target, float)
@@ -150,8 +175,9 @@ def look_at_camera(eye: Sequence[float], target: Sequence[float], width: int, he
     return K, T
 
 
-def render_points(clouds: dict[int, np.ndarray], K: np.ndarray, T_world_camera: np.ndarray, width: int,
-                  height: int) -> tuple[np.ndarray, np.ndarray]:
+def render_points(
+    clouds: dict[int, np.ndarray], K: np.ndarray, T_world_camera: np.ndarray, width: int, height: int
+) -> tuple[np.ndarray, np.ndarray]:
     """Z-buffered splat (2 x 2 pixels per point) of world clouds ``{label: (N, 3)}`` into
     ``(depth float32 metres, seg int32)``; ``seg`` holds ``label + 1`` (0 background), each pixel
     the nearest point."""
@@ -199,8 +225,18 @@ _OTHERS = ("teapot", "pitcher", "can", "box", "obstacle")
 _GOAL_YAW = {"fork": math.pi / 2, "knife": math.pi / 2, "tablespoon": math.pi / 2, "teaspoon": math.pi / 2}
 
 
-def toy_records(n_scenes: int = 6, *, seed: int = 0, instances: int = 3, points: int = 1500, views: int = 1,
-                width: int = 128, height: int = 96, test_every: int = 0, max_objects: int = 5) -> list[ToyScene]:
+def toy_records(
+    n_scenes: int = 6,
+    *,
+    seed: int = 0,
+    instances: int = 3,
+    points: int = 1500,
+    views: int = 1,
+    width: int = 128,
+    height: int = 96,
+    test_every: int = 0,
+    max_objects: int = 5,
+) -> list[ToyScene]:
     """``n_scenes`` toy scenes (see the module docstring), seeded by ``(seed, index)``.
 
     Args:
@@ -257,7 +293,9 @@ def toy_records(n_scenes: int = 6, *, seed: int = 0, instances: int = 3, points:
                 if all(math.hypot(x - a, y - b) > r_o + rb + 0.01 for a, b, rb in placed):
                     break
             placed.append((x, y, r_o))
-            init_boxes[node] = np.array([*o.size, x, y, table.height + o.size[2] / 2, rng.uniform(-math.pi, math.pi)])
+            init_boxes[node] = np.array(
+                [*o.size, x, y, table.height + o.size[2] / 2, rng.uniform(-math.pi, math.pi)]
+            )
         classes_map = {TOY_TABLE_NODE: vocab.SUPPORT_CLASS, **{n: o.cls for n, o in objects.items()}}
         spec = commonsense_graph(classes_map, scene_id=f"toy_{index:05d}_goal")
         sizes = {n: o.size for n, o in objects.items()}
@@ -269,12 +307,20 @@ def toy_records(n_scenes: int = 6, *, seed: int = 0, instances: int = 3, points:
         on_goal = {n: n in spec for n in objects}
         init_graph = label_graph(init_boxes, classes_map, table=table)
         keep = [n for n in objects if on_goal[n]]
-        goal_graph = label_graph({n: goal_boxes[n] for n in keep},
-                                 {TOY_TABLE_NODE: vocab.SUPPORT_CLASS, **{n: objects[n].cls for n in keep}}, table=table)
+        goal_graph = label_graph(
+            {n: goal_boxes[n] for n in keep},
+            {TOY_TABLE_NODE: vocab.SUPPORT_CLASS, **{n: objects[n].cls for n in keep}},
+            table=table,
+        )
         # views of the initial state
-        gx, gy = np.meshgrid(np.linspace(table.xmin, table.xmax, 200), np.linspace(table.ymin, table.ymax, 160))
+        gx, gy = np.meshgrid(
+            np.linspace(table.xmin, table.xmax, 200), np.linspace(table.ymin, table.ymax, 160)
+        )
         table_pts = np.c_[gx.reshape(-1), gy.reshape(-1), np.full(gx.size, table.height)]
-        clouds = {TOY_TABLE_NODE: table_pts, **{n: _world(o.points, init_poses[n]) for n, o in objects.items()}}
+        clouds = {
+            TOY_TABLE_NODE: table_pts,
+            **{n: _world(o.points, init_poses[n]) for n, o in objects.items()},
+        }
         vlist = []
         for v in range(int(views)):
             az = -math.pi / 2 + (v - (views - 1) / 2) * 0.5 + rng.uniform(-0.1, 0.1)
@@ -283,10 +329,20 @@ def toy_records(n_scenes: int = 6, *, seed: int = 0, instances: int = 3, points:
             depth, seg = render_points(clouds, K, T, width, height)
             vlist.append(ToyView(v, K, T, width, height, depth, seg))
         split = "test" if test_every and index % test_every == test_every - 1 else "train"
-        out.append(ToyScene(
-            scene_id=f"toy_{index:05d}", index=index, split=split, tag="toy", goal_source="commonsense",
-            objects=objects,
-            initial=ToyState("initial", init_poses, init_boxes, {n: True for n in objects}, init_graph, vlist),
-            goal=ToyState("goal", goal_poses, goal_boxes, on_goal, goal_graph, []),
-            goal_spec=spec, table=table))
+        out.append(
+            ToyScene(
+                scene_id=f"toy_{index:05d}",
+                index=index,
+                split=split,
+                tag="toy",
+                goal_source="commonsense",
+                objects=objects,
+                initial=ToyState(
+                    "initial", init_poses, init_boxes, {n: True for n in objects}, init_graph, vlist
+                ),
+                goal=ToyState("goal", goal_poses, goal_boxes, on_goal, goal_graph, []),
+                goal_spec=spec,
+                table=table,
+            )
+        )
     return out

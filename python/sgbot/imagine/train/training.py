@@ -82,8 +82,12 @@ class TrainConfig:
                 raise ValueError(f"TrainConfig.{name}: expected an int >= 1, got {v!r}")
         if not (isinstance(self.lr, (int, float)) and math.isfinite(self.lr) and self.lr > 0):
             raise ValueError(f"TrainConfig.lr: expected a finite number > 0, got {self.lr!r}")
-        if self.lr_decay_epoch is not None and (isinstance(self.lr_decay_epoch, bool) or self.lr_decay_epoch < 0):
-            raise ValueError(f"TrainConfig.lr_decay_epoch: expected an int >= 0 or None, got {self.lr_decay_epoch!r}")
+        if self.lr_decay_epoch is not None and (
+            isinstance(self.lr_decay_epoch, bool) or self.lr_decay_epoch < 0
+        ):
+            raise ValueError(
+                f"TrainConfig.lr_decay_epoch: expected an int >= 0 or None, got {self.lr_decay_epoch!r}"
+            )
         if self.grad_clip < 0:
             raise ValueError(f"TrainConfig.grad_clip: expected >= 0, got {self.grad_clip!r}")
 
@@ -103,10 +107,13 @@ class TrainConfig:
 
 
 #: Default recipes (the shipped weights; sizes and the time arithmetic in docs/models.md).
-SHAPE_TRAIN = TrainConfig(epochs=240, batch_size=16, lr=1e-3, lr_decay_epoch=180, seed=0, checkpoint_every=200)
+SHAPE_TRAIN = TrainConfig(
+    epochs=240, batch_size=16, lr=1e-3, lr_decay_epoch=180, seed=0, checkpoint_every=200
+)
 PRIOR_TRAIN = TrainConfig(epochs=6, batch_size=16, lr=1e-3, lr_decay_epoch=5, seed=0, checkpoint_every=200)
-GRAPH_TRAIN = TrainConfig(epochs=60, batch_size=8, lr=5e-4, lr_decay_epoch=45, grad_clip=5.0, seed=0,
-                          checkpoint_every=500)
+GRAPH_TRAIN = TrainConfig(
+    epochs=60, batch_size=8, lr=5e-4, lr_decay_epoch=45, grad_clip=5.0, seed=0, checkpoint_every=500
+)
 
 
 @dataclass
@@ -128,11 +135,24 @@ def _generator(*parts: Any) -> torch.Generator:
     return torch.Generator().manual_seed(stable_seed(*parts))
 
 
-def _loop(*, kind: str, model: torch.nn.Module, model_config: Mapping[str, Any], train: TrainConfig,
-          n_items: int, step_fn: Callable[[np.ndarray, int, int], tuple[torch.Tensor, dict[str, float]]],
-          path: Path | None, data_hash: str, progress: bool, restart: bool, desc: str,
-          finish: Callable[[], dict[str, Any]] | None = None, stop_after: int | None = None,
-          extra: Mapping[str, Any] | None = None, position: int = 0) -> TrainResult:
+def _loop(
+    *,
+    kind: str,
+    model: torch.nn.Module,
+    model_config: Mapping[str, Any],
+    train: TrainConfig,
+    n_items: int,
+    step_fn: Callable[[np.ndarray, int, int], tuple[torch.Tensor, dict[str, float]]],
+    path: Path | None,
+    data_hash: str,
+    progress: bool,
+    restart: bool,
+    desc: str,
+    finish: Callable[[], dict[str, Any]] | None = None,
+    stop_after: int | None = None,
+    extra: Mapping[str, Any] | None = None,
+    position: int = 0,
+) -> TrainResult:
     from tqdm import tqdm
 
     t0 = time.perf_counter()
@@ -156,14 +176,17 @@ def _loop(*, kind: str, model: torch.nn.Module, model_config: Mapping[str, Any],
         if problems:
             raise CheckpointError(
                 f"checkpoint {str(path)!r} belongs to another run: {'; '.join(problems)}. Delete it or "
-                f"restart ({hint(kind)} --restart)")
+                f"restart ({hint(kind)} --restart)"
+            )
         try:
             model.load_state_dict(ck["model"])
             if ck.get("optimizer") is not None:
                 opt.load_state_dict(ck["optimizer"])
         except (RuntimeError, ValueError, KeyError) as exc:
-            raise CheckpointError(f"checkpoint {str(path)!r} does not fit the model ({exc}); delete it or "
-                                  f"restart ({hint(kind)} --restart)") from None
+            raise CheckpointError(
+                f"checkpoint {str(path)!r} does not fit the model ({exc}); delete it or "
+                f"restart ({hint(kind)} --restart)"
+            ) from None
         step = int(ck["step"])
         history = [list(h) for h in ck.get("history", [])]
         if ck.get("complete") and step >= total:
@@ -173,29 +196,49 @@ def _loop(*, kind: str, model: torch.nn.Module, model_config: Mapping[str, Any],
     def save(complete: bool, more: Mapping[str, Any] | None = None) -> None:
         if path is None:
             return
-        save_checkpoint(path, kind=kind, model=model, model_config=model_config, train_config=train.to_dict(),
-                        optimizer=opt, step=step, total_steps=total, complete=complete, data_hash=data_hash,
-                        history=history, extra={**dict(extra or {}), **dict(more or {})})
+        save_checkpoint(
+            path,
+            kind=kind,
+            model=model,
+            model_config=model_config,
+            train_config=train.to_dict(),
+            optimizer=opt,
+            step=step,
+            total_steps=total,
+            complete=complete,
+            data_hash=data_hash,
+            history=history,
+            extra={**dict(extra or {}), **dict(more or {})},
+        )
 
     start = step
     model.train()
     window: list[float] = []
     log_every = max(1, min(per_epoch, 50))
-    bar = tqdm(total=total, initial=step, desc=desc, disable=not progress, unit="step", dynamic_ncols=True,
-               position=position)
+    bar = tqdm(
+        total=total,
+        initial=step,
+        desc=desc,
+        disable=not progress,
+        unit="step",
+        dynamic_ncols=True,
+        position=position,
+    )
     try:
         while step < total:
             if stop_after is not None and step - start >= stop_after:
                 break
             epoch, j = divmod(step, per_epoch)
             order = np.random.default_rng([train.seed, epoch]).permutation(n_items)
-            idx = order[j * train.batch_size:(j + 1) * train.batch_size]
+            idx = order[j * train.batch_size : (j + 1) * train.batch_size]
             for group in opt.param_groups:
                 group["lr"] = train.lr_at(epoch)
             loss, terms = step_fn(idx, epoch, step)
             if not torch.isfinite(loss):
-                raise FloatingPointError(f"{desc}: the loss became {float(loss)} at step {step}; "
-                                         f"lower the learning rate or check the data")
+                raise FloatingPointError(
+                    f"{desc}: the loss became {float(loss)} at step {step}; "
+                    f"lower the learning rate or check the data"
+                )
             opt.zero_grad(set_to_none=True)
             loss.backward()
             if train.grad_clip > 0:
@@ -225,6 +268,7 @@ def _loop(*, kind: str, model: torch.nn.Module, model_config: Mapping[str, Any],
 
 # ----------------------------------------------------------------------------- AtlasNet
 
+
 def _normalised(clouds: Sequence[np.ndarray], kind: str) -> tuple[list[np.ndarray], np.ndarray]:
     norm = normalise_canonical if kind == "atlas-shape" else normalise_partial
     out, scales = [], []
@@ -236,15 +280,27 @@ def _normalised(clouds: Sequence[np.ndarray], kind: str) -> tuple[list[np.ndarra
 
 
 def _batch_points(clouds: Sequence[np.ndarray], idx: np.ndarray, count: int, *parts: Any) -> torch.Tensor:
-    rows = [resample_points(clouds[int(i)], count, np.random.default_rng(stable_seed(*parts, int(i))))
-            for i in idx]
+    rows = [
+        resample_points(clouds[int(i)], count, np.random.default_rng(stable_seed(*parts, int(i))))
+        for i in idx
+    ]
     return torch.from_numpy(np.stack(rows).astype(np.float32))
 
 
-def train_atlas(clouds: Sequence[np.ndarray], *, kind: str = "atlas-shape", config: AtlasConfig | None = None,
-                train: TrainConfig | None = None, path: str | Path | None = None, data_hash: str = "",
-                progress: bool = False, restart: bool = False, stop_after: int | None = None,
-                extra: Mapping[str, Any] | None = None, position: int = 0) -> TrainResult:
+def train_atlas(
+    clouds: Sequence[np.ndarray],
+    *,
+    kind: str = "atlas-shape",
+    config: AtlasConfig | None = None,
+    train: TrainConfig | None = None,
+    path: str | Path | None = None,
+    data_hash: str = "",
+    progress: bool = False,
+    restart: bool = False,
+    stop_after: int | None = None,
+    extra: Mapping[str, Any] | None = None,
+    position: int = 0,
+) -> TrainResult:
     """Train AtlasNet A (``kind="atlas-shape"``, canonical clouds) or B (``"atlas-prior"``,
     partial clouds in the world frame) on raw clouds (metres); each is normalised with
     :func:`normalise_canonical` / :func:`normalise_partial` and resampled to
@@ -278,20 +334,36 @@ def train_atlas(clouds: Sequence[np.ndarray], *, kind: str = "atlas-shape", conf
         vals = []
         with torch.no_grad():
             for start in range(0, n, 64):
-                x = _batch_points(norm, np.arange(start, min(start + 64, n)), cfg.input_points, tr.seed, kind, "eval")
+                x = _batch_points(
+                    norm, np.arange(start, min(start + 64, n)), cfg.input_points, tr.seed, kind, "eval"
+                )
                 y = model.decode(model.encode(x), cfg.train_points_per_patch)
                 vals.append(chamfer_distance(y, x, reduce=False))
         return {"chamfer": float(torch.cat(vals).mean()), "items": len(norm)}
 
-    return _loop(kind=kind, model=model, model_config=cfg.to_dict(), train=tr, n_items=len(norm), step_fn=step_fn,
-                 path=None if path is None else Path(path), data_hash=data_hash, progress=progress, restart=restart,
-                 desc="A (shape)" if kind == "atlas-shape" else "B (prior)", finish=finish, stop_after=stop_after,
-                 extra=extra, position=position)
+    return _loop(
+        kind=kind,
+        model=model,
+        model_config=cfg.to_dict(),
+        train=tr,
+        n_items=len(norm),
+        step_fn=step_fn,
+        path=None if path is None else Path(path),
+        data_hash=data_hash,
+        progress=progress,
+        restart=restart,
+        desc="A (shape)" if kind == "atlas-shape" else "B (prior)",
+        finish=finish,
+        stop_after=stop_after,
+        extra=extra,
+        position=position,
+    )
 
 
 @torch.no_grad()
-def encode_clouds(model: AtlasNet, clouds: Sequence[np.ndarray], *, kind: str, seed: int = 0,
-                  batch_size: int = 64) -> tuple[np.ndarray, np.ndarray]:
+def encode_clouds(
+    model: AtlasNet, clouds: Sequence[np.ndarray], *, kind: str, seed: int = 0, batch_size: int = 64
+) -> tuple[np.ndarray, np.ndarray]:
     """Codes ``(M, code_dim)`` float32 and normalisation scales ``(M,)`` (metres) of raw clouds,
     each normalised for ``kind`` and resampled (seeded per index) to ``input_points``."""
     norm, scales = _normalised(clouds, kind)
@@ -308,6 +380,7 @@ def encode_clouds(model: AtlasNet, clouds: Sequence[np.ndarray], *, kind: str, s
 
 # ----------------------------------------------------------------------------- Graph-to-3D
 
+
 def graph_statistics(samples: Sequence[Mapping[str, np.ndarray]]) -> dict[str, torch.Tensor]:
     """Training statistics for :meth:`Graph2Box.set_statistics` from object nodes."""
     boxes = np.concatenate([s["boxes"][s["obj_mask"]] for s in samples], 0)
@@ -315,14 +388,27 @@ def graph_statistics(samples: Sequence[Mapping[str, np.ndarray]]) -> dict[str, t
     pm = [s["obj_mask"] & s["has_prior"] for s in samples]
     beta = np.concatenate([s["beta"][m] for s, m in zip(samples, pm)], 0)
     log_scale = np.concatenate([s["log_scale"][m] for s, m in zip(samples, pm)], 0)
-    return {"boxes": torch.from_numpy(boxes).float(), "alpha": torch.from_numpy(alpha).float(),
-            "beta": torch.from_numpy(beta).float(), "log_scale": torch.from_numpy(log_scale).float()}
+    return {
+        "boxes": torch.from_numpy(boxes).float(),
+        "alpha": torch.from_numpy(alpha).float(),
+        "beta": torch.from_numpy(beta).float(),
+        "log_scale": torch.from_numpy(log_scale).float(),
+    }
 
 
-def train_graph(samples: Sequence[Mapping[str, np.ndarray]], *, config: GraphConfig | None = None,
-                train: TrainConfig | None = None, path: str | Path | None = None, data_hash: str = "",
-                progress: bool = False, restart: bool = False, stop_after: int | None = None,
-                extra: Mapping[str, Any] | None = None, position: int = 0) -> TrainResult:
+def train_graph(
+    samples: Sequence[Mapping[str, np.ndarray]],
+    *,
+    config: GraphConfig | None = None,
+    train: TrainConfig | None = None,
+    path: str | Path | None = None,
+    data_hash: str = "",
+    progress: bool = False,
+    restart: bool = False,
+    stop_after: int | None = None,
+    extra: Mapping[str, Any] | None = None,
+    position: int = 0,
+) -> TrainResult:
     """Train Graph-to-3D with shape priors (or the dummy variant, ``config.use_prior=False``) on
     graph samples (:func:`sgbot.imagine.train.data.graph_sample`); at the end the latent Gaussian is
     fitted to the encoder means of every training object node.
@@ -355,16 +441,32 @@ def train_graph(samples: Sequence[Mapping[str, np.ndarray]], *, config: GraphCon
         mus, totals = [], []
         with torch.no_grad():
             for start in range(0, len(samples), 64):
-                b = GraphBatch.collate(samples[start:start + 64])
+                b = GraphBatch.collate(samples[start : start + 64])
                 mu, _ = model.encode(b)
                 mus.append(mu[b.obj_mask])
                 out = model(b, generator=_generator(tr.seed, kind, "final", start))
                 totals.append(model.loss(b, out)[1])
         model.fit_latent(torch.cat(mus, 0))
-        return {"final_terms": {k: float(np.mean([t[k] for t in totals])) for k in totals[0]},
-                "latent_nodes": int(sum(m.shape[0] for m in mus)), "items": len(samples)}
+        return {
+            "final_terms": {k: float(np.mean([t[k] for t in totals])) for k in totals[0]},
+            "latent_nodes": int(sum(m.shape[0] for m in mus)),
+            "items": len(samples),
+        }
 
-    return _loop(kind=kind, model=model, model_config=cfg.to_dict(), train=tr, n_items=len(samples), step_fn=step_fn,
-                 path=None if path is None else Path(path), data_hash=data_hash, progress=progress, restart=restart,
-                 desc="Graph-to-3D" + ("" if cfg.use_prior else " (dummy)"), finish=finish, stop_after=stop_after,
-                 extra=extra, position=position)
+    return _loop(
+        kind=kind,
+        model=model,
+        model_config=cfg.to_dict(),
+        train=tr,
+        n_items=len(samples),
+        step_fn=step_fn,
+        path=None if path is None else Path(path),
+        data_hash=data_hash,
+        progress=progress,
+        restart=restart,
+        desc="Graph-to-3D" + ("" if cfg.use_prior else " (dummy)"),
+        finish=finish,
+        stop_after=stop_after,
+        extra=extra,
+        position=position,
+    )
