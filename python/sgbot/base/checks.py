@@ -1,10 +1,31 @@
-"""Argument conversion shared by the wrappers: friendly inputs in, strict arrays out, loud errors."""
+"""Argument conversion shared by every stage: friendly inputs in, strict arrays and numbers out,
+loud errors that name the argument.
+
+A value of the wrong type raises :class:`ArgumentTypeError`, which is both a ``TypeError`` and a
+``ValueError`` (so code that reports bad input as a ``ValueError`` -- the command line, the
+settings dataclasses -- treats it like any other bad value); a value out of range raises a
+``ValueError``.
+"""
 
 from __future__ import annotations
 
 from typing import Any
 
 import numpy as np
+
+__all__ = [
+    "ArgumentTypeError",
+    "as_points",
+    "as_matrix",
+    "as_rigid",
+    "as_threads",
+    "as_positive",
+    "as_int",
+]
+
+
+class ArgumentTypeError(TypeError, ValueError):
+    """An argument of the wrong type (a ``TypeError`` that is also a ``ValueError``)."""
 
 
 def as_points(value: Any, name: str, *, min_points: int = 0) -> np.ndarray:
@@ -59,7 +80,7 @@ def as_rigid(value: Any, name: str) -> np.ndarray:
 def as_threads(value: Any, name: str = "num_threads") -> int:
     """A thread count: an int >= 0 (0 means every hardware thread)."""
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-        raise TypeError(f"{name} must be an int >= 0 (0 = all hardware threads), got {value!r}")
+        raise ArgumentTypeError(f"{name} must be an int >= 0 (0 = all hardware threads), got {value!r}")
     if value < 0:
         raise ValueError(f"{name} must be >= 0 (0 = all hardware threads), got {value}")
     return int(value)
@@ -80,10 +101,21 @@ def as_positive(value: Any, name: str, *, allow_inf: bool = False, allow_zero: b
     return number
 
 
-def as_int(value: Any, name: str, *, minimum: int) -> int:
-    """An int >= minimum."""
+def as_int(value: Any, name: str, *, minimum: int | None = None, maximum: int | None = None) -> int:
+    """An int (numpy integers too, never a bool) in ``[minimum, maximum]`` (each bound optional).
+
+    Raises:
+        ArgumentTypeError: for a value that is not an int.
+        ValueError: for an int out of range.
+    """
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-        raise TypeError(f"{name} must be an int, got {value!r}")
-    if value < minimum:
-        raise ValueError(f"{name} must be >= {minimum}, got {value}")
+        raise ArgumentTypeError(f"{name} must be an int, got {value!r}")
+    too_low = minimum is not None and value < minimum
+    too_high = maximum is not None and value > maximum
+    if too_low or too_high:
+        if minimum is not None and maximum is not None:
+            bound = f"in [{minimum}, {maximum}]"
+        else:
+            bound = f">= {minimum}" if minimum is not None else f"<= {maximum}"
+        raise ValueError(f"{name} must be {bound}, got {value}")
     return int(value)

@@ -1,15 +1,29 @@
-"""Atomic file writes, shared by every part that writes results (graphs, datasets, checkpoints,
-reports, figures): readers, and a run killed half-way, never see a partial file."""
+"""Files: atomic writes, JSON reads and the user cache folder.
+
+Every part that writes results (graphs, datasets, checkpoints, reports, figures) writes through
+:func:`atomic_write` or its byte, text and figure forms, so readers, and a run killed half-way,
+never see a partial file; ``durable=True`` adds an ``fsync`` (checkpoints); ``make_parents=False``
+refuses a missing folder.  :func:`read_json` reads a JSON file with one-line errors.
+"""
 
 from __future__ import annotations
 
+import json
 import os
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
 from typing import IO, Any
 
-__all__ = ["atomic_write", "atomic_write_bytes", "atomic_write_text", "atomic_savefig"]
+__all__ = [
+    "atomic_write",
+    "atomic_write_bytes",
+    "atomic_write_text",
+    "atomic_savefig",
+    "read_bytes",
+    "read_json",
+    "cache_dir",
+]
 
 
 def atomic_write(
@@ -69,6 +83,34 @@ def atomic_write_text(path: str | os.PathLike[str], text: str, **kwargs: Any) ->
 def atomic_savefig(fig: Any, path: str | os.PathLike[str], **kwargs: Any) -> Path:
     """Save a matplotlib figure as PNG at ``path`` atomically (:func:`atomic_write`)."""
     return atomic_write(path, lambda fh: fig.savefig(fh, format="png"), **kwargs)
+
+
+def read_bytes(path: str | os.PathLike[str], *, argument: str = "path") -> bytes:
+    """The bytes of the file ``path``.
+
+    Raises:
+        ValueError: naming ``argument`` and the file when it cannot be read.
+    """
+    try:
+        with open(path, "rb") as fh:
+            return fh.read()
+    except OSError as exc:
+        raise ValueError(f"{argument}: cannot read {str(path)!r}: {exc.strerror or exc}") from None
+
+
+def read_json(path: str | os.PathLike[str], *, argument: str = "path") -> Any:
+    """The JSON document in ``path``.
+
+    Raises:
+        ValueError: naming ``argument`` and the file when it cannot be read or is not valid JSON.
+    """
+    p = Path(path)
+    try:
+        return json.loads(p.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise ValueError(f"{argument}: cannot read {str(p)!r}: {exc.strerror or exc}") from None
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{argument}: {str(p)!r} is not valid JSON ({exc})") from None
 
 
 def cache_dir(sub: str = "") -> Path:

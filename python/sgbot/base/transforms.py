@@ -1,4 +1,10 @@
-"""sgbot.base.transforms."""
+"""Rigid transforms and angles, the one home of the pose helpers every stage uses.
+
+Frames: world z-up; ``T_a_b`` is a 4x4 matrix mapping points from frame b into frame a.  Angles in
+radians.  :func:`pose_matrix` builds a pose from ``(x, y, z, yaw)``; :func:`yaw_of`,
+:func:`tilt_of` and :func:`rotation_angle` read angles back; :func:`wrap_angle` wraps to
+``[-pi, pi)``; quaternions are ``(x, y, z, w)`` as PyBullet takes them.
+"""
 
 from __future__ import annotations
 
@@ -7,7 +13,15 @@ from collections.abc import Sequence
 
 import numpy as np
 
-__all__ = ["pose_matrix", "yaw_of", "quaternion_xyzw", "rotation_from_quaternion"]
+__all__ = [
+    "pose_matrix",
+    "yaw_of",
+    "rotation_angle",
+    "tilt_of",
+    "wrap_angle",
+    "quaternion_xyzw",
+    "rotation_from_quaternion",
+]
 
 
 def pose_matrix(x: float, y: float, z: float, yaw: float = 0.0) -> np.ndarray:
@@ -27,6 +41,22 @@ def yaw_of(R: np.ndarray) -> float:
         return math.atan2(x[1], x[0])
     y = R[:, 1]
     return math.atan2(y[1], y[0]) - math.pi / 2
+
+
+def rotation_angle(R: np.ndarray) -> float:
+    """Angle (radians, in [0, pi]) of a 3x3 rotation (the upper-left block of ``R``)."""
+    c = (float(np.trace(np.asarray(R)[:3, :3])) - 1.0) / 2.0
+    return float(math.acos(max(-1.0, min(1.0, c))))
+
+
+def tilt_of(T: np.ndarray) -> float:
+    """Angle (radians, in [0, pi]) between the z axis of a rotation (or pose) and world +z."""
+    return math.acos(max(-1.0, min(1.0, float(T[2, 2]))))
+
+
+def wrap_angle(a: float) -> float:
+    """An angle wrapped to [-pi, pi) radians."""
+    return float((a + math.pi) % (2 * math.pi) - math.pi)
 
 
 def quaternion_xyzw(R: np.ndarray) -> list[float]:
