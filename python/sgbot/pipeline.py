@@ -1,7 +1,7 @@
 """The SG-Bot loop in one object: observe -> imagine -> execute, each callable alone.
 
     from sgbot.pipeline import SGBot, OracleGoalSource
-    from sgbot.execute.loop import SimWorld
+    from sgbot.execute import SimWorld
 
     world = SimWorld.from_generated(generated)            # a live PyBullet table
     bot = SGBot(goal_source=OracleGoalSource(generated))  # or SGBot() with trained imagination weights
@@ -12,6 +12,9 @@ The goal comes from a *goal source*: any callable ``(observation, graph) -> Goal
 default it is the learned imagination (``sgbot.imagine.imaginer.Imaginer(weights, seed).imagine``);
 :class:`OracleGoalSource` gives the true goal of a generated or dataset scene
 (:func:`goalscene_from_state`), which is how execution is tested apart from imagination.
+
+This module imports the stages below it (``sgbot.observe``, ``sgbot.execute``, ``sgbot.scene``); the
+imagination (and torch) loads only when the learned goal source is first used.
 """
 
 from __future__ import annotations
@@ -23,7 +26,9 @@ from typing import Any
 
 import numpy as np
 
-from sgbot.execute.loop import ExecutionConfig, ExecutionResult, rearrange
+from sgbot.base import vocab
+from sgbot.execute import DEFAULT_EXECUTOR, ExecutionConfig, ExecutionResult, Executor, as_executor, rearrange
+from sgbot.native.geometry import farthest_point_sample
 from sgbot.observe.observation import Observation, observe
 from sgbot.scene.goal import GoalObject, GoalScene
 
@@ -52,8 +57,6 @@ def _canonical_points(obj: Any, count: int, rng: np.random.Generator) -> np.ndar
         raise ValueError(f"models: {type(obj).__name__} has neither sample_surface() nor points")
     pts = np.asarray(pts, dtype=np.float64)
     if count and len(pts) > count:
-        from sgbot.native.geometry import farthest_point_sample
-
         pts = pts[farthest_point_sample(pts, count)]
     return pts
 
@@ -136,7 +139,7 @@ class OracleGoalSource:
     def __call__(self, observation: Observation, graph: Any = None) -> GoalScene:
         if graph is not None and self.goal.graph is not None:
             ours = {n for n in self.goal.objects}
-            theirs = {n for n in getattr(graph, "node_ids", []) if graph.node(n).cls != "support_table"}
+            theirs = {n for n in getattr(graph, "node_ids", []) if graph.node(n).cls != vocab.SUPPORT_CLASS}
             if theirs and not theirs <= ours | set(self.goal.removed):
                 raise ValueError(
                     f"graph: nodes {sorted(theirs - ours)} are not objects of the oracle goal scene "
@@ -173,12 +176,13 @@ class SGBot:
         imaginer: an object with ``imagine(observation, graph) -> GoalScene``; default: the learned
             ``sgbot.imagine.imaginer.Imaginer`` with ``weights`` (loaded on first use).
         segmenter: the segmenter of :meth:`observe` (``None``: the world's, in :meth:`run`).
-        executor: ``"oracle"`` (default), ``"pick_place"`` or an :class:`~sgbot.execute.executors.Executor`.
+        executor: an :class:`~sgbot.execute.Executor` or its name (one of
+            :data:`sgbot.execute.EXECUTORS`; default ``"oracle"``).
         goal_source: a callable ``(observation, graph) -> GoalScene`` used instead of the
             imaginer (e.g. :class:`OracleGoalSource`).
         weights: the imagination weights folder (``None``: the shipped ones).
         seed: seed of the imagination sampling.
-        config: :class:`~sgbot.execute.loop.ExecutionConfig` of the loop.
+        config: :class:`~sgbot.execute.ExecutionConfig` of the loop (``None``: its defaults).
         observe_options: keyword arguments of :func:`sgbot.observe.observe`.
         table: the table top (default: the world's, or the default table).
     """
@@ -188,7 +192,7 @@ class SGBot:
         imaginer: Any = None,
         *,
         segmenter: Any = None,
-        executor: Any = "oracle",
+        executor: str | Executor = DEFAULT_EXECUTOR,
         goal_source: Callable[[Observation, Any], GoalScene] | None = None,
         weights: Any = None,
         seed: int = 0,
@@ -205,13 +209,9 @@ class SGBot:
             raise ValueError(
                 f"goal_source: expected a callable (observation, graph) -> GoalScene, got {goal_source!r}"
             )
-        if isinstance(executor, str):
-            from sgbot.execute.executors import make_executor
-
-            executor = make_executor(executor)
         self.imaginer = imaginer
         self.segmenter = segmenter
-        self.executor = executor
+        self.executor = as_executor(executor)
         self.goal_source = goal_source
         self.weights = weights
         self.seed = int(seed)
@@ -243,14 +243,14 @@ class SGBot:
         if self.imaginer is not None:
             return self.imaginer
         try:
-            from sgbot.imagine.imaginer import Imaginer  # type: ignore[import-not-found]
+            from sgbot.imagine.imaginer import Imaginer  # deferred: the imagination loads torch
         except ImportError as exc:
             raise ImaginationUnavailable(
                 f"the learned imagination (sgbot.imagine.imaginer) is not available ({exc}); use an oracle goal source "
                 f"(SGBot(goal_source=OracleGoalSource(scene)), `sgbot demo --goal-source oracle`)"
             ) from None
         try:
-            from sgbot.imagine.checkpoints import CheckpointError
+            from sgbot.imagine.checkpoints import CheckpointError  # deferred: loads torch
         except ImportError:  # pragma: no cover - the models package ships with imagination
             CheckpointError = ValueError  # type: ignore[misc,assignment]
         try:
@@ -284,7 +284,7 @@ class SGBot:
     def execute(
         self, world: Any, goal: GoalScene, *, observation: Observation | None = None, image_camera: Any = None
     ) -> ExecutionResult:
-        """Rearrange ``world`` towards ``goal`` (:func:`sgbot.execute.loop.rearrange`)."""
+        """Rearrange ``world`` towards ``goal`` (:func:`sgbot.execute.rearrange`)."""
         return rearrange(
             world,
             goal,
@@ -295,7 +295,7 @@ class SGBot:
         )
 
     def run(self, world: Any, graph: Any = None, *, image_camera: Any = None) -> RunResult:
-        """The whole loop on a :class:`~sgbot.execute.loop.SimWorld`: observe, imagine, execute."""
+        """The whole loop on a :class:`~sgbot.execute.SimWorld`: observe, imagine, execute."""
         t0 = time.perf_counter()
         if self.segmenter is not None:
             observation = self.observe(world.frames())

@@ -3,22 +3,49 @@
 from __future__ import annotations
 
 import math
+import os
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
 
+import sgbot
+import sgbot.execute
+from sgbot.base.transforms import pose_matrix, rotation_angle, tilt_of, wrap_angle, yaw_of
+from sgbot.data.generate import GenerationConfig, generate_scene
+from sgbot.execute import (
+    DEFAULT_EXECUTOR,
+    EXECUTORS,
+    ExecutionConfig,
+    Executor,
+    OracleExecutor,
+    ParkingArea,
+    PickPlaceExecutor,
+    SimWorld,
+    make_executor,
+    match_objects,
+    rearrange,
+)
+from sgbot.execute.sentences import Names
+from sgbot.native.kdtree import KDTree
+from sgbot.pipeline import goalscene_from_state
+from sgbot.scene.goal import GoalObject, GoalScene
+from sgbot.scene.table import DEFAULT_TABLE
+from sgbot.sim.camera import table_cameras
+from sgbot.sim.objects import ObjectLibrary
+
+PYTHON_DIR = Path(__file__).resolve().parents[2] / "python"
+
 
 @pytest.fixture(scope="module")
 def library():
-    from sgbot.sim.objects import ObjectLibrary
-
     return ObjectLibrary(4)
 
 
 @pytest.fixture(scope="module")
 def cameras():
-    from sgbot.sim.camera import table_cameras
-
     return table_cameras(np.random.default_rng(5), views=2, width=320, height=240)
 
 
@@ -27,15 +54,10 @@ def _model(library, cls, index=0):
 
 
 def _pose(model, x, y, yaw=0.0):
-    from sgbot.base.transforms import pose_matrix
-
     return pose_matrix(x, y, model.size[2] / 2 + 0.002, yaw)
 
 
 def _goal(models, goal_poses, removed=()):
-    from sgbot.base.transforms import yaw_of
-    from sgbot.scene.goal import GoalObject, GoalScene
-
     objects = {}
     for n, T in goal_poses.items():
         m = models[n]
@@ -46,8 +68,6 @@ def _goal(models, goal_poses, removed=()):
 
 
 def _world(models, poses, cameras):
-    from sgbot.execute.loop import SimWorld
-
     return SimWorld.from_state(models, poses, cameras, settle_steps=120)
 
 
@@ -59,12 +79,6 @@ def _xy_error(world, node, T):
 
 
 def test_matching_an_oracle_goal_recovers_the_true_motion():
-    import sgbot
-    from sgbot.data.generate import GenerationConfig, generate_scene
-    from sgbot.execute.loop import ExecutionConfig, SimWorld, match_objects
-    from sgbot.native.kdtree import KDTree
-    from sgbot.pipeline import goalscene_from_state
-
     config = GenerationConfig(
         seed=1,
         scenes=3,
@@ -101,8 +115,6 @@ def test_matching_an_oracle_goal_recovers_the_true_motion():
 
 
 def test_a_blocked_goal_waits_for_its_blocker(library, cameras):
-    from sgbot.execute.loop import rearrange
-
     # the box (13 x 7 cm) is the anchor (the largest object; no graph): it moves last unless it blocks
     can, box = _model(library, "can"), _model(library, "box", 0)
     models = {1: can, 2: box}
@@ -121,8 +133,6 @@ def test_a_blocked_goal_waits_for_its_blocker(library, cameras):
 
 
 def test_a_swap_deadlock_is_broken_by_a_temporary_move(library, cameras):
-    from sgbot.execute.loop import rearrange
-
     can, box = _model(library, "can"), _model(library, "box", 0)
     models = {1: can, 2: box}
     start = {1: _pose(can, -0.1, 0.0), 2: _pose(box, 0.15, 0.0)}
@@ -138,8 +148,6 @@ def test_a_swap_deadlock_is_broken_by_a_temporary_move(library, cameras):
 
 
 def test_an_obstacle_is_parked_off_the_table(library, cameras):
-    from sgbot.execute.loop import rearrange
-
     can, obstacle = _model(library, "can"), _model(library, "obstacle")
     models = {1: can, 2: obstacle}
     start = {1: _pose(can, -0.25, 0.1), 2: _pose(obstacle, 0.1, 0.0)}
@@ -154,8 +162,6 @@ def test_an_obstacle_is_parked_off_the_table(library, cameras):
 
 
 def test_a_goal_taken_by_a_placed_object_is_reported(library, cameras):
-    from sgbot.execute.loop import rearrange
-
     can, box = _model(library, "can"), _model(library, "box", 1)
     models = {1: can, 2: box}
     start = {1: _pose(can, -0.25, 0.0), 2: _pose(box, 0.1, 0.05)}
@@ -169,8 +175,6 @@ def test_a_goal_taken_by_a_placed_object_is_reported(library, cameras):
 
 
 def test_errors_for_an_empty_table_an_unknown_object_and_an_unreachable_goal(library, cameras):
-    from sgbot.execute.loop import ExecutionConfig, rearrange
-
     can, box = _model(library, "can"), _model(library, "box", 1)
     models = {1: can, 2: box}
     start = {1: _pose(can, -0.2, 0.0), 2: _pose(box, 0.2, 0.0)}
@@ -195,9 +199,6 @@ def test_errors_for_an_empty_table_an_unknown_object_and_an_unreachable_goal(lib
 
 
 def test_oracle_executor_puts_an_object_within_1cm_of_its_target(library, cameras):
-    from sgbot.base.transforms import pose_matrix
-    from sgbot.execute.executors import OracleExecutor
-
     box = _model(library, "box", 1)
     with _world({1: box}, {1: _pose(box, -0.1, 0.0)}, cameras) as world:
         ex = OracleExecutor()
@@ -215,8 +216,6 @@ def test_oracle_executor_puts_an_object_within_1cm_of_its_target(library, camera
 
 
 def test_oracle_executor_refuses_a_target_inside_another_object(library, cameras):
-    from sgbot.execute.executors import OracleExecutor
-
     can, box = _model(library, "can"), _model(library, "box", 1)
     with _world({1: can, 2: box}, {1: _pose(can, -0.2, 0.0), 2: _pose(box, 0.1, 0.0)}, cameras) as world:
         before = world.pose(1)
@@ -228,8 +227,6 @@ def test_oracle_executor_refuses_a_target_inside_another_object(library, cameras
 
 
 def test_pick_place_moves_an_easy_object(library, cameras):
-    from sgbot.execute.executors import PickPlaceExecutor
-
     box = _model(library, "box", 1)  # 6.5 x 5.6 x 9.4 cm: fits the gripper
     with _world({1: box}, {1: _pose(box, 0.0, 0.05, 0.3)}, cameras) as world:
         goal = _pose(box, -0.09, 0.18, 1.4)
@@ -243,8 +240,6 @@ def test_pick_place_moves_an_easy_object(library, cameras):
 
 
 def test_pick_place_reports_an_object_too_wide_for_the_gripper(library, cameras):
-    from sgbot.execute.executors import PickPlaceExecutor
-
     plate = _model(library, "plate")
     with _world({1: plate}, {1: _pose(plate, 0.0, 0.05)}, cameras) as world:
         before = world.pose(1)
@@ -257,9 +252,6 @@ def test_pick_place_reports_an_object_too_wide_for_the_gripper(library, cameras)
 
 
 def test_a_placed_object_that_is_pushed_away_is_moved_again(library, cameras):
-    from sgbot.execute.executors import Executor, OracleExecutor
-    from sgbot.execute.loop import rearrange
-
     class Clumsy:
         """The oracle, but its second move knocks the first object it moved 10 cm aside."""
 
@@ -293,3 +285,63 @@ def test_a_placed_object_that_is_pushed_away_is_moved_again(library, cameras):
         assert result.moves == 3 and result.steps[2].node == clumsy.first
         for n in models:
             assert _xy_error(world, n, goals[n]) < 0.015
+
+
+# ----------------------------------------------------------------------------- the package
+
+
+def test_importing_the_execution_stage_loads_neither_the_compiled_core_nor_pybullet():
+    code = (
+        "import sys, sgbot.execute, sgbot.execute.config\n"
+        "from sgbot.execute import ExecutionConfig\n"
+        "assert ExecutionConfig.max_moves == 40\n"
+        "heavy = [m for m in ('sgbot._core', 'pybullet', 'torch') if m in sys.modules]\n"
+        "assert not heavy, heavy\n"
+    )
+    env = {**os.environ, "PYTHONPATH": str(PYTHON_DIR)}
+    done = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+
+
+def test_the_public_names_resolve_and_the_executor_names_are_one_list():
+    for name in sgbot.execute.__all__:
+        assert getattr(sgbot.execute, name) is not None, name
+    assert set(sgbot.execute.__all__) == set(sgbot.execute._EXPORTS)
+    assert tuple(EXECUTORS) == ("oracle", "pick_place") and DEFAULT_EXECUTOR in EXECUTORS
+    assert isinstance(make_executor("pick_place"), PickPlaceExecutor)
+    assert isinstance(make_executor(DEFAULT_EXECUTOR), OracleExecutor)
+    with pytest.raises(ValueError, match="expected one of oracle, pick_place, got 'teleport'"):
+        make_executor("teleport")
+    with pytest.raises(AttributeError):
+        sgbot.execute.rotation_angle  # noqa: B018  (a base helper now: sgbot.base.transforms)
+
+
+def test_settings_are_checked_with_one_message_per_field():
+    assert ExecutionConfig().max_moves == 40
+    for field, value, message in [
+        ("max_moves", -1, "max_moves: expected an int >= 0, got -1"),
+        ("max_moves", True, "max_moves: expected an int >= 0, got True"),
+        ("max_attempts", 0, "max_attempts: expected an int >= 1, got 0"),
+        ("match_points", 2.5, "match_points: expected an int >= 0, got 2.5"),
+        ("unknown", "drop", "unknown: expected 'error', 'park' or 'ignore'"),
+        ("seeds", "yaw7", "seeds must be one of"),
+    ]:
+        with pytest.raises(ValueError, match=message):
+            ExecutionConfig(**{field: value})
+    with pytest.raises(ValueError, match="steps: expected an int >= 0, got -1"):
+        OracleExecutor(steps=-1)
+    shelf = ParkingArea.beside(DEFAULT_TABLE)
+    assert shelf.slots == 6 and shelf.extent[0] == pytest.approx(DEFAULT_TABLE.xmax + 0.02)
+    with pytest.raises(ValueError, match="slot index"):
+        shelf.slot(6)
+
+
+def test_angle_helpers_and_names():
+    R = pose_matrix(0.0, 0.0, 0.0, 2.5)[:3, :3]
+    assert rotation_angle(R) == pytest.approx(2.5) and tilt_of(R) == 0.0
+    assert wrap_angle(3 * math.pi / 2) == pytest.approx(-math.pi / 2)
+    flip = np.diag([1.0, -1.0, -1.0])
+    assert tilt_of(flip) == pytest.approx(math.pi) and rotation_angle(flip) == pytest.approx(math.pi)
+    names = Names({1: "cup", 2: "cup", 3: "fork"})
+    assert names(1) == "the cup #1" and names(3) == "the fork" and names(9) == "the object"
+    assert names.join([1, 2, 3]) == "the cup #1, the cup #2 and the fork"

@@ -1,4 +1,4 @@
-"""The SG-Bot loop end to end (sgbot.pipeline) and the demo (sgbot.cli.demo)."""
+"""The SG-Bot loop end to end (sgbot.pipeline); the demo command is tested in test_demo.py."""
 
 from __future__ import annotations
 
@@ -7,11 +7,21 @@ import json
 import numpy as np
 import pytest
 
+from sgbot.data.generate import GenerationConfig, generate_scene
+from sgbot.execute import DEFAULT_EXECUTOR, ExecutionConfig, OracleExecutor, PickPlaceExecutor, SimWorld
+from sgbot.native.kdtree import KDTree
+from sgbot.observe import GroundTruthSegmenter
+from sgbot.pipeline import (
+    TRAIN_COMMAND,
+    ImaginationUnavailable,
+    OracleGoalSource,
+    SGBot,
+    goalscene_from_state,
+)
+
 
 @pytest.fixture(scope="module")
 def small():
-    from sgbot.data.generate import GenerationConfig, generate_scene
-
     config = GenerationConfig(
         seed=0,
         scenes=4,
@@ -27,9 +37,6 @@ def small():
 
 
 def test_goalscene_from_state_is_the_true_goal(small):
-    from sgbot.native.kdtree import KDTree
-    from sgbot.pipeline import goalscene_from_state
-
     goal = goalscene_from_state(small, points=500)
     assert goal.source == "oracle-goal" and goal.graph is small.goal_spec
     assert set(goal.removed) == {n for n, on in small.goal.on_table.items() if not on}
@@ -48,10 +55,6 @@ def test_goalscene_from_state_is_the_true_goal(small):
 
 
 def test_full_loop_with_the_oracle_goal_places_every_object(small):
-    from sgbot.execute.executors import OracleExecutor
-    from sgbot.execute.loop import SimWorld
-    from sgbot.pipeline import OracleGoalSource, SGBot
-
     # The library's cups tip over when dropped from the authors' 5 cm (measured: 7 of 8 cups), so
     # this test of the loop drops from 2 cm; the 5 cm default is tested on a box in test_execution.
     bot = SGBot(goal_source=OracleGoalSource(small), executor=OracleExecutor(lift=0.02), seed=0)
@@ -78,10 +81,15 @@ def test_full_loop_with_the_oracle_goal_places_every_object(small):
     assert set(run.seconds) == {"observe", "imagine", "execute", "total"}
 
 
-def test_imagination_without_weights_says_what_to_do(small):
-    from sgbot.observe import GroundTruthSegmenter
-    from sgbot.pipeline import TRAIN_COMMAND, ImaginationUnavailable, SGBot
+def test_sgbot_takes_its_defaults_from_the_execution_stage():
+    bot = SGBot()
+    assert bot.config == ExecutionConfig() and bot.executor.name == DEFAULT_EXECUTOR
+    assert isinstance(SGBot(executor="pick_place").executor, PickPlaceExecutor)
+    with pytest.raises(ValueError, match="executor: expected one of oracle, pick_place"):
+        SGBot(executor="teleport")
 
+
+def test_imagination_without_weights_says_what_to_do(small):
     bot = SGBot(
         weights="/nonexistent/sgbot-weights",
         segmenter=GroundTruthSegmenter({n: m.cls for n, m in small.objects.items()}),
@@ -96,9 +104,6 @@ def test_imagination_without_weights_says_what_to_do(small):
 
 
 def test_an_imaginer_plugs_in_through_the_goalscene_type(small):
-    from sgbot.observe import GroundTruthSegmenter
-    from sgbot.pipeline import SGBot, goalscene_from_state
-
     class Fixed:
         def __init__(self):
             self.calls = []
@@ -113,56 +118,3 @@ def test_an_imaginer_plugs_in_through_the_goalscene_type(small):
     assert goal.source == "oracle-goal" and imaginer.calls[0][1] == "a graph"
     with pytest.raises(ValueError, match="imaginer"):
         SGBot(object())
-
-
-def test_demo_writes_its_report(tmp_path):
-    import argparse
-
-    from sgbot.cli.demo import main, register, run_demo
-
-    out = tmp_path / "report"
-    result = run_demo(
-        out, seed=1, goal_source="oracle", width=160, height=120, min_objects=3, max_objects=4, verbose=False
-    )
-    for name in (
-        "before.png",
-        "after.png",
-        "imagined.png",
-        "goal_graph.png",
-        "steps.png",
-        "action_log.txt",
-        "metrics.json",
-    ):
-        assert (out / name).is_file() and (out / name).stat().st_size > 0, name
-    metrics = json.loads((out / "metrics.json").read_text())
-    assert metrics["goal_source"] == "oracle" and metrics["executor"] == "oracle"
-    assert metrics["moves"] == len(metrics["execution"]["steps"])
-    assert set(metrics["objects"]) == {str(n) for n in metrics["scene"]["classes"]}
-    last = (out / "action_log.txt").read_text().strip().splitlines()[-1]
-    assert last.split(". ", 1)[1].startswith(("done", "stopped"))
-    assert "report:" in result.summary
-    sub = argparse.ArgumentParser().add_subparsers()
-    register(sub)
-    assert (
-        main(
-            [
-                "--out",
-                str(tmp_path / "bad"),
-                "--executor",
-                "oracle",
-                "--goal-source",
-                "imagination",
-                "--weights",
-                str(tmp_path / "none"),
-                "--size",
-                "160",
-                "120",
-                "--objects",
-                "3",
-                "3",
-                "--quiet",
-            ]
-        )
-        == 2
-    )
-    assert not (tmp_path / "bad").exists()  # nothing written on failure

@@ -1,0 +1,97 @@
+"""The executor contract: :class:`Executor` (``name`` and ``move(...) -> MoveOutcome``) and
+:class:`MoveOutcome`, how one move went."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+
+from sgbot.base.checks import as_rigid
+
+__all__ = ["Executor", "MoveOutcome", "SimExecutor", "checked_motion"]
+
+
+@dataclass
+class MoveOutcome:
+    """How one move went.
+
+    Attributes:
+        success: the object ended within the executor's tolerance of ``target``.
+        target: (4, 4) commanded ``T_world_object``. final: (4, 4) pose at the end.
+        position_error: metres between final and target positions.
+        rotation_error: radians between final and target orientations (yaw only for
+            ``pick_place``, whose grasp fixes the object's tilt).
+        steps: simulation steps run. seconds: wall time.
+        message: what went wrong (empty on success), or a short note.
+        blocked_by: nodes the target pose would overlap; non-empty when the executor refused
+            the move (the object was not moved).
+        retry: ``False`` when trying again cannot help (e.g. an object too wide for the gripper).
+    """
+
+    success: bool
+    target: np.ndarray
+    final: np.ndarray
+    position_error: float
+    rotation_error: float
+    steps: int
+    seconds: float
+    message: str = ""
+    blocked_by: tuple[int, ...] = ()
+    retry: bool = True
+
+
+@runtime_checkable
+class Executor(Protocol):
+    """The executor interface: move object ``node`` of a world (a :class:`~sgbot.execute.world.SimWorld`)
+    by the world-frame motion ``T_delta`` (its pose becomes ``T_delta @ T_world_object``) and say how
+    it went. ``kind`` is the decision's kind (``move``, ``park``, ``temporary``); ``observation`` is
+    the object's last :class:`~sgbot.observe.observation.ObjectObservation` and ``points`` its
+    current cloud (world frame), for executors that grasp from what they see."""
+
+    name: str
+
+    def move(
+        self,
+        world: Any,
+        node: int,
+        T_delta: np.ndarray,
+        *,
+        kind: str = "move",
+        observation: Any = None,
+        points: np.ndarray | None = None,
+    ) -> MoveOutcome: ...
+
+
+def checked_motion(T: Any) -> np.ndarray:
+    """``T`` as a float64 4x4 rigid transform (``ValueError`` naming ``T_delta`` otherwise)."""
+    return as_rigid(np.asarray(T, dtype=np.float64), "T_delta")
+
+
+class SimExecutor:
+    """The frame the executors here share: :meth:`move` (the :class:`Executor` call) starts the
+    clock, checks ``T_delta`` and hands over to :meth:`_carry_out`, which moves the object."""
+
+    name = ""
+
+    def move(
+        self,
+        world: Any,
+        node: int,
+        T_delta: np.ndarray,
+        *,
+        kind: str = "move",
+        observation: Any = None,
+        points: np.ndarray | None = None,
+    ) -> MoveOutcome:
+        t0 = time.perf_counter()
+        return self._carry_out(world, node, checked_motion(T_delta), t0, observation, points)
+
+    def _carry_out(
+        self, world: Any, node: int, T_delta: np.ndarray, t0: float, obs: Any, points: np.ndarray | None
+    ) -> MoveOutcome:
+        """Move ``node`` by the checked ``T_delta`` (``t0``: when :meth:`move` was called; ``obs``, ``points``:
+        its ``observation`` and ``points``)."""
+        raise NotImplementedError

@@ -1,0 +1,193 @@
+"""The world the execution stage acts on: :class:`SimWorld`, a live PyBullet table (a
+:class:`~sgbot.sim.scene.Scene`) joined to the cameras that observe it, a segmenter
+(:mod:`sgbot.observe`) and the parking shelf (:class:`~sgbot.execute.config.ParkingArea`);
+:func:`top_camera`, the top-down camera of the per-step images.
+
+It lives on the execute floor, not in :mod:`sgbot.sim`, because it joins the simulator to the
+observation stage. Any object with the same few members (``observe()``, ``pose``, ``set_pose``,
+``scene``, ``table``, ``parking``, ``image()``) can stand in for it.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+from sgbot.execute.config import ParkingArea
+from sgbot.observe.observation import Observation, observe
+from sgbot.observe.segmenters import GroundTruthSegmenter
+from sgbot.scene.table import DEFAULT_TABLE, TableSpec
+from sgbot.sim.camera import Camera, Frame, add_noise
+from sgbot.sim.scene import Scene
+
+__all__ = ["SimWorld", "top_camera"]
+
+
+def top_camera(
+    table: TableSpec,
+    *,
+    width: int = 320,
+    height: int = 240,
+    distance: float = 1.6,
+    fov_y: float = 42.0,
+    x_offset: float = 0.0,
+) -> Camera:
+    """A camera looking straight down at the table centre (image up = world +y, right = +x)."""
+    c = (table.cx + x_offset, table.cy, table.height)
+    return Camera(int(width), int(height), float(fov_y), (c[0], c[1], c[2] + distance), c, up=(0.0, 1.0, 0.0))
+
+
+class SimWorld:
+    """A live PyBullet table to observe and act on: a :class:`~sgbot.sim.scene.Scene`, the
+    cameras that observe it, a segmenter and the parking shelf.
+
+    Args:
+        scene: the scene (objects keep their node ids; the world owns it and closes it).
+        cameras: the cameras of an observation (e.g. ``GeneratedScene.cameras``).
+        segmenter: default :class:`~sgbot.observe.GroundTruthSegmenter` of the scene's objects.
+        noise: add sensor noise to the renders (depth ``depth_sigma`` m, RGB ``rgb_sigma``).
+        seed: seed of the noise.
+        parking: the parking area (default :meth:`ParkingArea.beside` the table); a static shelf
+            is added to the scene under it.
+        observe_options: keyword arguments of :func:`sgbot.observe.observe`.
+        shadow: render shadows.
+    """
+
+    def __init__(
+        self,
+        scene: Scene,
+        cameras: Sequence[Camera],
+        *,
+        segmenter: Any = None,
+        noise: bool = False,
+        depth_sigma: float = 0.003,
+        rgb_sigma: float = 3.0,
+        seed: int = 0,
+        parking: ParkingArea | None = None,
+        observe_options: Mapping[str, Any] | None = None,
+        shadow: bool = False,
+    ) -> None:
+        if not cameras:
+            raise ValueError("cameras: expected at least one camera")
+        self.scene = scene
+        self.table: TableSpec = scene.table
+        self.cameras = list(cameras)
+        self.segmenter = (
+            segmenter
+            if segmenter is not None
+            else GroundTruthSegmenter({n: o.model.cls for n, o in scene.objects.items()})
+        )
+        self.noise = bool(noise)
+        self.depth_sigma, self.rgb_sigma = float(depth_sigma), float(rgb_sigma)
+        self.rng = np.random.default_rng(seed)
+        self.parking = parking if parking is not None else ParkingArea.beside(self.table)
+        self.observe_options = dict(observe_options or {})
+        self.shadow = bool(shadow)
+        self._add_shelf()
+
+    def _add_shelf(self) -> None:
+        import pybullet as p  # deferred: loads pybullet
+
+        x0, x1, y0, y1 = self.parking.extent
+        if x1 <= x0 or y1 <= y0:
+            self.shelf_body = None
+            return
+        th = self.table.thickness
+        half = [(x1 - x0) / 2, (y1 - y0) / 2, th / 2]
+        c = self.scene.client
+        col = p.createCollisionShape(p.GEOM_BOX, halfExtents=half, physicsClientId=c)
+        vis = p.createVisualShape(
+            p.GEOM_BOX, halfExtents=half, rgbaColor=[0.55, 0.55, 0.6, 1.0], physicsClientId=c
+        )
+        self.shelf_body = p.createMultiBody(
+            0.0, col, vis, [(x0 + x1) / 2, (y0 + y1) / 2, self.parking.z - th / 2], physicsClientId=c
+        )
+        p.changeDynamics(self.shelf_body, -1, lateralFriction=0.8, physicsClientId=c)
+
+    @classmethod
+    def from_state(
+        cls,
+        models: Mapping[int, Any],
+        poses: Mapping[int, np.ndarray],
+        cameras: Sequence[Camera],
+        *,
+        table: TableSpec | None = None,
+        settle_steps: int = 120,
+        cache_dir: str | None = None,
+        **kwargs: Any,
+    ) -> SimWorld:
+        """A world with ``models[node]`` at ``poses[node]`` (``T_world_object``), settled for at most
+        ``settle_steps`` steps. ``kwargs`` go to the constructor."""
+        scene = Scene(table or DEFAULT_TABLE, cache_dir=cache_dir)
+        try:
+            for node in sorted(models):
+                if node not in poses:
+                    raise ValueError(f"poses: no pose for node {node}")
+                scene.add(models[node], np.asarray(poses[node], dtype=np.float64), node=int(node))
+            if settle_steps:
+                scene.settle(int(settle_steps))
+        except Exception:
+            scene.close()
+            raise
+        return cls(scene, cameras, **kwargs)
+
+    @classmethod
+    def from_generated(cls, generated: Any, state: str = "initial", **kwargs: Any) -> SimWorld:
+        """The world of a :class:`~sgbot.data.generate.GeneratedScene` in its ``initial`` (or
+        ``goal``) state, observed by the scene's cameras. Pass ``table=`` when the scene was
+        generated on another table than the default; other ``kwargs`` go to :meth:`from_state`."""
+        if state not in ("initial", "goal"):
+            raise ValueError(f"state: expected 'initial' or 'goal', got {state!r}")
+        st = getattr(generated, state)
+        return cls.from_state(generated.objects, st.poses, generated.cameras, **kwargs)
+
+    # -- sensing
+    def frames(self) -> list[Frame]:
+        """Render every camera (with noise when enabled)."""
+        out = []
+        for cam in self.cameras:
+            f = self.scene.render(cam, shadow=self.shadow)
+            if self.noise:
+                f = add_noise(f, self.rng, depth_sigma=self.depth_sigma, rgb_sigma=self.rgb_sigma)
+            out.append(f)
+        return out
+
+    def observe(self) -> Observation:
+        """Render and observe (:func:`sgbot.observe.observe`)."""
+        t0 = time.perf_counter()
+        frames = self.frames()
+        t1 = time.perf_counter()
+        obs = observe(frames, self.segmenter, table=self.table, **self.observe_options)
+        obs.meta.setdefault("seconds", {})["render"] = t1 - t0
+        return obs
+
+    def image(self, camera: Camera | None = None) -> np.ndarray:
+        """(H, W, 3) uint8 RGB of the table from ``camera`` (default: :func:`top_camera`)."""
+        cam = camera if camera is not None else top_camera(self.table, x_offset=0.15)
+        return self.scene.render(cam, shadow=True).rgb
+
+    # -- state
+    def pose(self, node: int) -> np.ndarray:
+        return self.scene.pose(node)
+
+    def set_pose(self, node: int, T: np.ndarray) -> None:
+        self.scene.set_pose(node, T)
+
+    @property
+    def nodes(self) -> list[int]:
+        return sorted(self.scene.objects)
+
+    def classes(self) -> dict[int, str]:
+        return {n: o.model.cls for n, o in self.scene.objects.items()}
+
+    def close(self) -> None:
+        self.scene.close()
+
+    def __enter__(self) -> SimWorld:
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close()
