@@ -11,6 +11,7 @@ from sgbot.graph import (
     apply_edits,
     commonsense_graph,
     conflicting_edges,
+    label_graph,
     load_graph,
     load_patch,
     parse_patch,
@@ -18,7 +19,7 @@ from sgbot.graph import (
     resolve_node,
     validate,
 )
-from sgbot.graph.edit import add_node_op
+from sgbot.graph.patch import add_node_op
 
 DATA = Path(__file__).resolve().parents[1] / "data" / "graph"
 
@@ -185,8 +186,6 @@ def test_patch_authors_row_form(goal):
 
 
 def test_start_from_the_observed_graph():
-    from sgbot.graph import label_graph
-
     boxes = {0: [0.26, 0.26, 0.02, 0, 0, 0.01], 1: [0.03, 0.19, 0.015, 0.2, 0, 0.0075]}
     observed = label_graph(boxes, {0: "plate", 1: "fork"})
     assert Edge(1, "right", 0) in observed.edges

@@ -19,6 +19,9 @@ from sgbot.graph import (
     solve_layout,
     validate,
 )
+from sgbot.graph.solver.optimise import minimize_box
+from sgbot.graph.solver.terms import WEIGHTS, penalty
+from sgbot.native.layout import LayoutProblem
 
 # Real-world sizes (l, w, h) in metres; cutlery long axis along y (as laid beside a plate).
 SIZES = {
@@ -337,17 +340,15 @@ def _random_terms(rng: np.random.Generator, n: int) -> dict:
 
 @pytest.mark.parametrize("seed", range(10))
 def test_native_layout_cost_matches_the_numpy_reference(seed):
-    from sgbot.graph.solver import _native_problem, _penalty
-
     rng = np.random.default_rng(seed)
     n = 7
     t = _random_terms(rng, n)
-    native = _native_problem(n, t)
+    native = LayoutProblem(n, WEIGHTS, t)
     var = np.arange(1, n, dtype=np.int64)
     for soft, pull, with_home in ((0.0, 0.0, True), (1.0, 0.05, False), (0.3, 0.0, True)):
         P = rng.uniform(-0.2, 0.2, (n, 2))
         home = rng.uniform(-0.2, 0.2, (n, 2)) if with_home else None
-        c_ref, G_ref = _penalty(t, var, P, soft, pull, home)
+        c_ref, G_ref = penalty(t, var, P, soft, pull, home)
         c, G = native.cost(P, soft, pull, home, var)
         assert c_ref > 0
         assert c == pytest.approx(c_ref, rel=1e-12, abs=1e-15)
@@ -356,8 +357,6 @@ def test_native_layout_cost_matches_the_numpy_reference(seed):
 
 @pytest.mark.parametrize("seed", range(5))
 def test_native_minimiser_follows_the_numpy_one(seed):
-    from sgbot.graph.solver import _minimize_box, _native_problem, _penalty
-
     rng = np.random.default_rng(100 + seed)
     n = 6
     t = _random_terms(rng, n)
@@ -368,11 +367,11 @@ def test_native_minimiser_follows_the_numpy_one(seed):
     def fun(xv):
         P = P0.copy()
         P[var] = xv.reshape(-1, 2)
-        c, G = _penalty(t, var, P, 0.0, 0.0, P0)
+        c, G = penalty(t, var, P, 0.0, 0.0, P0)
         return c, G[var].ravel()
 
-    x_ref, f_ref = _minimize_box(fun, P0[var].ravel(), lo[var].ravel(), hi[var].ravel(), 200)
-    P, f, iterations, evaluations = _native_problem(n, t).minimize(P0, var, lo, hi, 0.0, 0.0, P0, 200)
+    x_ref, f_ref = minimize_box(fun, P0[var].ravel(), lo[var].ravel(), hi[var].ravel(), 200)
+    P, f, iterations, evaluations = LayoutProblem(n, WEIGHTS, t).minimize(P0, var, lo, hi, 0.0, 0.0, P0, 200)
     assert 1 <= iterations <= 200 and evaluations > iterations
     np.testing.assert_array_equal(P[0], P0[0])  # the fixed row
     assert np.all((P >= -0.3) & (P <= 0.3))
@@ -383,22 +382,26 @@ def test_native_minimiser_follows_the_numpy_one(seed):
 
 
 def test_native_layout_problem_rejects_bad_terms():
-    from sgbot import _core
-    from sgbot.graph.solver import _native_problem
-
     t = _random_terms(np.random.default_rng(0), 4)
     bad = dict(t, order_a=t["order_a"] + 10)
     with pytest.raises(ValueError, match="order_a"):
-        _native_problem(4, bad)
+        LayoutProblem(4, WEIGHTS, bad)
     with pytest.raises(TypeError, match="pair_gap_x"):
-        _native_problem(4, dict(t, pair_gap_x=t["pair_gap_x"].astype(np.float32)))
+        LayoutProblem(4, WEIGHTS, dict(t, pair_gap_x=t["pair_gap_x"].astype(np.float32)))
     with pytest.raises(ValueError, match="differ in length"):
-        _native_problem(4, dict(t, pair_gap_y=t["pair_gap_y"][:-1]))
-    p = _native_problem(4, t)
+        LayoutProblem(4, WEIGHTS, dict(t, pair_gap_y=t["pair_gap_y"][:-1]))
+    p = LayoutProblem(4, WEIGHTS, t)
     with pytest.raises(ValueError, match=r"P must have shape \(4, 2\)"):
         p.cost(np.zeros((3, 2)), 0.0, 0.0, None, np.arange(4))
     with pytest.raises(ValueError, match="P0 must be finite"):
         p.minimize(
             np.full((4, 2), np.nan), np.arange(4), np.zeros((4, 2)), np.ones((4, 2)), 0.0, 0.0, None, 10
         )
-    assert isinstance(p, _core._LayoutProblem)
+    with pytest.raises(ValueError, match="missing centre"):
+        LayoutProblem(4, WEIGHTS, {k: v for k, v in t.items() if k != "centre"})
+    with pytest.raises(ValueError, match="weights"):
+        LayoutProblem(4, WEIGHTS[:4], t)
+    with pytest.raises(ValueError, match="variable"):
+        p.cost(np.zeros((4, 2)), 0.0, 0.0, None, np.array([0, 4]))
+    with pytest.raises(ValueError, match="max_iter"):
+        p.minimize(np.zeros((4, 2)), np.arange(4), np.zeros((4, 2)), np.ones((4, 2)), 0.0, 0.0, None, 0)

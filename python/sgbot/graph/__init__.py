@@ -1,36 +1,38 @@
-"""Scene graphs, SG-Bot's coarse stage.
+"""Scene graphs, SG-Bot's coarse stage: the goal as nodes and relations, checked, edited and placed.
 
-* :class:`SceneGraph` (nodes with vocabulary classes, directed relation edges), lossless JSON in
-  the authors' 3DSSG-style layout (:func:`load_graph`, :func:`save_graph`, :func:`load_graphs`),
-  and the tensors a graph network needs (:meth:`SceneGraph.to_tensors`).
-* Commonsense mode: :func:`commonsense_graph` applies a rule table (data: ``rules.json``).
-* User-defined mode: :func:`apply_edits` with phrases (``"fork right of plate"``) and patches.
-* :func:`validate`: unknown classes/relations, dangling ids, self edges, contradictions, each
-  error naming its edges.
-* Geometry: :func:`label_graph` (relations from boxes with the authors' tests) and
-  :func:`satisfied` (per-edge truth and constraint accuracy).
-* :func:`solve_layout`: graph-only placement of objects on a table.
-* :func:`draw_graph`, :func:`draw_layout`: PNG drawings.
+What is here (one module per concern):
 
-Importing this package is light: matplotlib loads only when drawing.
+* the type: :class:`SceneGraph` (:mod:`~sgbot.graph.core`) of :class:`Node` and :class:`Edge`
+  (:mod:`~sgbot.graph.elements`), with :class:`GraphTensors` for the graph networks
+  (:mod:`~sgbot.graph.tensors`);
+* JSON: the authors' 3DSSG-style document (:mod:`~sgbot.graph.document`) and files
+  (:func:`load_graph`, :func:`save_graph`, :func:`load_graphs`; :mod:`~sgbot.graph.io`);
+* commonsense mode: :func:`commonsense_graph` applies a rule table (:mod:`~sgbot.graph.rules`; the
+  table's data is ``rules.json``, checked by :mod:`~sgbot.graph.rule_table`);
+* user-defined mode: :func:`apply_edits` (:mod:`~sgbot.graph.edit`) with phrases
+  (``"fork right of plate"``; :mod:`~sgbot.graph.phrases`) and JSON patches (:mod:`~sgbot.graph.patch`);
+* :func:`validate`: unknown classes/relations, dangling ids, self edges and contradictions
+  (:mod:`~sgbot.graph.contradictions`), each error naming its edges;
+* geometry: :func:`label_graph` (relations from boxes with the authors' tests) and :func:`satisfied`
+  (per-edge truth and constraint accuracy; :mod:`~sgbot.graph.relations`);
+* :func:`solve_layout`: graph-only placement of objects on a table (the package
+  :mod:`~sgbot.graph.solver`, one module per step);
+* :func:`draw_graph`, :func:`draw_layout`: PNG drawings (:mod:`~sgbot.graph.draw`,
+  :mod:`~sgbot.graph.layout_figure`).
+
+Floor: ``graph`` imports only ``sgbot.base``, ``sgbot.native`` (the solver's warm start) and
+``sgbot.scene`` (table and boxes).  Importing this package is light: the solver (and with it the
+compiled extension) and the drawings (matplotlib) load when first used.
 """
 
 from __future__ import annotations
 
+import importlib
 from typing import Any
 
-from sgbot.graph.core import ROOT_ID, Edge, GraphError, GraphTensors, Issue, Node, SceneGraph
-from sgbot.graph.edit import (
-    EditOp,
-    EditResult,
-    apply_edits,
-    conflicting_edges,
-    load_patch,
-    parse_patch,
-    parse_phrase,
-    resolve_node,
-    set_relation,
-)
+from sgbot.graph.core import GraphTensors, SceneGraph
+from sgbot.graph.edit import EditOp, EditResult, apply_edits, conflicting_edges, set_relation
+from sgbot.graph.elements import Edge, GraphError, Issue, Node
 from sgbot.graph.io import (
     dumps,
     graph_from_dict,
@@ -41,6 +43,8 @@ from sgbot.graph.io import (
     save_graph,
     save_graphs,
 )
+from sgbot.graph.patch import load_patch, parse_patch
+from sgbot.graph.phrases import parse_phrase, resolve_node
 from sgbot.graph.relations import (
     GEOMETRIC_RELATIONS,
     EdgeCheck,
@@ -53,6 +57,7 @@ from sgbot.graph.relations import (
     satisfied,
 )
 from sgbot.graph.rules import CommonsenseRules, commonsense_graph, default_rules
+from sgbot.graph.tensors import ROOT_ID
 from sgbot.graph.validate import ValidationReport, validate, validate_document
 from sgbot.scene.boxes import as_box, world_aabb
 from sgbot.scene.table import TableSpec
@@ -116,15 +121,13 @@ _LAZY = {
     "solve_layout": "solver",
     "choose_anchor": "solver",
     "draw_graph": "draw",
-    "draw_layout": "draw",
+    "draw_layout": "layout_figure",
 }
 
 
 def __getattr__(name: str) -> Any:
     """Load the solver and the drawing code (matplotlib) only when first used."""
     if name in _LAZY:
-        import importlib
-
         mod = importlib.import_module(f".{_LAZY[name]}", __name__)
         value = getattr(mod, name)
         globals()[name] = value

@@ -1,191 +1,44 @@
-"""The scene-graph type: nodes, directed relation edges, validation issues, model tensors.
+"""The scene-graph type: object nodes, directed relation edges, and the tensors a model needs.
 
-A :class:`SceneGraph` has object nodes (an integer id, a class of :mod:`sgbot.base.vocab`, optional
-JSON-serialisable attributes) and directed edges ``(subject, relation, object)`` read as
-"subject REL object" (``fork left plate``: the fork is left of the plate).  Several relations per
-ordered pair are allowed; the exact same edge twice is not.  The ``_scene_`` root of the authors'
-models is implicit: it is added by :meth:`SceneGraph.to_tensors` and never stored as a node.
+A :class:`SceneGraph` has object nodes (:class:`~sgbot.graph.elements.Node`: an integer id, a class of
+:mod:`sgbot.base.vocab`, optional JSON-serialisable attributes) and directed edges
+(:class:`~sgbot.graph.elements.Edge`) ``(subject, relation, object)`` read as "subject REL object"
+(``fork left plate``: the fork is left of the plate).  Several relations per ordered pair are allowed;
+the exact same edge twice is not.  The ``_scene_`` root of the authors' models is implicit: it is added
+by :meth:`SceneGraph.to_tensors` (:class:`GraphTensors`) and never stored as a node.
 
 Construction and every edit are strict: bad ids, unknown classes or relations, dangling or self
-edges raise :class:`GraphError` (a ``ValueError``) listing *every* problem found, not just the
-first.  Semantic contradictions (``A left B`` and ``A right B``, cycles ...) are allowed in the
-object so that they can be loaded, shown and fixed; :func:`sgbot.graph.validate` reports them.
+edges raise :class:`~sgbot.graph.elements.GraphError` (a ``ValueError``) listing *every* problem found,
+not just the first.  Semantic contradictions (``A left B`` and ``A right B``, cycles ...) are allowed in
+the object so that they can be loaded, shown and fixed; :func:`sgbot.graph.validate` reports them.
+JSON documents: :mod:`sgbot.graph.document` (the layout), :mod:`sgbot.graph.io` (files).
 """
 
 from __future__ import annotations
 
 import copy as _copy
-import json
-from collections.abc import Iterable, Iterator, Mapping, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Iterable, Iterator, Mapping
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from sgbot.base import vocab
+from sgbot.graph.document import decode_document, format_json, graph_document, parse_document
+from sgbot.graph.elements import (
+    Edge,
+    GraphError,
+    Issue,
+    Node,
+    check_json_value,
+    check_node_id,
+    coerce_all,
+    coerce_edge,
+    coerce_node,
+)
+from sgbot.graph.tensors import check_arrays, graph_arrays, graph_elements
 
-__all__ = [
-    "Node",
-    "Edge",
-    "Issue",
-    "GraphError",
-    "SceneGraph",
-    "GraphTensors",
-    "ROOT_ID",
-]
-
-#: Node id given to the implicit ``_scene_`` root in :class:`GraphTensors`.
-ROOT_ID: int = -1
-
-
-def _check_id(value: object, argument: str) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-        raise ValueError(f"{argument}: node ids are ints >= 0, got {value!r}")
-    if int(value) < 0:
-        raise ValueError(f"{argument}: node ids are ints >= 0, got {value!r}")
-    return int(value)
-
-
-def _check_json_value(value: Any, argument: str) -> None:
-    try:
-        json.dumps(value, allow_nan=False)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{argument}: must be JSON-serialisable, got {value!r} ({exc})") from None
-
-
-@dataclass(frozen=True)
-class Node:
-    """An object node.
-
-    Attributes:
-        id: integer id, unique in its graph (the authors' ``global_id``), >= 0.
-        cls: class name of :data:`sgbot.base.vocab.CLASSES` (never ``_scene_``).
-        attributes: free JSON-serialisable attributes (e.g. ``{"name": "fork_3"}``).
-    """
-
-    id: int
-    cls: str
-    attributes: Mapping[str, Any] = field(default_factory=dict, compare=True, hash=False)
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "id", _check_id(self.id, "Node.id"))
-        cls = vocab.normalise_class(self.cls, argument=f"Node({self.id}).cls")
-        if cls == vocab.SCENE_CLASS:
-            raise ValueError(f"Node({self.id}).cls: '_scene_' is the implicit root and cannot be a node")
-        object.__setattr__(self, "cls", cls)
-        if not isinstance(self.attributes, Mapping):
-            raise ValueError(f"Node({self.id}).attributes: expected a mapping, got {self.attributes!r}")
-        attrs = dict(self.attributes)
-        for k in attrs:
-            if not isinstance(k, str):
-                raise ValueError(f"Node({self.id}).attributes: keys must be str, got {k!r}")
-        _check_json_value(attrs, f"Node({self.id}).attributes")
-        object.__setattr__(self, "attributes", attrs)
-
-    @property
-    def class_id(self) -> int:
-        """Class id of :data:`sgbot.base.vocab.CLASSES`."""
-        return vocab.class_id(self.cls)
-
-    @property
-    def name(self) -> str:
-        """``attributes["name"]`` if set, else ``"{class}_{id}"`` (the authors' naming)."""
-        n = self.attributes.get("name")
-        return n if isinstance(n, str) and n else f"{self.cls}_{self.id}"
-
-
-@dataclass(frozen=True, order=True)
-class Edge:
-    """A directed relation edge "subject REL object".
-
-    ``relation`` is stored as the relation id of :data:`sgbot.base.vocab.RELATIONS`; the constructor
-    also accepts a name or spelling (``Edge(2, "left", 5) == Edge(2, 1, 5)``).
-    """
-
-    subject: int
-    relation: int
-    object: int
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "subject", _check_id(self.subject, "Edge.subject"))
-        object.__setattr__(self, "object", _check_id(self.object, "Edge.object"))
-        object.__setattr__(self, "relation", vocab.relation_id(self.relation, argument="Edge.relation"))
-
-    @property
-    def name(self) -> str:
-        """Relation name (``"left"``, ``"close by"`` ...)."""
-        return vocab.RELATIONS[self.relation]
-
-    def reversed_pair(self) -> tuple[int, int]:
-        return (self.object, self.subject)
-
-    def __str__(self) -> str:
-        return f"{self.subject} {self.name} {self.object}"
-
-    def as_triple(self) -> tuple[int, str, int]:
-        """``(subject, relation name, object)``."""
-        return (self.subject, self.name, self.object)
-
-
-@dataclass(frozen=True)
-class Issue:
-    """One validation finding.
-
-    Attributes:
-        kind: machine-readable kind, e.g. ``"opposite"``, ``"mutual"``, ``"cycle"``,
-            ``"dangling"``, ``"self_edge"``, ``"unknown_class"`` (see :mod:`sgbot.graph.validate`).
-        message: a human sentence naming the nodes and edges involved.
-        edges: the edges involved (in graph order), possibly empty.
-        nodes: the node ids involved, possibly empty.
-        severity: ``"error"`` or ``"warning"``.
-    """
-
-    kind: str
-    message: str
-    edges: tuple[Edge, ...] = ()
-    nodes: tuple[int, ...] = ()
-    severity: str = "error"
-
-    def __str__(self) -> str:
-        return f"{self.severity}: [{self.kind}] {self.message}"
-
-
-class GraphError(ValueError):
-    """A ``ValueError`` that carries every :class:`Issue` found."""
-
-    def __init__(self, issues: Sequence[Issue], prefix: str = "invalid scene graph") -> None:
-        self.issues: tuple[Issue, ...] = tuple(issues)
-        lines = "\n  ".join(str(i) for i in self.issues)
-        super().__init__(f"{prefix} ({len(self.issues)} problem(s)):\n  {lines}")
-
-
-def _coerce_node(item: Any, index: int) -> Node:
-    if isinstance(item, Node):
-        return item
-    if isinstance(item, Mapping):
-        unknown = set(item) - {"id", "class", "cls", "attributes"}
-        if unknown:
-            raise ValueError(f"nodes[{index}]: unknown keys {sorted(unknown)}")
-        cls = item.get("class", item.get("cls"))
-        return Node(item.get("id"), cls, item.get("attributes", {}))  # type: ignore[arg-type]
-    if isinstance(item, Sequence) and not isinstance(item, str) and len(item) in (2, 3):
-        return Node(*item)
-    raise ValueError(f"nodes[{index}]: expected a Node, (id, class[, attributes]) or a mapping, got {item!r}")
-
-
-def _coerce_edge(item: Any, index: int) -> Edge:
-    if isinstance(item, Edge):
-        return item
-    if isinstance(item, Mapping):
-        unknown = set(item) - {"subject", "relation", "object"}
-        if unknown:
-            raise ValueError(f"edges[{index}]: unknown keys {sorted(unknown)}")
-        return Edge(item.get("subject"), item.get("relation"), item.get("object"))  # type: ignore[arg-type]
-    if isinstance(item, Sequence) and not isinstance(item, str) and len(item) == 3:
-        return Edge(*item)
-    raise ValueError(
-        f"edges[{index}]: expected an Edge, (subject, relation, object) or a mapping, got {item!r}"
-    )
+__all__ = ["SceneGraph", "GraphTensors"]
 
 
 class SceneGraph:
@@ -218,7 +71,7 @@ class SceneGraph:
             raise ValueError(f"scene_id: expected a str or None, got {scene_id!r}")
         self.scene_id: str | None = scene_id
         self.meta: dict[str, Any] = dict(meta or {})
-        _check_json_value(self.meta, "meta")
+        check_json_value(self.meta, "meta")
         #: unknown top-level JSON keys, kept so that a load/save round trip is lossless.
         self.extra: dict[str, Any] = dict(extra or {})
         self._nodes: dict[int, Node] = {}
@@ -230,24 +83,12 @@ class SceneGraph:
             node_items: list[Any] = [(k, v) for k, v in nodes.items()]
         else:
             node_items = list(nodes)
-        for i, item in enumerate(node_items):
-            try:
-                node = _coerce_node(item, i)
-            except ValueError as exc:
-                kind = "unknown_class" if "unknown class" in str(exc) else "bad_node"
-                issues.append(Issue(kind, f"nodes[{i}]: {exc}"))
-                continue
+        for node in coerce_all(node_items, coerce_node, "nodes", "unknown_class", "bad_node", issues):
             if node.id in self._nodes:
                 issues.append(Issue("duplicate_node", f"node id {node.id} appears twice", nodes=(node.id,)))
                 continue
             self._nodes[node.id] = node
-        for i, item in enumerate(edges):
-            try:
-                edge = _coerce_edge(item, i)
-            except ValueError as exc:
-                kind = "unknown_relation" if "unknown relation" in str(exc) else "bad_edge"
-                issues.append(Issue(kind, f"edges[{i}]: {exc}"))
-                continue
+        for edge in coerce_all(edges, coerce_edge, "edges", "unknown_relation", "bad_edge", issues):
             problem = self._edge_problem(edge)
             if problem is not None:
                 issues.append(problem)
@@ -367,7 +208,7 @@ class SceneGraph:
         self, cls: str, node_id: int | None = None, attributes: Mapping[str, Any] | None = None
     ) -> int:
         """Add a node of class ``cls``; returns its id (``next_id()`` when not given)."""
-        nid = self.next_id() if node_id is None else _check_id(node_id, "node_id")
+        nid = self.next_id() if node_id is None else check_node_id(node_id, "node_id")
         if nid in self._nodes:
             raise ValueError(f"node_id: node {nid} already exists ({self.label(nid)})")
         self._nodes[nid] = Node(nid, cls, attributes or {})
@@ -464,27 +305,28 @@ class SceneGraph:
 
     # ------------------------------------------------------------------ conversions
     def to_dict(self) -> dict[str, Any]:
-        """The 3DSSG-style JSON object (see :mod:`sgbot.graph.io`)."""
-        from sgbot.graph.io import graph_to_dict
-
-        return graph_to_dict(self)
+        """The 3DSSG-style JSON object (see :mod:`sgbot.graph.document`)."""
+        return graph_document(self.scene_id, self.nodes, self.edges, self.meta, self.extra)
 
     @classmethod
-    def from_dict(cls, data: Mapping[str, Any]) -> SceneGraph:
-        from sgbot.graph.io import graph_from_dict
-
-        return graph_from_dict(data)
+    def from_dict(cls, data: Mapping[str, Any], *, where: str = "graph") -> SceneGraph:
+        """Parse one graph object; ``GraphError`` lists every problem found (with its location)."""
+        parts = parse_document(data, where=where)
+        # The graph's own checks (dangling, self, duplicate edges) collect the remaining problems.
+        try:
+            return cls(parts.nodes, parts.edges, scene_id=parts.scene_id, meta=parts.meta, extra=parts.extra)
+        except GraphError as exc:
+            raise GraphError(exc.issues, prefix=f"cannot read {where}") from None
 
     def to_json(self, *, indent: int | None = 2) -> str:
-        from sgbot.graph.io import dumps
-
-        return dumps(self, indent=indent)
+        """JSON text of the graph (no NaN; relationship rows on one line each)."""
+        return format_json(self.to_dict(), indent=indent)
 
     @classmethod
-    def from_json(cls, text: str) -> SceneGraph:
-        from sgbot.graph.io import loads
-
-        return loads(text)
+    def from_json(cls, text: str, *, where: str = "graph") -> SceneGraph:
+        """Parse JSON text of one graph (a ``{"scans": [...]}`` document with one scene too)."""
+        data, where = decode_document(text, where=where)
+        return cls.from_dict(data, where=where)
 
     def to_tensors(self, *, add_root: bool = True) -> GraphTensors:
         """Arrays a graph network needs; see :class:`GraphTensors`."""
@@ -509,7 +351,7 @@ class GraphTensors:
 
     Attributes:
         node_ids: ``(N,)`` int64, the graph's node ids in node order; the ``_scene_`` root, when
-            present, is last with id :data:`ROOT_ID` (-1).
+            present, is last with id :data:`~sgbot.graph.tensors.ROOT_ID` (-1).
         classes: ``(N,)`` int64 class ids (``objs`` in Graph-to-3D).
         triples: ``(E, 3)`` int64 rows ``[subject index, relation id, object index]`` where the
             indices point into ``node_ids`` (``triples`` in Graph-to-3D); the root's
@@ -534,22 +376,9 @@ class GraphTensors:
 
     @classmethod
     def from_graph(cls, graph: SceneGraph, *, add_root: bool = True) -> GraphTensors:
+        """The arrays of ``graph`` (:func:`~sgbot.graph.tensors.graph_arrays`)."""
         ids = graph.node_ids
-        index = {nid: i for i, nid in enumerate(ids)}
-        classes = [vocab.class_id(graph.node(i).cls) for i in ids]
-        triples = [[index[e.subject], e.relation, index[e.object]] for e in graph.edges]
-        root = -1
-        if add_root:
-            root = len(ids)
-            triples += [[i, vocab.IN_SCENE, root] for i in range(len(ids))]
-            ids = ids + [ROOT_ID]
-            classes.append(vocab.SCENE_CLASS_ID)
-        return cls(
-            np.asarray(ids, dtype=np.int64),
-            np.asarray(classes, dtype=np.int64),
-            np.asarray(triples, dtype=np.int64).reshape(-1, 3),
-            root,
-        )
+        return cls(*graph_arrays(ids, [graph.node(i).cls for i in ids], graph.edges, add_root=add_root))
 
     @classmethod
     def make(cls, classes: Any, triples: Any, node_ids: Any | None = None) -> GraphTensors:
@@ -558,64 +387,10 @@ class GraphTensors:
         ``classes`` is ``(N,)``; ``triples`` is ``(E, 3)`` ``[s, rel, o]`` with indices into the
         nodes; ``node_ids`` defaults to ``0..N-1`` for objects and -1 for a ``_scene_`` node.
         """
-        c = np.asarray(_to_numpy(classes))
-        if c.ndim != 1 or (c.size and not np.issubdtype(c.dtype, np.integer)):
-            raise ValueError(f"classes: expected an (N,) integer array, got shape {c.shape} {c.dtype}")
-        c = c.astype(np.int64)
-        if c.size and (c.min() < 0 or c.max() >= vocab.NUM_CLASSES):
-            raise ValueError(f"classes: ids must lie in [0, {vocab.NUM_CLASSES - 1}], got {c.tolist()}")
-        t = np.asarray(_to_numpy(triples))
-        if t.size == 0:
-            t = np.zeros((0, 3), dtype=np.int64)
-        if t.ndim != 2 or t.shape[1] != 3 or not np.issubdtype(t.dtype, np.integer):
-            raise ValueError(f"triples: expected an (E, 3) integer array, got shape {t.shape} {t.dtype}")
-        t = t.astype(np.int64)
-        n = c.shape[0]
-        bad = np.nonzero((t[:, [0, 2]] < 0).any(1) | (t[:, [0, 2]] >= n).any(1))[0]
-        if bad.size:
-            raise ValueError(f"triples: rows {bad.tolist()} index nodes outside [0, {n - 1}]")
-        badr = np.nonzero((t[:, 1] < 0) | (t[:, 1] >= vocab.NUM_RELATIONS))[0]
-        if badr.size:
-            raise ValueError(
-                f"triples: rows {badr.tolist()} have relation ids outside [0, {vocab.NUM_RELATIONS - 1}]"
-            )
-        roots = np.nonzero(c == vocab.SCENE_CLASS_ID)[0]
-        if roots.size > 1:
-            raise ValueError(f"classes: at most one '_scene_' root, found at indices {roots.tolist()}")
-        root = int(roots[0]) if roots.size else -1
-        if node_ids is None:
-            ids = np.arange(n, dtype=np.int64)
-            if root >= 0:
-                ids[root] = ROOT_ID
-                ids[root + 1 :] -= 1
-        else:
-            ids = np.asarray(_to_numpy(node_ids)).astype(np.int64)
-            if ids.shape != (n,):
-                raise ValueError(f"node_ids: expected shape ({n},), got {ids.shape}")
-        return cls(ids, c, t, root)
+        return cls(*check_arrays(classes, triples, node_ids))
 
     def to_graph(self, *, scene_id: str | None = None) -> SceneGraph:
         """The :class:`SceneGraph`; the root and its relation-0 edges are removed, and any
         other edge touching the root raises ``ValueError`` (nothing is dropped silently)."""
-        nodes = []
-        for i, (nid, cid) in enumerate(zip(self.node_ids.tolist(), self.classes.tolist())):
-            if i == self.root:
-                continue
-            nodes.append(Node(int(nid), vocab.CLASSES[cid]))
-        edges = []
-        for row, (s, r, o) in enumerate(self.triples.tolist()):
-            if self.root >= 0 and o == self.root and r == vocab.IN_SCENE and s != self.root:
-                continue
-            if self.root >= 0 and self.root in (s, o):
-                raise ValueError(
-                    f"triples: row {row} {[s, r, o]} touches the '_scene_' root but is not an "
-                    "_in_scene_ edge (object -> root, relation 0)"
-                )
-            edges.append(Edge(int(self.node_ids[s]), r, int(self.node_ids[o])))
+        nodes, edges = graph_elements(self.node_ids, self.classes, self.triples, self.root)
         return SceneGraph(nodes, edges, scene_id=scene_id)
-
-
-def _to_numpy(x: Any) -> Any:
-    if hasattr(x, "detach") and hasattr(x, "cpu"):
-        return x.detach().cpu().numpy()
-    return x

@@ -1,10 +1,10 @@
-"""Drawings of scene graphs and layouts (PNG through matplotlib's Agg backend, no screen).
+"""Drawings of scene graphs (PNG through matplotlib's Agg backend, no screen).
 
 :func:`draw_graph` draws nodes coloured by class (:data:`sgbot.base.vocab.CLASS_COLOURS`) and
 labelled edges coloured by relation.  With ``layout="spatial"`` (default) node positions come from
 the layout solver run on the graph's order and proximity relations, so "left of" is drawn to the
 left and "behind" up (the viewer sits below the picture); ``"circle"`` places nodes on a circle.
-:func:`draw_layout` draws a solved layout top-down: the table, each footprint, and the edges.
+:func:`~sgbot.graph.layout_figure.draw_layout` draws a solved layout top-down.
 """
 
 from __future__ import annotations
@@ -18,8 +18,11 @@ import numpy as np
 
 from sgbot.base import vocab
 from sgbot.graph.core import SceneGraph
+from sgbot.graph.figure import pyplot, save_figure, text_colour
+from sgbot.graph.solver import solve_layout
+from sgbot.scene.table import TableSpec
 
-__all__ = ["draw_graph", "draw_layout", "RELATION_COLOURS"]
+__all__ = ["draw_graph", "RELATION_COLOURS"]
 
 #: Display colour per relation (hex sRGB).
 RELATION_COLOURS: Mapping[str, str] = {
@@ -36,29 +39,9 @@ RELATION_COLOURS: Mapping[str, str] = {
 }
 
 
-def _pyplot():
-    import matplotlib
-
-    if matplotlib.get_backend().lower() != "agg":
-        try:
-            matplotlib.use("Agg", force=True)
-        except Exception:  # pragma: no cover - backend already fixed by the host program
-            pass
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
-def _text_colour(hex_colour: str) -> str:
-    h = hex_colour.lstrip("#")
-    r, g, b = (int(h[i : i + 2], 16) / 255 for i in (0, 2, 4))
-    return "black" if 0.299 * r + 0.587 * g + 0.114 * b > 0.55 else "white"
-
-
 def _spatial_positions(graph: SceneGraph) -> dict[int, np.ndarray]:
-    from sgbot.graph.solver import solve_layout
-    from sgbot.scene.table import TableSpec
-
+    """Node positions (n, 2) from the layout solver run on the graph's order and proximity relations
+    (same-size boxes, no anchor, seed 0): "left of" left, "behind" up."""
     objs = [n.id for n in graph.nodes if n.cls != vocab.SUPPORT_CLASS]
     keep = {"left", "right", "front", "behind", "close by"}
     sub = SceneGraph(
@@ -112,13 +95,44 @@ def draw_graph(
     """
     if layout not in ("spatial", "circle"):
         raise ValueError(f"layout: expected 'spatial' or 'circle', got {layout!r}")
-    plt = _pyplot()
-    from matplotlib.lines import Line2D
-    from matplotlib.patches import FancyArrowPatch, FancyBboxPatch
-
+    plt = pyplot()
     pos = _spatial_positions(graph) if layout == "spatial" else _circle_positions(graph)
     fig, ax = plt.subplots(figsize=figsize, dpi=dpi)
     ax.axis("off")
+    _fit_positions(pos)
+    tables = [n.id for n in graph.nodes if n.cls == vocab.SUPPORT_CLASS]
+    allp = np.array(list(pos.values())) if pos else np.zeros((1, 2))
+    x0, x1 = float(allp[:, 0].min()) - 0.45, float(allp[:, 0].max()) + 0.45
+    y0, y1 = float(allp[:, 1].min()) - 0.35, float(allp[:, 1].max()) + 0.3
+    used: set[str] = set()
+    # Nodes first: their label patches clip the arrows.
+    patches = _draw_nodes(ax, graph, pos, tables, used)
+    fig.canvas.draw()  # size the label patches so that arrows clip at their borders
+    _draw_edges(ax, graph, pos, tables, patches, used)
+    _draw_tables(ax, graph, tables, x0, x1, y0)
+    ax.set_xlim(x0, x1)
+    ax.set_ylim(y0 - 0.2 - 0.14 * max(len(tables) - 1, 0) if tables else y0, y1)
+    ax.set_aspect("equal")
+    _legend(ax, used)
+    head = title or graph.scene_id or "scene graph"
+    ax.set_title(f"{head}  ({len(graph)} nodes, {len(graph.edges)} edges)", fontsize=12)
+    if layout == "spatial":
+        fig.text(
+            0.5,
+            0.015,
+            "seen from the viewer: left is left, behind is up, front is down",
+            ha="center",
+            fontsize=8,
+            color="#555555",
+        )
+    fig.tight_layout()
+    if path is not None:
+        save_figure(fig, path)
+    return fig
+
+
+def _fit_positions(pos: dict[int, np.ndarray]) -> None:
+    """In place: centre the node positions on 0 and scale their larger span to 2 drawing units."""
     objs = list(pos)
     if objs:
         P = np.array([pos[i] for i in objs])
@@ -126,13 +140,13 @@ def draw_graph(
         span = float(max(np.ptp(P[:, 0]), np.ptp(P[:, 1]), 1e-6))
         for i in objs:
             pos[i] = (pos[i] - c) / span * 2.0 if len(objs) > 1 else np.zeros(2)
-    tables = [n.id for n in graph.nodes if n.cls == vocab.SUPPORT_CLASS]
-    allp = np.array(list(pos.values())) if pos else np.zeros((1, 2))
-    x0, x1 = float(allp[:, 0].min()) - 0.45, float(allp[:, 0].max()) + 0.45
-    y0, y1 = float(allp[:, 1].min()) - 0.35, float(allp[:, 1].max()) + 0.3
-    used: set[str] = set()
 
-    # Nodes first: their label patches clip the arrows.
+
+def _draw_nodes(
+    ax: Any, graph: SceneGraph, pos: Mapping[int, np.ndarray], tables: list[int], used: set[str]
+) -> dict[int, Any]:
+    """Node labels (class colour) with their table captions; ``{node: label patch}``; adds the
+    caption relations to ``used``."""
     patches: dict[int, Any] = {}
     captions: dict[int, list[tuple[str, str]]] = {}
     for e in graph.edges:
@@ -159,7 +173,7 @@ def draw_graph(
             ha="center",
             va="center",
             fontsize=10,
-            color=_text_colour(colour),
+            color=text_colour(colour),
             fontweight="bold",
             zorder=4,
             bbox=dict(boxstyle="round,pad=0.45", fc=colour, ec="#333333", lw=1.2),
@@ -177,7 +191,20 @@ def draw_graph(
                 zorder=4,
                 style="italic",
             )
-    fig.canvas.draw()  # size the label patches so that arrows clip at their borders
+    return patches
+
+
+def _draw_edges(
+    ax: Any,
+    graph: SceneGraph,
+    pos: Mapping[int, np.ndarray],
+    tables: list[int],
+    patches: Mapping[int, Any],
+    used: set[str],
+) -> None:
+    """Arrows between objects (curved apart when a pair has several), their relation labels slid
+    clear of each other (:func:`_spread_labels`), and a red note for an edge from a table."""
+    from matplotlib.patches import FancyArrowPatch  # deferred: loads matplotlib
 
     pair_count: dict[frozenset[int], int] = {}
     labels: list[list[Any]] = []
@@ -237,6 +264,12 @@ def draw_graph(
             zorder=3,
             bbox=dict(boxstyle="round,pad=0.15", fc="white", ec=colour, lw=0.6, alpha=0.92),
         )
+
+
+def _draw_tables(ax: Any, graph: SceneGraph, tables: list[int], x0: float, x1: float, y0: float) -> None:
+    """One bar per ``support_table`` node under the drawing, saying how many objects rest on it."""
+    from matplotlib.patches import FancyBboxPatch  # deferred: loads matplotlib
+
     for j, tid in enumerate(tables):
         yb = y0 - 0.12 - 0.14 * j
         n_on = sum(1 for e in graph.edges if e.object == tid)
@@ -261,9 +294,12 @@ def draw_graph(
             fontsize=9,
             zorder=3,
         )
-    ax.set_xlim(x0, x1)
-    ax.set_ylim(y0 - 0.2 - 0.14 * max(len(tables) - 1, 0) if tables else y0, y1)
-    ax.set_aspect("equal")
+
+
+def _legend(ax: Any, used: set[str]) -> None:
+    """The legend of the relations drawn, in vocabulary order."""
+    from matplotlib.lines import Line2D  # deferred: loads matplotlib
+
     handles = [
         Line2D([0], [0], color=RELATION_COLOURS[r_], lw=2, label=r_) for r_ in vocab.RELATIONS if r_ in used
     ]
@@ -276,21 +312,6 @@ def draw_graph(
             title="relation",
             frameon=False,
         )
-    head = title or graph.scene_id or "scene graph"
-    ax.set_title(f"{head}  ({len(graph)} nodes, {len(graph.edges)} edges)", fontsize=12)
-    if layout == "spatial":
-        fig.text(
-            0.5,
-            0.015,
-            "seen from the viewer: left is left, behind is up, front is down",
-            ha="center",
-            fontsize=8,
-            color="#555555",
-        )
-    fig.tight_layout()
-    if path is not None:
-        _save(fig, path)
-    return fig
 
 
 def _spread_labels(labels: list[list[Any]], nodes: list[np.ndarray], rounds: int = 60) -> None:
@@ -330,72 +351,3 @@ def _spread_labels(labels: list[list[Any]], nodes: list[np.ndarray], rounds: int
             break
     for k in range(len(labels)):
         labels[k][0] = cands[k][choice[k]]
-
-
-def draw_layout(
-    layout: Any,
-    graph: SceneGraph | None = None,
-    path: str | os.PathLike[str] | None = None,
-    *,
-    title: str | None = None,
-    dpi: int = 120,
-):
-    """Top-down drawing of a :class:`~sgbot.graph.solver.Layout` (table, footprints, and the
-    graph's unsatisfied edges in red when ``graph`` is given).  Returns the Figure."""
-    plt = _pyplot()
-    from matplotlib.patches import Polygon, Rectangle
-
-    t = layout.table
-    fig, ax = plt.subplots(figsize=(8, 8 * (t.width + 0.2) / (t.length + 0.6)), dpi=dpi)
-    ax.add_patch(Rectangle((t.xmin, t.ymin), t.length, t.width, fc="#efe2c8", ec="#8b6d3f", lw=1.5))
-    classes = graph.classes if graph is not None else {}
-    order = sorted(layout.boxes, key=lambda i: layout.boxes[i][5])
-    for i in order:
-        b = layout.boxes[i]
-        cls = classes.get(i, "obstacle")
-        if cls == vocab.SUPPORT_CLASS:
-            continue
-        c, s = math.cos(b[6]), math.sin(b[6])
-        corners = np.array(
-            [[-b[0] / 2, -b[1] / 2], [b[0] / 2, -b[1] / 2], [b[0] / 2, b[1] / 2], [-b[0] / 2, b[1] / 2]]
-        )
-        world = corners @ np.array([[c, s], [-s, c]]) + b[3:5]
-        colour = vocab.CLASS_COLOURS.get(cls, "#4d4d4d")
-        ax.add_patch(Polygon(world, closed=True, fc=colour, ec="#333333", lw=1, alpha=0.9))
-        label = graph.label(i) if graph is not None and i in graph else f"id {i}"
-        ax.text(
-            b[3],
-            b[4],
-            label.replace("(id ", "\n("),
-            ha="center",
-            va="center",
-            fontsize=7,
-            color=_text_colour(colour),
-        )
-    if graph is not None:
-        for u in layout.unsatisfied:
-            e = u.edge
-            if e.subject in layout.boxes and e.object in layout.boxes:
-                a, bb = layout.boxes[e.subject][3:5], layout.boxes[e.object][3:5]
-                ax.annotate("", xy=bb, xytext=a, arrowprops=dict(arrowstyle="->", color="red", lw=1.5))
-    ax.set_aspect("equal")
-    allb = np.array([b[3:5] for b in layout.boxes.values()]) if layout.boxes else np.zeros((1, 2))
-    ax.set_xlim(min(t.xmin, allb[:, 0].min() - 0.15) - 0.05, max(t.xmax, allb[:, 0].max() + 0.15) + 0.05)
-    ax.set_ylim(min(t.ymin, allb[:, 1].min() - 0.15) - 0.05, max(t.ymax, allb[:, 1].max() + 0.15) + 0.05)
-    ax.set_xlabel("x (m), right")
-    ax.set_ylabel("y (m), away from the viewer")
-    status = "all edges hold" if not layout.unsatisfied else f"{len(layout.unsatisfied)} unsatisfied edge(s)"
-    ax.set_title(f"{title or 'layout'}: {status}", fontsize=11)
-    fig.tight_layout()
-    if path is not None:
-        _save(fig, path)
-    return fig
-
-
-def _save(fig: Any, path: str | os.PathLike[str]) -> None:
-    from sgbot.base.files import atomic_savefig
-
-    try:
-        atomic_savefig(fig, path, make_parents=False)
-    finally:
-        _pyplot().close(fig)

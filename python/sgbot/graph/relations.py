@@ -37,7 +37,8 @@ from typing import Any
 import numpy as np
 
 from sgbot.base import vocab
-from sgbot.graph.core import Edge, SceneGraph
+from sgbot.graph.core import SceneGraph
+from sgbot.graph.elements import Edge
 from sgbot.scene.boxes import as_box, world_aabb
 from sgbot.scene.table import TableSpec
 
