@@ -24,7 +24,8 @@ from sgbot.baselines import (  # noqa: E402
     structformer_samples,
     train_structformer,
 )
-from sgbot.baselines.structformer import N_FEATURES, _batch  # noqa: E402
+from sgbot.baselines.structformer.config import N_FEATURES  # noqa: E402
+from sgbot.baselines.structformer.training import _batch  # noqa: E402
 from sgbot.graph import satisfied  # noqa: E402
 from sgbot.scene.goal import GoalScene  # noqa: E402
 
@@ -266,7 +267,7 @@ def test_structformer_missing_checkpoint_says_what_to_run(tmp_path):
 
 
 def test_baseline_train_command(tmp_path):
-    from sgbot.cli.baseline import main
+    from sgbot.cli.main import main
     from sgbot.data import generate_dataset
     from sgbot.data.generate import GenerationConfig
 
@@ -305,7 +306,7 @@ def test_structformer_goal_source_decodes_the_prediction(scenes):
     """A model whose head always answers x, y = (0.5, -0.25) (scaled) and a goal heading of
     pi/2 (axis and direction): non-anchor objects go to anchor + 0.3 m * (0.5, -0.25); a fork is
     turned onto +90 degrees, a box onto +-90 degrees by the smaller turn, a bowl not at all."""
-    from sgbot.baselines.structformer import POS_SCALE
+    from sgbot.baselines.structformer.config import POS_SCALE
 
     _, _, obs = scenes[1]
     torch.manual_seed(0)

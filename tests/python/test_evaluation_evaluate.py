@@ -7,12 +7,13 @@ from __future__ import annotations
 import functools
 import json
 import pickle
+import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from sgbot.cli.evaluate import main
+from sgbot.cli.main import main
 from sgbot.evaluation import load_results, load_scene_result, result_path
 
 # noise off: a fresh render of the rebuilt world must then equal the stored frames
@@ -186,7 +187,8 @@ def test_a_second_run_resumes_and_the_report_reads_the_output(tiny, results, cap
 
 
 def test_the_evaluate_function_is_picklable_and_seeded(tiny):
-    from sgbot.evaluation.evaluate import EvaluationSettings, evaluate_dataset_scene
+    from sgbot.evaluation.methods import EvaluationSettings
+    from sgbot.evaluation.scene import evaluate_dataset_scene
 
     fn = pickle.loads(
         pickle.dumps(
@@ -205,7 +207,8 @@ def _tiny_imagination_weights(folder: Path) -> Path:
     from sgbot.imagine.checkpoints import export_inference, save_checkpoint
     from sgbot.imagine.imaginer import WEIGHT_FILES
     from sgbot.imagine.nets.atlasnet import AtlasConfig, AtlasNet
-    from sgbot.imagine.nets.graph2box import Graph2Box, GraphConfig
+    from sgbot.imagine.nets.graph2box import Graph2Box
+    from sgbot.imagine.nets.graph_config import GraphConfig
 
     a_cfg = AtlasConfig(
         input_points=64,
@@ -326,13 +329,8 @@ def test_bad_arguments_give_clear_errors(tiny, tmp_path, capsys):
     assert not (tmp_path / "r").exists()  # nothing was written by a refused run
 
 
-def test_ray_without_ray_is_a_clear_error(tiny, tmp_path, capsys):
-    try:
-        import ray  # noqa: F401
-    except ImportError:
-        pass
-    else:
-        pytest.skip("Ray is installed: this checks the message without it")
+def test_ray_without_ray_is_a_clear_error(tiny, tmp_path, capsys, monkeypatch):
+    monkeypatch.setitem(sys.modules, "ray", None)  # `import ray` fails here, whether or not Ray is installed
     rc = main(
         [
             "evaluate",

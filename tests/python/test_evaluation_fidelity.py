@@ -8,6 +8,7 @@ import socket
 import numpy as np
 import pytest
 
+from sgbot.evaluation import fid as FID
 from sgbot.evaluation import fidelity as F
 
 
@@ -167,43 +168,43 @@ def images(folder, n):
 
 
 def test_find_weights(tmp_path):
-    path, why = F.find_fid_weights("inception", search=[tmp_path])
+    path, why = FID.find_fid_weights("inception", search=[tmp_path])
     assert path is None and "inception-2015-12-05.pt not found" in why and str(tmp_path) in why
     (tmp_path / "inception-2015-12-05.pt").write_bytes(b"x")
-    assert F.find_fid_weights("inception", search=[tmp_path]) == (tmp_path / "inception-2015-12-05.pt", "")
-    assert F.find_fid_weights("inception", tmp_path)[0] == tmp_path / "inception-2015-12-05.pt"
+    assert FID.find_fid_weights("inception", search=[tmp_path]) == (tmp_path / "inception-2015-12-05.pt", "")
+    assert FID.find_fid_weights("inception", tmp_path)[0] == tmp_path / "inception-2015-12-05.pt"
     other = tmp_path / "mine.pt"
     other.write_bytes(b"x")
-    path, why = F.find_fid_weights("inception", other)
+    path, why = FID.find_fid_weights("inception", other)
     assert path is None and "by the file name" in why
-    assert F.find_fid_weights("clip", other) == (other, "")  # CLIP loads any file path
-    path, why = F.find_fid_weights("clip", tmp_path / "missing.pt")
+    assert FID.find_fid_weights("clip", other) == (other, "")  # CLIP loads any file path
+    path, why = FID.find_fid_weights("clip", tmp_path / "missing.pt")
     assert path is None and "does not exist" in why
     with pytest.raises(ValueError, match="model"):
-        F.find_fid_weights("vgg")
+        FID.find_fid_weights("vgg")
 
 
 def test_weight_folders_follow_the_environment(monkeypatch, tmp_path):
     monkeypatch.setenv("SGBOT_FID_WEIGHTS", str(tmp_path))
-    assert F.weight_folders("inception")[0] == tmp_path
-    assert F.weight_folders("clip")[-1].name == "clip"
+    assert FID.weight_folders("inception")[0] == tmp_path
+    assert FID.weight_folders("clip")[-1].name == "clip"
 
 
 @pytest.mark.parametrize("model,name", [("inception", "FID"), ("clip", "FID-CLIP")])
 def test_fid_unavailable_without_weights_reports_why(tmp_path, no_network, model, name):
     a, b = images(tmp_path / "a", 3), images(tmp_path / "b", 2)
-    r = F.compute_fid(a, b, model=model, search=[tmp_path / "empty"])
+    r = FID.compute_fid(a, b, model=model, search=[tmp_path / "empty"])
     assert r.name == name and r.status == "unavailable" and r.value is None and not r.ok
-    assert F.FID_WEIGHT_FILES[model] in r.reason
+    assert FID.FID_WEIGHT_FILES[model] in r.reason
     assert r.images == (3, 2)
-    assert F.FidResult.from_dict(r.to_dict()) == r
+    assert FID.FidResult.from_dict(r.to_dict()) == r
 
 
 def test_fid_reports_a_missing_clean_fid_even_with_weights(tmp_path, no_network):
     import importlib.util
 
     (tmp_path / "inception-2015-12-05.pt").write_bytes(b"not a model")
-    r = F.compute_fid(images(tmp_path / "a", 2), images(tmp_path / "b", 2), weights=tmp_path)
+    r = FID.compute_fid(images(tmp_path / "a", 2), images(tmp_path / "b", 2), weights=tmp_path)
     if importlib.util.find_spec("cleanfid") is None:
         assert r.status == "unavailable" and "clean-fid" in r.reason
     else:  # clean-fid present: the bogus file fails to load, reported as an error, not raised
@@ -212,17 +213,17 @@ def test_fid_reports_a_missing_clean_fid_even_with_weights(tmp_path, no_network)
 
 def test_fid_bad_image_folders(tmp_path):
     with pytest.raises(ValueError, match="images_a"):
-        F.compute_fid(tmp_path / "nope", tmp_path)
+        FID.compute_fid(tmp_path / "nope", tmp_path)
     with pytest.raises(ValueError, match=">= 2 images"):
-        F.compute_fid(images(tmp_path / "a", 2), images(tmp_path / "b", 1))
+        FID.compute_fid(images(tmp_path / "a", 2), images(tmp_path / "b", 1))
 
 
 def test_fid_result_schema():
     with pytest.raises(ValueError, match="value"):
-        F.FidResult.from_dict({"name": "FID", "status": "ok", "value": None})
+        FID.FidResult.from_dict({"name": "FID", "status": "ok", "value": None})
     with pytest.raises(ValueError, match="status"):
-        F.FidResult.from_dict({"name": "FID", "status": "maybe", "value": None})
-    r = F.FidResult.from_dict({"name": "FID", "status": "ok", "value": 12.5, "images": [90, 90]})
+        FID.FidResult.from_dict({"name": "FID", "status": "maybe", "value": None})
+    r = FID.FidResult.from_dict({"name": "FID", "status": "ok", "value": 12.5, "images": [90, 90]})
     assert r.ok and r.value == 12.5
 
 

@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from sgbot.evaluation import constraints as C
 from sgbot.evaluation import metrics as M
 from sgbot.graph import SceneGraph, TableSpec
 from sgbot.scene import boxes as B
@@ -238,7 +239,7 @@ def test_constraint_accuracy_counts_edges():
     good_fork = [0.18, 0.02, 0.01, -0.2, 0.0, 0.005, math.pi / 2]
     wrong_knife = [0.2, 0.02, 0.01, -0.25, 0.0, 0.005, math.pi / 2]  # left of the plate, not right
     table = TableSpec(height=0.0)
-    r = M.constraint_accuracy(graph(), {1: plate, 2: good_fork, 3: wrong_knife}, table=table)
+    r = C.constraint_accuracy(graph(), {1: plate, 2: good_fork, 3: wrong_knife}, table=table)
     # plate standing on the table: a flat plate is "lying", so that edge fails too
     assert (r.satisfied, r.evaluated) == (1, 3)
     assert r.accuracy == pytest.approx(1 / 3)
@@ -249,15 +250,15 @@ def test_constraint_accuracy_missing_object_counts_as_unsatisfied():
     g = SceneGraph({1: "plate", 2: "fork", 3: "knife"}, [(2, "left", 1), (3, "right", 1)])
     plate = [0.24, 0.24, 0.02, 0.0, 0.0, 0.01, 0.0]
     fork = [0.18, 0.02, 0.01, -0.2, 0.0, 0.005, math.pi / 2]
-    r = M.constraint_accuracy(g, {1: plate, 2: fork})
+    r = C.constraint_accuracy(g, {1: plate, 2: fork})
     assert (r.satisfied, r.evaluated, r.missing) == (1, 2, (3,))
     assert r.accuracy == 0.5
 
 
 def test_constraint_accuracy_needs_the_table_for_support_edges():
     with pytest.raises(ValueError, match="table"):
-        M.constraint_accuracy(graph(), {1: unit(), 2: unit(), 3: unit()})
-    assert M.constraint_accuracy(SceneGraph({1: "cup"}), {1: unit()}).accuracy is None
+        C.constraint_accuracy(graph(), {1: unit(), 2: unit(), 3: unit()})
+    assert C.constraint_accuracy(SceneGraph({1: "cup"}), {1: unit()}).accuracy is None
 
 
 # ----------------------------------------------------------------------------- a whole scene

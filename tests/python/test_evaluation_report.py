@@ -11,10 +11,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sgbot.cli.evaluate import main
+from sgbot.cli.main import main
 from sgbot.evaluation import fidelity as F
 from sgbot.evaluation import report as R
-from sgbot.evaluation.results import SceneResult, load_results, load_scene_result, save_scene_result
+from sgbot.evaluation import summary as S
+from sgbot.evaluation import tables as T
+from sgbot.evaluation.records import SceneResult
+from sgbot.evaluation.results import load_results, load_scene_result, save_scene_result
 
 DATA = Path(__file__).resolve().parents[1] / "data" / "evaluation"
 RESULTS = DATA / "results"
@@ -61,7 +64,7 @@ def test_load_results_reads_every_record():
 
 
 def test_summary_by_scene_matches_hand_computed_values():
-    rows = {s.method: s for s in R.summarise(load_results(RESULTS), by="scene")}
+    rows = {s.method: s for s in S.summarise(load_results(RESULTS), by="scene")}
     assert list(rows) == ["sgbot", "oracle-goal"]
     s = rows["sgbot"]
     assert (s.scenes, s.errors, s.empty, s.objects) == (3, 1, 1, 5)
@@ -85,19 +88,19 @@ def test_summary_by_scene_matches_hand_computed_values():
 
 
 def test_summary_pooled_over_objects():
-    s = {r.method: r for r in R.summarise(load_results(RESULTS), by="object")}["sgbot"]
+    s = {r.method: r for r in S.summarise(load_results(RESULTS), by="object")}["sgbot"]
     assert s["R_f"] == pytest.approx(math.pi / 2 / 5)
     assert s["t_f"] == pytest.approx((0.01 + 0.04 + 0.3) / 5)
     assert s["t_e"] == pytest.approx(0.02 / 5)
     assert (s["success_25"], s["success_50"]) == (pytest.approx(0.8), pytest.approx(0.6))
     assert s.constraint_accuracy == pytest.approx((3 + 1) / (3 + 2))
     with pytest.raises(ValueError, match="by"):
-        R.summarise(load_results(RESULTS), by="method")
+        S.summarise(load_results(RESULTS), by="method")
 
 
 def test_fidelity_columns_come_from_the_records():
     res = load_results(RESULTS)
-    s = {r.method: r for r in R.summarise(res)}["sgbot"]
+    s = {r.method: r for r in S.summarise(res)}["sgbot"]
     scenes = [r for r in res.scenes if r.method == "sgbot" and r.objects]
     pairs = [({o.node: o.final_box for o in r.objects}, {o.node: o.cls for o in r.objects}) for r in scenes]
     goals = [({o.node: o.goal_box for o in r.objects}, {o.node: o.cls for o in r.objects}) for r in scenes]
@@ -109,9 +112,9 @@ def test_fidelity_columns_come_from_the_records():
 def test_success_curve_agrees_with_the_success_columns():
     res = load_results(RESULTS)
     sg = [r for r in res.scenes if r.method == "sgbot"]
-    rates = R.success_curve(sg, [0.0, 0.25, 0.5, 0.99, 1.0])
+    rates = S.success_curve(sg, [0.0, 0.25, 0.5, 0.99, 1.0])
     np.testing.assert_allclose(rates, [0.75, 0.75, (2 / 3 + 0.5) / 2, (2 / 3 + 0) / 2 / 1, 0.0])
-    np.testing.assert_allclose(R.success_curve(sg, [0.25], by="object"), [0.8])
+    np.testing.assert_allclose(S.success_curve(sg, [0.25], by="object"), [0.8])
 
 
 def test_markdown_table(tmp_path):
@@ -253,8 +256,8 @@ def test_duplicates_and_foreign_json(tmp_path):
 
 def test_scene_without_objects_reports_dashes():
     failed = SceneResult(scene_id="s", method="broken", status="error", error="boom")
-    rows = R.summarise([failed])
+    rows = S.summarise([failed])
     assert rows[0].metrics["t_f"] is None and rows[0].empty == 1
-    text = R.markdown_report(rows)
+    text = T.markdown_report(rows)
     row = next(line for line in text.splitlines() if line.startswith("| `broken`"))
     assert "| – |" in row and "no measured scenes" in text

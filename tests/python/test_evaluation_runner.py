@@ -11,7 +11,8 @@ import pytest
 
 from sgbot.evaluation import ObjectOutcome, evaluate_scene
 from sgbot.evaluation.results import load_results, load_scene_result, result_path
-from sgbot.evaluation.runner import run_benchmark, scene_result_from_run, scene_seed
+from sgbot.evaluation.runner import run_benchmark, scene_seed
+from sgbot.evaluation.scoring import scene_result_from_run
 from sgbot.graph import SceneGraph
 
 

@@ -1,39 +1,46 @@
 """Baselines of the evaluation: goal sources ``(observation, graph=None) -> GoalScene`` beside SG-Bot's.
 
-* :class:`GraphPlacement` (``graph-placement``): the layout solver on observed sizes, no
-  generative model.
-* :class:`StructFormerBaseline` (``structformer``): a small transformer over per-object observed
-  clouds that regresses each object's goal pose, trained here (:func:`train_structformer`,
-  ``sgbot baseline-train structformer``).
+* :class:`GraphPlacement` (``graph-placement``, :mod:`.graph_placement`): the layout solver on
+  observed sizes, no generative model.
+* :class:`StructFormerBaseline` (``structformer``, the package :mod:`.structformer`): a small
+  transformer over per-object observed clouds that regresses each object's goal pose, trained
+  here (:func:`train_structformer`, :func:`train_structformer_on_dataset`, ``sgbot
+  baseline-train structformer``); its checkpoint: :func:`save_structformer`,
+  :func:`load_structformer`, :data:`DEFAULT_CHECKPOINT`, :data:`TRAIN_COMMAND`.
+* :func:`make_baseline`: a baseline by its method name (:data:`BASELINES`).
 
 Both make the goal cloud of an object by moving its observed partial cloud rigidly to the goal
-pose (:mod:`sgbot.baselines.common`).  Importing this package does not import torch.
+pose (:mod:`.common`).  The floor above the pipeline: this room may import the rooms below it
+(pipeline, execute, imagine, observe, data, graph, scene, base, ...), never ``sgbot.evaluation``
+or the command line.  Names load on first use, so importing this package
+does not import torch (only the StructFormer modules but :mod:`.structformer.config` do).
 """
 
 from __future__ import annotations
 
-import importlib
 from typing import Any
+
+from sgbot.base.lazy import lazy_exports
 
 _EXPORTS = {
     "GraphPlacement": "graph_placement",
     "GOAL_YAW": "graph_placement",
-    "StructFormerBaseline": "structformer",
-    "StructFormerConfig": "structformer",
-    "StructFormerNet": "structformer",
-    "StructFormerTrainConfig": "structformer",
-    "StructFormerUnavailable": "structformer",
-    "train_structformer": "structformer",
-    "structformer_samples": "structformer",
-    "save_structformer": "structformer",
-    "load_structformer": "structformer",
-    "observe_record": "structformer",
-    "DEFAULT_CHECKPOINT": "structformer",
-    "TRAIN_COMMAND": "structformer",
-    "train_structformer_on_dataset": "structformer",
-    "evaluate_samples": "structformer",
-    "StructFormerSamples": "structformer",
-    "rotation_order": "structformer",
+    "StructFormerBaseline": "structformer.baseline",
+    "StructFormerConfig": "structformer.config",
+    "StructFormerTrainConfig": "structformer.config",
+    "StructFormerUnavailable": "structformer.config",
+    "DEFAULT_CHECKPOINT": "structformer.config",
+    "TRAIN_COMMAND": "structformer.config",
+    "rotation_order": "structformer.config",
+    "StructFormerNet": "structformer.net",
+    "StructFormerSamples": "structformer.samples",
+    "structformer_samples": "structformer.samples",
+    "observe_record": "structformer.samples",
+    "train_structformer": "structformer.training",
+    "evaluate_samples": "structformer.training",
+    "train_structformer_on_dataset": "structformer.recipe",
+    "save_structformer": "structformer.checkpoint",
+    "load_structformer": "structformer.checkpoint",
     "move_cloud": "common",
     "observation_goal_graph": "common",
 }
@@ -57,13 +64,4 @@ def make_baseline(name: str, *, seed: int = 0, **options: Any) -> Any:
     return __getattr__(BASELINES[name])(seed=seed, **options)
 
 
-def __getattr__(name: str) -> Any:
-    if name in _EXPORTS:
-        value = getattr(importlib.import_module(f".{_EXPORTS[name]}", __name__), name)
-        globals()[name] = value
-        return value
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(__all__))
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)

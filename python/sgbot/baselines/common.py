@@ -19,10 +19,15 @@ from typing import Any
 import numpy as np
 
 from sgbot.base import vocab
+from sgbot.graph import choose_anchor, commonsense_graph
+from sgbot.graph.relations import DEFAULT_TESTS
 from sgbot.graph.validate import check_graph_against_observation
+from sgbot.scene.goal import GoalScene
 
 __all__ = [
     "observation_objects",
+    "goal_inputs",
+    "nothing_stays",
     "observation_goal_graph",
     "fix_table_support",
     "observed_anchor",
@@ -66,6 +71,23 @@ def observation_objects(observation: Any) -> dict[int, Any]:
     return out
 
 
+def goal_inputs(
+    observation: Any, graph: Any, source: Any
+) -> tuple[dict[int, Any], Any, list[int], list[int]]:
+    """What a baseline's call starts from: ``(observed objects, goal graph, kept nodes, removed
+    nodes)`` — the given ``graph`` or, for ``None``, ``source.goal_graph(observation)``, checked
+    against the observation (:func:`check_graph_against_observation`)."""
+    objs = observation_objects(observation)
+    g = source.goal_graph(observation) if graph is None else graph
+    kept, removed = check_graph_against_observation(g, objs)
+    return objs, g, kept, removed
+
+
+def nothing_stays(removed: list[int], graph: Any, source: str, seed: int) -> GoalScene:
+    """The goal scene of a call where no object stays on the table."""
+    return GoalScene({}, removed, graph, source, {"seed": seed, "note": "no object stays on the table"})
+
+
 def fix_table_support(graph: Any, sizes: Mapping[int, Any]) -> Any:
     """A copy of ``graph`` whose object-on-table edges match the observed shapes: ``lying on``
     for flat objects (``h < flat_ratio * max(l, w)``, the labelling test), ``standing on``
@@ -73,8 +95,6 @@ def fix_table_support(graph: Any, sizes: Mapping[int, Any]) -> Any:
 
     ``sizes``: ``{node: (l, w, h)}`` metres (observed boxes); nodes without a size are left alone.
     """
-    from sgbot.graph.relations import DEFAULT_TESTS
-
     g = graph.copy()
     for e in list(g.edges):
         if (
@@ -94,8 +114,6 @@ def observation_goal_graph(observation: Any, *, rules: Any = None, fix_support: 
     """The commonsense goal graph of the observed classes (:func:`sgbot.graph.commonsense_graph`)
     with a ``support_table`` node (id 0 when free, else one above the largest observed id), and,
     with ``fix_support``, its table edges matched to the observed shapes (:func:`fix_table_support`)."""
-    from sgbot.graph import commonsense_graph
-
     objs = observation_objects(observation)
     classes = {
         n: vocab.normalise_class(o.cls, argument=f"observation.objects[{n}].cls") for n, o in objs.items()
@@ -110,8 +128,6 @@ def observation_goal_graph(observation: Any, *, rules: Any = None, fix_support: 
 def observed_anchor(graph: Any, objs: Mapping[int, Any]) -> int | None:
     """The anchor (:func:`sgbot.graph.choose_anchor`: the first plate, else the largest observed
     footprint) among the graph's objects, judged on the observed box sizes."""
-    from sgbot.graph.solver import choose_anchor
-
     sizes = {n: np.asarray(objs[n].box, dtype=np.float64)[:3] for n in graph.classes if n in objs}
     return choose_anchor(graph, sizes)
 

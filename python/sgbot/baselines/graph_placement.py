@@ -40,14 +40,15 @@ import numpy as np
 
 from sgbot.base import vocab
 from sgbot.baselines.common import (
-    check_graph_against_observation,
     clamp_to_table,
+    goal_inputs,
     move_cloud,
+    nothing_stays,
     observation_goal_graph,
-    observation_objects,
     observed_anchor,
     wrap_angle,
 )
+from sgbot.graph import solve_layout
 from sgbot.scene.goal import GoalObject, GoalScene
 
 __all__ = ["GraphPlacement", "GOAL_YAW"]
@@ -122,18 +123,12 @@ class GraphPlacement:
         Raises:
             ValueError: a graph object that was not observed, or a class that differs.
         """
-        from sgbot.graph import solve_layout
-
         t0 = time.perf_counter()
         seed = self.seed if seed is None else int(seed)
-        objs = observation_objects(observation)
-        table = observation.table
-        g = self.goal_graph(observation) if graph is None else graph
-        kept, removed = check_graph_against_observation(g, objs)
+        objs, g, kept, removed = goal_inputs(observation, graph, self)
         if not kept:
-            return GoalScene(
-                {}, removed, g, self.name, {"seed": seed, "note": "no object stays on the table"}
-            )
+            return nothing_stays(removed, g, self.name, seed)
+        table = observation.table
         boxes = {n: np.asarray(objs[n].box, dtype=np.float64).reshape(7) for n in kept}
         sizes = {n: b[:3] for n, b in boxes.items()}
         anchor = observed_anchor(g, objs)

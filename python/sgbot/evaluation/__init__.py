@@ -1,97 +1,93 @@
-"""Evaluation: the paper's metrics, scene fidelity, per-scene result records and result tables.
+"""Evaluation: every method on the same dataset scenes, the paper's metrics, result records and tables.
 
-* :mod:`.metrics`: R_e, t_e, R_f, t_f (and symmetry-aware rotation errors), a real 3-D IoU of
-  yawed boxes (:mod:`sgbot.scene.boxes`) and success at IoU > 0.25 / 0.5, goal-graph constraint accuracy, and
-  :func:`evaluate_scene`, which turns plain poses and boxes into a :class:`SceneResult`.
-* :mod:`.fidelity`: the Fréchet distance; FID / FID-CLIP through clean-fid when its weights are
-  on disk (never downloaded); weight-free layout Fréchet and chamfer distances.
-* :mod:`.results`: the per-scene JSON schema, atomic writes and loading.
-* :mod:`.runner`: the resumable, seeded benchmark loop (one record per scene; processes or Ray)
-  and :func:`scene_result_from_run`, from a pipeline run to a record.
-* :mod:`.replay`: the simulated world of a dataset scene's initial state, rebuilt from its record
-  (:func:`record_world`) and its stored first observation (:func:`record_observation`).
-* :mod:`.evaluate`: the methods (``sgbot``, ``sgbot-dummy``, ``graph-placement``,
-  ``structformer``, ``oracle-goal``) run on dataset scenes (:func:`evaluate_record`) and over a
-  split (:func:`run_evaluation`); ``sgbot evaluate``.
-* :mod:`.report`: Markdown tables like the paper's Table I and plots; ``sgbot report``.
+The room of the top floor but the command line: it may import every room below it (baselines,
+pipeline, execute, imagine, observe, data, sim, graph, scene, native, base); nothing imports it
+but :mod:`sgbot.cli`.  Data flows through it in one direction::
 
-Importing this package loads numpy only; shapely, scipy and matplotlib load when used.
+    methods (REGISTRY, EvaluationSettings)        what runs, and how
+      -> scene (evaluate_record)                  one method on one scene: world, observation,
+           replay, images, scoring                goal scene, execution, then measured
+      -> runner (run_benchmark)                   every scene, resumable, seeded, processes or Ray
+      -> evaluate (run_evaluation)                ``sgbot evaluate``: methods over a split
+      -> records / results                        one JSON record per (method, scene)
+      -> summary, tables, report                  ``sgbot report``: Table I and plots
+
+* :mod:`.methods`: :data:`METHODS` and the registry of their goal-scene builders
+  (``sgbot``, ``sgbot-dummy``, ``graph-placement``, ``structformer``, ``oracle-goal``),
+  :class:`EvaluationSettings` (every setting, with its default), :class:`MethodUnavailable`;
+  :mod:`.context`: :class:`EvaluationContext`, the models and datasets a process keeps loaded.
+* :mod:`.scene`: :func:`evaluate_record`, :func:`evaluate_dataset_scene`; :mod:`.replay`: the
+  simulated world of a record (:func:`record_world`) and its stored first observation;
+  :mod:`.images`: the fidelity renders; :mod:`.scoring`: :func:`scene_result_from_run`.
+* :mod:`.metrics` (pure functions): R_e, t_e, R_f, t_f (and symmetry-aware rotation errors), a
+  real 3-D IoU of yawed boxes (:mod:`sgbot.scene.boxes`), success at IoU > 0.25 / 0.5,
+  :func:`evaluate_scene`; :mod:`.constraints`: goal-graph constraint accuracy.
+* :mod:`.fidelity`: the Fréchet distance and weight-free layout Fréchet and chamfer distances;
+  :mod:`.fid`: FID / FID-CLIP through clean-fid when its weights are on disk (never downloaded).
+* :mod:`.records`: the per-scene JSON schema as dataclasses; :mod:`.results`: where records are
+  kept, atomic writes and loading; :mod:`.runner`: :func:`run_benchmark`, :func:`scene_seed`.
+* :mod:`.evaluate`: :func:`run_evaluation` (``sgbot evaluate``); :mod:`.summary`,
+  :mod:`.tables`, :mod:`.report`: :func:`summarise`, the Markdown table like the paper's Table I,
+  :func:`write_report` (``sgbot report``); :mod:`.ambiguity`: how much a goal graph leaves open
+  (``sgbot ambiguity``).
+
+Names load on first use, so importing this package loads no submodule; shapely, scipy,
+matplotlib, torch and Ray load only when something needs them.
 """
 
 from __future__ import annotations
 
-from sgbot.evaluation.evaluate import (
-    METHODS,
-    EvaluationRun,
-    EvaluationSettings,
-    MethodUnavailable,
-    evaluate_dataset_scene,
-    evaluate_record,
-    run_evaluation,
-)
-from sgbot.evaluation.metrics import (
-    IOU_THRESHOLDS,
-    ConstraintResult,
-    ObjectOutcome,
-    PoseErrors,
-    constraint_accuracy,
-    evaluate_object,
-    evaluate_scene,
-    final_pose_errors,
-    relative_pose_errors,
-    rotation_error,
-    symmetric_rotation_error,
-    translation_error,
-)
-from sgbot.evaluation.replay import WorldMismatch, record_models, record_observation, record_world
-from sgbot.evaluation.results import (
-    FidelityRecord,
-    LoadedResults,
-    ObjectResult,
-    SceneResult,
-    load_results,
-    load_scene_result,
-    result_path,
-    save_fidelity,
-    save_scene_result,
-)
-from sgbot.evaluation.runner import BenchmarkSummary, run_benchmark, scene_result_from_run, scene_seed
+from sgbot.base.lazy import lazy_exports
 
-__all__ = [
-    "IOU_THRESHOLDS",
-    "ConstraintResult",
-    "ObjectOutcome",
-    "PoseErrors",
-    "constraint_accuracy",
-    "evaluate_object",
-    "evaluate_scene",
-    "final_pose_errors",
-    "relative_pose_errors",
-    "rotation_error",
-    "symmetric_rotation_error",
-    "translation_error",
-    "FidelityRecord",
-    "LoadedResults",
-    "ObjectResult",
-    "SceneResult",
-    "load_results",
-    "load_scene_result",
-    "result_path",
-    "save_fidelity",
-    "save_scene_result",
-    "BenchmarkSummary",
-    "run_benchmark",
-    "scene_result_from_run",
-    "scene_seed",
-    "METHODS",
-    "EvaluationRun",
-    "EvaluationSettings",
-    "MethodUnavailable",
-    "evaluate_dataset_scene",
-    "evaluate_record",
-    "run_evaluation",
-    "WorldMismatch",
-    "record_models",
-    "record_observation",
-    "record_world",
-]
+# public name -> submodule that defines it
+_EXPORTS = {
+    "IOU_THRESHOLDS": "records",
+    "ObjectResult": "records",
+    "SceneResult": "records",
+    "FidelityRecord": "records",
+    "LoadedResults": "results",
+    "load_results": "results",
+    "load_scene_result": "results",
+    "result_path": "results",
+    "save_fidelity": "results",
+    "save_scene_result": "results",
+    "ObjectOutcome": "metrics",
+    "PoseErrors": "metrics",
+    "evaluate_object": "metrics",
+    "evaluate_scene": "metrics",
+    "final_pose_errors": "metrics",
+    "relative_pose_errors": "metrics",
+    "rotation_error": "metrics",
+    "symmetric_rotation_error": "metrics",
+    "translation_error": "metrics",
+    "ConstraintResult": "constraints",
+    "constraint_accuracy": "constraints",
+    "FidResult": "fid",
+    "compute_fid": "fid",
+    "BenchmarkSummary": "runner",
+    "run_benchmark": "runner",
+    "scene_seed": "runner",
+    "scene_result_from_run": "scoring",
+    "WorldMismatch": "replay",
+    "record_models": "replay",
+    "record_observation": "replay",
+    "record_world": "replay",
+    "METHODS": "methods",
+    "REGISTRY": "methods",
+    "EvaluationSettings": "methods",
+    "MethodUnavailable": "methods",
+    "EvaluationContext": "context",
+    "evaluate_dataset_scene": "scene",
+    "evaluate_record": "scene",
+    "EvaluationRun": "evaluate",
+    "run_evaluation": "evaluate",
+    "MethodSummary": "summary",
+    "summarise": "summary",
+    "write_report": "report",
+    "layout_ambiguity": "ambiguity",
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)

@@ -39,6 +39,11 @@ from typing import Any
 import numpy as np
 
 from sgbot.base import vocab
+from sgbot.base.hashing import stable_seed
+from sgbot.data.loaders import table_of
+from sgbot.data.sampling import GOAL_YAW
+from sgbot.graph import choose_anchor, solve_layout
+from sgbot.scene.boxes import box_iou
 
 __all__ = ["layout_ambiguity", "format_ambiguity"]
 
@@ -56,6 +61,63 @@ def _summary(
     }
 
 
+def _scene_draws(
+    r: Any, table: Any, draws: int, seed: int
+) -> tuple[list[int], dict[int, np.ndarray], int | None, list[Mapping[int, Any]]] | None:
+    """``(objects, true goal boxes, anchor, draws layouts)`` of one record's goal graph: the solver
+    re-run with the true sizes, anchor and headings and other seeds (``None``: no objects)."""
+    spec = r.goal_spec
+    truth = {int(n): np.asarray(b, dtype=np.float64).reshape(7) for n, b in r.goal.boxes.items()}
+    nodes = [n for n in spec.node_ids if spec.node(n).cls != vocab.SUPPORT_CLASS]
+    missing = [n for n in nodes if n not in truth]
+    if missing:
+        raise ValueError(f"record {r.scene_id}: no goal box for graph nodes {missing}")
+    if not nodes:
+        return None
+    sizes = {n: truth[n][:3] for n in nodes}
+    anchor = spec.meta.get("anchor") if isinstance(spec.meta, Mapping) else None
+    anchor = choose_anchor(spec, sizes) if anchor is None or int(anchor) not in sizes else int(anchor)
+    yaw = {n: float(GOAL_YAW.get(spec.node(n).cls, 0.0)) for n in nodes}
+    anchor_pose = None
+    if anchor is not None:
+        a = truth[anchor]
+        anchor_pose = (float(a[3]), float(a[4]), float(a[6]))
+        yaw[anchor] = anchor_pose[2]
+    tbl = table_of(r, table)
+    layouts = [
+        solve_layout(
+            spec,
+            sizes,
+            tbl,
+            np.random.default_rng(stable_seed(seed, "ambiguity", r.scene_id, k)),
+            anchor=anchor,
+            anchor_pose=anchor_pose,
+            yaw=yaw,
+        ).boxes
+        for k in range(draws)
+    ]
+    return nodes, truth, anchor, layouts
+
+
+def _object_spread(
+    t: np.ndarray, drawn: Sequence[Any]
+) -> tuple[float, float, tuple[float, float], tuple[bool, bool]]:
+    """One object's true goal box ``t`` against its drawn boxes: ``(mean distance of a draw, distance
+    of the draws' mean, share of draws with IoU > 0.25 and > 0.5, the same for the mean)``; metres."""
+    b = np.stack([np.asarray(x, dtype=np.float64) for x in drawn])
+    d = np.linalg.norm(b[:, 3:5] - t[3:5], axis=1)
+    c = b[:, 3:5].mean(0)
+    ious = np.asarray([box_iou(np.r_[t[:3], bk[3:5], t[5], bk[6]], t) for bk in b])
+    # the mean position with the first draw's yaw (headings are the generator's, not drawn)
+    iou_c = box_iou(np.r_[t[:3], c, t[5], b[0, 6]], t)
+    return (
+        float(d.mean()),
+        float(np.linalg.norm(c - t[3:5])),
+        (float(np.mean(ious > 0.25)), float(np.mean(ious > 0.5))),
+        (iou_c > 0.25, iou_c > 0.5),
+    )
+
+
 def layout_ambiguity(
     records: Sequence[Any],
     *,
@@ -68,7 +130,7 @@ def layout_ambiguity(
     """The spread of the goal layouts the generator could have drawn (module docstring).
 
     Args:
-        records: dataset records (:func:`sgbot.imagine.train.data.load_records`): ``goal_spec`` (the goal
+        records: dataset records (:func:`sgbot.data.loaders.load_records`): ``goal_spec`` (the goal
             graph, ``meta["anchor"]``), ``goal.boxes {node: (7,)}`` ``[l, w, h, cx, cy, cz, yaw]``
             world metres / radians, and ``table`` (else ``table``).
         table: the table of records without one (default: the world's default table).
@@ -86,12 +148,7 @@ def layout_ambiguity(
     Raises:
         ValueError: ``draws`` below 2, no records, or a record without goal boxes for its graph.
     """
-    from tqdm import tqdm
-
-    from sgbot.data.generate import _GOAL_YAW
-    from sgbot.graph import choose_anchor, solve_layout
-    from sgbot.imagine.train.data import stable_seed, table_of
-    from sgbot.scene.boxes import box_iou
+    from tqdm import tqdm  # deferred: tqdm loads when a run starts
 
     if isinstance(draws, bool) or not isinstance(draws, (int, np.integer)) or draws < 2:
         raise ValueError(f"draws: expected an int >= 2, got {draws!r}")
@@ -102,49 +159,17 @@ def layout_ambiguity(
     hit_one: list[tuple[float, float]] = []  # per object: share of the draws with IoU > 0.25, > 0.5
     hit_mean: list[tuple[bool, bool]] = []
     for r in tqdm(records, desc="layout ambiguity", disable=not progress, unit="scene"):
-        spec = r.goal_spec
-        truth = {int(n): np.asarray(b, dtype=np.float64).reshape(7) for n, b in r.goal.boxes.items()}
-        nodes = [n for n in spec.node_ids if spec.node(n).cls != vocab.SUPPORT_CLASS]
-        missing = [n for n in nodes if n not in truth]
-        if missing:
-            raise ValueError(f"record {r.scene_id}: no goal box for graph nodes {missing}")
-        if not nodes:
+        drawn = _scene_draws(r, table, int(draws), seed)
+        if drawn is None:
             continue
-        sizes = {n: truth[n][:3] for n in nodes}
-        anchor = spec.meta.get("anchor") if isinstance(spec.meta, Mapping) else None
-        anchor = choose_anchor(spec, sizes) if anchor is None or int(anchor) not in sizes else int(anchor)
-        yaw = {n: float(_GOAL_YAW.get(spec.node(n).cls, 0.0)) for n in nodes}
-        anchor_pose = None
-        if anchor is not None:
-            a = truth[anchor]
-            anchor_pose = (float(a[3]), float(a[4]), float(a[6]))
-            yaw[anchor] = anchor_pose[2]
-        tbl = table_of(r, table)
-        layouts = [
-            solve_layout(
-                spec,
-                sizes,
-                tbl,
-                np.random.default_rng(stable_seed(seed, "ambiguity", r.scene_id, k)),
-                anchor=anchor,
-                anchor_pose=anchor_pose,
-                yaw=yaw,
-            ).boxes
-            for k in range(int(draws))
-        ]
+        nodes, truth, anchor, layouts = drawn
         one, mean = [], []
         for n in nodes:
-            t = truth[n]
-            b = np.stack([np.asarray(lay[n], dtype=np.float64) for lay in layouts])
-            d = np.linalg.norm(b[:, 3:5] - t[3:5], axis=1)
-            one.append(float(d.mean()))
-            c = b[:, 3:5].mean(0)
-            mean.append(float(np.linalg.norm(c - t[3:5])))
-            ious = np.asarray([box_iou(np.r_[t[:3], bk[3:5], t[5], bk[6]], t) for bk in b])
-            hit_one.append((float(np.mean(ious > 0.25)), float(np.mean(ious > 0.5))))
-            # the mean position with the first draw's yaw (headings are the generator's, not drawn)
-            iou_c = box_iou(np.r_[t[:3], c, t[5], b[0, 6]], t)
-            hit_mean.append((iou_c > 0.25, iou_c > 0.5))
+            o, m, h1, hm = _object_spread(truth[n], [lay[n] for lay in layouts])
+            one.append(o)
+            mean.append(m)
+            hit_one.append(h1)
+            hit_mean.append(hm)
             is_anchor.append(n == anchor)
         d_one += one
         d_mean += mean

@@ -31,9 +31,10 @@ Per object (``i`` an object that stays on the table; obstacles taken off are not
             object does not change); ``iou`` otherwise.  Success rates use the plain ``iou``.
 =========== =============================================================================================
 
-Per scene: goal-graph constraint accuracy of the final boxes (:func:`constraint_accuracy`, the
-relation tests of :mod:`sgbot.graph.relations`), the number of moves the executor made, and means of
-the per-object metrics.  Aggregation over a split (:mod:`sgbot.evaluation.report`): mean over the
+Per scene: goal-graph constraint accuracy of the final boxes
+(:func:`sgbot.evaluation.constraints.constraint_accuracy`, the relation tests of
+:mod:`sgbot.graph.relations`), the number of moves the executor made, and means of the per-object
+metrics.  Aggregation over a split (:mod:`sgbot.evaluation.report`): mean over the
 objects of a scene, then mean over scenes.  The paper does not state its convention; the report
 can also pool all objects (``by="object"``).
 
@@ -60,12 +61,15 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterable, Mapping
-from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from sgbot.base import vocab
+from sgbot.evaluation.constraints import constraint_accuracy
+from sgbot.evaluation.records import IOU_THRESHOLDS, ObjectResult, SceneResult
+from sgbot.graph.core import SceneGraph
 from sgbot.scene.boxes import (
     SYMMETRY_KINDS,
     as_box,
@@ -77,36 +81,21 @@ from sgbot.scene.boxes import (
     box_iou,
     symmetry_of,
 )
-
-if TYPE_CHECKING:  # pragma: no cover
-    from sgbot.evaluation.results import ObjectResult, SceneResult
-    from sgbot.graph.core import SceneGraph
-    from sgbot.graph.relations import RelationTests
-    from sgbot.scene.table import TableSpec
+from sgbot.scene.table import TableSpec
 
 __all__ = [
-    "IOU_THRESHOLDS",
     "rotation_error",
     "translation_error",
     "symmetric_rotation_error",
     "PoseErrors",
     "relative_pose_errors",
     "final_pose_errors",
-    "ConstraintResult",
-    "constraint_accuracy",
     "ObjectOutcome",
     "evaluate_object",
     "evaluate_scene",
 ]
 
-
-#: IoU thresholds of the paper's success rates (success means ``iou > threshold``).
-IOU_THRESHOLDS: tuple[float, float] = (0.25, 0.5)
-
 _D2 = (np.eye(3), np.diag([1.0, -1.0, -1.0]), np.diag([-1.0, 1.0, -1.0]), np.diag([-1.0, -1.0, 1.0]))
-
-
-# ----------------------------------------------------------------------------- argument checks
 
 
 # ----------------------------------------------------------------------------- pose errors
@@ -218,79 +207,6 @@ def final_pose_errors(T_world_final: Any, T_world_goal: Any, *, cls: str | None 
     return PoseErrors(R, float(np.linalg.norm(Tf[:3, 3] - Tg[:3, 3])), min(R_sym, R))
 
 
-# ----------------------------------------------------------------------------- boxes and IoU
-
-
-# ----------------------------------------------------------------------------- constraints
-
-
-@dataclass(frozen=True)
-class ConstraintResult:
-    """Goal-graph constraint accuracy of a scene.
-
-    Attributes:
-        accuracy: satisfied / evaluated edges; ``None`` when no edge is evaluated.
-        satisfied: edges whose relation holds on the boxes.
-        evaluated: edges judged (``none`` edges are not; edges of a node without a box are
-            judged unsatisfied: the object is not where the graph needs it).
-        missing: nodes the graph's edges need that had no box.
-        by_relation: ``{relation: (satisfied, evaluated)}``.
-    """
-
-    accuracy: float | None
-    satisfied: int
-    evaluated: int
-    missing: tuple[int, ...] = ()
-    by_relation: Mapping[str, tuple[int, int]] = field(default_factory=dict)
-
-
-def constraint_accuracy(
-    graph: SceneGraph,
-    boxes: Mapping[int, Any],
-    *,
-    table: TableSpec | None = None,
-    tests: RelationTests | None = None,
-) -> ConstraintResult:
-    """How many edges of the goal ``graph`` hold on the final ``boxes`` ({node: box}), judged with
-    :func:`sgbot.graph.satisfied` (the authors' relation tests).
-
-    A ``support_table`` node takes ``table.box()``; a graph whose edges use the table needs
-    ``table`` (``ValueError`` otherwise).  Edges of other nodes that have no box (an object that
-    fell off the table) count as evaluated and unsatisfied.
-    """
-    from sgbot.graph.core import SceneGraph
-    from sgbot.graph.relations import DEFAULT_TESTS, satisfied
-
-    if not isinstance(graph, SceneGraph):
-        raise ValueError(f"graph: expected a sgbot.graph.SceneGraph, got {type(graph).__name__}")
-    if not isinstance(boxes, Mapping):
-        raise ValueError(f"boxes: expected a mapping {{node id: box}}, got {type(boxes).__name__}")
-    cls = graph.classes
-    used = {i for e in graph.edges if e.relation != vocab.NONE_RELATION for i in (e.subject, e.object)}
-    tables = [i for i in used if cls.get(i) == vocab.SUPPORT_CLASS and i not in boxes]
-    if tables and table is None:
-        raise ValueError(
-            f"table: the graph's edges use the support_table node(s) {sorted(tables)}; pass table="
-        )
-    have = set(boxes) | set(tables)
-    missing = tuple(sorted(used - have))
-    kept = [e for e in graph.edges if e.subject not in missing and e.object not in missing]
-    dropped = [e for e in graph.edges if e.relation != vocab.NONE_RELATION and e not in kept]
-    sub = SceneGraph(graph.classes, kept, scene_id=graph.scene_id)
-    rep = satisfied(sub, {k: v for k, v in boxes.items()}, table=table, tests=tests or DEFAULT_TESTS)
-    by = {k: list(v) for k, v in rep.by_relation.items()}
-    for e in dropped:
-        by.setdefault(e.name, [0, 0])[1] += 1
-    evaluated = rep.evaluated + len(dropped)
-    return ConstraintResult(
-        accuracy=None if evaluated == 0 else rep.n_satisfied / evaluated,
-        satisfied=rep.n_satisfied,
-        evaluated=evaluated,
-        missing=missing,
-        by_relation={k: (v[0], v[1]) for k, v in by.items()},
-    )
-
-
 # ----------------------------------------------------------------------------- joining it up
 
 
@@ -327,8 +243,6 @@ class ObjectOutcome:
 def evaluate_object(o: ObjectOutcome) -> ObjectResult:
     """Every per-object metric of one :class:`ObjectOutcome` (see the module docstring); success
     at the paper's thresholds :data:`IOU_THRESHOLDS`."""
-    from sgbot.evaluation.results import ObjectResult
-
     thresholds = IOU_THRESHOLDS
     cls = vocab.normalise_class(o.cls, argument=f"objects[{o.node}].cls")
     size = as_vector3(o.size, f"objects[{o.node}].size")
@@ -389,7 +303,7 @@ def evaluate_scene(
     error: str | None = None,
     extra: Mapping[str, Any] | None = None,
 ) -> SceneResult:
-    """One scene's :class:`~sgbot.evaluation.results.SceneResult` from plain arrays.
+    """One scene's :class:`~sgbot.evaluation.records.SceneResult` from plain arrays.
 
     Args:
         scene_id, method: names for the record.
@@ -402,8 +316,6 @@ def evaluate_scene(
         chamfer: the scene's chamfer distance to the true goal scene (metres,
             :func:`sgbot.evaluation.fidelity.chamfer_distance`), if computed.
     """
-    from sgbot.evaluation.results import SceneResult
-
     objs = [evaluate_object(o) for o in objects]
     nodes = [o.node for o in objs]
     if len(set(nodes)) != len(nodes):

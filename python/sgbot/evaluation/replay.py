@@ -1,6 +1,6 @@
 """The simulated world of a dataset scene, rebuilt from its :class:`~sgbot.data.SceneRecord`.
 
-:func:`record_world` makes the live PyBullet table (:class:`sgbot.execute.loop.SimWorld`) of a
+:func:`record_world` makes the live PyBullet table (:class:`sgbot.execute.world.SimWorld`) of a
 record's ``initial`` (or ``goal``) state, so that a method can be run on exactly the table the
 dataset recorded:
 
@@ -35,7 +35,7 @@ dataset recorded:
   it go) that the dataset's renders do not show (segmentation 0, never observed).
 
 The true goal of a scene (poses, boxes, ``goal_spec``) stays in the record: metrics read it from
-there (:func:`sgbot.evaluation.scene_result_from_run`).
+there (:func:`sgbot.evaluation.scoring.scene_result_from_run`).
 """
 
 from __future__ import annotations
@@ -43,11 +43,18 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from sgbot.data.generate import GenerationConfig, make_library
+from sgbot.execute.world import SimWorld
+from sgbot.observe import observe
+from sgbot.scene.table import DEFAULT_TABLE, TableSpec
+from sgbot.sim.external import load_external_model
+from sgbot.sim.objects import ObjectLibrary
 
 __all__ = [
     "record_config",
@@ -71,8 +78,6 @@ class WorldMismatch(ValueError):
 def record_config(manifest: Mapping[str, Any] | None) -> Any:
     """The :class:`~sgbot.data.GenerationConfig` of a dataset manifest (``manifest["config"]``),
     or ``None`` when the manifest has none (e.g. the authors' layout)."""
-    from sgbot.data.generate import GenerationConfig
-
     cfg = (manifest or {}).get("config")
     if not isinstance(cfg, Mapping):
         return None
@@ -84,9 +89,6 @@ def record_config(manifest: Mapping[str, Any] | None) -> Any:
 
 def _library(config: Any) -> Any:
     """The object library of a config, cached per process (instances are made on first use)."""
-    from sgbot.data.generate import make_library
-    from sgbot.sim.objects import ObjectLibrary
-
     if config is None:
         key: tuple[Any, ...] = ("default",)
         if key not in _LIBRARIES:
@@ -113,8 +115,6 @@ def _library(config: Any) -> Any:
 
 def _stored_model(obj: Any, root: Path, resolution: int) -> Any:
     """An external object rebuilt from the dataset's copy of its mesh."""
-    from sgbot.sim.external import load_external_model
-
     mesh = root / obj.mesh
     info = obj.info
     entry: dict[str, Any] = {"class": obj.cls, "mesh": str(mesh), "name": obj.instance, "collision": "vhacd"}
@@ -189,6 +189,28 @@ def record_models(
     return out
 
 
+def _record_check(
+    world: Any, nodes: Iterable[int], record: Any, st: Any, state: str, tolerance: float | None
+) -> float:
+    """The largest difference between a world object's mesh box and its recorded box (metres /
+    radians; the yaw modulo a turn).  Raises :class:`WorldMismatch` above ``tolerance``."""
+    worst, where = 0.0, None
+    for n in nodes:
+        box = world.scene.box(n)
+        want = np.asarray(st.boxes[n], dtype=np.float64)
+        d = np.abs(box - want)
+        d[6] = abs((box[6] - want[6] + np.pi) % (2 * np.pi) - np.pi)
+        if float(d.max()) > worst:
+            worst, where = float(d.max()), n
+    if tolerance is not None and worst > tolerance:
+        raise WorldMismatch(
+            f"record: scene {record.scene_id}: object {where} ({record.objects[where].cls}) is "
+            f"{worst:.3g} m/rad from its recorded {state} box after setting it (tolerance "
+            f"{tolerance:g}); the mesh or the pose differs from the dataset's"
+        )
+    return worst
+
+
 def record_world(
     record: Any,
     *,
@@ -205,7 +227,7 @@ def record_world(
     cache_dir: str | None = None,
     observe_options: Mapping[str, Any] | None = None,
 ) -> Any:
-    """The :class:`~sgbot.execute.loop.SimWorld` of a record's state (module docstring).
+    """The :class:`~sgbot.execute.world.SimWorld` of a record's state (module docstring).
 
     Args:
         record: a :class:`~sgbot.data.SceneRecord` (from :func:`sgbot.data.load_dataset` or
@@ -231,10 +253,6 @@ def record_world(
         WorldMismatch: a rebuilt object's box differs from the recorded one by more than
             ``tolerance`` (names the object and the difference).
     """
-    from sgbot.execute.loop import SimWorld
-    from sgbot.graph import TableSpec
-    from sgbot.scene.table import DEFAULT_TABLE
-
     if state not in ("initial", "goal"):
         raise ValueError(f"state: expected 'initial' or 'goal', got {state!r}")
     if isinstance(settle_steps, bool) or not isinstance(settle_steps, (int, np.integer)) or settle_steps < 0:
@@ -266,20 +284,7 @@ def record_world(
         **kwargs,
     )
     try:
-        worst, where = 0.0, None
-        for n in models:
-            box = world.scene.box(n)
-            want = np.asarray(st.boxes[n], dtype=np.float64)
-            d = np.abs(box - want)
-            d[6] = abs((box[6] - want[6] + np.pi) % (2 * np.pi) - np.pi)
-            if float(d.max()) > worst:
-                worst, where = float(d.max()), n
-        if tolerance is not None and worst > tolerance:
-            raise WorldMismatch(
-                f"record: scene {record.scene_id}: object {where} ({record.objects[where].cls}) is "
-                f"{worst:.3g} m/rad from its recorded {state} box after setting it (tolerance "
-                f"{tolerance:g}); the mesh or the pose differs from the dataset's"
-            )
+        worst = _record_check(world, models, record, st, state, tolerance)
     except Exception:
         world.close()
         raise
@@ -292,8 +297,6 @@ def record_observation(record: Any, world: Any, *, state: str = "initial") -> An
     """The observation of a record's *stored* frames of ``state``, made with the world's
     segmenter, table and observation settings (what :meth:`SimWorld.observe` does with fresh
     renders).  ``meta["frames"]`` is ``"stored"``."""
-    from sgbot.observe import observe
-
     st = record.state(state)
     frames = [v.frame() for v in st.views]
     obs = observe(frames, world.segmenter, table=world.table, **world.observe_options)

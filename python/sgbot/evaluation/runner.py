@@ -1,4 +1,5 @@
-"""The benchmark loop: one result file per (method, scene), resumable, seeded, in parallel or on Ray.
+"""The benchmark loop: one result file per (method, scene), resumable, seeded, in parallel or on Ray
+(:func:`sgbot.base.parallel.ray_map`).
 
 :func:`run_benchmark` calls ``evaluate(scene_id, seed) -> SceneResult`` for every scene that has no
 record yet and writes each record atomically to ``out/<method>/<scene_id>.json``
@@ -8,28 +9,26 @@ the scene id, not from the order or the worker), so a scene's numbers do not dep
 scenes ran, or where.  A scene whose evaluation raises is recorded with ``status: "error"`` and the
 message (and skipped on resume unless ``retry_errors``); the run goes on.
 
-:func:`scene_result_from_run` turns what the pipeline produced for one scene — the dataset record
-(the truth), :class:`sgbot.pipeline.RunResult` (predicted moves, moves, timings) and the world after
-execution (final poses and boxes) — into the :class:`~sgbot.evaluation.results.SceneResult`.
-
 ``evaluate`` must be picklable (a module-level function or a ``functools.partial`` of one) for
 ``workers > 1`` (spawned processes) and for Ray; the records are sent back and written here.
 """
 
 from __future__ import annotations
 
+import multiprocessing as mp
 import time
 import zlib
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
-from sgbot.evaluation.results import SceneResult, load_scene_result, result_path, save_scene_result
+from sgbot.base.parallel import ray_map
+from sgbot.evaluation.records import SceneResult
+from sgbot.evaluation.results import load_scene_result, result_path, save_scene_result
 
-__all__ = ["scene_seed", "BenchmarkSummary", "run_benchmark", "scene_result_from_run"]
+__all__ = ["scene_seed", "BenchmarkSummary", "run_benchmark"]
 
 SceneFn = Callable[[str, int], SceneResult]
 
@@ -92,6 +91,16 @@ def _one(job: tuple[SceneFn, str, str, int]) -> SceneResult:
     return r
 
 
+def _ray_record(
+    job: tuple[SceneFn, str, str, int], r: SceneResult | None, exc: Exception | None
+) -> SceneResult:
+    """What a Ray task returned, or an error record when its worker itself died."""
+    if exc is not None:
+        return _error_record(job[2], job[1], job[3], exc, 0.0)
+    assert r is not None
+    return r
+
+
 def _needs_run(path: Path, retry_errors: bool) -> bool:
     if not path.is_file():
         return True
@@ -147,7 +156,7 @@ def run_benchmark(
     summary.skipped = [s for s in ids if s not in set(todo)]
     jobs = [(evaluate, method, s, seeds[s]) for s in todo]
 
-    from tqdm import tqdm
+    from tqdm import tqdm  # deferred: tqdm loads when a run starts
 
     bar = tqdm(
         total=len(ids),
@@ -167,177 +176,36 @@ def run_benchmark(
         bar.update(1)
 
     try:
-        if use_ray or ray_address is not None:
-            _run_ray(jobs, ray_address, finished)
-        elif workers == 1 or len(jobs) <= 1:
-            for job in jobs:
-                finished(_one(job))
-        else:
-            import multiprocessing as mp
-
-            with mp.get_context("spawn").Pool(min(workers, len(jobs))) as pool:
-                for r in pool.imap_unordered(_one, jobs, chunksize=1):
-                    finished(r)
+        _run_jobs(
+            jobs, finished, workers=workers, use_ray=use_ray or ray_address is not None, address=ray_address
+        )
     finally:
         bar.close()
     summary.seconds = time.perf_counter() - t0
     return summary
 
 
-def _run_ray(
-    jobs: Sequence[tuple[SceneFn, str, str, int]],
-    address: str | None,
+def _run_jobs(
+    jobs: list[tuple[SceneFn, str, str, int]],
     finished: Callable[[SceneResult], None],
-) -> None:
-    try:
-        import ray
-    except ImportError:
-        raise ValueError(
-            "ray: running on Ray needs Ray (pip install 'sgbot[ray]' or pip install ray)"
-        ) from None
-    started = False
-    if not ray.is_initialized():
-        kwargs: dict[str, Any] = {
-            "include_dashboard": False,
-            "log_to_driver": False,
-            "ignore_reinit_error": True,
-        }
-        if address:
-            kwargs["address"] = address
-        ray.init(**kwargs)
-        started = True
-    try:
-        task = ray.remote(_one)
-        limit = max(2, 2 * int(ray.cluster_resources().get("CPU", 1)))  # bound the records held in memory
-        queue, pending = list(jobs), {}
-        while queue or pending:
-            while queue and len(pending) < limit:
-                job = queue.pop(0)
-                pending[task.remote(job)] = job
-            ready, _ = ray.wait(list(pending), num_returns=1)
-            job = pending.pop(ready[0])
-            try:
-                r = ray.get(ready[0])
-            except Exception as exc:  # the worker itself died
-                r = _error_record(job[2], job[1], job[3], exc, 0.0)
-            finished(r)
-    finally:
-        if started:
-            ray.shutdown()
-
-
-# ----------------------------------------------------------------------------- from a pipeline run
-
-
-def _get(obj: Any, name: str, where: str) -> Any:
-    if not hasattr(obj, name):
-        raise ValueError(f"{where}: expected an attribute {name!r} ({type(obj).__name__} has none)")
-    return getattr(obj, name)
-
-
-def scene_result_from_run(
-    record: Any,
-    run: Any,
-    world: Any,
     *,
-    method: str,
-    seed: int | None = None,
-    split: str | None = None,
-    initial_poses: Mapping[int, Any] | None = None,
-    chamfer_points: int = 2048,
-) -> SceneResult:
-    """The record of one scene from the truth and what the pipeline did.
-
-    Args:
-        record: a dataset :class:`~sgbot.data.SceneRecord` (``objects`` with ``cls``, ``size`` and
-            canonical ``points``; ``initial.poses``; ``goal.poses``, ``goal.boxes``,
-            ``goal.on_table``; ``goal_spec``), or any object with those attributes.
-        run: the :class:`sgbot.pipeline.RunResult`: ``execution.matches[node]["T"]`` (the first
-            match on the initial observation: the predicted move ``T_goal_initial``; an object the
-            executor judged already in place and never moved predicts the identity, the move it
-            chose), ``execution.status``, ``execution.moves``, ``execution.steps`` (which nodes
-            moved), ``seconds``.
-        world: the world after execution: ``pose(node)`` (4x4), ``scene.box(node)`` (the mesh box)
-            and ``table``.
-        method: the method's name.
-        initial_poses: the poses the run started from (default ``record.initial.poses``).
-        chamfer_points: points per object of the chamfer clouds (farthest-point subsampled when
-            the record holds more; 0 skips the chamfer distance).
-
-    Objects whose goal is off the table (obstacles) go in ``removed``; ``extra`` keeps whether
-    execution completed, its reason, and which removed objects ended parked.
-    """
-    from sgbot.evaluation.fidelity import chamfer_distance, scene_cloud
-    from sgbot.evaluation.metrics import ObjectOutcome, evaluate_scene
-
-    goal = _get(record, "goal", "record")
-    initial = (
-        initial_poses
-        if initial_poses is not None
-        else _get(_get(record, "initial", "record"), "poses", "record.initial")
-    )
-    execution = _get(run, "execution", "run")
-    matches = getattr(execution, "matches", {}) or {}
-    moved_nodes = {int(s.node) for s in getattr(execution, "steps", [])}
-    on_table = getattr(goal, "on_table", {}) or {}
-    status = getattr(execution, "status", {}) or {}
-    objects = _get(record, "objects", "record")
-    outcomes, removed = [], []
-    for n in sorted(goal.poses):
-        if not on_table.get(n, True):
-            removed.append(int(n))
-            continue
-        obj = objects[n]
-        if n not in moved_nodes and getattr(status.get(n), "state", None) == "placed":
-            T_pred = np.eye(4)  # judged already in place: the move the method chose is no move
-        elif n in matches and matches[n].get("T") is not None:
-            T_pred = matches[n]["T"]
-        else:
-            T_pred = None
-        outcomes.append(
-            ObjectOutcome(
-                node=int(n),
-                cls=obj.cls,
-                size=obj.size,
-                T_world_initial=initial[n],
-                T_world_goal=goal.poses[n],
-                T_world_final=world.pose(n),
-                T_goal_initial_pred=T_pred,
-                goal_box=goal.boxes[n] if n in getattr(goal, "boxes", {}) else None,
-                final_box=world.scene.box(n) if hasattr(world, "scene") else None,
-                moved=n in moved_nodes,
-            )
+    workers: int,
+    use_ray: bool,
+    address: str | None,
+) -> None:
+    """Evaluate the jobs here, in local worker processes or as Ray tasks; ``finished`` gets each
+    record here as it comes."""
+    if use_ray:
+        ray_map(
+            _one,
+            [(job,) for job in jobs],
+            lambda a, r, exc: finished(_ray_record(a[0], r, exc)),
+            address=address,
         )
-    chamfer = None
-    if chamfer_points and outcomes:
-        rng_pts = {}
-        for o in outcomes:
-            pts = np.asarray(objects[o.node].points, dtype=np.float64)
-            if len(pts) > chamfer_points:
-                from sgbot.native.geometry import farthest_point_sample
-
-                pts = pts[farthest_point_sample(pts, chamfer_points)]
-            rng_pts[o.node] = pts
-        chamfer = chamfer_distance(
-            scene_cloud(rng_pts, {o.node: o.T_world_final for o in outcomes}),
-            scene_cloud(rng_pts, {o.node: o.T_world_goal for o in outcomes}),
-        )
-    parked = [int(n) for n in removed if getattr(status.get(n), "state", None) == "parked"]
-    return evaluate_scene(
-        str(_get(record, "scene_id", "record")),
-        method,
-        outcomes,
-        goal_graph=getattr(record, "goal_spec", None),
-        table=getattr(world, "table", None),
-        removed=removed,
-        moves=int(getattr(execution, "moves", 0)),
-        timings={k: float(v) for k, v in (getattr(run, "seconds", {}) or {}).items()},
-        chamfer=chamfer,
-        seed=seed,
-        split=split if split is not None else getattr(record, "split", None),
-        extra={
-            "complete": bool(getattr(execution, "complete", False)),
-            "reason": str(getattr(execution, "reason", "")),
-            "removed_parked": parked,
-        },
-    )
+    elif workers == 1 or len(jobs) <= 1:
+        for job in jobs:
+            finished(_one(job))
+    else:
+        with mp.get_context("spawn").Pool(min(workers, len(jobs))) as pool:
+            for r in pool.imap_unordered(_one, jobs, chunksize=1):
+                finished(r)

@@ -22,8 +22,9 @@ from pathlib import Path
 import numpy as np
 
 from sgbot.evaluation import ObjectOutcome, evaluate_scene, result_path, save_fidelity, save_scene_result
-from sgbot.evaluation.fidelity import FidResult, chamfer_distance, scene_cloud
-from sgbot.evaluation.results import FidelityRecord, SceneResult
+from sgbot.evaluation.fid import FidResult
+from sgbot.evaluation.fidelity import chamfer_distance, scene_cloud
+from sgbot.evaluation.records import FidelityRecord, SceneResult
 from sgbot.graph import SceneGraph
 
 HERE = Path(__file__).resolve().parent
