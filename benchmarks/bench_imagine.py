@@ -16,9 +16,10 @@ import time
 import numpy as np
 import torch
 
-import sgbot.imagine.imaginer as imagination
+import sgbot.imagine.assembly as assembly
 from sgbot.base import vocab
-from sgbot.imagine.train.data import load_records, manifest_table, table_of
+from sgbot.data.loaders import load_records, manifest_table, table_of
+from sgbot.imagine.imaginer import Imaginer
 from sgbot.imagine.train.measure import observation_of
 
 
@@ -55,7 +56,7 @@ def main() -> None:
         raise SystemExit(f"no {args.split} scene has >= {args.objects} observed objects")
 
     repair_s = [0.0]
-    original = imagination.satisfy_graph
+    original = assembly.satisfy_graph  # the fix-up step calls it through this name
 
     def timed_repair(*a, **k):
         t = time.perf_counter()
@@ -63,12 +64,12 @@ def main() -> None:
         repair_s[0] += time.perf_counter() - t
         return out
 
-    imagination.satisfy_graph = timed_repair
+    assembly.satisfy_graph = timed_repair
     folders = args.weights or [None]
     for folder in folders:
         if len(folders) > 1:
             print(f"weights: {folder}")
-        _time(imagination.Imaginer(folder, seed=0), items, args, repair_s)
+        _time(Imaginer(folder, seed=0), items, args, repair_s)
 
 
 def _time(im, items, args, repair_s: list) -> None:

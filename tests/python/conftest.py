@@ -1,9 +1,13 @@
-"""Shared fixtures: small seeded clouds and rendered registration cases (cached per session)."""
+"""Shared fixtures: small seeded clouds, rendered registration cases (cached per session) and one
+torch thread for the tiny models."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
+
+from sgbot.base.threads import torch_threads
+from sgbot.sim.synthetic import make_cases
 
 
 @pytest.fixture
@@ -14,14 +18,18 @@ def rng() -> np.random.Generator:
 @pytest.fixture(scope="session")
 def yaw_cases():
     """Upright objects moved by a yaw and a shift (the rearrangement setting): asymmetric real meshes."""
-    from sgbot.sim.synthetic import make_cases
-
     return make_cases(2, meshes=["duck", "bunny", "mug"], rotation="yaw", seed=7, width=320, height=240)
 
 
 @pytest.fixture(scope="session")
 def any_cases():
     """Arbitrary 3-D rotations."""
-    from sgbot.sim.synthetic import make_cases
-
     return make_cases(2, meshes=["duck", "bunny"], rotation="any", seed=3, width=320, height=240)
+
+
+@pytest.fixture
+def one_torch_thread():
+    """Tiny models run fastest on one thread (and do not fight other processes for cores); the
+    previous count comes back after the test.  Use with ``pytest.mark.usefixtures``."""
+    with torch_threads(1):
+        yield

@@ -55,11 +55,35 @@ def test_empty_clouds_where_points_are_needed(call):
         CALLS[call](np.zeros((0, 3)))
 
 
+def _empty_results_hold(call, result):
+    """What each call documents for an empty (0, 3) cloud: empty out, or +inf distances."""
+    if call == "voxel_downsample":
+        return result.shape == (0, 3)
+    if call == "remove_statistical_outliers":  # (kept points, their indices)
+        kept, index = result
+        return kept.shape == (0, 3) and index.shape == (0,)
+    if call == "KDTree":  # an empty tree: every query point has no neighbour (+inf, index -1)
+        d, i = result.query(GOOD, k=2)
+        return (
+            len(result) == 0
+            and d.shape == i.shape == (len(GOOD), 2)
+            and np.all(np.isinf(d))
+            and np.all(i == -1)
+        )
+    if call == "KDTree.query":  # no query points: (0, k) distances and indices
+        d, i = result
+        return d.shape == i.shape == (0, 1)
+    if call == "nearest_distances":  # (C, M) = (1, 1): +inf for an empty cloud
+        return result.shape == (1, 1) and np.isinf(result[0, 0])
+    raise AssertionError(call)
+
+
 @pytest.mark.parametrize(
     "call", ["voxel_downsample", "remove_statistical_outliers", "KDTree", "KDTree.query", "nearest_distances"]
 )
 def test_empty_clouds_give_documented_empty_results(call):
-    CALLS[call](np.zeros((0, 3)))  # no error: empty in, empty (or +inf) out
+    result = CALLS[call](np.zeros((0, 3)))  # no error: empty in, empty (or +inf) out
+    assert _empty_results_hold(call, result), result
 
 
 def test_non_contiguous_and_fortran_arrays_are_accepted_and_equal():

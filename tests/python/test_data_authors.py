@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from sgbot.data import load_dataset
-from sgbot.data.authors import AuthorsDataset, parse_scene_name, safe_unpickle
+from sgbot.data.authors import AuthorsDataset
+from sgbot.data.authors_files import parse_scene_name, safe_unpickle
 from sgbot.data.exr import decode_exr, encode_exr, read_exr
 from sgbot.sim.camera import Frame
 

@@ -1,14 +1,13 @@
 """Whole datasets: byte-identical across worker counts and interruptions, the manifest and the
 authors' dataset-level files, the CLI (generate, show, info) and its errors."""
 
-import argparse
 import json
 import shutil
 from pathlib import Path
 
 import pytest
 
-from sgbot.cli.dataset import main, register
+from sgbot.cli.main import build_parser, main
 from sgbot.data import generate_dataset, load_dataset
 from sgbot.data.generate import GenerationConfig
 from sgbot.graph import graph_from_dict
@@ -134,21 +133,23 @@ def test_resuming_with_other_settings_is_refused(tmp_path):
 def test_cli_generate_show_info(reference, tmp_path, capsys):
     root, files = reference
     out = tmp_path / "ds"
-    assert main(["generate", "--out", str(out), *CLI_SIZE, "--stop-after", "1"]) == 1  # incomplete: exit 1
+    assert (
+        main(["dataset", "generate", "--out", str(out), *CLI_SIZE, "--stop-after", "1"]) == 1
+    )  # incomplete: exit 1
     part = tree(out)
     mine = {k: v for k, v in part.items() if k.startswith("scenes/scene_00000/")}
     assert mine and all(files[k] == v for k, v in mine.items())  # the CLI makes the API's bytes
     png = tmp_path / "sheet.png"
-    assert main(["show", str(root), "1", "--out", str(png)]) == 0
+    assert main(["dataset", "show", str(root), "1", "--out", str(png)]) == 0
     assert png.read_bytes().startswith(b"\x89PNG")
     copy = tmp_path / "copy"
     shutil.copytree(root, copy)
     capsys.readouterr()
-    assert main(["info", str(copy), "--verify"]) == 0
+    assert main(["dataset", "info", str(copy), "--verify"]) == 0
     info = json.loads(capsys.readouterr().out)
     assert info["complete"] and info["problems"] == [] and info["counts"]["scenes"] == 3
     shutil.copy(png, copy / "scenes" / "scene_00000" / "goal_view-1_rgb.png")
-    assert main(["info", str(copy), "--verify"]) == 1
+    assert main(["dataset", "info", str(copy), "--verify"]) == 1
     assert "goal_view-1_rgb.png" in capsys.readouterr().out
 
 
@@ -167,21 +168,19 @@ def test_cli_generate_show_info(reference, tmp_path, capsys):
 )
 def test_cli_bad_arguments_exit_2_with_a_message(argv, word, tmp_path, capsys):
     (tmp_path / "f.txt").write_text("x")
-    code = main([a.replace("{tmp}", str(tmp_path)) for a in argv])
+    code = main(["dataset", *(a.replace("{tmp}", str(tmp_path)) for a in argv)])
     err = capsys.readouterr().err
     assert code == 2 and word in err, err
 
 
 def test_cli_show_unknown_scene(reference, tmp_path, capsys):
     root, _ = reference
-    assert main(["show", str(root), "scene_00042", "--out", str(tmp_path / "x.png")]) == 2
+    assert main(["dataset", "show", str(root), "scene_00042", "--out", str(tmp_path / "x.png")]) == 2
     assert "no scene" in capsys.readouterr().err
 
 
-def test_register_adds_dataset_commands():
-    parser = argparse.ArgumentParser(prog="sgbot")
-    sub = parser.add_subparsers(dest="command")
-    register(sub)
+def test_the_frame_adds_dataset_commands():
+    parser = build_parser(["dataset"])
     args = parser.parse_args(["dataset", "generate", "--out", "x", "--ray"])
     assert callable(args.func) and args.ray == "" and args.workers == 1 and args.scenes == 1042
     args = parser.parse_args(["dataset", "generate", "--out", "x", "--ray", "auto"])

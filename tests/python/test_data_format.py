@@ -7,10 +7,11 @@ import numpy as np
 import pytest
 
 from sgbot.data import compare_records, load_dataset, read_scene, record_of, write_scene
-from sgbot.data.format import encode_scene, scene_is_complete
 from sgbot.data.generate import GenerationConfig, generate_scene
 from sgbot.data.png import decode_png, encode_png
+from sgbot.data.reader import scene_is_complete
 from sgbot.data.records import DEPTH_SCALE, dequantise_depth, quantise_depth
+from sgbot.data.writer import encode_scene
 from sgbot.sim.camera import Frame
 
 CFG = GenerationConfig(seed=5, scenes=4, test=1, width=80, height=60, instances=4, points=200)

@@ -7,8 +7,9 @@ import numpy as np
 import pytest
 
 from sgbot.base import vocab
-from sgbot.data.format import encode_scene
-from sgbot.data.generate import GenerationConfig, generate_scene, sample_classes, split_of
+from sgbot.data.generate import GenerationConfig, generate_scene, split_of
+from sgbot.data.sampling import sample_classes
+from sgbot.data.writer import encode_scene
 from sgbot.sim.objects import ObjectLibrary
 
 CFG = GenerationConfig(seed=11, scenes=40, test=5, width=64, height=48, views=1, instances=6, points=64)

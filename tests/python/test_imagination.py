@@ -12,9 +12,8 @@ import pytest
 import torch
 
 from sgbot.graph import SceneGraph, TableSpec, satisfied
-from sgbot.imagine.imaginer import (
+from sgbot.imagine.fixups import (
     DEFAULT_FIXUPS,
-    Imaginer,
     anchor_scene,
     fit_points_to_box,
     observed_height,
@@ -22,8 +21,10 @@ from sgbot.imagine.imaginer import (
     scale_to_observed_height,
     table_supported,
 )
+from sgbot.imagine.imaginer import Imaginer
 from sgbot.imagine.nets.atlasnet import AtlasConfig, AtlasNet
-from sgbot.imagine.nets.graph2box import Graph2Box, GraphConfig
+from sgbot.imagine.nets.graph2box import Graph2Box
+from sgbot.imagine.nets.graph_config import GraphConfig
 from sgbot.imagine.train.toy import toy_surface
 from sgbot.scene.goal import GoalScene
 
@@ -39,12 +40,7 @@ A_CFG = AtlasConfig(
 G_CFG = GraphConfig(embed_dim=8, hidden_dim=16, layers=2, latent_dim=4, code_dim=8)
 
 
-@pytest.fixture(autouse=True)
-def _one_torch_thread():
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 @dataclass
@@ -317,7 +313,7 @@ def test_a_degenerate_observed_box_is_not_used():
 
 
 def test_keep_on_table_moves_only_boxes_over_the_edge_back_inside():
-    from sgbot.imagine.imaginer import keep_on_table
+    from sgbot.imagine.fixups import keep_on_table
 
     table = TableSpec(margin=0.03)  # 1.0 x 0.8 m centred at 0
     boxes = {
@@ -356,7 +352,7 @@ def _place_setting() -> tuple[SceneGraph, dict[int, list[float]]]:
 
 
 def test_satisfy_graph_leaves_a_layout_that_holds_untouched():
-    from sgbot.imagine.imaginer import satisfy_graph
+    from sgbot.imagine.repair import satisfy_graph
 
     g, boxes = _place_setting()
     out, rep = satisfy_graph(boxes, g, TableSpec(), anchor=1)
@@ -372,7 +368,7 @@ def test_satisfy_graph_leaves_a_layout_that_holds_untouched():
 
 
 def test_satisfy_graph_moves_the_offending_box_and_keeps_the_anchor():
-    from sgbot.imagine.imaginer import satisfy_graph
+    from sgbot.imagine.repair import satisfy_graph
 
     g, boxes = _place_setting()
     boxes[2][3] = -0.10  # the fork's centre inside the plate's extent: "left" breaks
@@ -392,7 +388,7 @@ def test_satisfy_graph_moves_the_offending_box_and_keeps_the_anchor():
 
 
 def test_satisfy_graph_separates_overlapping_boxes():
-    from sgbot.imagine.imaginer import satisfy_graph
+    from sgbot.imagine.repair import satisfy_graph
 
     g = SceneGraph({0: "support_table", 1: "bowl", 2: "cup"}, [(1, "standing on", 0), (2, "standing on", 0)])
     boxes = {1: [0.16, 0.16, 0.07, 0.0, 0.0, 0.035, 0.0], 2: [0.08, 0.08, 0.1, 0.10, 0.0, 0.05, 0.0]}
@@ -404,7 +400,7 @@ def test_satisfy_graph_separates_overlapping_boxes():
 
 
 def test_satisfy_graph_reports_a_layout_it_cannot_mend():
-    from sgbot.imagine.imaginer import satisfy_graph
+    from sgbot.imagine.repair import satisfy_graph
 
     # a plate larger than the table: the solver refuses, the boxes come back unchanged with the reason
     g = SceneGraph({0: "support_table", 1: "plate", 2: "fork"}, [(2, "left", 1)])
@@ -420,7 +416,7 @@ def test_satisfy_graph_reports_a_layout_it_cannot_mend():
 def test_satisfy_graph_frees_a_box_pinned_against_the_table_edge():
     """The gradient pushes along the axis of least penetration; here that is +y, into the table's far
     edge, so the repair moves the box sideways instead (the warm start's kick)."""
-    from sgbot.imagine.imaginer import satisfy_graph
+    from sgbot.imagine.repair import satisfy_graph
 
     g = SceneGraph({0: "support_table", 1: "bowl", 2: "box"}, [(1, "standing on", 0), (2, "standing on", 0)])
     # the box's centre may reach y = 0.4 - 0.02 (margin) - 0.04 = 0.34; clearing the bowl along y needs 0.41

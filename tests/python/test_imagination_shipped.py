@@ -6,24 +6,18 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-import torch
 
 from sgbot.imagine.imaginer import WEIGHT_FILES, Imaginer, shipped_weights_dir
 
 _MISSING = [n for n in WEIGHT_FILES.values() if not (shipped_weights_dir() / n).is_file()]
-pytestmark = pytest.mark.skipif(
-    bool(_MISSING),
-    reason=f"no shipped weights yet ({', '.join(_MISSING)}); "
-    "make them with `sgbot train all --data DATASET --install`",
-)
-
-
-@pytest.fixture(autouse=True)
-def _one_torch_thread():
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
+pytestmark = [
+    pytest.mark.skipif(
+        bool(_MISSING),
+        reason=f"no shipped weights yet ({', '.join(_MISSING)}); "
+        "make them with `sgbot train all --data DATASET --install`",
+    ),
+    pytest.mark.usefixtures("one_torch_thread"),
+]
 
 
 def test_shipped_weights_imagine_a_fixed_graph():

@@ -19,14 +19,7 @@ from sgbot.imagine.nets.atlasnet import (
     square_grid,
 )
 
-
-@pytest.fixture(autouse=True)
-def _one_torch_thread():
-    """Tiny models run fastest on one thread (and do not fight other processes for cores)."""
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 TINY = AtlasConfig(
@@ -168,7 +161,8 @@ def test_resample_points(rng):
 
 
 def test_a_few_training_steps_reduce_the_chamfer_loss(rng):
-    from sgbot.imagine.train.training import TrainConfig, train_atlas
+    from sgbot.imagine.train.loop import TrainConfig
+    from sgbot.imagine.train.training import train_atlas
 
     clouds = [rng.normal(size=(80, 3)) * [0.1, 0.03, 0.02] for _ in range(6)]
     cfg = AtlasConfig(

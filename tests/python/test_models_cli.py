@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import torch
 
-from sgbot.cli.train import main
+from sgbot.cli.main import main
 
 FAST = [
     "--toy",
@@ -25,7 +25,7 @@ FAST = [
     "--no-progress",
     "--threads",
     "1",
-    "--jobs",
+    "--workers",
     "1",
 ]
 
@@ -101,10 +101,10 @@ def test_bad_input_exits_2_with_a_message(tmp_path, capsys):
         main(["train", "nonsense"])
 
 
-def test_two_jobs_give_the_weights_of_one(tmp_path):
+def test_two_workers_give_the_weights_of_one(tmp_path):
     one, two = tmp_path / "one", tmp_path / "two"
     assert main(["train", "all", "--out", str(one), *FAST]) == 0
-    assert main(["train", "all", "--out", str(two), *FAST[:-1], "2"]) == 0  # --jobs 2: worker processes
+    assert main(["train", "all", "--out", str(two), *FAST[:-1], "2"]) == 0  # --workers 2: worker processes
     for name in ("atlas_shape.pt", "atlas_prior.pt", "graph.pt", "graph_dummy.pt"):
         a = torch.load(one / "weights" / name, weights_only=True)["model"]
         b = torch.load(two / "weights" / name, weights_only=True)["model"]
@@ -136,8 +136,6 @@ def tiny_dataset(tmp_path_factory):
 def test_train_evaluate_and_imagine_on_a_generated_dataset(tiny_dataset, tmp_path, capsys):
     import json as _json
 
-    from sgbot.cli.imagine import main as imagine_main
-
     out = tmp_path / "models"
     assert (
         main(
@@ -153,7 +151,7 @@ def test_train_evaluate_and_imagine_on_a_generated_dataset(tiny_dataset, tmp_pat
                 "--no-progress",
                 "--threads",
                 "1",
-                "--jobs",
+                "--workers",
                 "1",
             ]
         )
@@ -189,7 +187,7 @@ def test_train_evaluate_and_imagine_on_a_generated_dataset(tiny_dataset, tmp_pat
     test_id = manifest["splits"]["test"][0]
     dest = tmp_path / "imagined"
     assert (
-        imagine_main(
+        main(
             [
                 "imagine",
                 "--data",
@@ -214,7 +212,7 @@ def test_train_evaluate_and_imagine_on_a_generated_dataset(tiny_dataset, tmp_pat
     assert (dest / "topdown.png").stat().st_size > 1000 and (dest / "perspective.png").stat().st_size > 1000
     # a scene folder works too; a bad one exits 2
     assert (
-        imagine_main(
+        main(
             [
                 "imagine",
                 "--scene",
@@ -230,5 +228,5 @@ def test_train_evaluate_and_imagine_on_a_generated_dataset(tiny_dataset, tmp_pat
         )
         == 0
     )
-    assert imagine_main(["imagine", "--scene", str(tmp_path), "--out", str(tmp_path / "i3")]) == 2
+    assert main(["imagine", "--scene", str(tmp_path), "--out", str(tmp_path / "i3")]) == 2
     assert "scene.json" in capsys.readouterr().err

@@ -11,24 +11,15 @@ import torch
 
 from sgbot.base import vocab
 from sgbot.graph import SceneGraph
-from sgbot.imagine.nets.graph2box import (
-    Graph2Box,
-    GraphBatch,
-    GraphConfig,
-    TripletGCN,
-    bins_to_yaw,
-    yaw_to_bins,
-)
+from sgbot.imagine.nets.gcn import TripletGCN
+from sgbot.imagine.nets.graph2box import Graph2Box
+from sgbot.imagine.nets.graph_config import GraphConfig
+from sgbot.imagine.nets.graph_data import GraphBatch, bins_to_yaw, yaw_to_bins
 
 TINY = GraphConfig(embed_dim=8, hidden_dim=16, layers=2, latent_dim=4, code_dim=6)
 
 
-@pytest.fixture(autouse=True)
-def _one_torch_thread():
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def _sample(rng: np.random.Generator, code_dim: int = 6, n_obj: int = 3) -> dict[str, np.ndarray]:
@@ -149,7 +140,8 @@ def test_prior_changes_the_output_only_with_use_prior(rng):
 
 
 def test_training_steps_reduce_the_loss_and_fit_the_latent(rng):
-    from sgbot.imagine.train.training import TrainConfig, train_graph
+    from sgbot.imagine.train.loop import TrainConfig
+    from sgbot.imagine.train.training import train_graph
 
     samples = [_sample(np.random.default_rng(i)) for i in range(6)]
     # the synthetic boxes ignore the edges and overlap: reconstruction terms only
@@ -214,7 +206,7 @@ def test_config_checks():
 
 
 def test_graph_sample_from_toy_records():
-    from sgbot.imagine.train.data import graph_sample
+    from sgbot.imagine.train.samples import graph_sample
     from sgbot.imagine.train.toy import toy_records
 
     recs = toy_records(2, seed=1, views=1)
@@ -314,7 +306,7 @@ def _holds_all(sample: dict[str, np.ndarray]) -> list[bool]:
 
 
 def test_mirrored_samples_keep_every_relation_true():
-    from sgbot.imagine.nets.graph2box import mirror_sample
+    from sgbot.imagine.nets.graph_data import mirror_sample
 
     s = _layout_sample()
     assert _holds_all(s) == [True] * 4

@@ -18,9 +18,10 @@ from sgbot.imagine.checkpoints import (
     save_checkpoint,
 )
 from sgbot.imagine.nets.atlasnet import AtlasConfig
-from sgbot.imagine.nets.graph2box import GraphConfig
+from sgbot.imagine.nets.graph_config import GraphConfig
 from sgbot.imagine.train import training
-from sgbot.imagine.train.training import TrainConfig, train_atlas, train_graph
+from sgbot.imagine.train.loop import TrainConfig
+from sgbot.imagine.train.training import train_atlas, train_graph
 
 TINY_A = AtlasConfig(
     input_points=32,
@@ -33,12 +34,7 @@ TINY_A = AtlasConfig(
 TINY_G = GraphConfig(embed_dim=8, hidden_dim=16, layers=1, latent_dim=4, code_dim=6)
 
 
-@pytest.fixture(autouse=True)
-def _one_torch_thread():
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def _clouds(n=5, seed=0):
@@ -212,7 +208,7 @@ def test_inference_export_round_trip_gives_identical_outputs(tmp_path):
         _graph_samples(), config=TINY_G, train=TrainConfig(epochs=2, batch_size=2), path=tmp_path / "g.ckpt"
     )
     gm, _ = load_graph(export_inference(tmp_path / "g.ckpt", tmp_path / "graph.pt"), "graph")
-    from sgbot.imagine.nets.graph2box import GraphBatch
+    from sgbot.imagine.nets.graph_data import GraphBatch
 
     batch = GraphBatch.collate(_graph_samples(2))
     o1 = gm.generate(batch, torch.Generator().manual_seed(0))
@@ -251,7 +247,7 @@ def test_train_config_checks():
 
 
 def test_partial_clouds_from_toy_views_lie_on_their_objects():
-    from sgbot.imagine.train.data import (
+    from sgbot.imagine.train.samples import (
         PartialSettings,
         canonical_instances,
         collect_partials,
@@ -287,7 +283,7 @@ def test_partial_clouds_from_toy_views_lie_on_their_objects():
 
 
 def test_partial_set_save_load(tmp_path):
-    from sgbot.imagine.train.data import PartialSet
+    from sgbot.imagine.train.samples import PartialSet
 
     ps = PartialSet.build([(("s1", 1, -1), np.ones((3, 3))), (("s1", 1, 0), np.zeros((2, 3)))])
     ps.save(tmp_path / "p.npz", key="k1")

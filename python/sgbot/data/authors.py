@@ -28,16 +28,13 @@ Mapping to the records: the table (``support_table``) becomes node 0 and the oth
 nodes 1..N in ``global_id`` order (the global id is kept in ``ObjectRecord.info`` and in the
 graph's node attributes); the object frame is the object's mesh frame (scale removed) moved to
 its bounding-box centre, and ``points`` are sampled on its triangles in the scene mesh;
-``goal_source`` is ``"authors"``.
+``goal_source`` is ``"authors"``.  The file formats themselves are read by
+:mod:`sgbot.data.authors_files`.
 """
 
 from __future__ import annotations
 
-import io
-import json
-import math
 import os
-import pickle
 import re
 from collections.abc import Mapping
 from pathlib import Path
@@ -46,138 +43,25 @@ from typing import Any
 import numpy as np
 
 from sgbot.base import vocab
-from sgbot.data.records import ObjectRecord, SceneRecord, StateRecord, ViewRecord
-from sgbot.graph import SceneGraph
-from sgbot.sim.camera import FixedCamera
-from sgbot.sim.meshes import MeshData, sample_surface
-
-__all__ = ["load_authors_dataset", "AuthorsDataset", "parse_scene_name", "safe_unpickle"]
-
-_NAME = re.compile(
-    r"^(?P<prefix>(?P<table>[^_]+)_(?P<sid>\d+)_(?P<n>\d+)_(?P<tag>scene-[A-Za-z]+-[A-Za-z]+-[A-Za-z]+))"
-    r"(?P<state>(_type-[A-Za-z]+-[A-Za-z]+-[A-Za-z]+)?_goal|_mid)?$"
+from sgbot.base.files import read_json
+from sgbot.base.transforms import yaw_of
+from sgbot.data.authors_files import (
+    column_major_matrix,
+    parse_scene_name,
+    read_obj_groups,
+    safe_unpickle,
+    without_scale,
 )
+from sgbot.data.exr import read_exr
+from sgbot.data.png import read_png
+from sgbot.data.records import ObjectRecord, SceneRecord, StateRecord, ViewRecord
+from sgbot.data.writer import surface_points
+from sgbot.graph import SceneGraph
+from sgbot.scene.boxes import yawed_box
+from sgbot.sim.camera import FixedCamera
+from sgbot.sim.meshes import MeshData
 
-
-def parse_scene_name(name: str) -> dict[str, Any] | None:
-    """The parts of an authors' scene name (``prefix``, ``table``, ``scene_number``,
-    ``num_objects``, ``tag``, ``state`` = ``initial``/``mid``/``goal``), or None."""
-    m = _NAME.match(name)
-    if not m:
-        return None
-    st = m.group("state") or ""
-    state = "goal" if st.endswith("_goal") else ("mid" if st == "_mid" else "initial")
-    return {
-        "prefix": m.group("prefix"),
-        "table": m.group("table"),
-        "scene_number": int(m.group("sid")),
-        "num_objects": int(m.group("n")),
-        "tag": m.group("tag"),
-        "state": state,
-        "suffix": st,
-    }
-
-
-class _NumpyOnly(pickle.Unpickler):
-    """Unpickles numpy arrays and plain containers only (a depth ``.pkl`` needs no more)."""
-
-    _ALLOWED = {
-        ("numpy.core.multiarray", "_reconstruct"),
-        ("numpy._core.multiarray", "_reconstruct"),
-        ("numpy", "ndarray"),
-        ("numpy", "dtype"),
-        ("numpy.core.multiarray", "scalar"),
-        ("numpy._core.multiarray", "scalar"),
-        ("builtins", "list"),
-        ("builtins", "dict"),
-        ("builtins", "tuple"),
-        ("_codecs", "encode"),
-    }
-
-    def find_class(self, module: str, name: str) -> Any:
-        if (module, name) in self._ALLOWED:
-            return super().find_class(module, name)
-        raise pickle.UnpicklingError(f"refusing to load {module}.{name} (only numpy arrays are allowed)")
-
-
-def safe_unpickle(path: str | os.PathLike[str]) -> Any:
-    """Load a pickle that may hold only numpy arrays and plain containers.
-
-    Raises:
-        ValueError: naming the file when it cannot be read or holds anything else.
-    """
-    try:
-        with open(path, "rb") as fh:
-            return _NumpyOnly(io.BytesIO(fh.read())).load()
-    except (OSError, pickle.UnpicklingError, EOFError, AttributeError, ValueError) as exc:
-        raise ValueError(f"path: cannot read {str(path)!r}: {exc}") from None
-
-
-def _matrix(value: Any, where: str) -> np.ndarray:
-    M = np.asarray(value, dtype=np.float64)
-    if M.size != 16 or not np.all(np.isfinite(M)):
-        raise ValueError(f"{where}: expected a 4x4 matrix, got {np.shape(value)}")
-    return M.reshape(4, 4).T  # stored column-major
-
-
-def _rigid(M: np.ndarray) -> np.ndarray:
-    T = M.copy()
-    s = np.linalg.norm(T[:3, :3], ord="fro") / math.sqrt(3.0)
-    if s <= 0:
-        raise ValueError("local_to_world_matrix: the rotation part is zero")
-    T[:3, :3] /= s
-    T[3] = [0.0, 0.0, 0.0, 1.0]
-    return T
-
-
-def _read_obj_groups(path: Path) -> dict[str, MeshData]:
-    """``{object name: mesh}`` of a scene OBJ with one ``o`` group per object (global vertex
-    numbering, as OBJ files have)."""
-    verts: list[list[float]] = []
-    faces: dict[str, list[list[int]]] = {}
-    first: dict[str, int] = {}
-    current = None
-    try:
-        text = path.read_text(encoding="utf-8", errors="replace")
-    except OSError as exc:
-        raise ValueError(f"path: cannot read {str(path)!r}: {exc.strerror or exc}") from None
-    for line in text.splitlines():
-        parts = line.split()
-        if not parts:
-            continue
-        if parts[0] in ("o", "g") and len(parts) > 1:
-            current = " ".join(parts[1:])
-            faces.setdefault(current, [])
-            first.setdefault(current, len(verts))
-        elif parts[0] == "v" and len(parts) >= 4:
-            verts.append([float(x) for x in parts[1:4]])
-        elif parts[0] == "f" and current is not None:
-            idx = [int(p.split("/")[0]) for p in parts[1:]]
-            idx = [i - 1 if i > 0 else len(verts) + i for i in idx]
-            for k in range(1, len(idx) - 1):  # fan-triangulate polygons
-                faces[current].append([idx[0], idx[k], idx[k + 1]])
-    V = np.asarray(verts, dtype=np.float64).reshape(-1, 3)
-    out = {}
-    for name, f in faces.items():
-        F = np.asarray(f, dtype=np.int64).reshape(-1, 3)
-        if len(F) == 0:
-            continue
-        used = np.unique(F)
-        remap = -np.ones(len(V), dtype=np.int64)
-        remap[used] = np.arange(len(used))
-        out[name] = MeshData(V[used], remap[F])
-    return out
-
-
-def _yaw_box(world: np.ndarray, R: np.ndarray) -> np.ndarray:
-    from sgbot.base.transforms import yaw_of
-
-    yaw = yaw_of(R)
-    c, s = math.cos(yaw), math.sin(yaw)
-    local = world @ np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-    lo, hi = local.min(axis=0), local.max(axis=0)
-    mid = (lo + hi) / 2
-    return np.array([*(hi - lo), c * mid[0] - s * mid[1], s * mid[0] + c * mid[1], mid[2], yaw])
+__all__ = ["load_authors_dataset", "AuthorsDataset"]
 
 
 class AuthorsDataset:
@@ -211,7 +95,7 @@ class AuthorsDataset:
         for split, name in (("train", "train"), ("test", "validation"), ("test", "test")):
             rel = self.root / f"relationships_{name}.json"
             if rel.is_file():
-                doc = self._json(rel)
+                doc = read_json(rel)
                 scans = doc.get("scenes", doc.get("scans", [])) if isinstance(doc, dict) else doc
                 if isinstance(scans, dict):
                     scans = list(scans.values())
@@ -220,7 +104,7 @@ class AuthorsDataset:
                     self._graph_split[s["scene_id"]] = split
             box = self.root / f"obj_boxes_{name}.json"
             if box.is_file():
-                self._boxes.update(self._json(box))
+                self._boxes.update(read_json(box))
         train_file = self.root / "train_scenes.txt"
         self._train: set[str] | None = None
         if train_file.is_file():
@@ -236,15 +120,6 @@ class AuthorsDataset:
             },
             "splits": {s: self.scene_ids(s) for s in ("train", "test")},
         }
-
-    @staticmethod
-    def _json(path: Path) -> Any:
-        try:
-            return json.loads(path.read_text(encoding="utf-8"))
-        except OSError as exc:
-            raise ValueError(f"path: cannot read {str(path)!r}: {exc.strerror or exc}") from None
-        except json.JSONDecodeError as exc:
-            raise ValueError(f"path: {str(path)!r} is not valid JSON ({exc})") from None
 
     def _split(self, prefix: str) -> str:
         names = [prefix] + [p.name for p in self._states[prefix].values()]
@@ -287,7 +162,7 @@ class AuthorsDataset:
             raise ValueError(f"scene_id: {scene_id!r} has no goal state (no *_goal_view-N.json)")
         parts = parse_scene_name(scene_id)
         assert parts is not None
-        first = self._json(Path(f"{states['initial']}_view-1.json"))
+        first = read_json(Path(f"{states['initial']}_view-1.json"))
         objs = first.get("objects")
         if not isinstance(objs, list) or not objs:
             raise ValueError(f"{states['initial']}_view-1.json: 'objects' must be a non-empty list")
@@ -308,8 +183,7 @@ class AuthorsDataset:
             def loader(mesh: MeshData | None = local, name: str = o["name"]) -> np.ndarray:
                 if mesh is None:
                     raise ValueError(f"object {name!r}: the scene mesh has no 'o {name}' group")
-                rng = np.random.default_rng([0x5047, int(mesh.digest()[:15], 16), self.points])
-                return sample_surface(mesh, self.points, rng)
+                return surface_points(mesh, self.points)
 
             size = (
                 local.extents
@@ -352,11 +226,11 @@ class AuthorsDataset:
             stem.parent.glob(f"{stem.name}_view-*.json"),
             key=lambda p: int(re.search(r"_view-(\d+)\.json$", p.name).group(1)),
         )  # type: ignore[union-attr]
-        docs = [self._json(p) for p in view_files]
+        docs = [read_json(p) for p in view_files]
         objs = {int(o["global_id"]): o for o in docs[0]["objects"]}
         meshes = {}
         obj_path = Path(f"{stem}.obj")
-        groups = _read_obj_groups(obj_path) if obj_path.is_file() else {}
+        groups = read_obj_groups(obj_path) if obj_path.is_file() else {}
         poses, boxes, param6, on_table = {}, {}, {}, {}
         local_meshes: dict[int, MeshData] = {}
         table_top = None
@@ -369,8 +243,10 @@ class AuthorsDataset:
                     p6 = np.asarray(o["param6"], dtype=np.float64)
                     table_top = p6[5] + p6[2] / 2
                 continue
-            T = _rigid(
-                _matrix(o["local_to_world_matrix"], f"{stem.name}: {o.get('name')}.local_to_world_matrix")
+            T = without_scale(
+                column_major_matrix(
+                    o["local_to_world_matrix"], f"{stem.name}: {o.get('name')}.local_to_world_matrix"
+                )
             )
             world = groups.get(str(o["name"]))
             if world is not None:
@@ -381,7 +257,7 @@ class AuthorsDataset:
                 local_meshes[n] = local.translated(-c)
                 T = T.copy()
                 T[:3, 3] = T[:3, :3] @ c + T[:3, 3]
-                boxes[n] = _yaw_box(world.vertices, T[:3, :3])
+                boxes[n] = yawed_box(world.vertices, yaw_of(T[:3, :3]))
             poses[n] = T
             p6 = np.asarray(o.get("param6", []), dtype=np.float64)
             if p6.shape == (6,):
@@ -404,7 +280,7 @@ class AuthorsDataset:
         if doc is None:
             path = self.root / "raw" / state_id.split("_")[0] / f"{state_id}_scene_graph.json"
             if path.is_file():
-                d = self._json(path)
+                d = read_json(path)
                 doc = d.get("scenes", [d])[0] if isinstance(d, dict) and "scenes" in d else d
         if doc is None:
             raise ValueError(
@@ -435,7 +311,9 @@ class AuthorsDataset:
                 [0.0, 0.0, 1.0],
             ]
         )
-        T_gl = _matrix(cam["camera_local_to_world_matrix"], f"{path.name}: camera_local_to_world_matrix")
+        T_gl = column_major_matrix(
+            cam["camera_local_to_world_matrix"], f"{path.name}: camera_local_to_world_matrix"
+        )
         camera = FixedCamera(int(cam["width"]), int(cam["height"]), K, T_gl @ np.diag([1.0, -1.0, -1.0, 1.0]))
         base = str(path)[: -len(".json")]
         files = {"rgb": f"{base}.png", "depth": f"{base}_depth.pkl", "seg": f"{base}_seg.exr"}
@@ -447,8 +325,6 @@ class AuthorsDataset:
         H, W = camera.height, camera.width
 
         def rgb() -> np.ndarray:
-            from sgbot.data.png import read_png
-
             a = read_png(files["rgb"])
             if a.ndim == 3 and a.shape[2] == 4:
                 a = a[:, :, :3]
@@ -464,8 +340,6 @@ class AuthorsDataset:
             return d.astype(np.float32)
 
         def seg() -> np.ndarray:
-            from sgbot.data.exr import read_exr
-
             chans = read_exr(files["seg"])
             first = sorted(chans, key=lambda c: ("RGBA".find(c) if c in "RGBA" else 9, c))[0]
             raw = np.rint(chans[first].astype(np.float64)).astype(np.int64)

@@ -8,6 +8,7 @@ are made), and the files come out byte-identical to an uninterrupted run.
 
 from __future__ import annotations
 
+import multiprocessing as mp
 import os
 import shutil
 import tempfile
@@ -17,15 +18,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from sgbot.data.format import (
-    commit_scene,
-    encode_scene,
-    finalize,
-    read_manifest,
-    scene_is_complete,
-    write_manifest_stub,
-)
+from sgbot.base.checks import as_int
+from sgbot.base.parallel import ray_map
 from sgbot.data.generate import GenerationConfig, generate_scene, make_library, scene_name, split_of
+from sgbot.data.manifest import finalize, read_manifest, write_manifest_stub
+from sgbot.data.reader import scene_is_complete
+from sgbot.data.writer import commit_scene, encode_scene
 
 __all__ = ["GenerationSummary", "generate_dataset", "prepare_output"]
 
@@ -169,12 +167,9 @@ def generate_dataset(
     """
     if not isinstance(config, GenerationConfig):
         raise ValueError(f"config: expected a GenerationConfig, got {type(config).__name__}")
-    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-        raise ValueError(f"workers: expected an int >= 1, got {workers!r}")
-    if stop_after is not None and (
-        isinstance(stop_after, bool) or not isinstance(stop_after, int) or stop_after < 0
-    ):
-        raise ValueError(f"stop_after: expected an int >= 0 or None, got {stop_after!r}")
+    as_int(workers, "workers", minimum=1)
+    if stop_after is not None:
+        as_int(stop_after, "stop_after", minimum=0)
     t0 = time.perf_counter()
     root, complete = prepare_output(out, config)
     if config.objects is not None:
@@ -183,18 +178,14 @@ def generate_dataset(
     ids = [scene_name(i) for i in range(config.scenes)]
     if complete and all(scene_is_complete(scenes_dir / s, verify=verify) for s in ids):
         return GenerationSummary(root, config.scenes, 0, config.scenes, True, time.perf_counter() - t0)
-    write_manifest_stub(root, config)
-    scenes_dir.mkdir(exist_ok=True)
-    for leftover in scenes_dir.glob(".*"):  # temporary folders of a killed run
-        shutil.rmtree(leftover, ignore_errors=True) if leftover.is_dir() else leftover.unlink(missing_ok=True)
-    todo = [i for i, s in enumerate(ids) if not scene_is_complete(scenes_dir / s, verify=verify)]
+    todo = _start(root, config, ids, verify)
     skipped = config.scenes - len(todo)
     if stop_after is not None:
         todo = todo[:stop_after]
     splits = split_of(config)
     cfg = config.to_dict()
 
-    from tqdm import tqdm
+    from tqdm import tqdm  # deferred: tqdm only for a run
 
     bar = tqdm(
         total=config.scenes,
@@ -217,19 +208,8 @@ def generate_dataset(
 
         if use_ray or ray_address is not None:
             _run_ray(root, cfg, todo, splits, ray_address, finished)
-        elif workers == 1 or len(todo) <= 1:
-            for i in todo:
-                _check(_local_task((cfg, i, splits[i], str(root))))
-                finished(i)
         else:
-            import multiprocessing as mp
-
-            ctx = mp.get_context("spawn")
-            with ctx.Pool(min(workers, len(todo))) as pool:
-                jobs = [(cfg, i, splits[i], str(root)) for i in todo]
-                for index, error in pool.imap_unordered(_local_task, jobs, chunksize=1):
-                    _check((index, error))
-                    finished(index)
+            _run_local(root, cfg, todo, splits, workers, finished)
     finally:
         bar.close()
     complete = (
@@ -238,6 +218,17 @@ def generate_dataset(
     if complete:
         finalize(root, config, ids)
     return GenerationSummary(root, config.scenes, done, skipped, complete, time.perf_counter() - t0)
+
+
+def _start(root: Path, config: GenerationConfig, ids: list[str], verify: bool) -> list[int]:
+    """Mark the dataset as being generated, clear what a killed run left and return the indices
+    of the scenes still to make."""
+    scenes_dir = root / "scenes"
+    write_manifest_stub(root, config)
+    scenes_dir.mkdir(exist_ok=True)
+    for leftover in scenes_dir.glob(".*"):  # temporary folders of a killed run
+        shutil.rmtree(leftover, ignore_errors=True) if leftover.is_dir() else leftover.unlink(missing_ok=True)
+    return [i for i, s in enumerate(ids) if not scene_is_complete(scenes_dir / s, verify=verify)]
 
 
 def _check(result: tuple[int, str | None]) -> None:
@@ -258,41 +249,37 @@ def _run_ray(
     address: str | None,
     finished: Callable[[int], None],
 ) -> None:
-    try:
-        import ray
-    except ImportError:
-        raise ValueError(
-            "ray: the --ray option needs Ray (pip install 'sgbot[ray]' or pip install ray)"
-        ) from None
-    started = False
-    if not ray.is_initialized():
-        kwargs: dict[str, Any] = {
-            "include_dashboard": False,
-            "log_to_driver": False,
-            "ignore_reinit_error": True,
-        }
-        if address:
-            kwargs["address"] = address
-        ray.init(**kwargs)
-        started = True
-    try:
-        task = ray.remote(_ray_scene)
-        limit = max(2, 2 * int(ray.cluster_resources().get("CPU", 1)))  # bound results held in memory
-        pending: dict[Any, int] = {}
-        queue = list(todo)
-        while queue or pending:
-            while queue and len(pending) < limit:
-                i = queue.pop(0)
-                pending[task.remote(cfg, i, splits[i])] = i
-            ready, _ = ray.wait(list(pending), num_returns=1)
-            ref = ready[0]
-            i = pending.pop(ref)
-            try:
-                files = ray.get(ref)
-            except Exception as exc:
-                raise RuntimeError(f"scene {scene_name(i)} (index {i}) failed in Ray: {exc}") from None
-            commit_scene(root, files)
+    """One Ray task per scene (:func:`sgbot.base.parallel.ray_map`); the files come back and are
+    written here."""
+
+    def done(args: tuple[Any, ...], files: Any, error: Exception | None) -> None:
+        index = args[1]
+        if error is not None:
+            raise RuntimeError(f"scene {scene_name(index)} (index {index}) failed in Ray: {error}")
+        commit_scene(root, files)
+        finished(index)
+
+    calls = [(cfg, i, splits[i]) for i in todo]
+    ray_map(_ray_scene, calls, done, address=address, needed_by="the --ray option")
+
+
+def _run_local(
+    root: Path,
+    cfg: dict[str, Any],
+    todo: list[int],
+    splits: Mapping[int, str],
+    workers: int,
+    finished: Callable[[int], None],
+) -> None:
+    """The scenes in this process (``workers == 1``) or in a pool of spawned worker processes."""
+    if workers == 1 or len(todo) <= 1:
+        for i in todo:
+            _check(_local_task((cfg, i, splits[i], str(root))))
             finished(i)
-    finally:
-        if started:
-            ray.shutdown()
+        return
+    ctx = mp.get_context("spawn")
+    with ctx.Pool(min(workers, len(todo))) as pool:
+        jobs = [(cfg, i, splits[i], str(root)) for i in todo]
+        for index, error in pool.imap_unordered(_local_task, jobs, chunksize=1):
+            _check((index, error))
+            finished(index)

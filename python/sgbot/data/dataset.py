@@ -9,7 +9,11 @@ from typing import Any
 
 import numpy as np
 
-from sgbot.data.format import read_manifest, read_scene, scene_is_complete, sha256
+from sgbot.base.files import read_json
+from sgbot.data.authors import load_authors_dataset
+from sgbot.data.format import sha256
+from sgbot.data.manifest import read_manifest
+from sgbot.data.reader import read_scene, scene_is_complete
 from sgbot.data.records import SceneRecord
 
 __all__ = ["Dataset", "load_dataset"]
@@ -98,8 +102,6 @@ def load_dataset(path: str | os.PathLike[str], *, allow_incomplete: bool = False
     if not root.is_dir():
         raise ValueError(f"path: {str(root)!r} is not a folder")
     if not (root / "manifest.json").exists() and (root / "raw").is_dir():
-        from sgbot.data.authors import load_authors_dataset
-
         return load_authors_dataset(root)
     manifest = read_manifest(root)
     if manifest.get("complete"):
@@ -115,8 +117,6 @@ def load_dataset(path: str | os.PathLike[str], *, allow_incomplete: bool = False
     for folder in sorted(scenes.iterdir()) if scenes.is_dir() else []:
         if folder.name.startswith(".") or not scene_is_complete(folder):
             continue
-        import json
-
-        doc = json.loads((folder / "scene.json").read_text(encoding="utf-8"))
+        doc = read_json(folder / "scene.json")
         splits.setdefault(doc["split"], []).append(doc["scene_id"])
     return Dataset(root, manifest, splits)

@@ -15,6 +15,8 @@ from typing import Any
 
 import numpy as np
 
+from sgbot.base.files import read_bytes
+
 __all__ = ["read_exr", "decode_exr", "encode_exr"]
 
 _MAGIC = b"\x76\x2f\x31\x01"
@@ -118,12 +120,7 @@ def decode_exr(data: bytes, *, where: str = "exr") -> dict[str, np.ndarray]:
 
 def read_exr(path: Any) -> dict[str, np.ndarray]:
     """:func:`decode_exr` of a file."""
-    try:
-        with open(path, "rb") as fh:
-            data = fh.read()
-    except OSError as exc:
-        raise ValueError(f"path: cannot read {str(path)!r}: {exc.strerror or exc}") from None
-    return decode_exr(data, where=str(path))
+    return decode_exr(read_bytes(path), where=str(path))
 
 
 def _attr(name: str, kind: str, value: bytes) -> bytes:

@@ -3,20 +3,22 @@
 One scene (:func:`generate_scene`), all seeded by ``numpy.random.default_rng([seed, index])`` so
 that a scene depends only on the dataset seed and its index (not on workers or order):
 
-1. Classes (:func:`sample_classes`): 3-8 objects drawn with the authors' pairing rules (a plate
-   brings a fork and a knife, a bowl a tablespoon, a cup a teaspoon), plus random others
-   (teapot, pitcher, can, box) and obstacles; instances from the :class:`ObjectLibrary`.
+1. Classes (:func:`sgbot.data.sampling.sample_classes`): 3-8 objects drawn with the authors'
+   pairing rules (a plate brings a fork and a knife, a bowl a tablespoon, a cup a teaspoon),
+   plus random others (teapot, pitcher, can, box) and obstacles; instances from the
+   :class:`ObjectLibrary`.
 2. Initial state: random collision-free positions and yaw on the table, settled
    (:meth:`Scene.scatter`; objects that fall are re-placed; if any is dropped the whole draw is
    retried, at most :data:`MAX_SCENE_TRIES` times).
 3. Goal graph: the commonsense graph (:func:`sgbot.graph.commonsense_graph`) for most scenes;
    a *variant* (one to three relations changed, e.g. fork right of the plate, spoon behind the
    bowl) for the rest (``1 - commonsense_fraction``).  Obstacles are not in it.
-4. Goal state: :func:`sgbot.graph.solve_layout` places the graph's objects, keeping the anchor
-   (the plate, else the largest) at its initial pose; cutlery points away from the viewer,
-   handles to the right.  The objects are set there in a fresh physics scene (obstacles on
-   the floor beside the table) and settled; the layout is retried with another seed (at most
-   :data:`MAX_GOAL_TRIES`) until every relation of the goal graph holds on the settled boxes.
+4. Goal state (:mod:`sgbot.data.goal_state`): :func:`sgbot.graph.solve_layout` places the
+   graph's objects, keeping the anchor (the plate, else the largest) at its initial pose;
+   cutlery points away from the viewer, handles to the right.  The objects are set there in a
+   fresh physics scene (obstacles on the floor beside the table) and settled; the layout is
+   retried with another seed (at most :data:`~sgbot.data.goal_state.MAX_GOAL_TRIES`) until
+   every relation of the goal graph holds on the settled boxes.
 5. Labels: the scene graph of each state from its settled boxes with the authors' relation
    tests (:func:`sgbot.graph.label_graph`); renders of ``views`` cameras per state (the same
    cameras for both states), with optional sensor noise.
@@ -24,7 +26,6 @@ that a scene depends only on the dataset seed and its index (not on workers or o
 
 from __future__ import annotations
 
-import math
 import time
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field
@@ -33,11 +34,18 @@ from typing import Any
 import numpy as np
 
 from sgbot.base import vocab
-from sgbot.base.transforms import pose_matrix
-from sgbot.graph import SceneGraph, TableSpec, commonsense_graph, label_graph, satisfied
-from sgbot.graph.edit import set_relation
+from sgbot.base.checks import as_int
+from sgbot.data.goal_state import best_goal
+from sgbot.data.sampling import fix_support, sample_classes
+from sgbot.graph import (
+    SceneGraph,
+    TableSpec,
+    commonsense_graph,
+    label_graph,
+)
 from sgbot.scene.table import DEFAULT_TABLE
 from sgbot.sim.camera import Camera, Frame, add_noise, table_cameras
+from sgbot.sim.external import VHACD_RESOLUTION_RANGE, load_manifest
 from sgbot.sim.objects import DEFAULT_INSTANCES_PER_CLASS, ObjectLibrary, ObjectModel
 from sgbot.sim.scene import TABLE_NODE, Scene
 
@@ -45,39 +53,14 @@ __all__ = [
     "GenerationConfig",
     "GeneratedState",
     "GeneratedScene",
-    "sample_classes",
     "generate_scene",
     "make_library",
     "scene_name",
     "split_of",
     "MAX_SCENE_TRIES",
-    "MAX_GOAL_TRIES",
-    "OTHER_CLASSES",
 ]
 
 MAX_SCENE_TRIES = 4
-MAX_GOAL_TRIES = 5
-#: Classes that fill a scene beyond the plate/bowl/cup groups (with their weights).
-OTHER_CLASSES: Mapping[str, float] = {"teapot": 1.0, "pitcher": 1.0, "can": 1.2, "box": 1.2, "obstacle": 1.3}
-_GOAL_YAW = {"fork": math.pi / 2, "knife": math.pi / 2, "tablespoon": math.pi / 2, "teaspoon": math.pi / 2}
-_VARIANT_RELATIONS = ("left", "right", "front", "behind", "close by")
-_ANCHOR_PULL = (0.0, 0.0, 0.35, 0.7, 1.0)
-
-
-def _fix_support(graph: SceneGraph, objects: Mapping[int, ObjectModel]) -> SceneGraph:
-    """Make each object-on-table edge match the object's shape: ``lying on`` for flat objects
-    (``h < flat_ratio * max(l, w)``, the labelling test), ``standing on`` otherwise."""
-    from sgbot.graph.relations import DEFAULT_TESTS
-
-    g = graph.copy()
-    for e in list(g.edges):
-        if e.name in ("standing on", "lying on") and g.node(e.object).cls == vocab.SUPPORT_CLASS:
-            size = objects[e.subject].size
-            want = "lying on" if size[2] < DEFAULT_TESTS.flat_ratio * max(size[0], size[1]) else "standing on"
-            if want != e.name:
-                g.remove_edge(e.subject, e.relation, e.object)
-                g.add_edge(e.subject, want, e.object)
-    return g
 
 
 @dataclass(frozen=True)
@@ -140,9 +123,7 @@ class GenerationConfig:
             "settle_steps": 0,
         }
         for name, lo in ints.items():
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < lo:
-                raise ValueError(f"{name}: expected an int >= {lo}, got {v!r}")
+            as_int(getattr(self, name), name, minimum=lo)
         if self.test > self.scenes:
             raise ValueError(f"test: expected at most scenes ({self.scenes}), got {self.test!r}")
         if self.min_objects > self.max_objects or self.max_objects > 12:
@@ -160,17 +141,8 @@ class GenerationConfig:
             )
         if self.objects is not None and not isinstance(self.objects, str):
             raise ValueError(f"objects: expected a manifest path (str) or None, got {self.objects!r}")
-        from sgbot.sim.external import VHACD_RESOLUTION_RANGE
-
         lo, hi = VHACD_RESOLUTION_RANGE
-        if (
-            isinstance(self.vhacd_resolution, bool)
-            or not isinstance(self.vhacd_resolution, int)
-            or not lo <= self.vhacd_resolution <= hi
-        ):
-            raise ValueError(
-                f"vhacd_resolution: expected an int in [{lo}, {hi}], got {self.vhacd_resolution!r}"
-            )
+        as_int(self.vhacd_resolution, "vhacd_resolution", minimum=lo, maximum=hi)
         if not isinstance(self.table, TableSpec):
             raise ValueError(f"table: expected a TableSpec, got {type(self.table).__name__}")
 
@@ -239,8 +211,6 @@ def make_library(config: GenerationConfig) -> ObjectLibrary:
         config.instances, library_seed=config.library_seed, prefer_external=config.prefer_external
     )
     if config.objects is not None:
-        from sgbot.sim.external import load_manifest
-
         lib.add_external(load_manifest(config.objects, resolution=config.vhacd_resolution))
     return lib
 
@@ -255,74 +225,6 @@ def split_of(config: GenerationConfig) -> dict[int, str]:
     rng = np.random.default_rng([config.seed, 0x5E5])
     test = set(rng.permutation(config.scenes)[: config.test].tolist())
     return {i: ("test" if i in test else "train") for i in range(config.scenes)}
-
-
-def sample_classes(
-    rng: np.random.Generator, min_objects: int = 3, max_objects: int = 8
-) -> tuple[list[str], str]:
-    """Classes of one scene and its tag ``scene-{bowl|X}-{plate|X}-{cup|X}``.
-
-    The count is uniform in ``[min_objects, max_objects]``; the plate group (plate, fork,
-    knife), the bowl group (bowl and, 85 %, a tablespoon) and the cup group (cup and, 85 %, a
-    teaspoon) each join with probability 0.6 while they fit (at least one group when any fits);
-    the rest are drawn from :data:`OTHER_CLASSES` (at most two obstacles).
-    """
-    if not 1 <= min_objects <= max_objects:
-        raise ValueError(
-            f"min_objects, max_objects: expected 1 <= min <= max, got {min_objects!r}, {max_objects!r}"
-        )
-    n = int(rng.integers(min_objects, max_objects + 1))
-    groups = {
-        "plate": ["plate", "fork", "knife"],
-        "bowl": ["bowl"] + (["tablespoon"] if rng.random() < 0.85 else []),
-        "cup": ["cup"] + (["teaspoon"] if rng.random() < 0.85 else []),
-    }
-    order = [str(g) for g in rng.permutation(list(groups))]
-    chosen: list[str] = []
-    present: set[str] = set()
-    for g in order:
-        if rng.random() < 0.6 and len(chosen) + len(groups[g]) <= n:
-            chosen += groups[g]
-            present.add(g)
-    if not present:
-        for g in order:
-            if len(groups[g]) <= n:
-                chosen += groups[g]
-                present.add(g)
-                break
-    names = list(OTHER_CLASSES)
-    w = np.array([OTHER_CLASSES[c] for c in names])
-    while len(chosen) < n:
-        c = names[int(rng.choice(len(names), p=w / w.sum()))]
-        if c == "obstacle" and chosen.count("obstacle") >= 2:
-            continue
-        chosen.append(c)
-    tag = "scene-" + "-".join(g if g in present else "X" for g in ("bowl", "plate", "cup"))
-    return chosen, tag
-
-
-def _variant_graph(base: SceneGraph, rng: np.random.Generator) -> tuple[SceneGraph, list[str]]:
-    """A user-style goal: one to three relations between objects changed (no table edges)."""
-    g = base.copy()
-    objs = [n.id for n in g.nodes if n.cls != vocab.SUPPORT_CLASS]
-    changes: list[str] = []
-    order_edges = [e for e in g.edges if e.name in _VARIANT_RELATIONS]
-    k = int(rng.integers(1, 4))
-    for _ in range(k):
-        if order_edges and rng.random() < 0.75:
-            e = order_edges[int(rng.integers(len(order_edges)))]
-            s, o = e.subject, e.object
-        elif len(objs) >= 2:
-            s, o = (int(v) for v in rng.choice(objs, size=2, replace=False))
-        else:
-            break
-        old = [x.name for x in g.edges_between(s, o, both_directions=False)]
-        new = str(rng.choice([r for r in _VARIANT_RELATIONS if r not in old]))
-        set_relation(g, s, new, o)
-        changes.append(f"{g.label(s)} {new} {g.label(o)}" + (f" (was {', '.join(old)})" if old else ""))
-        order_edges = [e for e in g.edges if e.name in _VARIANT_RELATIONS]
-    g.meta = {**dict(base.meta), "source": "variant", "changes": changes}
-    return g, changes
 
 
 def _state(
@@ -364,10 +266,7 @@ def generate_scene(
         ValueError: for an index outside ``[0, config.scenes)``.
         RuntimeError: when no draw of the scene could be placed in :data:`MAX_SCENE_TRIES` tries.
     """
-    from sgbot.graph import solve_layout
-
-    if isinstance(index, bool) or not isinstance(index, (int, np.integer)) or not 0 <= index < config.scenes:
-        raise ValueError(f"index: expected an int in [0, {config.scenes}), got {index!r}")
+    as_int(index, "index", minimum=0, maximum=config.scenes - 1)
     t0 = time.perf_counter()
     lib = library or make_library(config)
     table = config.table
@@ -375,30 +274,7 @@ def generate_scene(
     rng = np.random.default_rng([config.seed, int(index)])
     report: dict[str, Any] = {"scene_tries": 0, "dropped": [], "replaced": 0}
 
-    # ---- initial state
-    scene: Scene | None = None
-    for attempt in range(MAX_SCENE_TRIES):
-        report["scene_tries"] = attempt + 1
-        classes, tag = sample_classes(rng, config.min_objects, config.max_objects)
-        models = [lib.choose(c, rng) for c in classes]
-        # big objects first: they are the hardest to fit
-        order = sorted(range(len(models)), key=lambda k: -float(models[k].size[0] * models[k].size[1]))
-        s = Scene(table, cache_dir=cache_dir)
-        rep = s.scatter(
-            [models[k] for k in order], rng, nodes=[k + 1 for k in order], max_steps=config.settle_steps
-        )
-        report["replaced"] += rep.replaced
-        report["initial_steps"] = rep.steps
-        if not rep.dropped:
-            scene = s
-            break
-        report["dropped"].append([list(d) for d in rep.dropped])
-        s.close()
-    if scene is None:
-        raise RuntimeError(
-            f"scene {sid}: could not place the objects in {MAX_SCENE_TRIES} draws "
-            f"(last problems: {report['dropped'][-1]})"
-        )
+    scene, tag = _initial_scene(config, lib, rng, report, sid, cache_dir)
     objects = {n: scene.objects[n].model for n in sorted(scene.objects)}
     cls_of = {n: m.cls for n, m in objects.items()}
     cameras = table_cameras(
@@ -414,74 +290,20 @@ def generate_scene(
     finally:
         scene.close()
 
-    # ---- goal graph
     all_classes = {TABLE_NODE: vocab.SUPPORT_CLASS, **cls_of}
-    base = _fix_support(commonsense_graph(all_classes, scene_id=f"{sid}_goal"), objects)
+    base = fix_support(commonsense_graph(all_classes, scene_id=f"{sid}_goal"), objects)
     use_variant = rng.random() >= config.commonsense_fraction
-
-    # ---- goal layout + physics
-    sizes = {n: m.size for n, m in objects.items()}
-    yaw = {n: _GOAL_YAW.get(c, 0.0) for n, c in cls_of.items()}
-    best: tuple[tuple[int, float], Any] | None = None
-    goal_tries = 0
-    for attempt in range(MAX_GOAL_TRIES):
-        goal_tries += 1
-        spec = base
-        if use_variant and attempt < MAX_GOAL_TRIES - 1:
-            spec, _ = _variant_graph(base, rng)
-        elif use_variant:
-            spec = base.copy()
-            spec.meta = {
-                **dict(base.meta),
-                "source": "commonsense",
-                "note": "variant fell back to commonsense",
-            }
-        anchor_pose = None
-        from sgbot.graph.solver import choose_anchor
-
-        anchor = choose_anchor(spec, sizes)
-        if anchor is not None:
-            ab = initial.boxes[anchor]
-            # the anchor keeps its initial pose; later tries pull it towards the table centre
-            # (a plate at the front edge leaves no room for "front of the plate")
-            pull = _ANCHOR_PULL[min(attempt, len(_ANCHOR_PULL) - 1)]
-            ax = (1 - pull) * float(ab[3]) + pull * table.cx
-            ay = (1 - pull) * float(ab[4]) + pull * table.cy
-            anchor_pose = (ax, ay, float(ab[6]))
-            yaw = {**yaw, anchor: float(ab[6])}
-        layout = solve_layout(
-            spec, {n: sizes[n] for n in sizes}, table, rng, anchor=anchor, anchor_pose=anchor_pose, yaw=yaw
-        )
-        g = Scene(table, cache_dir=cache_dir)
-        try:
-            for n, m in objects.items():
-                b = layout.boxes[n]
-                if n in layout.off_table:
-                    T = pose_matrix(b[3], b[4], g.floor_z + m.size[2] / 2 + 0.002, b[6])
-                else:
-                    T = pose_matrix(b[3], b[4], table.height + m.size[2] / 2 + 0.002, b[6])
-                g.add(m, T, node=n)
-            res = g.settle(config.settle_steps)
-            boxes_now = {n: g.box(n) for n in g.objects if n in spec}
-            sat = satisfied(spec, boxes_now, table=table)
-            on_ok = all(g.on_table(n) for n in spec.node_ids if n != TABLE_NODE)
-            score = (
-                len(sat.unsatisfied) + (0 if on_ok else 100) + len(layout.overlaps),
-                -float(sat.accuracy),
-            )
-            moved = float(np.hypot(ax - float(ab[3]), ay - float(ab[4]))) if anchor is not None else 0.0
-            if best is None or score < best[0]:
-                if best is not None:
-                    best[1][2].close()
-                best = (score, (spec, layout, g, res, sat, moved))
-                g = None  # kept
-            if score[0] == 0:
-                break
-        finally:
-            if g is not None:
-                g.close()
-    assert best is not None
-    spec, layout, gscene, res, sat, moved = best[1]
+    goal_tries, best = best_goal(
+        base,
+        use_variant,
+        objects,
+        initial.boxes,
+        table,
+        rng,
+        settle_steps=config.settle_steps,
+        cache_dir=cache_dir,
+    )
+    spec, layout, gscene, res, sat, moved = best
     try:
         goal = _state(gscene, _render(gscene, cameras, config, rng), cls_of, table, f"{sid}_goal")
     finally:
@@ -512,4 +334,37 @@ def generate_scene(
         spec,
         cameras,
         report,
+    )
+
+
+def _initial_scene(
+    config: GenerationConfig,
+    lib: ObjectLibrary,
+    rng: np.random.Generator,
+    report: dict[str, Any],
+    sid: str,
+    cache_dir: str | None,
+) -> tuple[Scene, str]:
+    """Step 2: draw the classes and instances and scatter them (settled) on the table; a draw
+    that drops an object is retried, at most :data:`MAX_SCENE_TRIES` times.  Returns the scene
+    and its tag; ``report`` gets the tries, drops and re-placements."""
+    for attempt in range(MAX_SCENE_TRIES):
+        report["scene_tries"] = attempt + 1
+        classes, tag = sample_classes(rng, config.min_objects, config.max_objects)
+        models = [lib.choose(c, rng) for c in classes]
+        # big objects first: they are the hardest to fit
+        order = sorted(range(len(models)), key=lambda k: -float(models[k].size[0] * models[k].size[1]))
+        s = Scene(config.table, cache_dir=cache_dir)
+        rep = s.scatter(
+            [models[k] for k in order], rng, nodes=[k + 1 for k in order], max_steps=config.settle_steps
+        )
+        report["replaced"] += rep.replaced
+        report["initial_steps"] = rep.steps
+        if not rep.dropped:
+            return s, tag
+        report["dropped"].append([list(d) for d in rep.dropped])
+        s.close()
+    raise RuntimeError(
+        f"scene {sid}: could not place the objects in {MAX_SCENE_TRIES} draws "
+        f"(last problems: {report['dropped'][-1]})"
     )

@@ -16,6 +16,8 @@ from typing import Any
 
 import numpy as np
 
+from sgbot.base.files import read_bytes
+
 __all__ = ["encode_png", "decode_png", "read_png", "PNG_SIGNATURE"]
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
@@ -124,7 +126,7 @@ def decode_png(data: bytes, *, where: str = "png") -> np.ndarray:
 
 def _decode_with_pillow(data: bytes, where: str) -> np.ndarray:
     try:
-        from PIL import Image
+        from PIL import Image  # deferred: Pillow only for PNGs the built-in decoder does not read
     except ImportError:  # pragma: no cover - Pillow comes with matplotlib
         raise ValueError(f"{where}: this PNG needs Pillow to decode (pip install pillow)") from None
     try:
@@ -141,9 +143,4 @@ def _decode_with_pillow(data: bytes, where: str) -> np.ndarray:
 
 def read_png(path: Any) -> np.ndarray:
     """:func:`decode_png` of a file; ValueError names the file when it cannot be read."""
-    try:
-        with open(path, "rb") as fh:
-            data = fh.read()
-    except OSError as exc:
-        raise ValueError(f"path: cannot read {str(path)!r}: {exc.strerror or exc}") from None
-    return decode_png(data, where=str(path))
+    return decode_png(read_bytes(path), where=str(path))

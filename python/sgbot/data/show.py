@@ -11,8 +11,12 @@ from typing import Any
 import numpy as np
 
 from sgbot.base import vocab
+from sgbot.base.checks import as_int
 from sgbot.base.files import atomic_savefig
 from sgbot.data.records import SceneRecord
+from sgbot.graph import SceneGraph
+from sgbot.graph.draw import draw_graph
+from sgbot.graph.figure import pyplot as _pyplot
 
 __all__ = ["scene_sheet", "seg_colours", "neighbour_graph"]
 
@@ -32,8 +36,6 @@ def seg_colours(seg: np.ndarray, classes: dict[int, str]) -> np.ndarray:
 def neighbour_graph(graph: Any) -> Any:
     """A readable part of a labelled graph: the support edges and the relations between pairs
     that are ``close by`` (either way); ``symmetrical to`` is left out."""
-    from sgbot.graph import SceneGraph
-
     close = {frozenset((e.subject, e.object)) for e in graph.edges if e.name == "close by"}
     keep = [
         e
@@ -45,8 +47,6 @@ def neighbour_graph(graph: Any) -> Any:
 
 
 def _graph_image(graph: Any, title: str) -> np.ndarray:
-    from sgbot.graph.draw import _pyplot, draw_graph
-
     plt = _pyplot()
     fig = draw_graph(graph, title=title, dpi=80, figsize=(6.4, 4.8))
     try:
@@ -63,11 +63,8 @@ def scene_sheet(record: SceneRecord, path: str | os.PathLike[str], *, view: int 
     Raises:
         ValueError: for a view the scene does not have or a folder that does not exist.
     """
-    from sgbot.graph.draw import _pyplot
-
     n_views = min(len(record.initial.views), len(record.goal.views))
-    if isinstance(view, bool) or not isinstance(view, int) or not 0 <= view < n_views:
-        raise ValueError(f"view: expected an int in [0, {n_views}), got {view!r}")
+    as_int(view, "view", minimum=0, maximum=n_views - 1)
     p = Path(path)
     if not (p.parent if str(p.parent) else Path(".")).is_dir():
         raise ValueError(f"path: folder {str(p.parent)!r} does not exist")

@@ -19,8 +19,6 @@ with a message instead of failing deep inside ``load_state_dict``.
 
 from __future__ import annotations
 
-import hashlib
-import json
 import os
 from collections.abc import Mapping
 from pathlib import Path
@@ -28,8 +26,11 @@ from typing import Any
 
 import torch
 
-from sgbot.base.files import atomic_write, atomic_write_bytes
+from sgbot.base.files import atomic_write
 from sgbot.base.version import code_version
+from sgbot.imagine.nets.atlasnet import AtlasConfig, AtlasNet
+from sgbot.imagine.nets.graph2box import Graph2Box
+from sgbot.imagine.nets.graph_config import GraphConfig
 
 __all__ = [
     "FORMAT",
@@ -37,7 +38,6 @@ __all__ = [
     "KINDS",
     "CheckpointError",
     "CheckpointMissing",
-    "hash_json",
     "save_checkpoint",
     "load_checkpoint",
     "export_inference",
@@ -114,21 +114,6 @@ def hint(kind: str) -> str:
     return _TRAIN_HINT.get(kind, "sgbot train all --data DATASET")
 
 
-def hash_json(value: Any) -> str:
-    """sha256 hex digest of a JSON-serialisable value (sorted keys, compact)."""
-    text = json.dumps(value, sort_keys=True, separators=(",", ":"), default=str)
-    return hashlib.sha256(text.encode("utf-8")).hexdigest()
-
-
-def _atomic_bytes(data: bytes, path: Path) -> None:
-    """Write ``data`` to ``path`` atomically and durably (:mod:`sgbot.base.files`)."""
-    atomic_write_bytes(path, data, durable=True)
-
-
-def _atomic_torch_save(obj: Any, path: Path) -> None:
-    atomic_write(path, lambda fh: torch.save(obj, fh), durable=True)
-
-
 def save_checkpoint(
     path: str | os.PathLike[str],
     *,
@@ -165,8 +150,23 @@ def save_checkpoint(
         "extra": dict(extra or {}),
     }
     p = Path(path)
-    _atomic_torch_save(payload, p)
+    _write(payload, p)
     return p
+
+
+def _write(payload: Mapping[str, Any], path: Path) -> None:
+    """``torch.save`` the payload to ``path`` atomically and durably (:mod:`sgbot.base.files`)."""
+    atomic_write(path, lambda fh: torch.save(payload, fh), durable=True)
+
+
+def _config(cls: Any, header: Mapping[str, Any], path: str | os.PathLike[str], kind: str) -> Any:
+    """The model config (``cls.from_dict``) of a file's header, or a CheckpointError naming the file."""
+    try:
+        return cls.from_dict(header["model_config"])
+    except (TypeError, ValueError) as exc:
+        raise CheckpointError(
+            f"model file {str(path)!r}: bad model config ({exc}); re-make it with `{hint(kind)}`"
+        ) from None
 
 
 def _read(path: str | os.PathLike[str], kind: str | None, what: str) -> dict[str, Any]:
@@ -239,7 +239,7 @@ def export_inference(
         "extra": dict(ck.get("extra", {})),
     }
     p = Path(path)
-    _atomic_torch_save(payload, p)
+    _write(payload, p)
     return p
 
 
@@ -300,17 +300,10 @@ def load_atlas(path: str | os.PathLike[str], kind: str = "atlas-shape") -> tuple
     file's header.  From an inference file only the part imagination uses is loaded (A's
     decoder, B's encoder); the other part keeps its initial weights and is marked unusable
     (``model.inference_part``)."""
-    from sgbot.imagine.nets.atlasnet import AtlasConfig, AtlasNet
-
     if kind not in ("atlas-shape", "atlas-prior"):
         raise ValueError(f"kind: expected 'atlas-shape' or 'atlas-prior', got {kind!r}")
     header, _ = load_inference(path, kind)
-    try:
-        config = AtlasConfig.from_dict(header["model_config"])
-    except (TypeError, ValueError) as exc:
-        raise CheckpointError(
-            f"model file {str(path)!r}: bad model config ({exc}); re-make it with `{hint(kind)}`"
-        ) from None
+    config = _config(AtlasConfig, header, path, kind)
     model = AtlasNet(config)
     partial = header.get("file") == "inference"
     load_module_state(model, header["model"], kind=kind, path=path, partial=partial)
@@ -323,17 +316,10 @@ def load_graph(path: str | os.PathLike[str], kind: str = "graph") -> tuple[Any, 
     """A :class:`~sgbot.imagine.nets.graph2box.Graph2Box` (eval mode) from an inference file or a
     training checkpoint of ``kind`` (``"graph"`` or ``"graph-dummy"``) and the header.  The
     latent Gaussian must have been fitted (a complete training run)."""
-    from sgbot.imagine.nets.graph2box import Graph2Box, GraphConfig
-
     if kind not in ("graph", "graph-dummy"):
         raise ValueError(f"kind: expected 'graph' or 'graph-dummy', got {kind!r}")
     header, _ = load_inference(path, kind)
-    try:
-        config = GraphConfig.from_dict(header["model_config"])
-    except (TypeError, ValueError) as exc:
-        raise CheckpointError(
-            f"model file {str(path)!r}: bad model config ({exc}); re-make it with `{hint(kind)}`"
-        ) from None
+    config = _config(GraphConfig, header, path, kind)
     if config.use_prior != (kind == "graph"):
         raise CheckpointError(
             f"model file {str(path)!r}: a {kind!r} file whose config has use_prior="

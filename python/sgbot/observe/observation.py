@@ -28,10 +28,19 @@ from typing import Any
 
 import numpy as np
 
+from sgbot.base.checks import as_int
+from sgbot.native import geometry
 from sgbot.observe.segmenters import Segmenter
-from sgbot.scene.table import TableSpec
+from sgbot.scene.table import DEFAULT_TABLE, TableSpec
 
-__all__ = ["ObjectObservation", "Observation", "observe", "box_from_points", "min_area_rectangle"]
+__all__ = [
+    "ObjectObservation",
+    "Observation",
+    "observe",
+    "observed_objects",
+    "box_from_points",
+    "min_area_rectangle",
+]
 
 
 @dataclass
@@ -232,9 +241,6 @@ def observe(
     Returns:
         An :class:`Observation`; ``meta["seconds"]`` holds the time of each stage.
     """
-    from sgbot.native import geometry
-    from sgbot.scene.table import DEFAULT_TABLE
-
     if not isinstance(frames, (list, tuple)):
         frames = [frames]
     frames = list(frames)
@@ -242,14 +248,12 @@ def observe(
         raise ValueError("frames: expected at least one frame")
     if not hasattr(segmenter, "segment"):
         raise ValueError(f"segmenter: expected an object with segment(frame), got {type(segmenter).__name__}")
-    if isinstance(erode_pixels, bool) or not isinstance(erode_pixels, (int, np.integer)) or erode_pixels < 0:
-        raise ValueError(f"erode_pixels: expected an int >= 0, got {erode_pixels!r}")
+    as_int(erode_pixels, "erode_pixels", minimum=0)
     if not (0.0 <= keep_fraction <= 1.0):
         raise ValueError(f"keep_fraction: expected a share in [0, 1], got {keep_fraction!r}")
     if not (voxel_size >= 0 and math.isfinite(voxel_size)):
         raise ValueError(f"voxel_size: expected metres >= 0, got {voxel_size!r}")
-    if isinstance(min_points, bool) or not isinstance(min_points, (int, np.integer)) or min_points < 1:
-        raise ValueError(f"min_points: expected an int >= 1, got {min_points!r}")
+    as_int(min_points, "min_points", minimum=1)
     table = DEFAULT_TABLE if table is None else table
     t_seg = t_bp = 0.0
     clouds: dict[int, list[np.ndarray]] = {}
@@ -264,48 +268,19 @@ def observe(
             continue
         depth = np.asarray(frame.depth)
         labels = _labels_of(masks, depth.shape[:2])
-        T = frame.T_world_camera
-        eroded = (
-            geometry.backproject(
-                depth,
-                frame.K,
-                T_world_camera=T,
-                depth_range=depth_range,
-                labels=labels,
-                erode_pixels=int(erode_pixels),
-            )
-            if erode_pixels
-            else {}
+        seen = _view_clouds(
+            frame, depth, labels, masks, depth_range, int(erode_pixels), keep_fraction, min_points
         )
-        full = None
-        full = geometry.backproject(depth, frame.K, T_world_camera=T, depth_range=depth_range, labels=labels)
-        for node, (_mask, cls) in masks.items():
-            pts = full.get(node)
-            if erode_pixels:
-                kept = eroded.get(node)
-                if (
-                    kept is not None
-                    and pts is not None
-                    and len(kept) >= max(min_points, keep_fraction * len(pts))
-                ):
-                    pts = kept
-            if pts is None or len(pts) == 0:
-                continue
-            clouds.setdefault(node, []).append(np.array(pts))
-            classes.setdefault(node, cls)
+        for node, pts in seen.items():
+            clouds.setdefault(node, []).append(pts)
+            classes.setdefault(node, masks[node][1])
             pixels.setdefault(node, [0] * len(frames))[v] = int(np.count_nonzero(labels == node))
         t_bp += time.perf_counter() - t1
     t2 = time.perf_counter()
     objects: dict[int, ObjectObservation] = {}
     dropped: list[int] = []
     for node in sorted(clouds):
-        P = np.concatenate(clouds[node], axis=0)
-        if outlier_neighbours and len(P) > outlier_neighbours:
-            P, _ = geometry.remove_statistical_outliers(
-                P, k=int(outlier_neighbours), std_ratio=outlier_std_ratio, num_threads=num_threads
-            )
-        if voxel_size > 0 and len(P):
-            P = geometry.voxel_downsample(P, voxel_size)
+        P = _fused(clouds[node], voxel_size, outlier_neighbours, outlier_std_ratio, num_threads)
         if len(P) < min_points:
             dropped.append(node)
             continue
@@ -332,3 +307,86 @@ def observe(
         },
     }
     return Observation(objects, frames, table, meta)
+
+
+def _view_clouds(
+    frame: Any,
+    depth: np.ndarray,
+    labels: np.ndarray,
+    masks: Mapping[int, Any],
+    depth_range: tuple[float, float],
+    erode_pixels: int,
+    keep_fraction: float,
+    min_points: int,
+) -> dict[int, np.ndarray]:
+    """Step 2 for one view: ``{node: (N, 3) world points}`` of the segmented objects it sees,
+    eroded where that keeps enough of the object (see :func:`observe`)."""
+    T = frame.T_world_camera
+    eroded = (
+        geometry.backproject(
+            depth,
+            frame.K,
+            T_world_camera=T,
+            depth_range=depth_range,
+            labels=labels,
+            erode_pixels=erode_pixels,
+        )
+        if erode_pixels
+        else {}
+    )
+    full = geometry.backproject(depth, frame.K, T_world_camera=T, depth_range=depth_range, labels=labels)
+    out = {}
+    for node in masks:
+        pts = full.get(node)
+        if erode_pixels:
+            kept = eroded.get(node)
+            if (
+                kept is not None
+                and pts is not None
+                and len(kept) >= max(min_points, keep_fraction * len(pts))
+            ):
+                pts = kept
+        if pts is None or len(pts) == 0:
+            continue
+        out[node] = np.array(pts)
+    return out
+
+
+def _fused(
+    views: Sequence[np.ndarray],
+    voxel_size: float,
+    outlier_neighbours: int,
+    outlier_std_ratio: float,
+    num_threads: int,
+) -> np.ndarray:
+    """Step 3 for one object: its views' points joined, outliers removed, voxel-downsampled."""
+    P = np.concatenate(views, axis=0)
+    if outlier_neighbours and len(P) > outlier_neighbours:
+        P, _ = geometry.remove_statistical_outliers(
+            P, k=int(outlier_neighbours), std_ratio=outlier_std_ratio, num_threads=num_threads
+        )
+    if voxel_size > 0 and len(P):
+        P = geometry.voxel_downsample(P, voxel_size)
+    return P
+
+
+def observed_objects(observation: Any) -> dict[int, Any]:
+    """``{node: object}`` of an observation-like object, checked: ``.objects`` maps int node ids
+    to objects with ``cls``, ``points`` and ``box``, and ``.table`` is set (the contract the
+    imagination and the baselines read)."""
+    objs = getattr(observation, "objects", None)
+    if not isinstance(objs, Mapping):
+        raise ValueError(
+            "observation: expected an object with .objects {node: ObjectObservation} and .table, "
+            f"got {type(observation).__name__}"
+        )
+    if getattr(observation, "table", None) is None:
+        raise ValueError("observation: .table (a TableSpec) is missing")
+    out = {}
+    for n, o in objs.items():
+        as_int(n, "observation.objects: a key (node id)")
+        for attr in ("cls", "points", "box"):
+            if not hasattr(o, attr):
+                raise ValueError(f"observation.objects[{n}]: has no .{attr}")
+        out[int(n)] = o
+    return out

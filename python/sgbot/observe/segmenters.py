@@ -19,6 +19,7 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 
 from sgbot.base import vocab
+from sgbot.base.checks import as_int
 
 __all__ = ["Segmenter", "GroundTruthSegmenter"]
 
@@ -57,8 +58,7 @@ class GroundTruthSegmenter:
             )
         checked: dict[int, str] = {}
         for node, cls in classes.items():
-            if isinstance(node, bool) or not isinstance(node, (int, np.integer)) or node < 0:
-                raise ValueError(f"classes: node ids must be ints >= 0, got {node!r}")
+            as_int(node, "classes: a node id", minimum=0)
             name = vocab.normalise_class(cls, argument=f"classes[{node}]")
             if name not in vocab.OBJECT_CLASSES:
                 raise ValueError(

@@ -28,6 +28,7 @@ __all__ = [
     "as_pose",
     "as_vector3",
     "yaw_of",
+    "yawed_box",
     "box_from_pose",
     "box_footprint",
     "footprint_overlaps",
@@ -135,8 +136,6 @@ def as_vector3(value: Any, name: str) -> np.ndarray:
 
 
 def _box(value: Any, name: str) -> np.ndarray:
-    from sgbot.scene.boxes import as_box
-
     return as_box(value, argument=name)
 
 
@@ -147,13 +146,25 @@ def yaw_of(R: Any) -> float:
     return _yaw_of(R)
 
 
+def yawed_box(points: np.ndarray, yaw: float) -> np.ndarray:
+    """The ``[l, w, h, cx, cy, cz, yaw]`` box of world ``points`` (N, 3) in the frame turned by
+    ``yaw`` about +z: their extents along that frame's axes and the centre of that extent."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    local = points @ np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])  # world -> yawed frame
+    lo, hi = local.min(axis=0), local.max(axis=0)
+    mid = (lo + hi) / 2
+    centre = np.array([c * mid[0] - s * mid[1], s * mid[0] + c * mid[1], mid[2]])
+    return np.array([*(hi - lo), *centre, yaw])
+
+
 def box_from_pose(size: Any, T_world_object: Any) -> np.ndarray:
     """The ``[l, w, h, cx, cy, cz, yaw]`` box of an object of canonical ``size`` (l, w, h metres,
     origin at the box centre) at a pose.
 
     ``yaw`` is :func:`yaw_of` the rotation and the extents are those of the 8 rotated corners in
-    that yawed frame, as :meth:`sgbot.sim.scene.Scene.box` does with mesh vertices: exact for
-    an upright object (its canonical box), the enclosing yawed box of a tilted one.
+    that yawed frame (:func:`yawed_box`), as :meth:`sgbot.sim.scene.Scene.box` does with mesh
+    vertices: exact for an upright object (its canonical box), the enclosing yawed box of a
+    tilted one.
     """
     s = as_vector3(size, "size")
     if np.any(s <= 0):
@@ -161,27 +172,23 @@ def box_from_pose(size: Any, T_world_object: Any) -> np.ndarray:
     T = as_pose(T_world_object, "T_world_object")
     corners = np.array([[x, y, z] for x in (-0.5, 0.5) for y in (-0.5, 0.5) for z in (-0.5, 0.5)]) * s
     world = corners @ T[:3, :3].T + T[:3, 3]
-    yaw = yaw_of(T[:3, :3])
-    c, sn = math.cos(yaw), math.sin(yaw)
-    local = world @ np.array([[c, -sn, 0.0], [sn, c, 0.0], [0.0, 0.0, 1.0]])
-    lo, hi = local.min(axis=0), local.max(axis=0)
-    mid = (lo + hi) / 2
-    centre = np.array([c * mid[0] - sn * mid[1], sn * mid[0] + c * mid[1], mid[2]])
-    return np.array([*(hi - lo), *centre, yaw])
+    return yawed_box(world, yaw_of(T[:3, :3]))
 
 
-def box_footprint(box: Any) -> np.ndarray:
-    """(4, 2) the corners of a box's footprint on the xy-plane, counter-clockwise."""
+def box_footprint(box: Any, clearance: float = 0.0) -> np.ndarray:
+    """(4, 2) the corners of a box's footprint on the xy-plane, counter-clockwise, grown by
+    ``clearance`` metres on every side."""
     b = _box(box, "box")
     c, s = math.cos(b[6]), math.sin(b[6])
-    local = np.array([[-0.5, -0.5], [0.5, -0.5], [0.5, 0.5], [-0.5, 0.5]]) * b[:2]
+    half = b[:2] / 2 + clearance
+    local = np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]]) * half
     return local @ np.array([[c, s], [-s, c]]) + b[3:5]
 
 
 def footprint_overlaps(boxes: Mapping[int, Any], min_area: float = 1e-4) -> list[tuple[int, int]]:
     """Pairs ``(a, b)``, ``a < b``, of ``boxes`` whose yawed footprints on the xy-plane intersect by
     more than ``min_area`` square metres (heights are ignored: pass the boxes of one support level)."""
-    from shapely.geometry import Polygon
+    from shapely.geometry import Polygon  # deferred: shapely loads only for overlap tests
 
     bx = {k: _box(v, f"boxes[{k}]") for k, v in boxes.items()}
     polys = {k: Polygon(box_footprint(b)) for k, b in bx.items()}
@@ -205,7 +212,7 @@ def box_volume(box: Any) -> float:
 
 
 def _intersection(a: np.ndarray, b: np.ndarray) -> float:
-    from shapely.geometry import Polygon
+    from shapely.geometry import Polygon  # deferred: shapely loads only for overlap tests
 
     dz = min(a[5] + a[2] / 2, b[5] + b[2] / 2) - max(a[5] - a[2] / 2, b[5] - b[2] / 2)
     if dz <= 0:

@@ -1,4 +1,5 @@
-"""sgbot.scene.table."""
+"""The table top every scene stands on: :class:`TableSpec` (a rectangle in the world frame, with
+the margin objects keep from its edge) and :data:`DEFAULT_TABLE`."""
 
 from __future__ import annotations
 

@@ -25,6 +25,8 @@ from typing import Any
 
 import numpy as np
 
+from sgbot.base.checks import as_int
+
 __all__ = ["Camera", "FixedCamera", "Frame", "look_at", "table_cameras", "add_noise", "camera_from_dict"]
 
 
@@ -52,9 +54,7 @@ class Camera:
 
     def __post_init__(self) -> None:
         for name in ("width", "height"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not 8 <= v <= 8192:
-                raise ValueError(f"{name}: expected an int in [8, 8192] pixels, got {v!r}")
+            as_int(getattr(self, name), name, minimum=8, maximum=8192)
         if not (0 < self.fov_y < 170):
             raise ValueError(f"fov_y: expected degrees in (0, 170), got {self.fov_y!r}")
         if not (0 < self.near < self.far):
@@ -70,7 +70,7 @@ class Camera:
 
     def view_matrix(self) -> list[float]:
         """PyBullet's (OpenGL, column-major) view matrix."""
-        import pybullet as p
+        import pybullet as p  # deferred: importing the camera does not load the simulator
 
         return list(
             p.computeViewMatrix(
@@ -79,7 +79,7 @@ class Camera:
         )
 
     def projection_matrix(self) -> list[float]:
-        import pybullet as p
+        import pybullet as p  # deferred: importing the camera does not load the simulator
 
         return list(
             p.computeProjectionMatrixFOV(
@@ -143,9 +143,7 @@ class FixedCamera:
 
     def __post_init__(self) -> None:
         for name in ("width", "height"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not 1 <= v <= 65536:
-                raise ValueError(f"{name}: expected an int in [1, 65536] pixels, got {v!r}")
+            as_int(getattr(self, name), name, minimum=1, maximum=65536)
         K = np.array(self.K_matrix, dtype=np.float64)
         T = np.array(self.T_matrix, dtype=np.float64)
         if K.shape != (3, 3) or not np.all(np.isfinite(K)) or K[0, 0] <= 0 or K[1, 1] <= 0:
@@ -271,8 +269,7 @@ def table_cameras(
     """``views`` cameras on the viewer's side of the table (-y), spread in azimuth from left to
     right, 0.95-1.15 m from a point near the table centre, 45-62 degrees above the horizon
     (seeded jitter)."""
-    if isinstance(views, bool) or not isinstance(views, (int, np.integer)) or views < 1:
-        raise ValueError(f"views: expected an int >= 1, got {views!r}")
+    as_int(views, "views", minimum=1)
     cams = []
     centre = np.asarray(table_centre, dtype=np.float64)
     for k in range(views):

@@ -27,9 +27,10 @@ for a shallow plate; nearly convex objects (plates, boxes, cans) are better give
 
 from __future__ import annotations
 
-import json
 import os
 import re
+import sys
+import tempfile
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -37,7 +38,8 @@ from typing import Any
 import numpy as np
 
 from sgbot.base import vocab
-from sgbot.base.files import atomic_write_bytes, cache_dir
+from sgbot.base.checks import as_int
+from sgbot.base.files import atomic_write_bytes, cache_dir, read_json
 from sgbot.sim.meshes import MeshData, convex_mesh, obj_text
 from sgbot.sim.objects import PHYSICS, ObjectModel, Physics
 
@@ -64,7 +66,7 @@ def load_mesh_file(path: str | os.PathLike[str]) -> MeshData:
     p = Path(path)
     if not p.is_file():
         raise ValueError(f"mesh: file {str(p)!r} does not exist")
-    import trimesh
+    import trimesh  # deferred: trimesh loads only to read an external mesh
 
     try:
         loaded = trimesh.load(str(p), force="mesh", process=False)
@@ -110,8 +112,6 @@ def _parse_pieces(text: str) -> list[MeshData]:
 def _quiet_call(fn: Any, *args: Any, **kwargs: Any) -> Any:
     """Run ``fn`` with the process's stdout file descriptor sent to /dev/null (V-HACD prints
     its progress from C)."""
-    import sys
-
     sys.stdout.flush()
     saved = os.dup(1)
     devnull = os.open(os.devnull, os.O_WRONLY)
@@ -138,25 +138,13 @@ def vhacd_pieces(
         ValueError: for a resolution outside :data:`VHACD_RESOLUTION_RANGE` or a failed run.
     """
     lo, hi = VHACD_RESOLUTION_RANGE
-    if (
-        isinstance(resolution, bool)
-        or not isinstance(resolution, (int, np.integer))
-        or not lo <= resolution <= hi
-    ):
-        raise ValueError(f"resolution: expected an int in [{lo}, {hi}] voxels, got {resolution!r}")
-    if (
-        isinstance(max_vertices, bool)
-        or not isinstance(max_vertices, (int, np.integer))
-        or not 4 <= max_vertices <= 1024
-    ):
-        raise ValueError(f"max_vertices: expected an int in [4, 1024], got {max_vertices!r}")
+    as_int(resolution, "resolution", minimum=lo, maximum=hi)
+    as_int(max_vertices, "max_vertices", minimum=4, maximum=1024)
     folder = Path(cache) if cache is not None else cache_dir("vhacd")
     folder.mkdir(parents=True, exist_ok=True)
     out = folder / f"{mesh.digest()[:32]}_r{int(resolution)}_v{int(max_vertices)}.obj"
     if not out.is_file():
-        import tempfile
-
-        import pybullet as p
+        import pybullet as p  # deferred: the simulator loads only for a V-HACD run
 
         with tempfile.TemporaryDirectory(dir=folder) as tmp:
             src, dst, log = Path(tmp) / "in.obj", Path(tmp) / "out.obj", Path(tmp) / "log.txt"
@@ -304,12 +292,7 @@ def load_manifest(
         ValueError: naming the manifest (or the entry and its mesh file) for anything wrong.
     """
     p = Path(path)
-    try:
-        doc = json.loads(p.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise ValueError(f"manifest: cannot read {str(p)!r}: {exc.strerror or exc}") from None
-    except json.JSONDecodeError as exc:
-        raise ValueError(f"manifest: {str(p)!r} is not valid JSON ({exc})") from None
+    doc = read_json(p, argument="manifest")
     entries: Sequence[Any] | None = doc.get("objects") if isinstance(doc, dict) else doc
     if not isinstance(entries, list) or not entries:
         raise ValueError(f"manifest: {str(p)!r} must hold a non-empty list 'objects' of entries")

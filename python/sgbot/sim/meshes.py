@@ -24,6 +24,8 @@ from typing import Any
 
 import numpy as np
 
+from sgbot.base.files import atomic_write_bytes
+
 __all__ = [
     "MeshData",
     "lathe",
@@ -267,7 +269,7 @@ def tube(path: Any, radius: Any, sides: int = 14) -> MeshData:
 
 def convex_mesh(points: Any) -> MeshData:
     """The convex hull of ``points`` (N >= 4, 3) as a closed mesh (only hull vertices kept)."""
-    from scipy.spatial import ConvexHull
+    from scipy.spatial import ConvexHull  # deferred: scipy loads only when a hull is built
 
     P = np.asarray(points, dtype=np.float64)
     hull = ConvexHull(P)
@@ -287,7 +289,7 @@ def convex_mesh(points: Any) -> MeshData:
 def extrude(polygon: Any, height: float) -> MeshData:
     """A shapely ``Polygon`` (x, y metres) extruded from z = 0 to ``height`` (needs trimesh with
     shapely and mapbox-earcut)."""
-    import trimesh
+    import trimesh  # deferred: trimesh (and shapely) load only for an extrusion
 
     m = trimesh.creation.extrude_polygon(polygon, float(height))
     return _oriented(np.asarray(m.vertices), np.asarray(m.faces))
@@ -347,6 +349,4 @@ def write_obj(
     pieces: Sequence[MeshData] | None = None,
 ) -> Path:
     """Write :func:`obj_text` to ``path`` atomically (temporary file + rename)."""
-    from sgbot.base.files import atomic_write_bytes
-
     return atomic_write_bytes(path, obj_text(mesh, name=name, pieces=pieces).encode("ascii"))

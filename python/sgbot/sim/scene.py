@@ -11,32 +11,35 @@ never touches PyBullet's implicit global client, so many scenes can live in one 
   the object's x axis projected on the table and ``l, w, h`` the extents of its mesh in that
   yawed frame, so an upright object's box is its canonical size; :meth:`Scene.aabb` gives the
   authors' axis-aligned *param6* ``[l, w, h, cx, cy, cz]``.
-* Everything is bounded: :meth:`settle` runs at most ``max_steps`` steps; :meth:`scatter` tries at
-  most ``tries`` poses per object and ``rounds`` re-placements, and reports what it dropped.
+* Everything is bounded: :meth:`settle` runs at most ``max_steps`` steps; :meth:`scatter`
+  (:mod:`sgbot.sim.placement`) tries at most ``tries`` poses per object and ``rounds``
+  re-placements, and reports what it dropped.
 """
 
 from __future__ import annotations
 
 import hashlib
 import math
-from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from sgbot.base.transforms import pose_matrix, quaternion_xyzw, rotation_from_quaternion, yaw_of
+from sgbot.base.files import atomic_write_bytes
+from sgbot.base.files import cache_dir as user_cache_dir
+from sgbot.base.transforms import pose_matrix, quaternion_xyzw, rotation_from_quaternion, tilt_of, yaw_of
+from sgbot.scene.boxes import yawed_box
 from sgbot.scene.table import DEFAULT_TABLE, TableSpec
 from sgbot.sim.camera import Camera, Frame
 from sgbot.sim.meshes import obj_text, volume_centroid
 from sgbot.sim.objects import ObjectModel
+from sgbot.sim.placement import Placement
 
 __all__ = [
     "TABLE_NODE",
     "SceneObject",
     "SettleResult",
-    "PlacementReport",
     "Scene",
 ]
 
@@ -67,27 +70,7 @@ class SettleResult:
     moving: tuple[int, ...]
 
 
-@dataclass
-class PlacementReport:
-    """Outcome of :meth:`Scene.scatter`.
-
-    Attributes:
-        placed: node ids of the objects resting on the table at the end.
-        dropped: ``(model key, reason)`` of each object given up on (no free spot, or it kept
-            falling or tipping over).
-        replaced: how many re-placements were made.
-        steps: simulation steps run in all.
-        settled: whether the last settle ended with every object at rest.
-    """
-
-    placed: list[int] = field(default_factory=list)
-    dropped: list[tuple[str, str]] = field(default_factory=list)
-    replaced: int = 0
-    steps: int = 0
-    settled: bool = True
-
-
-class Scene:
+class Scene(Placement):
     """A table, a floor and objects in a private PyBullet DIRECT client.
 
     Args:
@@ -108,7 +91,7 @@ class Scene:
         floor_depth: float = 0.75,
         cache_dir: str | Path | None = None,
     ) -> None:
-        import pybullet as p
+        import pybullet as p  # deferred: importing sgbot.sim.scene does not start the simulator
 
         if not isinstance(table, TableSpec):
             raise ValueError(f"table: expected a TableSpec, got {type(table).__name__}")
@@ -182,9 +165,7 @@ class Scene:
         for piece in model.collision:
             h.update(piece.vertices.tobytes())
         key = h.hexdigest()[:32]
-        from sgbot.base.files import atomic_write_bytes, cache_dir
-
-        folder = self._cache_dir if self._cache_dir is not None else cache_dir("collision")
+        folder = self._cache_dir if self._cache_dir is not None else user_cache_dir("collision")
         path = Path(folder) / f"{key}.obj"
         if not path.exists():
             atomic_write_bytes(
@@ -292,14 +273,7 @@ class Scene:
     def box(self, node: int) -> np.ndarray:
         """(7,) ``[l, w, h, cx, cy, cz, yaw]`` of an object now (see the module docstring)."""
         T = self.pose(node)
-        yaw = yaw_of(T[:3, :3])
-        v = self.world_vertices(node)
-        c, s = math.cos(yaw), math.sin(yaw)
-        local = v @ np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])  # world -> yawed frame
-        lo, hi = local.min(axis=0), local.max(axis=0)
-        mid = (lo + hi) / 2
-        centre = np.array([c * mid[0] - s * mid[1], s * mid[0] + c * mid[1], mid[2]])
-        return np.array([*(hi - lo), *centre, yaw])
+        return yawed_box(self.world_vertices(node), yaw_of(T[:3, :3]))
 
     def aabb(self, node: int) -> np.ndarray:
         """(6,) the authors' *param6*: world axis-aligned ``[l, w, h, cx, cy, cz]`` of the mesh."""
@@ -313,7 +287,7 @@ class Scene:
 
     def tilt(self, node: int) -> float:
         """Angle (radians) between the object's z axis and world +z."""
-        return float(math.acos(max(-1.0, min(1.0, self.pose(node)[2, 2]))))
+        return float(tilt_of(self.pose(node)))
 
     def on_table(self, node: int, *, max_tilt: float = math.radians(25.0)) -> bool:
         """True when the object rests on the table top: its centre over the top, its bottom within
@@ -361,103 +335,6 @@ class Scene:
                 break
         return SettleResult(steps, not moving, tuple(moving))
 
-    # ------------------------------------------------------------------ placement
-    def _footprint(self, model: ObjectModel, x: float, y: float, yaw: float, clearance: float) -> np.ndarray:
-        l, w = model.size[0] / 2 + clearance, model.size[1] / 2 + clearance
-        c, s = math.cos(yaw), math.sin(yaw)
-        corners = np.array([[-l, -w], [l, -w], [l, w], [-l, w]])
-        return corners @ np.array([[c, s], [-s, c]]) + [x, y]
-
-    def free_spot(
-        self,
-        model: ObjectModel,
-        rng: np.random.Generator,
-        *,
-        tries: int = 60,
-        clearance: float = 0.01,
-        region: tuple[float, float, float, float] | None = None,
-        others: Iterable[np.ndarray] | None = None,
-    ) -> tuple[float, float, float] | None:
-        """A random ``(x, y, yaw)`` on the table where ``model``'s footprint (its box plus
-        ``clearance`` metres) overlaps no other object's, or ``None`` after ``tries`` draws.
-        ``region`` ``(xmin, xmax, ymin, ymax)`` limits the centre; ``others`` overrides the
-        footprints to avoid (default: every object in the scene)."""
-        from shapely.geometry import Polygon
-
-        t = self.table
-        if others is None:
-            polys = [Polygon(_footprint_of_box(self.box(n), clearance)) for n in self.objects]
-        else:
-            polys = [Polygon(f) for f in others]
-        for _ in range(int(tries)):
-            yaw = float(rng.uniform(-math.pi, math.pi))
-            fp = self._footprint(model, 0.0, 0.0, yaw, 0.0)
-            hx, hy = np.abs(fp).max(axis=0)
-            lo_x, hi_x = t.xmin + t.margin + hx, t.xmax - t.margin - hx
-            lo_y, hi_y = t.ymin + t.margin + hy, t.ymax - t.margin - hy
-            if region is not None:
-                lo_x, hi_x = max(lo_x, region[0]), min(hi_x, region[1])
-                lo_y, hi_y = max(lo_y, region[2]), min(hi_y, region[3])
-            if lo_x > hi_x or lo_y > hi_y:
-                continue
-            x, y = float(rng.uniform(lo_x, hi_x)), float(rng.uniform(lo_y, hi_y))
-            cand = Polygon(self._footprint(model, x, y, yaw, clearance))
-            if not any(cand.intersects(q) for q in polys):
-                return (x, y, yaw)
-        return None
-
-    def scatter(
-        self,
-        models: Sequence[ObjectModel],
-        rng: np.random.Generator,
-        *,
-        tries: int = 60,
-        rounds: int = 3,
-        clearance: float = 0.01,
-        max_steps: int = 1200,
-        nodes: Sequence[int] | None = None,
-    ) -> PlacementReport:
-        """Place ``models`` at random collision-free poses (yaw uniform) on the table, settle, and
-        re-place (up to ``rounds`` times) the ones that fell off, tipped over or did not come to
-        rest; objects still failing, or with no free spot in ``tries`` draws, are dropped and
-        reported.  ``nodes`` gives their node ids (default: the next free ones)."""
-        if nodes is not None and len(nodes) != len(models):
-            raise ValueError(f"nodes: expected {len(models)} ids, got {len(nodes)}")
-        report = PlacementReport()
-        ids = list(nodes) if nodes is not None else [self._next_node + k for k in range(len(models))]
-        pending = list(zip(ids, models))
-        added: list[int] = []
-        for node, model in pending:
-            spot = self.free_spot(model, rng, tries=tries, clearance=clearance)
-            if spot is None:
-                report.dropped.append((model.key, f"no free spot on the table in {tries} tries"))
-                continue
-            self.add(model, spot, node=node)
-            added.append(node)
-        for rnd in range(rounds + 1):
-            res = self.settle(max_steps)
-            report.steps += res.steps
-            report.settled = res.settled
-            bad = [n for n in added if n in self.objects and (not self.on_table(n) or n in res.moving)]
-            if not bad:
-                break
-            for n in bad:
-                model = self.objects[n].model
-                self.remove(n)
-                if rnd == rounds:
-                    report.dropped.append(
-                        (model.key, f"still off the table or moving after {rounds} re-placements")
-                    )
-                    continue
-                spot = self.free_spot(model, rng, tries=tries, clearance=clearance)
-                if spot is None:
-                    report.dropped.append((model.key, f"no free spot on the table in {tries} tries"))
-                    continue
-                self.add(model, spot, node=n)
-                report.replaced += 1
-        report.placed = [n for n in added if n in self.objects]
-        return report
-
     # ------------------------------------------------------------------ rendering
     def segmentation_ids(self) -> dict[int, int]:
         """``{PyBullet body id: segmentation id}``: the table and each object (node id + 1)."""
@@ -496,10 +373,3 @@ class Scene:
         for body, sid in lut.items():
             out[raw == body] = sid
         return Frame(rgb, depth, out, camera)
-
-
-def _footprint_of_box(box: np.ndarray, clearance: float) -> np.ndarray:
-    l, w = box[0] / 2 + clearance, box[1] / 2 + clearance
-    c, s = math.cos(box[6]), math.sin(box[6])
-    corners = np.array([[-l, -w], [l, -w], [l, w], [-l, w]])
-    return corners @ np.array([[c, s], [-s, c]]) + box[3:5]

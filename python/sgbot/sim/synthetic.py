@@ -14,12 +14,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from sgbot.base.transforms import quaternion_xyzw
+from sgbot.native.geometry import backproject, farthest_point_sample, voxel_downsample
+from sgbot.native.kdtree import KDTree
+from sgbot.sim.meshes import MeshData, sample_surface
+
 __all__ = [
-    "Mesh",
     "RegistrationCase",
     "load_obj",
     "mesh_library",
-    "sample_surface",
     "random_rotation",
     "render_partial_view",
     "make_cases",
@@ -36,15 +39,6 @@ _PYBULLET_MESHES = {
     "lego": ("lego/lego.obj", 0.10),
     "stone": ("stone.obj", 0.12),
 }
-
-
-@dataclass(frozen=True)
-class Mesh:
-    """A triangle mesh centred on its bounding-box centre. vertices (V, 3) metres, faces (F, 3) int."""
-
-    name: str
-    vertices: np.ndarray
-    faces: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -90,14 +84,15 @@ def load_obj(path: str) -> tuple[np.ndarray, np.ndarray]:
     return np.asarray(vertices, dtype=np.float64), np.asarray(faces, dtype=np.int64)
 
 
-def _normalised(name: str, vertices: np.ndarray, faces: np.ndarray, size: float) -> Mesh:
+def _normalised(vertices: np.ndarray, faces: np.ndarray, size: float) -> MeshData:
+    """The mesh centred on its bounding-box centre and scaled so its largest extent is ``size``."""
     used = vertices[np.unique(faces)]
     lo, hi = used.min(axis=0), used.max(axis=0)
     scale = size / float((hi - lo).max())
-    return Mesh(name, (vertices - (lo + hi) / 2) * scale, faces)
+    return MeshData((vertices - (lo + hi) / 2) * scale, faces)
 
 
-def _bowl(size: float = 0.15, sections: int = 48) -> Mesh:
+def _bowl(size: float = 0.15, sections: int = 48) -> MeshData:
     # A revolved profile (r, z): a bowl with a foot, a rim and an inner wall (watertight).
     profile = (
         np.array(
@@ -127,39 +122,28 @@ def _bowl(size: float = 0.15, sections: int = 48) -> Mesh:
             a, b = k * sections + s, k * sections + (s + 1) % sections
             c, d = a + sections, b + sections
             faces += [[a, b, d], [a, d, c]]
-    return _normalised("bowl", vertices, np.asarray(faces), size)
+    return _normalised(vertices, np.asarray(faces), size)
 
 
-def mesh_library(names: list[str] | None = None) -> list[Mesh]:
-    """The benchmark meshes (all by default), each scaled to a tabletop size and centred."""
-    import pybullet_data  # heavy import kept local
+def mesh_library(names: list[str] | None = None) -> dict[str, MeshData]:
+    """The benchmark meshes (all by default, in that order), each scaled to a tabletop size and
+    centred on its bounding-box centre: ``{name: mesh}``."""
+    import pybullet_data  # deferred: loads pybullet's data package
 
     root = pybullet_data.getDataPath()
     available = list(_PYBULLET_MESHES) + ["bowl"]
     chosen = available if names is None else names
-    out = []
+    out = {}
     for name in chosen:
         if name == "bowl":
-            out.append(_bowl())
+            out[name] = _bowl()
         elif name in _PYBULLET_MESHES:
             file, size = _PYBULLET_MESHES[name]
             vertices, faces = load_obj(os.path.join(root, file))
-            out.append(_normalised(name, vertices, faces, size))
+            out[name] = _normalised(vertices, faces, size)
         else:
             raise ValueError(f"unknown mesh {name!r}; choose from {', '.join(available)}")
     return out
-
-
-def sample_surface(mesh: Mesh, count: int, rng: np.random.Generator) -> np.ndarray:
-    """``count`` points uniformly on the mesh surface (area-weighted), (count, 3)."""
-    tri = mesh.vertices[mesh.faces]
-    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
-    face = rng.choice(len(tri), size=count, p=area / area.sum())
-    u, v = rng.random(count), rng.random(count)
-    flip = u + v > 1
-    u[flip], v[flip] = 1 - u[flip], 1 - v[flip]
-    t = tri[face]
-    return t[:, 0] + u[:, None] * (t[:, 1] - t[:, 0]) + v[:, None] * (t[:, 2] - t[:, 0])
 
 
 def random_rotation(rng: np.random.Generator, kind: str = "any") -> np.ndarray:
@@ -187,7 +171,7 @@ def _pose(R: np.ndarray, t: np.ndarray) -> np.ndarray:
 
 
 def render_partial_view(
-    mesh: Mesh,
+    mesh: MeshData,
     T_world_object: np.ndarray,
     *,
     width: int = 640,
@@ -202,9 +186,7 @@ def render_partial_view(
     The camera looks at the object from 0.6 m, 45 degrees above the horizon. Depth gets Gaussian noise
     of ``noise`` metres (sigma) before back-projection.
     """
-    import pybullet as p
-
-    from sgbot.native.geometry import backproject
+    import pybullet as p  # deferred: loads the simulator
 
     rng = np.random.default_rng(0) if rng is None else rng
     client = p.connect(p.DIRECT)
@@ -220,7 +202,7 @@ def render_partial_view(
             baseMass=0,
             baseVisualShapeIndex=visual,
             basePosition=T_world_object[:3, 3].tolist(),
-            baseOrientation=_quaternion_xyzw(R),
+            baseOrientation=quaternion_xyzw(R),
             physicsClientId=client,
         )
         target = T_world_object[:3, 3]
@@ -255,17 +237,6 @@ def render_partial_view(
     return clouds.get(body, np.zeros((0, 3)))
 
 
-def _quaternion_xyzw(R: np.ndarray) -> list[float]:
-    w = np.sqrt(max(0.0, 1 + R[0, 0] + R[1, 1] + R[2, 2])) / 2
-    x = np.sqrt(max(0.0, 1 + R[0, 0] - R[1, 1] - R[2, 2])) / 2
-    y = np.sqrt(max(0.0, 1 - R[0, 0] + R[1, 1] - R[2, 2])) / 2
-    z = np.sqrt(max(0.0, 1 - R[0, 0] - R[1, 1] + R[2, 2])) / 2
-    x = np.copysign(x, R[2, 1] - R[1, 2])
-    y = np.copysign(y, R[0, 2] - R[2, 0])
-    z = np.copysign(z, R[1, 0] - R[0, 1])
-    return [float(x), float(y), float(z), float(w)]
-
-
 def make_cases(
     count_per_mesh: int = 6,
     *,
@@ -281,11 +252,9 @@ def make_cases(
     """``count_per_mesh`` cases for every mesh: a partial view at a random initial pose (P, FPS-sampled
     to ``p_points``) against ``q_points`` surface samples at a random goal pose (Q), goal displaced by
     up to 0.3 m and rotated by ``rotation`` ("any": uniform on SO(3); "yaw": about z only)."""
-    from sgbot.native.geometry import farthest_point_sample, voxel_downsample
-
     rng = np.random.default_rng(seed)
     cases = []
-    for mesh in mesh_library(meshes):
+    for name, mesh in mesh_library(meshes).items():
         for k in range(count_per_mesh):
             R_init = random_rotation(rng, rotation) if rotation == "any" else random_rotation(rng, "yaw")
             T_init = _pose(R_init, np.array([rng.uniform(-0.2, 0.2), rng.uniform(0.3, 0.5), 0.1]))
@@ -295,21 +264,19 @@ def make_cases(
             )
             view = render_partial_view(mesh, T_init, width=width, height=height, noise=noise, rng=rng)
             if len(view) < 50:
-                raise RuntimeError(f"the view of {mesh.name} holds only {len(view)} points")
+                raise RuntimeError(f"the view of {name} holds only {len(view)} points")
             view = voxel_downsample(view, 0.002)
             P = view[farthest_point_sample(view, min(p_points, len(view)))]
             canonical = sample_surface(mesh, q_points, rng)
             Q = canonical @ T_goal[:3, :3].T + T_goal[:3, 3]
             model = sample_surface(mesh, 1000, rng) @ T_init[:3, :3].T + T_init[:3, 3]
-            cases.append(RegistrationCase(f"{mesh.name}-{k}", P, Q, T_goal @ np.linalg.inv(T_init), model))
+            cases.append(RegistrationCase(f"{name}-{k}", P, Q, T_goal @ np.linalg.inv(T_init), model))
     return cases
 
 
 def add_s(T_estimate: np.ndarray, T_true: np.ndarray, model: np.ndarray) -> float:
     """ADD-S (metres): mean distance from each model point moved by T_estimate to the nearest model point
     moved by T_true. Symmetry-aware: a bowl turned about its axis scores 0."""
-    from sgbot.native.kdtree import KDTree
-
     truth = model @ T_true[:3, :3].T + T_true[:3, 3]
     estimate = model @ T_estimate[:3, :3].T + T_estimate[:3, 3]
     distances, _ = KDTree(truth).query(estimate, k=1)

@@ -38,6 +38,8 @@ import numpy as np
 import torch
 from torch import nn
 
+from sgbot.base.checks import as_int
+
 __all__ = [
     "AtlasConfig",
     "PointNetEncoder",
@@ -87,9 +89,7 @@ class AtlasConfig:
 
     def __post_init__(self) -> None:
         for name in ("input_points", "code_dim", "patches", "train_points_per_patch"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
-                raise ValueError(f"AtlasConfig.{name}: expected an int >= 1, got {v!r}")
+            as_int(getattr(self, name), f"AtlasConfig.{name}", minimum=1)
         object.__setattr__(
             self, "encoder_widths", _check_widths(self.encoder_widths, "AtlasConfig.encoder_widths")
         )

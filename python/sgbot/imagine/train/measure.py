@@ -15,7 +15,7 @@
   between the imagined shape ``A_D(alpha_hat)`` and the true instance (both normalised
   canonical clouds); edited graphs (fork and knife swapped around the plate) and the dataset's
   *variant* (user-style) test graphs; the time to imagine a scene. Each variant is measured
-  with the default fix-ups and as ``*-raw``, without the :func:`~sgbot.imagine.imaginer.satisfy_graph`
+  with the default fix-ups and as ``*-raw``, without the :func:`~sgbot.imagine.repair.satisfy_graph`
   repair (the network plus the authors' fix-ups only).
 
 All of it is seeded (``seed``); :func:`format_report` prints the tables for ``docs/models.md``.
@@ -24,15 +24,31 @@ All of it is seeded (``seed``); :func:`format_report` prints the tables for ``do
 from __future__ import annotations
 
 import json
-import math
 import time
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+import torch
 
-from sgbot.base import vocab
+from sgbot.base.files import atomic_write_bytes
+from sgbot.base.hashing import stable_seed
+from sgbot.data.loaders import load_records, manifest_table, table_of
+from sgbot.imagine.checkpoints import load_atlas
+from sgbot.imagine.fixups import DEFAULT_FIXUPS
+from sgbot.imagine.imaginer import Imaginer
+from sgbot.imagine.nets.atlasnet import (
+    chamfer_distance,
+    normalise_canonical,
+    normalise_partial,
+    resample_points,
+)
+from sgbot.imagine.train.samples import canonical_instances
+from sgbot.imagine.train.scene_metrics import measure_imaginer
+from sgbot.observe.observation import observe
+from sgbot.observe.segmenters import GroundTruthSegmenter
+from sgbot.sim.objects import LIBRARY_CLASSES, make_object
 
 __all__ = ["evaluate", "format_report", "observation_of"]
 
@@ -40,9 +56,6 @@ __all__ = ["evaluate", "format_report", "observation_of"]
 def observation_of(record: Any, table: Any) -> Any:
     """The observation of a record's initial state as the pipeline makes it: its views through
     :func:`sgbot.observe.observe` with the ground-truth segmenter."""
-    from sgbot.observe.observation import observe
-    from sgbot.observe.segmenters import GroundTruthSegmenter
-
     frames = [v.frame() for v in record.initial.views]
     return observe(frames, GroundTruthSegmenter(record.classes), table=table)
 
@@ -55,40 +68,9 @@ class _Observed:
         self.table = table
 
 
-def _yaw_error(a: float, b: float, cls: str) -> float | None:
-    from sgbot.scene.boxes import symmetry_of
-
-    sym = symmetry_of(cls)
-    if sym == "z":
-        return None
-    period = math.pi if sym == "d2" else 2 * math.pi
-    d = (a - b) % period
-    return float(min(d, period - d))
-
-
-def _overlapping_pairs(boxes: Mapping[int, np.ndarray], min_area: float = 1e-4) -> tuple[int, int]:
-    """``(pairs whose yawed footprints overlap by more than min_area m^2, pairs)``."""
-    from sgbot.scene.boxes import footprint_overlaps
-
-    n = len(boxes)
-    return len(footprint_overlaps(boxes, min_area)), n * (n - 1) // 2
-
-
-def _mean(xs: Sequence[float]) -> float | None:
-    xs = [x for x in xs if x is not None]
-    return float(np.mean(xs)) if xs else None
-
-
 def _eval_shape(
     out: Path, records: Sequence[Any], *, novel_per_class: int, seed: int, log: Callable[[str], None]
 ) -> dict[str, Any]:
-    import torch
-
-    from sgbot.imagine.checkpoints import load_atlas
-    from sgbot.imagine.nets.atlasnet import chamfer_distance, normalise_canonical, resample_points
-    from sgbot.imagine.train.data import canonical_instances, stable_seed
-    from sgbot.sim.objects import LIBRARY_CLASSES, make_object
-
     A, header = load_atlas(out / "atlas_shape.ckpt", "atlas-shape")
     if getattr(A, "inference_part", None) is not None:
         # an inference file holds A's decoder only: its encoder is untrained, so a
@@ -171,20 +153,7 @@ def evaluate(
         gallery_scenes: training scenes whose objects form B's retrieval gallery.
         novel_per_class: novel library instances per class for A (0: none).
     """
-    import torch
-    from tqdm import tqdm
-
-    from sgbot.graph import satisfied
-    from sgbot.graph.edit import set_relation
-    from sgbot.imagine.imaginer import Imaginer
-    from sgbot.imagine.nets.atlasnet import (
-        chamfer_distance,
-        normalise_canonical,
-        normalise_partial,
-        resample_points,
-    )
-    from sgbot.imagine.train.data import load_records, manifest_table, stable_seed, table_of
-    from sgbot.scene.boxes import box_iou
+    from tqdm import tqdm  # deferred: tqdm only for a run
 
     say = log or (lambda _m: None)
     out = Path(out)
@@ -212,7 +181,55 @@ def evaluate(
 
     # ---- B: retrieval of instances from beta
     sg = Imaginer(out / "weights", seed=seed)
-    B = sg.prior
+    prior = _eval_prior(
+        sg.prior,
+        train_records,
+        tests,
+        obs,
+        default_table,
+        gallery_scenes=gallery_scenes,
+        seed=seed,
+        progress=progress,
+    )
+    if prior is not None:
+        result["prior"] = prior
+        say(
+            f"[eval] B: nearest-beta retrieval, instance {prior['instance_top1']:.3f}, class "
+            f"{prior['class_top1']:.3f} ({prior['queries']} queries, {prior['gallery']} gallery objects)"
+        )
+
+    # ---- Graph-to-3D: SG-Bot and dummy, each with and without the satisfy_graph repair
+    # "-raw": without the satisfy_graph repair, i.e. the network plus the authors' fix-ups only
+    raw = tuple(f for f in DEFAULT_FIXUPS if f != "satisfy_graph")
+    variants = {
+        "sgbot": sg,
+        "dummy": Imaginer(out / "weights", dummy=True, seed=seed),
+        "sgbot-raw": Imaginer(out / "weights", seed=seed, fixups=raw),
+        "dummy-raw": Imaginer(out / "weights", dummy=True, seed=seed, fixups=raw),
+    }
+    for name, im in variants.items():
+        result[name] = measure_imaginer(
+            name, im, tests, obs, default_table, seed=seed, progress=progress, say=say
+        )
+    if write:
+        atomic_write_bytes(out / "eval.json", json.dumps(result, indent=2).encode(), durable=True)
+    return result
+
+
+def _eval_prior(
+    B: Any,
+    train_records: Sequence[Any],
+    tests: Sequence[Any],
+    obs: Mapping[str, Any],
+    default_table: Any,
+    *,
+    gallery_scenes: int,
+    seed: int,
+    progress: bool,
+) -> dict[str, Any] | None:
+    """B's nearest-neighbour retrieval: each test object's beta among the betas of the objects of
+    (up to ``gallery_scenes``) training scenes; ``None`` when either side has no object."""
+    from tqdm import tqdm  # deferred: tqdm only for a run
 
     def betas(clouds: list[np.ndarray], tag: str) -> np.ndarray:
         out = []
@@ -247,134 +264,18 @@ def evaluate(
             q_keys.append(r.objects[n].instance)
             q_cls.append(r.objects[n].cls)
             q_clouds.append(ob.points)
-    if gal_clouds and q_clouds:
-        G, Q = betas(gal_clouds, "gallery"), betas(q_clouds, "query")
-        d = (Q * Q).sum(1)[:, None] + (G * G).sum(1)[None, :] - 2.0 * Q @ G.T  # squared distances
-        nn_ = d.argmin(1)
-        inst_acc = float(np.mean([gal_keys[j] == q_keys[i] for i, j in enumerate(nn_)]))
-        cls_acc = float(np.mean([gal_cls[j] == q_cls[i] for i, j in enumerate(nn_)]))
-        seen = float(np.mean([k in set(gal_keys) for k in q_keys]))
-        result["prior"] = {
-            "instance_top1": inst_acc,
-            "class_top1": cls_acc,
-            "queries": len(q_keys),
-            "gallery": len(gal_keys),
-            "queries_whose_instance_is_in_gallery": seen,
-        }
-        say(
-            f"[eval] B: nearest-beta retrieval, instance {inst_acc:.3f}, class {cls_acc:.3f} "
-            f"({len(q_keys)} queries, {len(gal_keys)} gallery objects)"
-        )
-
-    # ---- Graph-to-3D: SG-Bot and dummy, each with and without the satisfy_graph repair
-    # "-raw": without the satisfy_graph repair, i.e. the network plus the authors' fix-ups only
-    from sgbot.imagine.imaginer import DEFAULT_FIXUPS
-
-    raw = tuple(f for f in DEFAULT_FIXUPS if f != "satisfy_graph")
-    variants = {
-        "sgbot": sg,
-        "dummy": Imaginer(out / "weights", dummy=True, seed=seed),
-        "sgbot-raw": Imaginer(out / "weights", seed=seed, fixups=raw),
-        "dummy-raw": Imaginer(out / "weights", dummy=True, seed=seed, fixups=raw),
+    if not (gal_clouds and q_clouds):
+        return None
+    G, Q = betas(gal_clouds, "gallery"), betas(q_clouds, "query")
+    d = (Q * Q).sum(1)[:, None] + (G * G).sum(1)[None, :] - 2.0 * Q @ G.T  # squared distances
+    nn_ = d.argmin(1)
+    return {
+        "instance_top1": float(np.mean([gal_keys[j] == q_keys[i] for i, j in enumerate(nn_)])),
+        "class_top1": float(np.mean([gal_cls[j] == q_cls[i] for i, j in enumerate(nn_)])),
+        "queries": len(q_keys),
+        "gallery": len(gal_keys),
+        "queries_whose_instance_is_in_gallery": float(np.mean([k in set(gal_keys) for k in q_keys])),
     }
-    for name, im in variants.items():
-        ious, centre, size, yaw_err, shape_cd, ms = [], [], [], [], [], []
-        n_edges = n_sat = 0
-        ov_hit = ov_pairs = ov_true = 0
-        var_edges = var_sat = 0
-        ed_edges = ed_sat = 0
-        by_cls: dict[str, list[float]] = {}
-        sizes: list[int] = []
-        for r in tqdm(tests, desc=f"imagine ({name})", disable=not progress, unit="scene"):
-            table_r = table_of(r, default_table)
-            o = obs[r.scene_id]
-            g = r.goal_spec
-            keep = [n for n in g.node_ids if g.node(n).cls == vocab.SUPPORT_CLASS or n in o.objects]
-            g = g.subgraph(keep)  # an object perception missed cannot be imagined
-            t = time.perf_counter()
-            gs = im.imagine(o, g)
-            ms.append((time.perf_counter() - t) * 1e3)
-            sizes.append(len(gs.objects))
-            rep = satisfied(g, gs.boxes(), table=table_r)
-            h, tot = _overlapping_pairs(gs.boxes())
-            ov_hit, ov_pairs = ov_hit + h, ov_pairs + tot
-            ov_true += _overlapping_pairs({n: np.asarray(r.goal.boxes[n], float) for n in gs.objects})[0]
-            n_edges += rep.evaluated
-            n_sat += rep.n_satisfied
-            if r.goal_source == "variant":
-                var_edges += rep.evaluated
-                var_sat += rep.n_satisfied
-            for n, go in gs.objects.items():
-                tb = np.asarray(r.goal.boxes[n], dtype=np.float64)
-                iou = box_iou(go.box, tb)
-                ious.append(iou)
-                by_cls.setdefault(go.cls, []).append(iou)
-                centre.append(float(np.linalg.norm(go.box[3:6] - tb[3:6])))
-                size.append(float(np.mean(np.abs(go.box[:3] - tb[:3]))))
-                yaw_err.append(_yaw_error(float(go.box[6]), float(tb[6]), go.cls))
-                # the imagined shape A_D(alpha_hat) vs the true instance, both in A's normalised
-                # canonical frame (independent of the imagined box)
-                with torch.no_grad():
-                    code = torch.tensor([gs.meta["alpha"][n]], dtype=torch.float32)
-                    xa = im.shape.decode(code, max(1, -(-1024 // im.shape.config.patches))).double()
-                b = normalise_canonical(np.asarray(r.objects[n].points))[0]
-                rng = np.random.default_rng(stable_seed(seed, r.scene_id, n))
-                xb = torch.from_numpy(resample_points(b, 1024, rng)[None])
-                shape_cd.append(float(chamfer_distance(xa, xb)))
-            # edited graph: fork and knife swap sides of the plate
-            cls_of = g.classes
-            plates = [n for n, c in cls_of.items() if c == "plate"]
-            forks = [n for n, c in cls_of.items() if c == "fork"]
-            knives = [n for n, c in cls_of.items() if c == "knife"]
-            if plates and forks and knives:
-                e = g.copy()
-                p, f, k = plates[0], forks[0], knives[0]
-                set_relation(e, f, "right", p)
-                set_relation(e, k, "left", p)
-                ge = im.imagine(o, e)
-                rep_e = satisfied(e, ge.boxes(), table=table_r)
-                for c in rep_e.checks:
-                    if (c.edge.subject, c.edge.name, c.edge.object) in ((f, "right", p), (k, "left", p)):
-                        ed_edges += 1
-                        ed_sat += bool(c.holds)
-        res = {
-            "iou_mean": _mean(ious),
-            "iou_gt_0.25": float(np.mean(np.asarray(ious) > 0.25)) if ious else None,
-            "iou_gt_0.5": float(np.mean(np.asarray(ious) > 0.5)) if ious else None,
-            "centre_error_m": _mean(centre),
-            "size_error_m": _mean(size),
-            "yaw_error_rad": _mean(yaw_err),
-            "constraint_accuracy": n_sat / n_edges if n_edges else None,
-            "edges": n_edges,
-            "variant_graph_accuracy": var_sat / var_edges if var_edges else None,
-            "variant_edges": var_edges,
-            "edited_edge_accuracy": ed_sat / ed_edges if ed_edges else None,
-            "edited_edges": ed_edges,
-            "shape_chamfer_vs_true": _mean(shape_cd),
-            "objects": len(ious),
-            "overlapping_pairs": ov_hit / ov_pairs if ov_pairs else None,
-            "pairs": ov_pairs,
-            "overlapping_pairs_true_goal": ov_true / ov_pairs if ov_pairs else None,
-            "iou_by_class": {c: float(np.mean(v)) for c, v in sorted(by_cls.items())},
-            "imagine_ms_median": float(np.median(ms)) if ms else None,
-        }
-        big = [m for m, n in zip(ms, sizes) if n >= 8]
-        res["imagine_ms_median_8_objects"] = float(np.median(big)) if big else None
-        res["scenes_8_objects"] = len(big)
-        result[name] = res
-        say(
-            f"[eval] {name}: IoU {res['iou_mean']:.3f} (>0.25 {res['iou_gt_0.25']:.3f}, >0.5 {res['iou_gt_0.5']:.3f}), "
-            f"centre {res['centre_error_m'] * 100:.2f} cm, size {res['size_error_m'] * 100:.2f} cm, "
-            f"yaw {res['yaw_error_rad']:.3f} rad, constraints {res['constraint_accuracy']:.3f}, "
-            f"edited {res['edited_edge_accuracy']}, overlapping pairs {res['overlapping_pairs']}, "
-            f"shape CD {res['shape_chamfer_vs_true']:.4f}, "
-            f"{res['imagine_ms_median']:.1f} ms/scene"
-        )
-    if write:
-        from sgbot.imagine.checkpoints import _atomic_bytes
-
-        _atomic_bytes(json.dumps(result, indent=2).encode(), out / "eval.json")
-    return result
 
 
 def format_report(result: Mapping[str, Any]) -> str:

@@ -27,35 +27,24 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+from sgbot.base.files import atomic_write_bytes
+from sgbot.base.hashing import hash_json
 from sgbot.base.version import code_version
-from sgbot.imagine.checkpoints import (
-    CheckpointError,
-    export_inference,
-    hash_json,
-    load_atlas,
-    load_checkpoint,
-)
+from sgbot.data.loaders import manifest_table, records_hash, table_of
+from sgbot.imagine.checkpoints import CheckpointError, export_inference, load_atlas, load_checkpoint
+from sgbot.imagine.imaginer import WEIGHT_FILES
 from sgbot.imagine.nets.atlasnet import AtlasConfig
-from sgbot.imagine.nets.graph2box import GraphConfig
-from sgbot.imagine.train.data import (
+from sgbot.imagine.nets.graph_config import GraphConfig
+from sgbot.imagine.train.loop import GRAPH_TRAIN, PRIOR_TRAIN, SHAPE_TRAIN, TrainConfig
+from sgbot.imagine.train.samples import (
     PartialSet,
     PartialSettings,
     canonical_instances,
     collect_partials,
     graph_sample,
-    manifest_table,
-    records_hash,
-    table_of,
 )
-from sgbot.imagine.train.training import (
-    GRAPH_TRAIN,
-    PRIOR_TRAIN,
-    SHAPE_TRAIN,
-    TrainConfig,
-    encode_clouds,
-    train_atlas,
-    train_graph,
-)
+from sgbot.imagine.train.training import encode_clouds, train_atlas, train_graph
+from sgbot.imagine.train.workers import Runner, summary_of
 
 __all__ = ["Recipe", "STAGES", "CHECKPOINTS", "run_recipe", "DEFAULT_SHAPE", "DEFAULT_PRIOR", "DEFAULT_GRAPH"]
 
@@ -138,57 +127,6 @@ def _header_id(path: Path, kind: str) -> dict[str, Any]:
     return {"data_hash": ck["data_hash"], "step": ck["step"], "config": ck["model_config"]}
 
 
-def _summary(res: Any) -> dict[str, Any]:
-    return {"path": str(res.path), "steps_run": res.steps_run, "seconds": round(res.seconds, 1), **res.extra}
-
-
-def _train(name: str, kwargs: dict[str, Any]) -> dict[str, Any]:
-    return _summary((train_atlas if name == "atlas" else train_graph)(**kwargs))
-
-
-def _child(name: str, kwargs: dict[str, Any], threads: int) -> dict[str, Any]:
-    """A training stage in a worker process (returns the summary, not the model)."""
-    import torch
-
-    torch.set_num_threads(threads)
-    return _train(name, kwargs)
-
-
-class _Done:
-    def __init__(self, value: dict[str, Any]) -> None:
-        self.value = value
-
-    def result(self) -> dict[str, Any]:
-        return self.value
-
-
-class _Runner:
-    """Runs one job in the main process while (``jobs=2``) another runs in a worker process."""
-
-    def __init__(self, jobs: int, threads: int) -> None:
-        self.jobs, self.threads = jobs, threads
-        self.pool: Any = None
-
-    def __enter__(self) -> _Runner:
-        if self.jobs > 1:
-            import multiprocessing as mp
-            from concurrent.futures import ProcessPoolExecutor
-
-            self.pool = ProcessPoolExecutor(max_workers=1, mp_context=mp.get_context("spawn"))
-        return self
-
-    def __exit__(self, *exc: Any) -> None:
-        if self.pool is not None:
-            self.pool.shutdown(wait=True, cancel_futures=True)
-
-    def side(self, name: str, kwargs: dict[str, Any]) -> Any:
-        """Start training stage ``name`` ("atlas" or "graph" function) beside the main process
-        (or run it now when ``jobs == 1``); returns something with ``.result()``."""
-        if self.pool is None:
-            return _Done(_train(name, kwargs))
-        return self.pool.submit(_child, name, dict(kwargs, position=1), self.threads)
-
-
 def run_recipe(
     records: Sequence[Any],
     out: str | Path,
@@ -239,52 +177,86 @@ def run_recipe(
         raise ValueError("records: no training scenes")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    default_table = table if table is not None else manifest_table(manifest)
     data_hash = records_hash(records, manifest)
     summary: dict[str, Any] = {}
     t_all = time.perf_counter()
+    run = _Run(records, rc, out, data_hash, progress=progress, restart=restart, log=log)
+    with Runner(jobs, threads) as runner:
+        run.autoencoders(runner, stages, summary)
+        graph_stages = [s for s in ("graph", "dummy") if s in stages]
+        if graph_stages:
+            default_table = table if table is not None else manifest_table(manifest)
+            run.graphs(runner, graph_stages, default_table, summary)
+    summary["seconds"] = round(time.perf_counter() - t_all, 1)
+    summary["jobs"] = jobs
+    if export:
+        summary["exported"] = export_weights(out, recipe=rc, data_hash=data_hash, summary=summary, log=log)
+    return summary
 
-    instances = canonical_instances(records)
-    keys = list(instances)
-    partials: PartialSet | None = None
 
-    def get_partials() -> PartialSet:
-        nonlocal partials
-        if partials is None:
-            key = hash_json([data_hash, rc.partial.to_dict()])
-            cache = out / "cache" / "partials.npz"
-            partials = PartialSet.load(cache, key=key)
-            if partials is None:
+class _Run:
+    """The data of one :func:`run_recipe` call and its two phases: the auto-encoders (A, B),
+    then the graph models (Graph-to-3D, the dummy) on their codes."""
+
+    def __init__(
+        self,
+        records: Sequence[Any],
+        rc: Recipe,
+        out: Path,
+        data_hash: str,
+        *,
+        progress: bool,
+        restart: bool,
+        log: Callable[[str], None] | None,
+    ) -> None:
+        self.records, self.rc, self.out, self.data_hash = records, rc, out, data_hash
+        self.progress, self.restart, self.log = progress, restart, log
+        self.instances = canonical_instances(records)
+        self.keys = list(self.instances)
+        self._partials: PartialSet | None = None
+
+    def partials(self) -> PartialSet:
+        """The initial-state partial clouds of the records, cut once and cached on disk."""
+        if self._partials is None:
+            key = hash_json([self.data_hash, self.rc.partial.to_dict()])
+            cache = self.out / "cache" / "partials.npz"
+            self._partials = PartialSet.load(cache, key=key)
+            if self._partials is None:
                 t = time.perf_counter()
-                partials = collect_partials(records, rc.partial, progress=progress)
-                partials.save(cache, key=key)
+                self._partials = collect_partials(self.records, self.rc.partial, progress=self.progress)
+                self._partials.save(cache, key=key)
                 _say(
-                    log,
-                    f"[prior] {len(partials)} partial clouds from the initial views in "
+                    self.log,
+                    f"[prior] {len(self._partials)} partial clouds from the initial views in "
                     f"{time.perf_counter() - t:.0f} s (cached in {cache})",
                 )
-        return partials
+        return self._partials
 
-    with _Runner(jobs, threads) as run:
+    def autoencoders(self, runner: Runner, stages: Sequence[str], summary: dict[str, Any]) -> None:
+        """A (beside, in a worker with ``jobs=2``) and B (here)."""
+        rc, out, log = self.rc, self.out, self.log
         pending = None
         if "atlas" in stages:
-            _say(log, f"[atlas] A on {len(keys)} canonical instance clouds -> {out / CHECKPOINTS['atlas']}")
-            pending = run.side(
+            _say(
+                log,
+                f"[atlas] A on {len(self.keys)} canonical instance clouds -> {out / CHECKPOINTS['atlas']}",
+            )
+            pending = runner.side(
                 "atlas",
                 dict(
-                    clouds=[instances[k][1] for k in keys],
+                    clouds=[self.instances[k][1] for k in self.keys],
                     kind="atlas-shape",
                     config=rc.shape,
                     train=rc.shape_train,
                     path=out / CHECKPOINTS["atlas"],
-                    data_hash=hash_json([data_hash, keys]),
-                    progress=progress,
-                    restart=restart,
-                    extra={"instances": len(keys)},
+                    data_hash=hash_json([self.data_hash, self.keys]),
+                    progress=self.progress,
+                    restart=self.restart,
+                    extra={"instances": len(self.keys)},
                 ),
             )
         if "prior" in stages:
-            ps = get_partials()
+            ps = self.partials()
             _say(
                 log,
                 f"[prior] B on {len(ps)} partial clouds (per view and fused) -> {out / CHECKPOINTS['prior']}",
@@ -295,80 +267,85 @@ def run_recipe(
                 config=rc.prior,
                 train=rc.prior_train,
                 path=out / CHECKPOINTS["prior"],
-                data_hash=hash_json([data_hash, rc.partial.to_dict()]),
-                progress=progress,
-                restart=restart,
+                data_hash=hash_json([self.data_hash, rc.partial.to_dict()]),
+                progress=self.progress,
+                restart=self.restart,
                 extra={"clouds": len(ps)},
             )
-            summary["prior"] = _summary(res)
+            summary["prior"] = summary_of(res)
         if pending is not None:
             summary["atlas"] = pending.result()
 
-        graph_stages = [s for s in ("graph", "dummy") if s in stages]
-        if graph_stages:
-            a_path, b_path = out / CHECKPOINTS["atlas"], out / CHECKPOINTS["prior"]
-            ids = {"atlas": _header_id(a_path, "atlas-shape"), "prior": _header_id(b_path, "atlas-prior")}
-            A, _ = load_atlas(a_path, "atlas-shape")
-            B, _ = load_atlas(b_path, "atlas-prior")
-            t = time.perf_counter()
-            codes, _ = encode_clouds(A, [instances[k][1] for k in keys], kind="atlas-shape", seed=0)
-            alpha = {k: codes[i] for i, k in enumerate(keys)}
-            ps = get_partials()
-            fused = ps.select(fused=True)
-            bcodes, scales = encode_clouds(B, [ps.cloud(i) for i in fused], kind="atlas-prior", seed=0)
-            beta = {
-                (ps.entries[i][0], ps.entries[i][1]): (bcodes[k], float(scales[k]))
-                for k, i in enumerate(fused)
-            }
-            samples = [
-                graph_sample(
-                    r,
-                    alpha=alpha,
-                    beta=beta,
-                    table=table_of(r, default_table),
-                    code_dim=rc.graph.code_dim,
-                    frame=rc.graph.frame,
-                )
-                for r in records
-            ]
-            n_obj = int(sum(s["obj_mask"].sum() for s in samples))
-            n_prior = int(sum((s["obj_mask"] & s["has_prior"]).sum() for s in samples))
-            _say(
-                log,
-                f"[graph] {len(samples)} goal graphs, {n_obj} objects ({n_prior} with an observed prior); "
-                f"alpha/beta in {time.perf_counter() - t:.0f} s",
+    def graph_samples(
+        self, default_table: Any
+    ) -> tuple[list[dict[str, Any]], dict[str, Any], tuple[int, int]]:
+        """The Graph-to-3D samples of the records (alpha from A, beta from B), the ids of the A and
+        B checkpoints they come from, and ``(objects, objects with an observed prior)``."""
+        out, rc = self.out, self.rc
+        a_path, b_path = out / CHECKPOINTS["atlas"], out / CHECKPOINTS["prior"]
+        ids = {"atlas": _header_id(a_path, "atlas-shape"), "prior": _header_id(b_path, "atlas-prior")}
+        A, _ = load_atlas(a_path, "atlas-shape")
+        B, _ = load_atlas(b_path, "atlas-prior")
+        t = time.perf_counter()
+        codes, _ = encode_clouds(A, [self.instances[k][1] for k in self.keys], kind="atlas-shape", seed=0)
+        alpha = {k: codes[i] for i, k in enumerate(self.keys)}
+        ps = self.partials()
+        fused = ps.select(fused=True)
+        bcodes, scales = encode_clouds(B, [ps.cloud(i) for i in fused], kind="atlas-prior", seed=0)
+        beta = {
+            (ps.entries[i][0], ps.entries[i][1]): (bcodes[k], float(scales[k])) for k, i in enumerate(fused)
+        }
+        samples = [
+            graph_sample(
+                r,
+                alpha=alpha,
+                beta=beta,
+                table=table_of(r, default_table),
+                code_dim=rc.graph.code_dim,
+                frame=rc.graph.frame,
             )
-            ghash = hash_json([data_hash, ids])
+            for r in self.records
+        ]
+        n_obj = int(sum(s["obj_mask"].sum() for s in samples))
+        n_prior = int(sum((s["obj_mask"] & s["has_prior"]).sum() for s in samples))
+        _say(
+            self.log,
+            f"[graph] {len(samples)} goal graphs, {n_obj} objects ({n_prior} with an observed prior); "
+            f"alpha/beta in {time.perf_counter() - t:.0f} s",
+        )
+        return samples, ids, (n_obj, n_prior)
 
-            def kwargs(stage: str) -> dict[str, Any]:
-                return dict(
-                    samples=samples,
-                    config=replace(rc.graph, use_prior=(stage == "graph")),
-                    train=rc.graph_train,
-                    path=out / CHECKPOINTS[stage],
-                    data_hash=ghash,
-                    progress=progress,
-                    restart=restart,
-                    extra={"scenes": len(samples), "objects": n_obj, "with_prior": n_prior},
-                )
+    def graphs(
+        self, runner: Runner, graph_stages: Sequence[str], default_table: Any, summary: dict[str, Any]
+    ) -> None:
+        """Graph-to-3D (here) and the dummy (beside, in a worker with ``jobs=2``)."""
+        rc, out = self.rc, self.out
+        samples, ids, (n_obj, n_prior) = self.graph_samples(default_table)
+        ghash = hash_json([self.data_hash, ids])
 
-            for stage in graph_stages:
-                _say(
-                    log,
-                    f"[{stage}] Graph-to-3D{' (dummy, no beta)' if stage == 'dummy' else ''} -> "
-                    f"{out / CHECKPOINTS[stage]}",
-                )
-            pending = run.side("graph", kwargs("dummy")) if "dummy" in graph_stages else None
-            if "graph" in graph_stages:
-                summary["graph"] = _summary(train_graph(**kwargs("graph")))
-            if pending is not None:
-                summary["dummy"] = pending.result()
+        def kwargs(stage: str) -> dict[str, Any]:
+            return dict(
+                samples=samples,
+                config=replace(rc.graph, use_prior=(stage == "graph")),
+                train=rc.graph_train,
+                path=out / CHECKPOINTS[stage],
+                data_hash=ghash,
+                progress=self.progress,
+                restart=self.restart,
+                extra={"scenes": len(samples), "objects": n_obj, "with_prior": n_prior},
+            )
 
-    summary["seconds"] = round(time.perf_counter() - t_all, 1)
-    summary["jobs"] = jobs
-    if export:
-        summary["exported"] = export_weights(out, recipe=rc, data_hash=data_hash, summary=summary, log=log)
-    return summary
+        for stage in graph_stages:
+            _say(
+                self.log,
+                f"[{stage}] Graph-to-3D{' (dummy, no beta)' if stage == 'dummy' else ''} -> "
+                f"{out / CHECKPOINTS[stage]}",
+            )
+        pending = runner.side("graph", kwargs("dummy")) if "dummy" in graph_stages else None
+        if "graph" in graph_stages:
+            summary["graph"] = summary_of(train_graph(**kwargs("graph")))
+        if pending is not None:
+            summary["dummy"] = pending.result()
 
 
 def export_weights(
@@ -381,8 +358,6 @@ def export_weights(
 ) -> list[str]:
     """Write the inference files of the complete checkpoints in ``out`` to ``out/weights`` and
     ``recipe.json``; returns the files written."""
-    from sgbot.imagine.imaginer import WEIGHT_FILES
-
     out = Path(out)
     dest = out / "weights"
     written = []
@@ -413,9 +388,9 @@ def export_weights(
     if summary is not None:
         info["summary"] = {k: v for k, v in summary.items() if k != "exported"}
     if written:
-        from sgbot.imagine.checkpoints import _atomic_bytes
-
-        _atomic_bytes(json.dumps(info, indent=2, default=str).encode(), dest / "recipe.json")
+        atomic_write_bytes(
+            dest / "recipe.json", json.dumps(info, indent=2, default=str).encode(), durable=True
+        )
         written.append(str(dest / "recipe.json"))
         _say(
             log,

@@ -1,7 +1,7 @@
 """Tiny synthetic scenes in the dataset-record layout, for tests and smoke runs of the models.
 
 :func:`toy_records` makes SceneRecord-like objects (the attributes ``sgbot.data`` records have,
-see :mod:`sgbot.imagine.train.data`) in milliseconds, with no physics and no renderer: objects are
+see :mod:`sgbot.imagine.train.samples`) in milliseconds, with no physics and no renderer: objects are
 primitive solids (cuboids, cylinders, a cylinder with a handle at +x) sized from the library's
 :data:`~sgbot.sim.objects.SIZE_RANGES`, the initial state scatters them on the table with
 random yaw, the goal state places the commonsense goal graph with
@@ -21,6 +21,11 @@ from typing import Any
 import numpy as np
 
 from sgbot.base import vocab
+from sgbot.base.transforms import pose_matrix
+from sgbot.data.sampling import GOAL_YAW
+from sgbot.graph import TableSpec, commonsense_graph, label_graph, solve_layout
+from sgbot.sim.camera import Frame
+from sgbot.sim.objects import SIZE_RANGES
 
 __all__ = [
     "ToyObject",
@@ -82,8 +87,6 @@ class ToyView:
 
     def frame(self) -> Any:
         """The view as a :class:`sgbot.sim.camera.Frame` (black RGB)."""
-        from sgbot.sim.camera import Frame
-
         rgb = self.rgb if self.rgb is not None else np.zeros((self.height, self.width, 3), np.uint8)
         return Frame(
             rgb, self.depth, self.seg, ToyCamera(self.K, self.T_world_camera, self.width, self.height)
@@ -208,21 +211,70 @@ def render_points(
     return depth, seg
 
 
-def _pose(x: float, y: float, z: float, yaw: float) -> np.ndarray:
-    c, s = math.cos(yaw), math.sin(yaw)
-    T = np.eye(4)
-    T[:3, :3] = [[c, -s, 0], [s, c, 0], [0, 0, 1]]
-    T[:3, 3] = [x, y, z]
-    return T
-
-
 def _world(points: np.ndarray, T: np.ndarray) -> np.ndarray:
     return points @ T[:3, :3].T + T[:3, 3]
 
 
 _GROUPS = (("plate", "fork", "knife"), ("bowl", "tablespoon"), ("cup", "teaspoon"))
 _OTHERS = ("teapot", "pitcher", "can", "box", "obstacle")
-_GOAL_YAW = {"fork": math.pi / 2, "knife": math.pi / 2, "tablespoon": math.pi / 2, "teaspoon": math.pi / 2}
+
+
+def _toy_classes(rng: np.random.Generator, max_objects: int) -> list[str]:
+    """The classes of one scene: the plate, bowl and cup groups (each with probability 0.7 while
+    they fit), filled up to three objects from the others."""
+    classes: list[str] = []
+    for g in rng.permutation(len(_GROUPS)):
+        grp = list(_GROUPS[int(g)])
+        if len(classes) + len(grp) <= max_objects and rng.random() < 0.7:
+            classes += grp
+    if not classes:
+        classes = ["cup"]
+    while len(classes) < min(3, max_objects):
+        classes.append(str(rng.choice(_OTHERS)))
+    return classes
+
+
+def _scatter(objects: dict[int, ToyObject], table: Any, rng: np.random.Generator) -> dict[int, np.ndarray]:
+    """Initial boxes: random yaw, rejection-sampled centres that do not overlap (circumradius test)."""
+    boxes: dict[int, np.ndarray] = {}
+    placed: list[tuple[float, float, float]] = []
+    for node, o in objects.items():
+        r_o = 0.5 * math.hypot(o.size[0], o.size[1])
+        for _ in range(200):
+            x = rng.uniform(table.xmin + r_o + 0.03, table.xmax - r_o - 0.03)
+            y = rng.uniform(table.ymin + r_o + 0.03, table.ymax - r_o - 0.03)
+            if all(math.hypot(x - a, y - b) > r_o + rb + 0.01 for a, b, rb in placed):
+                break
+        placed.append((x, y, r_o))
+        boxes[node] = np.array([*o.size, x, y, table.height + o.size[2] / 2, rng.uniform(-math.pi, math.pi)])
+    return boxes
+
+
+def _views(
+    objects: dict[int, ToyObject],
+    poses: dict[int, np.ndarray],
+    table: Any,
+    rng: np.random.Generator,
+    views: int,
+    width: int,
+    height: int,
+) -> list[ToyView]:
+    """Point-splatting renders of the objects at ``poses`` and the table top, from ``views``
+    cameras spread around the front of the table."""
+    gx, gy = np.meshgrid(np.linspace(table.xmin, table.xmax, 200), np.linspace(table.ymin, table.ymax, 160))
+    table_pts = np.c_[gx.reshape(-1), gy.reshape(-1), np.full(gx.size, table.height)]
+    clouds = {
+        TOY_TABLE_NODE: table_pts,
+        **{n: _world(o.points, poses[n]) for n, o in objects.items()},
+    }
+    vlist = []
+    for v in range(int(views)):
+        az = -math.pi / 2 + (v - (views - 1) / 2) * 0.5 + rng.uniform(-0.1, 0.1)
+        eye = [0.9 * math.cos(az), 0.9 * math.sin(az), 0.75]
+        K, T = look_at_camera(eye, [0.0, 0.0, table.height], width, height)
+        depth, seg = render_points(clouds, K, T, width, height)
+        vlist.append(ToyView(v, K, T, width, height, depth, seg))
+    return vlist
 
 
 def toy_records(
@@ -248,9 +300,6 @@ def toy_records(
             ``test`` split (0: all train).
         max_objects: objects per scene at most (>= 3).
     """
-    from sgbot.graph import TableSpec, commonsense_graph, label_graph, solve_layout
-    from sgbot.sim.objects import SIZE_RANGES
-
     table = TableSpec(length=1.0, width=0.8, height=0.0, margin=0.03, thickness=0.05)
     lib: dict[str, tuple[np.ndarray, np.ndarray]] = {}
 
@@ -269,41 +318,19 @@ def toy_records(
     out = []
     for index in range(int(n_scenes)):
         rng = np.random.default_rng([seed, index])
-        classes: list[str] = []
-        for g in rng.permutation(len(_GROUPS)):
-            grp = list(_GROUPS[int(g)])
-            if len(classes) + len(grp) <= max_objects and rng.random() < 0.7:
-                classes += grp
-        if not classes:
-            classes = ["cup"]
-        while len(classes) < min(3, max_objects):
-            classes.append(str(rng.choice(_OTHERS)))
         objects: dict[int, ToyObject] = {}
-        for node, cls in enumerate(classes, start=1):
+        for node, cls in enumerate(_toy_classes(rng, max_objects), start=1):
             key, size, pts = instance(cls, int(rng.integers(instances)))
             objects[node] = ToyObject(node, cls, key, size.copy(), pts.astype(np.float64), mesh=key)
-        # initial: random yaw, rejection-sampled centres that do not overlap (circumradius test)
-        init_boxes: dict[int, np.ndarray] = {}
-        placed: list[tuple[float, float, float]] = []
-        for node, o in objects.items():
-            r_o = 0.5 * math.hypot(o.size[0], o.size[1])
-            for _ in range(200):
-                x = rng.uniform(table.xmin + r_o + 0.03, table.xmax - r_o - 0.03)
-                y = rng.uniform(table.ymin + r_o + 0.03, table.ymax - r_o - 0.03)
-                if all(math.hypot(x - a, y - b) > r_o + rb + 0.01 for a, b, rb in placed):
-                    break
-            placed.append((x, y, r_o))
-            init_boxes[node] = np.array(
-                [*o.size, x, y, table.height + o.size[2] / 2, rng.uniform(-math.pi, math.pi)]
-            )
+        init_boxes = _scatter(objects, table, rng)
         classes_map = {TOY_TABLE_NODE: vocab.SUPPORT_CLASS, **{n: o.cls for n, o in objects.items()}}
         spec = commonsense_graph(classes_map, scene_id=f"toy_{index:05d}_goal")
         sizes = {n: o.size for n, o in objects.items()}
-        yaw = {n: _GOAL_YAW.get(o.cls, 0.0) for n, o in objects.items()}
+        yaw = {n: GOAL_YAW.get(o.cls, 0.0) for n, o in objects.items()}
         layout = solve_layout(spec, sizes, table, rng, yaw=yaw, restarts=2, max_iter=100)
         goal_boxes = {n: np.asarray(layout.boxes[n], float) for n in objects}
-        init_poses = {n: _pose(b[3], b[4], b[5], b[6]) for n, b in init_boxes.items()}
-        goal_poses = {n: _pose(b[3], b[4], b[5], b[6]) for n, b in goal_boxes.items()}
+        init_poses = {n: pose_matrix(b[3], b[4], b[5], b[6]) for n, b in init_boxes.items()}
+        goal_poses = {n: pose_matrix(b[3], b[4], b[5], b[6]) for n, b in goal_boxes.items()}
         on_goal = {n: n in spec for n in objects}
         init_graph = label_graph(init_boxes, classes_map, table=table)
         keep = [n for n in objects if on_goal[n]]
@@ -312,22 +339,7 @@ def toy_records(
             {TOY_TABLE_NODE: vocab.SUPPORT_CLASS, **{n: objects[n].cls for n in keep}},
             table=table,
         )
-        # views of the initial state
-        gx, gy = np.meshgrid(
-            np.linspace(table.xmin, table.xmax, 200), np.linspace(table.ymin, table.ymax, 160)
-        )
-        table_pts = np.c_[gx.reshape(-1), gy.reshape(-1), np.full(gx.size, table.height)]
-        clouds = {
-            TOY_TABLE_NODE: table_pts,
-            **{n: _world(o.points, init_poses[n]) for n, o in objects.items()},
-        }
-        vlist = []
-        for v in range(int(views)):
-            az = -math.pi / 2 + (v - (views - 1) / 2) * 0.5 + rng.uniform(-0.1, 0.1)
-            eye = [0.9 * math.cos(az), 0.9 * math.sin(az), 0.75]
-            K, T = look_at_camera(eye, [0.0, 0.0, table.height], width, height)
-            depth, seg = render_points(clouds, K, T, width, height)
-            vlist.append(ToyView(v, K, T, width, height, depth, seg))
+        vlist = _views(objects, init_poses, table, rng, views, width, height)
         split = "test" if test_every and index % test_every == test_every - 1 else "train"
         out.append(
             ToyScene(

@@ -1,8 +1,8 @@
-"""Training data of the models, from dataset records (``sgbot.data`` SceneRecord objects).
+"""Training samples of the models, from dataset records (``sgbot.data`` SceneRecord objects).
 
-Everything here works on *SceneRecord-like* objects as ``/work/notes/contracts.md`` and
-:mod:`sgbot.data` define them (duck-typed: only the attributes below are read), so records read
-from disk (:func:`load_records`), made in memory (``sgbot.data.record_of``) or built by hand
+Everything here works on *SceneRecord-like* objects as :mod:`sgbot.data` defines them
+(duck-typed: only the attributes below are read), so records read from disk
+(:func:`sgbot.data.loaders.load_records`), made in memory (``sgbot.data.record_of``) or built by hand
 (:mod:`sgbot.imagine.train.toy`) all work:
 
 * ``record.scene_id``, ``record.split``, ``record.objects {node: ObjectRecord}`` with ``cls``,
@@ -27,11 +27,10 @@ What each model learns from:
 
 from __future__ import annotations
 
-import hashlib
+import io
 import math
 import os
 from collections.abc import Iterable, Mapping, Sequence
-from collections.abc import Sequence as _SequenceABC
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -39,118 +38,19 @@ from typing import Any
 import numpy as np
 
 from sgbot.base import vocab
+from sgbot.base.files import atomic_write_bytes
+from sgbot.base.hashing import stable_seed
+from sgbot.imagine.nets.graph_config import FRAMES
+from sgbot.native.geometry import backproject, remove_statistical_outliers, voxel_downsample
 
 __all__ = [
-    "RecordList",
     "PartialSettings",
     "PartialSet",
-    "load_records",
-    "records_hash",
-    "table_of",
     "canonical_instances",
     "partial_clouds",
     "collect_partials",
     "graph_sample",
-    "stable_seed",
 ]
-
-
-def stable_seed(*parts: Any) -> int:
-    """A 63-bit seed from strings and ints (stable across runs and machines)."""
-    h = hashlib.sha256("\x1f".join(str(p) for p in parts).encode()).digest()
-    return int.from_bytes(h[:8], "little") >> 1
-
-
-class RecordList(_SequenceABC):
-    """The records of some scenes of a dataset, read on access and not kept: ``records[i]``
-    reads scene ``scene_ids[i]`` afresh, so a pass over all scenes (whose images load lazily)
-    holds one scene's images at a time, not the whole dataset's."""
-
-    def __init__(self, dataset: Any, scene_ids: Sequence[str]) -> None:
-        self.dataset = dataset
-        self.scene_ids = list(scene_ids)
-
-    def __len__(self) -> int:
-        return len(self.scene_ids)
-
-    def __getitem__(self, i: Any) -> Any:  # type: ignore[override]
-        if isinstance(i, slice):
-            return RecordList(self.dataset, self.scene_ids[i])
-        return self.dataset.scene(self.scene_ids[i])
-
-    def __iter__(self) -> Any:
-        for sid in self.scene_ids:
-            yield self.dataset.scene(sid)
-
-
-def load_records(
-    data_dir: str | os.PathLike[str], split: str | None = "train", *, allow_incomplete: bool = False
-) -> tuple[RecordList, dict[str, Any]]:
-    """The records of one split of the dataset at ``data_dir`` (a :class:`RecordList`) and its
-    manifest.
-
-    Raises:
-        ValueError: naming ``data_dir`` when it is not a dataset (from ``sgbot.data``) or the
-            split is empty.
-    """
-    try:
-        from sgbot.data import load_dataset
-    except ImportError as exc:  # pragma: no cover - depends on the dataset package
-        raise ValueError(f"data: this sgbot has no dataset reader (sgbot.data.load_dataset: {exc})") from None
-    ds = load_dataset(data_dir, allow_incomplete=allow_incomplete)
-    ids = ds.scene_ids(split=split)
-    if not ids:
-        raise ValueError(f"data: the dataset {str(data_dir)!r} has no {split!r} scenes")
-    return RecordList(ds, ids), dict(ds.manifest)
-
-
-def _scene_ids(records: Sequence[Any]) -> list[str]:
-    ids = getattr(records, "scene_ids", None)
-    if isinstance(ids, list):
-        return [str(i) for i in ids]
-    return [str(r.scene_id) for r in records]
-
-
-def records_hash(records: Sequence[Any], manifest: Mapping[str, Any] | None = None) -> str:
-    """A hash of the training data: of the manifest (its checksums identify the files) and the
-    scene ids used; without a manifest, of the scene ids, instances and goal boxes."""
-    h = hashlib.sha256()
-    if manifest:
-        from sgbot.imagine.checkpoints import hash_json
-
-        h.update(hash_json({k: v for k, v in manifest.items() if k != "complete"}).encode())
-        h.update(",".join(_scene_ids(records)).encode())
-    else:
-        for r in records:
-            h.update(str(r.scene_id).encode())
-            for n in sorted(r.objects):
-                h.update(f"{n}:{r.objects[n].instance};".encode())
-            for n in sorted(r.goal.boxes):
-                h.update(np.round(np.asarray(r.goal.boxes[n], dtype=np.float64), 6).tobytes())
-    return h.hexdigest()
-
-
-def table_of(record: Any, default: Any = None) -> Any:
-    """The record's table (``record.table``), else ``default``, else the world's default table."""
-    t = getattr(record, "table", None)
-    if t is not None:
-        return t
-    if default is not None:
-        return default
-    from sgbot.scene.table import DEFAULT_TABLE
-
-    return DEFAULT_TABLE
-
-
-def manifest_table(manifest: Mapping[str, Any] | None) -> Any:
-    """The TableSpec of a dataset manifest (``config.table``), or ``None``."""
-    from sgbot.graph import TableSpec
-
-    if not manifest:
-        return None
-    cfg = manifest.get("config", {})
-    t = cfg.get("table") if isinstance(cfg, Mapping) else None
-    return TableSpec.from_dict(t) if isinstance(t, Mapping) else None
 
 
 def canonical_instances(records: Iterable[Any]) -> dict[str, tuple[str, np.ndarray]]:
@@ -209,8 +109,6 @@ class PartialSettings:
 
 
 def _clean(points: np.ndarray, s: PartialSettings) -> np.ndarray:
-    from sgbot.native.geometry import remove_statistical_outliers
-
     if points.shape[0] > s.outlier_k and s.outlier_k > 0:
         points, _ = remove_statistical_outliers(points, k=s.outlier_k, std_ratio=s.outlier_std)
     return points
@@ -233,8 +131,6 @@ def partial_clouds(
         ``{node: {"views": [(N_v, 3) float64 per view where seen], "fused": (N, 3) float64}}``
         for the objects seen with at least ``settings.min_points`` points.
     """
-    from sgbot.native.geometry import backproject, voxel_downsample
-
     s = settings or PartialSettings()
     st = getattr(record, state)
     want = sorted(record.objects) if nodes is None else sorted(int(n) for n in nodes)
@@ -313,10 +209,6 @@ class PartialSet:
         return cls(entries, pts, np.asarray(offsets))
 
     def save(self, path: str | os.PathLike[str], *, key: str) -> None:
-        import io
-
-        from sgbot.imagine.checkpoints import _atomic_bytes
-
         buf = io.BytesIO()
         np.savez(
             buf,
@@ -327,7 +219,7 @@ class PartialSet:
             views=np.asarray([e[2] for e in self.entries], dtype=np.int64),
             key=np.asarray(key),
         )
-        _atomic_bytes(buf.getvalue(), Path(path))
+        atomic_write_bytes(Path(path), buf.getvalue(), durable=True)
 
     @classmethod
     def load(cls, path: str | os.PathLike[str], *, key: str) -> PartialSet | None:
@@ -354,7 +246,7 @@ def collect_partials(
 ) -> PartialSet:
     """:func:`partial_clouds` of the initial state of every record, as one :class:`PartialSet`
     (per view and fused), each cloud cut to at most ``settings.max_points`` points."""
-    from tqdm import tqdm
+    from tqdm import tqdm  # deferred: tqdm only for this pass
 
     s = settings or PartialSettings()
     items: list[tuple[tuple[str, int, int], np.ndarray]] = []
@@ -393,7 +285,7 @@ def graph_sample(
     object nodes, alpha per instance key and ``beta[(scene_id, node)] = (beta, scale)``
     (missing: not observed, ``has_prior`` False).
 
-    ``frame`` (:attr:`~sgbot.imagine.nets.graph2box.GraphConfig.frame`): ``"table"`` measures box
+    ``frame`` (:attr:`~sgbot.imagine.nets.graph_config.GraphConfig.frame`): ``"table"`` measures box
     centres ``(cx, cy)`` from the table centre, ``"centroid"`` from the mean ``(cx, cy)`` of the
     scene's object goal boxes (the table node's box moves with them); ``cz`` is always measured
     from the table top.
@@ -402,8 +294,6 @@ def graph_sample(
         ValueError: naming the scene when a goal-graph object has no goal box or no alpha, or
             an unknown ``frame``.
     """
-    from sgbot.imagine.nets.graph2box import FRAMES
-
     if frame not in FRAMES:
         raise ValueError(f"frame: expected one of {FRAMES}, got {frame!r}")
     spec = record.goal_spec
