@@ -1,31 +1,33 @@
 """Rearrange one simulated table end to end, with a user-edited goal graph.
 
-    python examples/rearrange.py --seed 3 --set "teaspoon left of cup" --out out/rearrange
+    python examples/rearrange.py --seed 7 --set "teaspoon left of cup" --out out/rearrange
 
 1. a cluttered table from a seed (the dataset generator's initial state, rendered by two cameras);
 2. observation with the simulator's instance masks (back-projection, filtering, voxels: C++);
 3. the commonsense goal graph of the observed classes, edited by the user's phrases;
 4. imagination with the shipped weights (Graph-to-3D + AtlasNet), or ``--oracle`` for the true goal;
-5. matching and occupancy-ordered moves with the oracle executor; the action log and a summary.
+5. matching and occupancy-ordered moves with the oracle executor; the action log and a summary;
+6. each edited edge judged on the final table (the simulator's boxes, ``sgbot.graph.satisfied``).
 """
 
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 from sgbot.data.generate import GenerationConfig, generate_scene
-from sgbot.execute.loop import SimWorld
-from sgbot.graph import apply_edits, commonsense_graph, draw_graph, validate
+from sgbot.execute.world import SimWorld
+from sgbot.graph import apply_edits, commonsense_graph, draw_graph, satisfied, validate
 from sgbot.graph.edit import EditOp
 from sgbot.pipeline import OracleGoalSource, SGBot
 
 
-def main() -> None:
+def main() -> int:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    parser.add_argument("--seed", type=int, default=3, help="scene seed")
+    parser.add_argument("--seed", type=int, default=7, help="scene seed (default 7)")
     parser.add_argument(
         "--set",
         action="append",
@@ -53,9 +55,15 @@ def main() -> None:
     classes = {node: obj.cls for node, obj in observation.objects.items()}
     print("observed:", ", ".join(f"{cls} #{node}" for node, cls in sorted(classes.items())))
     graph = commonsense_graph({0: "support_table", **classes})
+    changed = []
     if args.set:
-        edited = apply_edits(graph, [EditOp("set", phrase=phrase) for phrase in args.set])
+        try:
+            edited = apply_edits(graph, [EditOp("set", phrase=phrase) for phrase in args.set])
+        except ValueError as exc:  # a phrase naming a class that is not on this table, or a typo
+            print(f"rearrange.py: error: {exc}", file=sys.stderr)
+            return 2
         print("\n".join(edited.log))
+        changed = [e for e in edited.graph.edges if e not in graph.edges]
         graph = edited.graph
         report = validate(graph)
         if not report.ok:
@@ -65,8 +73,15 @@ def main() -> None:
     goal = bot.imagine(observation, graph)
     result = bot.execute(world, goal, observation=observation)
     print(result.action_log())
+    final = satisfied(graph, {node: world.scene.box(node) for node in classes}, table=world.table)
+    for check in final.checks:
+        if check.edge in changed:
+            verdict = "holds" if check.holds else "does NOT hold"
+            print(f"edited edge '{graph.describe_edge(check.edge)}': {verdict} on the final table")
+    world.close()
     print(f"complete: {result.complete}; goal graph drawn in {args.out / 'goal_graph.png'}")
+    return 0 if result.complete and all(c.holds for c in final.checks if c.edge in changed) else 1
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

@@ -1,13 +1,12 @@
 """The ``graph`` commands end to end (in-process through main(), and once as python -m)."""
 
-import argparse
 import json
 import os
 import subprocess
 import sys
 from pathlib import Path
 
-from sgbot.cli.graph import main, register
+from sgbot.cli.main import build_parser, main
 from sgbot.graph import Edge, load_graph
 
 DATA = Path(__file__).resolve().parents[1] / "data" / "graph"
@@ -15,15 +14,13 @@ PNG = b"\x89PNG\r\n\x1a\n"
 
 
 def run(capsys, *argv):
-    code = main(list(argv))
+    code = main(["graph", *argv])
     out, err = capsys.readouterr()
     return code, out, err
 
 
-def test_register_adds_graph_with_funcs():
-    parser = argparse.ArgumentParser(prog="sgbot")
-    sub = parser.add_subparsers(dest="command")
-    register(sub)
+def test_the_frame_adds_graph_with_funcs():
+    parser = build_parser(["graph"])
     args = parser.parse_args(["graph", "check", "x.json"])
     assert callable(args.func) and args.file == "x.json"
     for cmd in (
@@ -45,11 +42,12 @@ def test_commonsense_prints_json_and_draws(capsys, tmp_path):
     assert png.read_bytes()[:8] == PNG
 
 
-def test_commonsense_with_graph_prefix_and_output(capsys, tmp_path):
-    out_file = tmp_path / "goal.json"
-    code, out, _ = run(capsys, "graph", "commonsense", "bowl", "tablespoon", "-o", str(out_file))
-    assert code == 0 and out == ""
-    assert Edge(1, "close by", 0) in load_graph(out_file).edges
+def test_commonsense_with_output(capsys, tmp_path):
+    for flag in ("-o", "--out", "--output"):  # one flag, three spellings
+        out_file = tmp_path / f"goal{flag}.json"
+        code, out, _ = run(capsys, "commonsense", "bowl", "tablespoon", flag, str(out_file))
+        assert code == 0 and out == ""
+        assert Edge(1, "close by", 0) in load_graph(out_file).edges
 
 
 def test_commonsense_errors(capsys, tmp_path):

@@ -1,14 +1,19 @@
-"""`sgbot rearrange` on a dataset scene with a user-defined goal graph, and the end-to-end example script."""
+"""`sgbot rearrange` on a dataset scene towards a user-edited goal graph (imagined from that graph, the
+edited edge checked on the final table), and the end-to-end example script (its edited edge too)."""
 
 from __future__ import annotations
 
+import functools
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
 
+from sgbot.cli import rearrange as rearrange_command
 from sgbot.cli.main import main
+from sgbot.graph import Edge, load_graph, satisfied, save_graph
+from sgbot.graph.phrases import resolve_node
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -29,64 +34,63 @@ def tiny(tmp_path_factory):
     return load_dataset(root)
 
 
-def test_rearrange_a_dataset_scene_towards_a_given_graph(tiny, tmp_path, capsys):
-    scene = tiny.scene_ids()[0]
+def test_rearrange_a_dataset_scene_towards_an_edited_graph(tiny, tmp_path, capsys, monkeypatch):
+    """The fork moves to the other side of the plate: the imagination is given the edited graph
+    (no --oracle, whose goal ignores it), every object is placed (exit 0) and the edited edge holds
+    between the simulator's final boxes.  scene_00001 (plate, fork, knife); on scene_00000 the
+    teapot does not reach its goal in 3 tries (4.4 cm off), so that scene exits 1."""
+    scene = tiny.scene_ids()[1]
     record = tiny.scene(scene)
-    graph_file = tmp_path / "goal.json"
-    from sgbot.graph import save_graph
+    start, edited = tmp_path / "goal.json", tmp_path / "edited.json"
+    save_graph(record.goal_spec, start)
+    assert main(["graph", "edit", str(start), "--set", "fork right of plate", "-o", str(edited)]) == 0
+    graph = load_graph(edited)
+    fork, plate = resolve_node(graph, "fork"), resolve_node(graph, "plate")
+    edge = Edge(fork, "right", plate)
+    assert edge in graph.edges and Edge(fork, "left", plate) not in graph.edges
 
-    save_graph(record.goal_spec, graph_file)
-    rc = main(
-        [
-            "rearrange",
-            "--data",
-            str(tiny.root),
-            "--scene",
-            scene,
-            "--graph",
-            str(graph_file),
-            "--oracle",
-            "--out",
-            str(tmp_path / "out"),
-        ]
-    )
+    runs = []
+    real = rearrange_command.rearrange_scene
+
+    @functools.wraps(real)
+    def keep(*args, **kwargs):  # the command's own result, for the final boxes
+        runs.append(real(*args, **kwargs))
+        return runs[-1]
+
+    monkeypatch.setattr(rearrange_command, "rearrange_scene", keep)
+    argv = ["rearrange", "--data", str(tiny.root), "--scene", scene, "--graph", str(edited)]
+    rc = main([*argv, "--out", str(tmp_path / "out")])
     out = capsys.readouterr().out
-    assert f"{scene}:" in out and "placed" in out
-    assert rc in (0, 1)  # 1: not every object placed (said in the summary line)
+    assert rc == 0, out
+    assert f"{scene}:" in out and "0 failed; complete: True" in out
+    (result,) = runs
+    goal = result.run.goal
+    assert goal.source == "sgbot" and edge in goal.graph.edges  # imagined from the edited graph
+    report = satisfied(graph, result.final_boxes, table=result.table)
+    (check,) = [c for c in report.checks if c.edge == edge]
+    assert check.holds, f"{graph.describe_edge(edge)} does not hold on the final table"
     assert (tmp_path / "out" / "action_log.txt").read_text().strip()
     assert (tmp_path / "out" / "after.png").stat().st_size > 0
 
 
 def test_rearrange_errors_name_the_problem(tiny, tmp_path, capsys):
     assert main(["rearrange", "--data", str(tiny.root), "--scene", "scene_99999", "--oracle"]) == 2
-    assert "scene_99999" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert err.startswith("sgbot rearrange: error: ") and "scene_99999" in err
     bad = tmp_path / "bad.json"
     bad.write_text('{"objects": {"0": "support_table", "42": "fork"}, "relationships": []}')
-    assert (
-        main(
-            [
-                "rearrange",
-                "--data",
-                str(tiny.root),
-                "--scene",
-                tiny.scene_ids()[0],
-                "--graph",
-                str(bad),
-                "--oracle",
-            ]
-        )
-        == 2
-    )
+    argv = ["rearrange", "--data", str(tiny.root), "--scene", tiny.scene_ids()[0], "--graph", str(bad)]
+    assert main([*argv, "--oracle"]) == 2
     assert "42" in capsys.readouterr().err
 
 
-def test_the_example_script_runs_end_to_end(tmp_path):
-    proc = subprocess.run(
+def _run_example(tmp_path, seed):
+    return subprocess.run(
         [
             sys.executable,
             str(ROOT / "examples" / "rearrange.py"),
             "--seed",
-            "3",
+            str(seed),
             "--set",
             "teaspoon left of cup",
             "--out",
@@ -96,6 +100,33 @@ def test_the_example_script_runs_end_to_end(tmp_path):
         text=True,
         timeout=600,
     )
-    assert proc.returncode == 0, proc.stderr[-2000:]
+
+
+def test_the_example_script_runs_end_to_end(tmp_path):
+    proc = _run_example(tmp_path, 7)
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
     assert "added 'teaspoon(id 2) left cup(id 1)'" in proc.stdout
-    assert "complete:" in proc.stdout and (tmp_path / "goal_graph.png").exists()
+    verdicts = [line for line in proc.stdout.splitlines() if line.startswith("edited edge")]
+    assert verdicts == ["edited edge 'teaspoon(id 2) left cup(id 1)': holds on the final table"], verdicts
+    assert "complete: True" in proc.stdout and (tmp_path / "goal_graph.png").exists()
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="known (issue 17): the imagined goal satisfies the edge, but the cup "
+    "ends 2.4 cm off and turned 2.65 rad yet counts as placed; its wider footprint puts its "
+    "left side 4 mm past the teaspoon's centre",
+)
+def test_the_example_script_on_seed_3_keeps_the_edited_edge(tmp_path):
+    proc = _run_example(tmp_path, 3)
+    assert "edited edge 'teaspoon(id 2) left cup(id 1)': holds on the final table" in proc.stdout
+    assert proc.returncode == 0
+
+
+def test_the_example_script_refuses_an_edit_of_a_missing_class_in_one_line(tmp_path):
+    proc = _run_example(tmp_path, 1)  # seed 1's table has no teaspoon
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr
+    errors = [line for line in proc.stderr.splitlines() if "error" in line]
+    assert (
+        len(errors) == 1 and errors[0].startswith("rearrange.py: error: ") and "has no teaspoon" in errors[0]
+    )

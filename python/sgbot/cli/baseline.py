@@ -14,87 +14,62 @@ Exit codes: 0 success, 2 bad input (no dataset, bad numbers).
 from __future__ import annotations
 
 import argparse
-import sys
-from collections.abc import Sequence
 from dataclasses import replace
 from typing import Any
 
-__all__ = ["register", "register_train", "build_parser", "main"]
+from sgbot.baselines import (
+    DEFAULT_CHECKPOINT,
+    StructFormerConfig,
+    StructFormerTrainConfig,
+    train_structformer_on_dataset,
+)
+from sgbot.cli.common import (
+    add_data,
+    add_out,
+    add_progress,
+    add_seed,
+    add_size,
+    add_threads,
+    default_of,
+    progress,
+)
 
+__all__ = ["register"]
 
-def _add_arguments(p: argparse.ArgumentParser) -> None:
-    from sgbot.baselines.structformer import DEFAULT_CHECKPOINT
-
-    p.add_argument(
-        "--data", required=True, help="dataset folder (sgbot dataset generate ...); its train split is used"
-    )
-    p.add_argument(
-        "--out", default=DEFAULT_CHECKPOINT, help=f"checkpoint file (default {DEFAULT_CHECKPOINT})"
-    )
-    p.add_argument("--epochs", type=int, help="epochs (default 60; tiny: 3)")
-    p.add_argument("--batch-size", type=int, help="scenes per step (default 32)")
-    p.add_argument("--lr", type=float, help="Adam learning rate (default 1e-3)")
-    p.add_argument("--seed", type=int, default=0, help="training seed (default 0)")
-    p.add_argument(
-        "--threads",
-        type=int,
-        default=1,
-        help="torch threads (default 1: this small model is fastest on one; more are slower on a busy machine)",
-    )
-    p.add_argument("--cache", help="observed-sample cache (default OUT.samples.npz)")
-    p.add_argument(
-        "--all-goals",
-        action="store_true",
-        help="train on every scene, not only those whose goal graph is the commonsense one",
-    )
-    p.add_argument("--max-scenes", type=int, help="use only the first N training scenes")
-    p.add_argument("--size", choices=("default", "tiny"), default="default", help="model sizes")
-    p.add_argument("--no-progress", action="store_true", help="no progress bars")
-    p.set_defaults(func=_run)
+#: ``--size tiny``: a tiny model and few epochs (smoke tests).
+TINY_MODEL = dict(d_model=16, heads=2, layers=1, feedforward=32, point_widths=(16, 32), points=64)
+TINY_EPOCHS = 3
 
 
 def _run(args: argparse.Namespace) -> int:
-    from sgbot.baselines.structformer import (
-        StructFormerConfig,
-        StructFormerTrainConfig,
-        train_structformer_on_dataset,
+    if args.threads < 1:  # before any work (the training sets the threads itself)
+        raise ValueError(f"--threads: expected an int >= 1, got {args.threads}")
+    if args.size == "tiny":
+        cfg = StructFormerConfig(**TINY_MODEL)
+        tc = StructFormerTrainConfig(epochs=TINY_EPOCHS)
+    else:
+        cfg, tc = StructFormerConfig(), StructFormerTrainConfig()
+    kw: dict[str, Any] = {"seed": args.seed}
+    if args.epochs is not None:
+        kw["epochs"] = args.epochs
+    if args.batch_size is not None:
+        kw["batch_size"] = args.batch_size
+    if args.lr is not None:
+        kw["lr"] = args.lr
+    if args.all_goals:
+        kw["goal_sources"] = ()
+    tc = replace(tc, **kw)
+    summary = train_structformer_on_dataset(
+        args.data,
+        args.out,
+        config=cfg,
+        train=tc,
+        cache=args.cache,
+        max_scenes=args.max_scenes,
+        progress=progress(args),
+        log=None if args.quiet else print,
+        num_threads=args.threads,
     )
-
-    if args.threads < 1:
-        print(f"error: --threads: expected an int >= 1, got {args.threads}", file=sys.stderr)
-        return 2
-    try:
-        if args.size == "tiny":
-            cfg = StructFormerConfig(
-                d_model=16, heads=2, layers=1, feedforward=32, point_widths=(16, 32), points=64
-            )
-            tc = StructFormerTrainConfig(epochs=3)
-        else:
-            cfg, tc = StructFormerConfig(), StructFormerTrainConfig()
-        kw: dict[str, Any] = {"seed": args.seed}
-        if args.epochs is not None:
-            kw["epochs"] = args.epochs
-        if args.batch_size is not None:
-            kw["batch_size"] = args.batch_size
-        if args.lr is not None:
-            kw["lr"] = args.lr
-        if args.all_goals:
-            kw["goal_sources"] = ()
-        tc = replace(tc, **kw)
-        summary = train_structformer_on_dataset(
-            args.data,
-            args.out,
-            config=cfg,
-            train=tc,
-            cache=args.cache,
-            max_scenes=args.max_scenes,
-            progress=not args.no_progress,
-            log=print,
-            num_threads=args.threads,
-        )
-    except (ValueError, OSError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
     info = summary["info"]
     fin = summary["final"]
     val = (
@@ -111,43 +86,40 @@ def _run(args: argparse.Namespace) -> int:
     return 0
 
 
-def register_train(train_subparsers: Any) -> argparse.ArgumentParser:
-    """Add ``structformer`` to the sub-parsers of ``sgbot train`` (``sgbot train structformer``)."""
+def _add_structformer(p: argparse.ArgumentParser) -> None:
+    add_data(p, "dataset folder (sgbot dataset generate ...); its train split is used")
+    add_out(p, "checkpoint file", default=DEFAULT_CHECKPOINT, metavar="FILE")
+    train = StructFormerTrainConfig
+    p.add_argument(
+        "--epochs", type=int, help=f"epochs (default {default_of(train, 'epochs')}; tiny: {TINY_EPOCHS})"
+    )
+    p.add_argument(
+        "--batch-size", type=int, help=f"scenes per step (default {default_of(train, 'batch_size')})"
+    )
+    p.add_argument("--lr", type=float, help=f"Adam learning rate (default {default_of(train, 'lr'):g})")
+    add_seed(p, default_of(train, "seed"), "training seed")
+    add_threads(
+        p,
+        default_of(train_structformer_on_dataset, "num_threads"),
+        "torch threads (this small model is fastest on one; more are slower on a busy machine)",
+    )
+    p.add_argument("--cache", help="observed-sample cache (default OUT.samples.npz)")
+    p.add_argument(
+        "--all-goals",
+        action="store_true",
+        help="train on every scene, not only those whose goal graph is the commonsense one",
+    )
+    p.add_argument("--max-scenes", type=int, help="use only the first N training scenes")
+    add_size(p)
+    add_progress(p)
+    p.set_defaults(func=_run)
+
+
+def register(parser: argparse.ArgumentParser) -> None:
+    """Add the baselines of ``sgbot baseline-train`` (``structformer``)."""
+    sub = parser.add_subparsers(dest="baseline", metavar="BASELINE", required=True)
     h = "the StructFormer-style baseline (a transformer regressing goal poses from observed clouds)"
-    p = train_subparsers.add_parser(
+    p = sub.add_parser(
         "structformer", help=h, description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    _add_arguments(p)
-    return p
-
-
-def register(subparsers: Any) -> argparse.ArgumentParser:
-    """Add ``baseline-train`` (with ``structformer``) to an ``argparse`` sub-parser set."""
-    bt = subparsers.add_parser(
-        "baseline-train",
-        help="train the learned baselines of the evaluation (structformer)",
-        description=__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
-    sub = bt.add_subparsers(dest="baseline", metavar="BASELINE")
-    sub.required = True
-    register_train(sub)
-    return bt
-
-
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="sgbot")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    sub.required = True
-    register(sub)
-    return parser
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """``sgbot baseline-train ...`` on its own (``argv`` starting with ``baseline-train``)."""
-    args = build_parser().parse_args(argv)
-    return int(args.func(args) or 0)
-
-
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    _add_structformer(p)

@@ -1,5 +1,10 @@
-"""``sgbot graph ...`` commands.  :func:`register` adds them to the main CLI; ``python -m
-sgbot.graph`` runs them on their own.
+"""Scene graphs (SG-Bot's coarse stage): commonsense goals, checks, edits, drawings, layouts.
+
+    sgbot graph commonsense plate fork knife cup [--png g.png] [-o goal.json]
+    sgbot graph check goal.json [--strict] [--json]
+    sgbot graph edit goal.json --set "fork right of plate" [-o edited.json]
+    sgbot graph draw goal.json --png g.png
+    sgbot graph solve goal.json --sizes sizes.json [--png layout.png]
 
 Exit codes: 0 success; 1 the graph is invalid (or, for ``solve``, an edge is unsatisfied);
 2 bad input (unreadable file, bad phrase, unknown class ...).  Errors go to standard error,
@@ -11,10 +16,27 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from collections.abc import Callable, Sequence
 from typing import Any
 
-__all__ = ["register", "build_parser", "main"]
+from sgbot.base.files import atomic_write_text, read_json
+from sgbot.cli.common import add_out, add_seed, default_of, error_line
+from sgbot.graph import (
+    EditOp,
+    TableSpec,
+    apply_edits,
+    commonsense_graph,
+    draw_graph,
+    draw_layout,
+    load_graph,
+    load_patch,
+    solve_layout,
+    validate,
+    validate_document,
+)
+from sgbot.graph.document import format_json
+from sgbot.graph.patch import add_node_op
+
+__all__ = ["register"]
 
 _EPILOG_EDIT = """\
 phrases read SUBJECT RELATION OBJECT, e.g.
@@ -38,39 +60,15 @@ class _Ordered(argparse.Action):
         namespace.ops = ops
 
 
-def _err(msg: str) -> None:
-    print(f"error: {msg}", file=sys.stderr)
-
-
-def _guard(fn: Callable[[argparse.Namespace], int]) -> Callable[[argparse.Namespace], int]:
-    def run(args: argparse.Namespace) -> int:
-        try:
-            return fn(args)
-        except (ValueError, OSError) as exc:
-            _err(str(exc))
-            return 2
-
-    run.__name__ = fn.__name__
-    run.__doc__ = fn.__doc__
-    return run
-
-
 def _emit(text: str, out: str | None) -> None:
-    from sgbot.graph.io import atomic_write_text
-
     if out is None or out == "-":
         sys.stdout.write(text)
     else:
-        atomic_write_text(out, text)
+        atomic_write_text(out, text, make_parents=False)
 
 
-@_guard
 def cmd_commonsense(args: argparse.Namespace) -> int:
     """Print the commonsense goal graph of the given classes."""
-    from sgbot.graph.draw import draw_graph
-    from sgbot.graph.rules import commonsense_graph
-    from sgbot.graph.validate import validate
-
     g = commonsense_graph(list(args.classes), rules=args.rules, scene_id=args.scene_id)
     removed = g.meta.get("removed", {})
     if removed:
@@ -80,20 +78,17 @@ def cmd_commonsense(args: argparse.Namespace) -> int:
         )
     rep = validate(g)
     if not rep.ok:  # a user rule table can contradict itself
-        _err(f"the rules produced an invalid graph:\n{rep}")
+        print(error_line(args._prog, f"the rules produced an invalid graph: {rep}"), file=sys.stderr)
         return 1
-    _emit(g.to_json(), args.output)
+    _emit(g.to_json(), args.out)
     if args.png:
         draw_graph(g, args.png)
         print(f"wrote {args.png}", file=sys.stderr)
     return 0
 
 
-@_guard
 def cmd_check(args: argparse.Namespace) -> int:
     """Validate a graph file; print every problem."""
-    from sgbot.graph.validate import validate_document
-
     if args.file == "-":
         text = sys.stdin.read()
     else:
@@ -113,14 +108,8 @@ def cmd_check(args: argparse.Namespace) -> int:
     return 1 if bad else 0
 
 
-@_guard
 def cmd_edit(args: argparse.Namespace) -> int:
     """Edit a graph with phrases and patches; write the result if it validates."""
-    from sgbot.graph.draw import draw_graph
-    from sgbot.graph.edit import EditOp, add_node_op, apply_edits, load_patch
-    from sgbot.graph.io import load_graph
-    from sgbot.graph.validate import validate
-
     g = load_graph(args.file)
     ops: list[EditOp] = []
     for kind, value in getattr(args, "ops", None) or []:
@@ -139,42 +128,27 @@ def cmd_edit(args: argparse.Namespace) -> int:
     if rep.issues:
         print(str(rep), file=sys.stderr)
     if not rep.ok and not args.force:
-        _err("the edited graph is invalid; nothing was written (use --force to write it anyway)")
+        message = "the edited graph is invalid; nothing was written (use --force to write it anyway)"
+        print(error_line(args._prog, message), file=sys.stderr)
         return 1
-    _emit(res.graph.to_json(), args.output)
+    _emit(res.graph.to_json(), args.out)
     if args.png:
         draw_graph(res.graph, args.png)
     return 0 if rep.ok else 1
 
 
-@_guard
 def cmd_draw(args: argparse.Namespace) -> int:
     """Draw a graph file as a PNG."""
-    from sgbot.graph.draw import draw_graph
-    from sgbot.graph.io import load_graph
-
     g = load_graph(args.file)
     draw_graph(g, args.png, title=args.title, layout=args.layout)
     print(f"wrote {args.png}", file=sys.stderr)
     return 0
 
 
-@_guard
 def cmd_solve(args: argparse.Namespace) -> int:
     """Place a graph's objects on a table (graph-only placement)."""
-    from sgbot.graph.draw import draw_layout
-    from sgbot.graph.io import format_json, load_graph
-    from sgbot.graph.solver import solve_layout
-    from sgbot.scene.table import TableSpec
-
     g = load_graph(args.file)
-    try:
-        with open(args.sizes, encoding="utf-8") as f:
-            raw = json.load(f)
-    except OSError as exc:
-        raise ValueError(f"--sizes: cannot read {args.sizes!r}: {exc.strerror or exc}") from None
-    except json.JSONDecodeError as exc:
-        raise ValueError(f"--sizes: {args.sizes!r} is not valid JSON: {exc}") from None
+    raw = read_json(args.sizes, argument="--sizes")
     if not isinstance(raw, dict):
         raise ValueError("--sizes: expected a JSON object {node id: [l, w, h]} (metres)")
     sizes = {}
@@ -186,15 +160,66 @@ def cmd_solve(args: argparse.Namespace) -> int:
     lay = solve_layout(g, sizes, table, args.seed)
     for u in lay.unsatisfied:
         print(f"unsatisfied '{g.describe_edge(u.edge)}': {u.reason}", file=sys.stderr)
-    _emit(format_json(lay.to_dict()), args.output)
+    _emit(format_json(lay.to_dict()), args.out)
     if args.png:
         draw_layout(lay, g, args.png)
     return 0 if lay.ok else 1
 
 
-def _add_commands(parser: argparse.ArgumentParser) -> None:
-    sub = parser.add_subparsers(dest="graph_command", metavar="COMMAND")
-    sub.required = True
+def _add_output(p: argparse.ArgumentParser) -> None:
+    add_out(p, "write the JSON here instead of standard output", flags=("-o", "--output"))
+
+
+def _add_edit(sub: Any) -> None:
+    p = sub.add_parser(
+        "edit",
+        help="edit a graph (user-defined mode)",
+        epilog=_EPILOG_EDIT,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        description="Apply edits to a graph file and write the result.",
+    )
+    p.add_argument("file", metavar="FILE", help="graph JSON to start from ('-' for standard input)")
+    for flag, metavar, help in (
+        ("--set", "PHRASE", 'e.g. "fork right of plate"'),
+        ("--add", "PHRASE", 'e.g. "teaspoon close by cup"'),
+        ("--remove", "PHRASE", 'an edge ("knife right of plate", "knife any plate") or a node ("box")'),
+        ("--add-node", "CLASS[=ID]", "add a node"),
+        ("--patch", "PATCH.json", "JSON list of operations"),
+    ):
+        p.add_argument(flag, dest=flag[2:].replace("-", "_"), metavar=metavar, action=_Ordered, help=help)
+    _add_output(p)
+    p.add_argument("--force", action="store_true", help="write the result even if it does not validate")
+    p.add_argument("--png", metavar="FILE", help="also draw the result")
+    p.set_defaults(func=cmd_edit, ops=[])
+
+
+def _add_solve(sub: Any) -> None:
+    p = sub.add_parser(
+        "solve",
+        help="place a graph's objects on a table (graph-only placement)",
+        description="Solve a layout realising the graph; prints boxes [l, w, h, cx, cy, cz, yaw] "
+        "and the unsatisfied edges with reasons.",
+    )
+    p.add_argument("file", metavar="FILE", help="graph JSON")
+    p.add_argument("--sizes", metavar="SIZES.json", required=True, help='{"node id": [l, w, h]} in metres')
+    table = default_of(TableSpec, "length"), default_of(TableSpec, "width")
+    p.add_argument(
+        "--table",
+        nargs=2,
+        type=float,
+        metavar=("LENGTH", "WIDTH"),
+        default=table,
+        help="table size along x and y in metres (default {} {})".format(*table),
+    )
+    add_seed(p, 0, "random seed")
+    add_out(p, "write the layout JSON here", flags=("-o", "--output"))
+    p.add_argument("--png", metavar="FILE", help="also draw the layout top-down")
+    p.set_defaults(func=cmd_solve)
+
+
+def register(parser: argparse.ArgumentParser) -> None:
+    """Add the sub-commands of ``sgbot graph``."""
+    sub = parser.add_subparsers(dest="graph_command", metavar="COMMAND", required=True)
 
     p = sub.add_parser(
         "commonsense",
@@ -208,7 +233,7 @@ def _add_commands(parser: argparse.ArgumentParser) -> None:
     p.add_argument("--rules", metavar="FILE", help="rule table (JSON) replacing or extending the shipped one")
     p.add_argument("--png", metavar="FILE", help="also draw the graph to this PNG")
     p.add_argument("--scene-id", metavar="ID", help="scene_id of the graph")
-    p.add_argument("-o", "--output", metavar="OUT", help="write the JSON here instead of standard output")
+    _add_output(p)
     p.set_defaults(func=cmd_commonsense)
 
     p = sub.add_parser(
@@ -219,33 +244,7 @@ def _add_commands(parser: argparse.ArgumentParser) -> None:
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     p.set_defaults(func=cmd_check)
 
-    p = sub.add_parser(
-        "edit",
-        help="edit a graph (user-defined mode)",
-        epilog=_EPILOG_EDIT,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-        description="Apply edits to a graph file and write the result.",
-    )
-    p.add_argument("file", metavar="FILE", help="graph JSON to start from ('-' for standard input)")
-    p.add_argument("--set", dest="set", metavar="PHRASE", action=_Ordered, help='e.g. "fork right of plate"')
-    p.add_argument(
-        "--add", dest="add", metavar="PHRASE", action=_Ordered, help='e.g. "teaspoon close by cup"'
-    )
-    p.add_argument(
-        "--remove",
-        dest="remove",
-        metavar="PHRASE",
-        action=_Ordered,
-        help='an edge ("knife right of plate", "knife any plate") or a node ("box")',
-    )
-    p.add_argument("--add-node", dest="add_node", metavar="CLASS[=ID]", action=_Ordered, help="add a node")
-    p.add_argument(
-        "--patch", dest="patch", metavar="PATCH.json", action=_Ordered, help="JSON list of operations"
-    )
-    p.add_argument("-o", "--output", metavar="OUT", help="write the result here instead of standard output")
-    p.add_argument("--force", action="store_true", help="write the result even if it does not validate")
-    p.add_argument("--png", metavar="FILE", help="also draw the result")
-    p.set_defaults(func=cmd_edit, ops=[])
+    _add_edit(sub)
 
     p = sub.add_parser("draw", help="draw a graph as a PNG", description="Draw a graph file as a PNG.")
     p.add_argument("file", metavar="FILE", help="graph JSON")
@@ -253,58 +252,10 @@ def _add_commands(parser: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--layout",
         choices=("spatial", "circle"),
-        default="spatial",
+        default=default_of(draw_graph, "layout"),
         help="node positions from the relations (default) or on a circle",
     )
     p.add_argument("--title", help="title of the drawing")
     p.set_defaults(func=cmd_draw)
 
-    p = sub.add_parser(
-        "solve",
-        help="place a graph's objects on a table (graph-only placement)",
-        description="Solve a layout realising the graph; prints boxes [l, w, h, cx, cy, cz, yaw] "
-        "and the unsatisfied edges with reasons.",
-    )
-    p.add_argument("file", metavar="FILE", help="graph JSON")
-    p.add_argument("--sizes", metavar="SIZES.json", required=True, help='{"node id": [l, w, h]} in metres')
-    p.add_argument(
-        "--table",
-        nargs=2,
-        type=float,
-        metavar=("LENGTH", "WIDTH"),
-        default=(1.0, 0.8),
-        help="table size along x and y in metres (default 1.0 0.8)",
-    )
-    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
-    p.add_argument("-o", "--output", metavar="OUT", help="write the layout JSON here")
-    p.add_argument("--png", metavar="FILE", help="also draw the layout top-down")
-    p.set_defaults(func=cmd_solve)
-
-
-def register(subparsers: Any) -> None:
-    """Add the ``graph`` command (with its sub-commands) to an argparse sub-parsers object."""
-    p = subparsers.add_parser(
-        "graph",
-        help="scene graphs: commonsense goals, checks, edits, drawings",
-        description="Scene graphs (SG-Bot's coarse stage).",
-    )
-    _add_commands(p)
-
-
-def build_parser(prog: str = "python -m sgbot.graph") -> argparse.ArgumentParser:
-    """A stand-alone parser whose only command is ``graph``."""
-    parser = argparse.ArgumentParser(prog=prog, description="sgbot scene-graph tools")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    sub.required = True
-    register(sub)
-    return parser
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """Run ``graph`` commands; the leading word ``graph`` may be left out."""
-    args_list = list(sys.argv[1:] if argv is None else argv)
-    if args_list and args_list[0] not in ("graph", "-h", "--help"):
-        args_list = ["graph", *args_list]
-    parser = build_parser()
-    args = parser.parse_args(args_list)
-    return int(args.func(args))
+    _add_solve(sub)

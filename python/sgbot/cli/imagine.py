@@ -19,21 +19,29 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
-import sys
-from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from matplotlib.patches import Polygon, Rectangle
 
-__all__ = ["register", "main", "write_goal_scene", "draw_goal_scene"]
+from sgbot.base import vocab
+from sgbot.base.threads import torch_threads
+from sgbot.cli.common import add_data, add_out, add_seed, add_threads, add_weights, default_of
+from sgbot.data import load_dataset
+from sgbot.data.loaders import manifest_table
+from sgbot.graph import graph_to_dict, load_graph
+from sgbot.imagine.imaginer import Imaginer
+from sgbot.imagine.train.measure import observation_of
+from sgbot.scene.boxes import box_footprint
+from sgbot.scene.table import DEFAULT_TABLE
+
+__all__ = ["register", "write_goal_scene", "draw_goal_scene"]
 
 
 def _record(data: str | None, scene: str) -> tuple[Any, Any]:
-    from sgbot.data import load_dataset
-    from sgbot.imagine.train.data import manifest_table
-
     p = Path(scene)
     if data is None:
         if not (p / "scene.json").is_file():
@@ -52,12 +60,6 @@ def draw_goal_scene(
     goal: Any, table: Any, path_topdown: Path, path_perspective: Path, *, title: str = ""
 ) -> None:
     """Top-down (footprints and points) and perspective (points) PNGs of a GoalScene."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-    from matplotlib.patches import Polygon, Rectangle
-
-    from sgbot.base import vocab
-
     fig = Figure(figsize=(7, 7 * (table.width + 0.2) / (table.length + 0.2)), dpi=110)
     FigureCanvasAgg(fig)
     ax = fig.add_subplot(1, 1, 1)
@@ -67,12 +69,7 @@ def draw_goal_scene(
     for n, o in sorted(goal.objects.items(), key=lambda kv: kv[1].box[5]):
         b = o.box
         colour = vocab.CLASS_COLOURS.get(o.cls, "#4d4d4d")
-        c, s = math.cos(b[6]), math.sin(b[6])
-        corners = np.array(
-            [[-b[0] / 2, -b[1] / 2], [b[0] / 2, -b[1] / 2], [b[0] / 2, b[1] / 2], [-b[0] / 2, b[1] / 2]]
-        )
-        world = corners @ np.array([[c, s], [-s, c]]) + b[3:5]
-        ax.add_patch(Polygon(world, closed=True, fc="none", ec=colour, lw=1.5))
+        ax.add_patch(Polygon(box_footprint(b), closed=True, fc="none", ec=colour, lw=1.5))
         pts = o.points[:: max(1, len(o.points) // 800)]
         ax.scatter(pts[:, 0], pts[:, 1], s=0.5, c=colour)
         ax.text(b[3], b[4], f"{o.cls}\n({n})", ha="center", va="center", fontsize=7)
@@ -103,8 +100,6 @@ def draw_goal_scene(
 
 def write_goal_scene(goal: Any, table: Any, out: str | Path, *, title: str = "") -> list[Path]:
     """Write ``goal.json``, ``points.npz`` and the two PNGs of a GoalScene into ``out``."""
-    from sgbot.graph.io import graph_to_dict
-
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     doc = {
@@ -131,34 +126,15 @@ def write_goal_scene(goal: Any, table: Any, out: str | Path, *, title: str = "")
 
 
 def _run(args: argparse.Namespace) -> int:
-    import torch
-
-    from sgbot.imagine.checkpoints import CheckpointError
-    from sgbot.imagine.imaginer import Imaginer
-    from sgbot.imagine.train.measure import observation_of
-
-    if args.threads < 1:
-        print(f"error: --threads: expected an int >= 1, got {args.threads}", file=sys.stderr)
-        return 2
-    torch.set_num_threads(args.threads)
-    try:
+    with torch_threads(args.threads, name="--threads"):
         record, table = _record(args.data, args.scene)
         if table is None:
-            from sgbot.scene.table import DEFAULT_TABLE
-
             table = DEFAULT_TABLE
-        graph = None
-        if args.graph:
-            from sgbot.graph import load_graph
-
-            graph = load_graph(args.graph)
+        graph = load_graph(args.graph) if args.graph else None
         obs = observation_of(record, table)
         im = Imaginer(args.weights, dummy=args.dummy, seed=args.seed, points_per_object=args.points)
         goal = im.imagine(obs, graph)
         paths = write_goal_scene(goal, table, args.out, title=f"{record.scene_id} ({goal.source})")
-    except (CheckpointError, ValueError, OSError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
     print(
         f"{record.scene_id}: {len(goal.objects)} objects imagined, removed {list(goal.removed)}, "
         f"{goal.meta['ms']['total']:.1f} ms"
@@ -173,35 +149,18 @@ def _run(args: argparse.Namespace) -> int:
     return 0
 
 
-def register(subparsers: Any) -> argparse.ArgumentParser:
-    """Add ``imagine`` to an ``argparse`` sub-parser set."""
-    p = subparsers.add_parser(
-        "imagine",
-        help="imagine the goal scene of a dataset scene (JSON, NPZ, PNGs)",
-        description=__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
+def register(p: argparse.ArgumentParser) -> None:
+    """Add the arguments of ``sgbot imagine``."""
     p.add_argument("--scene", required=True, help="scene id (with --data) or a scene folder")
-    p.add_argument("--data", help="dataset folder")
+    add_data(p, required=False)
     p.add_argument("--graph", help="goal graph JSON (default: the commonsense graph of the observed classes)")
     p.add_argument("--dummy", action="store_true", help="Graph-to-3D without shape priors (SG-Bot-dummy)")
-    p.add_argument("--weights", help="weights folder (default: the shipped ones)")
-    p.add_argument("--seed", type=int, default=0, help="sampling seed (default 0)")
-    p.add_argument("--points", type=int, default=2500, help="points per imagined object (default 2500)")
-    p.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
-    p.add_argument("--out", required=True, help="output folder")
+    add_weights(p)
+    add_seed(p, default_of(Imaginer, "seed"), "sampling seed")
+    points = default_of(Imaginer, "points_per_object")
+    p.add_argument(
+        "--points", type=int, default=points, help=f"points per imagined object (default {points})"
+    )
+    add_threads(p, 1, "torch threads")
+    add_out(p, "output folder", required=True, metavar="DIR")
     p.set_defaults(func=_run)
-    return p
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="sgbot")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    sub.required = True
-    register(sub)
-    args = parser.parse_args(argv)
-    return int(args.func(args) or 0)
-
-
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
