@@ -3,7 +3,8 @@
 # rebuilds what changed.
 #
 #   bash scripts/bootstrap.sh demo     set up, then run the main job: `sgbot demo` (end-to-end rearrangement)
-#   bash scripts/bootstrap.sh test     set up, then run every test: C++ (ctest) and Python (pytest)
+#   bash scripts/bootstrap.sh test     set up, then run the lint checks (ruff, clang-format) and every test:
+#                                      C++ (ctest) and Python (pytest)
 #   bash scripts/bootstrap.sh bench    set up with PCL, then build and run the benchmarks
 #   bash scripts/bootstrap.sh setup    set up only
 #
@@ -66,6 +67,9 @@ case "$job" in
     "$venv/bin/sgbot" demo --out out/demo
     ;;
   test)
+    log "lint: ruff (check + format) and clang-format (scripts/lint.sh)"
+    "$py" -m pip install -q "ruff==0.17.7" "clang-format==18.1.8"
+    SGBOT_VENV="$venv" bash scripts/lint.sh
     log "pip install ray (the Ray tests of dataset generation and evaluation run on a local instance)"
     "$py" -m pip install -q "ray>=2.9"
     log "C++ tests (GoogleTest via ctest)"

@@ -1,9 +1,13 @@
 """sgbot: SG-Bot object rearrangement with a fast native geometry core.
 
-The whole loop is :class:`sgbot.SGBot` (observe -> imagine -> execute); scene graphs (the coarse
-stage) live in :mod:`sgbot.graph`, the world and dataset in :mod:`sgbot.world` and :mod:`sgbot.data`,
-the imagination models in :mod:`sgbot.imagine.train`, the evaluation in :mod:`sgbot.evaluation`. The geometry kernels (back-projection, filters, KD-tree, multi-seed ICP matching, occupancy and
-collision checks) are C++ behind pybind11; this package owns their public names, defaults and docs::
+The whole loop is :class:`sgbot.SGBot` (observe -> imagine -> execute). One folder per stage, each
+importing only from the folders below it (docs/architecture.md; tests/python/test_layers.py):
+:mod:`sgbot.observe` (frames -> Observation), :mod:`sgbot.graph` (scene graphs, the coarse stage),
+:mod:`sgbot.imagine` (goal graph -> GoalScene), :mod:`sgbot.execute` (GoalScene -> moves), with
+:mod:`sgbot.sim` (PyBullet), :mod:`sgbot.data` (the dataset), :mod:`sgbot.evaluation`,
+:mod:`sgbot.baselines` and :mod:`sgbot.cli` around them. The geometry kernels (back-projection,
+filters, KD-tree, multi-seed ICP matching, occupancy and collision checks) are C++ behind pybind11
+(:mod:`sgbot.native`); this package owns their public names, defaults and docs::
 
     import sgbot
     result = sgbot.match(P, Q)          # T_goal_initial: maps P onto Q

@@ -28,6 +28,7 @@ import numpy as np
 
 from sgbot.base import vocab
 from sgbot.execute import DEFAULT_EXECUTOR, ExecutionConfig, ExecutionResult, Executor, as_executor, rearrange
+from sgbot.imagine.hints import TRAIN_ALL_HINT
 from sgbot.native.geometry import farthest_point_sample
 from sgbot.observe.observation import Observation, observe
 from sgbot.scene.goal import GoalObject, GoalScene
@@ -42,7 +43,7 @@ __all__ = [
 ]
 
 #: The command that trains the imagination weights (issue 5).
-TRAIN_COMMAND = "sgbot train all --data DIR"
+TRAIN_COMMAND = TRAIN_ALL_HINT
 
 
 class ImaginationUnavailable(RuntimeError):

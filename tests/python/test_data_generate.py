@@ -95,7 +95,7 @@ def _aabb(box):
 
 
 def _expected(a, b):
-    """The authors' tests (DESIGN.md), written out on the world axis-aligned boxes."""
+    """The authors' relation tests (sgbot.graph.relations), written out on the world axis-aligned boxes."""
     La, Wa, xa, ya, za = _aabb(a)
     Lb, Wb, xb, yb, zb = _aabb(b)
     out = set()

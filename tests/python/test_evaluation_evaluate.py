@@ -15,6 +15,7 @@ import pytest
 
 from sgbot.cli.main import main
 from sgbot.evaluation import load_results, load_scene_result, result_path
+from sgbot.imagine.hints import TRAIN_ALL_HINT
 
 # noise off: a fresh render of the rebuilt world must then equal the stored frames
 CONFIG = dict(
@@ -312,7 +313,7 @@ def test_bad_arguments_give_clear_errors(tiny, tmp_path, capsys):
     assert "data:" in msg and "nothing" in msg
     # missing imagination weights: the file and the training command
     msg = err(base + ["--method", "sgbot-dummy", "--weights", str(tmp_path / "empty")])
-    assert "atlas_shape.pt" in msg and "does not exist" in msg and "sgbot train all --data DIR" in msg
+    assert "atlas_shape.pt" in msg and "does not exist" in msg and TRAIN_ALL_HINT in msg
     msg = err(base + ["--method", "structformer", "--structformer", str(tmp_path / "none.pt")])
     assert "none.pt" in msg and "sgbot baseline-train structformer" in msg
     assert "lift: only the oracle executor" in err(

@@ -1,7 +1,7 @@
 """The sgbot vocabulary: object classes, relations and class colours.
 
 This module is the one source of truth for the ids the authors' SG-Bot dataset uses
-(``classes.txt`` and ``relationships.txt``, see ``DESIGN.md``).  Models store these ids in
+(``classes.txt`` and ``relationships.txt``, see ``docs/dataset.md``).  Models store these ids in
 checkpoints and datasets store them on disk, so **never reorder the tuples below**; append only.
 
 Class ids (14)::

@@ -6,7 +6,7 @@ boxes, the labelled scene graph and its camera views (:class:`ViewRecord`), whos
 lazily (from disk for :func:`sgbot.data.load_dataset`, from memory for
 :func:`sgbot.data.record_of`).
 
-Conventions (DESIGN.md): world z-up, metres; ``T_world_object`` (4, 4); boxes
+Conventions (docs/architecture.md, "Frames and units"): world z-up, metres; ``T_world_object`` (4, 4); boxes
 ``[l, w, h, cx, cy, cz, yaw]``; depth float32 metres along the optical axis with 0 where there
 is no valid depth; segmentation int32 with 0 background and ``node + 1`` elsewhere (the table,
 node 0, is 1).

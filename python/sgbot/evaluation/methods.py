@@ -34,6 +34,7 @@ from sgbot.baselines.structformer.config import TRAIN_COMMAND, StructFormerUnava
 from sgbot.evaluation.context import EvaluationContext, worker_context
 from sgbot.execute.config import ExecutionConfig
 from sgbot.execute.executors import DEFAULT_EXECUTOR, EXECUTORS
+from sgbot.imagine.hints import TRAIN_ALL_HINT
 from sgbot.pipeline import OracleGoalSource
 from sgbot.scene.goal import GoalScene
 
@@ -53,7 +54,7 @@ __all__ = [
 ]
 
 #: The command that trains and exports the imagination weights (issue 5).
-IMAGINATION_TRAIN_COMMAND = "sgbot train all --data DIR --out OUT"
+IMAGINATION_TRAIN_COMMAND = TRAIN_ALL_HINT
 
 #: Where the first observation comes from.
 FIRST_OBSERVATIONS: tuple[str, ...] = ("stored", "render")

@@ -28,6 +28,7 @@ import torch
 
 from sgbot.base.files import atomic_write
 from sgbot.base.version import code_version
+from sgbot.imagine.hints import hint
 from sgbot.imagine.nets.atlasnet import AtlasConfig, AtlasNet
 from sgbot.imagine.nets.graph2box import Graph2Box
 from sgbot.imagine.nets.graph_config import GraphConfig
@@ -43,7 +44,6 @@ __all__ = [
     "export_inference",
     "load_inference",
     "INFERENCE_PREFIXES",
-    "hint",
     "load_module_state",
     "load_atlas",
     "load_graph",
@@ -81,13 +81,6 @@ INFERENCE_PREFIXES: Mapping[str, tuple[str, ...]] = {
     "graph-dummy": _GRAPH_INFERENCE,
 }
 
-_TRAIN_HINT = {
-    "atlas-shape": "sgbot train atlas --data DATASET",
-    "atlas-prior": "sgbot train prior --data DATASET",
-    "graph": "sgbot train graph --data DATASET",
-    "graph-dummy": "sgbot train graph --variant dummy --data DATASET",
-}
-
 
 class CheckpointError(ValueError):
     """A missing, unreadable, corrupt or mismatched checkpoint; the message names the file and
@@ -107,11 +100,6 @@ class CheckpointMissing(CheckpointError, FileNotFoundError):
 
     def __reduce__(self) -> Any:  # survive a trip through a worker process
         return (type(self), (str(self.args[0]), self.filename))
-
-
-def hint(kind: str) -> str:
-    """The command that (re)makes a file of ``kind``."""
-    return _TRAIN_HINT.get(kind, "sgbot train all --data DATASET")
 
 
 def save_checkpoint(
@@ -171,7 +159,7 @@ def _config(cls: Any, header: Mapping[str, Any], path: str | os.PathLike[str], k
 
 def _read(path: str | os.PathLike[str], kind: str | None, what: str) -> dict[str, Any]:
     p = Path(path)
-    make = hint(kind) if kind else "sgbot train all --data DATASET"
+    make = hint(kind)
     if not p.is_file():
         raise CheckpointMissing(f"{what} {str(p)!r} does not exist; make it with `{make}`", str(p))
     try:

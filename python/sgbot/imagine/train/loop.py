@@ -28,7 +28,8 @@ import torch
 
 from sgbot.base.checks import as_int
 from sgbot.base.hashing import stable_seed
-from sgbot.imagine.checkpoints import CheckpointError, hint, load_checkpoint, save_checkpoint
+from sgbot.imagine.checkpoints import CheckpointError, load_checkpoint, save_checkpoint
+from sgbot.imagine.hints import hint
 
 __all__ = [
     "TrainConfig",
