@@ -15,7 +15,9 @@ from sgbot.cli.common import default_of
 from sgbot.cli.main import COMMANDS, build_parser, main
 
 ROOT = Path(__file__).resolve().parents[2]
-ENV = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT / "python"), os.environ.get("PYTHONPATH", "")])}
+# Subprocesses run the package the tests run (the installed one, or the tree when PYTHONPATH names it):
+# the source tree alone has no compiled extension, which `sgbot train` needs.
+ENV = dict(os.environ)
 
 
 def _parsers(parser: argparse.ArgumentParser, path: tuple[str, ...] = ()):

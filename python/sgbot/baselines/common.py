@@ -22,10 +22,10 @@ from sgbot.base import vocab
 from sgbot.graph import choose_anchor, commonsense_graph
 from sgbot.graph.relations import DEFAULT_TESTS
 from sgbot.graph.validate import check_graph_against_observation
+from sgbot.observe.observation import observed_objects
 from sgbot.scene.goal import GoalScene
 
 __all__ = [
-    "observation_objects",
     "goal_inputs",
     "nothing_stays",
     "observation_goal_graph",
@@ -39,45 +39,13 @@ __all__ = [
 ]
 
 
-def observation_objects(observation: Any) -> dict[int, Any]:
-    """``{node: ObjectObservation}`` of an observation, checked (``cls``, ``points``, ``box``, a table)."""
-    objs = getattr(observation, "objects", None)
-    if not isinstance(objs, Mapping):
-        raise ValueError(
-            "observation: expected an object with .objects {node: ObjectObservation} and .table, "
-            f"got {type(observation).__name__}"
-        )
-    if getattr(observation, "table", None) is None:
-        raise ValueError("observation: .table (a TableSpec) is missing")
-    out: dict[int, Any] = {}
-    for n, o in objs.items():
-        if isinstance(n, bool) or not isinstance(n, (int, np.integer)):
-            raise ValueError(f"observation.objects: keys must be node ids (int), got {n!r}")
-        for attr in ("cls", "points", "box"):
-            if not hasattr(o, attr):
-                raise ValueError(f"observation.objects[{n}]: has no .{attr}")
-        pts = np.asarray(o.points)
-        if pts.ndim != 2 or pts.shape[1] != 3 or pts.shape[0] == 0:
-            raise ValueError(
-                f"observation.objects[{n}].points: expected a non-empty (N, 3) array, got shape {pts.shape}"
-            )
-        box = np.asarray(o.box, dtype=np.float64).reshape(-1)
-        if box.shape != (7,) or not np.all(np.isfinite(box)) or np.any(box[:3] <= 0):
-            raise ValueError(
-                f"observation.objects[{n}].box: expected 7 finite values [l, w, h, cx, cy, cz, yaw] "
-                f"with l, w, h > 0, got {o.box!r}"
-            )
-        out[int(n)] = o
-    return out
-
-
 def goal_inputs(
     observation: Any, graph: Any, source: Any
 ) -> tuple[dict[int, Any], Any, list[int], list[int]]:
     """What a baseline's call starts from: ``(observed objects, goal graph, kept nodes, removed
     nodes)`` — the given ``graph`` or, for ``None``, ``source.goal_graph(observation)``, checked
     against the observation (:func:`check_graph_against_observation`)."""
-    objs = observation_objects(observation)
+    objs = observed_objects(observation)
     g = source.goal_graph(observation) if graph is None else graph
     kept, removed = check_graph_against_observation(g, objs)
     return objs, g, kept, removed
@@ -114,7 +82,7 @@ def observation_goal_graph(observation: Any, *, rules: Any = None, fix_support: 
     """The commonsense goal graph of the observed classes (:func:`sgbot.graph.commonsense_graph`)
     with a ``support_table`` node (id 0 when free, else one above the largest observed id), and,
     with ``fix_support``, its table edges matched to the observed shapes (:func:`fix_table_support`)."""
-    objs = observation_objects(observation)
+    objs = observed_objects(observation)
     classes = {
         n: vocab.normalise_class(o.cls, argument=f"observation.objects[{n}].cls") for n, o in objs.items()
     }

@@ -16,7 +16,6 @@ from typing import Any
 
 import numpy as np
 
-from sgbot import _core
 from sgbot.base.checks import as_int
 
 __all__ = ["LayoutProblem", "TERM_NAMES"]
@@ -117,6 +116,10 @@ class LayoutProblem:
             raise ValueError(f"terms: centre must be a finite (x, y), got {terms['centre']!r}")
         kw["centre"] = (float(centre[0]), float(centre[1]))
         self.num_nodes = n
+        # deferred: the graph stage (solver, `sgbot graph`) imports this module and must work without the
+        # compiled extension until a warm start is asked for, as it did when the solver held this call
+        from sgbot import _core
+
         self._problem = _core._LayoutProblem(n, w, kw)
 
     def __repr__(self) -> str:

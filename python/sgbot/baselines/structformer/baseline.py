@@ -25,7 +25,6 @@ from sgbot.baselines.common import (
     move_cloud,
     nothing_stays,
     observation_goal_graph,
-    observation_objects,
     observed_anchor,
     wrap_angle,
 )
@@ -38,6 +37,7 @@ from sgbot.baselines.structformer.config import (
 )
 from sgbot.baselines.structformer.net import decode_heading, placement_features
 from sgbot.baselines.structformer.samples import object_tokens
+from sgbot.observe.observation import observed_objects
 from sgbot.scene.goal import GoalObject, GoalScene
 
 __all__ = ["StructFormerBaseline"]
@@ -102,7 +102,7 @@ class StructFormerBaseline:
         self, observation: Any, nodes: Sequence[int], anchor: int, *, seed: int | None = None
     ) -> dict[int, tuple[np.ndarray, float]]:
         """``{node: (goal box centre (3,) metres, turn Delta radians)}`` for the observed ``nodes``."""
-        objs = observation_objects(observation)
+        objs = observed_objects(observation)
         table = observation.table
         seed = self.seed if seed is None else int(seed)
         cfg = self.model.config
