@@ -110,7 +110,7 @@ def read_json(path: str | os.PathLike[str], *, argument: str = "path") -> Any:
     except OSError as exc:
         raise ValueError(f"{argument}: cannot read {str(p)!r}: {exc.strerror or exc}") from None
     except json.JSONDecodeError as exc:
-        raise ValueError(f"{argument}: {str(p)!r} is not valid JSON ({exc})") from None
+        raise ValueError(f"{argument}: {str(p)!r} is not valid JSON: {exc}") from None
 
 
 def cache_dir(sub: str = "") -> Path:

@@ -25,7 +25,6 @@ __all__ = [
     "dumps",
     "loads",
     "read_text",
-    "read_json",
     "load_graph",
     "save_graph",
     "load_graphs",
@@ -61,15 +60,6 @@ def read_text(path: str | os.PathLike[str], argument: str) -> str:
         return p.read_text(encoding="utf-8")
     except OSError as exc:
         raise ValueError(f"{argument}: cannot read {str(p)!r}: {exc.strerror or exc}") from None
-
-
-def read_json(path: str | os.PathLike[str], argument: str) -> Any:
-    """The decoded JSON of a file; ``ValueError`` naming ``argument`` when it cannot be read or is not JSON."""
-    text = read_text(path, argument)
-    try:
-        return json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise ValueError(f"{argument}: {str(Path(path))!r} is not valid JSON: {exc}") from None
 
 
 def load_graph(path: str | os.PathLike[str]) -> SceneGraph:

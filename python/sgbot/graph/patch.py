@@ -23,8 +23,8 @@ from pathlib import Path
 from typing import Any
 
 from sgbot.base import vocab
+from sgbot.base.files import read_json
 from sgbot.graph.edit import EditOp
-from sgbot.graph.io import read_json
 
 __all__ = ["parse_patch", "load_patch", "add_node_op"]
 
@@ -97,7 +97,7 @@ def parse_patch(data: Any, *, where: str = "patch") -> list[EditOp]:
 
 def load_patch(path: str | os.PathLike[str]) -> list[EditOp]:
     """Read a JSON patch file."""
-    return parse_patch(read_json(path, "patch"), where=str(Path(path)))
+    return parse_patch(read_json(path, argument="patch"), where=str(Path(path)))
 
 
 def add_node_op(text: str) -> EditOp:

@@ -30,9 +30,9 @@ from pathlib import Path
 from typing import Any
 
 from sgbot.base import vocab
+from sgbot.base.files import read_json
 from sgbot.graph.core import SceneGraph
 from sgbot.graph.elements import Edge
-from sgbot.graph.io import read_json
 from sgbot.graph.rule_table import ClassRule, check_table, default_table
 
 __all__ = ["CommonsenseRules", "commonsense_graph", "default_rules"]
@@ -60,7 +60,7 @@ class CommonsenseRules:
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> CommonsenseRules:
         """Load a table from a JSON file; ``"extends": "default"`` merges over the shipped one."""
-        return cls.from_dict(read_json(path, "rules"), where=str(Path(path)))
+        return cls.from_dict(read_json(path, argument="rules"), where=str(Path(path)))
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any], *, where: str = "rules") -> CommonsenseRules:
