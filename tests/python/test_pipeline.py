@@ -56,7 +56,7 @@ def test_goalscene_from_state_is_the_true_goal(small):
 
 def test_full_loop_with_the_oracle_goal_places_every_object(small):
     # The library's cups tip over when dropped from the authors' 5 cm (measured: 7 of 8 cups), so
-    # this test of the loop drops from 2 cm; the 5 cm default is tested on a box in test_execution.
+    # this test of the loop drops from 2 cm; the 5 cm default is tested on a box in test_execute.
     bot = SGBot(goal_source=OracleGoalSource(small), executor=OracleExecutor(lift=0.02), seed=0)
     with SimWorld.from_generated(small, noise=True) as world:
         run = bot.run(world)

@@ -21,7 +21,7 @@ pytestmark = [
 
 
 def test_shipped_weights_imagine_a_fixed_graph():
-    from test_imagination import TABLE, _check_scene, _observation
+    from test_imagine_imaginer import TABLE, _check_scene, _observation
 
     from sgbot.graph import SceneGraph, satisfied
 
