@@ -19,9 +19,9 @@ happens at import time beyond defining names.
 
 from __future__ import annotations
 
-import importlib
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
+from sgbot.base.lazy import lazy_exports
 from sgbot.base.version import __version__
 
 # public name -> submodule that defines it
@@ -59,18 +59,7 @@ _EXPORTS = {
 
 __all__ = sorted(_EXPORTS) + ["__version__"]
 
-
-def __getattr__(name: str) -> Any:
-    module = _EXPORTS.get(name)
-    if module is None:
-        raise AttributeError(f"module 'sgbot' has no attribute {name!r}")
-    value = getattr(importlib.import_module(f"sgbot.{module}"), name)
-    globals()[name] = value  # cache: later lookups skip __getattr__
-    return value
-
-
-def __dir__() -> list[str]:
-    return __all__
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS, listed=__all__)
 
 
 if TYPE_CHECKING:  # static checkers see the real names

@@ -13,8 +13,10 @@ default it is the learned imagination (``sgbot.imagine.imaginer.Imaginer(weights
 :class:`OracleGoalSource` gives the true goal of a generated or dataset scene
 (:func:`goalscene_from_state`), which is how execution is tested apart from imagination.
 
-This module imports the stages below it (``sgbot.observe``, ``sgbot.execute``, ``sgbot.scene``); the
-imagination (and torch) loads only when the learned goal source is first used.
+This module imports the stages below it (``sgbot.base``, ``sgbot.native``, ``sgbot.scene``,
+``sgbot.observe``, ``sgbot.execute``) and, of the imagination, only the torch-free
+``sgbot.imagine.hints``; the imaginer (and torch) loads only when the learned goal source is first
+used.
 """
 
 from __future__ import annotations
@@ -39,11 +41,7 @@ __all__ = [
     "OracleGoalSource",
     "goalscene_from_state",
     "ImaginationUnavailable",
-    "TRAIN_COMMAND",
 ]
-
-#: The command that trains the imagination weights (issue 5).
-TRAIN_COMMAND = TRAIN_ALL_HINT
 
 
 class ImaginationUnavailable(RuntimeError):
@@ -252,7 +250,7 @@ class SGBot:
             ) from None
         try:
             from sgbot.imagine.checkpoints import CheckpointError  # deferred: loads torch
-        except ImportError:  # pragma: no cover - the models package ships with imagination
+        except ImportError:  # pragma: no cover - unreachable: the Imaginer imported above imports it
             CheckpointError = ValueError  # type: ignore[misc,assignment]
         try:
             self.imaginer = Imaginer(weights=self.weights, seed=self.seed)
@@ -264,7 +262,7 @@ class SGBot:
                 else "imagination weights cannot be used"
             )
             raise ImaginationUnavailable(
-                f"{what}: {exc}. Train them with `{TRAIN_COMMAND}`, pass weights=PATH, or use an oracle goal "
+                f"{what}: {exc}. Train them with `{TRAIN_ALL_HINT}`, pass weights=PATH, or use an oracle goal "
                 f"source (SGBot(goal_source=OracleGoalSource(scene)), `sgbot demo --goal-source oracle`)"
             ) from None
         return self.imaginer

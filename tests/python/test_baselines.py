@@ -25,7 +25,7 @@ from sgbot.baselines import (  # noqa: E402
     train_structformer,
 )
 from sgbot.baselines.structformer.config import N_FEATURES  # noqa: E402
-from sgbot.baselines.structformer.training import _batch  # noqa: E402
+from sgbot.baselines.structformer.training import batch_tensors  # noqa: E402
 from sgbot.graph import satisfied  # noqa: E402
 from sgbot.scene.goal import GoalScene  # noqa: E402
 
@@ -227,7 +227,7 @@ def test_structformer_save_load_round_trip_and_goal_source(tmp_path, samples, sc
     loaded, header = load_structformer(path)
     assert header["config"] == TINY.to_dict() and header["train"]["rotation_weight"] == 0.5
     assert len(header["history"]) == 5 and header["data"] == {"dataset": "in-memory"}
-    b = _batch(samples, np.arange(len(samples)), TINY, None, None)
+    b = batch_tensors(samples, np.arange(len(samples)), TINY, None, None)
     with torch.no_grad():
         assert torch.equal(
             model(b["clouds"], b["classes"], b["features"], b["mask"]),

@@ -54,6 +54,45 @@ def test_help_lists_every_command_and_imports_none_of_them():
     assert r.returncode == 0 and all(name in r.stdout for name in COMMANDS)
 
 
+# Runs `sgbot ARGV` in a fresh interpreter and fails if torch or the compiled core got loaded.
+_LIGHT = (
+    "import runpy, sys\n"
+    "sys.argv = ['sgbot', *sys.argv[1:]]\n"
+    "try:\n"
+    "    runpy.run_module('sgbot', run_name='__main__')\n"
+    "except SystemExit as exc:\n"
+    "    assert not exc.code, exc.code\n"
+    "heavy = [m for m in ('torch', 'sgbot._core') if m in sys.modules]\n"
+    "assert not heavy, f'loaded {heavy}'\n"
+)
+# Commands whose help shows defaults owned by modules that load torch or the core when imported.
+_HEAVY_HELP = {
+    "core-demo": "sgbot.native.match (match's seeds, num_threads) loads sgbot._core when imported",
+    "train": "TrainConfig (imagine.train.loop), evaluate (imagine.train.measure), run_recipe load torch",
+    "imagine": "sgbot.imagine.imaginer (Imaginer's seed and points) loads torch when imported",
+    "baseline-train": "baselines.structformer.recipe (train_structformer_on_dataset) loads torch",
+}
+_LIGHT_RUNS = [
+    pytest.param(
+        [name, "--help"],
+        id=name,
+        marks=[pytest.mark.xfail(strict=True, reason=_HEAVY_HELP[name])] if name in _HEAVY_HELP else [],
+    )
+    for name in COMMANDS
+] + [
+    pytest.param(["report", str(ROOT / "tests/data/evaluation/results"), "--out", "{tmp}/r.md"], id="report")
+]
+
+
+@pytest.mark.parametrize("argv", _LIGHT_RUNS)
+def test_help_and_report_load_neither_torch_nor_the_core(argv, tmp_path):
+    argv = [a.replace("{tmp}", str(tmp_path)) for a in argv]
+    r = subprocess.run(
+        [sys.executable, "-c", _LIGHT, *argv], capture_output=True, text=True, env=ENV, timeout=120
+    )
+    assert r.returncode == 0, r.stderr[-2000:]
+
+
 def test_every_command_builds_and_renders_its_help(leaves):
     assert {path[0] for path in leaves} == set(COMMANDS)
     for path, p in leaves.items():
@@ -115,7 +154,14 @@ def test_default_of_reads_dataclasses_and_signatures():
 
 
 BAD_INPUT = [
-    (["graph", "check", "/nonexistent/g.json"], "sgbot graph check", "cannot read"),
+    (["graph", "check", "/nonexistent/g.json"], "sgbot graph check", "FILE: cannot read"),
+    (
+        ["graph", "solve", "/nonexistent/g.json", "--sizes", "s.json"],
+        "sgbot graph solve",
+        "FILE: cannot read",
+    ),
+    (["core-demo", "--cases", "0"], "sgbot core-demo", "--cases"),
+    (["train", "benchmark", "--steps", "0"], "sgbot train benchmark", "--steps"),
     (["dataset", "info", "/nonexistent"], "sgbot dataset info", "nonexistent"),
     (["report", "/nonexistent"], "sgbot report", "nonexistent"),
     (["train", "atlas", "--out", "{tmp}/m"], "sgbot train atlas", "--data"),

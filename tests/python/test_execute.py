@@ -24,6 +24,7 @@ from sgbot.execute import (
     ParkingArea,
     PickPlaceExecutor,
     SimWorld,
+    World,
     make_executor,
     match_objects,
     rearrange,
@@ -196,6 +197,13 @@ def test_errors_for_an_empty_table_an_unknown_object_and_an_unreachable_goal(lib
 
 
 # ----------------------------------------------------------------------------- executors
+
+
+def test_a_sim_world_is_a_world(library, cameras):
+    box = _model(library, "box", 1)
+    with _world({1: box}, {1: _pose(box, -0.1, 0.0)}, cameras) as world:
+        assert isinstance(world, World)
+    assert not isinstance(object(), World)
 
 
 def test_oracle_executor_puts_an_object_within_1cm_of_its_target(library, cameras):

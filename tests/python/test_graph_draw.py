@@ -7,7 +7,7 @@ matplotlib.use("Agg")
 import pytest
 
 from sgbot.graph import SceneGraph, TableSpec, commonsense_graph, draw_graph, draw_layout, solve_layout
-from sgbot.graph.draw import _spatial_positions
+from sgbot.graph.draw import spatial_positions
 
 TEN = [
     "plate",
@@ -50,7 +50,7 @@ def test_ten_node_graph_png(tmp_path):
 
 def test_spatial_positions_follow_relations():
     g = commonsense_graph(["plate", "fork", "knife", "teaspoon", "cup"])
-    pos = _spatial_positions(g)
+    pos = spatial_positions(g)
     assert pos[1][0] < pos[0][0] < pos[2][0]  # fork left, knife right
     assert pos[3][1] < pos[0][1] < pos[4][1]  # teaspoon front (down), cup behind (up)
 

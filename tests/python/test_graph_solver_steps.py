@@ -33,7 +33,7 @@ from sgbot.graph.solver.problem import (
     support_tree,
 )
 from sgbot.graph.solver.report import order_room, park_off_table, room_reason, unsatisfied_edges
-from sgbot.graph.solver.search import DROPPED_REASON, Search, failing_edges, search
+from sgbot.graph.solver.rounds import DROPPED_REASON, Search, failing_edges, search
 from sgbot.graph.solver.terms import (
     W_HARD,
     build_terms,

@@ -49,9 +49,9 @@ def test_a_reconstruction_is_not_scored_from_an_inference_file(tmp_path):
     import shutil
 
     from sgbot.imagine.imaginer import shipped_weights_dir
-    from sgbot.imagine.train.measure import _eval_shape
+    from sgbot.imagine.train.measure import evaluate_shape
 
     shutil.copy(shipped_weights_dir() / "atlas_shape.pt", tmp_path / "atlas_shape.ckpt")
     said = []
-    res = _eval_shape(tmp_path, [], novel_per_class=0, seed=0, log=said.append)
+    res = evaluate_shape(tmp_path, [], novel_per_class=0, seed=0, log=said.append)
     assert "skipped" in res and "decoder only" in said[0]

@@ -8,6 +8,9 @@ inside functions and under ``TYPE_CHECKING`` included, because each is a depende
 from __future__ import annotations
 
 import ast
+import os
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -206,3 +209,20 @@ def test_a_planted_cycle_is_caught(tmp_path):
     )
     assert import_cycles(root) == [["sgbot.graph.core", "sgbot.graph.io"]]
     assert upward_imports(root) == []
+
+
+@pytest.mark.parametrize("package", ["sgbot", "sgbot.graph"])
+def test_importing_the_package_loads_nothing_heavy(package):
+    """``import sgbot`` and ``import sgbot.graph`` define names only: the compiled core, torch,
+    PyBullet and matplotlib load when a name that needs them is first used; ``dir()`` lists the
+    lazy names too (``dir(sgbot)`` is exactly ``sgbot.__all__``)."""
+    code = (
+        f"import sys, {package} as p\n"
+        "heavy = [m for m in ('sgbot._core', 'torch', 'pybullet', 'matplotlib') if m in sys.modules]\n"
+        "assert not heavy, heavy\n"
+        "assert set(p.__all__) <= set(dir(p)), sorted(set(p.__all__) - set(dir(p)))\n"
+        "assert p.__name__ != 'sgbot' or dir(p) == sorted(p.__all__), dir(p)\n"
+    )
+    env = {**os.environ, "PYTHONPATH": str(PACKAGE.parent)}
+    done = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0, done.stderr

@@ -127,7 +127,7 @@ def test_match_batch_lengths_must_agree():
 
 def test_kdtree_and_occupancy_parameters_are_checked():
     tree = sgbot.KDTree(GOOD)
-    with pytest.raises(ValueError, match="k must be"):
+    with pytest.raises(ValueError, match="k: expected an int >= 1, got 0"):
         tree.query(GOOD, k=0)
     with pytest.raises(ValueError, match="r must be"):
         tree.query_radius(GOOD, -1.0)

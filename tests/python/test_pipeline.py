@@ -9,15 +9,10 @@ import pytest
 
 from sgbot.data.generate import GenerationConfig, generate_scene
 from sgbot.execute import DEFAULT_EXECUTOR, ExecutionConfig, OracleExecutor, PickPlaceExecutor, SimWorld
+from sgbot.imagine.hints import TRAIN_ALL_HINT
 from sgbot.native.kdtree import KDTree
 from sgbot.observe import GroundTruthSegmenter
-from sgbot.pipeline import (
-    TRAIN_COMMAND,
-    ImaginationUnavailable,
-    OracleGoalSource,
-    SGBot,
-    goalscene_from_state,
-)
+from sgbot.pipeline import ImaginationUnavailable, OracleGoalSource, SGBot, goalscene_from_state
 
 
 @pytest.fixture(scope="module")
@@ -98,7 +93,7 @@ def test_imagination_without_weights_says_what_to_do(small):
     assert set(obs.objects) <= set(small.objects) and obs.objects
     with pytest.raises(ImaginationUnavailable, match="sgbot-weights") as info:
         bot.imagine(obs)
-    assert TRAIN_COMMAND in str(info.value) and "--goal-source oracle" in str(info.value)
+    assert TRAIN_ALL_HINT in str(info.value) and "--goal-source oracle" in str(info.value)
     with pytest.raises(ValueError, match="segmenter"):
         SGBot().observe(small.initial.frames)
 

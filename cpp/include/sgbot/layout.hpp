@@ -1,8 +1,10 @@
 // Penalty cost of a 2-D table layout and its projected L-BFGS minimiser.
 //
-// The layout solver (python/sgbot/graph/solver.py) places boxes on a table by minimising a sum of
+// The layout solver (python/sgbot/graph/solver/) places boxes on a table by minimising a sum of
 // penalties over their centres P (n x 2, row-major, world metres on the table plane). Its Python
-// version (NumPy) builds the layouts of the dataset and stays the reference; this native version of
+// version (NumPy: the cost in python/sgbot/graph/solver/terms.py, its twin here, and the optimiser in
+// optimise.py there) builds the layouts of the dataset and stays the reference; the Python wrapper of
+// this one is python/sgbot/native/layout.py (LayoutProblem). This native version of
 // the same cost and optimiser serves the warm-started repair of imagined layouts, where the NumPy
 // per-call overhead (~0.3 ms per cost evaluation for 8 boxes) dominated the imagination time.
 //

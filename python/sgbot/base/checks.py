@@ -21,6 +21,7 @@ __all__ = [
     "as_threads",
     "as_positive",
     "as_int",
+    "as_int_or_none",
 ]
 
 
@@ -104,18 +105,36 @@ def as_positive(value: Any, name: str, *, allow_inf: bool = False, allow_zero: b
 def as_int(value: Any, name: str, *, minimum: int | None = None, maximum: int | None = None) -> int:
     """An int (numpy integers too, never a bool) in ``[minimum, maximum]`` (each bound optional).
 
+    The message is the same for a wrong type and for a value out of range, e.g.
+    ``"scenes: expected an int >= 1, got 0"`` or ``"view: expected an int in [0, 3], got 4"``.
+
     Raises:
         ArgumentTypeError: for a value that is not an int.
         ValueError: for an int out of range.
     """
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-        raise ArgumentTypeError(f"{name} must be an int, got {value!r}")
-    too_low = minimum is not None and value < minimum
-    too_high = maximum is not None and value > maximum
-    if too_low or too_high:
-        if minimum is not None and maximum is not None:
-            bound = f"in [{minimum}, {maximum}]"
-        else:
-            bound = f">= {minimum}" if minimum is not None else f"<= {maximum}"
-        raise ValueError(f"{name} must be {bound}, got {value}")
-    return int(value)
+    return _checked_int(value, name, minimum, maximum, or_none=False)
+
+
+def as_int_or_none(
+    value: Any, name: str, *, minimum: int | None = None, maximum: int | None = None
+) -> int | None:
+    """``None``, or :func:`as_int` of ``value``; the message says so (``"expected an int >= 0 or None"``)."""
+    if value is None:
+        return None
+    return _checked_int(value, name, minimum, maximum, or_none=True)
+
+
+def _checked_int(value: Any, name: str, minimum: int | None, maximum: int | None, *, or_none: bool) -> int:
+    wrong_type = isinstance(value, bool) or not isinstance(value, (int, np.integer))
+    if not wrong_type and (minimum is None or value >= minimum) and (maximum is None or value <= maximum):
+        return int(value)
+    if minimum is not None and maximum is not None:
+        expected = f"an int in [{minimum}, {maximum}]"
+    elif minimum is not None:
+        expected = f"an int >= {minimum}"
+    elif maximum is not None:
+        expected = f"an int <= {maximum}"
+    else:
+        expected = "an int"
+    error = ArgumentTypeError if wrong_type else ValueError
+    raise error(f"{name}: expected {expected}{' or None' if or_none else ''}, got {value!r}")

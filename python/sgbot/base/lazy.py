@@ -12,19 +12,21 @@ from __future__ import annotations
 
 import importlib
 import sys
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from typing import Any
 
 __all__ = ["lazy_exports"]
 
 
 def lazy_exports(
-    package: str, exports: Mapping[str, str]
+    package: str, exports: Mapping[str, str], *, listed: Iterable[str] | None = None
 ) -> tuple[Callable[[str], Any], Callable[[], list[str]]]:
     """``(__getattr__, __dir__)`` of the package named ``package`` whose names ``exports`` maps to
     the submodules (relative to the package) that define them; a name, once loaded, is kept in the
-    package's namespace (later lookups skip ``__getattr__``)."""
+    package's namespace (later lookups skip ``__getattr__``).  ``dir()`` lists ``listed`` when
+    given (e.g. the package's ``__all__``), else the package's namespace and the exports."""
     module = sys.modules[package]
+    shown = None if listed is None else sorted(listed)
 
     def __getattr__(name: str) -> Any:
         if name in exports:
@@ -34,6 +36,8 @@ def lazy_exports(
         raise AttributeError(f"module {package!r} has no attribute {name!r}")
 
     def __dir__() -> list[str]:
+        if shown is not None:
+            return list(shown)
         return sorted(set(vars(module)) | set(exports))
 
     return __getattr__, __dir__

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from typing import Any
 
-import numpy as np
+from sgbot.base.checks import as_int_or_none
 
 __all__ = ["torch_threads"]
 
@@ -23,9 +23,7 @@ class torch_threads:
     """
 
     def __init__(self, n: int | None, *, name: str = "num_threads") -> None:
-        if n is not None and (isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1):
-            raise ValueError(f"{name}: expected an int >= 1 or None, got {n!r}")
-        self.n = None if n is None else int(n)
+        self.n = as_int_or_none(n, name, minimum=1)
         self.before: int | None = None
 
     def __enter__(self) -> torch_threads:

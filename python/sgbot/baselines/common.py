@@ -21,7 +21,7 @@ import numpy as np
 from sgbot.base import vocab
 from sgbot.graph import choose_anchor, commonsense_graph
 from sgbot.graph.relations import DEFAULT_TESTS
-from sgbot.graph.validate import check_graph_against_observation
+from sgbot.graph.validation import check_graph_against_observation
 from sgbot.observe.observation import observed_objects
 from sgbot.scene.goal import GoalScene
 
@@ -33,8 +33,6 @@ __all__ = [
     "observed_anchor",
     "yaw_matrix",
     "move_cloud",
-    "wrap_angle",
-    "check_graph_against_observation",
     "clamp_to_table",
 ]
 
@@ -44,7 +42,7 @@ def goal_inputs(
 ) -> tuple[dict[int, Any], Any, list[int], list[int]]:
     """What a baseline's call starts from: ``(observed objects, goal graph, kept nodes, removed
     nodes)`` — the given ``graph`` or, for ``None``, ``source.goal_graph(observation)``, checked
-    against the observation (:func:`check_graph_against_observation`)."""
+    against the observation (:func:`~sgbot.graph.validation.check_graph_against_observation`)."""
     objs = observed_objects(observation)
     g = source.goal_graph(observation) if graph is None else graph
     kept, removed = check_graph_against_observation(g, objs)
@@ -98,11 +96,6 @@ def observed_anchor(graph: Any, objs: Mapping[int, Any]) -> int | None:
     footprint) among the graph's objects, judged on the observed box sizes."""
     sizes = {n: np.asarray(objs[n].box, dtype=np.float64)[:3] for n in graph.classes if n in objs}
     return choose_anchor(graph, sizes)
-
-
-def wrap_angle(a: float) -> float:
-    """``a`` wrapped into ``[-pi, pi)`` radians."""
-    return float((a + math.pi) % (2 * math.pi) - math.pi)
 
 
 def yaw_matrix(yaw: float) -> np.ndarray:

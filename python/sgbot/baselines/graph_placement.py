@@ -39,6 +39,8 @@ from typing import Any
 import numpy as np
 
 from sgbot.base import vocab
+from sgbot.base.checks import as_int
+from sgbot.base.transforms import wrap_angle
 from sgbot.baselines.common import (
     clamp_to_table,
     goal_inputs,
@@ -46,7 +48,6 @@ from sgbot.baselines.common import (
     nothing_stays,
     observation_goal_graph,
     observed_anchor,
-    wrap_angle,
 )
 from sgbot.graph import solve_layout
 from sgbot.scene.goal import GoalObject, GoalScene
@@ -87,9 +88,7 @@ class GraphPlacement:
         max_iter: int = 200,
         solver_options: Mapping[str, Any] | None = None,
     ) -> None:
-        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
-            raise ValueError(f"seed: expected an int, got {seed!r}")
-        self.seed = int(seed)
+        self.seed = as_int(seed, "seed")
         self.rules = rules
         self.goal_yaw = dict(GOAL_YAW if goal_yaw is None else goal_yaw)
         for c, v in self.goal_yaw.items():

@@ -212,9 +212,10 @@ def _with_default(help: str, default: Any) -> str:
 # ----------------------------------------------------------------------------- running a command
 
 
-def finish(parser: argparse.ArgumentParser, errors: Iterable[type[BaseException]] = ()) -> None:
+def finish(parser: argparse.ArgumentParser, errors: Iterable[type[BaseException] | str] = ()) -> None:
     """Give every parser below ``parser`` (itself included) its program name for the error line
-    and the exceptions that count as bad input (:data:`USER_ERRORS` and ``errors``)."""
+    and the exceptions that count as bad input (:data:`USER_ERRORS` and ``errors``: classes, or
+    ``"module:Class"`` for a class whose module must not load before the command runs)."""
     caught = USER_ERRORS + tuple(errors)
     stack = [parser]
     while stack:
@@ -237,6 +238,22 @@ def run(args: argparse.Namespace) -> int:
     func: Callable[[argparse.Namespace], int | None] = args.func
     try:
         return int(func(args) or 0)
-    except args._errors as exc:
+    except Exception as exc:
+        if not isinstance(exc, _loaded(args._errors)):
+            raise
         print(error_line(args._prog, exc), file=sys.stderr)
         return 2
+
+
+def _loaded(errors: Iterable[type[BaseException] | str]) -> tuple[type[BaseException], ...]:
+    """The classes of ``errors``; a ``"module:Class"`` whose module is not loaded is left out (nothing
+    raised can be an instance of it)."""
+    out = []
+    for e in errors:
+        if isinstance(e, str):
+            module, name = e.split(":")
+            if module in sys.modules:
+                out.append(getattr(sys.modules[module], name))
+        else:
+            out.append(e)
+    return tuple(out)

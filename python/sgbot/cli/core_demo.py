@@ -12,6 +12,7 @@ import time
 
 import numpy as np
 
+from sgbot.base.checks import as_int
 from sgbot.base.version import __version__
 from sgbot.cli.common import add_seed, add_threads, default_of
 from sgbot.native.collision import ConvexHull
@@ -27,7 +28,7 @@ def register(p: argparse.ArgumentParser) -> None:
     """Add the arguments of ``core-demo``."""
     add_seed(p, 0, "seed of the cases")
     p.add_argument("--cases", type=int, default=2, help="cases per mesh (default 2)")
-    p.add_argument("--meshes", nargs="*", default=None, help="mesh names (default: all 8)")
+    p.add_argument("--meshes", nargs="+", default=None, help="mesh names (default: all 8)")
     seeds = default_of(match, "seeds")
     p.add_argument("--seeds", default=seeds, help=f"seed preset for sgbot.match (default {seeds})")
     add_threads(p, default_of(match, "num_threads"), "threads of sgbot.match")
@@ -41,6 +42,7 @@ def register(p: argparse.ArgumentParser) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
+    as_int(args.cases, "--cases", minimum=1)
     rng = np.random.default_rng(args.seed)
     print(f"sgbot {__version__} core demo (seed {args.seed}, {args.threads} thread(s))")
 

@@ -32,7 +32,7 @@ import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -48,24 +48,18 @@ from sgbot.cli.common import (
 )
 from sgbot.cli.demo_report import json_default, object_errors, summary, write_report
 from sgbot.data import GenerationConfig, generate_scene
-from sgbot.execute import (
-    DEFAULT_EXECUTOR,
-    EXECUTORS,
-    ExecutionConfig,
-    OracleExecutor,
-    SimWorld,
-    make_executor,
-    top_camera,
-)
+from sgbot.execute import DEFAULT_EXECUTOR, EXECUTORS, ExecutionConfig, OracleExecutor, make_executor
 from sgbot.graph import commonsense_graph, satisfied
-from sgbot.pipeline import ImaginationUnavailable, OracleGoalSource, RunResult, SGBot
+
+if TYPE_CHECKING:
+    from sgbot.pipeline import SGBot
 
 __all__ = ["run_demo", "DemoResult", "GOAL_SOURCES", "register"]
 
 #: Where the demo's goal scene comes from (``run_demo(goal_source=...)``, ``--goal-source``).
 GOAL_SOURCES = ("auto", "imagination", "oracle")
 #: Bad input of ``sgbot demo`` besides ValueError and OSError: the weights cannot be used.
-ERRORS = (ImaginationUnavailable,)
+ERRORS = ("sgbot.pipeline:ImaginationUnavailable",)
 
 
 @dataclass
@@ -137,6 +131,8 @@ def run_demo(
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
         raise ValueError(f"out_dir: {str(out)!r} exists and is not a folder")
+    from sgbot.pipeline import OracleGoalSource, RunResult, SGBot  # deferred: loads the compiled core
+
     say = print if verbose else (lambda *a, **k: None)
     t_start = time.perf_counter()
     seconds: dict[str, float] = {}
@@ -187,6 +183,8 @@ def _one_of(names: Any) -> str:
 
 def _load_goal_source(bot: SGBot, goal_source: str, say: Any) -> tuple[str, str]:
     """Load the imagination weights first (fail before anything is made): ``(source used, note)``."""
+    from sgbot.pipeline import ImaginationUnavailable  # deferred: loads the compiled core
+
     if goal_source == "oracle":
         return goal_source, ""
     try:
@@ -223,6 +221,8 @@ def _rearrange(
     bot: SGBot, generated: Any, source_used: str, *, noise: bool, seed: int, seconds: dict[str, float]
 ) -> _Run:
     """Observe the generated scene's table, imagine its goal, rearrange it and measure the result."""
+    from sgbot.execute import SimWorld, top_camera  # deferred: loads the compiled core
+
     world = SimWorld.from_generated(generated, noise=noise, seed=seed)
     try:
         top = top_camera(world.table, width=480, height=360, x_offset=0.15)

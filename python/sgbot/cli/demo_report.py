@@ -1,6 +1,7 @@
 """The report folder of ``sgbot demo``: the pictures, the per-object errors and the summary table.
 
-matplotlib and PIL load inside the drawing functions: only a demo that writes its report needs them.
+matplotlib and PIL load inside the drawing functions, so that importing this module (``sgbot demo
+--help``) loads neither.
 """
 
 from __future__ import annotations

@@ -34,7 +34,7 @@ from sgbot.cli.common import (
     ray_of,
     split_of,
 )
-from sgbot.evaluation import METHODS, EvaluationSettings, run_evaluation
+from sgbot.evaluation import METHODS, EvaluationSettings
 from sgbot.evaluation.methods import FIRST_OBSERVATIONS, images_folder
 from sgbot.execute import EXECUTORS, OracleExecutor
 
@@ -42,6 +42,8 @@ __all__ = ["register"]
 
 
 def _run(args: argparse.Namespace) -> int:
+    from sgbot.evaluation import run_evaluation  # deferred: loads the compiled core
+
     use_ray, address = ray_of(args)
     methods = [m for ms in args.method for m in ms.split(",") if m] if args.method else []
     settings = EvaluationSettings(

@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from pathlib import Path
 from typing import Any
 
 from sgbot.base.files import atomic_write_text, read_json
@@ -29,11 +30,13 @@ from sgbot.graph import (
     draw_layout,
     load_graph,
     load_patch,
+    loads,
     solve_layout,
     validate,
     validate_document,
 )
 from sgbot.graph.document import format_json
+from sgbot.graph.io import read_text
 from sgbot.graph.patch import add_node_op
 
 __all__ = ["register"]
@@ -58,6 +61,13 @@ class _Ordered(argparse.Action):
         ops = list(getattr(namespace, "ops", None) or [])
         ops.append((self.dest, values))
         namespace.ops = ops
+
+
+def _load(file: str) -> Any:
+    """The graph in the FILE argument (``-``: standard input); an unreadable file is named as FILE."""
+    if file == "-":
+        return load_graph(file)
+    return loads(read_text(file, "FILE"), where=str(Path(file)))
 
 
 def _emit(text: str, out: str | None) -> None:
@@ -89,14 +99,7 @@ def cmd_commonsense(args: argparse.Namespace) -> int:
 
 def cmd_check(args: argparse.Namespace) -> int:
     """Validate a graph file; print every problem."""
-    if args.file == "-":
-        text = sys.stdin.read()
-    else:
-        try:
-            with open(args.file, encoding="utf-8") as f:
-                text = f.read()
-        except OSError as exc:
-            raise ValueError(f"FILE: cannot read {args.file!r}: {exc.strerror or exc}") from None
+    text = sys.stdin.read() if args.file == "-" else read_text(args.file, "FILE")
     rep = validate_document(text)
     if args.json:
         sys.stdout.write(json.dumps(rep.to_dict(), indent=2) + "\n")
@@ -110,7 +113,7 @@ def cmd_check(args: argparse.Namespace) -> int:
 
 def cmd_edit(args: argparse.Namespace) -> int:
     """Edit a graph with phrases and patches; write the result if it validates."""
-    g = load_graph(args.file)
+    g = _load(args.file)
     ops: list[EditOp] = []
     for kind, value in getattr(args, "ops", None) or []:
         if kind == "patch":
@@ -139,7 +142,7 @@ def cmd_edit(args: argparse.Namespace) -> int:
 
 def cmd_draw(args: argparse.Namespace) -> int:
     """Draw a graph file as a PNG."""
-    g = load_graph(args.file)
+    g = _load(args.file)
     draw_graph(g, args.png, title=args.title, layout=args.layout)
     print(f"wrote {args.png}", file=sys.stderr)
     return 0
@@ -147,7 +150,7 @@ def cmd_draw(args: argparse.Namespace) -> int:
 
 def cmd_solve(args: argparse.Namespace) -> int:
     """Place a graph's objects on a table (graph-only placement)."""
-    g = load_graph(args.file)
+    g = _load(args.file)
     raw = read_json(args.sizes, argument="--sizes")
     if not isinstance(raw, dict):
         raise ValueError("--sizes: expected a JSON object {node id: [l, w, h]} (metres)")

@@ -32,6 +32,7 @@ from sgbot.base.threads import torch_threads
 from sgbot.cli.common import add_data, add_out, add_seed, add_threads, add_weights, default_of
 from sgbot.data import load_dataset
 from sgbot.data.loaders import manifest_table
+from sgbot.evaluation import EvaluationSettings
 from sgbot.graph import graph_to_dict, load_graph
 from sgbot.imagine.imaginer import Imaginer
 from sgbot.imagine.train.measure import observation_of
@@ -161,6 +162,7 @@ def register(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--points", type=int, default=points, help=f"points per imagined object (default {points})"
     )
-    add_threads(p, 1, "torch threads")
+    # the torch threads of one goal prediction, as in the evaluation
+    add_threads(p, default_of(EvaluationSettings, "threads"), "torch threads")
     add_out(p, "output folder", required=True, metavar="DIR")
     p.set_defaults(func=_run)

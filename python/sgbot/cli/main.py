@@ -3,9 +3,9 @@
 Each command is one module of ``sgbot.cli`` (table :data:`COMMANDS`) with a docstring (its
 ``--help`` text), a ``register(parser)`` function that adds its arguments (and sub-commands) to
 the parser the frame made for it and sets ``func``, and optionally ``ERRORS``: its own exception
-types that mean bad input.  The frame imports only the module of the command being run, so
-``sgbot --help`` and every command start without loading the others' dependencies (torch,
-PyBullet, matplotlib).  Shared flags and the error wrapper are :mod:`sgbot.cli.common`.
+types that mean bad input (classes, or ``"module:Class"`` when that module is heavy).  The frame
+imports only the module of the command being run, so ``sgbot --help`` and every command start
+without loading the others' dependencies (torch, PyBullet, matplotlib).  Shared flags and the error wrapper are :mod:`sgbot.cli.common`.
 """
 
 from __future__ import annotations

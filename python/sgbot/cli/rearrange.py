@@ -12,7 +12,8 @@ one-line summary; ``--out`` also writes the log and the final top-down render.
 Exit codes: 0 every object placed, 1 not every object placed, 2 bad input (an unknown scene, a
 graph that does not validate or names objects the scene lacks, missing weights ...).
 
-matplotlib loads inside the command, only when ``--out`` asks for the render.
+matplotlib loads inside the command, only when ``--out`` asks for the render; the pipeline and the
+simulated world (the compiled core) load inside it too, so that ``--help`` loads neither.
 """
 
 from __future__ import annotations
@@ -26,15 +27,13 @@ import numpy as np
 
 from sgbot.cli.common import add_data, add_executor, add_out, add_seed, add_weights, default_of
 from sgbot.data import load_dataset
-from sgbot.evaluation import record_observation, record_world
-from sgbot.execute import EXECUTORS
+from sgbot.execute import DEFAULT_EXECUTOR, EXECUTORS
 from sgbot.graph import load_graph, validate
-from sgbot.pipeline import ImaginationUnavailable, OracleGoalSource, RunResult, SGBot
 
 __all__ = ["RearrangeResult", "rearrange_scene", "register"]
 
 #: Bad input of ``sgbot rearrange`` besides ValueError and OSError: the weights cannot be used.
-ERRORS = (ImaginationUnavailable,)
+ERRORS = ("sgbot.pipeline:ImaginationUnavailable",)
 
 
 @dataclass
@@ -55,9 +54,9 @@ def rearrange_scene(
     scene: str,
     *,
     graph: str | None = None,
-    executor: str = default_of(SGBot, "executor"),
+    executor: str = DEFAULT_EXECUTOR,
     oracle: bool = False,
-    seed: int = default_of(SGBot, "seed"),
+    seed: int = 0,
     weights: str | None = None,
 ) -> RearrangeResult:
     """Rearrange dataset scene ``scene`` of ``data`` (module docstring).
@@ -65,6 +64,9 @@ def rearrange_scene(
     Raises:
         ValueError: an unknown scene, an unreadable graph, or a graph naming objects the scene lacks.
     """
+    from sgbot.evaluation import record_observation, record_world  # deferred: loads the compiled core
+    from sgbot.pipeline import OracleGoalSource, RunResult, SGBot  # deferred: loads the compiled core
+
     ds = load_dataset(data)
     ids = ds.scene_ids()
     if scene not in ids:

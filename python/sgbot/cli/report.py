@@ -14,6 +14,7 @@ import sys
 
 from sgbot.cli.common import add_out, default_of
 from sgbot.evaluation import write_report
+from sgbot.evaluation.summary import AGGREGATIONS
 
 __all__ = ["register"]
 
@@ -41,7 +42,7 @@ def register(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--by",
-        choices=("scene", "object"),
+        choices=AGGREGATIONS,
         default=default_of(write_report, "by"),
         help="aggregation: mean over each scene's objects then over scenes (default), or all objects pooled",
     )

@@ -53,8 +53,6 @@ __all__ = ["register", "tiny_recipe"]
 
 #: The training folder of ``sgbot train`` (checkpoints, and the exported weights in ``weights/``).
 TRAIN_OUT = "sgbot-models"
-#: Processes of a training run: 2 trains A beside B and the dummy beside Graph-to-3D.
-TRAIN_WORKERS = 2
 #: torch threads of ``sgbot train evaluate``.
 EVALUATE_THREADS = 2
 
@@ -134,7 +132,7 @@ def _train(args: argparse.Namespace) -> int:
             manifest=manifest,
             progress=progress(args),
             restart=args.restart,
-            jobs=args.workers,
+            workers=args.workers,
             threads=args.threads,
             log=None if args.quiet else print,
         )
@@ -200,7 +198,12 @@ def _add_stage(sub: Any, name: str) -> None:
     p.add_argument("--prior-epochs", type=int, help="epochs of B")
     p.add_argument("--graph-epochs", type=int, help="epochs of each Graph-to-3D variant")
     add_seed(p, None, f"training seed (default {default_of(TrainConfig, 'seed')})")
-    add_workers(p, TRAIN_WORKERS, "processes: 2 trains A beside B and the dummy beside Graph-to-3D", (1, 2))
+    add_workers(
+        p,
+        default_of(run_recipe, "workers"),
+        "processes: 2 trains A beside B and the dummy beside Graph-to-3D",
+        (1, 2),
+    )
     add_threads(p, default_of(run_recipe, "threads"), "torch threads per process")
     p.add_argument("--restart", action="store_true", help="ignore existing checkpoints of these stages")
     p.add_argument("--install", action="store_true", help="copy the exported weights into the package")

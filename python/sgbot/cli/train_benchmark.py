@@ -15,12 +15,13 @@ from typing import Any
 import numpy as np
 import torch
 
+from sgbot.base.checks import as_int
 from sgbot.graph import commonsense_graph
 from sgbot.imagine.nets.atlasnet import AtlasNet, chamfer_distance
 from sgbot.imagine.nets.graph2box import Graph2Box
 from sgbot.imagine.nets.graph_data import GraphBatch, mirror_sample
 from sgbot.imagine.train.recipe import Recipe
-from sgbot.imagine.train.training import _batch_points
+from sgbot.imagine.train.training import batch_points as _batch_points
 
 __all__ = ["benchmark", "run"]
 
@@ -152,6 +153,8 @@ def benchmark(
 
 def run(args: argparse.Namespace) -> int:
     """``sgbot train benchmark``: print the step times and the projection."""
+    for flag in ("threads", "steps", "scenes"):
+        as_int(getattr(args, flag), f"--{flag}", minimum=1)
     r = benchmark(threads=args.threads, steps=args.steps, scenes=args.scenes)
     print(f"training step times with {r['threads']} torch thread(s) (median of {args.steps}):")
     print(f"  {'stage':<7} {'items':>7} {'epochs':>6} {'steps':>7} {'ms/step':>8} {'minutes':>8}")

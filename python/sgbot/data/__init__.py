@@ -3,7 +3,7 @@
     from sgbot.data import load_dataset
     ds = load_dataset(DIR)                         # ours (manifest.json) or the authors' layout (raw/)
     rec = ds.scene(ds.scene_ids("train")[0])       # SceneRecord
-    rec.initial.views[0].frame()                   # a Frame (rgb, depth, seg, camera) for perception
+    rec.initial.views[0].frame()                   # a Frame (rgb, depth, seg, camera) for observation (sgbot.observe)
 
 * Generation: :func:`generate_dataset` (``sgbot dataset generate``; :mod:`sgbot.data.build`)
   writes a dataset of :func:`generate_scene` scenes (:mod:`sgbot.data.generate`, with

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from sgbot.base.checks import as_int
+from sgbot.base.checks import as_int, as_int_or_none
 from sgbot.base.parallel import ray_map
 from sgbot.data.generate import GenerationConfig, generate_scene, make_library, scene_name, split_of
 from sgbot.data.manifest import finalize, read_manifest, write_manifest_stub
@@ -168,8 +168,7 @@ def generate_dataset(
     if not isinstance(config, GenerationConfig):
         raise ValueError(f"config: expected a GenerationConfig, got {type(config).__name__}")
     as_int(workers, "workers", minimum=1)
-    if stop_after is not None:
-        as_int(stop_after, "stop_after", minimum=0)
+    as_int_or_none(stop_after, "stop_after", minimum=0)
     t0 = time.perf_counter()
     root, complete = prepare_output(out, config)
     if config.objects is not None:

@@ -188,7 +188,7 @@ class ViewRecord:
         return self._get(self._seg, "seg")
 
     def frame(self) -> Frame:
-        """The view as a :class:`~sgbot.sim.camera.Frame` (what perception consumes)."""
+        """The view as a :class:`~sgbot.sim.camera.Frame` (what observation, :mod:`sgbot.observe`, consumes)."""
         return Frame(self.rgb, self.depth, self.seg, self.camera)
 
     def __repr__(self) -> str:

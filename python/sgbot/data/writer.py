@@ -164,7 +164,7 @@ def write_scene(generated: Any, root: str | os.PathLike[str], *, points: int = 5
 
 
 def scene_doc(g: Any) -> dict[str, Any]:
-    """scene.json's content without encoding images (for :func:`record_of`)."""
+    """scene.json's content without encoding images (for :func:`~sgbot.data.reader.record_of`)."""
     states: dict[str, Any] = {}
     for name in STATES:
         st = getattr(g, name)

@@ -39,6 +39,7 @@ from typing import Any
 import numpy as np
 
 from sgbot.base import vocab
+from sgbot.base.checks import as_int
 from sgbot.base.hashing import stable_seed
 from sgbot.data.loaders import table_of
 from sgbot.data.sampling import GOAL_YAW
@@ -150,8 +151,7 @@ def layout_ambiguity(
     """
     from tqdm import tqdm  # deferred: tqdm loads when a run starts
 
-    if isinstance(draws, bool) or not isinstance(draws, (int, np.integer)) or draws < 2:
-        raise ValueError(f"draws: expected an int >= 2, got {draws!r}")
+    as_int(draws, "draws", minimum=2)
     if not len(records):
         raise ValueError("records: no scenes")
     t0 = time.perf_counter()

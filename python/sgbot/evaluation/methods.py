@@ -17,6 +17,9 @@
 * :func:`goal_source` builds a method's goal function, loading what it needs once per
   :class:`~sgbot.evaluation.context.EvaluationContext`; a method that cannot run here (weights or
   checkpoint missing) raises :class:`MethodUnavailable` naming the file and the command that makes it.
+
+Importing this module loads neither torch nor the compiled core (a builder loads what its method
+needs when it runs), so ``sgbot report`` and ``sgbot evaluate --help`` stay light.
 """
 
 from __future__ import annotations
@@ -35,7 +38,6 @@ from sgbot.evaluation.context import EvaluationContext, worker_context
 from sgbot.execute.config import ExecutionConfig
 from sgbot.execute.executors import DEFAULT_EXECUTOR, EXECUTORS
 from sgbot.imagine.hints import TRAIN_ALL_HINT
-from sgbot.pipeline import OracleGoalSource
 from sgbot.scene.goal import GoalScene
 
 __all__ = [
@@ -47,14 +49,10 @@ __all__ = [
     "GoalFn",
     "EvaluationSettings",
     "MethodUnavailable",
-    "IMAGINATION_TRAIN_COMMAND",
     "images_folder",
     "goal_source",
     "check_method",
 ]
-
-#: The command that trains and exports the imagination weights (issue 5).
-IMAGINATION_TRAIN_COMMAND = TRAIN_ALL_HINT
 
 #: Where the first observation comes from.
 FIRST_OBSERVATIONS: tuple[str, ...] = ("stored", "render")
@@ -87,7 +85,7 @@ def _imaginer(settings: EvaluationSettings, dummy: bool) -> Any:
         files = ", ".join(WEIGHT_FILES[k] for k in need)
         raise MethodUnavailable(
             f"method {settings.method!r}: imagination weights missing or unusable in {str(folder)!r}: {exc}. "
-            f"The method needs {files} there: train them with `{IMAGINATION_TRAIN_COMMAND}` (it exports "
+            f"The method needs {files} there: train them with `{TRAIN_ALL_HINT}` (it exports "
             f"OUT/weights; --install copies them into the package) and pass --weights OUT/weights"
         ) from None
 
@@ -140,6 +138,8 @@ def _graph_placement(settings: EvaluationSettings, context: EvaluationContext) -
 
 
 def _oracle_goal(settings: EvaluationSettings, context: EvaluationContext) -> GoalFn:
+    from sgbot.pipeline import OracleGoalSource  # deferred: loads the compiled core (sgbot report, --help)
+
     def oracle(record: Any, observation: Any, graph: Any, seed: int) -> GoalScene:
         # the record's own goal, made per scene
         return OracleGoalSource(record, points=settings.oracle_points, seed=seed)(observation, graph)

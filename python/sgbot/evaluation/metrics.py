@@ -18,13 +18,14 @@ Per object (``i`` an object that stays on the table; obstacles taken off are not
 ``R_f``     geodesic angle between the object's final rotation in the simulator and its true goal
             rotation (radians).
 ``t_f``     distance between the final and the true goal centre (metres; tables in cm).
-``R_e_sym`` ``R_e`` and ``R_f`` modulo the object's symmetry (:data:`SYMMETRY`); equal to the plain
-``R_f_sym`` error for objects without one.  The plain ``R_e``/``R_f`` are the paper's numbers.
+``R_e_sym`` ``R_e`` and ``R_f`` modulo the object's symmetry (:data:`~sgbot.scene.boxes.SYMMETRY`);
+``R_f_sym`` equal to the plain error for objects without one.  The plain ``R_e``/``R_f`` are the
+            paper's numbers.
 ``iou``     a real 3-D IoU of the final and the true goal box: the intersection of the two yawed
             footprints (shapely polygons) times the overlap of their z ranges, over the union
             volume.  The authors' ``box3d_iou`` helper returns intersection over the *smaller*
-            volume instead; that quantity is :func:`box_iom` here (``iom`` in the results), never
-            called IoU.
+            volume instead; that quantity is :func:`~sgbot.scene.boxes.box_iom` (``iom`` in the
+            results), never called IoU.
 ``success`` ``iou > 0.25`` and ``iou > 0.5`` (strict, as in the paper: "If IoU > sigma").
 ``iou_sym`` for ``z``-symmetric classes the larger of ``iou`` and the IoU with the final box turned
             to the goal box's yaw (the square box of a round object turns with it although the
@@ -34,24 +35,12 @@ Per object (``i`` an object that stays on the table; obstacles taken off are not
 Per scene: goal-graph constraint accuracy of the final boxes
 (:func:`sgbot.evaluation.constraints.constraint_accuracy`, the relation tests of
 :mod:`sgbot.graph.relations`), the number of moves the executor made, and means of the per-object
-metrics.  Aggregation over a split (:mod:`sgbot.evaluation.report`): mean over the
-objects of a scene, then mean over scenes.  The paper does not state its convention; the report
+metrics.  Aggregation over a split (:func:`sgbot.evaluation.summary.summarise`): mean over the
+objects of a scene, then mean over scenes.  The paper does not state its convention; the summary
 can also pool all objects (``by="object"``).
 
-Symmetries (:data:`SYMMETRY`, judged from the procedural meshes of :mod:`sgbot.sim.objects`):
-
-================================ ======== ====================================================================
-class                            kind     symmetry-aware rotation error
-================================ ======== ====================================================================
-plate, bowl, can                 ``z``    angle between the object z axes (any turn about the object's
-                                          own z is free): bodies of revolution without handle or spout
-box                              ``d2``   minimum over the box's rotation group {I, 180 deg about x, y, z}
-                                          (a cuboid with l != w; our boxes draw w <= l, never equal)
-fork, knife, tablespoon,         none     plain error: tines, blade edge, spoon bowl and bends make every
-teaspoon, cup, teapot, pitcher,           non-trivial rotation visible (cutlery is mirror-symmetric at
-obstacle                                  most, which is no rotation); handles and spouts break cups',
-                                          teapots' and pitchers' revolution symmetry
-================================ ======== ====================================================================
+Symmetries: the table of classes, kinds and symmetry-aware rotation errors is in
+:mod:`sgbot.scene.boxes` (:data:`~sgbot.scene.boxes.SYMMETRY`).
 
 A box is the same box after 180 deg about z, so IoU needs no handling of ``d2``; see ``iou_sym``
 for ``z``.
@@ -144,7 +133,8 @@ def symmetric_rotation_error(R_pred: Any, R_true: Any, symmetry: str | None) -> 
 
     Args:
         R_pred, R_true: the object's orientations in the world, ``R_world_object`` (3x3 or 4x4).
-        symmetry: a class name (looked up in :data:`SYMMETRY`) or a kind of :data:`SYMMETRY_KINDS`.
+        symmetry: a class name (looked up in :data:`~sgbot.scene.boxes.SYMMETRY`) or a kind of
+            :data:`~sgbot.scene.boxes.SYMMETRY_KINDS`.
             ``"z"`` gives the angle between the two object z axes (the minimum over all turns
             about the object's z); ``"d2"`` the minimum over the four rotations of a cuboid.
     """

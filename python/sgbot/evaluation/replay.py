@@ -17,7 +17,7 @@ dataset recorded:
   settled** (``settle_steps=0``): the recorded state is itself the end of a settle, and setting it
   again reproduces it (measured on five test scenes of the 1,042-scene dataset: 120 further steps
   move no object more than 0.05 mm, 1,120 steps no more than 0.06 mm).  The world is then
-  **checked** against the record: every object's mesh box (:meth:`Scene.box`) must equal the
+  **checked** against the record: every object's mesh box (:meth:`~sgbot.sim.scene.Scene.box`) must equal the
   recorded box within ``tolerance`` (1e-6 m and rad by default; measured: at most 4.4e-16), which
   checks the mesh and the pose at once; the largest deviation is kept in
   ``world.record_check``.
@@ -49,6 +49,7 @@ from typing import Any
 
 import numpy as np
 
+from sgbot.base.checks import as_int
 from sgbot.data.generate import GenerationConfig, make_library
 from sgbot.execute.world import SimWorld
 from sgbot.observe import observe
@@ -255,8 +256,7 @@ def record_world(
     """
     if state not in ("initial", "goal"):
         raise ValueError(f"state: expected 'initial' or 'goal', got {state!r}")
-    if isinstance(settle_steps, bool) or not isinstance(settle_steps, (int, np.integer)) or settle_steps < 0:
-        raise ValueError(f"settle_steps: expected an int >= 0, got {settle_steps!r}")
+    as_int(settle_steps, "settle_steps", minimum=0)
     config = record_config(manifest)
     if table is None:
         table = config.table if config is not None else DEFAULT_TABLE

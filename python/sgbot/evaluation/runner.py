@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from sgbot.base.checks import as_int
 from sgbot.base.parallel import ray_map
 from sgbot.evaluation.records import SceneResult
 from sgbot.evaluation.results import load_scene_result, result_path, save_scene_result
@@ -35,8 +36,7 @@ SceneFn = Callable[[str, int], SceneResult]
 
 def scene_seed(seed: int, scene_id: str) -> int:
     """The seed of one scene: a 32-bit draw from ``SeedSequence([seed, crc32(scene_id)])``."""
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise ValueError(f"seed: expected an int >= 0, got {seed!r}")
+    as_int(seed, "seed", minimum=0)
     return int(np.random.SeedSequence([int(seed), zlib.crc32(scene_id.encode("utf-8"))]).generate_state(1)[0])
 
 
@@ -145,8 +145,7 @@ def run_benchmark(
         raise ValueError("scene_ids: the same scene appears twice")
     if not callable(evaluate):
         raise ValueError(f"evaluate: expected a callable (scene_id, seed) -> SceneResult, got {evaluate!r}")
-    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-        raise ValueError(f"workers: expected an int >= 1, got {workers!r}")
+    workers = as_int(workers, "workers", minimum=1)
     root = Path(out)
     paths = {s: result_path(root, method, s) for s in ids}  # checks the names
     seeds = {s: scene_seed(seed, s) for s in ids}

@@ -4,7 +4,7 @@ Aggregation (the paper does not state its convention): ``by="scene"`` (default) 
 over the objects of each scene, then the mean over scenes; ``by="object"`` pools every object of
 the split (and sums constraint counts over scenes).  Scenes whose run failed before any object was
 measured (``status: "error"`` and no objects) are counted in the "scenes" column and excluded from
-the means.  Rows come in :data:`METHOD_ORDER`; also :func:`success_curve` (success against the
+the means.  Rows come in the order of :data:`~sgbot.evaluation.methods.METHODS`; also :func:`success_curve` (success against the
 IoU threshold) and :func:`per_class`.
 """
 
@@ -23,7 +23,7 @@ from sgbot.evaluation.records import FidelityRecord, SceneResult
 from sgbot.evaluation.results import LoadedResults
 
 __all__ = [
-    "METHOD_ORDER",
+    "AGGREGATIONS",
     "OBJECT_METRICS",
     "MethodSummary",
     "summarise",
@@ -34,8 +34,8 @@ __all__ = [
     "metric_values",
 ]
 
-#: Row order of the tables: the evaluation's methods (other methods follow alphabetically).
-METHOD_ORDER: tuple[str, ...] = METHODS
+#: The aggregations of :func:`summarise` (``by``): per scene then over scenes, or every object pooled.
+AGGREGATIONS: tuple[str, ...] = ("scene", "object")
 #: Per-object metrics averaged in the tables (radians and metres as stored).
 OBJECT_METRICS: tuple[str, ...] = (
     "R_e",
@@ -52,14 +52,15 @@ OBJECT_METRICS: tuple[str, ...] = (
 
 
 def method_order(methods: Iterable[str]) -> list[str]:
-    """``methods`` in :data:`METHOD_ORDER`, the others after them alphabetically."""
+    """``methods`` in the order of :data:`~sgbot.evaluation.methods.METHODS` (the rows of the
+    tables), the others after them alphabetically."""
     ms = set(methods)
-    return [m for m in METHOD_ORDER if m in ms] + sorted(ms - set(METHOD_ORDER))
+    return [m for m in METHODS if m in ms] + sorted(ms - set(METHODS))
 
 
 def check_by(by: str) -> str:
     """``by`` checked: ``"scene"`` or ``"object"``."""
-    if by not in ("scene", "object"):
+    if by not in AGGREGATIONS:
         raise ValueError(
             f"by: expected 'scene' (mean over objects, then scenes) or 'object' (pooled), got {by!r}"
         )
@@ -131,7 +132,7 @@ def summarise(
     by: str = "scene",
     fidelity: Mapping[str, FidelityRecord] | None = None,
 ) -> list[MethodSummary]:
-    """One :class:`MethodSummary` per method, in :data:`METHOD_ORDER`.
+    """One :class:`MethodSummary` per method, in :func:`method_order`.
 
     Args:
         results: what :func:`sgbot.evaluation.results.load_results` returned, or scene records.

@@ -5,10 +5,11 @@
         result = rearrange(world, goal)                    # goal: a GoalScene (imagined or true)
     print(result.action_log())
 
-Given a :class:`~sgbot.scene.goal.GoalScene` and a world to act on, :func:`rearrange` repeats, until
-every object is placed or no move is possible (bounded by ``ExecutionConfig.max_moves``):
+Given a :class:`~sgbot.scene.goal.GoalScene` and a world to act on (a :class:`World`, e.g. a
+:class:`SimWorld`), :func:`rearrange` repeats, until every object is placed or no move is possible
+(bounded by ``ExecutionConfig.max_moves``):
 
-1. **Observe** the table afresh (:meth:`SimWorld.observe`).
+1. **Observe** the table afresh (:meth:`World.observe`).
 2. **Match** (:func:`match_objects`): for every object still to be placed,
    ``T_goal_current = sgbot.match(observed partial cloud, goal cloud of the same node)`` with the
    seed preset ``ExecutionConfig.seeds`` (default ``"yaw20"``, the authors' 20 yaw seeds: objects on
@@ -58,11 +59,11 @@ occupancy and collision verdicts of the chosen and of the skipped objects, a sen
 action log, the executor's outcome, timings and optionally an image of the table after the step.
 
 Modules: :mod:`.config` (:class:`ExecutionConfig`, :class:`ParkingArea`), :mod:`.records` (the
-result types), :mod:`.world` (:class:`SimWorld`, :func:`top_camera`), :mod:`.matching` (step 2 and
-3), :mod:`.checks` (occupancy, collision, temporary spots, the inputs), :mod:`.policy` (step 4),
-:mod:`.sentences` (the action log's wording), :mod:`.loop` (:func:`rearrange`), :mod:`.executors`
-(the :class:`Executor` contract, ``oracle``, ``pick_place`` and :data:`EXECUTORS`, the one list of
-executor names).
+result types), :mod:`.world` (the :class:`World` contract, :class:`SimWorld`, :func:`top_camera`),
+:mod:`.matching` (step 2 and 3), :mod:`.checks` (occupancy, collision, temporary spots, the inputs),
+:mod:`.policy` (step 4), :mod:`.sentences` (the action log's wording), :mod:`.loop`
+(:func:`rearrange`), :mod:`.executors` (the :class:`Executor` contract, ``oracle``, ``pick_place``
+and :data:`EXECUTORS`, the one list of executor names).
 
 This room imports from ``sgbot.base``, ``sgbot.native``, ``sgbot.scene``, ``sgbot.graph``,
 ``sgbot.sim`` and ``sgbot.observe`` (never from imagination, the pipeline or above). Names load on
@@ -84,6 +85,7 @@ _EXPORTS = {
     "StepRecord": "records",
     "ObjectStatus": "records",
     "ExecutionResult": "records",
+    "World": "world",
     "SimWorld": "world",
     "top_camera": "world",
     "match_objects": "matching",
@@ -107,6 +109,7 @@ __all__ = [
     "StepRecord",
     "ObjectStatus",
     "ExecutionResult",
+    "World",
     "SimWorld",
     "top_camera",
     "match_objects",
@@ -141,4 +144,4 @@ if TYPE_CHECKING:  # static checkers see the real names
     from sgbot.execute.matching import match_objects
     from sgbot.execute.policy import decide
     from sgbot.execute.records import Decision, ExecutionResult, ObjectStatus, StepRecord, Verdict
-    from sgbot.execute.world import SimWorld, top_camera
+    from sgbot.execute.world import SimWorld, World, top_camera

@@ -9,19 +9,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
 
-import numpy as np
-
+from sgbot.base.checks import as_int
 from sgbot.scene.table import TableSpec
 
-__all__ = ["ExecutionConfig", "ParkingArea", "check_count"]
-
-
-def check_count(value: Any, name: str, minimum: int = 0) -> None:
-    """Raise ``ValueError`` unless ``value`` is an int (not a bool) >= ``minimum``."""
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
-        raise ValueError(f"{name}: expected an int >= {minimum}, got {value!r}")
+__all__ = ["ExecutionConfig", "ParkingArea"]
 
 
 @dataclass(frozen=True)
@@ -157,8 +149,8 @@ class ExecutionConfig:
         if not (self.sigma > 0 and math.isfinite(self.sigma)):
             raise ValueError(f"sigma: expected metres > 0, got {self.sigma!r}")
         for name in ("max_moves", "max_attempts", "match_points", "max_temporary"):
-            check_count(getattr(self, name), name)
-        check_count(self.max_attempts, "max_attempts", 1)
+            as_int(getattr(self, name), name, minimum=0)
+        as_int(self.max_attempts, "max_attempts", minimum=1)
         for name in ("place_tolerance", "anchor_tolerance"):
             v = getattr(self, name)
             if len(v) != 2 or not all(x > 0 for x in v):

@@ -353,8 +353,9 @@ def rearrange(
     """Run the closed loop (:mod:`sgbot.execute`) until every object is placed or no move is possible.
 
     Args:
-        world: what to observe and act on (a :class:`~sgbot.execute.world.SimWorld`: ``observe()``,
-            ``pose``, ``set_pose``, ``scene``, ``parking``, ``image()``).
+        world: what to observe and act on: a :class:`~sgbot.execute.world.World` (``observe()``,
+            ``pose``, ``set_pose``, ``table``, ``scene``; optionally ``parking`` and ``image()``),
+            e.g. a :class:`~sgbot.execute.world.SimWorld`.
         goal: the goal scene (imagined, or the true goal).
         executor: an :class:`~sgbot.execute.executors.Executor` or its name (one of
             :data:`~sgbot.execute.executors.EXECUTORS`).

@@ -55,7 +55,7 @@ class Verdict:
 
 @dataclass
 class Decision:
-    """What :func:`decide` chose.
+    """What :func:`~sgbot.execute.policy.decide` chose.
 
     Attributes:
         kind: ``"move"`` (to the goal), ``"park"`` (off the table), ``"temporary"`` (out of the
@@ -177,7 +177,7 @@ def initial_status(observation: Observation, goal: GoalScene, unknown: str) -> d
 
 @dataclass
 class ExecutionResult:
-    """Outcome of :func:`rearrange`.
+    """Outcome of :func:`~sgbot.execute.loop.rearrange`.
 
     Attributes:
         steps: the executed moves, in order.

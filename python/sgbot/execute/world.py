@@ -1,18 +1,18 @@
-"""The world the execution stage acts on: :class:`SimWorld`, a live PyBullet table (a
-:class:`~sgbot.sim.scene.Scene`) joined to the cameras that observe it, a segmenter
-(:mod:`sgbot.observe`) and the parking shelf (:class:`~sgbot.execute.config.ParkingArea`);
+"""The world the execution stage acts on: the :class:`World` contract and :class:`SimWorld`, a
+live PyBullet table (a :class:`~sgbot.sim.scene.Scene`) joined to the cameras that observe it, a
+segmenter (:mod:`sgbot.observe`) and the parking shelf (:class:`~sgbot.execute.config.ParkingArea`);
 :func:`top_camera`, the top-down camera of the per-step images.
 
 It lives on the execute floor, not in :mod:`sgbot.sim`, because it joins the simulator to the
-observation stage. Any object with the same few members (``observe()``, ``pose``, ``set_pose``,
-``scene``, ``table``, ``parking``, ``image()``) can stand in for it.
+observation stage. Any object that has the members of :class:`World` (and, optionally, ``parking``
+and ``image()``) can stand in for a :class:`SimWorld`.
 """
 
 from __future__ import annotations
 
 import time
 from collections.abc import Mapping, Sequence
-from typing import Any
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -23,7 +23,7 @@ from sgbot.scene.table import DEFAULT_TABLE, TableSpec
 from sgbot.sim.camera import Camera, Frame, add_noise
 from sgbot.sim.scene import Scene
 
-__all__ = ["SimWorld", "top_camera"]
+__all__ = ["World", "SimWorld", "top_camera"]
 
 
 def top_camera(
@@ -40,9 +40,49 @@ def top_camera(
     return Camera(int(width), int(height), float(fov_y), (c[0], c[1], c[2] + distance), c, up=(0.0, 1.0, 0.0))
 
 
+@runtime_checkable
+class World(Protocol):
+    """What :func:`~sgbot.execute.loop.rearrange` and the registered executors (``oracle``,
+    ``pick_place``) use of the world they act on; :class:`SimWorld` is the simulated one.
+
+    Frames and units: world frame z-up, metres; poses are ``(4, 4)`` float64 ``T_world_object``
+    (object frame: origin at its bounding-box centre, z up; :mod:`sgbot.sim.objects`); node ids are
+    the segmenter's, the same as in the scene graph and the goal scene.
+
+    The loop also uses two optional members when a world has them: ``parking``
+    (:class:`~sgbot.execute.config.ParkingArea`, where obstacles go; default
+    ``ParkingArea.beside(observation.table)``) and ``image(camera) -> (H, W, 3) uint8`` RGB (the
+    per-step images of ``ExecutionConfig.record_images``). The ``oracle`` executor also lifts a
+    moved object clear of ``shelf_body`` (the parking shelf's PyBullet body id) when there is one.
+
+    Attributes:
+        table: the table top (:class:`~sgbot.scene.table.TableSpec`).
+        scene: the PyBullet :class:`~sgbot.sim.scene.Scene` the simulated executors step, settle and
+            query (bodies, contacts).
+    """
+
+    table: TableSpec
+    scene: Scene
+
+    def observe(self) -> Observation:
+        """A fresh :class:`~sgbot.observe.Observation` of the table (called after every move)."""
+        ...
+
+    def pose(self, node: int) -> np.ndarray:
+        """The ``(4, 4)`` ``T_world_object`` of object ``node`` now."""
+        ...
+
+    def set_pose(self, node: int, T: np.ndarray) -> None:
+        """Teleport object ``node`` to ``T`` (``(4, 4)`` ``T_world_object``), with zero velocity."""
+        ...
+
+
 class SimWorld:
-    """A live PyBullet table to observe and act on: a :class:`~sgbot.sim.scene.Scene`, the
-    cameras that observe it, a segmenter and the parking shelf.
+    """A live PyBullet table to observe and act on (a :class:`World`): a
+    :class:`~sgbot.sim.scene.Scene`, the cameras that observe it, a segmenter and the parking shelf.
+    Beyond :class:`World` it has ``parking``, ``image()``, ``frames()`` (the rendered
+    :class:`~sgbot.sim.camera.Frame` of every camera), ``cameras``, ``nodes``, ``classes()`` and
+    ``close()`` (also as a context manager).
 
     Args:
         scene: the scene (objects keep their node ids; the world owns it and closes it).

@@ -21,15 +21,15 @@ What is here (one module per concern):
   :mod:`~sgbot.graph.layout_figure`).
 
 Floor: ``graph`` imports only ``sgbot.base``, ``sgbot.native`` (the solver's warm start) and
-``sgbot.scene`` (table and boxes).  Importing this package is light: the solver (and with it the
-compiled extension) and the drawings (matplotlib) load when first used.
+``sgbot.scene`` (table and boxes).  Importing this package is light: the solver and the drawings
+(matplotlib) load when first used, and the compiled extension only when the solver builds a warm
+start (``solve_layout(..., start=...)``: :class:`sgbot.native.layout.LayoutProblem` loads
+``sgbot._core`` on construction), so ``sgbot graph`` works without it.
 """
 
 from __future__ import annotations
 
-import importlib
-from typing import Any
-
+from sgbot.base.lazy import lazy_exports
 from sgbot.graph.core import GraphTensors, SceneGraph
 from sgbot.graph.edit import EditOp, EditResult, apply_edits, conflicting_edges, set_relation
 from sgbot.graph.elements import Edge, GraphError, Issue, Node
@@ -58,7 +58,7 @@ from sgbot.graph.relations import (
 )
 from sgbot.graph.rules import CommonsenseRules, commonsense_graph, default_rules
 from sgbot.graph.tensors import ROOT_ID
-from sgbot.graph.validate import ValidationReport, validate, validate_document
+from sgbot.graph.validation import ValidationReport, validate, validate_document
 from sgbot.scene.boxes import as_box, world_aabb
 from sgbot.scene.table import TableSpec
 
@@ -124,12 +124,6 @@ _LAZY = {
     "draw_layout": "layout_figure",
 }
 
-
-def __getattr__(name: str) -> Any:
-    """Load the solver and the drawing code (matplotlib) only when first used."""
-    if name in _LAZY:
-        mod = importlib.import_module(f".{_LAZY[name]}", __name__)
-        value = getattr(mod, name)
-        globals()[name] = value
-        return value
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+# the solver and the drawing code (matplotlib) load when first used; the compiled extension only with a
+# warm start (sgbot.native.layout.LayoutProblem)
+__getattr__, __dir__ = lazy_exports(__name__, _LAZY)

@@ -1,6 +1,6 @@
 """Contradictions of a scene graph: order relations both ways or round a cycle, support misused.
 
-The kinds of :class:`~sgbot.graph.elements.Issue` are listed in :mod:`sgbot.graph.validate`, which
+The kinds of :class:`~sgbot.graph.elements.Issue` are listed in :mod:`sgbot.graph.validation`, which
 reports them with the structural problems.  Arcs: per axis (0 = x, 1 = y), ``(u, v)`` means
 ``coord(u) < coord(v)``.
 """
@@ -283,7 +283,7 @@ def _support_contradictions(graph: SceneGraph, order: Mapping[Edge, int]) -> lis
 
 
 def find_contradictions(graph: SceneGraph) -> list[Issue]:
-    """Every contradiction of ``graph`` (see :mod:`sgbot.graph.validate`), in a deterministic order:
+    """Every contradiction of ``graph`` (see :mod:`sgbot.graph.validation`), in a deterministic order:
     table misuse, then the order relations, then the support relations."""
     order = {e: i for i, e in enumerate(graph.edges)}
     return _table_misuse(graph) + _order_contradictions(graph, order) + _support_contradictions(graph, order)

@@ -22,7 +22,7 @@ from sgbot.graph.figure import pyplot, save_figure, text_colour
 from sgbot.graph.solver import solve_layout
 from sgbot.scene.table import TableSpec
 
-__all__ = ["draw_graph", "RELATION_COLOURS"]
+__all__ = ["draw_graph", "spatial_positions", "RELATION_COLOURS"]
 
 #: Display colour per relation (hex sRGB).
 RELATION_COLOURS: Mapping[str, str] = {
@@ -39,7 +39,7 @@ RELATION_COLOURS: Mapping[str, str] = {
 }
 
 
-def _spatial_positions(graph: SceneGraph) -> dict[int, np.ndarray]:
+def spatial_positions(graph: SceneGraph) -> dict[int, np.ndarray]:
     """Node positions (n, 2) from the layout solver run on the graph's order and proximity relations
     (same-size boxes, no anchor, seed 0): "left of" left, "behind" up."""
     objs = [n.id for n in graph.nodes if n.cls != vocab.SUPPORT_CLASS]
@@ -96,7 +96,7 @@ def draw_graph(
     if layout not in ("spatial", "circle"):
         raise ValueError(f"layout: expected 'spatial' or 'circle', got {layout!r}")
     plt = pyplot()
-    pos = _spatial_positions(graph) if layout == "spatial" else _circle_positions(graph)
+    pos = spatial_positions(graph) if layout == "spatial" else _circle_positions(graph)
     fig, ax = plt.subplots(figsize=figsize, dpi=dpi)
     ax.axis("off")
     _fit_positions(pos)

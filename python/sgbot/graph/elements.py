@@ -130,7 +130,7 @@ class Issue:
 
     Attributes:
         kind: machine-readable kind, e.g. ``"opposite"``, ``"mutual"``, ``"cycle"``,
-            ``"dangling"``, ``"self_edge"``, ``"unknown_class"`` (see :mod:`sgbot.graph.validate`).
+            ``"dangling"``, ``"self_edge"``, ``"unknown_class"`` (see :mod:`sgbot.graph.validation`).
         message: a human sentence naming the nodes and edges involved.
         edges: the edges involved (in graph order), possibly empty.
         nodes: the node ids involved, possibly empty.

@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from sgbot.base import vocab
+from sgbot.base.checks import as_int_or_none
 from sgbot.base.files import read_json
 from sgbot.graph.edit import EditOp
 
@@ -82,8 +83,7 @@ def parse_patch(data: Any, *, where: str = "patch") -> list[EditOp]:
             ops.append(EditOp("remove_node", node=op.get("node")))
         elif kind == "add_node":
             nid = op.get("id")
-            if nid is not None and (isinstance(nid, bool) or not isinstance(nid, int)):
-                raise ValueError(f"{loc}.id: expected an int, got {nid!r}")
+            as_int_or_none(nid, f"{loc}.id")
             attrs = op.get("attributes", {})
             if not isinstance(attrs, Mapping):
                 raise ValueError(f"{loc}.attributes: expected an object")

@@ -39,7 +39,7 @@ from sgbot.base import vocab
 from sgbot.base.checks import as_int
 from sgbot.base.hashing import stable_seed
 from sgbot.graph import commonsense_graph
-from sgbot.graph.validate import check_graph_against_observation
+from sgbot.graph.validation import check_graph_against_observation
 from sgbot.imagine.assembly import apply_fixups
 from sgbot.imagine.checkpoints import load_atlas, load_graph
 from sgbot.imagine.fixups import DEFAULT_FIXUPS, fit_points_to_box

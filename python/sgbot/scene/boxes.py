@@ -4,6 +4,22 @@ Frames and units: world z-up, metres, radians. A box is ``[l, w, h, cx, cy, cz, 
 the object's own x, y, z, the centre in the world frame and the rotation about world +z (the dataset's
 format); 6 entries mean yaw 0 (the authors' *param6*). Every stage uses these: the relation tests of
 :mod:`sgbot.graph.relations`, the imagination's fix-ups, the baselines and the metrics.
+
+Symmetries of the classes (:data:`SYMMETRY`, :func:`symmetry_of`; judged from the procedural meshes of
+:mod:`sgbot.sim.objects`), used by the symmetry-aware metrics of :mod:`sgbot.evaluation.metrics`:
+
+================================ ======== ====================================================================
+class                            kind     symmetry-aware rotation error
+================================ ======== ====================================================================
+plate, bowl, can                 ``z``    angle between the object z axes (any turn about the object's
+                                          own z is free): bodies of revolution without handle or spout
+box                              ``d2``   minimum over the box's rotation group {I, 180 deg about x, y, z}
+                                          (a cuboid with l != w; our boxes draw w <= l, never equal)
+fork, knife, tablespoon,         none     plain error: tines, blade edge, spoon bowl and bends make every
+teaspoon, cup, teapot, pitcher,           non-trivial rotation visible (cutlery is mirror-symmetric at
+obstacle                                  most, which is no rotation); handles and spouts break cups',
+                                          teapots' and pitchers' revolution symmetry
+================================ ======== ====================================================================
 """
 
 from __future__ import annotations
@@ -76,7 +92,7 @@ def world_aabb(box: Any) -> np.ndarray:
 SYMMETRY_KINDS: tuple[str, ...] = ("none", "z", "d2")
 
 
-#: Symmetry kind per class (classes not listed: ``"none"``).  See the module docstring.
+#: Symmetry kind per class (classes not listed: ``"none"``); the module docstring's table says why.
 SYMMETRY: Mapping[str, str] = MappingProxyType({"plate": "z", "bowl": "z", "can": "z", "box": "d2"})
 
 

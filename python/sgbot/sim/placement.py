@@ -24,7 +24,7 @@ __all__ = ["Placement", "PlacementReport"]
 
 @dataclass
 class PlacementReport:
-    """Outcome of :meth:`Scene.scatter`.
+    """Outcome of :meth:`~sgbot.sim.scene.Scene.scatter`.
 
     Attributes:
         placed: node ids of the objects resting on the table at the end.

@@ -11,7 +11,7 @@ never touches PyBullet's implicit global client, so many scenes can live in one 
   the object's x axis projected on the table and ``l, w, h`` the extents of its mesh in that
   yawed frame, so an upright object's box is its canonical size; :meth:`Scene.aabb` gives the
   authors' axis-aligned *param6* ``[l, w, h, cx, cy, cz]``.
-* Everything is bounded: :meth:`settle` runs at most ``max_steps`` steps; :meth:`scatter`
+* Everything is bounded: :meth:`Scene.settle` runs at most ``max_steps`` steps; :meth:`Scene.scatter`
   (:mod:`sgbot.sim.placement`) tries at most ``tries`` poses per object and ``rounds``
   re-placements, and reports what it dropped.
 """

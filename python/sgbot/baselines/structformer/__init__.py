@@ -8,18 +8,21 @@ the dataset's goal poses (by default only from the scenes whose goal graph is th
 the other 30 % change relations in ways an unconditioned model cannot know, and a regressor
 trained on them would average, e.g., a fork left and right of the plate onto the plate).
 
-Model (:class:`StructFormerNet`, sizes in :class:`StructFormerConfig`), one token per object:
+Model (:class:`~sgbot.baselines.StructFormerNet`, sizes in :class:`~sgbot.baselines.StructFormerConfig`),
+one token per object:
 
 * a PointNet embedding (shared per-point MLP ``3 -> 32 -> 64 -> 128``, max-pool) of the object's
   observed cloud in its observed box frame (centred on the box, turned so that x runs along the
-  box's long side, divided by :data:`CLOUD_SCALE` metres; size kept);
+  box's long side, divided by :data:`~sgbot.baselines.structformer.config.CLOUD_SCALE` metres;
+  size kept);
 * a class embedding;
-* an MLP of its observed placement: centre relative to the anchor (/ :data:`POS_SCALE`), centre
-  relative to the table (/ half extents), box ``l, w, h`` (/ :data:`CLOUD_SCALE`), an anchor
-  flag and the long side's heading ``phi`` as ``sin 2 phi, cos 2 phi``;
+* an MLP of its observed placement: centre relative to the anchor
+  (/ :data:`~sgbot.baselines.structformer.config.POS_SCALE`), centre relative to the table
+  (/ half extents), box ``l, w, h`` (/ ``CLOUD_SCALE``), an anchor flag and the long side's
+  heading ``phi`` as ``sin 2 phi, cos 2 phi``;
 * summed, then a transformer encoder (no positional encoding: the output is permutation
   equivariant over objects) and a head giving, per object, the goal ``x, y`` of its observed box
-  centre relative to the anchor's observed centre (/ :data:`POS_SCALE`) and the goal heading
+  centre relative to the anchor's observed centre (/ ``POS_SCALE``) and the goal heading
   ``psi`` of its long side twice: as an axis (``sin 2 psi, cos 2 psi``) and as a direction
   (``sin psi, cos psi``).  The axis is decoded first and the direction only picks its end: a
   regressed ``sin, cos`` pair averages two opposite answers into noise, and which end of a fork
@@ -36,17 +39,19 @@ that stay on the table (obstacles are not tokens).  Augmentation (non-anchor obj
 point subsets and jitter, a random observed heading (the goal heading does not depend on it),
 and the box frame turned by pi (cloud and goal heading turned with it).
 
-At inference (:class:`StructFormerBaseline`) the anchor keeps its observed pose (``keep_anchor``),
-every other object's observed cloud is turned by ``Delta = psi - phi`` about its box centre and
-carried to the predicted centre (clamped to lie ``table.margin`` inside the table edges), its box
-bottom set on the table (``z = table height + h / 2``):
+At inference (:class:`~sgbot.baselines.StructFormerBaseline`) the anchor keeps its observed pose
+(``keep_anchor``), every other object's observed cloud is turned by ``Delta = psi - phi`` about its
+box centre and carried to the predicted centre (clamped to lie ``table.margin`` inside the table
+edges), its box bottom set on the table (``z = table height + h / 2``):
 the goal cloud is the observed partial cloud moved rigidly, as in ``graph-placement``.
 
-Training (:func:`train_structformer`, ``sgbot baseline-train structformer --data DIR --out FILE``):
-the observed clouds of the training split are the back-projected initial views
-(:func:`sgbot.observe.observe` with ground-truth masks, :func:`observe_record`), computed once
-and cached next to the checkpoint; Adam with a cosine learning-rate decay, seeded (point
-subsets, the per-object turn augmentation, the validation split and the initial weights).
+Training (:func:`~sgbot.baselines.train_structformer_on_dataset`, which calls
+:func:`~sgbot.baselines.train_structformer`;
+``sgbot baseline-train structformer --data DIR --out FILE``): the observed clouds of the training
+split are the back-projected initial views (:func:`sgbot.observe.observe` with ground-truth masks,
+:func:`~sgbot.baselines.observe_record`), computed once and cached next to the checkpoint; Adam
+with a cosine learning-rate decay, seeded (point subsets, the per-object turn augmentation, the
+validation split and the initial weights).
 
 Modules: :mod:`.config` (sizes, settings, constants; no torch), :mod:`.net` (the network),
 :mod:`.samples` (training samples from dataset records), :mod:`.training` (training on samples),

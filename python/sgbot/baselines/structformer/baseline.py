@@ -18,7 +18,9 @@ import numpy as np
 import torch
 
 from sgbot.base import vocab
+from sgbot.base.checks import as_int
 from sgbot.base.threads import torch_threads
+from sgbot.base.transforms import wrap_angle
 from sgbot.baselines.common import (
     clamp_to_table,
     goal_inputs,
@@ -26,7 +28,6 @@ from sgbot.baselines.common import (
     nothing_stays,
     observation_goal_graph,
     observed_anchor,
-    wrap_angle,
 )
 from sgbot.baselines.structformer.checkpoint import load_structformer
 from sgbot.baselines.structformer.config import (
@@ -47,7 +48,7 @@ class StructFormerBaseline:
     """The StructFormer-style goal source: ``(observation, graph=None) -> GoalScene`` (module docstring).
 
     Args:
-        checkpoint: a file of :func:`save_structformer` (default :data:`DEFAULT_CHECKPOINT` when
+        checkpoint: a file of :func:`~sgbot.baselines.save_structformer` (default :data:`DEFAULT_CHECKPOINT` when
             it exists, else the shipped :data:`SHIPPED_CHECKPOINT`); loaded at construction.
         model: an in-memory model instead of a checkpoint (e.g. a fresh one in tests).
         seed: seed of the point subsets fed to the model.
@@ -75,9 +76,7 @@ class StructFormerBaseline:
     ) -> None:
         torch_threads(num_threads)  # checks the value
         self.num_threads = num_threads
-        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
-            raise ValueError(f"seed: expected an int, got {seed!r}")
-        self.seed = int(seed)
+        self.seed = as_int(seed, "seed")
         self.rules = rules
         self.keep_anchor = bool(keep_anchor)
         if model is not None:

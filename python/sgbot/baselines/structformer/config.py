@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from sgbot.base import vocab
+from sgbot.base.checks import as_int
 from sgbot.scene.boxes import symmetry_of
 
 __all__ = [
@@ -79,9 +80,7 @@ class StructFormerConfig:
 
     def __post_init__(self) -> None:
         for name in ("d_model", "heads", "layers", "feedforward", "points"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
-                raise ValueError(f"StructFormerConfig.{name}: expected an int >= 1, got {v!r}")
+            as_int(getattr(self, name), f"StructFormerConfig.{name}", minimum=1)
         if self.d_model % self.heads:
             raise ValueError(
                 f"StructFormerConfig.heads: must divide d_model ({self.d_model}), got {self.heads}"
@@ -145,9 +144,7 @@ class StructFormerTrainConfig:
 
     def __post_init__(self) -> None:
         for name in ("epochs", "batch_size"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
-                raise ValueError(f"StructFormerTrainConfig.{name}: expected an int >= 1, got {v!r}")
+            as_int(getattr(self, name), f"StructFormerTrainConfig.{name}", minimum=1)
         for name in ("lr", "weight_decay", "rotation_weight", "jitter", "grad_clip"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):

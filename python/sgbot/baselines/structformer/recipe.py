@@ -14,6 +14,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from sgbot.base.checks import as_int
 from sgbot.baselines.structformer.checkpoint import save_structformer
 from sgbot.baselines.structformer.config import (
     DEFAULT_CHECKPOINT,
@@ -82,9 +83,7 @@ def train_structformer_on_dataset(
         )
     records, manifest = load_records(data, "train")
     if max_scenes is not None:
-        if isinstance(max_scenes, bool) or not isinstance(max_scenes, int) or max_scenes < 1:
-            raise ValueError(f"max_scenes: expected an int >= 1, got {max_scenes!r}")
-        records = records[:max_scenes]
+        records = records[: as_int(max_scenes, "max_scenes", minimum=1)]
     table = manifest_table(manifest) or DEFAULT_TABLE
     out_p = Path(out)
     cache_p = Path(cache) if cache is not None else out_p.with_name(out_p.name + ".samples.npz")

@@ -25,10 +25,10 @@ from sgbot.baselines.structformer.config import (
 from sgbot.baselines.structformer.net import StructFormerNet, decode_heading, placement_features
 from sgbot.baselines.structformer.samples import StructFormerSamples
 
-__all__ = ["train_structformer", "evaluate_samples"]
+__all__ = ["train_structformer", "evaluate_samples", "batch_tensors"]
 
 
-def _batch(
+def batch_tensors(
     s: StructFormerSamples,
     idx: np.ndarray,
     cfg: StructFormerConfig,
@@ -133,7 +133,7 @@ def train_structformer(
     """Train a fresh model on ``samples`` (see the module docstring).
 
     Args:
-        samples: from :func:`structformer_samples`.
+        samples: from :func:`~sgbot.baselines.structformer_samples`.
         config, train: model sizes and training settings (defaults: the shipped recipe).
         max_steps: stop after this many optimiser steps (tests; ``None``: all epochs).
         log: a callable taking a line of text every ``log_every`` epochs and after the last
@@ -174,7 +174,7 @@ def _train_epoch(
     for j in range(0, len(order), tc.batch_size):
         if nb >= budget:
             break
-        b = _batch(samples, order[j : j + tc.batch_size], cfg, tc, gen)
+        b = batch_tensors(samples, order[j : j + tc.batch_size], cfg, tc, gen)
         pred = model(b["clouds"], b["classes"], b["features"], b["mask"])
         loss, st = _loss(pred, b, tc.rotation_weight)
         opt.zero_grad()
@@ -304,7 +304,7 @@ def _evaluate(
     with torch.no_grad():
         for j in range(0, len(samples), batch_size):
             idx = np.arange(j, min(j + batch_size, len(samples)))
-            b = _batch(samples, idx, cfg, None, None)
+            b = batch_tensors(samples, idx, cfg, None, None)
             pred = model(b["clouds"], b["classes"], b["features"], b["mask"])
             _, st = _loss(pred, b, rotation_weight)
             w = float(b["mask"].sum())

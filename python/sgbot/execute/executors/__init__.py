@@ -11,17 +11,20 @@ motion ``T_delta`` (so its pose becomes ``T_delta @ T_world_object``), and say h
     The Franka Panda of ``pybullet_data`` picks the object with a top-down grasp chosen from its
     observed cloud and places it; every failure is reported with its reason.
 
-:data:`EXECUTORS` is the one list of executor names (``{name: class}``): the command line, the demo
-and the evaluation read their choices from it. Importing this package does not load PyBullet.
+:data:`EXECUTORS` is the one list of executor names (``{name: "module:Class"}``): the command line,
+the demo and the evaluation read their choices from it; :func:`make_executor` loads the class of a
+name. Importing this package loads neither PyBullet nor the compiled core (``pick_place`` and its
+observation helpers load on first use).
 """
 
 from __future__ import annotations
 
-from typing import Any
+import importlib
+from typing import TYPE_CHECKING, Any
 
+from sgbot.base.lazy import lazy_exports
 from sgbot.execute.executors.base import Executor, MoveOutcome
 from sgbot.execute.executors.oracle import OracleExecutor
-from sgbot.execute.executors.pick_place import PickPlaceExecutor
 
 __all__ = [
     "Executor",
@@ -34,19 +37,27 @@ __all__ = [
     "as_executor",
 ]
 
-#: The executors by name; ``tuple(EXECUTORS)`` are the names a user may choose.
-EXECUTORS: dict[str, type] = {"oracle": OracleExecutor, "pick_place": PickPlaceExecutor}
+#: The executors: name -> ``"module:Class"`` (a submodule of this package); ``tuple(EXECUTORS)``
+#: are the names a user may choose, :func:`make_executor` loads the class of one.
+EXECUTORS: dict[str, str] = {"oracle": "oracle:OracleExecutor", "pick_place": "pick_place:PickPlaceExecutor"}
 
 #: The executor of the loop, the pipeline, the demo and the evaluation unless told otherwise.
 DEFAULT_EXECUTOR = "oracle"
 
+# PickPlaceExecutor loads on first use (its module reads observations: the compiled core).
+__getattr__, __dir__ = lazy_exports(__name__, {"PickPlaceExecutor": "pick_place"})
+
+if TYPE_CHECKING:  # static checkers see the real name
+    from sgbot.execute.executors.pick_place import PickPlaceExecutor
+
 
 def make_executor(name: str, **kwargs: Any) -> Executor:
     """An executor by name (one of :data:`EXECUTORS`: ``"oracle"`` or ``"pick_place"``) with its
-    keyword arguments."""
+    keyword arguments (the class's module loads here)."""
     if name not in EXECUTORS:
         raise ValueError(f"executor: expected one of {', '.join(EXECUTORS)}, got {name!r}")
-    return EXECUTORS[name](**kwargs)
+    module, cls = EXECUTORS[name].split(":")
+    return getattr(importlib.import_module(f".{module}", __name__), cls)(**kwargs)
 
 
 def as_executor(executor: str | Executor) -> Executor:

@@ -45,8 +45,8 @@ class MoveOutcome:
 
 @runtime_checkable
 class Executor(Protocol):
-    """The executor interface: move object ``node`` of a world (a :class:`~sgbot.execute.world.SimWorld`)
-    by the world-frame motion ``T_delta`` (its pose becomes ``T_delta @ T_world_object``) and say how
+    """The executor interface: move object ``node`` of a world (a :class:`~sgbot.execute.world.World`,
+    e.g. a :class:`~sgbot.execute.world.SimWorld`) by the world-frame motion ``T_delta`` (its pose becomes ``T_delta @ T_world_object``) and say how
     it went. ``kind`` is the decision's kind (``move``, ``park``, ``temporary``); ``observation`` is
     the object's last :class:`~sgbot.observe.observation.ObjectObservation` and ``points`` its
     current cloud (world frame), for executors that grasp from what they see."""

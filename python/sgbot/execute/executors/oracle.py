@@ -10,8 +10,8 @@ from typing import Any
 
 import numpy as np
 
+from sgbot.base.checks import as_int
 from sgbot.base.transforms import rotation_angle, tilt_of, yaw_of
-from sgbot.execute.config import check_count
 from sgbot.execute.executors.base import MoveOutcome, SimExecutor
 
 __all__ = ["OracleExecutor"]
@@ -70,7 +70,7 @@ class OracleExecutor(SimExecutor):
     ) -> None:
         if not (lift >= 0 and math.isfinite(lift)):
             raise ValueError(f"lift: expected metres >= 0, got {lift!r}")
-        check_count(steps, "steps")
+        as_int(steps, "steps", minimum=0)
         if not (0 < timestep <= 0.05):
             raise ValueError(f"timestep: expected seconds in (0, 0.05], got {timestep!r}")
         self.lift, self.steps, self.timestep = float(lift), int(steps), float(timestep)

@@ -9,7 +9,7 @@ placement" baseline of the evaluation.
 
 How it works (all bounded, all seeded):
 
-1. Contradictions found by :func:`~sgbot.graph.validate.validate` are resolved up front: of the
+1. Contradictions found by :func:`~sgbot.graph.validation.validate` are resolved up front: of the
    edges of each contradiction the first in graph order is kept and the others are set aside
    (they are reported, with the contradiction, if they do not happen to hold).
 2. Support edges (standing on / lying on / lying in another object) stack the subject on its
@@ -41,15 +41,18 @@ Sizes are ``(l, w, h)`` in metres in the object's own frame (``l`` along its x a
 result are ``[l, w, h, cx, cy, cz, yaw]`` in the world frame (z-up, +x right, +y away from the
 viewer), ``yaw`` in radians about +z.
 
-The steps, one module each (every step is a module-level function with its own docstring):
+The steps, one module each (every step is a module-level function with its own docstring), and the
+result types:
 
 * :mod:`~sgbot.graph.solver.checks`: the arguments;
 * :mod:`~sgbot.graph.solver.problem`: steps 1 and 2, the anchor, the yaws and the centre limits
   (a :class:`~sgbot.graph.solver.problem.Problem`);
 * :mod:`~sgbot.graph.solver.terms`: the penalty's terms and its NumPy reference;
 * :mod:`~sgbot.graph.solver.optimise`: the starts and the optimiser runs (step 3);
-* :mod:`~sgbot.graph.solver.search`: the drop rounds around them;
-* :mod:`~sgbot.graph.solver.report`: reasons, off-table parking and the :class:`Layout` (step 4).
+* :mod:`~sgbot.graph.solver.rounds`: the drop rounds around them;
+* :mod:`~sgbot.graph.solver.report`: reasons, off-table parking and the :class:`Layout` (step 4);
+* :mod:`~sgbot.graph.solver.result`: what the solver returns (:class:`Pose2D`,
+  :class:`UnsatisfiedEdge`, :class:`Layout`).
 
 Seeded draws, in order: yaw jitters, the anchor offset, the gap, then per optimisation the
 spacing/alignment draws of the terms and the starts' draws.
@@ -77,7 +80,7 @@ from sgbot.graph.solver.problem import (
 )
 from sgbot.graph.solver.report import make_layout
 from sgbot.graph.solver.result import Layout, Pose2D, UnsatisfiedEdge
-from sgbot.graph.solver.search import search
+from sgbot.graph.solver.rounds import search
 from sgbot.scene.table import TableSpec
 
 __all__ = ["Pose2D", "UnsatisfiedEdge", "Layout", "solve_layout", "choose_anchor"]

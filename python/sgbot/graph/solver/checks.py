@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 
 from sgbot.base import vocab
+from sgbot.base.checks import as_int
 from sgbot.graph.core import SceneGraph
 
 __all__ = ["as_rng", "check_size", "check_options", "check_start", "check_sizes"]
@@ -37,11 +38,6 @@ def check_size(v: Any, key: Any) -> np.ndarray:
     return a
 
 
-def _check_int(value: Any, name: str, minimum: int, expected: str) -> None:
-    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
-        raise ValueError(f"{name}: expected {expected}, got {value!r}")
-
-
 def check_options(
     *,
     restarts: Any,
@@ -54,9 +50,10 @@ def check_options(
     start: Any,
 ) -> None:
     """The numeric options of :func:`~sgbot.graph.solver.solve_layout`; ``ValueError`` naming the first bad one."""
-    _check_int(restarts, "restarts", 0 if start else 1, "an int >= 1 (>= 0 with a start)")
-    _check_int(drop_rounds, "drop_rounds", 0, "an int >= 0")
-    _check_int(max_iter, "max_iter", 1, "an int >= 1")
+    if isinstance(restarts, bool) or not isinstance(restarts, int) or restarts < (0 if start else 1):
+        raise ValueError(f"restarts: expected an int >= 1 (>= 0 with a start), got {restarts!r}")
+    as_int(drop_rounds, "drop_rounds", minimum=0)
+    as_int(max_iter, "max_iter", minimum=1)
     if len(gap) != 2 or not (0 <= gap[0] <= gap[1]) or not all(math.isfinite(g) for g in gap):
         raise ValueError(f"gap: expected (low, high) metres with 0 <= low <= high, got {gap!r}")
     for name, val in (("yaw_jitter", yaw_jitter), ("align_jitter", align_jitter), ("margin", margin)):

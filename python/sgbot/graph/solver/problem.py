@@ -22,7 +22,7 @@ from sgbot.graph.elements import Edge
 from sgbot.graph.relations import RelationTests
 from sgbot.graph.solver.checks import check_size
 from sgbot.graph.solver.result import Pose2D
-from sgbot.graph.validate import validate
+from sgbot.graph.validation import validate
 from sgbot.scene.boxes import world_aabb
 from sgbot.scene.table import TableSpec
 
@@ -72,7 +72,7 @@ def half_extents(size: np.ndarray, yaw: float) -> np.ndarray:
 def set_contradictions_aside(graph: SceneGraph) -> tuple[dict[Edge, str], list[Edge]]:
     """Step 1: ``(set aside, active edges)``.
 
-    Of the edges of each contradiction :func:`~sgbot.graph.validate.validate` finds, the first in graph
+    Of the edges of each contradiction :func:`~sgbot.graph.validation.validate` finds, the first in graph
     order stays and the others are set aside with the contradiction as the reason (all of them for a
     ``table_relation``).  The active edges are the others but ``none`` edges, in graph order.
     """

@@ -15,7 +15,7 @@ from sgbot.graph.elements import Edge
 from sgbot.graph.relations import satisfied
 from sgbot.graph.solver.problem import Problem, half_extents
 from sgbot.graph.solver.result import Layout, Pose2D, UnsatisfiedEdge
-from sgbot.graph.solver.search import Search
+from sgbot.graph.solver.rounds import Search
 from sgbot.scene.table import TableSpec
 
 __all__ = ["order_room", "room_reason", "unsatisfied_edges", "park_off_table", "make_layout"]

@@ -51,7 +51,7 @@ class UnsatisfiedEdge:
 
 @dataclass
 class Layout:
-    """The result of :func:`solve_layout`.
+    """The result of :func:`~sgbot.graph.solver.solve_layout`.
 
     Attributes:
         poses: ``{node id: Pose2D}`` for every placed node (graph objects and off-table ones;

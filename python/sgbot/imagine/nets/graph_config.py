@@ -21,8 +21,8 @@ FRAMES = ("table", "centroid")
 
 @dataclass(frozen=True)
 class GraphConfig:
-    """Sizes and loss weights of :class:`Graph2Box` (stored in every checkpoint; the authors'
-    values in brackets).
+    """Sizes and loss weights of :class:`~sgbot.imagine.nets.graph2box.Graph2Box` (stored in
+    every checkpoint; the authors' values in brackets).
 
     Attributes:
         embed_dim: class / relation embedding size [128].
@@ -35,17 +35,20 @@ class GraphConfig:
         yaw_bins: yaw classes [Graph-to-3D: 24].
         kl_weight: weight of the KL term [0.1].
         box_weight, shape_weight, yaw_weight: weights of the reconstruction terms [1, 1, -].
-        relation_weight: weight of the relation hinge loss (:meth:`Graph2Box.relation_loss`;
-            our stand-in for the authors' box-relation discriminator, weight 0.1 there).
+        relation_weight: weight of the relation hinge loss
+            (:meth:`~sgbot.imagine.nets.graph2box.Graph2Box.relation_loss`; our stand-in for the
+            authors' box-relation discriminator, weight 0.1 there).
         relation_margin: metres the hinge asks beyond each relation test.
         overlap_weight: weight of the footprint-overlap hinge between objects of a scene
-            (:meth:`Graph2Box.overlap_loss`; goal layouts never overlap).
+            (:meth:`~sgbot.imagine.nets.graph2box.Graph2Box.overlap_loss`; goal layouts never
+            overlap).
         prior_weight: weight of the same two hinges on a second decoding with ``z ~ N(0, I)``
             (no reconstruction target): test-time ``z`` is a sample, not an encoding, so the
             decoder is taught that any ``z`` must give a valid layout.
         mirror_augment: in training, mirror each goal scene left-right and/or front-back with
             probability ``mirror_probability`` each, swapping left/right and front/behind edges
-            (so the model must read the edges instead of the classes; see :func:`mirror_sample`).
+            (so the model must read the edges instead of the classes; see
+            :func:`~sgbot.imagine.nets.graph_data.mirror_sample`).
         mirror_probability: that probability [0, 1] (default 1/2).  Mirroring also hides the
             side the dataset's solver prefers for an object the graph leaves free (a spoon that is
             only "in front of the plate"), so less than 1/2 trades edge-reading for that bias.

@@ -115,11 +115,11 @@ _SWAP_Y[[_REL["front"], _REL["behind"]]] = [_REL["behind"], _REL["front"]]
 
 def mirror_sample(sample: Mapping[str, np.ndarray], *, x: bool, y: bool) -> dict[str, np.ndarray]:
     """A goal-scene sample mirrored about the origin of its frame (the table centre, or the
-    scene centroid with :attr:`GraphConfig.frame` ``"centroid"``): ``x`` negates ``cx`` and swaps
-    left/right edges, ``y`` negates ``cy`` and swaps front/behind.  Yaw, sizes,
-    alpha and beta are kept: the mirrored layout holds the same objects in their usual
-    orientation, and every relation test gives the swapped relation on the mirrored boxes (the
-    yawed footprints' axis-aligned extents do not change)."""
+    scene centroid with :attr:`~sgbot.imagine.nets.graph_config.GraphConfig.frame`
+    ``"centroid"``): ``x`` negates ``cx`` and swaps left/right edges, ``y`` negates ``cy`` and
+    swaps front/behind.  Yaw, sizes, alpha and beta are kept: the mirrored layout holds the same
+    objects in their usual orientation, and every relation test gives the swapped relation on the
+    mirrored boxes (the yawed footprints' axis-aligned extents do not change)."""
     out = dict(sample)
     if not (x or y):
         return out

@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from sgbot.base.checks import as_int
+from sgbot.base.checks import as_int, as_int_or_none
 from sgbot.base.hashing import stable_seed
 from sgbot.imagine.checkpoints import CheckpointError, load_checkpoint, save_checkpoint
 from sgbot.imagine.hints import hint
@@ -71,8 +71,7 @@ class TrainConfig:
             as_int(getattr(self, name), f"TrainConfig.{name}", minimum=1)
         if not (isinstance(self.lr, (int, float)) and math.isfinite(self.lr) and self.lr > 0):
             raise ValueError(f"TrainConfig.lr: expected a finite number > 0, got {self.lr!r}")
-        if self.lr_decay_epoch is not None:
-            as_int(self.lr_decay_epoch, "TrainConfig.lr_decay_epoch", minimum=0)
+        as_int_or_none(self.lr_decay_epoch, "TrainConfig.lr_decay_epoch", minimum=0)
         if self.grad_clip < 0:
             raise ValueError(f"TrainConfig.grad_clip: expected >= 0, got {self.grad_clip!r}")
 

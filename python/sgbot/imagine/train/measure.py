@@ -50,7 +50,7 @@ from sgbot.observe.observation import observe
 from sgbot.observe.segmenters import GroundTruthSegmenter
 from sgbot.sim.objects import LIBRARY_CLASSES, make_object
 
-__all__ = ["evaluate", "format_report", "observation_of"]
+__all__ = ["evaluate", "evaluate_shape", "format_report", "observation_of"]
 
 
 def observation_of(record: Any, table: Any) -> Any:
@@ -68,9 +68,13 @@ class _Observed:
         self.table = table
 
 
-def _eval_shape(
+def evaluate_shape(
     out: Path, records: Sequence[Any], *, novel_per_class: int, seed: int, log: Callable[[str], None]
 ) -> dict[str, Any]:
+    """The **A** part of :func:`evaluate`: chamfer distance of the reconstructions of the training
+    instances of ``records`` and of ``novel_per_class`` novel library instances per class, by the
+    training checkpoint ``out/atlas_shape.ckpt``; ``{"skipped": why}`` for an inference file
+    (decoder only: its encoder is untrained)."""
     A, header = load_atlas(out / "atlas_shape.ckpt", "atlas-shape")
     if getattr(A, "inference_part", None) is not None:
         # an inference file holds A's decoder only: its encoder is untrained, so a
@@ -169,7 +173,7 @@ def evaluate(
     gallery_scenes = int(gallery_scenes)
 
     # ---- A
-    result["shape"] = _eval_shape(out, train_records, novel_per_class=novel_per_class, seed=seed, log=say)
+    result["shape"] = evaluate_shape(out, train_records, novel_per_class=novel_per_class, seed=seed, log=say)
 
     # ---- observations of the test scenes
     t0 = time.perf_counter()

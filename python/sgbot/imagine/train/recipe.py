@@ -138,17 +138,17 @@ def run_recipe(
     progress: bool = True,
     restart: bool = False,
     export: bool = True,
-    jobs: int = 1,
+    workers: int = 2,
     threads: int = 1,
     log: Callable[[str], None] | None = print,
 ) -> dict[str, Any]:
     """Run the recipe's ``stages`` on training ``records`` (SceneRecord-like) into ``out``.
 
-    With ``jobs=2`` the independent stages run side by side, each in its own process with
+    With ``workers=2`` (the default) the independent stages run side by side, each in its own process with
     ``threads`` torch threads: A in a worker while the main process cuts the partial clouds and
     trains B, then the dummy in a worker while the main process trains Graph-to-3D.  The small
     graph models gain little from a second thread, so two 1-thread processes use 2 cores far
-    better than one 2-thread process.  Results are the same as with ``jobs=1`` (every stage is a
+    better than one 2-thread process.  Results are the same as with ``workers=1`` (every stage is a
     pure function of its data and seed).
 
     Args:
@@ -158,7 +158,7 @@ def run_recipe(
             world's default).
         restart: ignore existing checkpoints of the stages run.
         export: write ``out/weights`` at the end.
-        jobs: 1 or 2 processes.
+        workers: 1 or 2 processes.
         threads: torch threads of the worker process (the caller sets its own).
 
     Returns:
@@ -171,8 +171,8 @@ def run_recipe(
     bad = [s for s in stages if s not in STAGES]
     if bad:
         raise ValueError(f"stages: unknown {bad}; known: {list(STAGES)}")
-    if jobs not in (1, 2):
-        raise ValueError(f"jobs: expected 1 or 2, got {jobs!r}")
+    if workers not in (1, 2):
+        raise ValueError(f"workers: expected 1 or 2, got {workers!r}")
     if not records:
         raise ValueError("records: no training scenes")
     out = Path(out)
@@ -181,14 +181,14 @@ def run_recipe(
     summary: dict[str, Any] = {}
     t_all = time.perf_counter()
     run = _Run(records, rc, out, data_hash, progress=progress, restart=restart, log=log)
-    with Runner(jobs, threads) as runner:
+    with Runner(workers, threads) as runner:
         run.autoencoders(runner, stages, summary)
         graph_stages = [s for s in ("graph", "dummy") if s in stages]
         if graph_stages:
             default_table = table if table is not None else manifest_table(manifest)
             run.graphs(runner, graph_stages, default_table, summary)
     summary["seconds"] = round(time.perf_counter() - t_all, 1)
-    summary["jobs"] = jobs
+    summary["jobs"] = workers  # "jobs": the field name recipe.json files (the shipped one too) have
     if export:
         summary["exported"] = export_weights(out, recipe=rc, data_hash=data_hash, summary=summary, log=log)
     return summary
@@ -233,7 +233,7 @@ class _Run:
         return self._partials
 
     def autoencoders(self, runner: Runner, stages: Sequence[str], summary: dict[str, Any]) -> None:
-        """A (beside, in a worker with ``jobs=2``) and B (here)."""
+        """A (beside, in a worker with ``workers=2``) and B (here)."""
         rc, out, log = self.rc, self.out, self.log
         pending = None
         if "atlas" in stages:
@@ -318,7 +318,7 @@ class _Run:
     def graphs(
         self, runner: Runner, graph_stages: Sequence[str], default_table: Any, summary: dict[str, Any]
     ) -> None:
-        """Graph-to-3D (here) and the dummy (beside, in a worker with ``jobs=2``)."""
+        """Graph-to-3D (here) and the dummy (beside, in a worker with ``workers=2``)."""
         rc, out = self.rc, self.out
         samples, ids, (n_obj, n_prior) = self.graph_samples(default_table)
         ghash = hash_json([self.data_hash, ids])

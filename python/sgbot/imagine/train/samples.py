@@ -8,7 +8,8 @@ Everything here works on *SceneRecord-like* objects as :mod:`sgbot.data` defines
 * ``record.scene_id``, ``record.split``, ``record.objects {node: ObjectRecord}`` with ``cls``,
   ``instance`` (library key) and ``points (N, 3)`` (dense canonical cloud, object frame);
 * ``record.initial.views`` (``K``, ``T_world_camera``, ``depth``, ``seg``; seg is node + 1);
-* ``record.goal.boxes {node: (7,)}`` and ``record.goal_spec`` (the goal :class:`SceneGraph`);
+* ``record.goal.boxes {node: (7,)}`` and ``record.goal_spec`` (the goal
+  :class:`~sgbot.graph.SceneGraph`);
 * optionally ``record.table`` (a :class:`~sgbot.graph.TableSpec`); else the dataset's table.
 
 What each model learns from:
@@ -17,8 +18,8 @@ What each model learns from:
   :func:`~sgbot.imagine.nets.atlasnet.normalise_canonical` (:func:`canonical_instances`).
 * **B**: the partial clouds of the objects in the *initial* state, back-projected from every
   view's depth with the segmentation masks (:func:`partial_clouds`), in the world frame.  Each
-  object gives one cloud per view and one fused over the views (what perception hands the
-  imagination stage); all are normalised with
+  object gives one cloud per view and one fused over the views (what observation, :mod:`sgbot.observe`,
+  hands the imagination stage); all are normalised with
   :func:`~sgbot.imagine.nets.atlasnet.normalise_partial` at training time.
 * **Graph-to-3D**: per training scene the goal graph, the goal boxes and yaw of its objects,
   alpha = A's encoder on the instance's canonical cloud and beta = B's encoder on the object's
@@ -280,10 +281,11 @@ def graph_sample(
     code_dim: int,
     frame: str = "table",
 ) -> dict[str, np.ndarray]:
-    """One Graph-to-3D training sample (the mapping :meth:`GraphBatch.collate` takes) from a
-    record: the goal graph with the ``_scene_`` root, table-relative goal boxes and yaw of the
-    object nodes, alpha per instance key and ``beta[(scene_id, node)] = (beta, scale)``
-    (missing: not observed, ``has_prior`` False).
+    """One Graph-to-3D training sample (the mapping
+    :meth:`~sgbot.imagine.nets.graph_data.GraphBatch.collate` takes) from a record: the goal graph
+    with the ``_scene_`` root, table-relative goal boxes and yaw of the object nodes, alpha per
+    instance key and ``beta[(scene_id, node)] = (beta, scale)`` (missing: not observed,
+    ``has_prior`` False).
 
     ``frame`` (:attr:`~sgbot.imagine.nets.graph_config.GraphConfig.frame`): ``"table"`` measures box
     centres ``(cx, cy)`` from the table centre, ``"centroid"`` from the mean ``(cx, cy)`` of the

@@ -38,6 +38,7 @@ __all__ = [
     "train_graph",
     "encode_clouds",
     "graph_statistics",
+    "batch_points",
 ]
 
 
@@ -54,7 +55,10 @@ def _normalised(clouds: Sequence[np.ndarray], kind: str) -> tuple[list[np.ndarra
     return out, np.asarray(scales)
 
 
-def _batch_points(clouds: Sequence[np.ndarray], idx: np.ndarray, count: int, *parts: Any) -> torch.Tensor:
+def batch_points(clouds: Sequence[np.ndarray], idx: np.ndarray, count: int, *parts: Any) -> torch.Tensor:
+    """``(len(idx), count, 3)`` float32: ``count`` points of each cloud ``clouds[i]`` for ``i`` in
+    ``idx`` (:func:`~sgbot.imagine.nets.atlasnet.resample_points`), each drawn with the seed
+    ``stable_seed(*parts, i)``, so a batch depends only on ``parts`` and the indices."""
     rows = [
         resample_points(clouds[int(i)], count, np.random.default_rng(stable_seed(*parts, int(i))))
         for i in idx
@@ -99,7 +103,7 @@ def train_atlas(
     norm, _ = _normalised(clouds, kind)
 
     def step_fn(idx: np.ndarray, epoch: int, step: int) -> tuple[torch.Tensor, dict[str, float]]:
-        x = _batch_points(norm, idx, cfg.input_points, tr.seed, kind, "points", step)
+        x = batch_points(norm, idx, cfg.input_points, tr.seed, kind, "points", step)
         y = model(x, generator=generator(tr.seed, kind, "uv", step))
         loss = chamfer_distance(y, x)
         return loss, {"chamfer": float(loss.detach())}
@@ -109,7 +113,7 @@ def train_atlas(
         vals = []
         with torch.no_grad():
             for start in range(0, n, 64):
-                x = _batch_points(
+                x = batch_points(
                     norm, np.arange(start, min(start + 64, n)), cfg.input_points, tr.seed, kind, "eval"
                 )
                 y = model.decode(model.encode(x), cfg.train_points_per_patch)
@@ -147,7 +151,7 @@ def encode_clouds(
     n_pts = model.config.input_points
     for start in range(0, len(norm), batch_size):
         idx = np.arange(start, min(start + batch_size, len(norm)))
-        x = _batch_points(norm, idx, n_pts, seed, kind, "encode")
+        x = batch_points(norm, idx, n_pts, seed, kind, "encode")
         codes.append(model.encode(x).numpy())
     out = np.concatenate(codes, 0) if codes else np.zeros((0, model.config.code_dim), np.float32)
     return out.astype(np.float32), scales

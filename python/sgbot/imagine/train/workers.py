@@ -1,5 +1,5 @@
 """Training stages side by side: :class:`Runner` runs one stage in the main process while another
-trains in a spawned worker process (``jobs=2`` of :func:`sgbot.imagine.train.recipe.run_recipe`).
+trains in a spawned worker process (``workers=2`` of :func:`sgbot.imagine.train.recipe.run_recipe`).
 
 A worker returns the stage's summary, not its model: the model is on disk in the stage's
 checkpoint, which the recipe loads when a later stage needs it.
@@ -35,7 +35,7 @@ def _child(name: str, kwargs: dict[str, Any], threads: int) -> dict[str, Any]:
 
 
 class _Done:
-    """A result computed already (``jobs == 1``), with the ``result()`` of a future."""
+    """A result computed already (``workers == 1``), with the ``result()`` of a future."""
 
     def __init__(self, value: dict[str, Any]) -> None:
         self.value = value
@@ -45,14 +45,14 @@ class _Done:
 
 
 class Runner:
-    """Runs one job in the main process while (``jobs=2``) another runs in a worker process."""
+    """Runs one job in the main process while (``workers=2``) another runs in a worker process."""
 
-    def __init__(self, jobs: int, threads: int) -> None:
-        self.jobs, self.threads = jobs, threads
+    def __init__(self, workers: int, threads: int) -> None:
+        self.workers, self.threads = workers, threads
         self.pool: Any = None
 
     def __enter__(self) -> Runner:
-        if self.jobs > 1:
+        if self.workers > 1:
             self.pool = ProcessPoolExecutor(max_workers=1, mp_context=mp.get_context("spawn"))
         return self
 
@@ -62,7 +62,7 @@ class Runner:
 
     def side(self, name: str, kwargs: dict[str, Any]) -> Any:
         """Start training stage ``name`` ("atlas" or "graph" function) beside the main process
-        (or run it now when ``jobs == 1``); returns something with ``.result()``."""
+        (or run it now when ``workers == 1``); returns something with ``.result()``."""
         if self.pool is None:
             return _Done(_train(name, kwargs))
         return self.pool.submit(_child, name, dict(kwargs, position=1), self.threads)
