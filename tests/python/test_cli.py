@@ -68,9 +68,6 @@ _LIGHT = (
 # Commands whose help shows defaults owned by modules that load torch or the core when imported.
 _HEAVY_HELP = {
     "core-demo": "sgbot.native.match (match's seeds, num_threads) loads sgbot._core when imported",
-    "train": "TrainConfig (imagine.train.loop), evaluate (imagine.train.measure), run_recipe load torch",
-    "imagine": "sgbot.imagine.imaginer (Imaginer's seed and points) loads torch when imported",
-    "baseline-train": "baselines.structformer.recipe (train_structformer_on_dataset) loads torch",
 }
 _LIGHT_RUNS = [
     pytest.param(

@@ -207,7 +207,8 @@ def _tiny_imagination_weights(folder: Path) -> Path:
 
     from sgbot.imagine.checkpoints import export_inference, save_checkpoint
     from sgbot.imagine.imaginer import WEIGHT_FILES
-    from sgbot.imagine.nets.atlasnet import AtlasConfig, AtlasNet
+    from sgbot.imagine.nets.atlas_config import AtlasConfig
+    from sgbot.imagine.nets.atlasnet import AtlasNet
     from sgbot.imagine.nets.graph2box import Graph2Box
     from sgbot.imagine.nets.graph_config import GraphConfig
 

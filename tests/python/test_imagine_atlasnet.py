@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 import torch
 
+from sgbot.imagine.nets.atlas_config import AtlasConfig
 from sgbot.imagine.nets.atlasnet import (
-    AtlasConfig,
     AtlasNet,
     PatchDecoder,
     PointNetEncoder,
@@ -161,7 +161,7 @@ def test_resample_points(rng):
 
 
 def test_a_few_training_steps_reduce_the_chamfer_loss(rng):
-    from sgbot.imagine.train.loop import TrainConfig
+    from sgbot.imagine.train.config import TrainConfig
     from sgbot.imagine.train.training import train_atlas
 
     clouds = [rng.normal(size=(80, 3)) * [0.1, 0.03, 0.02] for _ in range(6)]

@@ -140,7 +140,7 @@ def test_prior_changes_the_output_only_with_use_prior(rng):
 
 
 def test_training_steps_reduce_the_loss_and_fit_the_latent(rng):
-    from sgbot.imagine.train.loop import TrainConfig
+    from sgbot.imagine.train.config import TrainConfig
     from sgbot.imagine.train.training import train_graph
 
     samples = [_sample(np.random.default_rng(i)) for i in range(6)]

@@ -22,7 +22,8 @@ from sgbot.imagine.fixups import (
     table_supported,
 )
 from sgbot.imagine.imaginer import Imaginer
-from sgbot.imagine.nets.atlasnet import AtlasConfig, AtlasNet
+from sgbot.imagine.nets.atlas_config import AtlasConfig
+from sgbot.imagine.nets.atlasnet import AtlasNet
 from sgbot.imagine.nets.graph2box import Graph2Box
 from sgbot.imagine.nets.graph_config import GraphConfig
 from sgbot.imagine.train.toy import toy_surface

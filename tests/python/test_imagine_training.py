@@ -17,10 +17,10 @@ from sgbot.imagine.checkpoints import (
     load_graph,
     save_checkpoint,
 )
-from sgbot.imagine.nets.atlasnet import AtlasConfig
+from sgbot.imagine.nets.atlas_config import AtlasConfig
 from sgbot.imagine.nets.graph_config import GraphConfig
 from sgbot.imagine.train import training
-from sgbot.imagine.train.loop import TrainConfig
+from sgbot.imagine.train.config import TrainConfig
 from sgbot.imagine.train.training import train_atlas, train_graph
 
 TINY_A = AtlasConfig(
@@ -247,12 +247,8 @@ def test_train_config_checks():
 
 
 def test_partial_clouds_from_toy_views_lie_on_their_objects():
-    from sgbot.imagine.train.samples import (
-        PartialSettings,
-        canonical_instances,
-        collect_partials,
-        partial_clouds,
-    )
+    from sgbot.imagine.train.config import PartialSettings
+    from sgbot.imagine.train.samples import canonical_instances, collect_partials, partial_clouds
     from sgbot.imagine.train.toy import toy_records
 
     recs = toy_records(3, seed=2, views=2, width=160, height=120)

@@ -11,17 +11,20 @@ it); then the model trains and the checkpoint (weights, config, history) is writ
 Exit codes: 0 success, 2 bad input (no dataset, bad numbers).
 """
 
+# The training (torch) loads inside the handler, so that `sgbot baseline-train --help` loads no torch; the
+# help's defaults come from sgbot.baselines.structformer.config.
+
 from __future__ import annotations
 
 import argparse
 from dataclasses import replace
 from typing import Any
 
-from sgbot.baselines import (
+from sgbot.baselines.structformer.config import (
     DEFAULT_CHECKPOINT,
+    TRAIN_THREADS,
     StructFormerConfig,
     StructFormerTrainConfig,
-    train_structformer_on_dataset,
 )
 from sgbot.cli.common import (
     add_data,
@@ -44,6 +47,8 @@ TINY_EPOCHS = 3
 def _run(args: argparse.Namespace) -> int:
     if args.threads < 1:  # before any work (the training sets the threads itself)
         raise ValueError(f"--threads: expected an int >= 1, got {args.threads}")
+    from sgbot.baselines.structformer.recipe import train_structformer_on_dataset  # deferred: loads torch
+
     if args.size == "tiny":
         cfg = StructFormerConfig(**TINY_MODEL)
         tc = StructFormerTrainConfig(epochs=TINY_EPOCHS)
@@ -100,7 +105,7 @@ def _add_structformer(p: argparse.ArgumentParser) -> None:
     add_seed(p, default_of(train, "seed"), "training seed")
     add_threads(
         p,
-        default_of(train_structformer_on_dataset, "num_threads"),
+        TRAIN_THREADS,
         "torch threads (this small model is fastest on one; more are slower on a busy machine)",
     )
     p.add_argument("--cache", help="observed-sample cache (default OUT.samples.npz)")

@@ -15,6 +15,9 @@ classes, and :class:`sgbot.imagine.imaginer.Imaginer` imagines the goal.  Writte
 Exit codes: 0 success, 2 bad input (no such scene, bad graph file, missing weights ...).
 """
 
+# The imaginer (torch) loads inside the handler and matplotlib inside the drawing, so that `sgbot imagine
+# --help` loads neither; the help's defaults come from sgbot.imagine.imaginer_config.
+
 from __future__ import annotations
 
 import argparse
@@ -23,9 +26,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
-from matplotlib.patches import Polygon, Rectangle
 
 from sgbot.base import vocab
 from sgbot.base.threads import torch_threads
@@ -34,8 +34,7 @@ from sgbot.data import load_dataset
 from sgbot.data.loaders import manifest_table
 from sgbot.evaluation import EvaluationSettings
 from sgbot.graph import graph_to_dict, load_graph
-from sgbot.imagine.imaginer import Imaginer
-from sgbot.imagine.train.measure import observation_of
+from sgbot.imagine.imaginer_config import IMAGINER_SEED, POINTS_PER_OBJECT
 from sgbot.scene.boxes import box_footprint
 from sgbot.scene.table import DEFAULT_TABLE
 
@@ -61,6 +60,10 @@ def draw_goal_scene(
     goal: Any, table: Any, path_topdown: Path, path_perspective: Path, *, title: str = ""
 ) -> None:
     """Top-down (footprints and points) and perspective (points) PNGs of a GoalScene."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg  # deferred: loads matplotlib
+    from matplotlib.figure import Figure  # deferred: loads matplotlib
+    from matplotlib.patches import Polygon, Rectangle  # deferred: loads matplotlib
+
     fig = Figure(figsize=(7, 7 * (table.width + 0.2) / (table.length + 0.2)), dpi=110)
     FigureCanvasAgg(fig)
     ax = fig.add_subplot(1, 1, 1)
@@ -127,6 +130,9 @@ def write_goal_scene(goal: Any, table: Any, out: str | Path, *, title: str = "")
 
 
 def _run(args: argparse.Namespace) -> int:
+    from sgbot.imagine.imaginer import Imaginer  # deferred: loads torch
+    from sgbot.imagine.train.measure import observation_of  # deferred: loads torch
+
     with torch_threads(args.threads, name="--threads"):
         record, table = _record(args.data, args.scene)
         if table is None:
@@ -157,8 +163,8 @@ def register(p: argparse.ArgumentParser) -> None:
     p.add_argument("--graph", help="goal graph JSON (default: the commonsense graph of the observed classes)")
     p.add_argument("--dummy", action="store_true", help="Graph-to-3D without shape priors (SG-Bot-dummy)")
     add_weights(p)
-    add_seed(p, default_of(Imaginer, "seed"), "sampling seed")
-    points = default_of(Imaginer, "points_per_object")
+    add_seed(p, IMAGINER_SEED, "sampling seed")
+    points = POINTS_PER_OBJECT
     p.add_argument(
         "--points", type=int, default=points, help=f"points per imagined object (default {points})"
     )

@@ -18,6 +18,9 @@ weights as ``--workers 1``).
 Exit codes: 0 success, 2 bad input (no dataset, a checkpoint of another run ...).
 """
 
+# The training and the measuring (torch) load inside the handlers, so that `sgbot train --help` loads no
+# torch; the help's defaults come from sgbot.imagine.train.config.
+
 from __future__ import annotations
 
 import argparse
@@ -40,13 +43,17 @@ from sgbot.cli.common import (
     progress,
 )
 from sgbot.data.loaders import load_records
-from sgbot.imagine.imaginer import shipped_weights_dir
-from sgbot.imagine.nets.atlasnet import AtlasConfig
+from sgbot.imagine.nets.atlas_config import AtlasConfig
 from sgbot.imagine.nets.graph_config import GraphConfig
-from sgbot.imagine.train.loop import TrainConfig
-from sgbot.imagine.train.measure import evaluate, format_report
-from sgbot.imagine.train.recipe import Recipe, run_recipe
-from sgbot.imagine.train.samples import PartialSettings
+from sgbot.imagine.train.config import (
+    EVALUATE_NOVEL_PER_CLASS,
+    EVALUATE_SEED,
+    RECIPE_THREADS,
+    RECIPE_WORKERS,
+    PartialSettings,
+    Recipe,
+    TrainConfig,
+)
 from sgbot.imagine.train.toy import toy_records
 
 __all__ = ["register", "tiny_recipe"]
@@ -113,6 +120,9 @@ def _recipe(args: argparse.Namespace) -> Recipe:
 
 
 def _train(args: argparse.Namespace) -> int:
+    from sgbot.imagine.imaginer import shipped_weights_dir  # deferred: loads torch
+    from sgbot.imagine.train.recipe import run_recipe  # deferred: loads torch
+
     with torch_threads(args.threads, name="--threads"):
         stages = _STAGES.get(args.stage) or _VARIANTS[args.variant]
         recipe = _recipe(args)
@@ -151,6 +161,8 @@ def _train(args: argparse.Namespace) -> int:
 
 
 def _evaluate(args: argparse.Namespace) -> int:
+    from sgbot.imagine.train.measure import evaluate, format_report  # deferred: loads torch
+
     options: dict[str, Any] = dict(
         max_scenes=args.max_scenes,
         novel_per_class=args.novel,
@@ -200,11 +212,11 @@ def _add_stage(sub: Any, name: str) -> None:
     add_seed(p, None, f"training seed (default {default_of(TrainConfig, 'seed')})")
     add_workers(
         p,
-        default_of(run_recipe, "workers"),
+        RECIPE_WORKERS,
         "processes: 2 trains A beside B and the dummy beside Graph-to-3D",
         (1, 2),
     )
-    add_threads(p, default_of(run_recipe, "threads"), "torch threads per process")
+    add_threads(p, RECIPE_THREADS, "torch threads per process")
     p.add_argument("--restart", action="store_true", help="ignore existing checkpoints of these stages")
     p.add_argument("--install", action="store_true", help="copy the exported weights into the package")
     add_size(p, "model sizes: the shipped recipe, or tiny ones for smoke tests")
@@ -232,11 +244,11 @@ def register(parser: argparse.ArgumentParser) -> None:
     )
     _add_common(e, "the training folder (checkpoints and weights/)", "evaluate")
     e.add_argument("--max-scenes", type=int, help="evaluate at most N test scenes")
-    novel = default_of(evaluate, "novel_per_class")
+    novel = EVALUATE_NOVEL_PER_CLASS
     e.add_argument(
         "--novel", type=int, default=novel, help=f"novel library instances per class for A (default {novel})"
     )
-    add_seed(e, default_of(evaluate, "seed"), "seed")
+    add_seed(e, EVALUATE_SEED, "seed")
     add_threads(e, EVALUATE_THREADS, "torch threads")
     e.set_defaults(func=_evaluate, stage="evaluate")
 

@@ -29,7 +29,8 @@ import torch
 from sgbot.base.files import atomic_write
 from sgbot.base.version import code_version
 from sgbot.imagine.hints import hint
-from sgbot.imagine.nets.atlasnet import AtlasConfig, AtlasNet
+from sgbot.imagine.nets.atlas_config import AtlasConfig
+from sgbot.imagine.nets.atlasnet import AtlasNet
 from sgbot.imagine.nets.graph2box import Graph2Box
 from sgbot.imagine.nets.graph_config import GraphConfig
 

@@ -43,6 +43,7 @@ from sgbot.graph.validation import check_graph_against_observation
 from sgbot.imagine.assembly import apply_fixups
 from sgbot.imagine.checkpoints import load_atlas, load_graph
 from sgbot.imagine.fixups import DEFAULT_FIXUPS, fit_points_to_box
+from sgbot.imagine.imaginer_config import IMAGINER_SEED, POINTS_PER_OBJECT
 from sgbot.imagine.nets.atlasnet import normalise_partial, resample_points
 from sgbot.imagine.nets.graph_data import GraphBatch
 from sgbot.observe.observation import observed_objects
@@ -93,9 +94,9 @@ class Imaginer:
         self,
         weights: str | os.PathLike[str] | None = None,
         dummy: bool = False,
-        seed: int = 0,
+        seed: int = IMAGINER_SEED,
         *,
-        points_per_object: int = 2500,
+        points_per_object: int = POINTS_PER_OBJECT,
         fixups: Sequence[str] = DEFAULT_FIXUPS,
         rules: Any = None,
         keep_anchor_yaw: bool = False,

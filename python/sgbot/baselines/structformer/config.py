@@ -25,6 +25,7 @@ __all__ = [
     "DEFAULT_CHECKPOINT",
     "SHIPPED_CHECKPOINT",
     "TRAIN_COMMAND",
+    "TRAIN_THREADS",
     "FORMAT",
     "FORMAT_VERSION",
     "N_FEATURES",
@@ -45,6 +46,9 @@ DEFAULT_CHECKPOINT = "sgbot-models/structformer.pt"
 SHIPPED_CHECKPOINT = Path(__file__).resolve().parents[2] / "weights" / "structformer.pt"
 #: The command that makes the checkpoint.
 TRAIN_COMMAND = "sgbot baseline-train structformer --data DIR --out FILE"
+#: torch threads of :func:`~sgbot.baselines.structformer.recipe.train_structformer_on_dataset` (this small
+#: model is fastest on one).
+TRAIN_THREADS = 1
 FORMAT = "sgbot-baseline"
 FORMAT_VERSION = 1
 KIND = "structformer"

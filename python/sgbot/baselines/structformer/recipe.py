@@ -18,6 +18,7 @@ from sgbot.base.checks import as_int
 from sgbot.baselines.structformer.checkpoint import save_structformer
 from sgbot.baselines.structformer.config import (
     DEFAULT_CHECKPOINT,
+    TRAIN_THREADS,
     StructFormerConfig,
     StructFormerTrainConfig,
 )
@@ -67,7 +68,7 @@ def train_structformer_on_dataset(
     store_points: int = 384,
     progress: bool = False,
     log: Any = None,
-    num_threads: int | None = 1,
+    num_threads: int | None = TRAIN_THREADS,
 ) -> dict[str, Any]:
     """Observe the train split of the dataset at ``data`` (cached in ``cache``, default
     ``OUT.samples.npz``), train, and write the checkpoint ``out``.

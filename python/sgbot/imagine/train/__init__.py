@@ -2,7 +2,9 @@
 
 * :mod:`~sgbot.imagine.train.samples` -- what each model learns from: canonical clouds (A),
   partial clouds of the initial views (B), goal-graph samples (Graph-to-3D).
-* :mod:`~sgbot.imagine.train.loop` -- ``TrainConfig`` and the seeded, resumable training loop;
+* :mod:`~sgbot.imagine.train.config` -- the settings, no torch: ``TrainConfig``, ``PartialSettings``,
+  the shipped sizes and schedules, ``Recipe``, the defaults of ``run_recipe`` and ``evaluate``.
+* :mod:`~sgbot.imagine.train.loop` -- the seeded, resumable training loop;
   :mod:`~sgbot.imagine.train.training` -- ``train_atlas``, ``train_graph``, ``encode_clouds``.
 * :mod:`~sgbot.imagine.train.recipe` -- ``run_recipe``: A, B, Graph-to-3D and the dummy, exported
   as the shipped weights (side by side with :mod:`~sgbot.imagine.train.workers`).

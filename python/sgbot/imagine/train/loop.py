@@ -16,92 +16,25 @@ of retraining.
 
 from __future__ import annotations
 
-import math
 import time
 from collections.abc import Callable, Mapping
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
 
-from sgbot.base.checks import as_int, as_int_or_none
 from sgbot.base.hashing import stable_seed
 from sgbot.imagine.checkpoints import CheckpointError, load_checkpoint, save_checkpoint
 from sgbot.imagine.hints import hint
+from sgbot.imagine.train.config import TrainConfig
 
 __all__ = [
-    "TrainConfig",
     "TrainResult",
-    "SHAPE_TRAIN",
-    "PRIOR_TRAIN",
-    "GRAPH_TRAIN",
     "generator",
     "train_loop",
 ]
-
-
-@dataclass(frozen=True)
-class TrainConfig:
-    """Optimisation settings (stored in the checkpoint; a resumed run must use the same).
-
-    Attributes:
-        epochs: passes over the training items.
-        batch_size: items per step.
-        lr: Adam learning rate.
-        lr_decay_epoch: from this epoch on the rate is ``lr * lr_decay`` (None: constant).
-        lr_decay: the factor.
-        grad_clip: gradient-norm clip (0: none).
-        seed: seed of the data order and of every random draw.
-        checkpoint_every: steps between checkpoints (the last step always writes one).
-    """
-
-    epochs: int = 10
-    batch_size: int = 16
-    lr: float = 1e-3
-    lr_decay_epoch: int | None = None
-    lr_decay: float = 0.1
-    grad_clip: float = 0.0
-    seed: int = 0
-    checkpoint_every: int = 200
-
-    def __post_init__(self) -> None:
-        for name in ("epochs", "batch_size", "checkpoint_every"):
-            as_int(getattr(self, name), f"TrainConfig.{name}", minimum=1)
-        if not (isinstance(self.lr, (int, float)) and math.isfinite(self.lr) and self.lr > 0):
-            raise ValueError(f"TrainConfig.lr: expected a finite number > 0, got {self.lr!r}")
-        as_int_or_none(self.lr_decay_epoch, "TrainConfig.lr_decay_epoch", minimum=0)
-        if self.grad_clip < 0:
-            raise ValueError(f"TrainConfig.grad_clip: expected >= 0, got {self.grad_clip!r}")
-
-    def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
-
-    def identity(self) -> dict[str, Any]:
-        """The settings a resumed run must share (all but ``checkpoint_every``)."""
-        d = self.to_dict()
-        d.pop("checkpoint_every")
-        return d
-
-    def lr_at(self, epoch: int) -> float:
-        if self.lr_decay_epoch is not None and epoch >= self.lr_decay_epoch:
-            return self.lr * self.lr_decay
-        return self.lr
-
-
-#: Default recipes (the shipped weights; sizes and the time arithmetic in docs/models.md).
-SHAPE_TRAIN = TrainConfig(
-    epochs=240, batch_size=16, lr=1e-3, lr_decay_epoch=180, seed=0, checkpoint_every=200
-)
-
-
-PRIOR_TRAIN = TrainConfig(epochs=6, batch_size=16, lr=1e-3, lr_decay_epoch=5, seed=0, checkpoint_every=200)
-
-
-GRAPH_TRAIN = TrainConfig(
-    epochs=60, batch_size=8, lr=5e-4, lr_decay_epoch=45, grad_clip=5.0, seed=0, checkpoint_every=500
-)
 
 
 @dataclass

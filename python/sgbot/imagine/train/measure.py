@@ -44,6 +44,7 @@ from sgbot.imagine.nets.atlasnet import (
     normalise_partial,
     resample_points,
 )
+from sgbot.imagine.train.config import EVALUATE_NOVEL_PER_CLASS, EVALUATE_SEED
 from sgbot.imagine.train.samples import canonical_instances
 from sgbot.imagine.train.scene_metrics import measure_imaginer
 from sgbot.observe.observation import observe
@@ -141,8 +142,8 @@ def evaluate(
     table: Any = None,
     max_scenes: int | None = None,
     gallery_scenes: int = 300,
-    novel_per_class: int = 3,
-    seed: int = 0,
+    novel_per_class: int = EVALUATE_NOVEL_PER_CLASS,
+    seed: int = EVALUATE_SEED,
     progress: bool = True,
     log: Callable[[str], None] | None = print,
     write: bool = True,

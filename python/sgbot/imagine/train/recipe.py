@@ -23,7 +23,7 @@ from __future__ import annotations
 import json
 import time
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -33,20 +33,16 @@ from sgbot.base.version import code_version
 from sgbot.data.loaders import manifest_table, records_hash, table_of
 from sgbot.imagine.checkpoints import CheckpointError, export_inference, load_atlas, load_checkpoint
 from sgbot.imagine.imaginer import WEIGHT_FILES
-from sgbot.imagine.nets.atlasnet import AtlasConfig
-from sgbot.imagine.nets.graph_config import GraphConfig
-from sgbot.imagine.train.loop import GRAPH_TRAIN, PRIOR_TRAIN, SHAPE_TRAIN, TrainConfig
-from sgbot.imagine.train.samples import (
-    PartialSet,
-    PartialSettings,
-    canonical_instances,
-    collect_partials,
-    graph_sample,
-)
+from sgbot.imagine.train.config import RECIPE_THREADS, RECIPE_WORKERS, Recipe
+from sgbot.imagine.train.samples import PartialSet, canonical_instances, collect_partials, graph_sample
 from sgbot.imagine.train.training import encode_clouds, train_atlas, train_graph
 from sgbot.imagine.train.workers import Runner, summary_of
 
-__all__ = ["Recipe", "STAGES", "CHECKPOINTS", "run_recipe", "DEFAULT_SHAPE", "DEFAULT_PRIOR", "DEFAULT_GRAPH"]
+__all__ = [
+    "STAGES",
+    "CHECKPOINTS",
+    "run_recipe",
+]
 
 STAGES = ("atlas", "prior", "graph", "dummy")
 CHECKPOINTS = {
@@ -56,60 +52,6 @@ CHECKPOINTS = {
     "dummy": "graph_dummy.ckpt",
 }
 _KIND = {"atlas": "atlas-shape", "prior": "atlas-prior", "graph": "graph", "dummy": "graph-dummy"}
-
-#: Shipped sizes (docs/models.md explains each change from the authors').
-DEFAULT_SHAPE = AtlasConfig(
-    input_points=512,
-    encoder_widths=(64, 128, 1024),
-    code_dim=128,
-    patches=25,
-    decoder_widths=(130, 65, 32),
-    train_points_per_patch=20,
-)
-DEFAULT_PRIOR = DEFAULT_SHAPE
-DEFAULT_GRAPH = GraphConfig(frame="centroid")
-
-
-@dataclass(frozen=True)
-class Recipe:
-    """Every setting of a training run."""
-
-    shape: AtlasConfig = DEFAULT_SHAPE
-    shape_train: TrainConfig = SHAPE_TRAIN
-    prior: AtlasConfig = DEFAULT_PRIOR
-    prior_train: TrainConfig = PRIOR_TRAIN
-    graph: GraphConfig = DEFAULT_GRAPH
-    graph_train: TrainConfig = GRAPH_TRAIN
-    partial: PartialSettings = field(default_factory=PartialSettings)
-
-    def with_epochs(
-        self, atlas: int | None = None, prior: int | None = None, graph: int | None = None
-    ) -> Recipe:
-        """A copy with other epoch counts (the lr decay epoch scaled along)."""
-
-        def scaled(t: TrainConfig, e: int | None) -> TrainConfig:
-            if e is None:
-                return t
-            dec = None if t.lr_decay_epoch is None else int(round(t.lr_decay_epoch * e / t.epochs))
-            return replace(t, epochs=int(e), lr_decay_epoch=dec)
-
-        return replace(
-            self,
-            shape_train=scaled(self.shape_train, atlas),
-            prior_train=scaled(self.prior_train, prior),
-            graph_train=scaled(self.graph_train, graph),
-        )
-
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "shape": self.shape.to_dict(),
-            "shape_train": self.shape_train.to_dict(),
-            "prior": self.prior.to_dict(),
-            "prior_train": self.prior_train.to_dict(),
-            "graph": self.graph.to_dict(),
-            "graph_train": self.graph_train.to_dict(),
-            "partial": self.partial.to_dict(),
-        }
 
 
 def _say(log: Callable[[str], None] | None, msg: str) -> None:
@@ -138,8 +80,8 @@ def run_recipe(
     progress: bool = True,
     restart: bool = False,
     export: bool = True,
-    workers: int = 2,
-    threads: int = 1,
+    workers: int = RECIPE_WORKERS,
+    threads: int = RECIPE_THREADS,
     log: Callable[[str], None] | None = print,
 ) -> dict[str, Any]:
     """Run the recipe's ``stages`` on training ``records`` (SceneRecord-like) into ``out``.

@@ -32,7 +32,6 @@ import io
 import math
 import os
 from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
@@ -42,10 +41,10 @@ from sgbot.base import vocab
 from sgbot.base.files import atomic_write_bytes
 from sgbot.base.hashing import stable_seed
 from sgbot.imagine.nets.graph_config import FRAMES
+from sgbot.imagine.train.config import PartialSettings
 from sgbot.native.geometry import backproject, remove_statistical_outliers, voxel_downsample
 
 __all__ = [
-    "PartialSettings",
     "PartialSet",
     "canonical_instances",
     "partial_clouds",
@@ -72,41 +71,6 @@ def canonical_instances(records: Iterable[Any]) -> dict[str, tuple[str, np.ndarr
                 )
             out[key] = (vocab.normalise_class(o.cls), pts)
     return dict(sorted(out.items()))
-
-
-@dataclass(frozen=True)
-class PartialSettings:
-    """How a partial cloud is cut out of the views (recorded with B's data hash).
-
-    The defaults are those of :func:`sgbot.observe.observe` (what the imagination stage is
-    given at run time), so B learns on clouds like the ones it will see.
-
-    Attributes:
-        erode_pixels: mask erosion against flying pixels at borders (sgbot.backproject).
-        keep_fraction: a view where erosion would keep less than this share of an object's
-            points (a thin fork, a spoon handle) takes the object without erosion.
-        depth_range: metres kept along the optical axis (authors: 0.2-1.8).
-        outlier_k, outlier_std: statistical outlier removal (k neighbours, std ratio).
-        voxel: voxel size (metres) of the fused cloud (0: none).
-        min_points: clouds with fewer points are dropped (not observed).
-        max_points: :func:`collect_partials` keeps a seeded random subset of at most this many
-            points per cloud (B samples 512 per step; a random subset of a random subset is a
-            random subset), which keeps the cache and the memory small.
-    """
-
-    erode_pixels: int = 1
-    keep_fraction: float = 0.5
-    depth_range: tuple[float, float] = (0.2, 1.8)
-    outlier_k: int = 16
-    outlier_std: float = 2.0
-    voxel: float = 0.003
-    min_points: int = 10
-    max_points: int = 2048
-
-    def to_dict(self) -> dict[str, Any]:
-        d = asdict(self)
-        d["depth_range"] = list(self.depth_range)
-        return d
 
 
 def _clean(points: np.ndarray, s: PartialSettings) -> np.ndarray:

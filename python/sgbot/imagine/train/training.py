@@ -12,8 +12,8 @@ import numpy as np
 import torch
 
 from sgbot.base.hashing import stable_seed
+from sgbot.imagine.nets.atlas_config import AtlasConfig
 from sgbot.imagine.nets.atlasnet import (
-    AtlasConfig,
     AtlasNet,
     chamfer_distance,
     normalise_canonical,
@@ -23,15 +23,8 @@ from sgbot.imagine.nets.atlasnet import (
 from sgbot.imagine.nets.graph2box import Graph2Box
 from sgbot.imagine.nets.graph_config import GraphConfig
 from sgbot.imagine.nets.graph_data import GraphBatch, mirror_sample
-from sgbot.imagine.train.loop import (
-    GRAPH_TRAIN,
-    PRIOR_TRAIN,
-    SHAPE_TRAIN,
-    TrainConfig,
-    TrainResult,
-    generator,
-    train_loop,
-)
+from sgbot.imagine.train.config import GRAPH_TRAIN, PRIOR_TRAIN, SHAPE_TRAIN, TrainConfig
+from sgbot.imagine.train.loop import TrainResult, generator, train_loop
 
 __all__ = [
     "train_atlas",
