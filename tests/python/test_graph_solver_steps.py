@@ -10,6 +10,7 @@ import pytest
 
 from sgbot.graph import Edge, Pose2D, SceneGraph, TableSpec, solve_layout
 from sgbot.graph.relations import DEFAULT_TESTS
+from sgbot.graph.solver import build_problem
 from sgbot.graph.solver.checks import as_rng, check_options, check_size, check_sizes, check_start
 from sgbot.graph.solver.optimise import (
     Runner,
@@ -24,7 +25,6 @@ from sgbot.graph.solver.problem import (
     centre_limits,
     choose_anchor,
     draw_yaws,
-    frame_problem,
     half_extents,
     place_anchor,
     resolve_anchor,
@@ -54,15 +54,7 @@ def problem(graph, sizes, *, seed=0, table=TABLE, anchor="auto", anchor_pose=Non
     """The steps of solve_layout up to the Problem (same order, same draws), and what they made."""
     gen = np.random.default_rng(seed)
     objects, table_nodes, size, _ = check_sizes(graph, sizes, {})
-    set_aside, active = set_contradictions_aside(graph)
-    parent, static = support_tree(graph, active, size, table_nodes, DEFAULT_TESTS)
-    bottom = resting_heights(objects, parent, size, table.height)
-    anchor_id = resolve_anchor(graph, anchor, objects, parent, size, anchor_pose)
-    yaws = draw_yaws(gen, objects, {}, kw.get("yaw_jitter", 0.0), anchor_id)
-    apose = place_anchor(gen, anchor_id, anchor_pose, yaws, table)
-    if apose is not None:
-        yaws[anchor_id] = apose.yaw
-    p = frame_problem(
+    p, active, static, set_aside = build_problem(
         graph,
         table,
         DEFAULT_TESTS,
@@ -70,12 +62,11 @@ def problem(graph, sizes, *, seed=0, table=TABLE, anchor="auto", anchor_pose=Non
         objects=objects,
         table_nodes=table_nodes,
         size=size,
-        parent=parent,
-        bottom=bottom,
-        anchor_id=anchor_id,
-        apose=apose,
-        yaws=yaws,
-        gap_range=kw.get("gap", (0.02, 0.02)),
+        anchor=anchor,
+        anchor_pose=anchor_pose,
+        yaw={},
+        yaw_jitter=kw.get("yaw_jitter", 0.0),
+        gap=kw.get("gap", (0.02, 0.02)),
         align_jitter=kw.get("align_jitter", 0.0),
         margin=kw.get("margin", 0.01),
         max_iter=kw.get("max_iter", 200),

@@ -69,6 +69,7 @@ from sgbot.graph.core import SceneGraph
 from sgbot.graph.relations import DEFAULT_TESTS, RelationTests
 from sgbot.graph.solver.checks import as_rng, check_options, check_sizes, check_start
 from sgbot.graph.solver.problem import (
+    Problem,
     choose_anchor,
     draw_yaws,
     frame_problem,
@@ -83,7 +84,7 @@ from sgbot.graph.solver.result import Layout, Pose2D, UnsatisfiedEdge
 from sgbot.graph.solver.rounds import search
 from sgbot.scene.table import TableSpec
 
-__all__ = ["Pose2D", "UnsatisfiedEdge", "Layout", "solve_layout", "choose_anchor"]
+__all__ = ["Pose2D", "UnsatisfiedEdge", "Layout", "solve_layout", "build_problem", "choose_anchor"]
 
 
 def solve_layout(
@@ -165,8 +166,53 @@ def solve_layout(
     start_xy = check_start(start)
     objects, table_nodes, size, off_sizes = check_sizes(graph, sizes, yaw)
 
-    set_aside, active = set_contradictions_aside(graph)  # 1. contradictions
-    parent, static = support_tree(graph, active, size, table_nodes, tests)  # 2. supports
+    problem, active, static, set_aside = build_problem(  # 1. contradictions, 2. supports, the terms
+        graph,
+        table,
+        tests,
+        gen,
+        objects=objects,
+        table_nodes=table_nodes,
+        size=size,
+        anchor=anchor,
+        anchor_pose=anchor_pose,
+        yaw=yaw,
+        yaw_jitter=yaw_jitter,
+        gap=gap,
+        align_jitter=align_jitter,
+        margin=margin,
+        max_iter=max_iter,
+        start=start_xy,
+    )
+    found = search(problem, active, static, set_aside, restarts, drop_rounds, gen)  # 3. optimise
+    return make_layout(problem, found, active, set_aside, static, off_sizes, yaw)  # 4. judge and report
+
+
+def build_problem(
+    graph: SceneGraph,
+    table: TableSpec,
+    tests: RelationTests,
+    gen: np.random.Generator,
+    *,
+    objects: Any,
+    table_nodes: Any,
+    size: Any,
+    anchor: int | str | None,
+    anchor_pose: Pose2D | tuple[float, ...] | None,
+    yaw: Mapping[int, float],
+    yaw_jitter: float,
+    gap: tuple[float, float],
+    align_jitter: float,
+    margin: float,
+    max_iter: int,
+    start: Any,
+) -> tuple[Problem, Any, Any, Any]:
+    """The steps of :func:`solve_layout` before the optimiser, in the order of their seeded draws:
+    contradictions set aside, the support tree, resting heights, the anchor, yaws, the anchor's pose
+    and the term arrays.  ``objects, table_nodes, size`` are :func:`check_sizes`'s; ``start`` is
+    :func:`check_start`'s.  Returns ``(problem, active edges, static supports, set-aside edges)``."""
+    set_aside, active = set_contradictions_aside(graph)
+    parent, static = support_tree(graph, active, size, table_nodes, tests)
     bottom = resting_heights(objects, parent, size, table.height)
     anchor_id = resolve_anchor(graph, anchor, objects, parent, size, anchor_pose)
     yaws = draw_yaws(gen, objects, yaw, yaw_jitter, anchor_id)
@@ -190,7 +236,6 @@ def solve_layout(
         align_jitter=align_jitter,
         margin=margin,
         max_iter=max_iter,
-        start=start_xy,
+        start=start,
     )
-    found = search(problem, active, static, set_aside, restarts, drop_rounds, gen)  # 3. optimise
-    return make_layout(problem, found, active, set_aside, static, off_sizes, yaw)  # 4. judge and report
+    return problem, active, static, set_aside
