@@ -33,6 +33,7 @@ from sgbot.execute import DEFAULT_EXECUTOR, ExecutionConfig, ExecutionResult, Ex
 from sgbot.imagine.hints import TRAIN_ALL_HINT
 from sgbot.native.geometry import farthest_point_sample
 from sgbot.observe.observation import Observation, observe
+from sgbot.observe.registry import make_segmenter
 from sgbot.scene.goal import GoalObject, GoalScene
 
 __all__ = [
@@ -174,7 +175,9 @@ class SGBot:
     Args:
         imaginer: an object with ``imagine(observation, graph) -> GoalScene``; default: the learned
             ``sgbot.imagine.imaginer.Imaginer`` with ``weights`` (loaded on first use).
-        segmenter: the segmenter of :meth:`observe` (``None``: the world's, in :meth:`run`).
+        segmenter: the segmenter of :meth:`observe` and :meth:`run`: an object with ``segment(frame)``
+            or a name of :data:`sgbot.observe.registry.SEGMENTERS` (``ground-truth``, ``geometric``,
+            ``learned``); ``None``: the world's (in :meth:`run`).
         executor: an :class:`~sgbot.execute.Executor` or its name (one of
             :data:`sgbot.execute.EXECUTORS`; default ``"oracle"``).
         goal_source: a callable ``(observation, graph) -> GoalScene`` used instead of the
@@ -230,10 +233,22 @@ class SGBot:
         seg = segmenter if segmenter is not None else self.segmenter
         if seg is None:
             raise ValueError(
-                "segmenter: SGBot needs a segmenter to observe frames (e.g. "
+                "segmenter: SGBot needs a segmenter to observe frames (e.g. 'learned', or "
                 "GroundTruthSegmenter({node: class})), or call run(world) with a SimWorld"
             )
+        if isinstance(seg, str):
+            seg = self.named_segmenter(seg)
         return observe(frames, seg, table=self.table, **self.observe_options)
+
+    def named_segmenter(self, name: str, classes: Mapping[int, str] | None = None) -> Any:
+        """A segmenter of the registry, made once per name (the learned model loads once)."""
+        cache = self.__dict__.setdefault("_segmenters", {})
+        if name == "ground-truth" or name not in cache:
+            made = make_segmenter(name, classes=classes)
+            if name == "ground-truth":
+                return made
+            cache[name] = made
+        return cache[name]
 
     def load_imaginer(self) -> Any:
         """The imaginer (loaded on first use); :class:`ImaginationUnavailable` when the
@@ -297,9 +312,11 @@ class SGBot:
         """The whole loop on a :class:`~sgbot.execute.SimWorld`: observe, imagine, execute."""
         t0 = time.perf_counter()
         if self.segmenter is not None:
-            observation = self.observe(world.frames())
-        else:
-            observation = world.observe()
+            seg = self.segmenter
+            if isinstance(seg, str):
+                seg = self.named_segmenter(seg, world.classes() if hasattr(world, "classes") else None)
+            world.use_segmenter(seg)
+        observation = world.observe()
         t1 = time.perf_counter()
         goal = self.imagine(observation, graph)
         t2 = time.perf_counter()

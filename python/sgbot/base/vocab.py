@@ -40,6 +40,7 @@ __all__ = [
     "SPOONS",
     "SUPPORT_CLASS",
     "OBSTACLE_CLASS",
+    "SEGMENTERS",
     "ORDER_RELATIONS",
     "SUPPORT_RELATIONS",
     "INVERSE_RELATION",
@@ -102,6 +103,9 @@ CUTLERY: frozenset[str] = frozenset({"fork", "knife", "tablespoon", "teaspoon"})
 SPOONS: frozenset[str] = frozenset({"tablespoon", "teaspoon"})
 SUPPORT_CLASS: str = "support_table"
 OBSTACLE_CLASS: str = "obstacle"
+
+#: Segmenter names (:mod:`sgbot.observe.registry` makes them; here so the command line stays light).
+SEGMENTERS: tuple[str, ...] = ("ground-truth", "geometric", "learned")
 
 #: Relations that order two objects along one table axis.
 ORDER_RELATIONS: frozenset[str] = frozenset({"left", "right", "front", "behind"})

@@ -25,6 +25,8 @@ import sys
 from collections.abc import Callable, Iterable
 from typing import Any, NoReturn
 
+from sgbot.base import vocab
+
 __all__ = [
     "Parser",
     "USER_ERRORS",
@@ -178,6 +180,16 @@ def split_of(args: argparse.Namespace) -> str | None:
 def add_executor(p: argparse.ArgumentParser, names: Iterable[str], default: str, help: str) -> None:
     """``--executor NAME`` among the executor registry's ``names``."""
     p.add_argument("--executor", choices=tuple(names), default=default, help=_with_default(help, default))
+
+
+def add_segmenter(p: argparse.ArgumentParser, help: str = "how objects are found in the frames") -> None:
+    """``--segmenter NAME``: ``ground-truth`` (the simulator's masks), ``geometric`` or ``learned``."""
+    p.add_argument(
+        "--segmenter",
+        choices=vocab.SEGMENTERS,
+        default=vocab.SEGMENTERS[0],
+        help=_with_default(help, vocab.SEGMENTERS[0]),
+    )
 
 
 def add_max_moves(p: argparse.ArgumentParser, default: int, help: str = "bound on the moves") -> None:

@@ -43,6 +43,7 @@ from sgbot.cli.common import (
     add_out,
     add_quiet,
     add_seed,
+    add_segmenter,
     add_weights,
     default_of,
 )
@@ -108,6 +109,7 @@ def run_demo(
     max_moves: int = default_of(ExecutionConfig, "max_moves"),
     noise: bool = True,
     verbose: bool = True,
+    segmenter: str = "ground-truth",
 ) -> DemoResult:
     """Run the demo (module docstring) and write its report folder.
 
@@ -125,6 +127,7 @@ def run_demo(
         weights: the imagination weights folder (default: the shipped ones).
         max_moves: bound on the moves.
         noise: sensor noise on the renders.
+        segmenter: how objects are found (``ground-truth``, ``geometric``, ``learned``).
         verbose: print progress and the summary table.
 
     Returns:
@@ -145,7 +148,13 @@ def run_demo(
 
     ex = OracleExecutor(lift=lift) if executor == OracleExecutor.name else make_executor(executor)
     exec_config = ExecutionConfig(record_images=True, max_moves=int(max_moves))
-    bot = SGBot(executor=ex, seed=seed, weights=weights, config=exec_config)
+    bot = SGBot(
+        executor=ex,
+        seed=seed,
+        weights=weights,
+        config=exec_config,
+        segmenter=None if segmenter == "ground-truth" else segmenter,
+    )
     t0 = time.perf_counter()
     source_used, note = _load_goal_source(bot, goal_source, say)
     seconds["load"] = time.perf_counter() - t0
@@ -231,6 +240,8 @@ def _rearrange(
 
     world = SimWorld.from_generated(generated, noise=noise, seed=seed)
     try:
+        if isinstance(bot.segmenter, str):
+            world.use_segmenter(bot.named_segmenter(bot.segmenter))
         top = top_camera(world.table, width=480, height=360, x_offset=0.15)
         step_cam = top_camera(world.table, width=240, height=180, x_offset=0.15)
         t0 = time.perf_counter()
@@ -352,6 +363,7 @@ def register(p: argparse.ArgumentParser) -> None:
         help="object count range of the scene (default {} {})".format(*objects),
     )
     add_max_moves(p, default_of(run_demo, "max_moves"))
+    add_segmenter(p)
     p.add_argument("--no-noise", action="store_true", help="render without sensor noise")
     add_quiet(p)
     p.set_defaults(func=_run)
@@ -371,6 +383,7 @@ def _run(args: argparse.Namespace) -> int:
         weights=args.weights,
         max_moves=args.max_moves,
         noise=not args.no_noise,
+        segmenter=args.segmenter,
         verbose=not args.quiet,
     )
     return 0 if result.metrics["complete"] else 1

@@ -27,6 +27,7 @@ from sgbot.cli.common import (
     add_progress,
     add_ray,
     add_seed,
+    add_segmenter,
     add_split,
     add_weights,
     add_workers,
@@ -52,6 +53,7 @@ def _run(args: argparse.Namespace) -> int:
         weights=args.weights,
         structformer=args.structformer,
         first_observation=args.first_observation,
+        segmenter=args.segmenter,
         lift=args.lift,
         max_moves=args.max_moves,
         images=images_folder(args.out) if args.images else None,
@@ -98,6 +100,9 @@ def register(p: argparse.ArgumentParser) -> None:
     )
     add_seed(p, default_of(settings, "seed"), "the run's seed (each scene's comes from it)")
     add_executor(p, EXECUTORS, default_of(settings, "executor"), "how moves are carried out")
+    add_segmenter(
+        p, "how objects are found in the frames (learned, geometric: without the simulator's masks)"
+    )
     add_weights(p, "imagination weights folder for sgbot / sgbot-dummy")
     p.add_argument(
         "--structformer",

@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from sgbot.cli.common import add_data, add_executor, add_out, add_seed, add_weights, default_of
+from sgbot.cli.common import add_data, add_executor, add_out, add_seed, add_segmenter, add_weights, default_of
 from sgbot.data import load_dataset
 from sgbot.execute import DEFAULT_EXECUTOR, EXECUTORS
 from sgbot.graph import load_graph, validate
@@ -58,6 +58,7 @@ def rearrange_scene(
     oracle: bool = False,
     seed: int = 0,
     weights: str | None = None,
+    segmenter: str = "ground-truth",
 ) -> RearrangeResult:
     """Rearrange dataset scene ``scene`` of ``data`` (module docstring).
 
@@ -65,6 +66,7 @@ def rearrange_scene(
         ValueError: an unknown scene, an unreadable graph, or a graph naming objects the scene lacks.
     """
     from sgbot.evaluation import record_observation, record_world  # deferred: loads the compiled core
+    from sgbot.observe.registry import make_segmenter  # deferred: loads the compiled core
     from sgbot.pipeline import OracleGoalSource, RunResult, SGBot  # deferred: loads the compiled core
 
     ds = load_dataset(data)
@@ -80,6 +82,8 @@ def rearrange_scene(
         weights=weights,
     )
     with record_world(record, manifest=ds.manifest, root=ds.root, seed=seed) as world:
+        if segmenter != "ground-truth":
+            world.use_segmenter(make_segmenter(segmenter))
         observation = record_observation(record, world)
         goal = bot.imagine(observation, goal_graph)
         execution = bot.execute(world, goal, observation=observation)
@@ -115,6 +119,7 @@ def register(p: argparse.ArgumentParser) -> None:
         "--graph", default=None, help="goal graph JSON (default: the commonsense graph of what is seen)"
     )
     add_executor(p, EXECUTORS, default_of(rearrange_scene, "executor"), "how moves are carried out")
+    add_segmenter(p)
     p.add_argument(
         "--oracle", action="store_true", help="the scene's true goal instead of imagination (ignores --graph)"
     )
@@ -133,6 +138,7 @@ def _run(args: argparse.Namespace) -> int:
         oracle=args.oracle,
         seed=args.seed,
         weights=args.weights,
+        segmenter=args.segmenter,
     )
     ex = result.run.execution
     log = ex.action_log()

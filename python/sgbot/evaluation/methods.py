@@ -37,6 +37,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from sgbot.base import vocab
 from sgbot.base.threads import torch_threads
 from sgbot.baselines import make_baseline
 from sgbot.baselines.structformer.config import TRAIN_COMMAND, StructFormerUnavailable
@@ -228,6 +229,9 @@ class EvaluationSettings:
         structformer: the StructFormer checkpoint (``None``: the baseline's default,
             :data:`sgbot.baselines.DEFAULT_CHECKPOINT`, relative to the working folder).
         first_observation: ``"stored"`` (the dataset's frames, default) or ``"render"``.
+        segmenter: one of :data:`sgbot.observe.registry.SEGMENTERS` (default ``"ground-truth"``,
+            the simulator's masks); ``learned`` and ``geometric`` see without them (their objects
+            are named after the scene's once, by mask overlap, then tracked).
         lift: the oracle executor's drop height, metres (``None``: its default, the authors' 5 cm).
         max_moves: bound on the moves of one scene (:class:`~sgbot.execute.config.ExecutionConfig`).
         oracle_points: surface points per object of the ``oracle-goal`` goal scene.
@@ -256,6 +260,7 @@ class EvaluationSettings:
     weights: str | None = None
     structformer: str | None = None
     first_observation: str = FIRST_OBSERVATIONS[0]
+    segmenter: str = vocab.SEGMENTERS[0]
     lift: float | None = None
     max_moves: int = ExecutionConfig.max_moves
     oracle_points: int = 2048
@@ -282,6 +287,8 @@ class EvaluationSettings:
                 f"first_observation: expected one of {', '.join(FIRST_OBSERVATIONS)}, "
                 f"got {self.first_observation!r}"
             )
+        if self.segmenter not in vocab.SEGMENTERS:
+            raise ValueError(f"segmenter: expected one of {', '.join(vocab.SEGMENTERS)}, got {self.segmenter!r}")
         if self.lift is not None:
             if self.executor != "oracle":
                 raise ValueError(f"lift: only the oracle executor drops objects (executor {self.executor!r})")
@@ -322,9 +329,22 @@ class EvaluationSettings:
             d[name] = getattr(self, name)
         if self.lift is not None:
             d["lift"] = self.lift
+        if self.segmenter != vocab.SEGMENTERS[0]:
+            d["segmenter"] = self.segmenter
         if self.images is not None:
             d["images"] = self.images
         return d
+
+
+def segmenter_of(settings: EvaluationSettings, context: EvaluationContext | None = None) -> Any:
+    """The settings' segmenter (``None`` for ground truth: each world has its own), loaded once per
+    context."""
+    if settings.segmenter == vocab.SEGMENTERS[0]:
+        return None
+    from sgbot.observe.registry import make_segmenter  # deferred: the compiled core (and torch)
+
+    ctx = context if context is not None else worker_context()
+    return ctx.source(("segmenter", settings.segmenter), lambda: make_segmenter(settings.segmenter))
 
 
 def goal_source(settings: EvaluationSettings, context: EvaluationContext | None = None) -> GoalFn:

@@ -101,6 +101,7 @@ def _library(config: Any) -> Any:
         config.prefer_external,
         config.objects,
         config.vhacd_resolution,
+        config.colours,
     )
     if key not in _LIBRARIES:
         try:
@@ -109,7 +110,10 @@ def _library(config: Any) -> Any:
             # the external-mesh manifest moved away: procedural instances only; external ones
             # come from the dataset's copy of their mesh (record_models)
             _LIBRARIES[key] = ObjectLibrary(
-                config.instances, library_seed=config.library_seed, prefer_external=config.prefer_external
+                config.instances,
+                library_seed=config.library_seed,
+                prefer_external=config.prefer_external,
+                colours=config.colours,
             )
     return _LIBRARIES[key]
 
@@ -299,6 +303,10 @@ def record_observation(record: Any, world: Any, *, state: str = "initial") -> An
     renders).  ``meta["frames"]`` is ``"stored"``."""
     st = record.state(state)
     frames = [v.frame() for v in st.views]
-    obs = observe(frames, world.segmenter, table=world.table, **world.observe_options)
+    obs = (
+        world.observe_frames(frames)
+        if hasattr(world, "observe_frames")
+        else observe(frames, world.segmenter, table=world.table, **world.observe_options)
+    )
     obs.meta["frames"] = "stored"
     return obs

@@ -41,7 +41,7 @@ import numpy as np
 from sgbot.base import vocab
 from sgbot.evaluation.context import EvaluationContext, worker_context
 from sgbot.evaluation.images import scene_images
-from sgbot.evaluation.methods import EvaluationSettings, GoalFn, goal_source
+from sgbot.evaluation.methods import EvaluationSettings, GoalFn, goal_source, segmenter_of
 from sgbot.evaluation.records import SceneResult
 from sgbot.evaluation.replay import record_observation, record_world
 from sgbot.evaluation.scoring import scene_result_from_run
@@ -54,12 +54,23 @@ __all__ = ["evaluation_graph", "evaluate_record", "evaluate_dataset_scene"]
 
 def evaluation_graph(record: Any, observation: Any) -> tuple[Any, list[int]]:
     """``(goal graph, unobserved nodes)``: the record's ``goal_spec`` without the objects the
-    observation does not see (and their edges); the table node(s) stay."""
+    observation does not see (and their edges); the table node(s) stay. An object the segmenter
+    gave another class (a learned or geometric one) keeps its node and edges with the observed class:
+    the goal is imagined for what the robot believes it sees."""
     g = record.goal_spec
     seen = set(observation.objects)
     missing = sorted(n for n, c in g.classes.items() if c != vocab.SUPPORT_CLASS and n not in seen)
     if missing:
         g = g.subgraph([n for n in g.node_ids if n not in set(missing)])
+    wrong = {
+        n: observation.objects[n].cls
+        for n, c in g.classes.items()
+        if c != vocab.SUPPORT_CLASS and vocab.normalise_class(observation.objects[n].cls) != c
+    }
+    if wrong:
+        g = g.copy()
+        for n, cls in wrong.items():
+            g.set_class(n, cls)
     return g, missing
 
 
@@ -127,6 +138,11 @@ def _extra(
         "first_observation": settings.first_observation,
         "world_check": world_check,
         "unobserved": unobserved,
+        "misclassified": {
+            str(n): str(o.cls)
+            for n, o in sorted(run.observation.objects.items())
+            if n in record.goal_spec.classes and vocab.normalise_class(o.cls) != record.goal_spec.classes[n]
+        },
         "goal_scene": {
             "source": goal.source,
             "removed": [int(n) for n in goal.removed],
@@ -171,8 +187,11 @@ def evaluate_record(
     if not isinstance(settings, EvaluationSettings):
         raise ValueError(f"settings: expected EvaluationSettings, got {type(settings).__name__}")
     make_goal = goal_source(settings, context)  # loaded once per context: not part of a scene's time
+    segmenter = segmenter_of(settings, context)
     t0 = time.perf_counter()
     world = record_world(record, manifest=manifest, root=root, seed=seed, library=library)
+    if segmenter is not None:
+        world.use_segmenter(segmenter)
     try:
         run, unobserved, t1, t4 = _run(record, settings, world, make_goal, seed)
         result = scene_result_from_run(record, run, world, method=settings.method, seed=int(seed))

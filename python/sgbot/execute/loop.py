@@ -234,6 +234,9 @@ class _Run:
             T = decision.T_delta
             self.memory[node] = self.memory[node] @ T[:3, :3].T + T[:3, 3]
         self._update_status(decision, s, outcome, refused)
+        expect = getattr(self.world, "expect_motion", None)  # a world that tracks ids by position
+        if expect is not None and not refused:
+            expect(node, decision.T_delta)
         t0 = time.perf_counter()
         self.observation = self.world.observe()
         t_obs = time.perf_counter() - t0

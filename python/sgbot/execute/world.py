@@ -19,6 +19,7 @@ import numpy as np
 from sgbot.execute.config import ParkingArea
 from sgbot.observe.observation import Observation, observe
 from sgbot.observe.segmenters import GroundTruthSegmenter
+from sgbot.observe.tracking import Tracker, names_by_overlap
 from sgbot.scene.table import DEFAULT_TABLE, TableSpec
 from sgbot.sim.camera import Camera, Frame, add_noise
 from sgbot.sim.scene import Scene
@@ -88,6 +89,12 @@ class SimWorld:
         scene: the scene (objects keep their node ids; the world owns it and closes it).
         cameras: the cameras of an observation (e.g. ``GeneratedScene.cameras``).
         segmenter: default :class:`~sgbot.observe.GroundTruthSegmenter` of the scene's objects.
+            A segmenter whose ids are per frame (``stable_ids = False``: learned, geometric) is
+            followed by a :class:`~sgbot.observe.tracking.Tracker`: the first observation's objects
+            are named after the scene's objects they cover (``name_by_overlap``, so that a
+            dataset's goal graph applies; ``False``: 1..N), and later observations keep the ids by
+            class and expected position (:meth:`expect_motion`), never by the simulator's masks.
+        name_by_overlap: see ``segmenter``.
         noise: add sensor noise to the renders (depth ``depth_sigma`` m, RGB ``rgb_sigma``).
         seed: seed of the noise.
         parking: the parking area (default :meth:`ParkingArea.beside` the table); a static shelf
@@ -109,6 +116,7 @@ class SimWorld:
         parking: ParkingArea | None = None,
         observe_options: Mapping[str, Any] | None = None,
         shadow: bool = False,
+        name_by_overlap: bool = True,
     ) -> None:
         if not cameras:
             raise ValueError("cameras: expected at least one camera")
@@ -126,6 +134,8 @@ class SimWorld:
         self.parking = parking if parking is not None else ParkingArea.beside(self.table)
         self.observe_options = dict(observe_options or {})
         self.shadow = bool(shadow)
+        self.tracker = None if getattr(self.segmenter, "stable_ids", True) else Tracker()
+        self.name_by_overlap = bool(name_by_overlap)
         self._add_shelf()
 
     def _add_shelf(self) -> None:
@@ -200,9 +210,34 @@ class SimWorld:
         t0 = time.perf_counter()
         frames = self.frames()
         t1 = time.perf_counter()
-        obs = observe(frames, self.segmenter, table=self.table, **self.observe_options)
+        obs = self.observe_frames(frames)
         obs.meta.setdefault("seconds", {})["render"] = t1 - t0
         return obs
+
+    def observe_frames(self, frames: Sequence[Any]) -> Observation:
+        """:func:`sgbot.observe.observe` of ``frames`` with the world's segmenter, table and
+        settings, then the tracker's ids (a segmenter with per-frame ids; see the class)."""
+        obs = observe(frames, self.segmenter, table=self.table, **self.observe_options)
+        if self.tracker is None:
+            return obs
+        if not len(self.tracker):
+            names = names_by_overlap(obs, frames, self.classes()) if self.name_by_overlap else None
+            return self.tracker.first(obs, names)
+        return self.tracker.update(obs)
+
+    def use_segmenter(self, segmenter: Any) -> None:
+        """Observe with ``segmenter`` from now on (a fresh tracker for per-frame ids)."""
+        if not hasattr(segmenter, "segment"):
+            raise ValueError(
+                f"segmenter: expected an object with segment(frame), got {type(segmenter).__name__}"
+            )
+        self.segmenter = segmenter
+        self.tracker = None if getattr(segmenter, "stable_ids", True) else Tracker()
+
+    def expect_motion(self, node: int, T_delta: np.ndarray) -> None:
+        """The loop moved ``node`` by ``T_delta``: where the tracker expects it next."""
+        if self.tracker is not None:
+            self.tracker.expect(node, T_delta)
 
     def image(self, camera: Camera | None = None) -> np.ndarray:
         """(H, W, 3) uint8 RGB of the table from ``camera`` (default: :func:`top_camera`)."""

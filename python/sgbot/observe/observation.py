@@ -10,7 +10,8 @@
    ``keep_fraction`` of its points after erosion, e.g. a fork 3 pixels wide in a small image, is
    taken without erosion in that view: a thin flat object has no depth jump at its border);
 3. **fuse** the views by node id (concatenation: the cameras are calibrated, so no alignment is
-   needed), then **filter** with statistical outlier removal (:func:`sgbot.remove_statistical_outliers`)
+   needed) -- or, for a segmenter whose ids are per frame (``stable_ids = False``), by 3-D
+   association of the views' instances (:mod:`sgbot.observe.association`) -- then **filter** with statistical outlier removal (:func:`sgbot.remove_statistical_outliers`)
    and **voxel-downsample** (:func:`sgbot.voxel_downsample`);
 4. fit a **box** ``[l, w, h, cx, cy, cz, yaw]`` to each cloud (:func:`box_from_points`).
 
@@ -30,10 +31,13 @@ import numpy as np
 
 from sgbot.base.checks import as_int
 from sgbot.native import geometry
+from sgbot.observe.association import FusedInstance, ViewInstance, associate_views
+from sgbot.observe.boxes import box_from_points, min_area_rectangle
 from sgbot.observe.segmenters import Segmenter
 from sgbot.scene.table import DEFAULT_TABLE, TableSpec
 
 __all__ = [
+    "MaskCrop",
     "ObjectObservation",
     "Observation",
     "observe",
@@ -41,6 +45,32 @@ __all__ = [
     "box_from_points",
     "min_area_rectangle",
 ]
+
+
+@dataclass(frozen=True)
+class MaskCrop:
+    """An object's mask in one view, kept as its bounding crop: ``crop`` (h, w) bool whose top-left
+    pixel is ``(row, col)`` of a ``shape`` (H, W) image."""
+
+    row: int
+    col: int
+    crop: np.ndarray
+    shape: tuple[int, int]
+
+    @classmethod
+    def of(cls, mask: np.ndarray) -> MaskCrop:
+        rows, cols = np.nonzero(mask)
+        if len(rows) == 0:
+            return cls(0, 0, np.zeros((0, 0), dtype=bool), tuple(mask.shape))  # type: ignore[arg-type]
+        r0, r1, c0, c1 = rows.min(), rows.max() + 1, cols.min(), cols.max() + 1
+        return cls(int(r0), int(c0), mask[r0:r1, c0:c1].copy(), tuple(mask.shape))  # type: ignore[arg-type]
+
+    def full(self) -> np.ndarray:
+        """The (H, W) bool mask."""
+        out = np.zeros(self.shape, dtype=bool)
+        h, w = self.crop.shape
+        out[self.row : self.row + h, self.col : self.col + w] = self.crop
+        return out
 
 
 @dataclass
@@ -55,6 +85,9 @@ class ObjectObservation:
         box: ``(7,)`` ``[l, w, h, cx, cy, cz, yaw]`` fitted to ``points`` (:func:`box_from_points`).
         pixels: mask pixels per view (0 where the object was not seen).
         on_table: whether the box centre lies over the table top and its bottom near the top.
+        confidence: the segmenter's confidence in the class, in ``[0, 1]`` (1 for ground truth;
+            the vote of the views for per-frame segmenters, :mod:`sgbot.observe.association`).
+        masks: ``{view: MaskCrop}``, the object's pixels in each view that saw it.
     """
 
     node: int
@@ -63,6 +96,8 @@ class ObjectObservation:
     box: np.ndarray
     pixels: tuple[int, ...] = ()
     on_table: bool = True
+    confidence: float = 1.0
+    masks: dict[int, MaskCrop] = field(default_factory=dict, repr=False)
 
     @property
     def centroid(self) -> np.ndarray:
@@ -99,111 +134,36 @@ class Observation:
         return len(self.objects)
 
 
-def _convex_hull_2d(xy: np.ndarray) -> np.ndarray:
-    """Andrew's monotone chain: (H, 2) hull vertices counter-clockwise (collinear points dropped)."""
-    pts = np.unique(xy, axis=0)
-    if len(pts) <= 2:
-        return pts
-
-    def cross(o: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
-        return float((a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0]))
-
-    lower: list[np.ndarray] = []
-    for p in pts:
-        while len(lower) >= 2 and cross(lower[-2], lower[-1], p) <= 0:
-            lower.pop()
-        lower.append(p)
-    upper: list[np.ndarray] = []
-    for p in pts[::-1]:
-        while len(upper) >= 2 and cross(upper[-2], upper[-1], p) <= 0:
-            upper.pop()
-        upper.append(p)
-    return np.array(lower[:-1] + upper[:-1])
-
-
-def min_area_rectangle(xy: np.ndarray) -> tuple[float, float, float, float, float]:
-    """The minimum-area rectangle around 2-D points (rotating calipers over the hull edges).
-
-    Args:
-        xy: ``(N, 2)`` points, metres (N >= 1).
-
-    Returns:
-        ``(l, w, cx, cy, yaw)``: side lengths with ``l >= w``, the centre, and the heading of the
-        ``l`` side in ``[-pi/2, pi/2)`` radians. For fewer than 3 distinct points (or collinear
-        ones) the principal axis of the points gives the heading.
-    """
-    xy = np.asarray(xy, dtype=np.float64)
-    if xy.ndim != 2 or xy.shape[1] != 2 or len(xy) == 0:
-        raise ValueError(f"xy: expected an (N, 2) array with N >= 1, got shape {xy.shape}")
-    hull = _convex_hull_2d(xy)
-    if len(hull) >= 3:
-        edges = np.roll(hull, -1, axis=0) - hull
-        angles = np.unique(np.mod(np.arctan2(edges[:, 1], edges[:, 0]), np.pi / 2))
-        c, s = np.cos(angles), np.sin(angles)
-        # hull points in each candidate frame: u along the edge, v across
-        u = hull[:, 0][None, :] * c[:, None] + hull[:, 1][None, :] * s[:, None]
-        v = -hull[:, 0][None, :] * s[:, None] + hull[:, 1][None, :] * c[:, None]
-        area = (u.max(1) - u.min(1)) * (v.max(1) - v.min(1))
-        k = int(np.argmin(area))
-        a = float(angles[k])
-    else:
-        centred = xy - xy.mean(axis=0)
-        if len(xy) >= 2 and np.abs(centred).max() > 0:
-            _, _, vt = np.linalg.svd(centred, full_matrices=False)
-            a = math.atan2(vt[0, 1], vt[0, 0])
-        else:
-            a = 0.0
-    c, s = math.cos(a), math.sin(a)
-    u = xy[:, 0] * c + xy[:, 1] * s
-    v = -xy[:, 0] * s + xy[:, 1] * c
-    du, dv = float(u.max() - u.min()), float(v.max() - v.min())
-    mu, mv = (u.max() + u.min()) / 2, (v.max() + v.min()) / 2
-    cx, cy = mu * c - mv * s, mu * s + mv * c
-    if dv > du:  # make l the long side: its heading is a + pi/2
-        du, dv = dv, du
-        a += math.pi / 2
-    yaw = (a + math.pi / 2) % math.pi - math.pi / 2
-    return du, dv, float(cx), float(cy), float(yaw)
-
-
-def box_from_points(
-    points: np.ndarray, table: TableSpec | None = None, *, ground_tolerance: float = 0.06
-) -> np.ndarray:
-    """A box ``[l, w, h, cx, cy, cz, yaw]`` around an object's observed points.
-
-    The footprint is the minimum-area rectangle of the points projected on the table plane
-    (world xy; :func:`min_area_rectangle`), so ``yaw`` is the heading of the rectangle's long side,
-    in ``[-pi/2, pi/2)``, and ``l >= w``. A partial view misses the object's bottom: when the lowest
-    point is within ``ground_tolerance`` metres above the table top, the box is extended down to
-    the top (the object stands on it). ``h`` and ``cz`` come from that z range.
-
-    Args:
-        points: ``(N, 3)`` world points, metres (N >= 1).
-        table: the table (``None``: no extension to the top).
-        ground_tolerance: metres.
-    """
-    P = np.asarray(points, dtype=np.float64)
-    if P.ndim != 2 or P.shape[1] != 3 or len(P) == 0:
-        raise ValueError(f"points: expected an (N, 3) array with N >= 1, got shape {P.shape}")
-    l, w, cx, cy, yaw = min_area_rectangle(P[:, :2])
-    z0, z1 = float(P[:, 2].min()), float(P[:, 2].max())
-    if table is not None and table.height <= z0 + 1e-3 and z0 - table.height <= ground_tolerance:
-        z0 = float(table.height)
-    elif table is not None and z0 < table.height < z1:
-        z0 = float(table.height)  # noise below the top
-    return np.array([l, w, z1 - z0, cx, cy, (z0 + z1) / 2, yaw])
-
-
-def _labels_of(masks: Mapping[int, tuple[np.ndarray, str]], shape: tuple[int, int]) -> np.ndarray:
-    labels = np.full(shape, -1, dtype=np.int32)
-    for node in sorted(masks):
-        mask = np.asarray(masks[node][0])
+def segmenter_output(masks: Any, shape: tuple[int, int]) -> dict[int, tuple[np.ndarray, str, float]]:
+    """A segmenter's answer checked and made uniform: ``{id: (mask (H, W) bool, cls, confidence)}``
+    (a ``(mask, cls)`` pair has confidence 1)."""
+    if not isinstance(masks, Mapping):
+        raise ValueError(
+            f"segmenter: segment(frame) must return a mapping {{id: (mask, cls)}}, got {type(masks).__name__}"
+        )
+    out: dict[int, tuple[np.ndarray, str, float]] = {}
+    for node, value in masks.items():
+        if not isinstance(value, (tuple, list)) or len(value) not in (2, 3):
+            raise ValueError(
+                f"segmenter: the value of id {node} must be (mask, cls) or (mask, cls, confidence)"
+            )
+        mask = np.asarray(value[0])
         if mask.shape != shape or mask.dtype != np.bool_:
             raise ValueError(
                 f"segmenter: mask of node {node} must be an (H, W) = {shape} bool image, "
                 f"got shape {mask.shape} dtype {mask.dtype}"
             )
-        labels[mask] = node
+        confidence = float(value[2]) if len(value) == 3 else 1.0
+        if not 0.0 <= confidence <= 1.0:
+            raise ValueError(f"segmenter: confidence of id {node} must be in [0, 1], got {confidence!r}")
+        out[int(node)] = (mask, str(value[1]), confidence)
+    return out
+
+
+def _labels_of(masks: Mapping[int, tuple[np.ndarray, str, float]], shape: tuple[int, int]) -> np.ndarray:
+    labels = np.full(shape, -1, dtype=np.int32)
+    for node in sorted(masks):
+        labels[masks[node][0]] = node
     return labels
 
 
@@ -226,7 +186,11 @@ def observe(
     Args:
         frames: one :class:`~sgbot.sim.camera.Frame` or a sequence of them (the views of one
             state; each with ``depth``, ``K`` and ``T_world_camera``).
-        segmenter: anything with ``segment(frame) -> {node: (mask, cls)}``.
+        segmenter: anything with ``segment(frame) -> {id: (mask, cls)}`` or ``{id: (mask, cls,
+            confidence)}``. Its ids are node ids stable across the views unless it says
+            ``stable_ids = False`` (a learned or geometric segmenter numbers every frame afresh):
+            then the views are joined in 3-D (:func:`sgbot.observe.association.associate_views`)
+            and the objects are numbered 1..N from left to right (world x).
         table: the table top (default :data:`sgbot.scene.table.DEFAULT_TABLE`).
         erode_pixels: mask border erosion radius, pixels (0 keeps every pixel).
         keep_fraction: an object whose erosion would keep less than this share of its points in a
@@ -255,32 +219,41 @@ def observe(
         raise ValueError(f"voxel_size: expected metres >= 0, got {voxel_size!r}")
     as_int(min_points, "min_points", minimum=1)
     table = DEFAULT_TABLE if table is None else table
+    stable = bool(getattr(segmenter, "stable_ids", True))
     t_seg = t_bp = 0.0
-    clouds: dict[int, list[np.ndarray]] = {}
-    classes: dict[int, str] = {}
-    pixels: dict[int, list[int]] = {}
+    per_view: list[list[ViewInstance]] = []
+    view_masks: list[dict[int, np.ndarray]] = []
     for v, frame in enumerate(frames):
         t0 = time.perf_counter()
-        masks = segmenter.segment(frame)
+        depth = np.asarray(frame.depth)
+        masks = segmenter_output(segmenter.segment(frame), depth.shape[:2])
         t1 = time.perf_counter()
         t_seg += t1 - t0
+        view_masks.append({n: m[0] for n, m in masks.items()})
         if not masks:
+            per_view.append([])
             continue
-        depth = np.asarray(frame.depth)
         labels = _labels_of(masks, depth.shape[:2])
         seen = _view_clouds(
             frame, depth, labels, masks, depth_range, int(erode_pixels), keep_fraction, min_points
         )
-        for node, pts in seen.items():
-            clouds.setdefault(node, []).append(pts)
-            classes.setdefault(node, masks[node][1])
-            pixels.setdefault(node, [0] * len(frames))[v] = int(np.count_nonzero(labels == node))
+        per_view.append(
+            [
+                ViewInstance(v, n, pts, masks[n][1], masks[n][2], int(np.count_nonzero(labels == n)))
+                for n, pts in seen.items()
+            ]
+        )
         t_bp += time.perf_counter() - t1
     t2 = time.perf_counter()
+    groups = _by_node(per_view) if stable else _by_association(per_view)
+    t3 = time.perf_counter()
     objects: dict[int, ObjectObservation] = {}
     dropped: list[int] = []
-    for node in sorted(clouds):
-        P = _fused(clouds[node], voxel_size, outlier_neighbours, outlier_std_ratio, num_threads)
+    for node in sorted(groups):
+        group = groups[node]
+        P = _fused(
+            [m.points for m in group.members], voxel_size, outlier_neighbours, outlier_std_ratio, num_threads
+        )
         if len(P) < min_points:
             dropped.append(node)
             continue
@@ -290,12 +263,19 @@ def observe(
             and table.ymin <= box[4] <= table.ymax
             and abs((box[5] - box[2] / 2) - table.height) < 0.03
         )
-        objects[node] = ObjectObservation(node, classes[node], P, box, tuple(pixels[node]), on)
-    t3 = time.perf_counter()
+        cls, confidence = group.vote()
+        pixels = [0] * len(frames)
+        crops = {}
+        for m in group.members:
+            pixels[m.view] += m.pixels
+            crops[m.view] = MaskCrop.of(view_masks[m.view][m.label])
+        objects[node] = ObjectObservation(node, cls, P, box, tuple(pixels), on, confidence, crops)
+    t4 = time.perf_counter()
     meta = {
-        "seconds": {"segment": t_seg, "backproject": t_bp, "filter": t3 - t2},
+        "seconds": {"segment": t_seg, "backproject": t_bp, "associate": t3 - t2, "filter": t4 - t3},
         "dropped": dropped,
         "views": len(frames),
+        "stable_ids": stable,
         "settings": {
             "erode_pixels": int(erode_pixels),
             "keep_fraction": float(keep_fraction),
@@ -307,6 +287,23 @@ def observe(
         },
     }
     return Observation(objects, frames, table, meta)
+
+
+def _by_node(per_view: Sequence[Sequence[ViewInstance]]) -> dict[int, FusedInstance]:
+    """Views joined by the segmenter's node ids (stable across views)."""
+    groups: dict[int, FusedInstance] = {}
+    for instances in per_view:
+        for m in instances:
+            groups.setdefault(m.label, FusedInstance()).members.append(m)
+    return groups
+
+
+def _by_association(per_view: Sequence[Sequence[ViewInstance]]) -> dict[int, FusedInstance]:
+    """Views joined in 3-D; objects numbered 1..N by world x (then y), so that a table gives the
+    same ids whatever order the segmenter listed its instances in."""
+    fused = associate_views(per_view)
+    order = sorted(fused, key=lambda f: tuple(np.round(f.points.mean(axis=0)[:2], 4)))
+    return {i + 1: f for i, f in enumerate(order)}
 
 
 def _view_clouds(

@@ -22,7 +22,7 @@ import numpy as np
 
 from sgbot.base.transforms import wrap_angle
 from sgbot.execute.executors.base import MoveOutcome, SimExecutor
-from sgbot.observe.observation import min_area_rectangle
+from sgbot.observe.boxes import min_area_rectangle
 from sgbot.scene.table import TableSpec
 
 __all__ = ["PickPlaceExecutor"]

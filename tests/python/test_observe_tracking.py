@@ -1,0 +1,105 @@
+"""Views joined in 3-D and identities kept over time (sgbot.observe.association, .tracking)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from sgbot.observe.association import ViewInstance, associate_views
+from sgbot.observe.observation import MaskCrop, ObjectObservation, Observation
+from sgbot.observe.tracking import Tracker, names_by_overlap
+from sgbot.scene.table import DEFAULT_TABLE
+
+
+def _box_surface(rng, centre, size, n=600):
+    """Points on the surface of an axis-aligned box (a stand-in for an object's cloud)."""
+    size = np.asarray(size, dtype=float)
+    pts = rng.uniform(-0.5, 0.5, size=(n, 3)) * size
+    axis = rng.integers(0, 3, size=n)
+    pts[np.arange(n), axis] = np.sign(rng.uniform(-1, 1, size=n)) * size[axis] / 2
+    return pts + np.asarray(centre)
+
+
+def _obs(objects):
+    objs = {}
+    for node, (cls, pts) in objects.items():
+        objs[node] = ObjectObservation(node, cls, pts, np.zeros(7))
+    return Observation(objs, [], DEFAULT_TABLE, {})
+
+
+def test_association_joins_two_sides_of_one_object_and_keeps_neighbours_apart():
+    rng = np.random.default_rng(0)
+    cup = _box_surface(rng, [0.0, 0.0, 0.05], [0.08, 0.08, 0.1])
+    bowl = _box_surface(rng, [0.11, 0.0, 0.03], [0.12, 0.12, 0.06])  # 1 cm gap to the cup
+    # view 1 sees the -y halves, view 2 the +y halves (plus some overlap at the middle)
+    v1 = [
+        ViewInstance(0, 3, cup[cup[:, 1] < 0.01], "cup", 0.9, 100),
+        ViewInstance(0, 1, bowl[bowl[:, 1] < 0.01], "bowl", 0.8, 150),
+    ]
+    v2 = [
+        ViewInstance(1, 1, cup[cup[:, 1] > -0.01], "cup", 0.7, 90),
+        ViewInstance(1, 2, bowl[bowl[:, 1] > -0.01], "plate", 0.3, 140),
+    ]
+    fused = associate_views([v1, v2])
+    assert len(fused) == 2
+    by_cls = {f.vote()[0]: f for f in fused}
+    assert set(by_cls) == {"cup", "bowl"}  # the bowl's 0.8 x 150 vote beats the 0.3 x 140 plate vote
+    assert {(m.view, m.label) for m in by_cls["cup"].members} == {(0, 3), (1, 1)}
+    cls, conf = by_cls["bowl"].vote()
+    assert 0 < conf < 0.8
+    # a third object only one view sees stays on its own
+    extra = _box_surface(rng, [-0.3, 0.2, 0.02], [0.05, 0.05, 0.04])
+    fused = associate_views([v1, [*v2, ViewInstance(1, 7, extra, "can", 1.0, 40)]])
+    assert len(fused) == 3
+    with pytest.raises(ValueError, match="radius"):
+        associate_views([v1], radius=0)
+
+
+def test_tracker_keeps_ids_across_a_move_whatever_order_the_segmenter_gives():
+    rng = np.random.default_rng(1)
+    fork = _box_surface(rng, [0.0, -0.1, 0.01], [0.18, 0.02, 0.01])
+    knife = _box_surface(rng, [0.04, -0.1, 0.01], [0.2, 0.02, 0.01])  # 4 cm from the fork
+    plate = _box_surface(rng, [-0.2, 0.1, 0.01], [0.25, 0.25, 0.02])
+    tracker = Tracker()
+    first = tracker.first(
+        _obs({1: ("fork", fork), 2: ("knife", knife), 3: ("plate", plate)}), {1: 5, 2: 7, 3: 2}
+    )
+    assert set(first.objects) == {5, 7, 2} and first.objects[7].cls == "knife"
+    # the fork moves 30 cm; the segmenter now numbers the objects differently and calls the knife a fork
+    T = np.eye(4)
+    T[:3, 3] = [0.3, 0.2, 0.0]
+    tracker.expect(5, T)
+    moved = fork + T[:3, 3]
+    again = tracker.update(_obs({1: ("plate", plate), 2: ("fork", knife), 3: ("fork", moved)}))
+    assert set(again.objects) == {2, 5, 7}
+    assert np.allclose(again.objects[5].points, moved)
+    assert np.allclose(again.objects[7].points, knife) and again.objects[7].cls == "knife"  # first class kept
+    assert again.meta["observed_classes"][7] == "fork"
+    # without the expectation, the moved fork is too far from where it was: it gets a new id
+    lost = Tracker()
+    lost.first(_obs({1: ("fork", fork), 2: ("knife", knife)}))
+    out = lost.update(_obs({1: ("fork", moved), 2: ("knife", knife)}))
+    assert 1 not in out.objects and set(out.objects) == {2, 3}
+
+
+def test_names_by_overlap_uses_masks_and_gives_each_node_once():
+    seg = np.zeros((10, 10), dtype=np.int32)
+    seg[:, :5] = 4  # node 3
+    seg[:, 5:] = 9  # node 8
+
+    class F:
+        pass
+
+    f = F()
+    f.seg = seg
+    m_left = np.zeros((10, 10), dtype=bool)
+    m_left[2:8, 1:6] = True  # mostly node 3, a column of node 8
+    m_right = np.zeros((10, 10), dtype=bool)
+    m_right[0:3, 6:9] = True
+    objs = {
+        1: ObjectObservation(1, "cup", np.zeros((1, 3)), np.zeros(7), masks={0: MaskCrop.of(m_left)}),
+        2: ObjectObservation(2, "cup", np.zeros((1, 3)), np.zeros(7), masks={0: MaskCrop.of(m_right)}),
+    }
+    names = names_by_overlap(Observation(objs, [f], DEFAULT_TABLE, {}), [f], {3: "cup", 8: "cup"})
+    assert names == {1: 3, 2: 8}
+    assert np.array_equal(objs[1].masks[0].full(), m_left)
