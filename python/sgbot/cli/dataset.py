@@ -28,6 +28,7 @@ from sgbot.cli.common import (
 from sgbot.data import GenerationConfig, generate_dataset, load_dataset, scene_name
 from sgbot.data.goal_state import GOAL_POLICIES
 from sgbot.data.show import scene_sheet
+from sgbot.sim.objects import COLOUR_MODES
 
 __all__ = ["register"]
 
@@ -77,6 +78,7 @@ def cmd_generate(args: argparse.Namespace) -> int:
         prefer_external=args.prefer_external,
         vhacd_resolution=args.vhacd_resolution,
         goal_policy=args.goal_policy,
+        colours=args.colours,
     )
     use_ray, address = ray_of(args)
     summary = generate_dataset(
@@ -135,6 +137,8 @@ def cmd_info(args: argparse.Namespace) -> int:
         "seed": m.get("seed"),
         # format 1 predates the field: its goals are layout-solver draws
         "goal_policy": dict(m.get("config", {})).get("goal_policy", "solver"),
+        # datasets made before the option drew every colour from its class's palette
+        "colours": dict(m.get("config", {})).get("colours", "class"),
         "complete": bool(m.get("complete")),
         "counts": m.get("counts", {s: len(ds.scene_ids(s)) for s in ("train", "test")}),
     }
@@ -158,6 +162,43 @@ def _config_flags(p: argparse.ArgumentParser, *names: str) -> None:
         p.add_argument(
             f"--{name.replace('_', '-')}", type=kind, default=default, help=f"{help} (default {default})"
         )
+
+
+def _add_object_flags(p: argparse.ArgumentParser) -> None:
+    """The generate options of what the objects are and where their goals come from."""
+    p.add_argument(
+        "--objects",
+        metavar="MANIFEST",
+        default=_config_default("objects"),
+        help="external meshes (JSON manifest: class, mesh file, scale, colour) offered besides the "
+        "procedural objects",
+    )
+    p.add_argument(
+        "--prefer-external", action="store_true", help="classes the manifest covers use only its meshes"
+    )
+    vhacd = _config_default("vhacd_resolution")
+    p.add_argument(
+        "--vhacd-resolution",
+        type=int,
+        default=vhacd,
+        help=f"V-HACD voxels for concave external meshes (10000-1000000, default {vhacd})",
+    )
+    policy = _config_default("goal_policy")
+    p.add_argument(
+        "--goal-policy",
+        choices=GOAL_POLICIES,
+        default=policy,
+        help="what makes the goal layouts: 'tidy' the placement policy (the layout the graph describes, "
+        f"the layout solver where it cannot), 'solver' a draw of the layout solver (default {policy})",
+    )
+    colours = _config_default("colours")
+    p.add_argument(
+        "--colours",
+        choices=COLOUR_MODES,
+        default=colours,
+        help="the objects' colours: 'class' each class its own palette, 'shared' one palette for every "
+        f"class (colour says nothing of the class) (default {colours})",
+    )
 
 
 def _add_generate(sub: Any) -> None:
@@ -199,31 +240,7 @@ def _add_generate(sub: Any) -> None:
         "points",
         "settle_steps",
     )
-    p.add_argument(
-        "--objects",
-        metavar="MANIFEST",
-        default=_config_default("objects"),
-        help="external meshes (JSON manifest: class, mesh file, scale, colour) offered besides the "
-        "procedural objects",
-    )
-    p.add_argument(
-        "--prefer-external", action="store_true", help="classes the manifest covers use only its meshes"
-    )
-    vhacd = _config_default("vhacd_resolution")
-    p.add_argument(
-        "--vhacd-resolution",
-        type=int,
-        default=vhacd,
-        help=f"V-HACD voxels for concave external meshes (10000-1000000, default {vhacd})",
-    )
-    policy = _config_default("goal_policy")
-    p.add_argument(
-        "--goal-policy",
-        choices=GOAL_POLICIES,
-        default=policy,
-        help="what makes the goal layouts: 'tidy' the placement policy (the layout the graph describes, "
-        f"the layout solver where it cannot), 'solver' a draw of the layout solver (default {policy})",
-    )
+    _add_object_flags(p)
     p.add_argument(
         "--stop-after",
         type=int,

@@ -24,6 +24,7 @@ __all__ = ["COMMANDS", "build_parser", "main"]
 COMMANDS: dict[str, tuple[str, str]] = {
     "demo": ("demo", "rearrange one cluttered table end to end and write a report folder"),
     "rearrange": ("rearrange", "rearrange one dataset scene (commonsense or a given goal graph)"),
+    "observe": ("observe", "observe a table from saved RGB-D frames: objects, classes, overlay, goal graph"),
     "core-demo": ("core_demo", "exercise the native core on generated data and print a report"),
     "graph": ("graph", "scene graphs: commonsense goals, checks, edits, drawings"),
     "dataset": ("dataset", "tabletop datasets: generate, show, info"),
@@ -37,6 +38,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
         "ambiguity",
         "how far apart the goal layouts a goal graph admits are: the floor under t_e / t_f",
     ),
+    "segment": ("segment", "instance segmentation: measure a segmenter on a dataset split (UOIS P/R/F)"),
     "report": ("report", "Markdown results table (like the paper's Table I) and plots from per-scene JSON"),
     "baseline-train": ("baseline", "train the learned baselines of the evaluation (structformer)"),
 }

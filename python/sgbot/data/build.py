@@ -72,6 +72,7 @@ def _library(config: GenerationConfig) -> Any:
         config.objects,
         config.prefer_external,
         config.vhacd_resolution,
+        config.colours,
     )
     if key not in _LIBRARIES:
         _LIBRARIES[key] = make_library(config)

@@ -50,7 +50,7 @@ from sgbot.graph import (
 from sgbot.scene.table import DEFAULT_TABLE
 from sgbot.sim.camera import Camera, Frame, add_noise, table_cameras
 from sgbot.sim.external import VHACD_RESOLUTION_RANGE, load_manifest
-from sgbot.sim.objects import DEFAULT_INSTANCES_PER_CLASS, ObjectLibrary, ObjectModel
+from sgbot.sim.objects import COLOUR_MODES, DEFAULT_INSTANCES_PER_CLASS, ObjectLibrary, ObjectModel
 from sgbot.sim.scene import TABLE_NODE, Scene
 
 __all__ = [
@@ -89,6 +89,10 @@ class GenerationConfig:
         goal_policy: what makes the goal layouts (:data:`~sgbot.data.goal_state.GOAL_POLICIES`):
             ``"tidy"`` the placement policy (:mod:`sgbot.graph.tidy`), ``"solver"`` a draw of the
             layout solver (format-1 datasets; a config read without the field is one).
+        colours: the procedural objects' palette (:data:`~sgbot.sim.objects.COLOUR_MODES`):
+            ``"class"`` each class its own colours (every dataset made before the field: a config
+            read without it is one), ``"shared"`` one palette for all classes
+            (:data:`~sgbot.sim.objects.SHARED_PALETTE`), so that colour says nothing of the class.
     """
 
     seed: int = 0
@@ -114,6 +118,7 @@ class GenerationConfig:
     prefer_external: bool = False
     vhacd_resolution: int = 50_000
     goal_policy: str = GOAL_POLICIES[0]
+    colours: str = COLOUR_MODES[0]
 
     def __post_init__(self) -> None:
         ints = {
@@ -153,6 +158,8 @@ class GenerationConfig:
         as_int(self.vhacd_resolution, "vhacd_resolution", minimum=lo, maximum=hi)
         if self.goal_policy not in GOAL_POLICIES:
             raise ValueError(f"goal_policy: expected one of {GOAL_POLICIES}, got {self.goal_policy!r}")
+        if self.colours not in COLOUR_MODES:
+            raise ValueError(f"colours: expected one of {COLOUR_MODES}, got {self.colours!r}")
         if not isinstance(self.table, TableSpec):
             raise ValueError(f"table: expected a TableSpec, got {type(self.table).__name__}")
 
@@ -169,6 +176,8 @@ class GenerationConfig:
         kw = dict(d)
         # format-1 datasets predate the field: their goals are layout-solver draws
         kw.setdefault("goal_policy", "solver")
+        # datasets made before the field drew every colour from its class's palette
+        kw.setdefault("colours", "class")
         if "table" in kw:
             kw["table"] = TableSpec.from_dict(kw["table"])
         return cls(**kw)
@@ -220,7 +229,10 @@ def make_library(config: GenerationConfig) -> ObjectLibrary:
     """The object library a config describes: its procedural instances, plus the models of its
     external manifest (``config.objects``) when given."""
     lib = ObjectLibrary(
-        config.instances, library_seed=config.library_seed, prefer_external=config.prefer_external
+        config.instances,
+        library_seed=config.library_seed,
+        prefer_external=config.prefer_external,
+        colours=config.colours,
     )
     if config.objects is not None:
         lib.add_external(load_manifest(config.objects, resolution=config.vhacd_resolution))
@@ -281,6 +293,8 @@ def generate_scene(
     as_int(index, "index", minimum=0, maximum=config.scenes - 1)
     t0 = time.perf_counter()
     lib = library or make_library(config)
+    if lib.colours != config.colours:
+        raise ValueError(f"library: its colours are {lib.colours!r}, the config's {config.colours!r}")
     table = config.table
     sid = scene_name(index)
     rng = np.random.default_rng([config.seed, int(index)])

@@ -220,30 +220,9 @@ def observe(
     as_int(min_points, "min_points", minimum=1)
     table = DEFAULT_TABLE if table is None else table
     stable = bool(getattr(segmenter, "stable_ids", True))
-    t_seg = t_bp = 0.0
-    per_view: list[list[ViewInstance]] = []
-    view_masks: list[dict[int, np.ndarray]] = []
-    for v, frame in enumerate(frames):
-        t0 = time.perf_counter()
-        depth = np.asarray(frame.depth)
-        masks = segmenter_output(segmenter.segment(frame), depth.shape[:2])
-        t1 = time.perf_counter()
-        t_seg += t1 - t0
-        view_masks.append({n: m[0] for n, m in masks.items()})
-        if not masks:
-            per_view.append([])
-            continue
-        labels = _labels_of(masks, depth.shape[:2])
-        seen = _view_clouds(
-            frame, depth, labels, masks, depth_range, int(erode_pixels), keep_fraction, min_points
-        )
-        per_view.append(
-            [
-                ViewInstance(v, n, pts, masks[n][1], masks[n][2], int(np.count_nonzero(labels == n)))
-                for n, pts in seen.items()
-            ]
-        )
-        t_bp += time.perf_counter() - t1
+    per_view, view_masks, t_seg, t_bp = _segment_views(
+        frames, segmenter, depth_range, int(erode_pixels), keep_fraction, min_points
+    )
     t2 = time.perf_counter()
     groups = _by_node(per_view) if stable else _by_association(per_view)
     t3 = time.perf_counter()
@@ -287,6 +266,41 @@ def observe(
         },
     }
     return Observation(objects, frames, table, meta)
+
+
+def _segment_views(
+    frames: Sequence[Any],
+    segmenter: Segmenter,
+    depth_range: tuple[float, float],
+    erode_pixels: int,
+    keep_fraction: float,
+    min_points: int,
+) -> tuple[list[list[ViewInstance]], list[dict[int, np.ndarray]], float, float]:
+    """Steps 1-2 for every view: its instances with world points, its masks, and the seconds spent
+    segmenting and back-projecting."""
+    t_seg = t_bp = 0.0
+    per_view: list[list[ViewInstance]] = []
+    view_masks: list[dict[int, np.ndarray]] = []
+    for v, frame in enumerate(frames):
+        t0 = time.perf_counter()
+        depth = np.asarray(frame.depth)
+        masks = segmenter_output(segmenter.segment(frame), depth.shape[:2])
+        t1 = time.perf_counter()
+        t_seg += t1 - t0
+        view_masks.append({n: m[0] for n, m in masks.items()})
+        if not masks:
+            per_view.append([])
+            continue
+        labels = _labels_of(masks, depth.shape[:2])
+        seen = _view_clouds(frame, depth, labels, masks, depth_range, erode_pixels, keep_fraction, min_points)
+        per_view.append(
+            [
+                ViewInstance(v, n, pts, masks[n][1], masks[n][2], int(np.count_nonzero(labels == n)))
+                for n, pts in seen.items()
+            ]
+        )
+        t_bp += time.perf_counter() - t1
+    return per_view, view_masks, t_seg, t_bp
 
 
 def _by_node(per_view: Sequence[Sequence[ViewInstance]]) -> dict[int, FusedInstance]:

@@ -41,6 +41,8 @@ __all__ = [
     "SIZE_RANGES",
     "LIBRARY_CLASSES",
     "DEFAULT_INSTANCES_PER_CLASS",
+    "COLOUR_MODES",
+    "SHARED_PALETTE",
     "ObjectModel",
     "make_object",
     "ObjectLibrary",
@@ -115,6 +117,32 @@ _PALETTES: Mapping[str, tuple[str, ...]] = MappingProxyType(
     }
 )
 
+#: One palette for every class (``colours="shared"``): whites, greys and metal next to strong and
+#: muted hues, so that a colour says nothing about the class (real tableware comes in any colour).
+#: None equals the table's wood (``#b88f61``) or the floor's grey.
+SHARED_PALETTE: tuple[str, ...] = (
+    "#f4f1ea",  # off-white
+    "#c0c3c8",  # silver
+    "#8a8d91",  # steel grey
+    "#2c3e50",  # dark slate
+    "#c0392b",  # red
+    "#ec7063",  # salmon
+    "#e67e22",  # orange
+    "#f1c40f",  # yellow
+    "#27ae60",  # green
+    "#16a085",  # teal
+    "#2e86c1",  # blue
+    "#1f3a93",  # navy
+    "#8e44ad",  # purple
+    "#e84393",  # pink
+    "#6e2c00",  # dark brown
+    "#d5f5e3",  # pale mint
+)
+
+#: How instances get their colours: ``"class"`` from their class's own palette (the default; every
+#: dataset before the option), ``"shared"`` from :data:`SHARED_PALETTE` whatever the class.
+COLOUR_MODES: tuple[str, ...] = ("class", "shared")
+
 
 @dataclass(frozen=True, eq=False)
 class ObjectModel:
@@ -176,8 +204,8 @@ class ObjectModel:
         }
 
 
-def _colour(rng: np.random.Generator, palette: str) -> tuple[float, float, float, float]:
-    options = _PALETTES[palette]
+def _colour(rng: np.random.Generator, options: Sequence[str]) -> tuple[float, float, float, float]:
+    """One of ``options`` (hex sRGB) with a small seeded jitter: one integer draw, then three normals."""
     h = options[int(rng.integers(len(options)))].lstrip("#")
     base = np.array([int(h[i : i + 2], 16) / 255.0 for i in (0, 2, 4)])
     rgb = np.clip(base + rng.normal(0.0, 0.025, size=3), 0.0, 1.0)
@@ -191,11 +219,22 @@ def _round_params(p: Mapping[str, Any]) -> dict[str, Any]:
     return {k: (round(float(v), 6) if isinstance(v, (float, np.floating)) else v) for k, v in p.items()}
 
 
-def make_object(cls: str, index: int, *, library_seed: int = 0) -> ObjectModel:
+def _colour_mode(colours: Any) -> str:
+    if colours not in COLOUR_MODES:
+        raise ValueError(f"colours: expected one of {', '.join(COLOUR_MODES)}, got {colours!r}")
+    return str(colours)
+
+
+def make_object(cls: str, index: int, *, library_seed: int = 0, colours: str = "class") -> ObjectModel:
     """Instance ``index`` (>= 0) of class ``cls`` (the same arguments give the same object).
 
+    ``colours`` (:data:`COLOUR_MODES`) picks the palette of the colour, drawn last from the same
+    generator: ``"shared"`` gives the same mesh as ``"class"`` in a colour from
+    :data:`SHARED_PALETTE`.
+
     Raises:
-        ValueError: naming the argument, for an unknown class, ``support_table`` or a bad index.
+        ValueError: naming the argument, for an unknown class, ``support_table``, a bad index or
+            an unknown colour mode.
     """
     name = vocab.normalise_class(cls, argument="cls")
     if name not in GENERATORS:
@@ -204,6 +243,7 @@ def make_object(cls: str, index: int, *, library_seed: int = 0) -> ObjectModel:
         )
     as_int(index, "index", minimum=0)
     as_int(library_seed, "library_seed", minimum=0)
+    mode = _colour_mode(colours)
     rng = np.random.default_rng([int(library_seed), vocab.class_id(name), int(index)])
     parts, pieces, params, palette = GENERATORS[name](rng)
     mesh = concatenate(parts)
@@ -211,7 +251,7 @@ def make_object(cls: str, index: int, *, library_seed: int = 0) -> ObjectModel:
     centre = (lo + hi) / 2
     mesh = mesh.translated(-centre)
     pieces = tuple(p.translated(-centre) for p in pieces)
-    colour = _colour(rng, palette)
+    colour = _colour(rng, SHARED_PALETTE if mode == "shared" else _PALETTES[palette])
     return ObjectModel(
         cls=name,
         key=f"{name}_{int(index):03d}",
@@ -233,6 +273,8 @@ class ObjectLibrary:
         library_seed: seed of the procedural shapes.
         classes: the classes offered (all library classes by default).
         prefer_external: a class with external models offers only those (else both kinds).
+        colours: the procedural instances' palette (:data:`COLOUR_MODES`); external models keep
+            the colour their manifest gives.
     """
 
     def __init__(
@@ -242,8 +284,10 @@ class ObjectLibrary:
         library_seed: int = 0,
         classes: Sequence[str] | None = None,
         prefer_external: bool = False,
+        colours: str = "class",
     ) -> None:
         self.instances = as_int(instances, "instances", minimum=1)
+        self.colours = _colour_mode(colours)
         self.library_seed = int(library_seed)
         names = (
             LIBRARY_CLASSES
@@ -283,7 +327,7 @@ class ObjectLibrary:
         cls, _, idx = key.rpartition("_")
         if not idx.isdigit() or cls not in GENERATORS:
             raise ValueError(f"key: unknown object instance {key!r}")
-        model = make_object(cls, int(idx), library_seed=self.library_seed)
+        model = make_object(cls, int(idx), library_seed=self.library_seed, colours=self.colours)
         self._cache[key] = model
         return model
 
