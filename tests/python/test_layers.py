@@ -31,6 +31,7 @@ FLOORS: tuple[tuple[str, ...], ...] = (
     ("pipeline",),  # SGBot: observe -> imagine -> execute
     ("baselines",),  # the other methods of the evaluation
     ("evaluation",),  # metrics, runs and reports
+    ("gui",),  # the goal-graph editor: a local web page and its JSON API
     ("cli",),  # the command line
 )
 TOP = len(FLOORS)

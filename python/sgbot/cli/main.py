@@ -41,6 +41,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "segment": ("segment", "instance segmentation: measure a segmenter on a dataset split (UOIS P/R/F)"),
     "report": ("report", "Markdown results table (like the paper's Table I) and plots from per-scene JSON"),
     "baseline-train": ("baseline", "train the learned baselines of the evaluation (structformer)"),
+    "gui": ("gui", "edit the goal graph in a local web page: observed table, imagined goal, rearrangement"),
 }
 
 
