@@ -20,8 +20,9 @@ log() { printf '\033[1m[sgbot] %s\033[0m\n' "$*"; }
 
 # 1. Debian packages: the C++ toolchain and libraries the native core builds against.
 apt_packages=(build-essential pkg-config libeigen3-dev libfcl-dev libqhull-dev libopencv-dev libnanoflann-dev
-              libgtest-dev libbenchmark-dev)
-[ "$job" = "bench" ] && apt_packages+=(libpcl-dev)  # PCL is only the reference ICP of the benchmarks
+              libpcl-dev libgtest-dev libbenchmark-dev)  # PCL: the core's RANSAC plane fit
+# the browser test of `sgbot gui` drives Debian's Chromium through its chromedriver
+[ "$job" = "test" ] && apt_packages+=(chromium chromium-driver fonts-liberation)
 missing=()
 for package in "${apt_packages[@]}"; do
   dpkg-query -W -f='${Status}' "$package" 2>/dev/null | grep -q "ok installed" || missing+=("$package")
@@ -70,8 +71,8 @@ case "$job" in
     log "lint: ruff (check + format) and clang-format (scripts/lint.sh)"
     "$py" -m pip install -q "ruff==0.17.7" "clang-format==18.1.8"
     SGBOT_VENV="$venv" bash scripts/lint.sh
-    log "pip install ray (the Ray tests of dataset generation and evaluation run on a local instance)"
-    "$py" -m pip install -q "ray>=2.9"
+    log "pip install ray, selenium, httpx2 (Ray tests on a local instance; the GUI's browser and API tests)"
+    "$py" -m pip install -q "ray>=2.9" "selenium>=4.20" "httpx2>=2.18"
     log "C++ tests (GoogleTest via ctest)"
     configure build/cpp-tests -DSGBOT_BUILD_TESTS=ON -DSGBOT_BUILD_BENCHMARKS=OFF
     "$bin/ctest" --test-dir build/cpp-tests --output-on-failure
