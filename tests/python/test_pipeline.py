@@ -113,3 +113,37 @@ def test_an_imaginer_plugs_in_through_the_goalscene_type(small):
     assert goal.source == "oracle-goal" and imaginer.calls[0][1] == "a graph"
     with pytest.raises(ValueError, match="imaginer"):
         SGBot(object())
+
+
+class _PerFrameIds:
+    """The simulator's masks under fresh, shuffled ids in every frame: a segmenter that cannot keep
+    identities (like a learned one), so only the tracker can."""
+
+    stable_ids = False
+
+    def __init__(self, classes):
+        from sgbot.observe import GroundTruthSegmenter
+
+        self.truth = GroundTruthSegmenter(classes)
+        self.rng = np.random.default_rng(7)
+
+    def segment(self, frame):
+        masks = list(self.truth.segment(frame).values())
+        ids = self.rng.permutation(len(masks)) + 100
+        return {int(i): (m, c, 0.8) for i, (m, c) in zip(ids, masks)}
+
+
+def test_the_loop_keeps_identities_with_a_per_frame_segmenter(small):
+    bot = SGBot(goal_source=OracleGoalSource(small), executor=OracleExecutor(lift=0.02), seed=0)
+    with SimWorld.from_generated(small, noise=True) as world:
+        world.use_segmenter(_PerFrameIds(world.classes()))
+        run = bot.run(world)
+        # the first observation was named after the scene's objects; every later one was tracked
+        assert set(run.observation.objects) <= set(small.objects)
+        assert run.complete, run.execution.log
+        assert set(run.execution.placed) == set(run.goal.objects)
+        for n in run.goal.objects:  # the right object went to each goal
+            assert np.linalg.norm(world.pose(n)[:2, 3] - small.goal.poses[n][:2, 3]) < 0.03
+        tracked = world.observe()
+        assert set(tracked.objects) <= set(small.objects)
+        assert all(tracked.objects[n].cls == small.objects[n].cls for n in tracked.objects)
