@@ -9,6 +9,7 @@ pybind11_add_module(_core MODULE
   bind_occupancy.cpp
   bind_collision.cpp
   bind_layout.cpp
+  bind_segment.cpp
 )
 target_link_libraries(_core PRIVATE sgbot::core)
 sgbot_target_options(_core)

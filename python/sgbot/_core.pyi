@@ -106,3 +106,45 @@ class _LayoutProblem:
         home: F64 | None,
         max_iter: int,
     ) -> tuple[F64, float, int, int]: ...
+
+def _fit_plane(
+    points: F64,
+    distance: float,
+    iterations: int,
+    axis: F64 | None,
+    max_angle_deg: float,
+    viewpoint: F64 | None,
+    seed: int,
+    refine_iterations: int,
+) -> tuple[F64, float, I64]: ...
+
+class _TabletopOptions:
+    depth_min: float
+    depth_max: float
+    plane: F64 | None
+    axis: F64 | None
+    max_angle_deg: float
+    plane_distance: float
+    plane_iterations: int
+    sample_stride: int
+    min_table_share: float
+    max_height: float
+    certain_height: float
+    min_height: float
+    colour_min_height: float
+    colour_distance: float
+    smooth_pixels: int
+    neighbour_distance: float
+    edge_chroma: float
+    min_pixels: int
+    seed: int
+    num_threads: int
+    def __init__(self) -> None: ...
+    def check(self) -> None: ...
+
+def _segment_tabletop(
+    depth: npt.NDArray[np.float32],
+    K: F64,
+    rgb: npt.NDArray[np.uint8] | None,
+    options: _TabletopOptions,
+) -> dict[str, Any]: ...

@@ -8,6 +8,7 @@ add_executable(sgbot_tests
   test_occupancy.cpp
   test_collision.cpp
   test_layout.cpp
+  test_segment.cpp
 )
 target_link_libraries(sgbot_tests PRIVATE sgbot::core GTest::gtest_main)
 sgbot_target_options(sgbot_tests)

@@ -288,7 +288,9 @@ class EvaluationSettings:
                 f"got {self.first_observation!r}"
             )
         if self.segmenter not in vocab.SEGMENTERS:
-            raise ValueError(f"segmenter: expected one of {', '.join(vocab.SEGMENTERS)}, got {self.segmenter!r}")
+            raise ValueError(
+                f"segmenter: expected one of {', '.join(vocab.SEGMENTERS)}, got {self.segmenter!r}"
+            )
         if self.lift is not None:
             if self.executor != "oracle":
                 raise ValueError(f"lift: only the oracle executor drops objects (executor {self.executor!r})")

@@ -10,6 +10,8 @@ module per ``bindings/bind_*.cpp``.
   ``check_occupancy``: is a goal region free?
 * :mod:`~sgbot.native.collision` (``bind_collision.cpp``) -- convex hulls and collision checks (FCL).
 * :mod:`~sgbot.native.layout` (``bind_layout.cpp``) -- the layout solver's penalty and minimiser.
+* :mod:`~sgbot.native.segment` (``bind_segment.cpp``) -- geometric segmentation: ``fit_plane``
+  (PCL RANSAC, least-squares refit) and ``segment_tabletop`` (table plane, heights, clusters).
 
 Each wrapper owns its kernel's public names, defaults and documentation and converts its
 arguments with :mod:`sgbot.base.checks` before the C++ sees them.  Imports only

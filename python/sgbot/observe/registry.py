@@ -16,6 +16,7 @@ from collections.abc import Mapping
 from typing import Any
 
 from sgbot.base import vocab
+from sgbot.observe.geometric import GeometricSegmenter
 from sgbot.observe.segmenters import GroundTruthSegmenter
 
 __all__ = ["SEGMENTERS", "DEFAULT_SEGMENTER", "make_segmenter"]
@@ -52,6 +53,4 @@ def make_segmenter(
     learned = LearnedSegmenter(weights, num_threads=num_threads)
     if name == "learned":
         return learned
-    from sgbot.observe.geometric import GeometricSegmenter  # TEMPORARY until native.segment lands
-
     return GeometricSegmenter(classifier=learned, num_threads=num_threads)

@@ -21,7 +21,7 @@ import numpy as np
 from sgbot.base import vocab
 from sgbot.base.checks import as_int
 
-__all__ = ["Segmenter", "GroundTruthSegmenter"]
+__all__ = ["Segmenter", "GroundTruthSegmenter", "ReclassifiedSegmenter"]
 
 
 @runtime_checkable
@@ -93,3 +93,38 @@ class GroundTruthSegmenter:
             if node in self.classes:
                 out[node] = (seg == sid, self.classes[node])
         return out
+
+
+class ReclassifiedSegmenter:
+    """A segmenter's masks with classes from an instance classifier.
+
+    Args:
+        segmenter: finds the instances (its classes are replaced).
+        classifier: ``classify(frame, masks) -> [(cls, confidence)]``, one answer per mask.
+
+    ``stable_ids`` is the segmenter's.
+    """
+
+    def __init__(self, segmenter: Any, classifier: Any) -> None:
+        if not hasattr(segmenter, "segment"):
+            raise ValueError(
+                f"segmenter: expected an object with segment(frame), got {type(segmenter).__name__}"
+            )
+        if not hasattr(classifier, "classify"):
+            raise ValueError(
+                f"classifier: expected an object with classify(frame, masks), got {type(classifier).__name__}"
+            )
+        self.segmenter, self.classifier = segmenter, classifier
+        self.stable_ids = bool(getattr(segmenter, "stable_ids", True))
+
+    def __repr__(self) -> str:
+        return f"ReclassifiedSegmenter({self.segmenter!r}, {type(self.classifier).__name__})"
+
+    def segment(self, frame: Any) -> dict[int, tuple[np.ndarray, str, float]]:
+        """``{id: (mask, cls, confidence)}``: the segmenter's masks, the classifier's classes."""
+        found = self.segmenter.segment(frame)
+        ids = sorted(found)
+        answers = self.classifier.classify(frame, [np.asarray(found[i][0]) for i in ids]) if ids else []
+        if len(answers) != len(ids):
+            raise ValueError(f"classifier: gave {len(answers)} answers for {len(ids)} masks")
+        return {i: (np.asarray(found[i][0]), str(c), float(p)) for i, (c, p) in zip(ids, answers)}
