@@ -9,7 +9,7 @@ sample consensus) is the table top. Its frame follows the project's convention
   45 degrees onto the table's edges where the view shows them (the edge pixels of the plane's region
   whose outer neighbours have no depth or lie below the plane, their directions averaged modulo 90
   degrees); **y** = z x x, away from the viewer;
-* **origin** at the centre of the table top's visible extent (the plane's inliers, 0.5-99.5
+* **origin** at the centre of the table top's visible extent (the plane's inliers, 0.05-99.95
   percentiles along x and y), on the plane. Where the image border cuts the table, the centre is that
   of the part in view: ``TableFrame.sides_seen`` says which edges were seen.
 
@@ -136,6 +136,43 @@ def _edge_heading(xy: np.ndarray, order_step: int = 6) -> tuple[float, int]:
     return phi, int(agree.sum())
 
 
+def _refined_heading(
+    ex: np.ndarray, ey: np.ndarray, px: np.ndarray, py: np.ndarray, phi: float, band: float = 0.03
+) -> float:
+    """The heading refined by straight lines: the edge points near each side of the extent (in the
+    frame turned by ``phi``) get a principal direction each; their deviations from ``phi``, weighted
+    by points x span (a long straight edge knows its direction best), correct it. Twice."""
+    for _ in range(2):
+        c, s = math.cos(phi), math.sin(phi)
+        eu, ev = c * ex + s * ey, -s * ex + c * ey
+        pu, pv = c * px + s * py, -s * px + c * py
+        (u0, u1), (v0, v1) = np.percentile(pu, [0.05, 99.95]), np.percentile(pv, [0.05, 99.95])
+        deviations, weights = [], []
+        for along_u, near in (
+            (False, np.abs(eu - u0) < band),
+            (False, np.abs(eu - u1) < band),
+            (True, np.abs(ev - v0) < band),
+            (True, np.abs(ev - v1) < band),
+        ):
+            if near.sum() < 30:
+                continue
+            pts = np.stack([eu[near], ev[near]], axis=1)
+            pts = pts - pts.mean(axis=0)
+            _, _, vt = np.linalg.svd(pts, full_matrices=False)
+            d = vt[0] if along_u else np.array([vt[0, 1], -vt[0, 0]])  # a u-direction for both kinds
+            dev = math.atan2(d[1], d[0])
+            dev = (dev + math.pi / 2) % math.pi - math.pi / 2
+            if abs(dev) > math.radians(5):
+                continue  # not a straight edge along the side (an object's outline, a corner)
+            span = float(np.ptp(pts @ vt[0]))
+            deviations.append(dev)
+            weights.append(near.sum() * span)
+        if not deviations:
+            return phi
+        phi += float(np.average(deviations, weights=weights))
+    return phi
+
+
 def find_table_frame(
     frame: Any,
     *,
@@ -192,10 +229,12 @@ def find_table_frame(
     phi, agreeing = _edge_heading(np.stack([E @ x0, E @ y0], axis=1)) if len(E) else (0.0, 0)
     if agreeing < min_edge_pixels:
         phi, agreeing = 0.0, 0
+    else:
+        phi = _refined_heading(E @ x0, E @ y0, P @ x0, P @ y0, phi)
     X = math.cos(phi) * x0 + math.sin(phi) * y0
     Y = np.cross(n, X)
     u, v = P @ X, P @ Y
-    (u0, u1), (v0, v1) = np.percentile(u, [0.5, 99.5]), np.percentile(v, [0.5, 99.5])
+    (u0, u1), (v0, v1) = np.percentile(u, [0.05, 99.95]), np.percentile(v, [0.05, 99.95])
     centre_uv = np.array([(u0 + u1) / 2, (v0 + v1) / 2])
     origin = centre_uv[0] * X + centre_uv[1] * Y - plane[3] * n  # a point on the plane
     origin = origin - (origin @ n + plane[3]) * n
@@ -283,8 +322,8 @@ def table_of_frames(
         P = P[np.all(np.isfinite(P), axis=1)] @ T[:3, :3].T + T[:3, 3]
         heights.append(float(np.median(P[:, 2])))
         tilts.append(tilt)
-        xs.append(np.percentile(P[:, 0], [0.5, 99.5]))
-        ys.append(np.percentile(P[:, 1], [0.5, 99.5]))
+        xs.append(np.percentile(P[:, 0], [0.05, 99.95]))
+        ys.append(np.percentile(P[:, 1], [0.05, 99.95]))
     x0, x1 = min(x[0] for x in xs), max(x[1] for x in xs)
     y0, y1 = min(y[0] for y in ys), max(y[1] for y in ys)
     table = TableSpec(
