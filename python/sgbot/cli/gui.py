@@ -68,7 +68,7 @@ def register(p: argparse.ArgumentParser) -> None:
         "--segmenter",
         choices=vocab.SEGMENTERS,
         default=None,
-        help="how objects are found (default: ground-truth for a dataset scene, learned for files)",
+        help="how objects are found (default: ground-truth for a dataset scene, geometric for files)",
     )
     p.add_argument(
         "--graph", default=None, metavar="FILE", help="starting goal graph (default: the commonsense graph)"
@@ -112,7 +112,7 @@ def _scene(args: argparse.Namespace) -> object:
         args.intrinsics,
         args.extrinsics,
         depth_scale=args.depth_scale,
-        segmenter=args.segmenter or "learned",
+        segmenter=args.segmenter or "geometric",
         threads=args.threads,
     )
 

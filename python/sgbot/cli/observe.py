@@ -63,8 +63,8 @@ def register(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--segmenter",
         choices=FILE_SEGMENTERS,
-        default="learned",
-        help="how objects are found (default: learned)",
+        default="geometric",
+        help="how objects are found (default: geometric: the C++/PCL clusters, classes from the crop classifier)",
     )
     p.add_argument(
         "--weights",

@@ -147,7 +147,7 @@ def file_scene(
     extrinsics: Sequence[str | None] | None = None,
     *,
     depth_scale: float | None = None,
-    segmenter: str = "learned",
+    segmenter: str = "geometric",
     weights: str | None = None,
     threads: int = 1,
 ) -> TableScene:

@@ -67,12 +67,11 @@ class GeometricSegmenter:
         num_threads: int = 1,
         **options: Any,
     ) -> None:
-        if classifier is not None and not (
-            hasattr(classifier, "class_probabilities") and hasattr(classifier, "classes")
-        ):
+        class_map = hasattr(classifier, "class_probabilities") and hasattr(classifier, "classes")
+        if classifier is not None and not (hasattr(classifier, "classify") or class_map):
             raise ValueError(
-                "classifier: expected an object with classes and class_probabilities(frame), "
-                f"got {type(classifier).__name__}"
+                "classifier: expected an object with classify(frame, masks), or classes and "
+                f"class_probabilities(frame), got {type(classifier).__name__}"
             )
         self.classifier = classifier
         self.min_pixels = as_int(min_pixels, "min_pixels", minimum=1)
