@@ -210,12 +210,13 @@ def test_oracle_executor_puts_an_object_within_1cm_of_its_target(library, camera
     box = _model(library, "box", 1)
     with _world({1: box}, {1: _pose(box, -0.1, 0.0)}, cameras) as world:
         ex = OracleExecutor()
-        assert (ex.lift, ex.steps, ex.timestep) == (0.05, 1000, 1.0 / 480.0)
+        assert (ex.lift, ex.steps, ex.timestep) == (0.05, 2000, 1.0 / 960.0)
+        assert ex.steps * ex.timestep == pytest.approx(1000 / 480)  # the authors' settle time
         T = pose_matrix(0.2, 0.1, 0.0, 0.5)
         T[:3, 3] -= T[:3, :3] @ world.pose(1)[:3, 3] - world.pose(1)[:3, 3]  # turn about the object
         target = T @ world.pose(1)
         out = ex.move(world, 1, T)
-        assert out.success and out.steps == 1000
+        assert out.success and out.steps == 2000
         assert np.linalg.norm(world.pose(1)[:3, 3] - target[:3, 3]) < 0.01
         assert out.rotation_error < math.radians(5)
         assert world.scene.timestep == pytest.approx(1.0 / 240.0)

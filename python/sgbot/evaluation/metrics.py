@@ -18,9 +18,10 @@ Per object (``i`` an object that stays on the table; obstacles taken off are not
 ``R_f``     geodesic angle between the object's final rotation in the simulator and its true goal
             rotation (radians).
 ``t_f``     distance between the final and the true goal centre (metres; tables in cm).
-``R_e_sym`` ``R_e`` and ``R_f`` modulo the object's symmetry (:data:`~sgbot.scene.boxes.SYMMETRY`);
-``R_f_sym`` equal to the plain error for objects without one.  The plain ``R_e``/``R_f`` are the
-            paper's numbers.
+``R_e_sym`` ``R_e`` and ``R_f`` modulo the object's symmetry (:data:`~sgbot.scene.boxes.SYMMETRY`;
+``R_f_sym`` a box with a square footprint, within 2 mm, is 4-fold:
+            :func:`~sgbot.scene.boxes.instance_symmetry`); equal to the plain error for objects
+            without one.  The plain ``R_e``/``R_f`` are the paper's numbers.
 ``iou``     a real 3-D IoU of the final and the true goal box: the intersection of the two yawed
             footprints (shapely polygons) times the overlap of their z ranges, over the union
             volume.  The authors' ``box3d_iou`` helper returns intersection over the *smaller*
@@ -76,7 +77,7 @@ from sgbot.scene.boxes import (
     box_from_pose,
     box_iom,
     box_iou,
-    symmetry_of,
+    instance_symmetry,
 )
 from sgbot.scene.table import TableSpec
 
@@ -93,6 +94,11 @@ __all__ = [
 ]
 
 _D2 = (np.eye(3), np.diag([1.0, -1.0, -1.0]), np.diag([-1.0, 1.0, -1.0]), np.diag([-1.0, -1.0, 1.0]))
+# a square prism: the quarter turns about z, each also upside down (a half turn about x)
+_QUARTER = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+_D4 = tuple(
+    np.linalg.matrix_power(_QUARTER, k) @ F for k in range(4) for F in (np.eye(3), np.diag([1.0, -1.0, -1.0]))
+)
 
 
 # ----------------------------------------------------------------------------- pose errors
@@ -132,10 +138,12 @@ def _symmetric_angle(Ra: np.ndarray, Rb: np.ndarray, kind: str) -> float:
         return float(math.atan2(np.linalg.norm(np.cross(za, zb)), float(za @ zb)))
     if kind == "d2":
         return min(_angle(Ra @ S, Rb) for S in _D2)
+    if kind == "d4":
+        return min(_angle(Ra @ S, Rb) for S in _D4)
     raise ValueError(f"symmetry: expected one of {SYMMETRY_KINDS}, got {kind!r}")  # pragma: no cover
 
 
-def symmetric_rotation_error(R_pred: Any, R_true: Any, symmetry: str | None) -> float:
+def symmetric_rotation_error(R_pred: Any, R_true: Any, symmetry: str | None, size: Any = None) -> float:
     """Rotation error (radians) modulo an object's symmetry: ``min_S angle(R_pred S, R_true)`` over
     the rotations ``S`` (in the object frame) that leave the object unchanged.
 
@@ -144,10 +152,13 @@ def symmetric_rotation_error(R_pred: Any, R_true: Any, symmetry: str | None) -> 
         symmetry: a class name (looked up in :data:`~sgbot.scene.boxes.SYMMETRY`) or a kind of
             :data:`~sgbot.scene.boxes.SYMMETRY_KINDS`.
             ``"z"`` gives the angle between the two object z axes (the minimum over all turns
-            about the object's z); ``"d2"`` the minimum over the four rotations of a cuboid.
+            about the object's z); ``"d2"`` the minimum over the four rotations of a cuboid,
+            ``"d4"`` over the eight of a square prism.
+        size: the object's (3,) extents, metres: a box with a square footprint is ``"d4"``
+            (:func:`~sgbot.scene.boxes.instance_symmetry`); ``None``: the class's kind.
     """
     return _symmetric_angle(
-        as_rotation(R_pred, "R_pred"), as_rotation(R_true, "R_true"), symmetry_of(symmetry)
+        as_rotation(R_pred, "R_pred"), as_rotation(R_true, "R_true"), instance_symmetry(symmetry, size)
     )
 
 
@@ -167,7 +178,12 @@ class PoseErrors:
 
 
 def relative_pose_errors(
-    T_goal_initial_pred: Any, T_world_initial: Any, T_world_goal: Any, *, cls: str | None = None
+    T_goal_initial_pred: Any,
+    T_world_initial: Any,
+    T_world_goal: Any,
+    *,
+    cls: str | None = None,
+    size: Any = None,
 ) -> PoseErrors:
     """``R_e``, ``t_e`` (and ``R_e_sym``) of one object's predicted move.
 
@@ -176,6 +192,7 @@ def relative_pose_errors(
         T_world_initial: (4, 4) the object's true initial pose (object frame -> world).
         T_world_goal: (4, 4) the object's true goal pose.
         cls: the object's class, for ``R_sym`` (``None``: no symmetry).
+        size: its (3,) extents, metres (a square box is ``"d4"``; ``None``: the class's kind).
 
     The true move is ``T_world_goal @ inv(T_world_initial)``; ``R`` is the angle between the
     predicted and the true relative rotations, ``t`` the distance between the centre the predicted
@@ -191,17 +208,19 @@ def relative_pose_errors(
     implied = Tp @ Ti
     R = _angle(Tp[:3, :3], R_true)
     t = float(np.linalg.norm(implied[:3, 3] - Tg[:3, 3]))
-    R_sym = _symmetric_angle(implied[:3, :3], Tg[:3, :3], symmetry_of(cls))
+    R_sym = _symmetric_angle(implied[:3, :3], Tg[:3, :3], instance_symmetry(cls, size))
     return PoseErrors(R, t, min(R_sym, R))
 
 
-def final_pose_errors(T_world_final: Any, T_world_goal: Any, *, cls: str | None = None) -> PoseErrors:
+def final_pose_errors(
+    T_world_final: Any, T_world_goal: Any, *, cls: str | None = None, size: Any = None
+) -> PoseErrors:
     """``R_f``, ``t_f`` (and ``R_f_sym``): the object's final pose in the simulator against its
-    true goal pose (both (4, 4) ``T_world_object``)."""
+    true goal pose (both (4, 4) ``T_world_object``); ``size`` as in :func:`relative_pose_errors`."""
     Tf = as_pose(T_world_final, "T_world_final")
     Tg = as_pose(T_world_goal, "T_world_goal")
     R = _angle(Tf[:3, :3], Tg[:3, :3])
-    R_sym = _symmetric_angle(Tf[:3, :3], Tg[:3, :3], symmetry_of(cls))
+    R_sym = _symmetric_angle(Tf[:3, :3], Tg[:3, :3], instance_symmetry(cls, size))
     return PoseErrors(R, float(np.linalg.norm(Tf[:3, 3] - Tg[:3, 3])), min(R_sym, R))
 
 
@@ -254,18 +273,20 @@ def evaluate_object(o: ObjectOutcome, *, table: TableSpec | None = None) -> Obje
         if o.final_box is None
         else as_box(o.final_box, argument=f"objects[{o.node}].final_box")
     )
-    fin = final_pose_errors(o.T_world_final, o.T_world_goal, cls=cls)
+    fin = final_pose_errors(o.T_world_final, o.T_world_goal, cls=cls, size=size)
     rel = None
     if o.T_goal_initial_pred is not None:
-        rel = relative_pose_errors(o.T_goal_initial_pred, o.T_world_initial, o.T_world_goal, cls=cls)
+        rel = relative_pose_errors(
+            o.T_goal_initial_pred, o.T_world_initial, o.T_world_goal, cls=cls, size=size
+        )
     iou = box_iou(fb, gb)
     iou_sym = iou
-    if symmetry_of(cls) == "z":  # a body of revolution's box turns with it: align the yaws
+    if instance_symmetry(cls) == "z":  # a body of revolution's box turns with it: align the yaws
         aligned = fb.copy()
         aligned[6] = gb[6]
         iou_sym = max(iou, box_iou(aligned, gb))
-    goal_from_initial = final_pose_errors(o.T_world_goal, o.T_world_initial, cls=cls)
-    final_from_initial = final_pose_errors(o.T_world_final, o.T_world_initial, cls=cls)
+    goal_from_initial = final_pose_errors(o.T_world_goal, o.T_world_initial, cls=cls, size=size)
+    final_from_initial = final_pose_errors(o.T_world_final, o.T_world_initial, cls=cls, size=size)
     return ObjectResult(
         node=int(o.node),
         cls=cls,

@@ -18,12 +18,20 @@ Given a :class:`~sgbot.scene.goal.GoalScene` and a world to act on (a :class:`Wo
    distance. The observed cloud is thinned to ``match_points`` points first (speed; the result
    barely changes). ``fix_targets`` turns on the authors' target fix-up: the goal
    cloud is scaled about its centroid by observed height / goal height and its bottom moved to the
-   observed bottom.
+   observed bottom. A standing object's heading then comes from planar fits (``planar``,
+   :mod:`.planar`): the match, its turns every 10 degrees about the goal's vertical axis, the
+   loop's previous estimate (moved by the commanded motions since) and the object's current pose,
+   each refined over turns about z and shifts on the table; the best score wins, a tie
+   (``heading_tie``) goes to the previous estimate, then to the current pose. An object whose last
+   move failed, or whose observed top is not its goal's height, is also matched with the six-DoF
+   ``fallback_seeds``, so that a cup lying on its side is stood up (``tilt_evidence``).
 3. **In place?** An object whose observed cloud already sits on its goal (the goal cloud's
    centroid moves less than ``place_tolerance[0]`` under ``T^-1`` and ``T`` turns less than
-   ``place_tolerance[1]``; or, for smooth and symmetric objects whose partial view slides on the
-   goal surface, it moves less than twice that and the unmoved cloud fits the goal cloud about as
-   well as the aligned one) is *placed*. The **anchor** (the graph's plate, else the largest object
+   ``place_tolerance[1]`` modulo the object's symmetry; or, for smooth and symmetric objects whose
+   partial view slides on the goal surface, it moves less than twice that, turns less than the
+   tolerance and the unmoved cloud fits the goal cloud about as well as the aligned one) is
+   *placed*. A match that turns the object by more than the tolerance is never overruled by that
+   fit test: a knife turned end for end fits its goal within the margin. The **anchor** (the graph's plate, else the largest object
    that stays: :func:`sgbot.graph.choose_anchor`) uses the looser ``anchor_tolerance``, so it stays
    unless its goal really differs; if it must move, it moves last.
 4. **Decide** (:func:`decide`): candidates in the authors' order, *cutlery first*, then the other
@@ -60,7 +68,7 @@ action log, the executor's outcome, timings and optionally an image of the table
 
 Modules: :mod:`.config` (:class:`ExecutionConfig`, :class:`ParkingArea`), :mod:`.records` (the
 result types), :mod:`.world` (the :class:`World` contract, :class:`SimWorld`, :func:`top_camera`),
-:mod:`.matching` (step 2 and 3), :mod:`.checks` (occupancy, collision, temporary spots, the inputs),
+:mod:`.matching` (step 2 and 3), :mod:`.planar` (planar fits of a standing object), :mod:`.checks` (occupancy, collision, temporary spots, the inputs),
 :mod:`.policy` (step 4), :mod:`.sentences` (the action log's wording), :mod:`.loop`
 (:func:`rearrange`), :mod:`.executors` (the :class:`Executor` contract, ``oracle``, ``pick_place``
 and :data:`EXECUTORS`, the one list of executor names).

@@ -84,6 +84,8 @@ class ExecutionConfig:
         max_correspondence_distance: ICP pairing distance, metres.
         match_points: observed clouds are thinned to at most this many points (an even stride)
             before matching (0: no cap).
+        refine_points: ... and to at most this many for the last planar refinement of a standing
+            object's chosen fit (a cup's handle is a few dozen of 400 points; 0: no cap).
         fix_targets: the authors' target fix-up (scale the goal cloud to the observed height,
             align the bottoms) before matching.
         complete_shapes: the occupancy and collision checks see each other object as its observed
@@ -100,10 +102,36 @@ class ExecutionConfig:
             whole, so that the move stands it up again.
         fallback_seeds: a match whose inlier fraction is below ``fallback_below[0]`` or whose
             inlier RMSE is above ``fallback_below[1]`` metres (a yaw-only seed cannot align an
-            object lying on its side) is redone with these seeds and the better kept (``None``: never).
+            object lying on its side), whose observed top differs from its goal's height by more
+            than 1 cm and 15 %, or whose object's last move failed, is redone with these seeds and
+            the better kept (``None``: never).
+        tilt_evidence: ... but a redone match that tips a standing object over (beyond
+            ``upright_max_tilt``) is kept only when its score is below this share of the first
+            one's (a cup lying on its side fits an upright goal badly: measured 0.3 of the score;
+            a standing object's tilted twin fits about as well).
+        planar: a standing object's heading is chosen by planar fits: the match projected
+            upright and turned every 10 degrees about the goal's vertical axis (the best of each
+            quarter refined), the loop's prior estimate and the current pose, each refined by ICP
+            over turns about z and shifts on the table, the best score kept
+            (:mod:`sgbot.execute.planar`; our addition: six-DoF scores barely tell a knife from its
+            half turn, planar ones do).
+        heading_tie: a planar fit earlier in that list (the prior, the current pose) wins when its
+            score is within this share of the best one's ...
+        ambiguity_band: ... or within this share when a fit 30 degrees or more from the best
+            heading also scores within it (:func:`~sgbot.execute.planar.rivals`: the view does not
+            single out a heading, as for a cup whose handle no view sees; a fresh view's noise must
+            not turn a placed cup away).
+        free_space: planar fits that the cameras would have looked through (the whole goal cloud
+            brought back by the fit puts a surface where a view saw farther, outside the object's
+            mask: a cup's handle in the open) in a share more than ``free_space_slack`` above the
+            least such share of the fits are dropped (:mod:`sgbot.execute.visibility`; our
+            addition: a view that misses a cup's handle fits every heading, but not every heading
+            hides the handle from it).
         place_tolerance: ``(metres, radians)`` within which an object counts as at its goal.
         anchor_tolerance: the same for the anchor (looser: it stays unless its goal differs more).
-        fit_margin: symmetric objects: the unmoved cloud counts as fitting when its mean
+        fit_margin: a match within the turn tolerance (modulo the symmetry; or a turn the last move
+            carried out and the view proposes again) whose centroid motion is within twice the
+            place tolerance: the unmoved cloud counts as fitting when its mean
             distance to the goal cloud is within this (metres) of the aligned cloud's.
         displaced_tolerance: a placed object whose observed cloud is on average this much
             farther (metres) from its goal cloud than when it was placed was pushed away (by a
@@ -126,12 +154,19 @@ class ExecutionConfig:
     cutlery_seeds: str | None = None
     max_correspondence_distance: float = 0.02
     match_points: int = 400
+    refine_points: int = 1500
     fix_targets: bool = False
     complete_shapes: bool = True
     upright: bool = True
     upright_max_tilt: float = math.radians(25.0)
     fallback_seeds: str | None = "euler125_open"
     fallback_below: tuple[float, float] = (0.9, 0.006)
+    tilt_evidence: float = 0.6
+    planar: bool = True
+    heading_tie: float = 0.03
+    ambiguity_band: float = 0.1
+    free_space: bool = True
+    free_space_slack: float = 0.02
     place_tolerance: tuple[float, float] = (0.015, math.radians(12.0))
     anchor_tolerance: tuple[float, float] = (0.03, math.radians(20.0))
     fit_margin: float = 0.0015
@@ -148,13 +183,21 @@ class ExecutionConfig:
     def __post_init__(self) -> None:
         if not (self.sigma > 0 and math.isfinite(self.sigma)):
             raise ValueError(f"sigma: expected metres > 0, got {self.sigma!r}")
-        for name in ("max_moves", "max_attempts", "match_points", "max_temporary"):
+        for name in ("max_moves", "max_attempts", "match_points", "refine_points", "max_temporary"):
             as_int(getattr(self, name), name, minimum=0)
         as_int(self.max_attempts, "max_attempts", minimum=1)
         for name in ("place_tolerance", "anchor_tolerance"):
             v = getattr(self, name)
             if len(v) != 2 or not all(x > 0 for x in v):
                 raise ValueError(f"{name}: expected (metres > 0, radians > 0), got {v!r}")
+        if not (0 < self.tilt_evidence <= 1):
+            raise ValueError(f"tilt_evidence: expected a share in (0, 1], got {self.tilt_evidence!r}")
+        if not (0 <= self.free_space_slack < 1):
+            raise ValueError(f"free_space_slack: expected a share in [0, 1), got {self.free_space_slack!r}")
+        if not (0 <= self.ambiguity_band < 1):
+            raise ValueError(f"ambiguity_band: expected a share in [0, 1), got {self.ambiguity_band!r}")
+        if not (0 <= self.heading_tie < 1):
+            raise ValueError(f"heading_tie: expected a share in [0, 1), got {self.heading_tie!r}")
         if self.unknown not in ("error", "park", "ignore"):
             raise ValueError(f"unknown: expected 'error', 'park' or 'ignore', got {self.unknown!r}")
         if not (self.temporary_step > 0 and self.temporary_clearance >= 0):

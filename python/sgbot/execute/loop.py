@@ -15,13 +15,14 @@ import numpy as np
 from sgbot.execute.checks import HullCache, check_inputs, completed_clouds
 from sgbot.execute.config import ExecutionConfig, ParkingArea
 from sgbot.execute.executors import DEFAULT_EXECUTOR, Executor, MoveOutcome, as_executor
-from sgbot.execute.matching import in_place, match_objects, match_summary, mean_distance
+from sgbot.execute.matching import in_place, match_objects, match_summary, mean_distance, repeated_turn
 from sgbot.execute.policy import anchor_of, decide
 from sgbot.execute.records import Decision, ExecutionResult, ObjectStatus, StepRecord, Verdict, initial_status
 from sgbot.execute.sentences import Names
 from sgbot.native.kdtree import KDTree
 from sgbot.native.match import MatchResult
 from sgbot.observe.observation import Observation
+from sgbot.scene.boxes import instance_symmetry
 from sgbot.scene.goal import GoalScene
 
 __all__ = ["rearrange"]
@@ -65,6 +66,8 @@ class _Run:
         self.moves = 0
         self.pending_after: dict[int, str] = {}  # node -> action of its last move, checked at the next look
         self.learned: dict[int, set[int]] = {}  # node -> objects the executor found in the way of its goal
+        self.estimates: dict[int, np.ndarray] = {}  # node -> T_goal_current (last match, moved since)
+        self.recheck: set[int] = set()  # nodes whose last move failed: they may lie on their side now
 
     # -- one pass of the loop
     def step(self) -> bool:
@@ -80,7 +83,11 @@ class _Run:
             self.config,
             nodes=todo,
             points={n: clouds[n] for n in todo if n not in self.observation.objects},
+            priors={n: self.estimates[n] for n in todo if n in self.estimates},
+            recheck=self.recheck,
         )
+        self.estimates.update({n: np.asarray(m.T) for n, m in matches.items()})
+        self.recheck -= set(matches)
         t_match = time.perf_counter() - t0
         self.totals["match"] += t_match
         t0 = time.perf_counter()
@@ -144,8 +151,16 @@ class _Run:
                 self.first_matches[n] = match_summary(matches[n])
             s = self.status[n]
             tol = config.anchor_tolerance if s.anchor else config.place_tolerance
-            ok, moved = in_place(clouds[n], self.goal.objects[n].points, matches[n].T, tol, config.fit_margin)
+            g = self.goal.objects[n]
+            kind = instance_symmetry(g.cls, g.box[:3])
             last = self.pending_after.pop(n, None)
+            just = self.steps[-1] if last == "move" and self.steps and self.steps[-1].node == n else None
+            again = (
+                just is not None and just.success and repeated_turn(just.T_delta, matches[n].T, kind, tol[1])
+            )
+            ok, moved = in_place(
+                clouds[n], g.points, matches[n].T, tol, config.fit_margin, symmetry=kind, forgive_turn=again
+            )
             if self.steps and last == "move" and self.steps[-1].node == n:
                 self.steps[-1].placed = ok
             if ok:
@@ -234,6 +249,11 @@ class _Run:
             T = decision.T_delta
             self.memory[node] = self.memory[node] @ T[:3, :3].T + T[:3, 3]
         self._update_status(decision, s, outcome, refused)
+        if not refused and outcome.success and node in self.estimates:
+            self.estimates[node] = self.estimates[node] @ np.linalg.inv(decision.T_delta)
+        elif not refused:  # it went somewhere unexpected: no prior, and look for it lying down
+            self.estimates.pop(node, None)
+            self.recheck.add(node)
         expect = getattr(self.world, "expect_motion", None)  # a world that tracks ids by position
         if expect is not None and not refused:
             expect(node, decision.T_delta)

@@ -14,7 +14,11 @@ class                            kind     symmetry-aware rotation error
 plate, bowl, can                 ``z``    angle between the object z axes (any turn about the object's
                                           own z is free): bodies of revolution without handle or spout
 box                              ``d2``   minimum over the box's rotation group {I, 180 deg about x, y, z}
-                                          (a cuboid with l != w; our boxes draw w <= l, never equal)
+                                          (a cuboid with l != w; our boxes draw w <= l)
+box with ``l - w <= 2 mm``       ``d4``   minimum over the square prism's 8 rotations (quarter turns about z,
+                                          each also upside down): :func:`instance_symmetry`, which needs
+                                          the object's size; a quarter turn moves the side faces by at
+                                          most 1 mm, the depth resolution of the data
 fork, knife, tablespoon,         none     plain error: tines, blade edge, spoon bowl and bends make every
 teaspoon, cup, teapot, pitcher,           non-trivial rotation visible (cutlery is mirror-symmetric at
 obstacle                                  most, which is no rotation); handles and spouts break cups',
@@ -40,6 +44,8 @@ __all__ = [
     "SYMMETRY_KINDS",
     "SYMMETRY",
     "symmetry_of",
+    "instance_symmetry",
+    "SQUARE_BOX_TOLERANCE",
     "as_rotation",
     "as_pose",
     "as_vector3",
@@ -88,8 +94,14 @@ def world_aabb(box: Any) -> np.ndarray:
 
 
 #: Symmetry kinds: ``"none"``; ``"z"`` continuous about the object's z axis; ``"d2"`` the
-#: rotations of a cuboid with three different extents (identity and 180 deg about x, y and z).
-SYMMETRY_KINDS: tuple[str, ...] = ("none", "z", "d2")
+#: rotations of a cuboid with three different extents (identity and 180 deg about x, y and z);
+#: ``"d4"`` those of a cuboid with a square footprint (quarter turns about z, each also upside down).
+SYMMETRY_KINDS: tuple[str, ...] = ("none", "z", "d2", "d4")
+
+#: A plain box whose length and width differ by at most this (metres) is square (``"d4"``): a
+#: quarter turn moves each side face by at most half of it, 1 mm, which is the depth resolution of
+#: the dataset (16-bit millimetres) and a third of its sensor noise, so no view can tell the turn.
+SQUARE_BOX_TOLERANCE = 0.002
 
 
 #: Symmetry kind per class (classes not listed: ``"none"``); the module docstring's table says why.
@@ -107,6 +119,17 @@ def symmetry_of(cls_or_kind: str | None) -> str:
         return cls_or_kind
     cls = vocab.normalise_class(cls_or_kind, argument="cls")
     return SYMMETRY.get(cls, "none")
+
+
+def instance_symmetry(cls_or_kind: str | None, size: Any = None) -> str:
+    """The symmetry kind of one object: its class's (:func:`symmetry_of`), except that a box whose
+    length and width (``size`` (3,) metres, the object's own extents) differ by at most
+    :data:`SQUARE_BOX_TOLERANCE` is ``"d4"``. ``size`` ``None`` gives the class's kind."""
+    kind = symmetry_of(cls_or_kind)
+    if kind != "d2" or size is None:
+        return kind
+    extents = as_vector3(size, "size")
+    return "d4" if abs(float(extents[0] - extents[1])) <= SQUARE_BOX_TOLERANCE else kind
 
 
 def as_rotation(value: Any, name: str) -> np.ndarray:

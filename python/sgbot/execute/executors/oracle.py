@@ -1,6 +1,7 @@
 """The ``oracle`` executor (:class:`OracleExecutor`, the default; what the paper's numbers use): set
-the object to the target pose lifted ``lift`` metres (5 cm) and simulate ``steps`` (1000) steps of
-``timestep`` (1/480 s) seconds so that it settles, as the authors' code does."""
+the object to the target pose lifted ``lift`` metres (5 cm) and let it settle for 2.08 s of
+simulated time, as the authors' code does (their 1000 steps of 1/480 s; we integrate the same time
+in 2000 steps of 1/960 s, see the class)."""
 
 from __future__ import annotations
 
@@ -34,9 +35,14 @@ class OracleExecutor(SimExecutor):
 
     Args:
         lift: metres above the target (the authors: 0.05).
-        steps: simulation steps after the reset (the authors: 1000).
-        timestep: seconds per step during the settle (the authors: 1/480); the scene's own
-            timestep is restored afterwards.
+        steps: simulation steps after the reset (the authors: 1000 of 1/480 s; default 2000 of
+            1/960 s, the same 2.08 s).
+        timestep: seconds per step during the settle (default 1/960, the authors' 1/480); the
+            scene's own timestep is restored afterwards. At 1/480 s an object dropped from 5 cm meets
+            the table at 1 m/s and sinks 2 mm into it within one step, and the contact impulse throws
+            tall, light objects over: measured on the test split, a pitcher dropped exactly at its
+            goal fell over 18 times in 40 (offsets of 2 mm, seeded), 1 in 40 at 1/960 s; a cup 2 in 30
+            and 1 in 30. A move costs 0.28 s instead of 0.14 s.
         tolerance: ``(metres, radians)``: success when the settled pose is this close to the target.
         max_extra_lift: when the lifted pose still overlaps another body (a goal imagined or
             matched into a neighbour), the object is raised further in 1 cm steps, up to this many
@@ -60,8 +66,8 @@ class OracleExecutor(SimExecutor):
         self,
         *,
         lift: float = 0.05,
-        steps: int = 1000,
-        timestep: float = 1.0 / 480.0,
+        steps: int = 2000,
+        timestep: float = 1.0 / 960.0,
         tolerance: tuple[float, float] = (0.02, math.radians(20.0)),
         max_extra_lift: float = 0.15,
         retry_lift: float | None = 0.01,
