@@ -7,6 +7,9 @@ from __future__ import annotations
 
 import json
 import math
+import subprocess
+import sys
+from pathlib import Path
 from types import SimpleNamespace
 
 import cv2
@@ -349,6 +352,7 @@ def test_bad_frames_masks_and_weights_are_refused_by_name(tiny_weights, tiny_dat
         (frame, [np.zeros((h, w), bool)], r"masks\[0\].*empty"),
         (frame, mask, "masks"),
         (frame, "mask", "masks"),
+        (frame, 3, "masks"),
         (bad(rgb=None), [], "frame.rgb"),
     ]
     for f, masks, message in cases:
@@ -391,18 +395,31 @@ def test_the_measurement_counts_every_object_once(tiny_data):
 
 
 @pytest.mark.skipif(not shipped_weights().is_file(), reason="no shipped classifier weights")
-def test_the_shipped_weights_name_the_objects_of_a_render():
-    """One 640 x 480 scene rendered now, its ground-truth masks: most objects named right."""
+@pytest.mark.parametrize("colours", ["class", "shared"])
+def test_the_shipped_weights_name_the_objects_of_a_render(colours):
+    """One 640 x 480 scene of eight classes rendered now (in the classes' colours, and in colours of
+    one shared palette), its ground-truth masks: nearly every object named right."""
     from sgbot.data import generate_scene, record_of
     from sgbot.data.generate import GenerationConfig
 
-    rec = record_of(
-        generate_scene(
-            GenerationConfig(scenes=3, test=0, seed=11, instances=2, points=500, settle_steps=300), 2
-        ),
-        points=500,
+    config = GenerationConfig(
+        scenes=3, test=0, seed=15, instances=2, points=500, settle_steps=300, colours=colours
     )
-    clf = InstanceClassifier()
+    rec = record_of(generate_scene(config, 2), points=500)
     assert shipped_weights().stat().st_size <= 3_000_000
-    r = evaluate_classifier(clf, [rec])
-    assert r["objects"] >= 8 and r["accuracy"] >= 0.85, r["confusion"]
+    r = evaluate_classifier(InstanceClassifier(), [rec])
+    assert len(r["confusion"]) >= 6 and r["objects"] >= 24
+    assert r["accuracy"] >= 0.9, r["confusion"]
+
+
+def test_importing_the_package_and_its_recipe_loads_no_torch():
+    code = "import sys, sgbot.observe.classify, sgbot.observe.classify.config; print('torch' in sys.modules)"
+    root = Path(__file__).resolve().parents[2]
+    out = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        check=True,
+        env={"PYTHONPATH": str(root / "python")},
+    )
+    assert out.stdout.split() == ["False"]

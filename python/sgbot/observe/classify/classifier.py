@@ -96,12 +96,6 @@ class InstanceClassifier:
 
     def _inputs(self, frame: Any, masks: Sequence[Any]) -> tuple[np.ndarray, np.ndarray]:
         """The network's inputs (N, C, h, w) and size features (N, S) of the masks, checked."""
-        if isinstance(masks, np.ndarray) and masks.ndim == 2:
-            raise ValueError(
-                "masks: expected a sequence of (H, W) bool masks, got one (H, W) array (wrap it in a list)"
-            )
-        if not isinstance(masks, (Sequence, np.ndarray)) or isinstance(masks, (str, bytes)):
-            raise ValueError(f"masks: expected a sequence of (H, W) bool masks, got {type(masks).__name__}")
         rgb, depth, K = frame_arrays(frame)
         inputs, scalars = [], []
         for i, m in enumerate(masks):
@@ -125,6 +119,12 @@ class InstanceClassifier:
             ValueError: naming ``frame.<attribute>`` or ``masks[i]``: a malformed frame, a mask of
                 another size or type, an empty mask.
         """
+        if isinstance(masks, np.ndarray) and masks.ndim == 2:
+            raise ValueError(
+                "masks: expected a sequence of (H, W) bool masks, got one (H, W) array (wrap it in a list)"
+            )
+        if not isinstance(masks, (Sequence, np.ndarray)) or isinstance(masks, (str, bytes)):
+            raise ValueError(f"masks: expected a sequence of (H, W) bool masks, got {type(masks).__name__}")
         if len(masks) == 0:
             frame_arrays(frame)
             return np.zeros((0, len(self.classes)), dtype=np.float32)

@@ -140,7 +140,7 @@ class TrainSettings:
         no_depth_share: probability that the patch loses its depth (RGB and pixel size only).
     """
 
-    epochs: int = 12
+    epochs: int = 7
     batch_size: int = 96
     lr: float = 4e-3
     weight_decay: float = 5e-4

@@ -4,7 +4,8 @@ augmented inputs drawn from them.
 :func:`build_patches` reads each view of both states of the given scenes (``seg`` = node + 1, the
 classes from ``scene.json``), and keeps each object with at least ``min_pixels`` pixels as a
 :class:`~sgbot.observe.classify.patches.Patch` with some extra room (for the augmentation's
-dilations and turns) in a :class:`PatchSet`: ragged arrays, about 60 kB an instance.
+dilations and turns) in a :class:`PatchSet`: ragged arrays, about 50 kB an instance (1 GB for the v2 dataset's train
+split).
 :func:`cached_patches` stores a dataset split's set once as ``.npz`` under the cache folder
 (:func:`sgbot.base.files.cache_dir` ``("classifier")``), named by the data's hash and the patch
 geometry.
@@ -110,6 +111,7 @@ class PatchSet:
         return {c: int(k) for c, k in zip(self.classes, n)}
 
     def save(self, path: str | Path) -> Path:
+        """Write the set as one uncompressed ``.npz`` (atomically)."""
         arrays = {name: getattr(self, name) for name in _ARRAYS}
         arrays["classes"] = np.array(self.classes)
         arrays["format"] = np.array(PATCH_FORMAT)
@@ -117,6 +119,7 @@ class PatchSet:
 
     @classmethod
     def load(cls, path: str | Path) -> PatchSet:
+        """Read a set :meth:`save` wrote (ValueError for another format)."""
         with np.load(path, allow_pickle=False) as doc:
             if int(doc["format"]) != PATCH_FORMAT:
                 raise ValueError(
@@ -126,7 +129,8 @@ class PatchSet:
 
 
 def _room(aspect: float) -> float:
-    """Extra room of a training patch: more for round masks, whose axis an erosion can turn."""
+    """Extra room of a training patch whose mask box has this aspect (short / long side): more for
+    square boxes (round masks, whose axis an erosion can turn)."""
     return 0.05 + 0.25 * aspect
 
 

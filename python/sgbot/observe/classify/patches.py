@@ -115,7 +115,8 @@ def view_scale(frame: MaskFrame, config: PatchConfig, margin: float) -> float:
 
 @dataclass
 class Patch:
-    """An instance's pixels at (nearly) full resolution: what :func:`render` samples.
+    """An instance's pixels at (nearly) full resolution: what
+    :func:`~sgbot.observe.classify.views.render` samples.
 
     Attributes:
         rgb: (h, w, 3) float32 in 0..255.
@@ -161,15 +162,10 @@ def _shrink(
     """Colour, depth, validity and mask area-averaged to ``size`` (w, h).  A pixel's depth is the
     mean seen depth of its object part where the mask holds it, else of the rest: no depth mixed
     across the object's border, where it jumps."""
-    h, w = mask.shape
-    look = np.empty((h, w, 4), dtype=np.float32)
-    look[..., :3] = colour
-    look[..., 3] = mask
+    look = np.concatenate([colour, mask[..., None]], axis=2)
     on = valid * mask
     off = valid - on
-    seen_depth = np.empty((h, w, 4), dtype=np.float32)
-    seen_depth[..., 0], seen_depth[..., 1] = depth * on, on
-    seen_depth[..., 2], seen_depth[..., 3] = depth * off, off
+    seen_depth = np.stack([depth * on, on, depth * off, off], axis=2)
     look = cv2.resize(look, size, interpolation=cv2.INTER_AREA)
     seen_depth = cv2.resize(seen_depth, size, interpolation=cv2.INTER_AREA)
     share = look[..., 3]
@@ -190,7 +186,7 @@ def extract_patch(
     *,
     room: float = 0.0,
 ) -> Patch | None:
-    """The patch of one instance (module docstring, step 1); ``None`` for an empty mask.
+    """The patch of one instance (module docstring); ``None`` for an empty mask.
 
     Args:
         rgb: (H, W, 3) uint8.  depth: (H, W) float32 metres (0 / NaN = none).  K: (3, 3).
@@ -221,18 +217,18 @@ def extract_patch(
     d, _ = _window(np.asarray(depth, dtype=np.float32), py, px, h, w)
     valid = (d > 0).astype(np.float32)  # NaN > 0 is False: no depth
     d = np.where(valid > 0, d, 0.0).astype(np.float32)
-    inside_mask = _window(mask, py, px, h, w)[0].astype(np.float32)
+    patch_mask = _window(mask, py, px, h, w)[0].astype(np.float32)
     sx = sy = 1.0
     if reduction > 1.0:
         w_out, h_out = max(1, int(round(w / reduction))), max(1, int(round(h / reduction)))
         sx, sy = w_out / w, h_out / h
         r0, r1, c0, c1 = inside  # patch pixels wholly inside the frame
         inside = (math.ceil(r0 * sy), int(r1 * sy), math.ceil(c0 * sx), int(c1 * sx))
-        colour, d, valid, inside_mask = _shrink(colour, d, valid, inside_mask, (w_out, h_out))
+        colour, d, valid, patch_mask = _shrink(colour, d, valid, patch_mask, (w_out, h_out))
     geometry = np.empty(d.shape + (3,), dtype=np.float32)
     geometry[..., 0] = d
     geometry[..., 1] = valid
-    geometry[..., 2] = inside_mask
+    geometry[..., 2] = patch_mask
     K_p = np.array(K, dtype=np.float64, copy=True)
     K_p[0, 2] = (K_p[0, 2] - px + 0.5) * sx - 0.5
     K_p[1, 2] = (K_p[1, 2] - py + 0.5) * sy - 0.5

@@ -210,9 +210,10 @@ def train_classifier(
         ``final_loss``, ``history``, ``data_hash``, ``code_version``, ``recipe``.
 
     Raises:
-        ValueError: naming the argument: no dataset or no train split, bad epochs or seed.
+        ValueError: naming the argument: no dataset or no train split, bad epochs, seed or threads.
     """
     recipe = recipe or ClassifierRecipe()
+    as_int_or_none(threads, "threads", minimum=1)
     changes: dict[str, Any] = {}
     if epochs is not None:
         changes["epochs"] = as_int(epochs, "epochs", minimum=1)
@@ -227,7 +228,6 @@ def train_classifier(
     if max_scenes is not None:
         records = records[: as_int(max_scenes, "max_scenes", minimum=1)]
     data_hash = records_hash(records, manifest)
-    as_int_or_none(threads, "threads", minimum=1)
     with torch_threads(None if threads is None else max(1, threads - 1), name="threads"):
         t0 = time.perf_counter()
 

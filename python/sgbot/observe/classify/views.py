@@ -50,6 +50,7 @@ _BACKGROUND_DEPTH_M = 0.25  # mask pixels this far behind (or before) the median
 _MAX_SIZE_POINTS = 500  # pixels the size features and the plane fit use at most (a regular subsample)
 _MIN_PLANE_SHARE = 0.08  # the window's pixels off the mask needed for the relief's plane
 _RGB_MEAN, _RGB_STD = 0.45 * 255.0, 0.25 * 255.0
+_AT = {name: i for i, name in enumerate(SCALARS)}
 
 
 @dataclass
@@ -62,7 +63,7 @@ class Rendered:
             inside the margin and the frame).
         depth, relief: (h, w) float32: the depth relative to the mask's median and the height above
             the plane fitted to the window's pixels off the mask (the table around the object), both
-            towards the camera positive, in units of the patch's half height, clipped.
+            towards the camera positive, in units of the view's half height, clipped.
         scalars: (len(SCALARS),) float32.
     """
 
@@ -85,9 +86,9 @@ def _size_features(patch: Patch, mask: np.ndarray, frame: MaskFrame) -> tuple[np
     count = int(has.sum())
     k = patch.reduction
     out = np.zeros(len(SCALARS), dtype=np.float32)
-    out[6] = count / max(len(z), 1)
-    out[7] = math.log(max(frame.pixels, 1) * k * k / 1000.0)
-    out[8] = float(patch.at_border)
+    out[_AT["depth_share"]] = count / max(len(z), 1)
+    out[_AT["log_pixels"]] = math.log(max(frame.pixels, 1) * k * k / 1000.0)  # in frame pixels
+    out[_AT["at_border"]] = float(patch.at_border)
     if count < 3:
         return out, 0.0
     seen_z = z[has]
@@ -101,12 +102,15 @@ def _size_features(patch: Patch, mask: np.ndarray, frame: MaskFrame) -> tuple[np
     along = np.sort(centred @ vectors[:, ::-1], axis=0)  # largest spread first
     n = len(along) - 1
     extents = (along[int(0.95 * n)] - along[int(0.05 * n)]) / 0.9  # 5-95 % of the spread, scaled to all
-    out[0:3] = np.log(np.maximum(extents, 1e-5) / _LENGTH_UNIT_M)
+    out[_AT["log_length_3d"] : _AT["log_thickness_3d"] + 1] = np.log(
+        np.maximum(extents, 1e-5) / _LENGTH_UNIT_M
+    )
     metres_per_pixel = median / math.sqrt(fx * fy)
-    out[3:5] = np.log(np.maximum(2 * frame.half * metres_per_pixel, 1e-5) / _LENGTH_UNIT_M)
+    image_extents = np.maximum(2 * frame.half * metres_per_pixel, 1e-5)
+    out[_AT["log_length_image"] : _AT["log_width_image"] + 1] = np.log(image_extents / _LENGTH_UNIT_M)
     # each mask pixel covers (z / fx) x (z / fy) m^2; pixels without depth count as the seen ones do
     area = float(np.mean(zn * zn)) / (fx * fy) * frame.pixels
-    out[5] = math.log(max(area, 1e-8) / _AREA_UNIT_M2)
+    out[_AT["log_area"]] = math.log(max(area, 1e-8) / _AREA_UNIT_M2)
     return out, median
 
 
@@ -129,9 +133,8 @@ def _plane(depth: np.ndarray, seen: np.ndarray, mask: np.ndarray) -> np.ndarray 
         d = design[keep]
         coef = np.linalg.solve(d.T @ d + 1e-9 * np.eye(3), d.T @ z[keep])
     columns, rows = np.arange(w, dtype=np.float32), np.arange(h, dtype=np.float32)[:, None]
-    return (np.float32(coef[0]) * columns + np.float32(coef[1]) * rows + np.float32(coef[2])).astype(
-        np.float32
-    )
+    c0, c1, c2 = (np.float32(c) for c in coef)
+    return c0 * columns + c1 * rows + c2
 
 
 def _polygon(corners: np.ndarray, affine: np.ndarray, width: int, height: int) -> np.ndarray:
@@ -152,10 +155,10 @@ def render(
     zoom: float = 1.0,
     shift: tuple[float, float] = (0.0, 0.0),
 ) -> Rendered | None:
-    """The canonical view of ``patch`` (module docstring, step 2); ``None`` for an empty mask.
+    """The canonical view of ``patch`` (module docstring); ``None`` for an empty mask.
 
     Args:
-        patch: from :func:`extract_patch`.
+        patch: from :func:`~sgbot.observe.classify.patches.extract_patch`.
         config: the patch geometry (the same as the extraction's).
         mask: (h, w) bool mask to use instead of ``patch.mask >= 0.5`` (augmentation).
         turn, zoom, shift: a rotation (radians), scale factor and shift (frame pixels, along the
