@@ -354,3 +354,13 @@ def test_angle_helpers_and_names():
     names = Names({1: "cup", 2: "cup", 3: "fork"})
     assert names(1) == "the cup #1" and names(3) == "the fork" and names(9) == "the object"
     assert names.join([1, 2, 3]) == "the cup #1, the cup #2 and the fork"
+
+
+def test_an_executor_refuses_a_node_the_simulation_does_not_hold():
+    from types import SimpleNamespace
+
+    from sgbot.execute.executors import OracleExecutor
+
+    world = SimpleNamespace(scene=SimpleNamespace(objects={1: object()}))  # a segmenter saw a node 5 as well
+    out = OracleExecutor().move(world, 5, np.eye(4))
+    assert not out.success and not out.retry and "no object 5" in out.message

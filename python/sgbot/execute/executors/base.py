@@ -87,7 +87,22 @@ class SimExecutor:
         points: np.ndarray | None = None,
     ) -> MoveOutcome:
         t0 = time.perf_counter()
-        return self._carry_out(world, node, checked_motion(T_delta), t0, observation, points)
+        T = checked_motion(T_delta)
+        scene = getattr(world, "scene", None)
+        if scene is not None and hasattr(scene, "objects") and int(node) not in scene.objects:
+            # a segmenter may see an object the simulation does not hold (a false positive): no body to move
+            return MoveOutcome(
+                False,
+                T,
+                T,
+                float("nan"),
+                float("nan"),
+                0,
+                time.perf_counter() - t0,
+                f"no object {node} in the simulated world (a segmenter's false positive?); nothing to move",
+                retry=False,
+            )
+        return self._carry_out(world, node, T, t0, observation, points)
 
     def _carry_out(
         self, world: Any, node: int, T_delta: np.ndarray, t0: float, obs: Any, points: np.ndarray | None
