@@ -1,0 +1,234 @@
+"""``LearnedSegmenter``: instance masks and classes from one RGB-D frame, by the trained network.
+
+A frame of any resolution is resized to the network's focal length (the dataset's 640 x 480 renders
+to 320 x 240), turned into features (:mod:`~sgbot.observe.learned.features`) and run through
+:class:`~sgbot.observe.learned.net.SegmenterNet`.  Instances are grouped at the working resolution:
+
+1. object pixels are those whose background probability is below one half;
+2. instance centres are the local maxima (5 x 5) of the centre heatmap above ``centre_threshold``
+   on object pixels;
+3. each connected group of object pixels with two or more centres is split by giving each pixel to
+   the centre nearest to where its offset points (touching objects), a centre that would win fewer
+   than 12 pixels giving way; a group with one centre or none is one instance;
+4. the class of an instance is the arg-max of its pixels' mean object-class logits, its confidence
+   that class's softmax probability times the instance's mean object probability.
+
+The masks come back at the frame's resolution: the background probability is upsampled bilinearly
+(sub-pixel edges, thin cutlery), pixels below ``edge_threshold`` are object pixels, and each takes
+the instance of its working pixel (or of a neighbouring one).  ``flip_test`` also runs the mirror
+image and averages the outputs.  Measured (test split, README of ``python/sgbot/weights``):
+overlap F 0.953, class accuracy 0.954, 81 ms per 640 x 480 frame on one core.  Instances smaller than ``min_pixels`` or less confident than
+``score_threshold`` are dropped; ids are 1..K per frame, most confident first, masks disjoint.
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Any
+
+import cv2
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from sgbot.base.checks import as_int
+from sgbot.base.threads import torch_threads
+from sgbot.observe.learned.features import frame_arrays, input_features, pad_to, resize_frame, working_size
+from sgbot.observe.learned.net import fuse_for_inference
+from sgbot.observe.learned.weights import load_file, load_net, shipped_weights
+
+__all__ = ["LearnedSegmenter"]
+
+_PEAK_WINDOW = 5
+_MAX_CENTRES = 64
+#: A centre must win this many working pixels of its connected group to make an instance of its own.
+_MIN_PART = 12
+
+
+def _probability(value: Any, name: str) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name}: expected a number in [0, 1], got {value!r}") from None
+    if not 0.0 <= v <= 1.0:
+        raise ValueError(f"{name}: expected a number in [0, 1], got {value!r}")
+    return v
+
+
+class LearnedSegmenter:
+    """The learned instance segmenter (module docstring).
+
+    Args:
+        weights: a weights file of ``sgbot train segmenter``; ``None``: the shipped
+            ``python/sgbot/weights/segmenter.pt``.
+        num_threads: torch threads while segmenting (restored after each call).
+        min_pixels: smallest instance kept, in pixels of the frame.
+        score_threshold: least confidence kept.
+        centre_threshold: least centre-heatmap value that makes an instance centre.
+        flip_test: also run the mirror image and average the outputs (twice the time).
+        edge_threshold: a pixel of the full-resolution mask is an object pixel where the upsampled
+            background probability is below this (below one half: training weighs object pixels
+            more, which leans the edges outwards).
+
+    Attributes:
+        classes: ``("background", <object classes in the head's order>)``.
+
+    Raises:
+        ValueError: naming the argument: a missing or foreign weights file, bad thresholds.
+    """
+
+    def __init__(
+        self,
+        weights: str | os.PathLike[str] | None = None,
+        *,
+        num_threads: int = 1,
+        min_pixels: int = 20,
+        score_threshold: float = 0.1,
+        centre_threshold: float = 0.3,
+        flip_test: bool = False,
+        edge_threshold: float = 0.35,
+    ) -> None:
+        self.path = shipped_weights() if weights is None else weights
+        self.num_threads = as_int(num_threads, "num_threads", minimum=1)
+        self.min_pixels = as_int(min_pixels, "min_pixels", minimum=1)
+        self.score_threshold = _probability(score_threshold, "score_threshold")
+        self.centre_threshold = _probability(centre_threshold, "centre_threshold")
+        self.flip_test = bool(flip_test)
+        self.edge_threshold = _probability(edge_threshold, "edge_threshold")
+        doc = load_file(self.path, argument="weights")
+        self.meta: dict[str, Any] = dict(doc.get("meta", {}))
+        with torch_threads(self.num_threads):
+            net = load_net(doc, argument="weights")
+            self.config = net.config
+            self.net = fuse_for_inference(net).to(memory_format=torch.channels_last)
+        self.classes: tuple[str, ...] = tuple(self.config.classes)
+
+    def __repr__(self) -> str:
+        return f"LearnedSegmenter({str(self.path)!r}, {len(self.classes) - 1} classes)"
+
+    @torch.no_grad()
+    def _outputs(self, rgb: np.ndarray, depth: np.ndarray, K: np.ndarray) -> tuple[torch.Tensor, ...]:
+        """The network's (C, h, w) logits, (h, w) heatmap and (2, h, w) offsets of a working image."""
+        h, w = depth.shape
+        x = torch.from_numpy(input_features(rgb, depth, K))[None]
+        x = pad_to(x, self.config.stride).contiguous(memory_format=torch.channels_last)
+        semantic, centre, offset = self.net(x)  # float32: under bfloat16 the F falls 1.5 points
+        return semantic[0, :, :h, :w], centre[0, 0, :h, :w], offset[0, :, :h, :w]
+
+    def _run(self, frame: Any) -> tuple[torch.Tensor, np.ndarray, np.ndarray, tuple[int, int]]:
+        """Class logits (C, h, w), heatmap (h, w), offsets (2, h, w) in working pixels, and the
+        frame's (H, W); with ``flip_test`` the mean of the frame's and its mirror image's outputs."""
+        rgb, depth, K = frame_arrays(frame)
+        H, W = depth.shape
+        size = working_size(H, W, K[1, 1], self.config.focal_px)
+        small_rgb, small_depth, K_small = resize_frame(rgb, depth, K, size)
+        semantic, centre, offset = self._outputs(small_rgb, small_depth, K_small)
+        if self.flip_test:
+            K_mirror = K_small.copy()
+            K_mirror[0, 2] = (size[1] - 1) - K_mirror[0, 2]
+            s2, c2, o2 = self._outputs(small_rgb[:, ::-1].copy(), small_depth[:, ::-1].copy(), K_mirror)
+            o2 = o2.flip(-1) * torch.tensor([1.0, -1.0]).view(2, 1, 1)  # back to this image: dx changes sign
+            semantic, centre, offset = (
+                (semantic + s2.flip(-1)) / 2,
+                (centre + c2.flip(-1)) / 2,
+                (offset + o2) / 2,
+            )
+        return semantic, centre.numpy(), offset.numpy() * self.config.offset_scale, (H, W)
+
+    def class_probabilities(self, frame: Any) -> np.ndarray:
+        """(C, H, W) float32 class probabilities at the frame's resolution (channels :attr:`classes`;
+        they sum to 1 at every pixel).
+
+        Raises:
+            ValueError: naming the frame's attribute that is missing or malformed.
+        """
+        with torch_threads(self.num_threads):
+            logits, _, _, (H, W) = self._run(frame)
+            up = F.interpolate(
+                torch.softmax(logits, dim=0)[None], size=(H, W), mode="bilinear", align_corners=False
+            )[0]
+        return np.ascontiguousarray(up.numpy(), dtype=np.float32)
+
+    def segment(self, frame: Any) -> dict[int, tuple[np.ndarray, str, float]]:
+        """``{id: (mask (H, W) bool, class, confidence in [0, 1])}``, ids 1..K, masks disjoint.
+
+        Raises:
+            ValueError: naming the frame's attribute that is missing or malformed.
+        """
+        with torch_threads(self.num_threads):
+            logits, heat, offset, (H, W) = self._run(frame)
+            probs = torch.softmax(logits, dim=0)
+            background = probs[0].numpy()
+            instances = _group(background < 0.5, heat, offset, self.centre_threshold)
+            up = F.interpolate(probs[None, :1], size=(H, W), mode="bilinear", align_corners=False)
+            fg_full = up[0, 0].numpy() < self.edge_threshold
+        filled = np.where(instances > 0, instances, cv2.dilate(instances, np.ones((3, 3), np.uint8)))
+        full = cv2.resize(filled, (W, H), interpolation=cv2.INTER_NEAREST)
+        full[~fg_full] = 0
+        return self._describe(instances, full, logits.numpy(), background)
+
+    def _describe(
+        self, instances: np.ndarray, full: np.ndarray, logits: np.ndarray, background: np.ndarray
+    ) -> dict[int, tuple[np.ndarray, str, float]]:
+        """Class, confidence and full-resolution mask of every instance; the kept ones, renumbered.
+
+        The class is the arg-max of the instance's mean object-class logits (what training's
+        instance loss teaches), the confidence that class's softmax probability times the mean
+        object probability of the instance's pixels."""
+        found = []
+        counts = np.bincount(full.ravel(), minlength=int(instances.max()) + 1)
+        for k in range(1, int(instances.max()) + 1):
+            pixels = instances == k
+            if counts[k] < self.min_pixels or not pixels.any():
+                continue
+            mean = logits[1:, pixels].mean(axis=1)
+            p = np.exp(mean - mean.max())
+            p /= p.sum()
+            cls = int(np.argmax(p)) + 1
+            confidence = float(p[cls - 1] * (1.0 - background[pixels].mean()))
+            if confidence >= self.score_threshold:
+                found.append((confidence, k, cls))
+        found.sort(key=lambda t: (-t[0], t[1]))
+        return {i: (full == k, self.classes[c], conf) for i, (conf, k, c) in enumerate(found, start=1)}
+
+
+def _group(foreground: np.ndarray, heat: np.ndarray, offset: np.ndarray, threshold: float) -> np.ndarray:
+    """Instance ids (h, w) uint16 (0 = none) of the object pixels (module docstring, steps 2 and 3)."""
+    count, components = cv2.connectedComponents(foreground.astype(np.uint8), connectivity=8)
+    peaks = (
+        (heat >= cv2.dilate(heat, np.ones((_PEAK_WINDOW, _PEAK_WINDOW), np.uint8)))
+        & (heat > threshold)
+        & foreground
+    )
+    py, px = np.nonzero(peaks)
+    if len(py) > _MAX_CENTRES:
+        keep = np.argsort(-heat[py, px], kind="stable")[:_MAX_CENTRES]
+        py, px = py[keep], px[keep]
+    per_component: dict[int, list[int]] = {}
+    for j, c in enumerate(components[py, px].tolist()):
+        per_component.setdefault(c, []).append(j)
+    out = np.zeros(foreground.shape, dtype=np.uint16)
+    next_id = 1
+    for c in range(1, count):
+        ys, xs = np.nonzero(components == c)
+        centres = per_component.get(c, [])
+        if len(centres) < 2:
+            out[ys, xs] = next_id
+            next_id += 1
+            continue
+        vy, vx = ys + offset[0, ys, xs], xs + offset[1, ys, xs]
+        d2 = (vy[:, None] - py[centres][None]) ** 2 + (vx[:, None] - px[centres][None]) ** 2
+        nearest = np.argmin(d2, axis=1)
+        # a centre that wins only a sliver is a spurious peak inside another object: drop it and
+        # give its pixels to the next nearest centre
+        won = np.bincount(nearest, minlength=len(centres))
+        kept = won >= min(_MIN_PART, won.max())
+        if not kept.all():
+            d2[:, ~kept] = np.inf
+            nearest = np.argmin(d2, axis=1)
+        for j in np.nonzero(kept)[0]:
+            mine = nearest == j
+            if mine.any():
+                out[ys[mine], xs[mine]] = next_id
+                next_id += 1
+    return out
