@@ -7,9 +7,9 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import subprocess
 import sys
-from pathlib import Path
 from types import SimpleNamespace
 
 import cv2
@@ -414,12 +414,11 @@ def test_the_shipped_weights_name_the_objects_of_a_render(colours):
 
 def test_importing_the_package_and_its_recipe_loads_no_torch():
     code = "import sys, sgbot.observe.classify, sgbot.observe.classify.config; print('torch' in sys.modules)"
-    root = Path(__file__).resolve().parents[2]
     out = subprocess.run(
         [sys.executable, "-c", code],
         capture_output=True,
         text=True,
         check=True,
-        env={"PYTHONPATH": str(root / "python")},
+        env=dict(os.environ),  # the package the tests run: installed, or the tree via PYTHONPATH
     )
     assert out.stdout.split() == ["False"]

@@ -4,6 +4,7 @@ contract and its bad inputs, the measurement, the command, and the shipped weigh
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -381,7 +382,7 @@ def test_importing_sgbot_observe_loads_no_torch():
         [sys.executable, "-c", code],
         capture_output=True,
         text=True,
-        env={"PYTHONPATH": str(ROOT / "python")},
+        env=dict(os.environ),  # the package the tests run: installed, or the tree via PYTHONPATH
         check=True,
     )
     assert out.stdout.split() == ["False", "False"]
