@@ -22,6 +22,7 @@ __all__ = [
     "atomic_savefig",
     "read_bytes",
     "read_json",
+    "update_json",
     "cache_dir",
 ]
 
@@ -111,6 +112,24 @@ def read_json(path: str | os.PathLike[str], *, argument: str = "path") -> Any:
         raise ValueError(f"{argument}: cannot read {str(p)!r}: {exc.strerror or exc}") from None
     except json.JSONDecodeError as exc:
         raise ValueError(f"{argument}: {str(p)!r} is not valid JSON: {exc}") from None
+
+
+def update_json(path: str | os.PathLike[str], entries: Any, *, argument: str = "path") -> Path:
+    """Set the top-level keys ``entries`` (a mapping) of the JSON object in ``path``, keeping every
+    other key (a missing file starts empty); written atomically, indented as the shipped files are.
+
+    Several tools share one file this way (``python/sgbot/weights/recipe.json`` holds the recipe of
+    every shipped model, each tool writing its own keys).
+
+    Raises:
+        ValueError: naming ``argument`` when the file is not valid JSON or not an object.
+    """
+    p = Path(path)
+    doc = read_json(p, argument=argument) if p.is_file() else {}
+    if not isinstance(doc, dict):
+        raise ValueError(f"{argument}: {str(p)!r} holds a JSON {type(doc).__name__}, expected an object")
+    doc.update(dict(entries))
+    return atomic_write_text(p, json.dumps(doc, indent=2, default=str))
 
 
 def cache_dir(sub: str = "") -> Path:

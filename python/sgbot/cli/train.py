@@ -30,6 +30,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+from sgbot.base.files import read_json, update_json
 from sgbot.base.threads import torch_threads
 from sgbot.cli import train_benchmark
 from sgbot.cli.common import (
@@ -161,7 +162,12 @@ def _train(args: argparse.Namespace) -> int:
         dest = shipped_weights_dir()
         dest.mkdir(parents=True, exist_ok=True)
         for f in summary.get("exported", []):
-            shutil.copy2(f, dest / Path(f).name)
+            if Path(f).name == "recipe.json":
+                # the shipped recipe.json also holds the segmenter's and the classifier's entries:
+                # replace imagination's keys only
+                update_json(dest / "recipe.json", read_json(f, argument="recipe"), argument="recipe")
+            else:
+                shutil.copy2(f, dest / Path(f).name)
         print(f"installed {len(summary.get('exported', []))} file(s) into {dest}")
     return 0
 

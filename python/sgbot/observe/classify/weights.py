@@ -11,7 +11,6 @@ file is written atomically (:func:`sgbot.base.files.atomic_write`).
 from __future__ import annotations
 
 import io
-import json
 import os
 from collections.abc import Mapping
 from pathlib import Path
@@ -19,7 +18,7 @@ from typing import Any
 
 import torch
 
-from sgbot.base.files import atomic_write, atomic_write_text
+from sgbot.base.files import atomic_write, update_json
 from sgbot.observe.classify.config import RECIPE_KEY, NetConfig, PatchConfig
 from sgbot.observe.classify.net import ClassifierNet
 
@@ -132,7 +131,4 @@ def recipe_entry(report: Mapping[str, Any], measured: Mapping[str, Any] | None =
 
 def write_recipe_entry(path: str | os.PathLike[str], entry: Mapping[str, Any]) -> Path:
     """Set ``recipe.json``'s ``"classifier"`` key to ``entry``, keeping every other key."""
-    p = Path(path)
-    doc: dict[str, Any] = json.loads(p.read_text(encoding="utf-8")) if p.is_file() else {}
-    doc[RECIPE_KEY] = dict(entry)
-    return atomic_write_text(p, json.dumps(doc, indent=2, default=str))
+    return update_json(path, {RECIPE_KEY: dict(entry)}, argument="recipe")

@@ -14,7 +14,6 @@ Every file is written atomically (:func:`sgbot.base.files.atomic_write`).
 from __future__ import annotations
 
 import io
-import json
 import os
 from collections.abc import Mapping
 from pathlib import Path
@@ -22,7 +21,7 @@ from typing import Any
 
 import torch
 
-from sgbot.base.files import atomic_write, atomic_write_text
+from sgbot.base.files import atomic_write, update_json
 from sgbot.observe.learned.config import NetConfig
 from sgbot.observe.learned.net import SegmenterNet
 
@@ -107,9 +106,4 @@ def load_net(doc: Mapping[str, Any], *, argument: str = "weights") -> SegmenterN
 
 def write_recipe_entry(path: str | os.PathLike[str], entry: Mapping[str, Any]) -> Path:
     """Set ``recipe.json``'s ``"segmenter"`` key to ``entry``, keeping every other key."""
-    p = Path(path)
-    doc: dict[str, Any] = {}
-    if p.is_file():
-        doc = json.loads(p.read_text(encoding="utf-8"))
-    doc[RECIPE_KEY] = dict(entry)
-    return atomic_write_text(p, json.dumps(doc, indent=2, default=str))  # the layout export_weights writes
+    return update_json(path, {RECIPE_KEY: dict(entry)}, argument="recipe")
