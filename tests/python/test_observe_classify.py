@@ -422,3 +422,31 @@ def test_importing_the_package_and_its_recipe_loads_no_torch():
         env=dict(os.environ),  # the package the tests run: installed, or the tree via PYTHONPATH
     )
     assert out.stdout.split() == ["False"]
+
+
+def test_train_classifier_command_installs_its_entry_beside_the_others(
+    tiny_data, tmp_path, monkeypatch, capsys
+):
+    """``sgbot train classifier --install`` writes the weights where InstanceClassifier() loads them
+    and sets only the ``classifier`` key of recipe.json; ``--measure`` adds the test accuracy."""
+    import sgbot.observe.classify.weights as weights_module
+    from sgbot.cli.main import main
+
+    shipped = tmp_path / "package" / "classifier.pt"
+    shipped.parent.mkdir()
+    (shipped.parent / "recipe.json").write_text(json.dumps({"segmenter": {"epochs": 5}}))
+    monkeypatch.setattr(weights_module, "shipped_weights", lambda: shipped)
+    monkeypatch.setenv("SGBOT_CACHE", str(tmp_path / "cache"))
+    out = tmp_path / "c.pt"
+    args = ["train", "classifier", "--data", str(tiny_data.root), "--out", str(out), "--size", "tiny"]
+    assert main([*args, "--epochs", "1", "--threads", "1", "--quiet", "--measure", "--install"]) == 0
+    text = capsys.readouterr().out
+    assert "classifier: " in text and "test split, ground-truth masks: accuracy" in text
+    assert shipped.read_bytes() == out.read_bytes()
+    recipe = json.loads((shipped.parent / "recipe.json").read_text())
+    assert recipe["segmenter"] == {"epochs": 5}
+    assert (
+        recipe["classifier"]["file"] == "c.pt"
+        and 0.0 <= recipe["classifier"]["measured"]["test_accuracy"] <= 1
+    )
+    assert main([*args, "--epochs", "0"]) == 2

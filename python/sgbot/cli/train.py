@@ -7,6 +7,7 @@
     sgbot train evaluate --data DIR [--out DIR] quality on the test split (writes OUT/eval.json)
     sgbot train benchmark [--threads N]         step times and the projected time of the recipe
     sgbot train segmenter --data DIR [--out FILE] the learned instance segmenter (sgbot.observe.learned)
+    sgbot train classifier --data DIR [--out FILE] the instance classifier (sgbot.observe.classify)
 
 Every command resumes from the checkpoints in ``--out`` (a killed run continues where its last
 checkpoint was; a finished stage is not retrained), ends by writing the inference files of the
@@ -32,12 +33,11 @@ from typing import Any
 
 from sgbot.base.files import read_json, update_json
 from sgbot.base.threads import torch_threads
-from sgbot.cli import train_benchmark
+from sgbot.cli import train_benchmark, train_seeing
 from sgbot.cli.common import (
     add_data,
     add_out,
     add_progress,
-    add_quiet,
     add_seed,
     add_size,
     add_threads,
@@ -65,10 +65,6 @@ __all__ = ["register", "tiny_recipe"]
 TRAIN_OUT = "sgbot-models"
 #: torch threads of ``sgbot train evaluate``.
 EVALUATE_THREADS = 2
-#: The weights file ``sgbot train segmenter`` writes (its checkpoint is beside it, ``.ckpt``).
-SEGMENTER_OUT = f"{TRAIN_OUT}/segmenter.pt"
-#: torch threads of ``sgbot train segmenter``.
-SEGMENTER_THREADS = 2
 
 _STAGES = {"atlas": ("atlas",), "prior": ("prior",), "all": ("atlas", "prior", "graph", "dummy")}
 _VARIANTS = {"sgbot": ("graph",), "dummy": ("dummy",), "both": ("graph", "dummy")}
@@ -201,70 +197,6 @@ def _evaluate(args: argparse.Namespace) -> int:
     return 0
 
 
-def _train_segmenter(args: argparse.Namespace) -> int:
-    # deferred: sgbot.observe loads the compiled core, and the training torch
-    from sgbot.observe.learned.config import SegmenterRecipe, tiny_recipe  # deferred: the core
-    from sgbot.observe.learned.train import train_segmenter  # deferred: loads torch
-    from sgbot.observe.learned.weights import shipped_weights, write_recipe_entry  # deferred: loads torch
-
-    recipe = tiny_recipe() if args.size == "tiny" else SegmenterRecipe()
-    if args.epochs is not None:
-        if args.epochs < 1:
-            raise ValueError(f"--epochs: expected an int >= 1, got {args.epochs}")
-        recipe = replace(recipe, train=replace(recipe.train, epochs=args.epochs))
-    if args.seed is not None:
-        recipe = replace(recipe, train=replace(recipe.train, seed=args.seed))
-    records, manifest = load_records(args.data, "train", allow_incomplete=args.allow_incomplete)
-    summary = train_segmenter(
-        records,
-        args.out,
-        recipe=recipe,
-        manifest=manifest,
-        threads=args.threads,
-        restart=args.restart,
-        log=None if args.quiet else print,
-    )
-    print(
-        f"segmenter: {summary['steps_run']} steps, {summary['seconds']} s (+{summary['cache_seconds']} s "
-        f"reading {summary['frames']} frames) -> {summary['path']} ({summary['bytes']} bytes)"
-    )
-    if args.install:
-        dest = shipped_weights()
-        shutil.copy2(summary["path"], dest)
-        keys = ("recipe", "data_hash", "code_version", "frames", "steps", "seconds", "cache_seconds")
-        entry = {k: summary[k] for k in (*keys, "final_loss", "final_terms", "bytes")}
-        write_recipe_entry(dest.parent / "recipe.json", {**entry, "threads": args.threads})
-        print(f"installed {dest} (and its entry in {dest.parent / 'recipe.json'})")
-    return 0
-
-
-def _add_segmenter(sub: Any) -> None:
-    text = "the learned instance segmenter (semantic + centre + offset heads) on the train split's renders"
-    p = sub.add_parser("segmenter", help=text, description=text + "; resumes from OUT's .ckpt beside it")
-    add_data(p, "dataset folder (sgbot dataset generate ...)")
-    add_out(
-        p,
-        "the weights file (its checkpoint: the same name with .ckpt)",
-        default=SEGMENTER_OUT,
-        metavar="FILE",
-    )
-    p.add_argument("--epochs", type=int, help="passes over the frames (default: the recipe's)")
-    add_seed(p, None, "training seed (default: the recipe's)")
-    add_threads(p, SEGMENTER_THREADS, "torch threads")
-    p.add_argument("--restart", action="store_true", help="ignore an existing checkpoint")
-    p.add_argument(
-        "--install", action="store_true", help="copy the weights into the package (and recipe.json)"
-    )
-    p.add_argument(
-        "--allow-incomplete",
-        action="store_true",
-        help="use the finished scenes of a dataset whose generation is still running",
-    )
-    add_size(p, "network size: the shipped recipe, or a tiny one for smoke tests")
-    add_quiet(p, "no progress lines")
-    p.set_defaults(func=_train_segmenter, stage="segmenter")
-
-
 def _add_common(p: argparse.ArgumentParser, out_help: str, what: str) -> None:
     """The arguments of every stage and of ``evaluate``: data, output folder, toy scenes, progress."""
     add_data(p, "dataset folder (sgbot dataset generate ...)", required=False)
@@ -343,4 +275,4 @@ def register(parser: argparse.ArgumentParser) -> None:
     )
     bm.set_defaults(func=train_benchmark.run, stage="benchmark")
 
-    _add_segmenter(sub)
+    train_seeing.register(sub, TRAIN_OUT)
