@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sgbot.observe.association import ViewInstance, associate_views
+from sgbot.observe.association import FusedInstance, ViewInstance, associate_views, merge_fragments
 from sgbot.observe.observation import MaskCrop, ObjectObservation, Observation
 from sgbot.observe.tracking import Tracker, names_by_overlap
 from sgbot.scene.table import DEFAULT_TABLE
@@ -53,6 +53,68 @@ def test_association_joins_two_sides_of_one_object_and_keeps_neighbours_apart():
     assert len(fused) == 3
     with pytest.raises(ValueError, match="radius"):
         associate_views([v1], radius=0)
+
+
+def _one(view, label, points, cls="cup"):
+    return FusedInstance([ViewInstance(view, label, points, cls, 0.9, len(points))])
+
+
+def _members(fused):
+    return sorted(sorted((m.view, m.label) for m in f.members) for f in fused)
+
+
+def test_merge_fragments_joins_pieces_and_appendages_and_drops_specks():
+    rng = np.random.default_rng(1)
+    cup = _box_surface(rng, [0.0, 0.0, 0.05], [0.08, 0.08, 0.1], n=1200)
+    plate = _box_surface(rng, [0.3, 0.0, 0.01], [0.22, 0.22, 0.02], n=3000)
+    fork = _box_surface(rng, [0.3, 0.14, 0.005], [0.15, 0.02, 0.01], n=300)  # beside the plate, 3 cm
+    knife = _box_surface(rng, [0.3, 0.0, 0.025], [0.17, 0.02, 0.01], n=300)  # lying on it, both views
+    rim = cup[cup[:, 2] > 0.09][:100]  # one view cut the cup's rim off its body
+    handle = _box_surface(rng, [0.05, 0.0, 0.05], [0.015, 0.01, 0.07], n=150)  # off the cup's side
+    speck = _box_surface(rng, [-0.3, 0.2, 0.003], [0.02, 0.01, 0.006], n=40)  # one view, alone
+    small_can = _box_surface(rng, [-0.3, -0.2, 0.003], [0.03, 0.03, 0.006], n=60)  # both views see it
+    fused = [
+        FusedInstance([ViewInstance(0, 1, cup, "cup", 0.9, 900), ViewInstance(1, 1, cup, "cup", 0.9, 900)]),
+        _one(0, 2, rim),
+        _one(1, 3, handle, "obstacle"),
+        FusedInstance(
+            [ViewInstance(0, 4, plate, "plate", 1, 3000), ViewInstance(1, 4, plate, "plate", 1, 3000)]
+        ),
+        FusedInstance([ViewInstance(0, 5, fork, "fork", 1, 300), ViewInstance(1, 5, fork, "fork", 1, 300)]),
+        FusedInstance(
+            [ViewInstance(0, 6, knife, "knife", 1, 300), ViewInstance(1, 6, knife, "knife", 1, 300)]
+        ),
+        _one(1, 7, speck, "teaspoon"),
+        FusedInstance(
+            [ViewInstance(0, 8, small_can, "can", 1, 60), ViewInstance(1, 8, small_can, "can", 1, 60)]
+        ),
+    ]
+    out = merge_fragments(fused, views=2)
+    assert _members(out) == [
+        [(0, 1), (0, 2), (1, 1), (1, 3)],  # the cup with its rim piece and its handle
+        [(0, 4), (1, 4)],  # the plate keeps the knife on it (both views saw the knife) ...
+        [(0, 5), (1, 5)],  # ... and the fork beside it (flat: no appendage)
+        [(0, 6), (1, 6)],
+        [(0, 8), (1, 8)],  # seen by both views: no speck
+    ]
+    # a cup 1 cm beside a teapot is no appendage of it (not slender), even with few points
+    teapot = _box_surface(rng, [0.0, 0.0, 0.06], [0.15, 0.1, 0.12], n=4000)
+    cup_beside = _box_surface(rng, [0.125, 0.0, 0.05], [0.08, 0.08, 0.1], n=1000)
+    both = [
+        FusedInstance([ViewInstance(v, 1, teapot, "teapot", 1, 4000) for v in (0, 1)]),
+        FusedInstance([ViewInstance(v, 2, cup_beside, "cup", 1, 1000) for v in (0, 1)]),
+    ]
+    assert len(merge_fragments(both, views=2)) == 2
+    # a spout held in the air 2.5 cm off the teapot's side (the part between hidden) is part of it
+    spout = _box_surface(rng, [0.1125, 0.0, 0.08], [0.025, 0.012, 0.04], n=150)
+    with_spout = [*both[:1], FusedInstance([ViewInstance(v, 3, spout, "obstacle", 1, 150) for v in (0, 1)])]
+    assert _members(merge_fragments(with_spout, views=2)) == [[(0, 1), (0, 3), (1, 1), (1, 3)]]
+    on_table = spout - [0, 0, 0.06]  # the same piece standing on the table is an object of its own
+    alone = [*both[:1], FusedInstance([ViewInstance(v, 3, on_table, "obstacle", 1, 150) for v in (0, 1)])]
+    assert len(merge_fragments(alone, views=2)) == 2
+    # one view only: nothing is partial, and a lone small object is kept
+    assert len(merge_fragments([_one(0, 1, speck)], views=1)) == 1
+    assert merge_fragments([], views=2) == []
 
 
 def test_tracker_keeps_ids_across_a_move_whatever_order_the_segmenter_gives():

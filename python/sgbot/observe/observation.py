@@ -31,7 +31,7 @@ import numpy as np
 
 from sgbot.base.checks import as_int
 from sgbot.native import geometry
-from sgbot.observe.association import FusedInstance, ViewInstance, associate_views
+from sgbot.observe.association import FusedInstance, ViewInstance, associate_views, merge_fragments
 from sgbot.observe.boxes import box_from_points, min_area_rectangle
 from sgbot.observe.segmenters import Segmenter
 from sgbot.scene.table import DEFAULT_TABLE, TableSpec
@@ -315,7 +315,7 @@ def _by_node(per_view: Sequence[Sequence[ViewInstance]]) -> dict[int, FusedInsta
 def _by_association(per_view: Sequence[Sequence[ViewInstance]]) -> dict[int, FusedInstance]:
     """Views joined in 3-D; objects numbered 1..N by world x (then y), so that a table gives the
     same ids whatever order the segmenter listed its instances in."""
-    fused = associate_views(per_view)
+    fused = merge_fragments(associate_views(per_view), views=len(per_view))
     order = sorted(fused, key=lambda f: tuple(np.round(f.points.mean(axis=0)[:2], 4)))
     return {i + 1: f for i, f in enumerate(order)}
 
