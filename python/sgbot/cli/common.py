@@ -192,6 +192,50 @@ def add_segmenter(p: argparse.ArgumentParser, help: str = "how objects are found
     )
 
 
+def add_frame_files(p: argparse.ArgumentParser, *, required: bool) -> None:
+    """``--rgb``, ``--depth`` (one pair per view), ``--intrinsics`` (once or per view),
+    ``--extrinsics`` (per view, optional) and ``--depth-scale``: a table from saved RGB-D frames
+    (:func:`sgbot.observe.files.load_frame`)."""
+    p.add_argument(
+        "--rgb",
+        action="append",
+        required=required,
+        default=None,
+        metavar="FILE",
+        help="colour image of a view (repeat per view)",
+    )
+    p.add_argument(
+        "--depth",
+        action="append",
+        required=required,
+        default=None,
+        metavar="FILE",
+        help="depth of a view: .png, .npy or .exr",
+    )
+    p.add_argument(
+        "--intrinsics",
+        action="append",
+        required=required,
+        default=None,
+        metavar="K.json",
+        help="camera intrinsics (once, or per view)",
+    )
+    p.add_argument(
+        "--extrinsics",
+        action="append",
+        default=None,
+        metavar="T.json",
+        help="camera pose per view (optional)",
+    )
+    p.add_argument(
+        "--depth-scale",
+        type=float,
+        default=None,
+        metavar="M",
+        help="metres per depth unit (default 0.001 for integer depth)",
+    )
+
+
 def add_max_moves(p: argparse.ArgumentParser, default: int, help: str = "bound on the moves") -> None:
     """``--max-moves N``."""
     p.add_argument("--max-moves", type=int, default=default, metavar="N", help=_with_default(help, default))

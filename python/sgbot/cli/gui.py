@@ -25,7 +25,15 @@ import argparse
 
 from sgbot.base import vocab
 from sgbot.base.threads import torch_threads
-from sgbot.cli.common import add_data, add_executor, add_out, add_seed, add_threads, add_weights
+from sgbot.cli.common import (
+    add_data,
+    add_executor,
+    add_frame_files,
+    add_out,
+    add_seed,
+    add_threads,
+    add_weights,
+)
 from sgbot.execute import DEFAULT_EXECUTOR, EXECUTORS
 from sgbot.graph import load_graph
 from sgbot.imagine.imaginer_config import IMAGINER_SEED
@@ -37,33 +45,7 @@ def register(p: argparse.ArgumentParser) -> None:
     """Add the arguments of ``sgbot gui``."""
     p.add_argument("--scene", default=None, help="scene id (with --data) or a scene folder")
     add_data(p, required=False)
-    p.add_argument(
-        "--rgb",
-        action="append",
-        default=None,
-        metavar="FILE",
-        help="colour image of a view (repeat per view)",
-    )
-    p.add_argument(
-        "--depth", action="append", default=None, metavar="FILE", help="depth of a view: .png, .npy or .exr"
-    )
-    p.add_argument(
-        "--intrinsics", action="append", default=None, metavar="K.json", help="intrinsics (once, or per view)"
-    )
-    p.add_argument(
-        "--extrinsics",
-        action="append",
-        default=None,
-        metavar="T.json",
-        help="camera pose per view (optional)",
-    )
-    p.add_argument(
-        "--depth-scale",
-        type=float,
-        default=None,
-        metavar="M",
-        help="metres per integer depth unit (default 0.001)",
-    )
+    add_frame_files(p, required=False)
     p.add_argument(
         "--segmenter",
         choices=vocab.SEGMENTERS,

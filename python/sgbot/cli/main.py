@@ -25,6 +25,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "demo": ("demo", "rearrange one cluttered table end to end and write a report folder"),
     "rearrange": ("rearrange", "rearrange one dataset scene (commonsense or a given goal graph)"),
     "observe": ("observe", "observe a table from saved RGB-D frames: objects, classes, overlay, goal graph"),
+    "plan": ("plan", "plan the moves for a real arm: grasps and places in the table frame (plan.json, PNG)"),
     "core-demo": ("core_demo", "exercise the native core on generated data and print a report"),
     "graph": ("graph", "scene graphs: commonsense goals, checks, edits, drawings"),
     "dataset": ("dataset", "tabletop datasets: generate, show, info"),

@@ -19,7 +19,7 @@ from __future__ import annotations
 import argparse
 
 from sgbot.base import vocab
-from sgbot.cli.common import add_out, add_threads
+from sgbot.cli.common import add_frame_files, add_out, add_threads
 
 __all__ = ["register"]
 
@@ -29,37 +29,7 @@ FILE_SEGMENTERS = tuple(s for s in vocab.SEGMENTERS if s != "ground-truth")
 
 def register(p: argparse.ArgumentParser) -> None:
     """Add the arguments of ``sgbot observe``."""
-    p.add_argument(
-        "--rgb",
-        action="append",
-        required=True,
-        metavar="FILE",
-        help="colour image of a view (repeat per view)",
-    )
-    p.add_argument(
-        "--depth", action="append", required=True, metavar="FILE", help="depth of a view: .png, .npy or .exr"
-    )
-    p.add_argument(
-        "--intrinsics",
-        action="append",
-        required=True,
-        metavar="K.json",
-        help="camera intrinsics (once, or per view)",
-    )
-    p.add_argument(
-        "--extrinsics",
-        action="append",
-        default=None,
-        metavar="T.json",
-        help="camera pose per view (optional)",
-    )
-    p.add_argument(
-        "--depth-scale",
-        type=float,
-        default=None,
-        metavar="M",
-        help="metres per depth unit (default 0.001 for integer depth)",
-    )
+    add_frame_files(p, required=True)
     p.add_argument(
         "--segmenter",
         choices=FILE_SEGMENTERS,
