@@ -1,0 +1,52 @@
+"""Grasps for a parallel-jaw gripper (the Franka Panda hand), planned on observed point clouds.
+
+The contract shared by grasp planning (this package) and motion (:mod:`sgbot.execute.motion`):
+
+* a :class:`Grasp` is a pose of the gripper's tool centre point (TCP, the point midway between the
+  fingertips; ``panda_grasptarget`` in the URDF) in the frame of the points it was planned on (the
+  simulation's world frame, or an observation's table frame: z up, the table top at
+  ``TableSpec.height``);
+* the gripper frame's **z axis is the approach direction** (from the palm towards the object), its
+  **y axis is the closing direction** (the line between the two finger pads), x completes a
+  right-handed frame;
+* ``pre_grasp`` is the same orientation backed off along −z (the approach line), where a planner
+  can arrive collision-free before the straight approach.
+
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["GRASP_KINDS", "Grasp"]
+
+#: How a grasp holds its object: ``rim`` (a bowl's, plate's or cup's wall between the fingers),
+#: ``handle`` (a cup's, teapot's or pitcher's handle), ``side`` (across a can's or box's body),
+#: ``top`` (top-down across lying cutlery or a small object).
+GRASP_KINDS: tuple[str, ...] = ("rim", "handle", "side", "top")
+
+
+@dataclass(frozen=True)
+class Grasp:
+    """One grasp of one object.
+
+    Attributes:
+        pose: (4, 4) ``T_frame_gripper`` of the TCP at the grasp (frame of the planned points).
+        pre_grasp: (4, 4) the TCP's pose before the straight approach (``pose`` moved back along its
+            own −z by the approach distance).
+        width: metres between the two contacts across the fingers (the gripper closes from its
+            opening to this, then squeezes).
+        score: higher is better, in [0, 1]; candidates are tried best first.
+        kind: one of :data:`GRASP_KINDS`.
+        opening: metres the hand is open on the approach from ``pre_grasp``: the full 0.08 m, or less
+            (the contact width plus a margin) where a neighbour or the table leaves no room for it.
+    """
+
+    pose: np.ndarray
+    pre_grasp: np.ndarray
+    width: float
+    score: float
+    kind: str
+    opening: float = 0.08
