@@ -113,3 +113,18 @@ def test_table_frame_and_the_planning_world_move_clouds_rigidly(table_state):
     assert np.allclose(world.points(2), before @ T[:3, :3].T + T[:3, 3])
     assert np.allclose(world.observe().objects[2].points, world.points(2))
     assert np.allclose(world.pose(2), T @ PlanningWorld(observation).pose(2))
+
+
+def test_the_plan_picture_shows_every_move(table_state, tmp_path):
+    import cv2
+
+    from sgbot.execute.plan_figure import draw_plan
+
+    observation, goal, _, _ = table_state
+    plan = plan_moves(observation, goal, grasp_planner=top_down)
+    path = draw_plan(plan, observation, goal, tmp_path / "plan.png")
+    image = cv2.imread(str(path))
+    assert image is not None and image.shape[0] > 400 and image.shape[1] > 500
+    # the red circle of the plate no grasp fits is drawn
+    red = (image[:, :, 2] > 180) & (image[:, :, 1] < 90) & (image[:, :, 0] < 90)
+    assert red.sum() > 100

@@ -87,9 +87,12 @@ def draw_plan(
             c = (to_table @ np.r_[o.points.mean(axis=0), 1.0])[:2]
             ax.add_patch(plt.Circle(c, 0.06, fill=False, ec="#d0342c", lw=1.5))
             ax.text(c[0], c[1] - 0.075, u["reason"], fontsize=7, color="#d0342c", ha="center")
-    margin = 0.12
-    ax.set_xlim(-table.length / 2 - margin, table.length / 2 + margin)
-    ax.set_ylim(-table.width / 2 - margin, table.width / 2 + margin)
+    # the table and every grasp and place (parked objects leave the table)
+    ends = [m.grasp[:2, 3] for m in plan.moves] + [m.place[:2, 3] for m in plan.moves]
+    lo = np.min([[-table.length / 2, -table.width / 2], *ends], axis=0) - 0.12
+    hi = np.max([[table.length / 2, table.width / 2], *ends], axis=0) + 0.12
+    ax.set_xlim(lo[0], hi[0])
+    ax.set_ylim(lo[1], hi[1])
     ax.set_aspect("equal")
     ax.set_xlabel("x (m, table frame)")
     ax.set_ylabel("y (m)")
