@@ -1,7 +1,8 @@
 """`sgbot gui`'s JSON API through Starlette's test client, on a tiny generated dataset scene (a plate, a
 fork and a knife) and on the same table as file frames: every endpoint, edits checked by the
 validator (a refusal leaves the graph as it was), undo and redo, imagining and rearranging in the
-worker thread (a second start refused), bad requests answered 4xx with a message, body size, paths."""
+worker thread (a second start refused), the move plan of the table from files (a stand-in grasp
+planner: top-down at the cloud's centre), bad requests answered 4xx with a message, body size, paths."""
 
 from __future__ import annotations
 
@@ -15,6 +16,8 @@ import numpy as np
 import pytest
 from starlette.testclient import TestClient  # needs httpx2 (with plain httpx it warns, an error here)
 
+from sgbot.execute.grasp import Grasp
+from sgbot.execute.plan import MovePlan
 from sgbot.graph import Edge, SceneGraph, commonsense_graph, load_graph, validate
 from sgbot.gui.api import create_app
 from sgbot.gui.scene import dataset_scene, frames_scene
@@ -56,6 +59,31 @@ def scene(tiny):
 def imaginer(scene):
     """The shipped imagination, loaded once for the module."""
     return Workbench(scene).bot.load_imaginer()
+
+
+@pytest.fixture(scope="module")
+def files(scene):
+    """The dataset scene's stored frames as a table from files (its masks, its table top)."""
+    record = scene.record
+    frames = [v.frame() for v in record.initial.views]
+    table = frames_scene(
+        frames, GroundTruthSegmenter(record.classes), name="rgb.png", table=scene.observation.table
+    )
+    assert table.classes == scene.classes and not table.simulated
+    return table
+
+
+def top_down(points, cls, table, *, obstacles=(), seed=0, num_threads=1, refuse=("knife",)):
+    """A stand-in grasp planner: one top-down grasp at the cloud's centre, none for ``refuse``."""
+    if cls in refuse:
+        return []
+    c = points.mean(axis=0)
+    pose = np.eye(4)
+    pose[:3, :3] = np.diag([1.0, -1.0, -1.0])  # approach (z) straight down
+    pose[:3, 3] = [c[0], c[1], points[:, 2].max() - 0.01]
+    pre = pose.copy()
+    pre[2, 3] += 0.1
+    return [Grasp(pose, pre, 0.03, 0.9, "top")]
 
 
 @pytest.fixture
@@ -355,7 +383,7 @@ class _SlowBench(Workbench):
         super().__init__(scene, imaginer=_Failing())
         self.release = threading.Event()
 
-    def rearrange(self, graph, version, report):
+    def rearrange(self, graph, version, report, **options):
         report("waiting for the test")
         assert self.release.wait(30)
 
@@ -388,21 +416,122 @@ def test_a_second_start_while_one_runs_is_refused_politely(scene, tmp_path):
     assert failed["state"] == "failed" and failed["error"] == "the imagination is switched off in this test"
 
 
-def test_a_table_from_files_imagines_but_its_move_plan_waits_for_issue_17(scene, imaginer, tmp_path):
-    record = scene.record
-    frames = [v.frame() for v in record.initial.views]
-    files = frames_scene(
-        frames, GroundTruthSegmenter(record.classes), name="rgb.png", table=scene.observation.table
-    )
-    assert files.classes == scene.classes and not files.simulated
-    client = TestClient(create_app(Session(files, tmp_path, bench=Workbench(files, imaginer=imaginer))))
+def _files_client(files, imaginer, workdir, planner=top_down):
+    session = Session(files, workdir, bench=Workbench(files, imaginer=imaginer, grasp_planner=planner))
+    return session, TestClient(create_app(session))
+
+
+def test_a_table_from_files_rearranges_by_its_move_plan(files, imaginer, tmp_path):
+    session, client = _files_client(files, imaginer, tmp_path / "work")
     info = client.get("/api/scene").json()
-    assert info["kind"] == "files" and "issue 17" in info["rearrange"]
-    r = client.post("/api/rearrange", headers=JSON)
-    assert r.status_code == 501 and "issue 17" in r.json()["error"] and r.json()["issue"] == 17
-    assert client.get("/api/rearrange").json()["available"] is False
-    assert client.post("/api/imagine", headers=JSON).status_code == 202
-    assert wait(client, "imagine")["job"]["state"] == "done"
+    assert info["kind"] == "files" and info["rearrange"] == "plan"
+    idle = client.get("/api/rearrange").json()
+    assert idle["result"] is None and idle["mode"] == "plan" and idle["available"]
+    for path in ("/api/rearrange/plan.json", "/api/rearrange/plan.png"):
+        r = client.get(path)
+        assert r.status_code == 404 and "no move plan" in r.json()["error"], path
+    client.post("/api/graph/edit", json={"op": "set", "phrase": "fork right of plate"}).raise_for_status()
+    assert client.post("/api/rearrange", headers=JSON).status_code == 202
+    data = wait(client, "rearrange")
+    assert data["job"]["state"] == "done", data["job"]
+    messages = data["job"]["messages"]
+    assert "imagining the goal scene" in messages  # imagined first: nothing was imagined yet
+    assert "move 1: planning a grasp for the fork" in " ".join(messages)
+    assert any(m.startswith("planned 1: fork (2), top grasp 3.0 cm wide") for m in messages)
+    result = data["result"]
+    assert result["kind"] == "plan" and result["frame"] == "table" and not result["stale"]
+    # the stand-in refuses the knife: the fork is planned, the knife is reported with the reason
+    assert [(m["order"], m["node"], m["cls"]) for m in result["plan"]] == [(1, FORK, "fork")]
+    assert result["unplanned"] == [{"node": KNIFE, "cls": "knife", "reason": "no grasp fits"}]
+    assert not result["complete"] and result["moves"] == 1
+    assert any("knife" in line and "no grasp fits" in line for line in result["log"])
+    # the oracle of the stand-in: the first grasp is at the fork's observed cloud centre (table frame)
+    t = files.observation.table
+    centre = files.observation.objects[FORK].points[:, :2].mean(axis=0) - [t.cx, t.cy]
+    assert np.allclose(result["plan"][0]["from_cm"][:2], 100 * centre, atol=0.051)
+    # once planned, the fork would be right of the plate (the edited edge)
+    assert {c["key"]: c["holds"] for c in result["checks"]}[f"{FORK}|right|{PLATE}"] is True
+    boxes = session.bench.planned.boxes
+    assert boxes[FORK][3] > boxes[PLATE][3]
+
+    r = client.get(result["download"])
+    assert r.status_code == 200 and r.headers["content-type"].startswith("application/json")
+    assert 'filename="plan.json"' in r.headers["content-disposition"]
+    assert r.content == (session.workdir / "plan.json").read_bytes()
+    plan = MovePlan.from_json(json.loads(r.content))
+    assert plan.to_json()["moves"] == json.loads(r.content)["moves"]  # the document round-trips
+    for row, move in zip(result["plan"], plan.moves, strict=True):
+        assert row["node"] == move.node and row["width_cm"] == round(100 * move.width, 1)
+        assert np.allclose(row["from_cm"], 100 * move.grasp[:3, 3], atol=0.051)
+        assert np.allclose(row["to_cm"], 100 * move.place[:3, 3], atol=0.051)
+    assert plan.unplanned == result["unplanned"] and plan.log == result["log"]
+    image = is_png(client.get(result["image"]))
+    assert image.shape[0] > 300 and (session.workdir / "plan.png").is_file()
+    assert client.get("/api/rearrange/before.png").status_code == 404  # the simulator's pictures: none
+    # the plan's name is not a goal graph's: not listed, not saved over, not loaded
+    assert [f["name"] for f in client.get("/api/files").json()["files"]] == []
+    for path in ("/api/graph/save", "/api/graph/load"):
+        r = client.post(path, json={"name": "plan.json"})
+        assert r.status_code == 400 and "move plan" in r.json()["error"], path
+    assert MovePlan.from_json(json.loads((session.workdir / "plan.json").read_text()))
+
+
+def test_the_plan_download_serves_only_the_plan_file(files, imaginer, tmp_path, scene):
+    session, client = _files_client(files, imaginer, tmp_path / "work")
+    (tmp_path / "secret.json").write_text('{"secret": 1}')
+    (session.workdir / "goal.json").write_text('{"goal": 1}')
+    assert client.post("/api/rearrange", headers=JSON).status_code == 202
+    assert wait(client, "rearrange")["job"]["state"] == "done"
+    assert client.get("/api/rearrange/plan.json").status_code == 200
+    for path in [
+        "/api/rearrange/goal.json",
+        "/api/rearrange/%2e%2e/secret.json",
+        "/api/rearrange/..%2f..%2fsecret.json",
+        "/api/rearrange/plan.json%00.png",
+        "/api/rearrange/plan.json/..%2fgoal.json",
+        "/api/rearrange/x/plan.json",
+        "/api/rearrange/%2e%2e%2fgoal.png",
+        "/api/rearrange/goal.png",
+        "/api/rearrange/before.png",
+    ]:
+        r = client.get(path)
+        assert 400 <= r.status_code < 500 and '"secret": 1' not in r.text and '"goal": 1' not in r.text, path
+        assert r.json()["error"], path
+    # a plan.json that leads out of the working folder is not followed
+    (session.workdir / "plan.json").unlink()
+    os.symlink(tmp_path / "secret.json", session.workdir / "plan.json")
+    r = client.get("/api/rearrange/plan.json")
+    assert r.status_code == 400 and "outside the working folder" in r.json()["error"]
+    assert '"secret": 1' not in r.text
+    (session.workdir / "plan.png").unlink()
+    assert client.get("/api/rearrange/plan.png").status_code == 404
+    # a dataset scene has no move plan to download
+    dataset = TestClient(create_app(Session(scene, tmp_path / "other", bench=_SlowBench(scene))))
+    assert dataset.get("/api/rearrange/plan.json").status_code == 404
+    assert dataset.get("/api/rearrange/plan.png").status_code == 404
+
+
+def test_a_second_plan_while_one_runs_is_refused(files, imaginer, tmp_path):
+    release, planning = threading.Event(), threading.Event()
+
+    def slow_planner(*args, **kwargs):
+        planning.set()
+        assert release.wait(30)
+        return top_down(*args, **kwargs)
+
+    session, client = _files_client(files, imaginer, tmp_path / "work", slow_planner)
+    assert client.post("/api/rearrange", headers=JSON).status_code == 202
+    assert planning.wait(60)  # the worker is inside the grasp planner
+    for name in ("rearrange", "imagine"):
+        r = client.post(f"/api/{name}", headers=JSON)
+        assert r.status_code == 409 and "busy rearranging" in r.json()["error"], name
+    running = client.get("/api/rearrange").json()
+    assert running["job"]["state"] == "running" and "planning a grasp" in running["job"]["message"]
+    assert client.get("/api/rearrange/plan.json").status_code == 404  # nothing written yet
+    release.set()
+    assert wait(client, "rearrange")["job"]["state"] == "done"
+    assert client.post("/api/rearrange", headers=JSON).status_code == 202  # free again
+    assert wait(client, "rearrange")["job"]["runs"] == 2
 
 
 def test_only_the_bound_host_names_are_accepted(session):

@@ -16,9 +16,14 @@
 ``GET  /api/files``                      the saved graphs of the working folder
 ``POST /api/graph/save`` | ``load``      ``{"name": "goal.json"}`` in the working folder (JSON + PNG)
 ``POST /api/imagine``                    start imagining (202); ``GET`` polls it and gives the result
-``POST /api/rearrange``                  start rearranging (202; 409 while busy; 501 for a table from files)
-``GET  /api/rearrange``                  poll it: progress, steps, action log, edges on the final table
+``POST /api/rearrange``                  start rearranging (202; 409 while busy): a dataset scene in the
+                                         simulator, a table from files by its move plan (``sgbot plan``)
+``GET  /api/rearrange``                  poll it: progress, steps, action log, edges on the final table; for
+                                         files the plan: moves (order, class, node, grasp, width, from -> to
+                                         in cm, table frame), what could not be planned and why, the log
 ``GET  /api/rearrange/step/{k}.png``     the table after move k; ``/api/rearrange/{before,after,view}.png``
+``GET  /api/rearrange/plan.png``         the move plan's picture (a table from files; 404 before a plan)
+``GET  /api/rearrange/plan.json``        the move plan as written in the working folder (a download)
 =======================================  ====================================================================
 
 Every ``POST``/``PUT`` must say ``Content-Type: application/json`` (415 otherwise: a cross-site form
@@ -139,6 +144,10 @@ def _routes(session: Session) -> list[Any]:
         headers = {"content-disposition": f'attachment; filename="{s.scene.name}_goal.json"'}
         return Response(s.graph_json(), media_type="application/json", headers=headers)
 
+    def plan_download() -> Response:
+        headers = {"content-disposition": 'attachment; filename="plan.json"'}
+        return Response(s.plan_json(), media_type="application/json", headers=headers)
+
     def job(name: str, view: Callable[[], Any]) -> list[Route]:
         return [
             Route(f"/api/{name}", _endpoint(view), methods=["GET"]),
@@ -166,6 +175,7 @@ def _routes(session: Session) -> list[Any]:
         *job("imagine", s.imagine_view),
         *job("rearrange", s.rearrange_view),
         Route("/api/rearrange/step/{index:int}.png", _endpoint(s.step_png)),
+        Route("/api/rearrange/plan.json", _endpoint(plan_download)),
         Route("/api/rearrange/{name}.png", _endpoint(s.picture_png)),
         Route("/api/{rest:path}", unknown, methods=["GET", "POST", "PUT", "DELETE", "PATCH"]),
     ]

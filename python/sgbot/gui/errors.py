@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from typing import Any
 
-__all__ = ["GuiError", "BadRequest", "NotFound", "Conflict", "Refused", "TooLarge", "NotImplementedYet"]
+__all__ = ["GuiError", "BadRequest", "NotFound", "Conflict", "Refused", "TooLarge"]
 
 
 class GuiError(ValueError):
@@ -55,9 +55,3 @@ class TooLarge(GuiError):
     """A request body over the size limit (413)."""
 
     status = 413
-
-
-class NotImplementedYet(GuiError):
-    """A feature that waits on another part of the project (501)."""
-
-    status = 501

@@ -11,7 +11,7 @@ classes, clouds, boxes; :class:`~sgbot.observe.Observation`), and what the serve
 * :func:`file_scene`: RGB-D files (``sgbot observe``'s inputs), the table frame found from the depth
   when no pose is given (:func:`sgbot.observe.table_frame.table_of_frames`); and
   :func:`frames_scene`: frames already in memory with any segmenter object.  Such a table cannot be
-  rearranged in the simulator; its "Rearrange" is the move plan of issue 17, not built yet.
+  rearranged in the simulator; its "Rearrange" is the move plan (:mod:`sgbot.gui.planning`).
 """
 
 from __future__ import annotations

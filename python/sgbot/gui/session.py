@@ -5,7 +5,8 @@ nothing) and returns the JSON of the answer, or raises a :class:`~sgbot.gui.erro
 the status and message the answer carries.  The table (:class:`~sgbot.gui.scene.TableScene`), the
 goal graph (:class:`~sgbot.gui.editor.GraphEditor`), the pipeline (:class:`~sgbot.gui.work.Workbench`)
 and the worker thread (:class:`~sgbot.gui.jobs.Worker`) live here; one lock keeps requests from
-seeing half an edit.  Files are read and written only in ``workdir`` (:mod:`sgbot.gui.paths`).
+seeing half an edit.  Files are read and written only in ``workdir`` (:mod:`sgbot.gui.paths`): the
+saved goal graphs and, for a table from files, the move plan (``plan.json``, ``plan.png``).
 """
 
 from __future__ import annotations
@@ -23,18 +24,20 @@ from sgbot.graph import GraphError, SceneGraph, validate
 from sgbot.graph.draw import RELATION_COLOURS
 from sgbot.gui.commands import parse_edit
 from sgbot.gui.editor import GraphEditor
-from sgbot.gui.errors import BadRequest, GuiError, NotFound, NotImplementedYet
+from sgbot.gui.errors import BadRequest, GuiError, NotFound
 from sgbot.gui.jobs import Worker
-from sgbot.gui.paths import ensure_folder, saved_graphs, working_file
+from sgbot.gui.paths import PLAN_JSON, PLAN_PNG, ensure_folder, graph_file, saved_graphs, working_file
 from sgbot.gui.pictures import diagram_positions, graph_png, png, topdown, view_of_overlay
 from sgbot.gui.scene import TableScene
-from sgbot.gui.work import MOVE_PLAN_ISSUE, Workbench
+from sgbot.gui.work import Workbench
 from sgbot.observe.export import overlay_image
 
 __all__ = ["Session", "graph_of_document", "PICTURES"]
 
-#: The pictures of a finished rearrangement (``/api/rearrange/<name>.png``).
+#: The pictures of a finished rearrangement (``/api/rearrange/<name>.png``): of the simulator's, and
+#: of a move plan's (a table from files).
 PICTURES = ("before", "after", "view")
+PLAN_PICTURES = ("plan",)
 
 
 def graph_of_document(doc: Any, where: str) -> SceneGraph:
@@ -56,7 +59,8 @@ class Session:
         workdir: the working folder (created): saved graphs and their drawings.
         graph: the starting goal graph (default: the commonsense graph of the observed classes).
         bench: the pipeline (default: ``Workbench(scene, **options)``).
-        options: keyword arguments of :class:`~sgbot.gui.work.Workbench` (weights, seed, executor).
+        options: keyword arguments of :class:`~sgbot.gui.work.Workbench` (weights, seed, executor,
+            grasp_planner).
     """
 
     def __init__(
@@ -80,20 +84,16 @@ class Session:
 
     # ------------------------------------------------------------------ the table
     def scene_info(self) -> dict[str, Any]:
-        """The table: name, kind, objects (node, class, box, confidence), the vocabulary."""
+        """The table: name, kind, what Rearrange does (``simulate``: in the simulator, ``plan``: the move
+        plan of a table from files), objects (node, class, box, confidence), the vocabulary."""
         obs = self.scene.observation
         t = obs.table
-        why_not = (
-            None
-            if self.scene.simulated
-            else f"the move plan of a table from files is issue {MOVE_PLAN_ISSUE}"
-        )
         return {
             "name": self.scene.name,
             "kind": self.scene.kind,
             "segmenter": self.scene.segmenter,
             "simulated": self.scene.simulated,
-            "rearrange": why_not,
+            "rearrange": "simulate" if self.scene.simulated else "plan",
             "table": {"length": t.length, "width": t.width, "height": t.height, "cx": t.cx, "cy": t.cy},
             "objects": [
                 {
@@ -208,7 +208,7 @@ class Session:
 
     def save(self, body: Any) -> dict[str, Any]:
         """Write the goal graph as ``name`` (JSON) and its drawing beside it (``.png``)."""
-        path = working_file(self.workdir, self._name(body), ".json")
+        path = graph_file(self.workdir, self._name(body))
         with self.lock:
             text, graph = self.editor.graph.to_json() + "\n", self.editor.graph
         atomic_write_text(path, text, make_parents=False)
@@ -218,7 +218,7 @@ class Session:
 
     def load(self, body: Any) -> dict[str, Any]:
         """Make the saved graph ``name`` the goal (checked; undoable)."""
-        path = working_file(self.workdir, self._name(body), ".json", exists=True)
+        path = graph_file(self.workdir, self._name(body), exists=True)
         try:
             graph = SceneGraph.from_json(path.read_text(encoding="utf-8"), where=path.name)
         except GraphError as exc:
@@ -230,17 +230,18 @@ class Session:
 
     # ------------------------------------------------------------------ long work
     def start(self, name: str) -> dict[str, Any]:
-        """Start ``imagine`` or ``rearrange`` on the current goal graph (a snapshot of it)."""
-        if name == "rearrange" and not self.scene.simulated:
-            raise NotImplementedYet(
-                f"rearrange: a table seen from files is rearranged by its move plan (`sgbot plan`, issue "
-                f"{MOVE_PLAN_ISSUE}), which is not built yet; Imagine works and the goal graph can be saved",
-                issue=MOVE_PLAN_ISSUE,
-            )
+        """Start ``imagine`` or ``rearrange`` on the current goal graph (a snapshot of it); a table
+        from files writes its move plan into the working folder."""
         with self.lock:
             graph, version = self.editor.graph, self.editor.version
-        work = self.bench.imagine if name == "imagine" else self.bench.rearrange
-        return {"job": self.worker.start(name, lambda report: work(graph, version, report))}
+        if name == "imagine":
+            return {"job": self.worker.start(name, lambda report: self.bench.imagine(graph, version, report))}
+        folder = self.workdir
+        return {
+            "job": self.worker.start(
+                name, lambda report: self.bench.rearrange(graph, version, report, folder=folder)
+            )
+        }
 
     def imagine_view(self) -> dict[str, Any]:
         """The imagine job and its last result: the top-down scene and the edges that hold."""
@@ -264,13 +265,15 @@ class Session:
         }
 
     def rearrange_view(self) -> dict[str, Any]:
-        """The rearrange job and its last result: steps, log, pictures, the edges on the final table."""
+        """The rearrange job and its last result: steps, log, pictures, the edges on the final table;
+        for a table from files the move plan (:meth:`sgbot.gui.planning.Planned.view`)."""
         job = self.worker.snapshot("rearrange")
+        available = {"available": True, "mode": "simulate" if self.scene.simulated else "plan"}
+        if not self.scene.simulated:
+            planned = self.bench.planned
+            result = None if planned is None else planned.view(job["runs"], self.editor.version)
+            return {"job": job, "result": result, **available}
         done = self.bench.rearranged
-        available = {
-            "available": self.scene.simulated,
-            "issue": None if self.scene.simulated else MOVE_PLAN_ISSUE,
-        }
         if done is None:
             return {"job": job, "result": None, **available}
         ex = done.execution
@@ -315,8 +318,27 @@ class Session:
             )
         return png(steps[index].image)
 
+    def plan_file(self, name: str) -> Path:
+        """The move plan's file ``name`` (``plan.json`` or ``plan.png``) in the working folder, as the
+        last plan wrote it; :class:`NotFound` before a plan or for any other name."""
+        if name not in (PLAN_JSON, PLAN_PNG):
+            raise NotFound(f"plan: expected {PLAN_JSON} or {PLAN_PNG}, got {name!r}")
+        planned = None if self.scene.simulated else self.bench.planned
+        if planned is None or name not in planned.files:
+            raise NotFound("plan: no move plan has been made yet (press Rearrange on a table from files)")
+        return working_file(self.workdir, name, Path(name).suffix, exists=True)
+
+    def plan_json(self) -> bytes:
+        """The last move plan's ``plan.json`` (its bytes as written)."""
+        return self.plan_file(PLAN_JSON).read_bytes()
+
     def picture_png(self, name: str) -> bytes:
-        """``before``, ``after`` (top-down) or ``view`` (the viewer's camera) of the last rearrangement."""
+        """``before``, ``after`` (top-down) or ``view`` (the viewer's camera) of the last rearrangement;
+        ``plan`` (``plan.png``) of the last move plan of a table from files."""
+        if not self.scene.simulated:
+            if name not in PLAN_PICTURES:
+                raise NotFound(f"picture: expected one of {', '.join(PLAN_PICTURES)}, got {name!r}")
+            return self.plan_file(PLAN_PNG).read_bytes()
         done = self.bench.rearranged
         if name not in PICTURES:
             raise NotFound(f"picture: expected one of {', '.join(PICTURES)}, got {name!r}")

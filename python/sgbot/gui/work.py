@@ -7,10 +7,12 @@ imagination weights load on the first "Imagine") and keeps what the page reads a
 * :meth:`Workbench.imagine`: the goal graph -> :class:`Imagined`: the goal scene, which edges the
   imagined boxes satisfy (the relation tests of :func:`sgbot.graph.satisfied`, round objects judged at
   yaw 0 as in the evaluation), and the graph version it was made for.
-* :meth:`Workbench.rearrange`: a dataset scene only.  A fresh simulated world of the scene's initial
-  state, the goal imagined for the current graph (the last one when it is still current), the closed
+* :meth:`Workbench.rearrange`: the goal imagined for the current graph (the last one when it is
+  still current), then for a dataset scene a fresh simulated world of its initial state, the closed
   loop (:func:`sgbot.execute.rearrange`) with a top-down image after every move, the final table and
-  which goal-graph edges hold on it.  Each move is reported as it starts (the executor is wrapped).
+  which goal-graph edges hold on it (each move is reported as it starts: the executor is wrapped);
+  for a table seen from files the move plan instead (:func:`sgbot.gui.planning.plan_table`:
+  ``sgbot plan``'s plan, ``plan.json`` and ``plan.png`` in the working folder).
 """
 
 from __future__ import annotations
@@ -28,15 +30,12 @@ from sgbot.evaluation.constraints import unturned_round_boxes
 from sgbot.execute import DEFAULT_EXECUTOR, ExecutionConfig, ExecutionResult, as_executor, rearrange
 from sgbot.graph import SceneGraph, satisfied
 from sgbot.gui.commands import edge_key
-from sgbot.gui.errors import NotImplementedYet
+from sgbot.gui.planning import Planned, plan_table
 from sgbot.gui.scene import TableScene
 from sgbot.pipeline import SGBot
 from sgbot.scene.goal import GoalScene
 
-__all__ = ["Workbench", "Imagined", "Rearranged", "edge_checks", "MOVE_PLAN_ISSUE"]
-
-#: The issue that builds the move plan of a table seen from files (``sgbot plan``).
-MOVE_PLAN_ISSUE = 17
+__all__ = ["Workbench", "Imagined", "Rearranged", "edge_checks"]
 
 Report = Callable[[str], None]
 
@@ -111,6 +110,9 @@ class Workbench:
         seed: seed of the imagination and of the simulator's sensor noise.
         executor: executor name (:data:`sgbot.execute.EXECUTORS`) for dataset scenes.
         imaginer: an object with ``imagine(observation, graph)`` used instead of the learned one.
+        grasp_planner: the move plan's grasp planner for a table from files, ``plan_grasps``-like
+            (``(points, cls, table, *, obstacles, seed, num_threads) -> [Grasp]``, best first;
+            ``None``: :func:`sgbot.execute.grasp.plan_grasps`).
     """
 
     def __init__(
@@ -121,13 +123,16 @@ class Workbench:
         seed: int = 0,
         executor: str = DEFAULT_EXECUTOR,
         imaginer: Any = None,
+        grasp_planner: Any = None,
     ) -> None:
         self.scene = scene
+        self.grasp_planner = grasp_planner
         self.seed = int(seed)
         config = dataclasses.replace(ExecutionConfig(), record_images=True)
         self.bot = SGBot(imaginer, executor=as_executor(executor), weights=weights, seed=seed, config=config)
         self.imagined: Imagined | None = None
         self.rearranged: Rearranged | None = None
+        self.planned: Planned | None = None
 
     def imagine(self, graph: SceneGraph, version: int, report: Report) -> Imagined:
         """Imagine the goal scene of ``graph`` (the editor's ``version``) on the observed table."""
@@ -145,19 +150,23 @@ class Workbench:
         report(f"imagined {len(goal.objects)} objects; {held} of {len(checks)} edges hold")
         return done
 
-    def rearrange(self, graph: SceneGraph, version: int, report: Report) -> Rearranged:
-        """Rearrange the simulated table towards ``graph`` (module docstring); a table from files
-        answers :class:`~sgbot.gui.errors.NotImplementedYet` (its move plan is issue 17)."""
-        if not self.scene.simulated:
-            raise NotImplementedYet(
-                f"Rearrange of a table seen from files produces the move plan (`sgbot plan`, issue "
-                f"{MOVE_PLAN_ISSUE}), which is not built yet; Imagine works, and the goal graph can be saved",
-                issue=MOVE_PLAN_ISSUE,
-            )
-        t0 = time.perf_counter()
+    def _imagined(self, graph: SceneGraph, version: int, report: Report) -> Imagined:
+        """The last imagined goal when it was made for ``version``, else a new one."""
         imagined = self.imagined
         if imagined is None or imagined.version != version:
             imagined = self.imagine(graph, version, report)
+        return imagined
+
+    def rearrange(
+        self, graph: SceneGraph, version: int, report: Report, *, folder: Any = None
+    ) -> Rearranged | Planned:
+        """Rearrange the table towards ``graph`` (module docstring): in the simulator for a dataset
+        scene, as a move plan for a table from files (``plan.json`` and ``plan.png`` written into
+        ``folder``, the working folder, when given)."""
+        if not self.scene.simulated:
+            return self.plan(graph, version, report, folder=folder)
+        t0 = time.perf_counter()
+        imagined = self._imagined(graph, version, report)
         report("building the simulated table")
         with self.scene.world(self.seed) as world:
             observation = record_observation(self.scene.record, world)  # as `sgbot rearrange` sees it
@@ -179,4 +188,26 @@ class Workbench:
             f"{execution.moves} moves; {len(execution.placed)} placed, {len(execution.parked)} parked, "
             f"{len(execution.failed)} failed"
         )
+        return done
+
+    def plan(self, graph: SceneGraph, version: int, report: Report, *, folder: Any = None) -> Planned:
+        """The move plan of the observed table towards ``graph`` (:func:`~sgbot.gui.planning.plan_table`)."""
+        t0 = time.perf_counter()
+        imagined = self._imagined(graph, version, report)
+        done = plan_table(
+            self.scene.observation,
+            imagined.goal,
+            graph,
+            version,
+            report,
+            edge_checks=edge_checks,
+            grasp_planner=self.grasp_planner,
+            folder=folder,
+            title=f"{self.scene.name}: move plan",
+            seed=self.seed,
+        )
+        done.seconds = time.perf_counter() - t0
+        self.planned = done
+        p = done.plan
+        report(f"{len(p.moves)} moves planned, {len(p.unplanned)} objects not planned: {p.reason}")
         return done

@@ -249,18 +249,69 @@
     parent.appendChild(f);
   }
 
+  function cells(row, values) {
+    values.forEach(([text, cls]) => {
+      const td = document.createElement("td");
+      td.textContent = text;
+      if (cls) td.className = cls;
+      row.appendChild(td);
+    });
+  }
+
+  // a table seen from files: the move plan (moves, what could not be planned, the picture, plan.json)
+  function showPlan(result) {
+    $("plan").hidden = false;
+    $("pictures").replaceChildren();
+    $("steps").replaceChildren();
+    const picture = $("plan-picture");
+    picture.replaceChildren();
+    if (result.image) figure(picture, result.image, `the plan from above: each move numbered, its grasp -> its place`, "picture-plan");
+    const body = $("plan-moves").querySelector("tbody");
+    body.replaceChildren();
+    const xyz = (v) => v.map((x) => x.toFixed(1)).join(", ");
+    result.plan.forEach((m) => {
+      const tr = document.createElement("tr");
+      tr.setAttribute("data-node", m.node);
+      cells(tr, [[String(m.order), "number"], [`${m.cls} (${m.node})`], [m.grasp_kind + (m.kind !== "move" ? ` (${m.kind})` : "")],
+        [`${m.width_cm.toFixed(1)} cm`, "number"], [xyz(m.from_cm), "number"], [xyz(m.to_cm), "number"], [m.sentence]]);
+      body.appendChild(tr);
+    });
+    const unplanned = $("unplanned");
+    unplanned.replaceChildren();
+    result.unplanned.forEach((u) => item(unplanned, `not planned: ${u.cls} (${u.node}): ${u.reason}`, { "data-node": u.node }));
+    const link = $("plan-download");
+    link.hidden = !result.download;
+    if (result.download) link.href = result.download;
+  }
+
   function showRearranged(data) {
     const job = data.job, result = data.result, s = $("rearrange-status");
+    const planning = data.mode === "plan";
     const progress = $("progress");
     progress.replaceChildren();
     if (job.state === "running" || job.state === "failed") job.messages.forEach((m) => item(progress, m));
     s.className = job.state === "failed" ? "error" : "muted";
     s.setAttribute("data-state", job.state);
-    if (job.state === "running") { s.textContent = `rearranging... ${job.message}`; return; }
+    if (job.state === "running") { s.textContent = `${planning ? "planning" : "rearranging"}... ${job.message}`; return; }
     if (job.state === "failed") { s.textContent = `failed: ${job.error}`; return; }
-    if (!result) { s.textContent = data.available ? "Press Rearrange to run it in the simulator." : `Rearrange needs the move plan (issue ${data.issue}).`; return; }
-    s.textContent = `${result.complete ? "complete" : "not complete"}: ${result.reason} (${result.moves} moves, ${result.seconds} s, graph version ${result.version})`;
+    if (!result) {
+      s.textContent = planning ? "Press Plan moves to plan what a real arm would do: a grasp and a place for every move, in the table frame." :
+        "Press Rearrange to run it in the simulator.";
+      return;
+    }
+    const counts = planning ? `${result.moves} moves planned, ${result.unplanned.length} objects not planned` : `${result.moves} moves`;
+    s.textContent = `${result.complete ? "complete" : "not complete"}: ${result.reason} (${counts}, ${result.seconds} s, graph version ${result.version})`;
     s.setAttribute("data-version", result.version);
+    if (planning) {
+      showPlan(result);
+      const log = $("action-log");
+      log.replaceChildren();
+      result.log.forEach((line) => item(log, line));
+      checksList($("final-checks"), result.checks);
+      markStale();
+      return;
+    }
+    $("plan").hidden = true;
     const pictures = $("pictures");
     pictures.replaceChildren();
     figure(pictures, result.images.before, "before (from above)", "picture-before");
@@ -283,7 +334,11 @@
     const running = r.data.job.state === "running";
     $(name).disabled = running;
     if (running) state.polling[name] = setTimeout(() => poll(name, show), 400);
-    else if (r.data.job.state === "done") status(`${name}: ${r.data.job.message}`);
+    else if (r.data.job.state === "done") {
+      status(`${name}: ${r.data.job.message}`);
+      // planning imagines the goal first when the graph changed: show the goal it planned for
+      if (name === "rearrange" && r.data.mode === "plan" && state.polling.rearrange) poll("imagine", showImagined);
+    }
   }
 
   async function start(name, show) {
@@ -318,7 +373,12 @@
     }
     const objects = $("objects");
     scene.data.objects.forEach((o) => item(objects, `${o.node}: ${o.cls}` + (o.confidence < 1 ? ` (${o.confidence})` : "")));
-    if (!scene.data.simulated) $("rearrange").title = scene.data.rearrange;
+    if (scene.data.rearrange === "plan") {
+      $("final-checks-title").textContent = "The goal graph's edges once every planned move is made";
+      $("rearrange").textContent = "Plan moves";
+      $("rearrange").title = "plan the moves a real arm would make (sgbot plan): plan.json and plan.png in the working folder";
+      $("rearrange-title").textContent = "Move plan (for a real arm)";
+    }
     const graph = await api("GET", "/api/graph");
     if (graph.ok) showGraph(graph.data);
     $("undo").addEventListener("click", () => simple("/api/graph/undo"));
