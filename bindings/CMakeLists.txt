@@ -10,6 +10,7 @@ pybind11_add_module(_core MODULE
   bind_collision.cpp
   bind_layout.cpp
   bind_segment.cpp
+  bind_grasp.cpp
 )
 target_link_libraries(_core PRIVATE sgbot::core)
 sgbot_target_options(_core)

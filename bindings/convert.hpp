@@ -100,5 +100,6 @@ void bind_occupancy(py::module_& m);
 void bind_collision(py::module_& m);
 void bind_layout(py::module_& m);
 void bind_segment(py::module_& m);
+void bind_grasp(py::module_& m);
 
 }  // namespace sgbot::bind

@@ -11,4 +11,5 @@ PYBIND11_MODULE(_core, m) {
   sgbot::bind::bind_collision(m);
   sgbot::bind::bind_layout(m);
   sgbot::bind::bind_segment(m);
+  sgbot::bind::bind_grasp(m);
 }

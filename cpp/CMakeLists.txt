@@ -10,6 +10,7 @@ add_library(sgbot_core STATIC
   src/plane_ransac.cpp
   src/tabletop.cpp
   src/organised_clusters.cpp
+  src/grasp.cpp
 )
 add_library(sgbot::core ALIAS sgbot_core)
 target_include_directories(sgbot_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)

@@ -148,3 +148,62 @@ def _segment_tabletop(
     rgb: npt.NDArray[np.uint8] | None,
     options: _TabletopOptions,
 ) -> dict[str, Any]: ...
+def _estimate_normals(points: F64, k: int, num_threads: int) -> F64: ...
+
+class _AntipodalOptions:
+    samples: int
+    min_width: float
+    max_width: float
+    friction_cone_deg: float
+    line_radius: float
+    seed: int
+    num_threads: int
+    def __init__(self) -> None: ...
+    def check(self) -> None: ...
+
+def _sample_antipodal_pairs(points: F64, normals: F64, options: _AntipodalOptions) -> I64: ...
+
+class _GraspOptions:
+    table_height: float
+    table_clearance: float
+    approach_distance: float
+    friction_cone_deg: float
+    min_width: float
+    width_margin: float
+    min_contact_points: int
+    contact_patch: float
+    closing_tolerance: float
+    oriented_normals: bool
+    preshape_margin: float
+    surface_noise: float
+    strict_contacts: bool
+    silhouette_normals: bool
+    recentre: bool
+    preferred_approach: F64
+    clearance_cap: float
+    weight_antipodal: float
+    weight_width: float
+    weight_approach: float
+    weight_clearance: float
+    num_threads: int
+    def __init__(self) -> None: ...
+    def check(self) -> None: ...
+
+class _GraspScene:
+    def __init__(
+        self,
+        points: F64,
+        normals: F64,
+        obstacles: F64,
+        boxes: F64,
+        fingers: npt.NDArray[np.int32],
+        opening: float,
+        pad_half_width: float,
+        pad_z_min: float,
+        pad_z_max: float,
+        cell_size: float,
+    ) -> None: ...
+    def evaluate(self, poses: F64, options: _GraspOptions) -> dict[str, np.ndarray]: ...
+    def swept_boxes(
+        self, width: float, approach_distance: float, closing_tolerance: float, opening: float
+    ) -> tuple[F64, npt.NDArray[np.int32]]: ...

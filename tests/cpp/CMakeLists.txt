@@ -9,6 +9,7 @@ add_executable(sgbot_tests
   test_collision.cpp
   test_layout.cpp
   test_segment.cpp
+  test_grasp.cpp
 )
 target_link_libraries(sgbot_tests PRIVATE sgbot::core GTest::gtest_main)
 sgbot_target_options(sgbot_tests)

@@ -14,7 +14,11 @@ def test_update_json_replaces_its_keys_and_keeps_the_others(tmp_path):
     update_json(path, {"segmenter": {"epochs": 5}})  # a missing file starts empty
     update_json(path, {"classifier": {"epochs": 3}})
     update_json(path, {"recipe": {"shape": 1}, "segmenter": {"epochs": 7}})
-    assert read_json(path) == {"segmenter": {"epochs": 7}, "classifier": {"epochs": 3}, "recipe": {"shape": 1}}
+    assert read_json(path) == {
+        "segmenter": {"epochs": 7},
+        "classifier": {"epochs": 3},
+        "recipe": {"shape": 1},
+    }
     assert json.loads(path.read_text()) == read_json(path)
 
 

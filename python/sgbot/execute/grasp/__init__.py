@@ -12,6 +12,8 @@ The contract shared by grasp planning (this package) and motion (:mod:`sgbot.exe
 * ``pre_grasp`` is the same orientation backed off along −z (the approach line), where a planner
   can arrive collision-free before the straight approach.
 
+:func:`plan_grasps` (``plan.py``) plans them: per-class candidates (``kinds.py`` on the fits of
+``fits.py``) for the Panda hand (``gripper.py``), checked and scored in C++ (:mod:`sgbot.native.grasp`).
 """
 
 from __future__ import annotations
@@ -20,7 +22,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["GRASP_KINDS", "Grasp"]
+from sgbot.base.lazy import lazy_exports
+
+__all__ = ["GRASP_KINDS", "Grasp", "plan_grasps", "PANDA_HAND"]
 
 #: How a grasp holds its object: ``rim`` (a bowl's, plate's or cup's wall between the fingers),
 #: ``handle`` (a cup's, teapot's or pitcher's handle), ``side`` (across a can's or box's body),
@@ -50,3 +54,9 @@ class Grasp:
     score: float
     kind: str
     opening: float = 0.08
+
+
+# plan_grasps loads the compiled core: on first use only.
+__getattr__, __dir__ = lazy_exports(
+    __name__, {"plan_grasps": "plan", "PANDA_HAND": "gripper"}, listed=__all__
+)
