@@ -402,3 +402,17 @@ def test_shipped_weights_find_the_objects_of_a_render():
     assert len(rec.classes) == 7
     r = evaluate_segmenter(LearnedSegmenter(), [rec])
     assert r["overlap_f"] > 0.9 and r["class_accuracy"] > 0.8
+
+
+def test_every_segmenter_of_the_registry_says_whether_its_ids_are_stable():
+    """Per-frame ids joined as if they were node ids fuse unrelated instances and move the wrong
+    bodies: only the simulator's masks carry node ids; the others number every frame afresh."""
+    from sgbot.base import vocab
+    from sgbot.observe.registry import make_segmenter
+
+    for name in vocab.SEGMENTERS:
+        segmenter = (
+            make_segmenter(name, classes={1: "cup"}) if name == "ground-truth" else make_segmenter(name)
+        )
+        assert hasattr(segmenter, "stable_ids"), name
+        assert segmenter.stable_ids is (name == "ground-truth"), name

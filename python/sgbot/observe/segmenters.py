@@ -49,7 +49,11 @@ class GroundTruthSegmenter:
     Example:
         >>> seg = GroundTruthSegmenter({1: "plate", 2: "fork"})
         >>> masks = seg.segment(frame)          # {1: (mask, "plate"), 2: (mask, "fork")}
+
+    ``stable_ids`` is ``True``: its ids are the scene's node ids, the same in every view and frame.
     """
+
+    stable_ids = True
 
     def __init__(self, classes: Mapping[int, str], *, ignore: Iterable[int] = ()) -> None:
         if not isinstance(classes, Mapping):

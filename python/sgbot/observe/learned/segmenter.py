@@ -72,10 +72,14 @@ class LearnedSegmenter:
 
     Attributes:
         classes: ``("background", <object classes in the head's order>)``.
+        stable_ids: ``False``: instances are numbered 1..K per frame (most confident first);
+            :func:`sgbot.observe.observe` joins the views in 3-D and the loop's tracker keeps the ids.
 
     Raises:
         ValueError: naming the argument: a missing or foreign weights file, bad thresholds.
     """
+
+    stable_ids = False
 
     def __init__(
         self,
