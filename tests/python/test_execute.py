@@ -235,17 +235,80 @@ def test_oracle_executor_refuses_a_target_inside_another_object(library, cameras
         assert np.allclose(world.pose(1), before)
 
 
-def test_pick_place_moves_an_easy_object(library, cameras):
-    box = _model(library, "box", 1)  # 6.5 x 5.6 x 9.4 cm: fits the gripper
-    with _world({1: box}, {1: _pose(box, 0.0, 0.05, 0.3)}, cameras) as world:
-        goal = _pose(box, -0.09, 0.18, 1.4)
-        T = goal @ np.linalg.inv(world.pose(1))
+def _has_grasp_planner():
+    try:
+        from sgbot.execute.grasp import plan_grasps  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def _panda_move(library, cameras, cls, index, start_xy_yaw, goal_xy_yaw, **options):
+    """Move one object with the Panda on a table of its own: ``(outcome, executor, T_goal, T_final)``."""
+    model = _model(library, cls, index)
+    with _world({1: model}, {1: _pose(model, *start_xy_yaw)}, cameras) as world:
+        rest = world.pose(1)
+        # a turn about world z and a shift that put the object's centre at the goal (x, y)
+        T = pose_matrix(0.0, 0.0, 0.0, goal_xy_yaw[2] - yaw_of(rest[:3, :3]))
+        T[:3, 3] = np.array([*goal_xy_yaw[:2], rest[2, 3]]) - T[:3, :3] @ rest[:3, 3]
         obs = world.observe()
-        ex = PickPlaceExecutor()
+        ex = PickPlaceExecutor(**options)
         out = ex.move(world, 1, T, observation=obs.objects[1])
-        assert out.steps <= ex.max_steps
-        assert out.success, out.message
-        assert np.linalg.norm(world.pose(1)[:2, 3] - goal[:2, 3]) < 0.03
+        return out, ex, T @ rest, world.pose(1)
+
+
+def _within(target, final, metres=0.02, degrees=15.0):
+    return (
+        np.linalg.norm(final[:3, 3] - target[:3, 3]) < metres
+        and abs(wrap_angle(yaw_of(final[:3, :3]) - yaw_of(target[:3, :3]))) < math.radians(degrees)
+        and tilt_of(final) < math.radians(degrees)
+    )
+
+
+def test_pick_place_moves_an_easy_object(library, cameras):
+    out, ex, target, final = _panda_move(
+        library, cameras, "box", 1, (0.0, 0.05, 0.3), (-0.09, 0.18, 1.4), grasps="top"
+    )
+    assert out.steps <= ex.max_steps + 8000  # the move, then the way home
+    assert out.success, out.message
+    assert _within(target, final, 0.03, 25.0)
+
+
+def test_pick_place_moves_a_knife_top_down_within_2cm_and_15deg(library, cameras):
+    out, ex, target, final = _panda_move(library, cameras, "knife", 0, (0.05, 0.05, 0.4), (-0.12, 0.15, 1.2))
+    assert out.success, out.message
+    assert _within(target, final), (final[:3, 3], target[:3, 3])
+    plan = ex.last_plan
+    assert plan is not None and plan.width < 0.03
+    # the plan's segments join up: each starts where the last ended
+    segments = [plan.to_pre_grasp, plan.approach, plan.lift, plan.transfer, plan.descent, plan.retreat]
+    for a, b in zip(segments[:-1], segments[1:]):
+        assert np.allclose(a[-1], b[0], atol=1e-9)
+
+
+@pytest.mark.skipif(not _has_grasp_planner(), reason="sgbot.execute.grasp.plan_grasps is not installed yet")
+@pytest.mark.parametrize(
+    "cls, start, goal, kind",
+    [
+        ("bowl", (0.05, 0.02, 0.3), (-0.1, 0.15, 0.9), "rim"),
+        ("pitcher", (0.05, 0.0, 0.3), (-0.1, 0.15, 0.0), "handle"),  # its handle in view, facing -x
+    ],
+)
+def test_pick_place_moves_a_rim_and_a_handle_object(library, cameras, cls, start, goal, kind):
+    out, ex, target, final = _panda_move(library, cameras, cls, 0, start, goal)
+    assert out.success, out.message
+    assert _within(target, final), out.message
+    assert ex.last_plan.grasp.kind == kind
+
+
+def test_pick_place_reports_an_unreachable_goal_and_leaves_the_object(library, cameras):
+    out, ex, target, final = _panda_move(
+        library, cameras, "box", 1, (0.0, 0.05, 0.3), (0.0, -1.3, 0.0), grasps="top"
+    )
+    assert not out.success and out.retry
+    assert out.message.startswith("no grasp could be planned: grasp 1 (top")
+    assert "pre-place out of reach" in out.message and "flipped" in out.message  # every try, with its reason
+    assert np.linalg.norm(final[:2, 3] - np.array([0.0, 0.05])) < 0.01
 
 
 def test_pick_place_reports_an_object_too_wide_for_the_gripper(library, cameras):
@@ -255,9 +318,11 @@ def test_pick_place_reports_an_object_too_wide_for_the_gripper(library, cameras)
         obs = world.observe()
         T = np.eye(4)
         T[0, 3] = 0.1
-        out = PickPlaceExecutor().move(world, 1, T, observation=obs.objects[1])
-        assert not out.success and "too wide" in out.message
+        out = PickPlaceExecutor(grasps="top").move(world, 1, T, observation=obs.objects[1])
+        assert not out.success and "too wide" in out.message and not out.retry
         assert np.linalg.norm(world.pose(1)[:3, 3] - before[:3, 3]) < 0.005
+    with pytest.raises(ValueError, match="grasps"):
+        PickPlaceExecutor(grasps="antipodal")
 
 
 def test_a_placed_object_that_is_pushed_away_is_moved_again(library, cameras):
@@ -304,7 +369,7 @@ def test_importing_the_execution_stage_loads_neither_the_compiled_core_nor_pybul
         "import sys, sgbot.execute, sgbot.execute.config\n"
         "from sgbot.execute import ExecutionConfig\n"
         "assert ExecutionConfig.max_moves == 40\n"
-        "heavy = [m for m in ('sgbot._core', 'pybullet', 'torch') if m in sys.modules]\n"
+        "heavy = [m for m in ('sgbot._core', 'pybullet', 'torch', 'ompl') if m in sys.modules]\n"
         "assert not heavy, heavy\n"
     )
     env = {**os.environ, "PYTHONPATH": str(PYTHON_DIR)}

@@ -136,6 +136,7 @@ class SimWorld:
         self.shadow = bool(shadow)
         self.tracker = None if getattr(self.segmenter, "stable_ids", True) else Tracker()
         self.name_by_overlap = bool(name_by_overlap)
+        self.last_observation: Observation | None = None  # the latest observe(): grasp obstacles
         self._add_shelf()
 
     def _add_shelf(self) -> None:
@@ -212,6 +213,7 @@ class SimWorld:
         t1 = time.perf_counter()
         obs = self.observe_frames(frames)
         obs.meta.setdefault("seconds", {})["render"] = t1 - t0
+        self.last_observation = obs
         return obs
 
     def observe_frames(self, frames: Sequence[Any]) -> Observation:

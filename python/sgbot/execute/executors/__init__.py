@@ -8,8 +8,10 @@ motion ``T_delta`` (so its pose becomes ``T_delta @ T_world_object``), and say h
 ``oracle`` (:class:`OracleExecutor`, :mod:`.oracle`; the default, what the paper's numbers use)
     Sets the object to the target pose lifted 5 cm and lets physics settle it, as the authors' code does.
 ``pick_place`` (:class:`PickPlaceExecutor`, :mod:`.pick_place`)
-    The Franka Panda of ``pybullet_data`` picks the object with a top-down grasp chosen from its
-    observed cloud and places it; every failure is reported with its reason.
+    The Franka Panda of ``pybullet_data`` picks the object with a grasp planned on its observed
+    cloud (:mod:`sgbot.execute.grasp`) and places it along collision-free paths
+    (:mod:`sgbot.execute.motion`: IK, OMPL); grasps that cannot be planned or that fail are
+    retried with the next candidate, and every failure is reported with its reason.
 
 :data:`EXECUTORS` is the one list of executor names (``{name: "module:Class"}``): the command line,
 the demo and the evaluation read their choices from it; :func:`make_executor` loads the class of a

@@ -1,20 +1,25 @@
 """The ``pick_place`` executor (:class:`PickPlaceExecutor`): the Franka Panda of ``pybullet_data``
-(``franka_panda/panda.urdf``), fixed behind the table.
+(``franka_panda/panda.urdf``), fixed behind the table, moving along collision-free paths.
 
-A top-down grasp is chosen from the object's observed point cloud: at the cloud's centre, the
-fingers closing across its principal (long) axis on the table plane, at a height inside the
-cloud's top. The arm follows straight Cartesian segments by inverse kinematics (position
-control, bounded steps per segment): above the grasp, down, close, lift, over the place pose
-(the grasp pose moved by ``T_delta``: its yaw and translation), down, open, up, home. Success is
-checked by where the object ends up. It is slower and fails more often than the oracle (objects
-wider than the gripper's 8 cm, goals out of the arm's reach, slips); every failure is reported
-with its reason, never hidden.
+For one move: grasp candidates are planned on the object's observed cloud
+(:func:`sgbot.execute.grasp.plan_grasps`, the other observed objects as obstacles), followed by a
+top-down grasp across the cloud's footprint (:meth:`PickPlaceExecutor.grasp`) as the last resort
+(the only candidate with ``grasps="top"`` or where the grasp planner is not installed).
+Best first, each candidate (and its twin turned half a turn about the approach axis: the gripper is
+symmetric) gets a full motion plan (:func:`~sgbot.execute.executors.pick_plan.plan_pick_place`: IK
+for pre-grasp, grasp, lift, pre-place and place, the place being the grasp composed with the move,
+``T_delta @ T_grasp``; OMPL paths between them, checked against a collision model of the world in
+its own PyBullet client). A candidate whose IK or planning fails is skipped and the next tried; the
+first full plan is executed by position control in the simulation (approach, close, lift, transfer,
+descent, open, retreat, home). Success is checked by where the object ends up. Every failed try is
+listed in :attr:`MoveOutcome.message` (on success too, after the grasp used), so the action log
+shows why a grasp was passed over. A failure after the arm started moving (the fingers closed on
+nothing, the object slipped) ends the move: the loop observes again and may retry.
 """
 
 from __future__ import annotations
 
 import math
-import os
 import time
 from typing import Any
 
@@ -22,15 +27,26 @@ import numpy as np
 
 from sgbot.base.transforms import wrap_angle
 from sgbot.execute.executors.base import MoveOutcome, SimExecutor
+from sgbot.execute.executors.panda import SimArm, checker_for, object_name
+from sgbot.execute.executors.pick_plan import PickPlan, PlanSettings, plan_pick_place
+from sgbot.execute.grasp import Grasp
+from sgbot.execute.motion.panda import HOME, LOWER, MAX_OPENING, UPPER
+from sgbot.execute.motion.planner import plan_joint_path
 from sgbot.observe.boxes import min_area_rectangle
 from sgbot.scene.table import TableSpec
 
-__all__ = ["PickPlaceExecutor"]
+__all__ = ["PickPlaceExecutor", "flipped"]
 
 
 def _yaw(R: np.ndarray) -> float:
     """Heading of a rotation's x axis on the table plane (no fallback for a vertical x axis)."""
     return math.atan2(R[1, 0], R[0, 0])
+
+
+def flipped(grasp: Grasp) -> Grasp:
+    """The same grasp with the gripper turned half a turn about its approach (z) axis."""
+    F = np.diag([-1.0, -1.0, 1.0, 1.0])
+    return Grasp(grasp.pose @ F, grasp.pre_grasp @ F, grasp.width, grasp.score, grasp.kind, grasp.opening)
 
 
 class PickPlaceExecutor(SimExecutor):
@@ -40,177 +56,101 @@ class PickPlaceExecutor(SimExecutor):
         base: ``(x, y, z)`` of the robot base, metres (default: 5 cm behind the middle of the
             table's back edge, at table height, facing the table centre; the arm reaches about
             0.8 m, so the front corners of the default 1 m x 0.8 m table are out of reach).
-        max_opening: finger gap when open, metres (the Panda: 0.08).
         grip_force: newtons per finger. finger_friction: lateral friction of the finger pads.
-        transit_height: metres above the table top for moves between grasp and place.
-        segment_steps: simulation steps per 1 cm Cartesian waypoint; settle_steps: steps to
-            close or open the gripper.
+        pad_torque: the pads' spinning and rolling friction, metres (:class:`SimArm`).
+        settle_steps: simulation steps to close or open the gripper.
         tolerance: ``(metres, radians)``: success when the object ends this close to the target
-            (yaw compared).
-        max_steps: bound on the steps of one pick-and-place.
-        width_margin: an object must be this much narrower than ``max_opening`` across the
-            fingers to be grasped (metres), so that the open fingers clear it on the way down.
+            (yaw compared) and upright within 30 degrees.
+        max_steps: bound on the simulation steps of one move.
+        width_margin: the top-down fallback grasp needs the object this much narrower than the
+            opening (metres).
+        max_candidates: grasp candidates tried at most (each also flipped).
+        margin: collision margin of the planned paths, metres.
+        plan: the motion planner's bounds and distances (:class:`PlanSettings`).
+        approach: metres of the fallback grasp's straight approach.
+        max_touches: candidates tried with the arm in one move at most (a blocked approach or
+            fingers closing on nothing back off to the pre-grasp and the next candidate is tried).
+        blocked_distance: metres short of the grasp at which the approach counts as blocked.
+        grasps: ``"auto"``: :func:`sgbot.execute.grasp.plan_grasps` where it is installed, else the
+            top-down grasp; ``"top"``: always the top-down grasp (:meth:`top_down_grasp`).
     """
 
     name = "pick_place"
-    URDF = "franka_panda/panda.urdf"
-    ARM = tuple(range(7))
-    FINGERS = (9, 10)
-    TCP = 11
-    HOME = (0.0, -1.76, 0.0, -2.9, 0.0, 1.2, math.pi / 4)  # folded back, clear of the table and the cameras
-    REST = (0.0, -0.9, 0.0, -2.5, 0.0, 1.65, math.pi / 4)  # the null-space rest pose of the IK
-    LOWER = (-2.9671, -1.8326, -2.9671, -3.1416, -2.9671, -0.0873, -2.9671)
-    UPPER = (2.9671, 1.8326, 2.9671, 0.0, 2.9671, 3.8223, 2.9671)
+    HOME = HOME
 
     def __init__(
         self,
         *,
         base: tuple[float, float, float] | None = None,
-        max_opening: float = 0.08,
         grip_force: float = 60.0,
         finger_friction: float = 2.0,
-        transit_height: float = 0.25,
-        segment_steps: int = 4,
+        pad_torque: float = 0.01,
         settle_steps: int = 120,
         tolerance: tuple[float, float] = (0.03, math.radians(25.0)),
-        max_steps: int = 6000,
+        max_steps: int = 8000,
         width_margin: float = 0.01,
+        max_candidates: int = 6,
+        margin: float = 0.004,
+        plan: PlanSettings | None = None,
+        approach: float = 0.10,
+        grasps: str = "auto",
+        max_touches: int = 3,
+        blocked_distance: float = 0.008,
     ) -> None:
+        if grasps not in ("auto", "top"):
+            raise ValueError(f"grasps: expected 'auto' or 'top', got {grasps!r}")
+        self.grasps = grasps
         self.base = base
-        self.max_opening = float(max_opening)
+        self.max_opening = MAX_OPENING
         self.grip_force = float(grip_force)
         self.finger_friction = float(finger_friction)
-        self.transit_height = float(transit_height)
-        self.segment_steps = int(segment_steps)
+        self.pad_torque = float(pad_torque)
         self.settle_steps = int(settle_steps)
         self.tolerance = (float(tolerance[0]), float(tolerance[1]))
         self.max_steps = int(max_steps)
         self.width_margin = float(width_margin)
-        self._robots: dict[int, int] = {}  # scene client -> robot body
-        self._steps = 0
+        self.max_candidates = int(max_candidates)
+        self.margin = float(margin)
+        self.plan = plan if plan is not None else PlanSettings()
+        self.approach = float(approach)
+        self.max_touches = int(max_touches)
+        self.blocked_distance = float(blocked_distance)
+        self._scene: Any = None  # the scene the arm and the collision model below belong to
+        self._arm: SimArm | None = None
+        self._checker: Any = None
+        self.last_plan: PickPlan | None = None  # the plan of the last move executed (for tests, plots)
+        #: seconds of the last move's grasp planning (``grasps``) and motion planning, all tries
+        #: (``motion``), and the number of candidates planned (``tries``)
+        self.last_timing: dict[str, float] = {}
 
     def __repr__(self) -> str:
         return f"PickPlaceExecutor(base={self.base}, grip_force={self.grip_force})"
 
-    # -- robot set-up
+    # -- set-up
+    def _setup(self, world: Any) -> tuple[SimArm, Any]:
+        """The arm in ``world`` and the world's collision model, its objects at their poses now."""
+        names = {object_name(n) for n in world.scene.objects}
+        if self._scene is not world.scene or not names <= set(self._checker.obstacles):
+            if self._checker is not None:
+                self._checker.close()
+            self._arm = SimArm(
+                world,
+                self.base,
+                grip_force=self.grip_force,
+                finger_friction=self.finger_friction,
+                pad_torque=self.pad_torque,
+            )
+            self._checker = checker_for(world, self.base, margin=self.margin)
+            self._scene = world.scene
+        for n in world.scene.objects:
+            self._checker.set_pose(object_name(n), world.pose(n))
+        return self._arm, self._checker  # type: ignore[return-value]
+
     def robot(self, world: Any) -> int:
         """The robot's body id in the world's physics client (loaded on first use)."""
-        import pybullet as p  # deferred: loads pybullet
-        import pybullet_data  # deferred: loads pybullet
+        return self._setup(world)[0].body
 
-        c = world.scene.client
-        if c in self._robots:
-            return self._robots[c]
-        t = world.table
-        base = self.base if self.base is not None else (t.cx, t.ymax + 0.05, t.height)
-        yaw = math.atan2(t.cy - base[1], t.cx - base[0])
-        path = os.path.join(pybullet_data.getDataPath(), self.URDF)
-        body = p.loadURDF(
-            path,
-            list(base),
-            p.getQuaternionFromEuler([0.0, 0.0, yaw]),
-            useFixedBase=True,
-            flags=p.URDF_USE_SELF_COLLISION_EXCLUDE_PARENT,
-            physicsClientId=c,
-        )
-        for j, q in zip(self.ARM, self.HOME):
-            p.resetJointState(body, j, q, physicsClientId=c)
-        for j in self.FINGERS:
-            p.resetJointState(body, j, self.max_opening / 2, physicsClientId=c)
-            p.changeDynamics(
-                body,
-                j,
-                lateralFriction=self.finger_friction,
-                spinningFriction=0.01,
-                frictionAnchor=True,
-                physicsClientId=c,
-            )
-        self._robots[c] = body
-        self._base_yaw = yaw
-        self._hold(world, body, list(self.HOME), self.max_opening / 2)
-        return body
-
-    def _hold(self, world: Any, body: int, q: list[float], finger: float, force: float | None = None) -> None:
-        import pybullet as p  # deferred: loads pybullet
-
-        c = world.scene.client
-        p.setJointMotorControlArray(
-            body, list(self.ARM), p.POSITION_CONTROL, targetPositions=q, forces=[240.0] * 7, physicsClientId=c
-        )
-        f = self.grip_force if force is None else force
-        p.setJointMotorControlArray(
-            body,
-            list(self.FINGERS),
-            p.POSITION_CONTROL,
-            targetPositions=[finger, finger],
-            forces=[f, f],
-            physicsClientId=c,
-        )
-
-    def _step(self, world: Any, n: int) -> None:
-        world.scene.step(n)
-        self._steps += n
-
-    def _tcp(self, world: Any, body: int) -> np.ndarray:
-        import pybullet as p  # deferred: loads pybullet
-
-        s = p.getLinkState(body, self.TCP, computeForwardKinematics=True, physicsClientId=world.scene.client)
-        return np.array(s[4])
-
-    def _ik(self, world: Any, body: int, pos: np.ndarray, yaw: float) -> list[float]:
-        import pybullet as p  # deferred: loads pybullet
-
-        orn = p.getQuaternionFromEuler([math.pi, 0.0, yaw])
-        ranges = [u - l for l, u in zip(self.LOWER, self.UPPER)]
-        q = p.calculateInverseKinematics(
-            body,
-            self.TCP,
-            list(map(float, pos)),
-            orn,
-            lowerLimits=list(self.LOWER),
-            upperLimits=list(self.UPPER),
-            jointRanges=ranges,
-            restPoses=list(self.REST),
-            maxNumIterations=200,
-            residualThreshold=1e-4,
-            physicsClientId=world.scene.client,
-        )
-        return list(q[:7])
-
-    def _finger_gap(self, world: Any, body: int) -> float:
-        import pybullet as p  # deferred: loads pybullet
-
-        c = world.scene.client
-        return float(sum(p.getJointState(body, j, physicsClientId=c)[0] for j in self.FINGERS))
-
-    def _go(
-        self,
-        world: Any,
-        body: int,
-        pos: np.ndarray,
-        yaw: float,
-        finger: float,
-        *,
-        step: float = 0.01,
-        tol: float = 0.01,
-    ) -> bool:
-        """Follow a straight line from the current TCP to ``pos`` (waypoints ``step`` apart)."""
-        start = self._tcp(world, body)
-        n = max(1, int(math.ceil(np.linalg.norm(pos - start) / step)))
-        for k in range(1, n + 1):
-            wp = start + (pos - start) * k / n
-            self._hold(world, body, self._ik(world, body, wp, yaw), finger)
-            self._step(world, self.segment_steps)
-            if self._steps > self.max_steps:
-                return False
-        for _ in range(30):  # converge at the end
-            if np.linalg.norm(self._tcp(world, body) - pos) < tol * 0.5:
-                break
-            self._hold(world, body, self._ik(world, body, pos, yaw), finger)
-            self._step(world, 4)
-        return bool(np.linalg.norm(self._tcp(world, body) - pos) < tol)
-
-    # -- grasp choice
+    # -- grasp candidates
     def grasp(self, points: np.ndarray, table: TableSpec) -> tuple[np.ndarray, float, float]:
         """A top-down grasp of a cloud: ``(position (3,), gripper yaw, width across the fingers)``.
 
@@ -227,96 +167,175 @@ class PickPlaceExecutor(SimExecutor):
         # (sin yaw, -cos yaw): across the long side when the heading is the long side's
         return np.array([cx, cy, z]), wrap_angle(yaw), float(w)
 
+    def top_down_grasp(self, points: np.ndarray, table: TableSpec) -> Grasp:
+        """:meth:`grasp` as a :class:`Grasp` (kind ``top``; approach straight down)."""
+        position, yaw, width = self.grasp(points, table)
+        c, s = math.cos(yaw), math.sin(yaw)
+        T = np.eye(4)
+        T[:3, :3] = np.array([[c, s, 0.0], [s, -c, 0.0], [0.0, 0.0, -1.0]])  # x at yaw, z down
+        T[:3, 3] = position
+        pre = T.copy()
+        pre[2, 3] += self.approach
+        return Grasp(T, pre, width, 1.0, "top")
+
+    def grasp_candidates(
+        self, world: Any, node: int, points: np.ndarray, cls: str | None
+    ) -> tuple[list[Grasp], str]:
+        """``(candidates best first, why there are none)`` for object ``node``'s cloud (world frame):
+        :func:`~sgbot.execute.grasp.plan_grasps`'s best ``max_candidates`` (class ``cls``, the other
+        observed objects' clouds as obstacles), then the top-down grasp when the object fits the
+        gripper; only the top-down grasp with ``grasps="top"``, no class, or no grasp planner."""
+        plan_grasps = None
+        if self.grasps == "auto":
+            try:
+                from sgbot.execute.grasp import plan_grasps  # the grasp planner, where installed
+            except ImportError:
+                plan_grasps = None
+        top = self.top_down_grasp(points, world.table)
+        too_wide = top.width > self.max_opening - self.width_margin
+        fallback = [] if too_wide else [top]
+        if plan_grasps is None or cls is None:
+            why = (
+                f"too wide for the gripper ({top.width * 100:.1f} cm across, opening "
+                f"{self.max_opening * 100:.0f} cm)"
+            )
+            return fallback, "" if fallback else why
+        last = getattr(world, "last_observation", None)
+        others = [o.points for n, o in (last.objects.items() if last is not None else ()) if n != node]
+        try:
+            grasps = list(plan_grasps(points, cls, world.table, obstacles=others, seed=int(node)))
+        except ValueError as error:  # a cloud the planner cannot use: a verdict, not a crash
+            grasps, planner_note = [], f"grasp planning failed ({error})"
+        else:
+            planner_note = f"no grasp fits the {cls}'s observed cloud"
+        # the top-down grasp across the footprint is the last resort (its score: 0)
+        candidates = grasps[: self.max_candidates]
+        if not too_wide:
+            candidates.append(Grasp(top.pose, top.pre_grasp, top.width, 0.0, "top"))
+        return candidates, "" if candidates else planner_note + " (nor a top-down grasp)"
+
     # -- the move
     def _carry_out(
         self, world: Any, node: int, T_delta: np.ndarray, t0: float, obs: Any, points: np.ndarray | None
     ) -> MoveOutcome:
-        self._steps = 0
         start = world.pose(node)
         target = T_delta @ start
         P = points if points is not None else (obs.points if obs is not None else None)
         if P is None or len(P) < 3:
-            return self._outcome(world, node, target, t0, "no point cloud to grasp from")
-        body = self.robot(world)
-        table = world.table
-        g, gyaw, width = self.grasp(P, table)
-        if width > self.max_opening - self.width_margin:
-            out = self._outcome(
-                world,
-                node,
-                target,
-                t0,
-                f"too wide for the gripper ({width * 100:.1f} cm across, opening "
-                f"{self.max_opening * 100:.0f} cm)",
-            )
+            return self._outcome(world, node, target, t0, 0, "no point cloud to grasp from")
+        cls = getattr(obs, "cls", None) or (world.classes().get(node) if hasattr(world, "classes") else None)
+        arm, checker = self._setup(world)
+        arm.steps = 0
+        t_grasps = time.perf_counter()
+        candidates, why = self.grasp_candidates(world, node, np.asarray(P, float), cls)
+        t_motion = time.perf_counter()
+        self.last_timing = {"grasps": t_motion - t_grasps, "motion": 0.0, "tries": 0}
+        if not candidates:
+            out = self._outcome(world, node, target, t0, 0, why)
             out.retry = False
             return out
-        # the grasp yaw is defined modulo pi: pick the one nearer the wrist's rest
-        if abs(wrap_angle(gyaw - self._base_yaw - math.pi / 2)) > math.pi / 2:
-            gyaw = wrap_angle(gyaw + math.pi)
-        dyaw = _yaw(T_delta[:3, :3])
-        place = T_delta[:3, :3] @ g + T_delta[:3, 3]
-        place[2] = g[2] + (T_delta[2, 3] if abs(T_delta[2, 3]) > 0.005 else 0.0) + 0.004
-        pyaw = wrap_angle(gyaw + dyaw)
-        up = table.height + self.transit_height
-        opening = self.max_opening / 2
-        ok = self._go(world, body, np.array([g[0], g[1], up]), gyaw, opening, step=0.03, tol=0.02)
-        if not ok:
-            return self._home_and(world, body, node, target, t0, "the grasp is out of the arm's reach")
-        self._step(world, self.settle_steps // 2)  # let the wrist turn before going down
-        ok = self._go(world, body, g, gyaw, opening, tol=0.012)
-        if not ok:
-            return self._home_and(world, body, node, target, t0, "could not reach down to the grasp")
-        q = self._ik(world, body, g, gyaw)
-        self._hold(world, body, q, 0.0)
-        self._step(world, self.settle_steps)
-        if self._finger_gap(world, body) < 0.002:
-            return self._home_and(world, body, node, target, t0, "the fingers closed on nothing")
-        self._go(world, body, np.array([g[0], g[1], up]), gyaw, 0.0, tol=0.03)
-        lifted = world.pose(node)[2, 3] - start[2, 3]
-        if lifted < 0.5 * (up - g[2]):
-            return self._home_and(
-                world, body, node, target, t0, f"the object slipped (lifted {lifted * 100:.1f} cm)"
-            )
-        ok = self._go(world, body, np.array([place[0], place[1], up]), pyaw, 0.0, step=0.02, tol=0.03)
-        if not ok:
-            self._open_and_retreat(world, body, pyaw)
-            return self._home_and(world, body, node, target, t0, "the place pose is out of the arm's reach")
-        self._go(world, body, place, pyaw, 0.0, tol=0.015)
-        self._open_and_retreat(world, body, pyaw)
-        return self._home_and(world, body, node, target, t0, "")
+        tries: list[str] = []
+        touched = 0  # candidates that were tried with the arm and backed off
+        for k, g in enumerate(candidates):
+            for turn, cand in enumerate((g, flipped(g))):
+                label = f"grasp {k + 1} ({g.kind}, score {g.score:.2f}{', flipped' if turn else ''})"
+                t1 = time.perf_counter()
+                q_start = np.clip(arm.q(), LOWER, UPPER)
+                here = world.pose(node)  # the collision model's, like the other objects' poses
+                plan = plan_pick_place(checker, cand, T_delta, here, object_name(node), q_start, self.plan)
+                self.last_timing["motion"] += time.perf_counter() - t1
+                self.last_timing["tries"] += 1
+                if isinstance(plan, str):
+                    tries.append(f"{label}: {plan}")
+                    continue
+                self.last_plan = plan
+                failure, backed_off = self._execute(world, arm, node, plan, cand.pose, cand.opening)
+                if failure and backed_off and touched + 1 < self.max_touches:
+                    touched += 1
+                    tries.append(f"{label}: {failure}")
+                    self._setup(world)  # the object may have been nudged
+                    break  # its twin would meet the same obstacle: on to the next grasp
+                notes = "; ".join(tries)
+                if failure:
+                    failure = f"{label}: {failure}" + (f" (before it: {notes})" if notes else "")
+                    return self._home_and(world, arm, node, target, t0, failure)
+                note = f"{label} after {len(tries)} failed: {notes}" if tries else ""
+                return self._home_and(world, arm, node, target, t0, "", note)
+        failure = ("no grasp worked: " if touched else "no grasp could be planned: ") + "; ".join(tries)
+        if touched:  # the arm tried and backed off: take it home
+            return self._home_and(world, arm, node, target, t0, failure)
+        return self._outcome(world, node, target, t0, arm.steps, failure)
 
-    def _open_and_retreat(self, world: Any, body: int, yaw: float) -> None:
-        tcp = self._tcp(world, body)
-        q = self._ik(world, body, tcp, yaw)
-        self._hold(world, body, q, self.max_opening / 2)
-        self._step(world, self.settle_steps // 2)
-        self._go(
-            world,
-            body,
-            np.array([tcp[0], tcp[1], world.table.height + self.transit_height]),
-            yaw,
-            self.max_opening / 2,
-            step=0.02,
-            tol=0.05,
-        )
+    def _execute(
+        self, world: Any, arm: SimArm, node: int, plan: PickPlan, T_grasp: np.ndarray, opening: float
+    ) -> tuple[str, bool]:
+        """Run a plan in the simulation: ``(what went wrong or '', whether the arm backed off to the
+        pre-grasp with the object left where it was, so that another grasp may be tried)``. The arm
+        feels its way like a real one: by its joints and fingers (an approach stopped short of the
+        grasp, fingers that close on nothing). The hand goes down open to the grasp's ``opening``
+        (less than fully where a neighbour or the table leaves no room) and lets go the same way."""
+        budget = self.max_steps
+        start_z = world.pose(node)[2, 3]
+        arm.release(self.settle_steps // 4, opening)  # pre-shaped as the plan's collision checks assumed
+        arm.follow(plan.to_pre_grasp, max_steps=budget)
+        if float(np.max(np.abs(arm.q() - plan.to_pre_grasp[-1]))) > 0.05:
+            return "did not reach the pre-grasp", False
+        arm.follow(plan.approach, max_steps=budget, tolerance=0.004, settle=120)  # arrive, then feel
+        short = float(np.linalg.norm(arm.tcp()[:3, 3] - T_grasp[:3, 3]))
+        if short > self.blocked_distance:
+            arm.follow(plan.approach[::-1], max_steps=budget)
+            return (
+                f"the approach was stopped {short * 100:.1f} cm short of the grasp (the fingers hit something)",
+                True,
+            )
+        arm.grip(self.settle_steps)
+        if arm.finger_gap() < 0.002:
+            arm.release(self.settle_steps // 2)
+            arm.follow(plan.approach[::-1], max_steps=budget)
+            return "the fingers closed on nothing", True
+        arm.follow(plan.lift, max_steps=budget)
+        lifted = world.pose(node)[2, 3] - start_z
+        if lifted < 0.5 * (arm.tcp()[2, 3] - T_grasp[2, 3]):  # it stayed behind the hand
+            return f"the object slipped (lifted {lifted * 100:.1f} cm)", False
+        carried = arm.follow(plan.transfer, max_steps=budget)
+        if not carried or not arm.follow(plan.descent, max_steps=budget, tolerance=0.004, settle=120):
+            arm.release(self.settle_steps // 2)
+            return "ran out of steps carrying the object", False
+        arm.release(self.settle_steps // 2, opening)
+        arm.follow(plan.retreat, max_steps=budget + 2000)
+        return "", False
 
     def _home_and(
-        self, world: Any, body: int, node: int, target: np.ndarray, t0: float, message: str
+        self, world: Any, arm: SimArm, node: int, target: np.ndarray, t0: float, failure: str, note: str = ""
     ) -> MoveOutcome:
-        self._hold(world, body, list(self.HOME), self.max_opening / 2)
-        self._step(world, 240)
+        """Take the arm home along a planned path (the objects where they are now) and report."""
+        arm.release(0)
+        checker = self._setup(world)[1]
+        r = plan_joint_path(
+            checker.is_valid, np.clip(arm.q(), LOWER, UPPER), np.asarray(HOME), seed=self.plan.seed
+        )
+        if r.ok:
+            arm.follow(r.path, max_steps=self.max_steps + 4000)
+        else:
+            note = (note + "; " if note else "") + f"the arm stayed where it was ({r.reason} home)"
+        arm.step(120)
         world.scene.settle(240)
-        return self._outcome(world, node, target, t0, message)
+        return self._outcome(world, node, target, t0, arm.steps, failure, note)
 
-    def _outcome(self, world: Any, node: int, target: np.ndarray, t0: float, message: str) -> MoveOutcome:
+    def _outcome(
+        self, world: Any, node: int, target: np.ndarray, t0: float, steps: int, failure: str, note: str = ""
+    ) -> MoveOutcome:
         final = world.pose(node)
         pe = float(np.linalg.norm(final[:3, 3] - target[:3, 3]))
         re = abs(wrap_angle(_yaw(final[:3, :3]) - _yaw(target[:3, :3])))
         tilt_ok = final[2, 2] > math.cos(math.radians(30.0))
-        ok = not message and pe < self.tolerance[0] and re < self.tolerance[1] and tilt_ok
-        if not message and not ok:
+        ok = not failure and pe < self.tolerance[0] and re < self.tolerance[1] and tilt_ok
+        message = failure
+        if not failure and not ok:
             message = f"ended {pe * 100:.1f} cm / {math.degrees(re):.0f} deg from the target" + (
                 "" if tilt_ok else " and tipped over"
             )
-        return MoveOutcome(ok, target, final, pe, re, self._steps, time.perf_counter() - t0, message)
+            message += f" ({note})" if note else ""
+        elif ok:
+            message = note
+        return MoveOutcome(ok, target, final, pe, re, steps, time.perf_counter() - t0, message)

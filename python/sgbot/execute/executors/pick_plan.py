@@ -1,0 +1,243 @@
+"""The motion plan of one pick and place with one grasp (:func:`plan_pick_place`): joint paths for
+pre-grasp, approach, lift, transfer, descent and retreat, every one checked against the collision
+model of the world (:class:`~sgbot.execute.motion.CollisionChecker`).
+
+Poses (world frame, (4, 4) of the TCP; :class:`~sgbot.execute.grasp.Grasp` conventions):
+
+* grasp ``T_g`` and pre-grasp ``T_pre`` (the grasp's);
+* lift: ``T_g`` raised ``lift`` metres along world +z;
+* place: ``T_delta @ T_g`` raised ``clearance`` (the grasp composed with the object's commanded
+  motion, so the object lands at ``T_delta @ T_world_object``); pre-place: the place raised ``lift``;
+* retreat: the place backed off along the gripper's −z by the grasp's approach distance.
+
+The sequence is: planned path to the pre-grasp -> straight approach -> (close) -> straight lift ->
+planned transfer to the pre-place -> straight descent -> (open) -> straight retreat. Where the
+pre-grasp or the pre-place is out of reach, a shorter approach or lift is tried
+(:attr:`PlanSettings.shorter`).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from sgbot.execute.motion.collision import TABLE, CollisionChecker
+from sgbot.execute.motion.ik import cartesian_path, solve_ik
+from sgbot.execute.motion.panda import MAX_OPENING, REST
+from sgbot.execute.motion.planner import plan_joint_path
+
+__all__ = ["PlanSettings", "PickPlan", "plan_pick_place", "raised"]
+
+
+@dataclass(frozen=True)
+class PlanSettings:
+    """Bounds and distances of :func:`plan_pick_place` (metres, radians).
+
+    Attributes:
+        lift: the object is lifted, and set down from, this far above its start and place.
+        clearance: the place pose is raised this much (the object drops the rest).
+        seed: the planner's and the IK restarts' seed.
+        max_iterations, max_time: the planner's bounds per planned path.
+        fine_margin: collision margin of the straight segments near the table and the object.
+        shorter: shares of the approach distance and of ``lift`` tried in turn where the full
+            pre-grasp or pre-place is out of reach (or in collision).
+    """
+
+    lift: float = 0.10
+    clearance: float = 0.006
+    seed: int = 0
+    max_iterations: int = 3000
+    max_time: float = 10.0
+    fine_margin: float = 0.001
+    shorter: tuple[float, ...] = (1.0, 0.5)
+
+
+@dataclass
+class PickPlan:
+    """The joint paths of one pick and place (each (K, 7) radians) and what planning took.
+
+    Attributes:
+        to_pre_grasp, approach, lift, transfer, descent, retreat: the segments in order.
+        width: metres between the fingers at the grasp (the grasp's contact width).
+        T_tcp_object: (4, 4) the object in the TCP's frame while it is held.
+        seconds: planning wall time. planned: how many segments needed the planner.
+        grasp: the :class:`~sgbot.execute.grasp.Grasp` planned for.
+    """
+
+    to_pre_grasp: np.ndarray
+    approach: np.ndarray
+    lift: np.ndarray
+    transfer: np.ndarray
+    descent: np.ndarray
+    retreat: np.ndarray
+    width: float
+    T_tcp_object: np.ndarray
+    seconds: float = 0.0
+    planned: int = 0
+    grasp: Any = None
+
+
+def raised(T: np.ndarray, dz: float) -> np.ndarray:
+    """``T`` (4, 4) moved ``dz`` metres along world +z."""
+    out = np.array(T, dtype=np.float64)
+    out[2, 3] += dz
+    return out
+
+
+def _backed_off(T: np.ndarray, distance: float) -> np.ndarray:
+    """``T`` moved ``distance`` metres along its own −z (back along the approach line)."""
+    out = np.array(T, dtype=np.float64)
+    out[:3, 3] -= distance * out[:3, 2]
+    return out
+
+
+def plan_pick_place(
+    checker: CollisionChecker,
+    grasp: Any,
+    T_delta: np.ndarray,
+    T_object: np.ndarray,
+    name: str,
+    q_start: np.ndarray,
+    settings: PlanSettings = PlanSettings(),
+) -> PickPlan | str:
+    """Plan picking object ``name`` (the checker's obstacle; at ``T_object`` (4, 4) now) with
+    ``grasp`` (a :class:`~sgbot.execute.grasp.Grasp`, world frame) and placing it at
+    ``T_delta @ T_object``, starting from ``q_start`` (7,); the plan, or why it failed.
+
+    The checker is left with ``name`` back among the obstacles at ``T_object``, fingers open.
+    """
+    try:
+        return _plan(checker, grasp, T_delta, T_object, name, q_start, settings)
+    finally:
+        checker.detach(T_object)
+        checker.set_pose(name, T_object)
+        checker.finger = MAX_OPENING / 2
+
+
+def _first_reachable(
+    checker: CollisionChecker, poses: list[np.ndarray], seeds: list[Any], seed: int
+) -> tuple[Any, int]:
+    """The IK answer of the first of ``poses`` (TCP, (4, 4)) with a collision-free solution and its
+    index; the last pose's failed answer when none has one."""
+    for k, T in enumerate(poses):
+        ik = solve_ik(checker, T, seeds=seeds, seed=seed)
+        if ik.ok:
+            return ik, k
+    return ik, len(poses) - 1
+
+
+def _line_either_way(
+    checker: CollisionChecker, q_from: np.ndarray, T_to: np.ndarray, seed: int, **options: Any
+) -> tuple[np.ndarray | None, str]:
+    """A straight TCP line from the TCP at ``q_from`` to ``T_to`` (:func:`cartesian_path`); where
+    it breaks (a singularity, a joint limit), the line solved backwards from an IK answer at
+    ``T_to`` and reversed, so its first configuration may differ from ``q_from`` (same TCP pose)."""
+    path, why = cartesian_path(checker, q_from, T_to, **options)
+    if path is not None:
+        return path, why
+    T_from = checker.tcp(q_from)
+    touch, ignore = options.get("touch", ()), options.get("ignore", ())
+    end = solve_ik(
+        checker, T_to, seeds=[REST], seed=seed, touch=touch, ignore=ignore, margin=options.get("margin")
+    )
+    if not end.ok:
+        return None, why
+    back, _ = cartesian_path(checker, end.q, T_from, **options)
+    if back is None:
+        return None, why
+    start = back[-1]
+    if not checker.is_valid(start, ignore=ignore, touch=touch):
+        return None, why
+    return back[::-1], ""
+
+
+def _plan(
+    checker: CollisionChecker,
+    grasp: Any,
+    T_delta: np.ndarray,
+    T_object: np.ndarray,
+    name: str,
+    q_start: np.ndarray,
+    s: PlanSettings,
+) -> PickPlan | str:
+    t0 = time.perf_counter()
+    T_g = np.asarray(grasp.pose, float)
+    approach_distance = float(np.linalg.norm(T_g[:3, 3] - np.asarray(grasp.pre_grasp, float)[:3, 3]))
+    T_place = raised(T_delta @ T_g, s.clearance)
+    T_target = raised(T_delta @ T_object, s.clearance)
+    width = float(grasp.width)
+    # the hand goes down and comes back open this far (less than fully beside a neighbour)
+    opening = min(MAX_OPENING, float(getattr(grasp, "opening", MAX_OPENING)))
+    if width > MAX_OPENING:
+        return f"{width * 100:.1f} cm across is wider than the gripper's {MAX_OPENING * 100:.0f} cm"
+    planned = 0
+
+    def plan(a: np.ndarray, b: np.ndarray, what: str, k: int) -> np.ndarray | str:
+        nonlocal planned
+        r = plan_joint_path(
+            checker.is_valid, a, b, seed=s.seed + k, max_iterations=s.max_iterations, max_time=s.max_time
+        )
+        planned += int(r.planned)
+        return r.path if r.ok else f"{what}: {r.reason}"
+
+    fine: dict[str, Any] = {"touch": (TABLE,), "margin": s.fine_margin}
+    # IK and straight lines first (cheap, and where most grasps fail), the planner last.
+    # 1. pre-grasp, fingers open, the object an obstacle like the others; a shorter approach
+    #    where the grasp's own pre-grasp is out of reach
+    checker.finger = opening / 2
+    pre = [_backed_off(T_g, approach_distance * share) for share in s.shorter]
+    ik, _ = _first_reachable(checker, pre, [q_start, REST], s.seed)
+    if not ik.ok:
+        return f"pre-grasp {ik.reason}"
+    q_pre = ik.q
+    # 2. the straight approach may touch the object (between the fingers) and the table (fingertips)
+    approach, why = _line_either_way(checker, q_pre, T_g, s.seed, ignore=(name,), **fine)
+    if approach is None:
+        return f"approach: {why}"
+    # 3. closed on the object: it moves with the hand
+    T_tcp_object = np.linalg.inv(checker.tcp(approach[-1])) @ T_object
+    checker.finger = min(MAX_OPENING / 2, width / 2)
+    checker.attach(name, T_tcp_object)
+    ik, k = _first_reachable(
+        checker, [raised(T_place, s.lift * a) for a in s.shorter], [approach[-1], REST], s.seed + 1
+    )
+    if not ik.ok:
+        return f"pre-place {ik.reason}"
+    lift, why = cartesian_path(checker, approach[-1], raised(T_g, s.lift * s.shorter[k]), **fine)
+    if lift is None:
+        return f"lift: {why}"
+    descent, why = _line_either_way(checker, ik.q, T_place, s.seed, **fine)
+    if descent is None:
+        return f"descent: {why}"
+    transfer = plan(lift[-1], descent[0], "transfer", 1)
+    if isinstance(transfer, str):
+        return transfer
+    # 4. let go: the object stays at its target; back off along the approach line
+    checker.detach(T_target)
+    checker.finger = opening / 2
+    retreat, why = cartesian_path(
+        checker, descent[-1], _backed_off(T_place, approach_distance), ignore=(name,), **fine
+    )
+    if retreat is None:
+        return f"retreat: {why}"
+    # 5. the way to the pre-grasp, the object back where it stands
+    checker.set_pose(name, T_object)
+    to_pre = plan(np.asarray(q_start, float), approach[0], "path to the pre-grasp", 0)
+    if isinstance(to_pre, str):
+        return to_pre
+    return PickPlan(
+        to_pre,
+        approach,
+        lift,
+        transfer,
+        descent,
+        retreat,
+        width,
+        T_tcp_object,
+        time.perf_counter() - t0,
+        planned,
+        grasp,
+    )
