@@ -313,7 +313,10 @@ class _Run:
                 f"{names.join(sorted(outcome.blocked_by))}"
             )
             return
-        failure = "" if outcome.success else f" — the {self.executor.name} executor failed: {outcome.message}"
+        if outcome.success:  # a note of how (the grasp used after the tries that failed, a higher drop)
+            failure = f" ({outcome.message})" if outcome.message else ""
+        else:
+            failure = f" — the {self.executor.name} executor failed: {outcome.message}"
         self.log.append(decision.sentence + failure)
         for a in list(self.learned):  # whatever blocked others here has moved now
             self.learned[a].discard(node)
