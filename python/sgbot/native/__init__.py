@@ -12,6 +12,8 @@ module per ``bindings/bind_*.cpp``.
 * :mod:`~sgbot.native.layout` (``bind_layout.cpp``) -- the layout solver's penalty and minimiser.
 * :mod:`~sgbot.native.segment` (``bind_segment.cpp``) -- geometric segmentation: ``fit_plane``
   (PCL RANSAC, least-squares refit) and ``segment_tabletop`` (table plane, heights, clusters).
+* :mod:`~sgbot.native.grasp` (``bind_grasp.cpp``) -- grasp planning's hot loops: ``estimate_normals``,
+  ``sample_antipodal_pairs`` and ``GraspScene`` (the hand's boxes against the clouds and the table).
 
 Each wrapper owns its kernel's public names, defaults and documentation and converts its
 arguments with :mod:`sgbot.base.checks` before the C++ sees them.  Imports only
