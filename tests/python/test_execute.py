@@ -133,6 +133,34 @@ def test_a_blocked_goal_waits_for_its_blocker(library, cameras):
             assert _xy_error(world, n, goals[n]) < 0.015
 
 
+class _BlindAtGoal:
+    """The simulator's masks, except that ``node`` is not seen once it stands within 3 cm of ``xy``
+    (a segmenter that misses a small object at its new place)."""
+
+    def __init__(self, inner, world, node, xy):
+        self.inner, self.world, self.node, self.xy = inner, world, node, np.asarray(xy)
+        self.stable_ids = True
+
+    def segment(self, frame):
+        found = self.inner.segment(frame)
+        if np.linalg.norm(self.world.pose(self.node)[:2, 3] - self.xy) < 0.03:
+            found.pop(self.node, None)
+        return found
+
+
+def test_an_object_the_segmenter_misses_after_a_good_move_counts_as_placed(library, cameras):
+    fork, can = _model(library, "fork"), _model(library, "can")
+    models = {1: fork, 2: can}
+    start = {1: _pose(fork, -0.25, -0.1), 2: _pose(can, 0.2, 0.1)}
+    goals = {1: _pose(fork, 0.0, -0.15, 1.0), 2: _pose(can, 0.25, -0.1)}
+    with _world(models, start, cameras) as world:
+        world.use_segmenter(_BlindAtGoal(world.segmenter, world, 1, goals[1][:2, 3]))
+        result = rearrange(world, _goal(models, goals))
+        assert "the fork is not visible after the move; the executor reports it at its target" in result.log
+        assert result.complete and result.status[1].state == "placed", result.log
+        assert _xy_error(world, 1, goals[1]) < 0.015
+
+
 def test_a_swap_deadlock_is_broken_by_a_temporary_move(library, cameras):
     can, box = _model(library, "can"), _model(library, "box", 0)
     models = {1: can, 2: box}

@@ -261,10 +261,17 @@ class _Run:
         self.observation = self.world.observe()
         t_obs = time.perf_counter() - t0
         if decision.kind != "temporary" and node not in self.observation.objects:
-            # where it went is unknown: do not trust the commanded motion
-            self.memory.pop(node, None)
-            if decision.kind == "move":
-                self.log.append(f"{self.names(node)} is not visible after the move")
+            if outcome.success and not refused and node in self.memory:
+                # the executor saw it arrive (a small object the segmenter misses at its new place):
+                # its remembered cloud, carried by the motion, stands in until it is seen again
+                if decision.kind == "move":
+                    self.log.append(
+                        f"{self.names(node)} is not visible after the move; the executor reports it at its target"
+                    )
+            else:  # where it went is unknown: do not trust the commanded motion
+                self.memory.pop(node, None)
+                if decision.kind == "move":
+                    self.log.append(f"{self.names(node)} is not visible after the move")
         self.totals["observe"] += t_obs
         # a temporarily parked object leaves its slot when it moves again
         if decision.kind == "move" and not refused and s.note.startswith("parked for now in slot"):
