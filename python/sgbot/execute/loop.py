@@ -261,24 +261,13 @@ class _Run:
         self.observation = self.world.observe()
         t_obs = time.perf_counter() - t0
         if decision.kind != "temporary" and node not in self.observation.objects:
-            if outcome.success and not refused and node in self.memory:
-                # the executor saw it arrive (a small object the segmenter misses at its new place):
-                # its remembered cloud, carried by the motion, stands in until it is seen again
-                if decision.kind == "move":
-                    self.log.append(
-                        f"{self.names(node)} is not visible after the move; the executor reports it at its target"
-                    )
-            else:  # where it went is unknown: do not trust the commanded motion
-                self.memory.pop(node, None)
-                if decision.kind == "move":
-                    self.log.append(f"{self.names(node)} is not visible after the move")
+            self._unseen_after(decision, node, outcome, refused)
         self.totals["observe"] += t_obs
         # a temporarily parked object leaves its slot when it moves again
         if decision.kind == "move" and not refused and s.note.startswith("parked for now in slot"):
             self.used_slots.discard(int(s.note.rsplit(" ", 1)[-1]) - 1)
             s.note = ""
-        image = None
-        t_img = 0.0
+        image, t_img = None, 0.0
         if self.config.record_images and hasattr(self.world, "image"):
             t0 = time.perf_counter()
             image = self.world.image(self.image_camera)
@@ -309,6 +298,17 @@ class _Run:
             )
         )
 
+    def _unseen_after(self, decision: Decision, node: int, outcome: MoveOutcome, refused: bool) -> None:
+        """The moved object is not in the new observation. If the executor saw it arrive (a small object
+        the segmenter misses at its new place), its remembered cloud, carried by the motion, stands in
+        until it is seen again; else where it went is unknown and the commanded motion is not trusted."""
+        trusted = outcome.success and not refused and node in self.memory
+        if not trusted:
+            self.memory.pop(node, None)
+        if decision.kind == "move":
+            said = "; the executor reports it at its target" if trusted else ""
+            self.log.append(f"{self.names(node)} is not visible after the move{said}")
+
     def _log_move(self, decision: Decision, node: int, outcome: MoveOutcome, refused: bool) -> None:
         """The move's log line; a refusal is learned (the objects in the way block the node's goal
         until they move), a move frees the goals it blocked."""
@@ -320,10 +320,10 @@ class _Run:
                 f"{names.join(sorted(outcome.blocked_by))}"
             )
             return
-        if outcome.success:  # a note of how (the grasp used after the tries that failed, a higher drop)
-            failure = f" ({outcome.message})" if outcome.message else ""
-        else:
-            failure = f" — the {self.executor.name} executor failed: {outcome.message}"
+        note = f" ({outcome.message})" if outcome.message else ""  # how: the grasp used, a higher drop
+        failure = (
+            note if outcome.success else f" — the {self.executor.name} executor failed: {outcome.message}"
+        )
         self.log.append(decision.sentence + failure)
         for a in list(self.learned):  # whatever blocked others here has moved now
             self.learned[a].discard(node)
