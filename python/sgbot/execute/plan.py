@@ -12,8 +12,8 @@ Every pose is ``T_table_gripper`` (4 x 4, metres) in the **table frame**: origin
 centre, z up along its normal, x and y along its edges (the project's convention; for a dataset
 scene the world frame moved down to the top's centre, for files the frame found in the depth). A
 move's ``place`` is its grasp carried by the object's motion: ``place = T_delta @ grasp`` in the
-world frame, then expressed in the table frame; ``pre_grasp`` and ``pre_place`` are backed off along
-the gripper's approach axis (its z). ``plan.json`` (:meth:`MovePlan.to_json`) holds::
+world frame, then expressed in the table frame; ``pre_grasp`` is backed off along the gripper's
+approach axis (its z), and ``pre_place = T_delta @ pre_grasp``. ``plan.json`` (:meth:`MovePlan.to_json`) holds::
 
     {"schema": "sgbot.move_plan", "version": 1, "frame": "table", "units": "m", "table": {...},
      "moves": [{"node", "cls", "kind", "grasp", "pre_grasp", "width", "place", "pre_place",
@@ -217,19 +217,12 @@ class PlanningWorld:
         self._motion[node] = T_delta @ self._motion[node]
 
 
-def _backed_off(pose: np.ndarray, distance: float) -> np.ndarray:
-    out = pose.copy()
-    out[:3, 3] -= distance * pose[:3, 2]
-    return out
-
-
 class PlanningExecutor:
     """Plans a grasp for each move the loop commands and records it (module docstring).
 
     Args:
         grasp_planner: ``plan_grasps``-like: ``(points, cls, table, *, obstacles, seed,
             num_threads) -> [Grasp]`` best first (default :func:`sgbot.execute.grasp.plan_grasps`).
-        approach: metres the pre-place pose backs off along the approach axis.
         seed, num_threads: passed to the planner.
     """
 
@@ -239,14 +232,12 @@ class PlanningExecutor:
         self,
         grasp_planner: GraspPlanner | None = None,
         *,
-        approach: float = 0.1,
         seed: int = 0,
         num_threads: int = 1,
     ) -> None:
         if grasp_planner is None:
             from sgbot.execute.grasp import plan_grasps as grasp_planner  # noqa: PLC0415  the planner's default
         self.grasp_planner = grasp_planner
-        self.approach = float(approach)
         self.seed, self.num_threads = int(seed), int(num_threads)
         self.moves: list[tuple[PlannedMove, np.ndarray]] = []
         self.unplanned: list[dict[str, Any]] = []
@@ -301,7 +292,7 @@ class PlanningExecutor:
                     g.pre_grasp,
                     float(g.width),
                     place,
-                    _backed_off(place, self.approach),
+                    T @ g.pre_grasp,  # the pre-grasp carried by the motion
                     g.kind,
                     float(g.score),
                 ),
