@@ -35,7 +35,7 @@ import numpy as np
 from sgbot.base.checks import as_rigid
 from sgbot.execute.config import ExecutionConfig, ParkingArea
 from sgbot.execute.executors.base import MoveOutcome, checked_motion
-from sgbot.execute.grasp import Grasp
+from sgbot.execute.grasp import Grasp, plan_grasps
 from sgbot.execute.loop import rearrange
 from sgbot.observe.boxes import box_from_points
 from sgbot.observe.observation import ObjectObservation, Observation
@@ -235,9 +235,7 @@ class PlanningExecutor:
         seed: int = 0,
         num_threads: int = 1,
     ) -> None:
-        if grasp_planner is None:
-            from sgbot.execute.grasp import plan_grasps as grasp_planner  # noqa: PLC0415  the planner's default
-        self.grasp_planner = grasp_planner
+        self.grasp_planner = plan_grasps if grasp_planner is None else grasp_planner
         self.seed, self.num_threads = int(seed), int(num_threads)
         self.moves: list[tuple[PlannedMove, np.ndarray]] = []
         self.unplanned: list[dict[str, Any]] = []
