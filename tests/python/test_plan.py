@@ -128,3 +128,32 @@ def test_the_plan_picture_shows_every_move(table_state, tmp_path):
     # the red circle of the plate no grasp fits is drawn
     red = (image[:, :, 2] > 180) & (image[:, :, 1] < 90) & (image[:, :, 0] < 90)
     assert red.sum() > 100
+
+
+def test_the_plan_command_writes_plan_json_and_png_and_refuses_bad_input(tmp_path, capsys):
+    """``sgbot plan`` on a tiny dataset scene (a plate, a fork and a knife): the shipped imagination, the
+    real grasp planner; every move's poses are 4 x 4 in the table frame, and the file reads back."""
+    from sgbot.cli.main import main
+    from sgbot.data import generate_dataset
+    from sgbot.data.generate import GenerationConfig
+
+    data = tmp_path / "data"
+    config = GenerationConfig(
+        scenes=2, test=1, seed=4, width=160, height=120, min_objects=3, max_objects=4, instances=2
+    )
+    generate_dataset(data, config, progress=False)
+    out = tmp_path / "plan"
+    code = main(["plan", "--data", str(data), "--scene", "scene_00001", "--out", str(out)])
+    assert code in (0, 1)  # 1: a plan with objects left, which the file says
+    doc = json.loads((out / "plan.json").read_text())
+    plan = MovePlan.from_json(doc)
+    assert (doc["frame"], doc["units"]) == ("table", "m") and (out / "plan.png").stat().st_size > 10_000
+    assert plan.moves or plan.unplanned
+    assert all(m.grasp.shape == (4, 4) and 0 < m.width <= 0.08 for m in plan.moves)
+    assert (code == 0) == plan.complete
+    printed = capsys.readouterr().out
+    assert "wrote" in printed and str(out / "plan.json") in printed
+    assert main(["plan", "--out", str(out)]) == 2  # neither a scene nor files
+    bad = ["plan", "--data", str(data), "--scene", "scene_00001", "--rgb", "a.png", "--out", str(out)]
+    assert main(bad) == 2
+    assert "not both" in capsys.readouterr().err
