@@ -116,9 +116,8 @@ def test_the_example_script_runs_end_to_end(tmp_path):
 
 @pytest.mark.xfail(
     strict=True,
-    reason="known (issue 17): the imagined goal satisfies the edge, but the cup "
-    "ends 2.4 cm off and turned 2.65 rad yet counts as placed; its wider footprint puts its "
-    "left side 4 mm past the teaspoon's centre",
+    reason="known: the edited edge holds on the final table, but the run is not complete: the box "
+    "misses the place tolerance three times and is given up (exit 1)",
 )
 def test_the_example_script_on_seed_3_keeps_the_edited_edge(tmp_path):
     proc = _run_example(tmp_path, 3)
