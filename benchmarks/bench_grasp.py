@@ -22,25 +22,15 @@ import time
 
 import numpy as np
 
+from sgbot.base import vocab
 from sgbot.base.transforms import pose_matrix, rotation_angle
 from sgbot.data import load_dataset
 from sgbot.evaluation.replay import record_world
 from sgbot.execute.executors.pick_place import PickPlaceExecutor
 
 SYMMETRIC = {"plate", "bowl", "can"}
-CLASSES = (
-    "fork",
-    "knife",
-    "tablespoon",
-    "teaspoon",
-    "plate",
-    "bowl",
-    "cup",
-    "teapot",
-    "pitcher",
-    "can",
-    "box",
-)
+# the tableware classes (obstacles and the table are not what the benchmark moves)
+CLASSES = tuple(c for c in vocab.OBJECT_CLASSES if c not in ("obstacle", vocab.SUPPORT_CLASS))
 
 
 def corners(box: np.ndarray, pad: float = 0.0) -> np.ndarray:

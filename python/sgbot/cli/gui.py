@@ -23,17 +23,15 @@ from __future__ import annotations
 
 import argparse
 
-from sgbot.base import vocab
 from sgbot.base.threads import torch_threads
 from sgbot.cli.common import (
-    add_data,
     add_executor,
-    add_frame_files,
     add_out,
     add_seed,
     add_threads,
     add_weights,
 )
+from sgbot.cli.tables import add_table_source, table_of
 from sgbot.execute import DEFAULT_EXECUTOR, EXECUTORS
 from sgbot.graph import load_graph
 from sgbot.imagine.imaginer_config import IMAGINER_SEED
@@ -43,15 +41,7 @@ __all__ = ["register"]
 
 def register(p: argparse.ArgumentParser) -> None:
     """Add the arguments of ``sgbot gui``."""
-    p.add_argument("--scene", default=None, help="scene id (with --data) or a scene folder")
-    add_data(p, required=False)
-    add_frame_files(p, required=False)
-    p.add_argument(
-        "--segmenter",
-        choices=vocab.SEGMENTERS,
-        default=None,
-        help="how objects are found (default: ground-truth for a dataset scene, geometric for files)",
-    )
+    add_table_source(p)
     p.add_argument(
         "--graph", default=None, metavar="FILE", help="starting goal graph (default: the commonsense graph)"
     )
@@ -70,35 +60,6 @@ def register(p: argparse.ArgumentParser) -> None:
     p.set_defaults(func=_run)
 
 
-def _scene(args: argparse.Namespace) -> object:
-    from sgbot.gui.scene import dataset_scene, file_scene  # deferred: loads the compiled core
-
-    files = [args.rgb, args.depth, args.intrinsics]
-    if args.scene is not None:
-        if any(files) or args.extrinsics:
-            raise ValueError("--scene: give a dataset scene or --rgb/--depth/--intrinsics files, not both")
-        if args.depth_scale is not None:
-            raise ValueError("--depth-scale: only for --depth files")
-        return dataset_scene(
-            args.data, args.scene, segmenter=args.segmenter or "ground-truth", seed=args.seed
-        )
-    if not all(files):
-        raise ValueError("--scene (with --data) or --rgb, --depth and --intrinsics: what table to show")
-    if args.segmenter == "ground-truth":
-        raise ValueError(
-            "--segmenter: ground-truth needs the simulator's masks (a dataset scene); use learned or geometric"
-        )
-    return file_scene(
-        args.rgb,
-        args.depth,
-        args.intrinsics,
-        args.extrinsics,
-        depth_scale=args.depth_scale,
-        segmenter=args.segmenter or "geometric",
-        threads=args.threads,
-    )
-
-
 def _run(args: argparse.Namespace) -> int:
     from sgbot.gui.api import create_app  # deferred: loads Starlette
     from sgbot.gui.server import allowed_hosts, serve  # deferred: uvicorn loads when serving
@@ -107,7 +68,7 @@ def _run(args: argparse.Namespace) -> int:
     if not 0 < args.port < 65536:
         raise ValueError(f"--port: expected 1..65535, got {args.port}")
     with torch_threads(args.threads, name="--threads"):
-        scene = _scene(args)
+        scene = table_of(args)
         graph = load_graph(args.graph) if args.graph else None
         session = Session(
             scene, args.out, graph=graph, weights=args.weights, seed=args.seed, executor=args.executor

@@ -21,10 +21,10 @@ import argparse
 import json
 from pathlib import Path
 
-from sgbot.base import vocab
 from sgbot.base.files import atomic_write_text
 from sgbot.base.threads import torch_threads
-from sgbot.cli.common import add_data, add_frame_files, add_out, add_seed, add_threads, add_weights
+from sgbot.cli.common import add_out, add_seed, add_threads, add_weights
+from sgbot.cli.tables import add_table_source, table_of
 from sgbot.graph import load_graph
 from sgbot.imagine.imaginer_config import IMAGINER_SEED
 
@@ -33,15 +33,7 @@ __all__ = ["register"]
 
 def register(p: argparse.ArgumentParser) -> None:
     """Add the arguments of ``sgbot plan``."""
-    p.add_argument("--scene", default=None, help="scene id (with --data) or a scene folder")
-    add_data(p, required=False)
-    add_frame_files(p, required=False)
-    p.add_argument(
-        "--segmenter",
-        choices=vocab.SEGMENTERS,
-        default=None,
-        help="how objects are found (default: ground-truth for a dataset scene, geometric for files)",
-    )
+    add_table_source(p)
     p.add_argument(
         "--graph", default=None, metavar="FILE", help="goal graph (default: the commonsense graph)"
     )
@@ -52,38 +44,13 @@ def register(p: argparse.ArgumentParser) -> None:
     p.set_defaults(func=_run)
 
 
-def _table(args: argparse.Namespace) -> object:
-    from sgbot.gui.scene import dataset_scene, file_scene  # deferred: loads the compiled core
-
-    files = [args.rgb, args.depth, args.intrinsics]
-    if args.scene is not None:
-        if any(files) or args.extrinsics:
-            raise ValueError("--scene: give a dataset scene or --rgb/--depth/--intrinsics files, not both")
-        return dataset_scene(
-            args.data, args.scene, segmenter=args.segmenter or "ground-truth", seed=args.seed
-        )
-    if not all(files):
-        raise ValueError("--scene (with --data) or --rgb, --depth and --intrinsics: which table to plan for")
-    if args.segmenter == "ground-truth":
-        raise ValueError("--segmenter: ground-truth needs the simulator's masks (a dataset scene)")
-    return file_scene(
-        args.rgb,
-        args.depth,
-        args.intrinsics,
-        args.extrinsics,
-        depth_scale=args.depth_scale,
-        segmenter=args.segmenter or "geometric",
-        threads=args.threads,
-    )
-
-
 def _run(args: argparse.Namespace) -> int:
     from sgbot.execute.plan import plan_moves  # deferred: loads the compiled core
     from sgbot.execute.plan_figure import draw_plan  # deferred: as above
     from sgbot.pipeline import SGBot  # deferred: torch loads when the imagination does
 
     with torch_threads(args.threads, name="--threads"):
-        table = _table(args)
+        table = table_of(args)
         graph = load_graph(args.graph) if args.graph else None
         observation = table.observation
         if not observation.objects:
