@@ -43,10 +43,10 @@ def local(points: np.ndarray, pose: np.ndarray) -> np.ndarray:
     return (points - pose[:3, 3]) @ pose[:3, :3]
 
 
-def open_boxes(grasp: Grasp) -> np.ndarray:
+def open_boxes(grasp: Grasp, opening: float | None = None) -> np.ndarray:
     boxes, fingers = PANDA_HAND.boxes()
     boxes = boxes.copy()
-    inward = 0.5 * (PANDA_HAND.opening - grasp.opening) * fingers
+    inward = 0.5 * (PANDA_HAND.opening - (grasp.opening if opening is None else opening)) * fingers
     boxes[:, [1, 4]] -= inward[:, None]
     return boxes
 
@@ -192,6 +192,45 @@ def test_a_neighbour_pressed_against_one_side_removes_that_side():
     assert crowded and not any(from_plus_x(g) for g in crowded)
     for g in crowded[:5]:
         check_grasp(g, P, wall)
+
+
+def wall_beside(P: np.ndarray, T_delta: np.ndarray, gap: float, height: float) -> np.ndarray:
+    """Points of a wall ``height`` tall along the +y side of ``P`` moved by ``T_delta``, ``gap``
+    metres from it and 30 cm longer than it at both ends (a tall neighbour where it is put down)."""
+    Q = P @ T_delta[:3, :3].T + T_delta[:3, 3]
+    y, z = np.meshgrid(
+        np.arange(Q[:, 0].min() - 0.3, Q[:, 0].max() + 0.3, 0.003), np.arange(0.0, height, 0.003)
+    )
+    return np.column_stack([y.ravel(), np.full(y.size, Q[:, 1].max() + gap), z.ravel()])
+
+
+def test_a_grasp_must_let_go_clear_of_the_neighbours_at_the_place():
+    P, _ = library_object("fork", seed=3, count=8000)
+    P[:, :2] -= P[:, :2].mean(axis=0)
+    lying_along_x = np.linalg.eigh(np.cov(P[:, :2].T))[1][:, 1]
+    assert abs(lying_along_x[0]) > 0.9  # the fixture: the fork's long axis is x
+    T_delta = np.eye(4)
+    T_delta[:3, 3] = (0.3, 0.1, 0.0)
+    free = plan_grasps(P, "fork", TABLE, place=T_delta)
+    assert free and all(g.drop == 0.0 and g.release == g.opening for g in free)
+    # 3 cm beside a wall 7 cm tall: the palm (4 cm above the fingertips, 10 cm to either side of
+    # the closing line) clears it only when the fork is let go a few centimetres up
+    wall = wall_beside(P, T_delta, 0.03, 0.07)
+    beside = plan_grasps(P, "fork", TABLE, place=T_delta, place_obstacles=[wall])
+    assert beside and all(g.drop > 0.0 for g in beside)
+    assert plan_grasps(P, "fork", TABLE, obstacles=[wall])  # the wall is not at the pick
+    for g in beside:
+        at = T_delta @ g.pose
+        at[2, 3] += g.drop
+        assert not inside_any(local(wall, at), open_boxes(g, g.release)).any()
+        assert g.release <= g.opening
+    # a wall taller than any drop clears: nothing to let go with
+    assert (
+        plan_grasps(P, "fork", TABLE, place=T_delta, place_obstacles=[wall_beside(P, T_delta, 0.03, 0.2)])
+        == []
+    )
+    with pytest.raises(ValueError, match="place"):
+        plan_grasps(P, "fork", TABLE, place=np.eye(3))
 
 
 def test_shape_completion_and_determinism():

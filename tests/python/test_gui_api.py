@@ -73,7 +73,7 @@ def files(scene):
     return table
 
 
-def top_down(points, cls, table, *, obstacles=(), seed=0, num_threads=1, refuse=("knife",)):
+def top_down(points, cls, table, *, obstacles=(), place=None, seed=0, num_threads=1, refuse=("knife",)):
     """A stand-in grasp planner: one top-down grasp at the cloud's centre, none for ``refuse``."""
     if cls in refuse:
         return []

@@ -292,7 +292,7 @@ def test_edit_imagine_and_rearrange_in_headless_chromium(tiny, tmp_path):
     assert not logs, logs  # no script error, no failed request
 
 
-def top_down(points, cls, table, *, obstacles=(), seed=0, num_threads=1):
+def top_down(points, cls, table, *, obstacles=(), place=None, seed=0, num_threads=1):
     """A stand-in grasp planner (as in test_gui_api): top-down at the cloud's centre; none for knives."""
     import numpy as np
 

@@ -22,7 +22,7 @@ from sgbot.sim.camera import table_cameras
 from sgbot.sim.objects import ObjectLibrary
 
 
-def top_down(points, cls, table, *, obstacles=(), seed=0, num_threads=1, refuse=("plate",)):
+def top_down(points, cls, table, *, obstacles=(), place=None, seed=0, num_threads=1, refuse=("plate",)):
     """A stand-in planner: one top-down grasp at the cloud's centre, none for ``refuse`` classes."""
     if cls in refuse:
         return []

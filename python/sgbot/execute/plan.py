@@ -13,11 +13,14 @@ centre, z up along its normal, x and y along its edges (the project's convention
 scene the world frame moved down to the top's centre, for files the frame found in the depth). A
 move's ``place`` is its grasp carried by the object's motion: ``place = T_delta @ grasp`` in the
 world frame, then expressed in the table frame; ``pre_grasp`` is backed off along the gripper's
-approach axis (its z), and ``pre_place = T_delta @ pre_grasp``. ``plan.json`` (:meth:`MovePlan.to_json`) holds::
+approach axis (its z), and ``pre_place = T_delta @ pre_grasp``. Where the hand has no room to set
+the object down (a tall neighbour beside the place), ``place`` is raised by the grasp's ``drop``
+and the object let go there; ``opening`` is how far the hand is open on the approach and
+``release_opening`` how far it may open to let go (metres). ``plan.json`` (:meth:`MovePlan.to_json`) holds::
 
     {"schema": "sgbot.move_plan", "version": 1, "frame": "table", "units": "m", "table": {...},
      "moves": [{"node", "cls", "kind", "grasp", "pre_grasp", "width", "place", "pre_place",
-                "grasp_kind", "score", "sentence"}, ...],
+                "grasp_kind", "score", "sentence", "opening", "release_opening"}, ...],
      "unplanned": [{"node", "cls", "reason"}, ...], "complete": bool, "reason": str, "log": [...]}
 
 The executor protocol a robot adapter implements is in docs/executors.md.
@@ -55,7 +58,7 @@ __all__ = [
 PLAN_SCHEMA = "sgbot.move_plan"
 PLAN_VERSION = 1
 
-#: ``plan_grasps(points, cls, table, *, obstacles, seed, num_threads) -> [Grasp]``, best first.
+#: ``plan_grasps(points, cls, table, *, obstacles, place, seed, num_threads) -> [Grasp]``, best first.
 GraspPlanner = Callable[..., Sequence[Grasp]]
 
 
@@ -89,6 +92,8 @@ class PlannedMove:
     grasp_kind: str = ""
     score: float = 0.0
     sentence: str = ""
+    opening: float = 0.08
+    release_opening: float = 0.08
 
     def to_json(self) -> dict[str, Any]:
         doc: dict[str, Any] = {"node": int(self.node), "cls": self.cls, "kind": self.kind}
@@ -98,6 +103,9 @@ class PlannedMove:
         for name in ("place", "pre_place"):
             doc[name] = np.round(getattr(self, name), 6).tolist()
         doc.update(grasp_kind=self.grasp_kind, score=round(float(self.score), 4), sentence=self.sentence)
+        doc.update(
+            opening=round(float(self.opening), 5), release_opening=round(float(self.release_opening), 5)
+        )
         return doc
 
     @classmethod
@@ -115,6 +123,8 @@ class PlannedMove:
                 grasp_kind=str(doc.get("grasp_kind", "")),
                 score=float(doc.get("score", 0.0)),
                 sentence=str(doc.get("sentence", "")),
+                opening=float(doc.get("opening", 0.08)),
+                release_opening=float(doc.get("release_opening", doc.get("opening", 0.08))),
             )
         except KeyError as exc:
             raise ValueError(f"{where}: missing key {exc.args[0]!r}") from None
@@ -221,8 +231,9 @@ class PlanningExecutor:
     """Plans a grasp for each move the loop commands and records it (module docstring).
 
     Args:
-        grasp_planner: ``plan_grasps``-like: ``(points, cls, table, *, obstacles, seed,
-            num_threads) -> [Grasp]`` best first (default :func:`sgbot.execute.grasp.plan_grasps`).
+        grasp_planner: ``plan_grasps``-like: ``(points, cls, table, *, obstacles, place, seed,
+            num_threads) -> [Grasp]`` best first (default :func:`sgbot.execute.grasp.plan_grasps`;
+            ``place`` is the move ``T_delta``: grasps that cannot let go there are left out).
         seed, num_threads: passed to the planner.
     """
 
@@ -258,7 +269,13 @@ class PlanningExecutor:
         obstacles = [world.points(n) for n in world.nodes if n != node]
         grasps = list(
             self.grasp_planner(
-                P, cls, world.table, obstacles=obstacles, seed=self.seed, num_threads=self.num_threads
+                P,
+                cls,
+                world.table,
+                obstacles=obstacles,
+                place=T,
+                seed=self.seed,
+                num_threads=self.num_threads,
             )
         )
         # the object is carried upright: keep the grasps whose approach still points down (or
@@ -280,6 +297,7 @@ class PlanningExecutor:
             )
         g = usable[0]
         place = T @ g.pose
+        place[2, 3] += g.drop  # where the hand lets go higher up (no room lower)
         self.moves.append(
             (
                 PlannedMove(
@@ -293,6 +311,8 @@ class PlanningExecutor:
                     T @ g.pre_grasp,  # the pre-grasp carried by the motion
                     g.kind,
                     float(g.score),
+                    opening=float(g.opening),
+                    release_opening=float(g.release),
                 ),
                 T,
             )
@@ -346,6 +366,8 @@ def plan_moves(
                 m.grasp_kind,
                 m.score,
                 sentences[i] if i < len(sentences) else "",
+                m.opening,
+                m.release_opening,
             )
         )
     return MovePlan(

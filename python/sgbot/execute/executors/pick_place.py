@@ -19,6 +19,7 @@ nothing, the object slipped) ends the move: the loop observes again and may retr
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from typing import Any
@@ -46,7 +47,7 @@ def _yaw(R: np.ndarray) -> float:
 def flipped(grasp: Grasp) -> Grasp:
     """The same grasp with the gripper turned half a turn about its approach (z) axis."""
     F = np.diag([-1.0, -1.0, 1.0, 1.0])
-    return Grasp(grasp.pose @ F, grasp.pre_grasp @ F, grasp.width, grasp.score, grasp.kind, grasp.opening)
+    return dataclasses.replace(grasp, pose=grasp.pose @ F, pre_grasp=grasp.pre_grasp @ F)
 
 
 class PickPlaceExecutor(SimExecutor):
@@ -179,12 +180,18 @@ class PickPlaceExecutor(SimExecutor):
         return Grasp(T, pre, width, 1.0, "top")
 
     def grasp_candidates(
-        self, world: Any, node: int, points: np.ndarray, cls: str | None
+        self,
+        world: Any,
+        node: int,
+        points: np.ndarray,
+        cls: str | None,
+        T_delta: np.ndarray | None = None,
     ) -> tuple[list[Grasp], str]:
         """``(candidates best first, why there are none)`` for object ``node``'s cloud (world frame):
         :func:`~sgbot.execute.grasp.plan_grasps`'s best ``max_candidates`` (class ``cls``, the other
-        observed objects' clouds as obstacles), then the top-down grasp when the object fits the
-        gripper; only the top-down grasp with ``grasps="top"``, no class, or no grasp planner."""
+        observed objects' clouds as obstacles; with the move ``T_delta``, only grasps whose hand also
+        clears them where it lets go), then the top-down grasp when the object fits the gripper;
+        only the top-down grasp with ``grasps="top"``, no class, or no grasp planner."""
         plan_grasps = None
         if self.grasps == "auto":
             try:
@@ -203,11 +210,15 @@ class PickPlaceExecutor(SimExecutor):
         last = getattr(world, "last_observation", None)
         others = [o.points for n, o in (last.objects.items() if last is not None else ()) if n != node]
         try:
-            grasps = list(plan_grasps(points, cls, world.table, obstacles=others, seed=int(node)))
+            grasps = list(
+                plan_grasps(points, cls, world.table, obstacles=others, place=T_delta, seed=int(node))
+            )
         except ValueError as error:  # a cloud the planner cannot use: a verdict, not a crash
             grasps, planner_note = [], f"grasp planning failed ({error})"
         else:
-            planner_note = f"no grasp fits the {cls}'s observed cloud"
+            planner_note = f"no grasp fits the {cls}'s observed cloud" + (
+                "" if T_delta is None else " and clears its neighbours at the place"
+            )
         # the top-down grasp across the footprint is the last resort (its score: 0)
         candidates = grasps[: self.max_candidates]
         if not too_wide:
@@ -227,7 +238,7 @@ class PickPlaceExecutor(SimExecutor):
         arm, checker = self._setup(world)
         arm.steps = 0
         t_grasps = time.perf_counter()
-        candidates, why = self.grasp_candidates(world, node, np.asarray(P, float), cls)
+        candidates, why = self.grasp_candidates(world, node, np.asarray(P, float), cls, T_delta)
         t_motion = time.perf_counter()
         self.last_timing = {"grasps": t_motion - t_grasps, "motion": 0.0, "tries": 0}
         if not candidates:
@@ -249,7 +260,7 @@ class PickPlaceExecutor(SimExecutor):
                     tries.append(f"{label}: {plan}")
                     continue
                 self.last_plan = plan
-                failure, backed_off = self._execute(world, arm, node, plan, cand.pose, cand.opening)
+                failure, backed_off = self._execute(world, arm, node, plan, cand)
                 if failure and backed_off and touched + 1 < self.max_touches:
                     touched += 1
                     tries.append(f"{label}: {failure}")
@@ -266,14 +277,14 @@ class PickPlaceExecutor(SimExecutor):
             return self._home_and(world, arm, node, target, t0, failure)
         return self._outcome(world, node, target, t0, arm.steps, failure)
 
-    def _execute(
-        self, world: Any, arm: SimArm, node: int, plan: PickPlan, T_grasp: np.ndarray, opening: float
-    ) -> tuple[str, bool]:
+    def _execute(self, world: Any, arm: SimArm, node: int, plan: PickPlan, grasp: Grasp) -> tuple[str, bool]:
         """Run a plan in the simulation: ``(what went wrong or '', whether the arm backed off to the
         pre-grasp with the object left where it was, so that another grasp may be tried)``. The arm
         feels its way like a real one: by its joints and fingers (an approach stopped short of the
         grasp, fingers that close on nothing). The hand goes down open to the grasp's ``opening``
-        (less than fully where a neighbour or the table leaves no room) and lets go the same way."""
+        (less than fully where a neighbour or the table leaves no room) and lets go opening to its
+        ``release`` (less where a neighbour of the place leaves no room)."""
+        T_grasp, opening = grasp.pose, grasp.opening
         budget = self.max_steps
         start_z = world.pose(node)[2, 3]
         arm.release(self.settle_steps // 4, opening)  # pre-shaped as the plan's collision checks assumed
@@ -301,7 +312,7 @@ class PickPlaceExecutor(SimExecutor):
         if not carried or not arm.follow(plan.descent, max_steps=budget, tolerance=0.004, settle=120):
             arm.release(self.settle_steps // 2)
             return "ran out of steps carrying the object", False
-        arm.release(self.settle_steps // 2, opening)
+        arm.release(self.settle_steps // 2, min(opening, grasp.release))
         arm.follow(plan.retreat, max_steps=budget + 2000)
         return "", False
 

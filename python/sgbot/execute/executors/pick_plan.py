@@ -6,8 +6,9 @@ Poses (world frame, (4, 4) of the TCP; :class:`~sgbot.execute.grasp.Grasp` conve
 
 * grasp ``T_g`` and pre-grasp ``T_pre`` (the grasp's);
 * lift: ``T_g`` raised ``lift`` metres along world +z;
-* place: ``T_delta @ T_g`` raised ``clearance`` (the grasp composed with the object's commanded
-  motion, so the object lands at ``T_delta @ T_world_object``); pre-place: the place raised ``lift``;
+* place: ``T_delta @ T_g`` raised ``clearance`` and the grasp's ``drop`` (the grasp composed with
+  the object's commanded motion, so the object lands at ``T_delta @ T_world_object``; it falls the
+  drop where the hand has no room lower); pre-place: the place raised ``lift``;
 * retreat: the place backed off along the gripper's −z by the grasp's approach distance.
 
 The sequence is: planned path to the pre-grasp -> straight approach -> (close) -> straight lift ->
@@ -166,8 +167,9 @@ def _plan(
     t0 = time.perf_counter()
     T_g = np.asarray(grasp.pose, float)
     approach_distance = float(np.linalg.norm(T_g[:3, 3] - np.asarray(grasp.pre_grasp, float)[:3, 3]))
-    T_place = raised(T_delta @ T_g, s.clearance)
-    T_target = raised(T_delta @ T_object, s.clearance)
+    drop = s.clearance + float(getattr(grasp, "drop", 0.0))
+    T_place = raised(T_delta @ T_g, drop)
+    T_target = raised(T_delta @ T_object, drop)
     width = float(grasp.width)
     # the hand goes down and comes back open this far (less than fully beside a neighbour)
     opening = min(MAX_OPENING, float(getattr(grasp, "opening", MAX_OPENING)))
@@ -215,9 +217,9 @@ def _plan(
     transfer = plan(lift[-1], descent[0], "transfer", 1)
     if isinstance(transfer, str):
         return transfer
-    # 4. let go: the object stays at its target; back off along the approach line
+    # 4. let go, opening no wider than the place leaves room for; back off along the approach line
     checker.detach(T_target)
-    checker.finger = opening / 2
+    checker.finger = min(opening, float(getattr(grasp, "release", opening))) / 2
     retreat, why = cartesian_path(
         checker, descent[-1], _backed_off(T_place, approach_distance), ignore=(name,), **fine
     )

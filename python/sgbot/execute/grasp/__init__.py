@@ -46,6 +46,11 @@ class Grasp:
         kind: one of :data:`GRASP_KINDS`.
         opening: metres the hand is open on the approach from ``pre_grasp``: the full 0.08 m, or less
             (the contact width plus a margin) where a neighbour or the table leaves no room for it.
+        drop: metres above its target at which the object is let go (0: set down; more where the
+            hand has no room lower at the place, see ``plan_grasps(place=...)``).
+        release_opening: metres the hand opens to let go (and retreats with); ``None``: ``opening``.
+            Less where a neighbour of the place leaves no room (the pick keeps the full opening:
+            a hand pre-shaped narrow closes on a thin spoon's edge and loses it).
     """
 
     pose: np.ndarray
@@ -54,6 +59,13 @@ class Grasp:
     score: float
     kind: str
     opening: float = 0.08
+    drop: float = 0.0
+    release_opening: float | None = None
+
+    @property
+    def release(self) -> float:
+        """Metres the hand opens to let go: ``release_opening``, else ``opening``."""
+        return self.opening if self.release_opening is None else float(self.release_opening)
 
 
 # plan_grasps loads the compiled core: on first use only.

@@ -6,7 +6,11 @@ poses (:mod:`~sgbot.execute.grasp.kinds`); the C++ check (:mod:`sgbot.native.gra
 between its contacts, rejects those whose contacts slip (friction cone), that are wider than the
 opening, or whose fingers, palm or wrist -- at the grasp, on the straight approach from the
 pre-grasp, or while closing -- touch the table, the object outside its grasped part or any other
-object's points, and scores the rest (antipodality, width, approach, clearance).
+object's points, and scores the rest (antipodality, width, approach, clearance). Given the object's
+planned motion (``place``), a grasp must also clear the other objects and the table where it lets go:
+the hand carried by the motion, open as it was on the approach, checked the same way there (a fork
+put down 1.5 cm beside a tall bowl cannot be held across its middle: the palm reaches 10 cm to
+either side of the closing line).
 
 Contact normals are judged by kind: a solid's side (``side``) on outward normals (a finger inside the
 solid, or a pinch across its edge, is refused) or, top-down, on its outline seen from above plus the
@@ -34,9 +38,18 @@ from sgbot.execute.grasp.kinds import (
     top_candidates,
 )
 from sgbot.native.geometry import voxel_downsample
-from sgbot.native.grasp import GraspScene, estimate_normals
+from sgbot.native.grasp import VERDICTS, GraspScene, estimate_normals
 
-__all__ = ["APPROACH_DISTANCE", "CLASS_KINDS", "PRESHAPE_MARGIN", "SURFACE_NOISE", "plan_grasps"]
+__all__ = [
+    "APPROACH_DISTANCE",
+    "CLASS_KINDS",
+    "FLAT_HEIGHT",
+    "PRESHAPE_MARGIN",
+    "RELEASE_DROPS",
+    "SURFACE_NOISE",
+    "TALL_RELEASE_DROPS",
+    "plan_grasps",
+]
 
 #: The strategies tried per class, with a preference in [0, 1] that weighs into the score. ``outline``
 #: makes ``side`` grasps (top-down across an upright body, judged on its outline from above).
@@ -66,6 +79,15 @@ PRESHAPE_MARGIN = 0.02
 SURFACE_NOISE = 0.0
 _PREFERENCE_WEIGHT = 0.2  # score = 0.8 * the check's score + 0.2 * prior x kind preference
 _VOXEL = 0.003  # the observed clouds' voxel (sgbot.observe); a shape cloud is brought to it
+#: Heights (metres) above its target at which an object may be let go where the hand has no room
+#: lower (a spoon beside a tall bowl: the palm, 4 cm above the fingertips, spans 20 cm across the
+#: closing line); flat objects (under :data:`FLAT_HEIGHT`) fall these few centimetres flat, taller ones
+#: may tip over, so they get less.
+RELEASE_DROPS: tuple[float, ...] = (0.0, 0.015, 0.03, 0.045)
+TALL_RELEASE_DROPS: tuple[float, ...] = (0.0, 0.01)
+FLAT_HEIGHT = 0.03
+# where the hand lets go, only what it touches counts: the contacts were judged at the grasp
+_PLACE_COLLISIONS = np.array([VERDICTS.index(v) for v in ("neighbour_between", "table", "obstacle")])
 
 
 def _merged(points: np.ndarray, shape: np.ndarray | None) -> np.ndarray:
@@ -103,6 +125,8 @@ def plan_grasps(
     shape: np.ndarray | None = None,
     obstacles: Sequence[np.ndarray] = (),
     max_candidates: int = 20,
+    place: np.ndarray | None = None,
+    place_obstacles: Sequence[np.ndarray] | None = None,
     seed: int = 0,
     num_threads: int = 1,
 ) -> list[Grasp]:
@@ -116,6 +140,12 @@ def plan_grasps(
             shape), merged with ``points``.
         obstacles: the other objects' clouds ((M_i, 3) each): nothing of the gripper may touch them.
         max_candidates: at most this many grasps (distinct poses) come back.
+        place: optional (4, 4) ``T_delta``, the object's planned motion in the same frame (its target
+            is ``T_delta @ T_object``): only grasps whose hand at ``T_delta @ pose``, open as on the
+            approach and swept back along it, clears ``place_obstacles`` and the table come back --
+            at the place, or a few centimetres above it (:data:`RELEASE_DROPS`; the grasp's ``drop``
+            says how high the object is let go, and costs its score as many points).
+        place_obstacles: the other objects' clouds around the place (default: ``obstacles``).
         seed: the antipodal sampler's seed (same seed, same grasps).
         num_threads: threads of the C++ checks (1 = the caller's thread only).
 
@@ -135,8 +165,24 @@ def plan_grasps(
     normals = estimate_normals(P, k=16, num_threads=threads)
     # outward for a solid body (away from its centroid); the rim, handle and top checks ignore the sign
     normals *= np.where(np.einsum("ij,ij->i", P - P.mean(axis=0), normals) < 0, -1.0, 1.0)[:, None]
+    scene = _scene(P, normals, O, hand)
+    there = None
+    if place is not None:
+        near = obstacles if place_obstacles is None else place_obstacles
+        O_there = [as_points(o, f"place_obstacles[{k}]") for k, o in enumerate(near)]
+        there = _PlaceCheck(place, P, normals, np.vstack(O_there) if O_there else np.zeros((0, 3)), hand)
+    found: list[Grasp] = []
+    for strategy, preference in CLASS_KINDS[cls].items():
+        cand = _candidates(strategy, P, normals, height, hand, seed, threads)
+        if len(cand.poses):
+            found += _checked(scene, cand, preference, height, threads, there)
+    found.sort(key=lambda g: -g.score)
+    return _distinct(found, max_candidates)
+
+
+def _scene(P: np.ndarray, normals: np.ndarray, O: np.ndarray, hand: PandaHand) -> GraspScene:
     boxes, fingers = hand.boxes()
-    scene = GraspScene(
+    return GraspScene(
         P,
         normals,
         O,
@@ -146,21 +192,13 @@ def plan_grasps(
         pad_half_width=hand.pad_half_width,
         pad_z=hand.pad_z,
     )
-    found: list[Grasp] = []
-    for strategy, preference in CLASS_KINDS[cls].items():
-        cand = _candidates(strategy, P, normals, height, hand, seed, threads)
-        if len(cand.poses):
-            found += _checked(scene, cand, preference, height, threads)
-    found.sort(key=lambda g: -g.score)
-    return _distinct(found, max_candidates)
 
 
-def _checked(
-    scene: GraspScene, cand: Candidates, preference: float, table_height: float, threads: int
-) -> list[Grasp]:
-    """The candidates that pass the C++ check, as grasps scored with their prior and preference."""
-    r = scene.evaluate(
-        cand.poses,
+def _evaluate(
+    scene: GraspScene, poses: np.ndarray, cand: Candidates, table_height: float, threads: int
+) -> dict[str, np.ndarray]:
+    return scene.evaluate(
+        poses,
         table_height=table_height,
         preferred_approach=cand.preferred_approach,
         silhouette_normals=cand.silhouette,
@@ -174,19 +212,90 @@ def _checked(
         approach_distance=APPROACH_DISTANCE,
         num_threads=threads,
     )
+
+
+def _checked(
+    scene: GraspScene,
+    cand: Candidates,
+    preference: float,
+    table_height: float,
+    threads: int,
+    there: _PlaceCheck | None = None,
+) -> list[Grasp]:
+    """The candidates that pass the C++ check (and, with ``there``, clear the place), as grasps
+    scored with their prior and preference (a grasp that must let go higher up scores less)."""
+    r = _evaluate(scene, cand.poses, cand, table_height, threads)
     ok = np.flatnonzero(r["verdict"] == 0)
+    opening, drop = r["opening"][ok], np.zeros(len(ok))
+    release = opening.copy()
+    if there is not None and len(ok):
+        drop, release = there.release(r["pose"][ok], cand, table_height, threads)
+        clear = np.isfinite(drop)
+        # the hand lets go opening no wider than either end leaves room for
+        opening, release = opening[clear], np.minimum(opening, release)[clear]
+        ok, drop = ok[clear], drop[clear]
     prior = np.clip(cand.prior[ok], 0.0, 1.0) * preference
-    score = (1 - _PREFERENCE_WEIGHT) * r["score"][ok] + _PREFERENCE_WEIGHT * prior
+    score = (1 - _PREFERENCE_WEIGHT) * r["score"][ok] + _PREFERENCE_WEIGHT * prior - drop
     return [
-        _grasp(r["pose"][k], float(r["width"][k]), float(s), cand.kind, float(r["opening"][k]))
-        for k, s in zip(ok, score)
+        _grasp(r["pose"][k], float(r["width"][k]), float(s), cand.kind, float(o), float(d), float(e))
+        for k, s, o, d, e in zip(ok, score, opening, drop, release)
     ]
 
 
-def _grasp(pose: np.ndarray, width: float, score: float, kind: str, opening: float) -> Grasp:
+class _PlaceCheck:
+    """The hand where it lets go: the object's cloud carried by ``T_delta`` (its normals turned), the
+    other objects' points ``O`` around the place. :meth:`release` finds, per grasp, the lowest of
+    :data:`RELEASE_DROPS` (the flat objects') or :data:`TALL_RELEASE_DROPS` at which the hand, open
+    as on the approach, touches neither ``O`` nor the table."""
+
+    def __init__(
+        self, T_delta: Any, P: np.ndarray, normals: np.ndarray, O: np.ndarray, hand: PandaHand
+    ) -> None:
+        T = np.asarray(T_delta, dtype=np.float64)
+        if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+            raise ValueError(f"place: expected a finite (4, 4) T_delta, got shape {T.shape}")
+        self.T, self.O, self.hand = T, O, hand
+        self.P, self.normals = P @ T[:3, :3].T + T[:3, 3], normals @ T[:3, :3].T
+        height = float(np.ptp(P[:, 2]))
+        self.drops = RELEASE_DROPS if height < FLAT_HEIGHT else TALL_RELEASE_DROPS
+        self._scenes: dict[float, GraspScene] = {}
+
+    def _scene_at(self, drop: float) -> GraspScene:
+        if drop not in self._scenes:  # the object held ``drop`` metres above its target
+            self._scenes[drop] = _scene(self.P + (0.0, 0.0, drop), self.normals, self.O, self.hand)
+        return self._scenes[drop]
+
+    def release(
+        self, poses: np.ndarray, cand: Candidates, table_height: float, threads: int
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """``(drop (K,) metres, NaN where none clears; opening (K,) metres)`` for grasp poses (K, 4, 4)."""
+        K = len(poses)
+        drop, opening = np.full(K, np.nan), np.zeros(K)
+        todo = np.arange(K)
+        for d in self.drops:
+            if not len(todo):
+                break
+            at = self.T @ poses[todo]
+            at[:, 2, 3] += d
+            r = _evaluate(self._scene_at(d), at, cand, table_height, threads)
+            clear = ~np.isin(r["verdict"], _PLACE_COLLISIONS)
+            drop[todo[clear]], opening[todo[clear]] = d, r["opening"][clear]
+            todo = todo[~clear]
+        return drop, opening
+
+
+def _grasp(
+    pose: np.ndarray,
+    width: float,
+    score: float,
+    kind: str,
+    opening: float,
+    drop: float = 0.0,
+    release: float | None = None,
+) -> Grasp:
     pre = pose.copy()
     pre[:3, 3] -= APPROACH_DISTANCE * pose[:3, 2]
-    return Grasp(pose=pose, pre_grasp=pre, width=width, score=score, kind=kind, opening=opening)
+    return Grasp(pose, pre, width, score, kind, opening, drop, opening if release is None else release)
 
 
 def _distinct(
