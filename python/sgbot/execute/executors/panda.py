@@ -151,14 +151,24 @@ class SimArm:
         self.world.scene.step(int(n))
         self.steps += int(n)
 
-    def follow(self, path: np.ndarray, *, max_steps: int, tolerance: float = 0.02, settle: int = 60) -> bool:
-        """Follow the joint path (K, 7) waypoint by waypoint, then wait up to ``settle`` steps for the
-        arm to arrive within ``tolerance`` radians in every joint; False only when the step budget
+    def follow(
+        self,
+        path: np.ndarray,
+        *,
+        max_steps: int,
+        tolerance: float = 0.02,
+        settle: int = 60,
+        steps_per_waypoint: int | None = None,
+    ) -> bool:
+        """Follow the joint path (K, 7) waypoint by waypoint (``steps_per_waypoint`` simulation steps
+        each, default the arm's: more is slower), then wait up to ``settle`` steps for the arm to
+        arrive within ``tolerance`` radians in every joint; False only when the step budget
         ``max_steps`` (of this arm, all moves) runs out (where the arm got to: :meth:`q`)."""
         dense = interpolate(np.asarray(path, float), self.max_step)
+        per = self.steps_per_waypoint if steps_per_waypoint is None else int(steps_per_waypoint)
         for q in dense[1:]:
             self.hold(q)
-            self.step(self.steps_per_waypoint)
+            self.step(per)
             if self.steps > max_steps:
                 return False
         goal = dense[-1]

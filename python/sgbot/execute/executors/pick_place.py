@@ -30,6 +30,7 @@ from sgbot.base.transforms import wrap_angle
 from sgbot.execute.executors.base import MoveOutcome, SimExecutor
 from sgbot.execute.executors.panda import SimArm, checker_for, object_name
 from sgbot.execute.executors.pick_plan import PickPlan, PlanSettings, plan_pick_place
+from sgbot.execute.executors.push import PUSH_CLASSES, PushSettings, plan_push, run_push
 from sgbot.execute.grasp import Grasp
 from sgbot.execute.motion.panda import HOME, LOWER, MAX_OPENING, UPPER
 from sgbot.execute.motion.planner import plan_joint_path
@@ -74,6 +75,9 @@ class PickPlaceExecutor(SimExecutor):
         blocked_distance: metres short of the grasp at which the approach counts as blocked.
         grasps: ``"auto"``: :func:`sgbot.execute.grasp.plan_grasps` where it is installed, else the
             top-down grasp; ``"top"``: always the top-down grasp (:meth:`top_down_grasp`).
+        pushes: a round object (:data:`~sgbot.execute.executors.push.PUSH_CLASSES`) that no grasp
+            could take is pushed to its target instead (its yaw is then not judged).
+        push: the push's distances (:class:`~sgbot.execute.executors.push.PushSettings`).
     """
 
     name = "pick_place"
@@ -97,6 +101,8 @@ class PickPlaceExecutor(SimExecutor):
         grasps: str = "auto",
         max_touches: int = 3,
         blocked_distance: float = 0.008,
+        pushes: bool = True,
+        push: PushSettings | None = None,
     ) -> None:
         if grasps not in ("auto", "top"):
             raise ValueError(f"grasps: expected 'auto' or 'top', got {grasps!r}")
@@ -116,6 +122,8 @@ class PickPlaceExecutor(SimExecutor):
         self.approach = float(approach)
         self.max_touches = int(max_touches)
         self.blocked_distance = float(blocked_distance)
+        self.pushes = bool(pushes)
+        self.push = push if push is not None else PushSettings()
         self._scene: Any = None  # the scene the arm and the collision model below belong to
         self._arm: SimArm | None = None
         self._checker: Any = None
@@ -242,6 +250,9 @@ class PickPlaceExecutor(SimExecutor):
         t_motion = time.perf_counter()
         self.last_timing = {"grasps": t_motion - t_grasps, "motion": 0.0, "tries": 0}
         if not candidates:
+            pushed = self._push(world, arm, checker, node, T_delta, P, cls, t0, why)
+            if pushed is not None:
+                return pushed
             out = self._outcome(world, node, target, t0, 0, why)
             out.retry = False
             return out
@@ -275,7 +286,53 @@ class PickPlaceExecutor(SimExecutor):
         failure = ("no grasp worked: " if touched else "no grasp could be planned: ") + "; ".join(tries)
         if touched:  # the arm tried and backed off: take it home
             return self._home_and(world, arm, node, target, t0, failure)
+        pushed = self._push(world, arm, checker, node, T_delta, P, cls, t0, failure)
+        if pushed is not None:
+            return pushed
         return self._outcome(world, node, target, t0, arm.steps, failure)
+
+    def _push(
+        self,
+        world: Any,
+        arm: SimArm,
+        checker: Any,
+        node: int,
+        T_delta: np.ndarray,
+        points: np.ndarray,
+        cls: str | None,
+        t0: float,
+        why_not_grasped: str,
+    ) -> MoveOutcome | None:
+        """Push a round object no grasp could take (:mod:`~sgbot.execute.executors.push`); ``None``
+        where ``pushes`` is off or the class is not round. A push that cannot be planned reports
+        both why no grasp worked and why no push does."""
+        if not self.pushes or cls not in PUSH_CLASSES:
+            return None
+        target = T_delta @ world.pose(node)
+        last = getattr(world, "last_observation", None)
+        others = [o.points for n, o in (last.objects.items() if last is not None else ()) if n != node]
+        t1 = time.perf_counter()
+        q_start = np.clip(arm.q(), LOWER, UPPER)
+        plan = plan_push(
+            checker,
+            points,
+            world.table.height,
+            T_delta,
+            world.pose(node),
+            object_name(node),
+            q_start,
+            others,
+            self.push,
+        )
+        self.last_timing["motion"] = self.last_timing.get("motion", 0.0) + time.perf_counter() - t1
+        if isinstance(plan, str):
+            return self._outcome(
+                world, node, target, t0, arm.steps, f"{why_not_grasped}; no push either: {plan}"
+            )
+        run_push(arm, plan, settle_steps=self.settle_steps, max_steps=self.max_steps)
+        return self._home_and(
+            world, arm, node, target, t0, "", f"pushed {plan.distance * 100:.1f} cm", symmetric=True
+        )
 
     def _execute(self, world: Any, arm: SimArm, node: int, plan: PickPlan, grasp: Grasp) -> tuple[str, bool]:
         """Run a plan in the simulation: ``(what went wrong or '', whether the arm backed off to the
@@ -317,7 +374,16 @@ class PickPlaceExecutor(SimExecutor):
         return "", False
 
     def _home_and(
-        self, world: Any, arm: SimArm, node: int, target: np.ndarray, t0: float, failure: str, note: str = ""
+        self,
+        world: Any,
+        arm: SimArm,
+        node: int,
+        target: np.ndarray,
+        t0: float,
+        failure: str,
+        note: str = "",
+        *,
+        symmetric: bool = False,
     ) -> MoveOutcome:
         """Take the arm home along a planned path (the objects where they are now) and report."""
         arm.release(0)
@@ -331,14 +397,24 @@ class PickPlaceExecutor(SimExecutor):
             note = (note + "; " if note else "") + f"the arm stayed where it was ({r.reason} home)"
         arm.step(120)
         world.scene.settle(240)
-        return self._outcome(world, node, target, t0, arm.steps, failure, note)
+        return self._outcome(world, node, target, t0, arm.steps, failure, note, symmetric=symmetric)
 
     def _outcome(
-        self, world: Any, node: int, target: np.ndarray, t0: float, steps: int, failure: str, note: str = ""
+        self,
+        world: Any,
+        node: int,
+        target: np.ndarray,
+        t0: float,
+        steps: int,
+        failure: str,
+        note: str = "",
+        *,
+        symmetric: bool = False,
     ) -> MoveOutcome:
+        """How the move went; ``symmetric``: the object is round about its axis (its yaw is not judged)."""
         final = world.pose(node)
         pe = float(np.linalg.norm(final[:3, 3] - target[:3, 3]))
-        re = abs(wrap_angle(_yaw(final[:3, :3]) - _yaw(target[:3, :3])))
+        re = 0.0 if symmetric else abs(wrap_angle(_yaw(final[:3, :3]) - _yaw(target[:3, :3])))
         tilt_ok = final[2, 2] > math.cos(math.radians(30.0))
         ok = not failure and pe < self.tolerance[0] and re < self.tolerance[1] and tilt_ok
         message = failure
