@@ -346,7 +346,7 @@ def test_pick_place_reports_an_object_too_wide_for_the_gripper(library, cameras)
         obs = world.observe()
         T = np.eye(4)
         T[0, 3] = 0.1
-        out = PickPlaceExecutor(grasps="top").move(world, 1, T, observation=obs.objects[1])
+        out = PickPlaceExecutor(grasps="top", pushes=False).move(world, 1, T, observation=obs.objects[1])
         assert not out.success and "too wide" in out.message and not out.retry
         assert np.linalg.norm(world.pose(1)[:3, 3] - before[:3, 3]) < 0.005
     with pytest.raises(ValueError, match="grasps"):

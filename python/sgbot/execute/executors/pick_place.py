@@ -14,7 +14,8 @@ first full plan is executed by position control in the simulation (approach, clo
 descent, open, retreat, home). Success is checked by where the object ends up. Every failed try is
 listed in :attr:`MoveOutcome.message` (on success too, after the grasp used), so the action log
 shows why a grasp was passed over. A failure after the arm started moving (the fingers closed on
-nothing, the object slipped) ends the move: the loop observes again and may retry.
+nothing, the object slipped) ends the move: the loop observes again and may retry. A round object
+no grasp takes (a plate, a wide can) is pushed instead (:mod:`~sgbot.execute.executors.push`).
 """
 
 from __future__ import annotations
@@ -49,6 +50,12 @@ def flipped(grasp: Grasp) -> Grasp:
     """The same grasp with the gripper turned half a turn about its approach (z) axis."""
     F = np.diag([-1.0, -1.0, 1.0, 1.0])
     return dataclasses.replace(grasp, pose=grasp.pose @ F, pre_grasp=grasp.pre_grasp @ F)
+
+
+def _other_clouds(world: Any, node: int) -> list[np.ndarray]:
+    """The clouds of the world's last observation but ``node``'s (the obstacles of a move)."""
+    last = getattr(world, "last_observation", None)
+    return [o.points for n, o in (last.objects.items() if last is not None else ()) if n != node]
 
 
 class PickPlaceExecutor(SimExecutor):
@@ -161,12 +168,9 @@ class PickPlaceExecutor(SimExecutor):
 
     # -- grasp candidates
     def grasp(self, points: np.ndarray, table: TableSpec) -> tuple[np.ndarray, float, float]:
-        """A top-down grasp of a cloud: ``(position (3,), gripper yaw, width across the fingers)``.
-
-        The position is the centre of the cloud's footprint (min-area rectangle), at
-        ``max(top - 2 cm, table + 1/2 of the height)`` up to 1 cm above the table; the fingers close
-        across the rectangle's long side, so ``width`` is its short side.
-        """
+        """A top-down grasp of a cloud: ``(position (3,), gripper yaw, width across the fingers)``: at
+        the footprint's (min-area rectangle's) centre, ``max(top - 2 cm, table + 1/2 of the height)``
+        up to 1 cm above the table, closing across the long side (``width``: the short side)."""
         P = np.asarray(points, dtype=np.float64)
         l, w, cx, cy, yaw = min_area_rectangle(P[:, :2])
         top = float(P[:, 2].max())
@@ -215,8 +219,7 @@ class PickPlaceExecutor(SimExecutor):
                 f"{self.max_opening * 100:.0f} cm)"
             )
             return fallback, "" if fallback else why
-        last = getattr(world, "last_observation", None)
-        others = [o.points for n, o in (last.objects.items() if last is not None else ()) if n != node]
+        others = _other_clouds(world, node)
         try:
             grasps = list(
                 plan_grasps(points, cls, world.table, obstacles=others, place=T_delta, seed=int(node))
@@ -308,22 +311,9 @@ class PickPlaceExecutor(SimExecutor):
         both why no grasp worked and why no push does."""
         if not self.pushes or cls not in PUSH_CLASSES:
             return None
-        target = T_delta @ world.pose(node)
-        last = getattr(world, "last_observation", None)
-        others = [o.points for n, o in (last.objects.items() if last is not None else ()) if n != node]
-        t1 = time.perf_counter()
-        q_start = np.clip(arm.q(), LOWER, UPPER)
-        plan = plan_push(
-            checker,
-            points,
-            world.table.height,
-            T_delta,
-            world.pose(node),
-            object_name(node),
-            q_start,
-            others,
-            self.push,
-        )
+        target, t1, here = T_delta @ world.pose(node), time.perf_counter(), world.pose(node)
+        where = (world.table.height, T_delta, here, object_name(node), np.clip(arm.q(), LOWER, UPPER))
+        plan = plan_push(checker, points, *where, _other_clouds(world, node), self.push)
         self.last_timing["motion"] = self.last_timing.get("motion", 0.0) + time.perf_counter() - t1
         if isinstance(plan, str):
             return self._outcome(

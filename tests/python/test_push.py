@@ -1,0 +1,95 @@
+"""Pushing what no grasp takes: a plate pushed to its target by the simulated Panda (towards and away
+from the robot), the push's geometry (the hand's frame, the circle through a partial rim), and the
+verdicts where a push cannot be made (a neighbour on the way, a class that is not round)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from sgbot.base.transforms import pose_matrix
+from sgbot.execute import PickPlaceExecutor, SimWorld
+from sgbot.execute.executors.push import PUSH_CLASSES, push_pose, round_centre
+from sgbot.sim.camera import table_cameras
+from sgbot.sim.objects import ObjectLibrary
+
+
+@pytest.fixture(scope="module")
+def library():
+    return ObjectLibrary(4)
+
+
+@pytest.fixture(scope="module")
+def cameras():
+    return table_cameras(np.random.default_rng(5), views=2, width=320, height=240)
+
+
+def _model(library, cls, index=0):
+    return library.get(library.keys(cls)[index])
+
+
+def _pose(model, x, y, yaw=0.0):
+    return pose_matrix(x, y, model.size[2] / 2 + 0.002, yaw)
+
+
+def _shift(dx, dy):
+    T = np.eye(4)
+    T[:2, 3] = (dx, dy)
+    return T
+
+
+def test_the_push_frame_leans_along_the_push_with_the_closing_line_square_to_it():
+    for heading in np.linspace(-math.pi, math.pi, 7):
+        d = np.array([math.cos(heading), math.sin(heading), 0.0])
+        for tilt in (0.0, 25.0, 45.0):
+            R = push_pose(d, tilt)
+            assert np.allclose(R.T @ R, np.eye(3), atol=1e-12) and np.linalg.det(R) == pytest.approx(1.0)
+            z, y = R[:, 2], R[:, 1]
+            assert z[2] == pytest.approx(-math.cos(math.radians(tilt)))  # down, leaning by ``tilt``
+            assert z[:2] @ d[:2] == pytest.approx(math.sin(math.radians(tilt)))  # forward
+            assert abs(y @ d) < 1e-12 and abs(y[2]) < 1e-12  # the closing line: level, square to it
+
+
+def test_the_centre_of_a_rim_seen_from_one_side_is_its_circle():
+    rng = np.random.default_rng(0)
+    phi = rng.uniform(-0.3 * math.pi, 0.6 * math.pi, 400)  # a third of the rim seen, nothing behind
+    r = rng.uniform(0.10, 0.12, 400)
+    rim = np.column_stack([0.3 + r * np.cos(phi), -0.1 + r * np.sin(phi), 0.02 + rng.normal(0, 0.001, 400)])
+    floor = np.column_stack(
+        [0.3 + rng.uniform(0, 0.05, 300), -0.1 + rng.uniform(0, 0.05, 300), np.full(300, 0.005)]
+    )
+    centre = round_centre(np.vstack([rim, floor]))
+    assert np.linalg.norm(centre - (0.3, -0.1)) < 0.005
+
+
+@pytest.mark.parametrize("shift", [(0.1, 0.0), (-0.1, 0.0), (0.0, -0.08)])
+def test_a_plate_no_grasp_takes_is_pushed_to_its_target(library, cameras, shift):
+    plate = _model(library, "plate")
+    with SimWorld.from_state({1: plate}, {1: _pose(plate, 0.0, 0.05)}, cameras, settle_steps=120) as world:
+        start = world.pose(1)
+        obs = world.observe()
+        T = _shift(*shift)
+        out = PickPlaceExecutor().move(world, 1, T, observation=obs.objects[1])
+        final, target = world.pose(1), T @ start
+        assert out.success and "pushed" in out.message, out.message
+        assert np.linalg.norm(final[:2, 3] - target[:2, 3]) < 0.015
+        assert final[2, 2] > math.cos(math.radians(10.0))  # still flat on the table
+
+
+def test_a_push_with_a_neighbour_on_the_way_is_refused_and_nothing_moves(library, cameras):
+    plate, can = _model(library, "plate"), _model(library, "can")
+    poses = {1: _pose(plate, -0.15, 0.05), 2: _pose(can, 0.12, 0.05)}
+    with SimWorld.from_state({1: plate, 2: can}, poses, cameras, settle_steps=120) as world:
+        before = {n: world.pose(n) for n in (1, 2)}
+        obs = world.observe()
+        out = PickPlaceExecutor(grasps="top").move(world, 1, _shift(0.25, 0.0), observation=obs.objects[1])
+        assert not out.success and "no push either: the way is blocked" in out.message, out.message
+        for n in (1, 2):
+            assert np.linalg.norm(world.pose(n)[:3, 3] - before[n][:3, 3]) < 0.005
+
+
+def test_only_round_objects_are_pushed():
+    assert {"plate", "can", "bowl"} == set(PUSH_CLASSES)
+    assert not {"box", "knife", "teapot", "cup"} & PUSH_CLASSES  # their yaw has a goal
