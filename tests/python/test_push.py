@@ -93,3 +93,25 @@ def test_a_push_with_a_neighbour_on_the_way_is_refused_and_nothing_moves(library
 def test_only_round_objects_are_pushed():
     assert {"plate", "can", "bowl"} == set(PUSH_CLASSES)
     assert not {"box", "knife", "teapot", "cup"} & PUSH_CLASSES  # their yaw has a goal
+
+
+def test_a_round_object_that_slipped_out_of_a_grasp_is_pushed_next_time(library, cameras):
+    can = _model(library, "can")
+    with SimWorld.from_state({1: can}, {1: _pose(can, 0.0, 0.05)}, cameras, settle_steps=120) as world:
+        ex = PickPlaceExecutor()
+        slips = []
+
+        def slipping(world, arm, node, plan, grasp):  # the grasp holds nothing: as a plate's rim may
+            slips.append(grasp.kind)
+            return "the object slipped (lifted 0.0 cm)", False
+
+        ex._execute = slipping
+        obs = world.observe()
+        first = ex.move(world, 1, _shift(0.08, 0.0), observation=obs.objects[1])
+        assert slips and not first.success and "slipped" in first.message
+        start = world.pose(1)
+        obs = world.observe()
+        second = ex.move(world, 1, _shift(0.08, 0.0), observation=obs.objects[1])
+        assert len(slips) == 1, "no grasp is tried again"
+        assert second.success and "pushed" in second.message, second.message
+        assert np.linalg.norm(world.pose(1)[:2, 3] - (start[:2, 3] + (0.08, 0.0))) < 0.015

@@ -116,24 +116,19 @@ class PickPlaceExecutor(SimExecutor):
         self.grasps = grasps
         self.base = base
         self.max_opening = MAX_OPENING
-        self.grip_force = float(grip_force)
-        self.finger_friction = float(finger_friction)
-        self.pad_torque = float(pad_torque)
-        self.settle_steps = int(settle_steps)
+        self.grip_force, self.finger_friction = float(grip_force), float(finger_friction)
+        self.pad_torque, self.settle_steps = float(pad_torque), int(settle_steps)
         self.tolerance = (float(tolerance[0]), float(tolerance[1]))
-        self.max_steps = int(max_steps)
-        self.width_margin = float(width_margin)
-        self.max_candidates = int(max_candidates)
-        self.margin = float(margin)
+        self.max_steps, self.width_margin = int(max_steps), float(width_margin)
+        self.max_candidates, self.margin = int(max_candidates), float(margin)
         self.plan = plan if plan is not None else PlanSettings()
-        self.approach = float(approach)
-        self.max_touches = int(max_touches)
+        self.approach, self.max_touches = float(approach), int(max_touches)
         self.blocked_distance = float(blocked_distance)
-        self.pushes = bool(pushes)
-        self.push = push if push is not None else PushSettings()
+        self.pushes, self.push = bool(pushes), (push if push is not None else PushSettings())
         self._scene: Any = None  # the scene the arm and the collision model below belong to
         self._arm: SimArm | None = None
         self._checker: Any = None
+        self._slipped: set[int] = set()  # nodes of this scene that slipped out of a grasp
         self.last_plan: PickPlan | None = None  # the plan of the last move executed (for tests, plots)
         #: seconds of the last move's grasp planning (``grasps``) and motion planning, all tries
         #: (``motion``), and the number of candidates planned (``tries``)
@@ -157,7 +152,7 @@ class PickPlaceExecutor(SimExecutor):
                 pad_torque=self.pad_torque,
             )
             self._checker = checker_for(world, self.base, margin=self.margin)
-            self._scene = world.scene
+            self._scene, self._slipped = world.scene, set()
         for n in world.scene.objects:
             self._checker.set_pose(object_name(n), world.pose(n))
         return self._arm, self._checker  # type: ignore[return-value]
@@ -252,6 +247,8 @@ class PickPlaceExecutor(SimExecutor):
         candidates, why = self.grasp_candidates(world, node, np.asarray(P, float), cls, T_delta)
         t_motion = time.perf_counter()
         self.last_timing = {"grasps": t_motion - t_grasps, "motion": 0.0, "tries": 0}
+        if node in self._slipped:  # a round object that slipped out of the hand before: pushed now
+            candidates, why = [], "it slipped out of the hand before"
         if not candidates:
             pushed = self._push(world, arm, checker, node, T_delta, P, cls, t0, why)
             if pushed is not None:
@@ -282,6 +279,8 @@ class PickPlaceExecutor(SimExecutor):
                     break  # its twin would meet the same obstacle: on to the next grasp
                 notes = "; ".join(tries)
                 if failure:
+                    if failure.startswith("the object slipped") and cls in PUSH_CLASSES and self.pushes:
+                        self._slipped.add(node)
                     failure = f"{label}: {failure}" + (f" (before it: {notes})" if notes else "")
                     return self._home_and(world, arm, node, target, t0, failure)
                 note = f"{label} after {len(tries)} failed: {notes}" if tries else ""
