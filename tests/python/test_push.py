@@ -1,6 +1,7 @@
-"""Pushing what no grasp takes: a plate pushed to its target by the simulated Panda (towards and away
-from the robot), the push's geometry (the hand's frame, the circle through a partial rim), and the
-verdicts where a push cannot be made (a neighbour on the way, a class that is not round)."""
+"""What a grasp from behind the table cannot do: a plate pushed to its target by the simulated Panda
+(towards and away from the robot), the push's geometry (the hand's frame, the circle through a partial
+rim), the verdicts where a push cannot be made (a neighbour on the way, a class that is not round),
+and a move out of reach from behind the table made with the base driven to its front."""
 
 from __future__ import annotations
 
@@ -115,3 +116,29 @@ def test_a_round_object_that_slipped_out_of_a_grasp_is_pushed_next_time(library,
         assert len(slips) == 1, "no grasp is tried again"
         assert second.success and "pushed" in second.message, second.message
         assert np.linalg.norm(world.pose(1)[:2, 3] - (start[:2, 3] + (0.08, 0.0))) < 0.015
+
+
+def test_a_move_out_of_reach_from_behind_the_table_is_made_from_its_front(library, cameras):
+    knife = _model(library, "knife")
+    start, goal = (0.3, -0.33, 0.4), (0.15, -0.3, 1.2)  # by the front edge: 0.8 m from the back
+    outcomes = {}
+    for mobile in (False, True):
+        pose = pose_matrix(start[0], start[1], knife.size[2] / 2 + 0.002, start[2])
+        with SimWorld.from_state({1: knife}, {1: pose}, cameras, settle_steps=120) as world:
+            rest = world.pose(1)
+            T = pose_matrix(0.0, 0.0, 0.0, goal[2] - start[2])
+            T[:3, 3] = np.array([goal[0], goal[1], rest[2, 3]]) - T[:3, :3] @ rest[:3, 3]
+            obs = world.observe()
+            ex = PickPlaceExecutor(mobile=mobile)
+            out = ex.move(world, 1, T, observation=obs.objects[1])
+            outcomes[mobile] = out
+            # the base is back behind the table after the move
+            position, _ = world.scene._p.getBasePositionAndOrientation(
+                ex._arm.body, physicsClientId=world.scene.client
+            )
+            assert position[1] > world.table.ymax
+    assert not outcomes[False].success and "out of reach" in outcomes[False].message
+    assert outcomes[True].success and outcomes[True].message.startswith("from the front"), outcomes[
+        True
+    ].message
+    assert outcomes[True].position_error < 0.03

@@ -23,6 +23,7 @@ from sgbot.execute.motion.panda import (
     base_pose,
     link_pose,
     load_panda,
+    move_base,
 )
 from sgbot.execute.motion.planner import interpolate
 
@@ -146,6 +147,11 @@ class SimArm:
             forces=[f, f],
             physicsClientId=c,
         )
+
+    def move_base(self, position: np.ndarray, yaw: float) -> None:
+        """Drive the base to ``position`` (3,) turned by ``yaw`` (teleported: the arm keeps its joints)."""
+        move_base(self.client, self.body, position, yaw)
+        self.yaw = float(yaw)
 
     def step(self, n: int) -> None:
         self.world.scene.step(int(n))

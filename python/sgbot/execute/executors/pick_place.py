@@ -3,7 +3,7 @@
 
 For one move: grasp candidates are planned on the object's observed cloud
 (:func:`sgbot.execute.grasp.plan_grasps`, the other observed objects as obstacles), followed by a
-top-down grasp across the cloud's footprint (:meth:`PickPlaceExecutor.grasp`) as the last resort
+top-down grasp across the cloud's footprint (:meth:`PickPlaceExecutor.top_down_grasp`) as the last resort
 (the only candidate with ``grasps="top"`` or where the grasp planner is not installed).
 Best first, each candidate (and its twin turned half a turn about the approach axis: the gripper is
 symmetric) gets a full motion plan (:func:`~sgbot.execute.executors.pick_plan.plan_pick_place`: IK
@@ -30,12 +30,17 @@ import numpy as np
 from sgbot.base.transforms import wrap_angle
 from sgbot.execute.executors.base import MoveOutcome, SimExecutor
 from sgbot.execute.executors.panda import SimArm, checker_for, object_name
-from sgbot.execute.executors.pick_plan import PickPlan, PlanSettings, plan_pick_place
+from sgbot.execute.executors.pick_plan import (
+    PickPlan,
+    PlanSettings,
+    footprint_grasp,
+    plan_pick_place,
+    run_pick_place,
+)
 from sgbot.execute.executors.push import PUSH_CLASSES, PushSettings, plan_push, run_push
 from sgbot.execute.grasp import Grasp
-from sgbot.execute.motion.panda import HOME, LOWER, MAX_OPENING, UPPER
+from sgbot.execute.motion.panda import HOME, LOWER, MAX_OPENING, UPPER, base_pose, stations
 from sgbot.execute.motion.planner import plan_joint_path
-from sgbot.observe.boxes import min_area_rectangle
 from sgbot.scene.table import TableSpec
 
 __all__ = ["PickPlaceExecutor", "flipped"]
@@ -85,6 +90,9 @@ class PickPlaceExecutor(SimExecutor):
         pushes: a round object (:data:`~sgbot.execute.executors.push.PUSH_CLASSES`) that no grasp
             could take is pushed to its target instead (its yaw is then not judged).
         push: the push's distances (:class:`~sgbot.execute.executors.push.PushSettings`).
+        mobile: with the default ``base``, a move the arm cannot plan from behind the table is
+            planned again with the base driven in front of it
+            (:func:`~sgbot.execute.motion.panda.stations`), then the base goes back.
     """
 
     name = "pick_place"
@@ -110,6 +118,7 @@ class PickPlaceExecutor(SimExecutor):
         blocked_distance: float = 0.008,
         pushes: bool = True,
         push: PushSettings | None = None,
+        mobile: bool = True,
     ) -> None:
         if grasps not in ("auto", "top"):
             raise ValueError(f"grasps: expected 'auto' or 'top', got {grasps!r}")
@@ -125,6 +134,7 @@ class PickPlaceExecutor(SimExecutor):
         self.approach, self.max_touches = float(approach), int(max_touches)
         self.blocked_distance = float(blocked_distance)
         self.pushes, self.push = bool(pushes), (push if push is not None else PushSettings())
+        self.mobile = bool(mobile)
         self._scene: Any = None  # the scene the arm and the collision model below belong to
         self._arm: SimArm | None = None
         self._checker: Any = None
@@ -153,6 +163,7 @@ class PickPlaceExecutor(SimExecutor):
             )
             self._checker = checker_for(world, self.base, margin=self.margin)
             self._scene, self._slipped = world.scene, set()
+            self._station = base_pose(world.table, self.base)
         for n in world.scene.objects:
             self._checker.set_pose(object_name(n), world.pose(n))
         return self._arm, self._checker  # type: ignore[return-value]
@@ -162,29 +173,9 @@ class PickPlaceExecutor(SimExecutor):
         return self._setup(world)[0].body
 
     # -- grasp candidates
-    def grasp(self, points: np.ndarray, table: TableSpec) -> tuple[np.ndarray, float, float]:
-        """A top-down grasp of a cloud: ``(position (3,), gripper yaw, width across the fingers)``: at
-        the footprint's (min-area rectangle's) centre, ``max(top - 2 cm, table + 1/2 of the height)``
-        up to 1 cm above the table, closing across the long side (``width``: the short side)."""
-        P = np.asarray(points, dtype=np.float64)
-        l, w, cx, cy, yaw = min_area_rectangle(P[:, :2])
-        top = float(P[:, 2].max())
-        h = top - table.height
-        z = max(top - 0.02, table.height + 0.5 * h, table.height + 0.008)
-        # with the hand pointing down at heading ``yaw`` the fingers close along world
-        # (sin yaw, -cos yaw): across the long side when the heading is the long side's
-        return np.array([cx, cy, z]), wrap_angle(yaw), float(w)
-
     def top_down_grasp(self, points: np.ndarray, table: TableSpec) -> Grasp:
-        """:meth:`grasp` as a :class:`Grasp` (kind ``top``; approach straight down)."""
-        position, yaw, width = self.grasp(points, table)
-        c, s = math.cos(yaw), math.sin(yaw)
-        T = np.eye(4)
-        T[:3, :3] = np.array([[c, s, 0.0], [s, -c, 0.0], [0.0, 0.0, -1.0]])  # x at yaw, z down
-        T[:3, 3] = position
-        pre = T.copy()
-        pre[2, 3] += self.approach
-        return Grasp(T, pre, width, 1.0, "top")
+        """:func:`~sgbot.execute.executors.pick_plan.footprint_grasp` with this executor's approach."""
+        return footprint_grasp(points, table, self.approach)
 
     def grasp_candidates(
         self,
@@ -242,13 +233,56 @@ class PickPlaceExecutor(SimExecutor):
             return self._outcome(world, node, target, t0, 0, "no point cloud to grasp from")
         cls = getattr(obs, "cls", None) or (world.classes().get(node) if hasattr(world, "classes") else None)
         arm, checker = self._setup(world)
-        arm.steps = 0
         t_grasps = time.perf_counter()
         candidates, why = self.grasp_candidates(world, node, np.asarray(P, float), cls, T_delta)
-        t_motion = time.perf_counter()
-        self.last_timing = {"grasps": t_motion - t_grasps, "motion": 0.0, "tries": 0}
+        self.last_timing = {"grasps": time.perf_counter() - t_grasps, "motion": 0.0, "tries": 0}
         if node in self._slipped:  # a round object that slipped out of the hand before: pushed now
             candidates, why = [], "it slipped out of the hand before"
+        places = stations(world.table, self.base, mobile=self.mobile)
+        first: MoveOutcome | None = None
+        for k, (position, yaw) in enumerate(places):
+            if k and not self._drive(arm, checker, position, yaw):
+                continue
+            arm.steps = 0
+            out = self._from_here(world, arm, checker, node, T_delta, t0, P, cls, candidates, why)
+            if out.success or arm.steps or k == len(places) - 1:  # the arm moved: observe again
+                break
+            first = first or out
+        if k:  # back behind the table, where the cameras expect the arm
+            self._drive(arm, checker, *places[0])
+            out.message = (
+                f"from the front: {out.message or 'placed'}"
+                if out.success
+                else (f"{first.message}; from the front: {out.message}" if first is not None else out.message)
+            )
+        return out
+
+    def _drive(self, arm: SimArm, checker: Any, position: np.ndarray, yaw: float) -> bool:
+        """Drive the (mobile) base to ``position``, ``yaw``; False (and not moved) where the arm as it
+        stands would collide there."""
+        checker.move_base(position, yaw)
+        if checker.is_valid(np.clip(arm.q(), LOWER, UPPER)):
+            arm.move_base(position, yaw)
+            self._station = (position, yaw)
+            return True
+        checker.move_base(*self._station)
+        return False
+
+    def _from_here(
+        self,
+        world: Any,
+        arm: SimArm,
+        checker: Any,
+        node: int,
+        T_delta: np.ndarray,
+        t0: float,
+        P: np.ndarray,
+        cls: str | None,
+        candidates: list[Grasp],
+        why: str,
+    ) -> MoveOutcome:
+        """The move with the arm's base where it stands: the candidates best first, then a push."""
+        target = T_delta @ world.pose(node)
         if not candidates:
             pushed = self._push(world, arm, checker, node, T_delta, P, cls, t0, why)
             if pushed is not None:
@@ -324,43 +358,10 @@ class PickPlaceExecutor(SimExecutor):
         )
 
     def _execute(self, world: Any, arm: SimArm, node: int, plan: PickPlan, grasp: Grasp) -> tuple[str, bool]:
-        """Run a plan in the simulation: ``(what went wrong or '', whether the arm backed off to the
-        pre-grasp with the object left where it was, so that another grasp may be tried)``. The arm
-        feels its way like a real one: by its joints and fingers (an approach stopped short of the
-        grasp, fingers that close on nothing). The hand goes down open to the grasp's ``opening``
-        (less than fully where a neighbour or the table leaves no room) and lets go opening to its
-        ``release`` (less where a neighbour of the place leaves no room)."""
-        T_grasp, opening = grasp.pose, grasp.opening
-        budget = self.max_steps
-        start_z = world.pose(node)[2, 3]
-        arm.release(self.settle_steps // 4, opening)  # pre-shaped as the plan's collision checks assumed
-        arm.follow(plan.to_pre_grasp, max_steps=budget)
-        if float(np.max(np.abs(arm.q() - plan.to_pre_grasp[-1]))) > 0.05:
-            return "did not reach the pre-grasp", False
-        arm.follow(plan.approach, max_steps=budget, tolerance=0.004, settle=120)  # arrive, then feel
-        short = float(np.linalg.norm(arm.tcp()[:3, 3] - T_grasp[:3, 3]))
-        if short > self.blocked_distance:
-            arm.follow(plan.approach[::-1], max_steps=budget)
-            return (
-                f"the approach was stopped {short * 100:.1f} cm short of the grasp (the fingers hit something)",
-                True,
-            )
-        arm.grip(self.settle_steps)
-        if arm.finger_gap() < 0.002:
-            arm.release(self.settle_steps // 2)
-            arm.follow(plan.approach[::-1], max_steps=budget)
-            return "the fingers closed on nothing", True
-        arm.follow(plan.lift, max_steps=budget)
-        lifted = world.pose(node)[2, 3] - start_z
-        if lifted < 0.5 * (arm.tcp()[2, 3] - T_grasp[2, 3]):  # it stayed behind the hand
-            return f"the object slipped (lifted {lifted * 100:.1f} cm)", False
-        carried = arm.follow(plan.transfer, max_steps=budget)
-        if not carried or not arm.follow(plan.descent, max_steps=budget, tolerance=0.004, settle=120):
-            arm.release(self.settle_steps // 2)
-            return "ran out of steps carrying the object", False
-        arm.release(self.settle_steps // 2, min(opening, grasp.release))
-        arm.follow(plan.retreat, max_steps=budget + 2000)
-        return "", False
+        """:func:`~sgbot.execute.executors.pick_plan.run_pick_place` with this executor's settings."""
+        return run_pick_place(
+            world, arm, node, plan, grasp, self.settle_steps, self.max_steps, self.blocked_distance
+        )
 
     def _home_and(
         self,

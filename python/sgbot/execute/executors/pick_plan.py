@@ -19,18 +19,21 @@ pre-grasp or the pre-place is out of reach, a shorter approach or lift is tried
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
+from sgbot.execute.grasp import Grasp
 from sgbot.execute.motion.collision import TABLE, CollisionChecker
 from sgbot.execute.motion.ik import cartesian_path, solve_ik
 from sgbot.execute.motion.panda import MAX_OPENING, REST
 from sgbot.execute.motion.planner import plan_joint_path
+from sgbot.observe.boxes import min_area_rectangle
 
-__all__ = ["PlanSettings", "PickPlan", "plan_pick_place", "raised"]
+__all__ = ["PlanSettings", "PickPlan", "footprint_grasp", "plan_pick_place", "raised", "run_pick_place"]
 
 
 @dataclass(frozen=True)
@@ -243,3 +246,72 @@ def _plan(
         planned,
         grasp,
     )
+
+
+def run_pick_place(
+    world: Any,
+    arm: Any,
+    node: int,
+    plan: PickPlan,
+    grasp: Any,
+    settle_steps: int,
+    max_steps: int,
+    blocked_distance: float,
+) -> tuple[str, bool]:
+    """Run ``plan`` with a :class:`~sgbot.execute.executors.panda.SimArm` in ``world``: ``(what went
+    wrong or '', whether the arm backed off to the pre-grasp with the object left where it was, so
+    that another grasp may be tried)``. The arm
+    feels its way like a real one: by its joints and fingers (an approach stopped short of the
+    grasp, fingers that close on nothing). The hand goes down open to the grasp's ``opening``
+    (less than fully where a neighbour or the table leaves no room) and lets go opening to its
+    ``release`` (less where a neighbour of the place leaves no room)."""
+    T_grasp, opening = grasp.pose, grasp.opening
+    budget = max_steps
+    start_z = world.pose(node)[2, 3]
+    arm.release(settle_steps // 4, opening)  # pre-shaped as the plan's collision checks assumed
+    arm.follow(plan.to_pre_grasp, max_steps=budget)
+    if float(np.max(np.abs(arm.q() - plan.to_pre_grasp[-1]))) > 0.05:
+        return "did not reach the pre-grasp", False
+    arm.follow(plan.approach, max_steps=budget, tolerance=0.004, settle=120)  # arrive, then feel
+    short = float(np.linalg.norm(arm.tcp()[:3, 3] - T_grasp[:3, 3]))
+    if short > blocked_distance:
+        arm.follow(plan.approach[::-1], max_steps=budget)
+        return (
+            f"the approach was stopped {short * 100:.1f} cm short of the grasp (the fingers hit something)",
+            True,
+        )
+    arm.grip(settle_steps)
+    if arm.finger_gap() < 0.002:
+        arm.release(settle_steps // 2)
+        arm.follow(plan.approach[::-1], max_steps=budget)
+        return "the fingers closed on nothing", True
+    arm.follow(plan.lift, max_steps=budget)
+    lifted = world.pose(node)[2, 3] - start_z
+    if lifted < 0.5 * (arm.tcp()[2, 3] - T_grasp[2, 3]):  # it stayed behind the hand
+        return f"the object slipped (lifted {lifted * 100:.1f} cm)", False
+    carried = arm.follow(plan.transfer, max_steps=budget)
+    if not carried or not arm.follow(plan.descent, max_steps=budget, tolerance=0.004, settle=120):
+        arm.release(settle_steps // 2)
+        return "ran out of steps carrying the object", False
+    arm.release(settle_steps // 2, min(opening, grasp.release))
+    arm.follow(plan.retreat, max_steps=budget + 2000)
+    return "", False
+
+
+def footprint_grasp(points: np.ndarray, table: Any, approach: float = 0.10) -> Any:
+    """A top-down grasp (kind ``top``) of an (N, 3) cloud: at its footprint's (min-area rectangle's)
+    centre, ``max(top - 2 cm, table + 1/2 of the height)`` up to 1 cm above the table, closing across
+    the long side (``width``: the short side); the pre-grasp ``approach`` metres above."""
+    P = np.asarray(points, dtype=np.float64)
+    _, w, cx, cy, yaw = min_area_rectangle(P[:, :2])
+    top = float(P[:, 2].max())
+    z = max(top - 0.02, table.height + 0.5 * (top - table.height), table.height + 0.008)
+    # with the hand pointing down at heading ``yaw`` the fingers close along world
+    # (sin yaw, -cos yaw): across the long side when the heading is the long side's
+    c, s = math.cos(yaw), math.sin(yaw)
+    T = np.eye(4)
+    T[:3, :3] = np.array([[c, s, 0.0], [s, -c, 0.0], [0.0, 0.0, -1.0]])  # x at yaw, z down
+    T[:3, 3] = (cx, cy, z)
+    pre = T.copy()
+    pre[2, 3] += approach
+    return Grasp(T, pre, float(w), 1.0, "top")

@@ -22,6 +22,7 @@ from sgbot.execute.motion.panda import (
     TCP_LINK,
     link_pose,
     load_panda,
+    move_base,
     pybullet_pose,
     set_arm,
 )
@@ -148,6 +149,10 @@ class CollisionChecker:
     def held(self) -> str:
         """The name of the held object ('' when the hand is empty)."""
         return self._held_name
+
+    def move_base(self, position: np.ndarray, yaw: float) -> None:
+        """Put the arm's base at ``position`` (3,) turned by ``yaw`` (a mobile base driven there)."""
+        move_base(self.client, self.robot, position, yaw)
 
     # -- queries
     def set_configuration(self, q: Sequence[float], finger: float | None = None) -> np.ndarray:

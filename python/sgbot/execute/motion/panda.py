@@ -31,7 +31,9 @@ __all__ = [
     "REST",
     "MAX_OPENING",
     "base_pose",
+    "stations",
     "load_panda",
+    "move_base",
     "set_arm",
     "link_pose",
     "pose_of",
@@ -67,6 +69,19 @@ def base_pose(table: TableSpec, base: tuple[float, float, float] | None = None) 
     return position, yaw
 
 
+def stations(
+    table: TableSpec, base: tuple[float, float, float] | None = None, *, mobile: bool = True
+) -> list[tuple[np.ndarray, float]]:
+    """Where the arm's base may stand for a move, in the order tried: ``base`` (:func:`base_pose`)
+    and, with ``mobile`` and the default base, 5 cm in front of the middle of the table's front edge
+    too (a base driven round the table: from behind it the arm reaches about 0.8 m, short of the
+    front corners of a 1 m x 0.8 m table). Each is ``(position (3,), yaw)``, facing the table centre."""
+    first = base_pose(table, base)
+    if not mobile or base is not None:
+        return [first]
+    return [first, base_pose(table, (table.cx, table.ymin - 0.05, table.height))]
+
+
 def load_panda(client: int, position: np.ndarray, yaw: float, *, self_collision: bool = False) -> int:
     """Load the Panda with a fixed base at ``position`` turned by ``yaw`` into PyBullet client
     ``client``, set to :data:`HOME` with open fingers; returns its body id."""
@@ -84,6 +99,18 @@ def load_panda(client: int, position: np.ndarray, yaw: float, *, self_collision:
     )
     set_arm(client, body, HOME, MAX_OPENING / 2)
     return body
+
+
+def move_base(client: int, body: int, position: np.ndarray, yaw: float) -> None:
+    """Put the Panda ``body``'s base frame (the URDF's, as :func:`load_panda` places it) at
+    ``position`` (3,) turned by ``yaw``. PyBullet moves a body by its base's centre of mass, which
+    sits off the URDF frame: that offset is carried along."""
+    import pybullet as p  # deferred: loads pybullet
+
+    info = p.getDynamicsInfo(body, -1, physicsClientId=client)
+    quat = p.getQuaternionFromEuler([0.0, 0.0, float(yaw)])
+    com, com_quat = p.multiplyTransforms([float(v) for v in position], quat, info[3], info[4])
+    p.resetBasePositionAndOrientation(body, com, com_quat, physicsClientId=client)
 
 
 def set_arm(client: int, body: int, q: Any, finger: float | None = None) -> None:
