@@ -142,3 +142,22 @@ def test_a_move_out_of_reach_from_behind_the_table_is_made_from_its_front(librar
         True
     ].message
     assert outcomes[True].position_error < 0.03
+
+
+def test_a_push_goes_round_a_neighbour_in_two_legs(library, cameras):
+    plate, can = _model(library, "plate"), _model(library, "can", 1)
+    poses = {1: _pose(plate, -0.25, -0.15), 2: _pose(can, -0.08, 0.08)}  # the can by the diagonal
+    goal = np.array([0.2, 0.2])
+    with SimWorld.from_state({1: plate, 2: can}, poses, cameras, settle_steps=120) as world:
+        can_before = world.pose(2)
+        ex = PickPlaceExecutor(grasps="top")  # no grasp fits the plate: pushed
+        outcomes = []
+        for _ in range(2):
+            here = world.pose(1)
+            obs = world.observe()
+            outcomes.append(ex.move(world, 1, _shift(*(goal - here[:2, 3])), observation=obs.objects[1]))
+        first, second = outcomes
+        assert not first.success and first.retry and "corner of a way round" in first.message, first.message
+        assert second.success and "pushed" in second.message, second.message
+        assert np.linalg.norm(world.pose(1)[:2, 3] - goal) < 0.015
+        assert np.linalg.norm(world.pose(2)[:3, 3] - can_before[:3, 3]) < 0.005  # not touched

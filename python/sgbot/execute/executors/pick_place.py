@@ -239,22 +239,19 @@ class PickPlaceExecutor(SimExecutor):
         if node in self._slipped:  # a round object that slipped out of the hand before: pushed now
             candidates, why = [], "it slipped out of the hand before"
         places = stations(world.table, self.base, mobile=self.mobile)
-        first: MoveOutcome | None = None
+        outcomes: list[MoveOutcome] = []
         for k, (position, yaw) in enumerate(places):
             if k and not self._drive(arm, checker, position, yaw):
-                continue
-            arm.steps = 0
-            out = self._from_here(world, arm, checker, node, T_delta, t0, P, cls, candidates, why)
-            if out.success or arm.steps or k == len(places) - 1:  # the arm moved: observe again
                 break
-            first = first or out
-        if k:  # back behind the table, where the cameras expect the arm
+            arm.steps = 0
+            outcomes.append(self._from_here(world, arm, checker, node, T_delta, t0, P, cls, candidates, why))
+            if outcomes[-1].success or arm.steps or not outcomes[-1].retry:  # the arm moved: observe again
+                break
+        out = outcomes[-1]
+        if len(outcomes) > 1:  # back behind the table, where the cameras expect the arm
             self._drive(arm, checker, *places[0])
-            out.message = (
-                f"from the front: {out.message or 'placed'}"
-                if out.success
-                else (f"{first.message}; from the front: {out.message}" if first is not None else out.message)
-            )
+            behind = "" if out.success else f"{outcomes[0].message}; "
+            out.message = f"{behind}from the front: {out.message or 'placed'}"
         return out
 
     def _drive(self, arm: SimArm, checker: Any, position: np.ndarray, yaw: float) -> bool:
@@ -345,7 +342,7 @@ class PickPlaceExecutor(SimExecutor):
         if not self.pushes or cls not in PUSH_CLASSES:
             return None
         target, t1, here = T_delta @ world.pose(node), time.perf_counter(), world.pose(node)
-        where = (world.table.height, T_delta, here, object_name(node), np.clip(arm.q(), LOWER, UPPER))
+        where = (world.table, T_delta, here, object_name(node), np.clip(arm.q(), LOWER, UPPER))
         plan = plan_push(checker, points, *where, _other_clouds(world, node), self.push)
         self.last_timing["motion"] = self.last_timing.get("motion", 0.0) + time.perf_counter() - t1
         if isinstance(plan, str):
@@ -353,9 +350,13 @@ class PickPlaceExecutor(SimExecutor):
                 world, node, target, t0, arm.steps, f"{why_not_grasped}; no push either: {plan}"
             )
         run_push(arm, plan, settle_steps=self.settle_steps, max_steps=self.max_steps)
-        return self._home_and(
-            world, arm, node, target, t0, "", f"pushed {plan.distance * 100:.1f} cm", symmetric=True
+        done = f"pushed {plan.distance * 100:.1f} cm"
+        failure = (
+            f"{done} to the corner of a way round a neighbour; the rest is the next push"
+            if plan.waypoint
+            else ""
         )
+        return self._home_and(world, arm, node, target, t0, failure, "" if failure else done, symmetric=True)
 
     def _execute(self, world: Any, arm: SimArm, node: int, plan: PickPlan, grasp: Grasp) -> tuple[str, bool]:
         """:func:`~sgbot.execute.executors.pick_plan.run_pick_place` with this executor's settings."""

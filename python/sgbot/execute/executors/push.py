@@ -65,7 +65,8 @@ class PushSettings:
 @dataclass
 class PushPlan:
     """Joint paths (K, 7) of one push: ``to_above``, ``descent``, ``push``, ``back_off``, ``up``;
-    ``distance``: metres the object is pushed; ``opening``: metres the hand is open throughout."""
+    ``distance``: metres the object is pushed; ``opening``: metres the hand is open throughout;
+    ``waypoint``: the push ends at the corner of an L-shaped way (the rest is another push)."""
 
     to_above: np.ndarray
     descent: np.ndarray
@@ -74,6 +75,7 @@ class PushPlan:
     up: np.ndarray
     distance: float
     opening: float = MAX_OPENING
+    waypoint: bool = False
 
 
 def push_pose(direction: np.ndarray, tilt_deg: float) -> np.ndarray:
@@ -128,12 +130,18 @@ def _radius(P: np.ndarray, c: np.ndarray) -> float:
 
 
 def _swept_clear(
-    P: np.ndarray, start: np.ndarray, end: np.ndarray, others: list[np.ndarray], lane: float
+    P: np.ndarray,
+    centre: np.ndarray,
+    start: np.ndarray,
+    end: np.ndarray,
+    others: list[np.ndarray],
+    lane: float,
 ) -> str:
-    """'' when the footprint of ``P`` moved from ``start`` to ``end`` (xy) keeps ``lane`` from every
-    other cloud's points below its top, else which one is in the way."""
+    """'' when the footprint of ``P`` (round, about ``centre``) with its centre moved from ``start``
+    to ``end`` (xy) keeps ``lane`` from every other cloud's points below its top, else which one is
+    in the way."""
     c = start[:2]
-    radius = _radius(P, c) + lane
+    radius = _radius(P, centre[:2]) + lane
     top = float(P[:, 2].max())
     seg = end[:2] - c
     length2 = float(seg @ seg)
@@ -151,7 +159,7 @@ def _swept_clear(
 def plan_push(
     checker: CollisionChecker,
     points: np.ndarray,
-    table_height: float,
+    table: Any,
     T_delta: np.ndarray,
     T_object: np.ndarray,
     name: str,
@@ -160,48 +168,73 @@ def plan_push(
     settings: PushSettings = PushSettings(),
 ) -> PushPlan | str:
     """Plan pushing object ``name`` (the checker's obstacle, at ``T_object`` (4, 4) now, observed as
-    ``points`` (N, 3), world frame) so that its centre ends at ``T_delta``'s image of it, from arm
-    configuration ``q_start`` (7,); ``others``: the other objects' clouds. The plan, or why not.
+    ``points`` (N, 3), world frame) on ``table`` (a :class:`~sgbot.scene.table.TableSpec`) so that its
+    centre ends at ``T_delta``'s image of it, from arm configuration ``q_start`` (7,); ``others``: the
+    other objects' clouds. Where the straight way is blocked, the push goes to the corner of an
+    L-shaped way around (``PushPlan.waypoint``: the rest is another push). The plan, or why not.
     The checker is left with ``name`` among the obstacles at ``T_object``, the fingers open."""
     P = np.asarray(points, float)
+    centre = np.array([*round_centre(P), 0.0])
+    target = np.asarray(T_delta, float)[:3, :3] @ centre + np.asarray(T_delta, float)[:3, 3]
+    if float(np.linalg.norm(target[:2] - centre[:2])) < 0.005:
+        return "already there (under 5 mm to push)"
+    end = _way(P, centre, target, others, table, settings.lane)
+    if isinstance(end, str):
+        return end
     why: list[str] = []
     for tilt in settings.tilts_deg:  # leaning forward first: the palm stays behind a tall object
         try:
-            plan = _plan(checker, P, table_height, T_delta, T_object, name, q_start, others, settings, tilt)
+            plan = _plan(checker, P, table.height, centre, end, T_object, name, q_start, settings, tilt)
         finally:
             checker.detach(T_object)
             checker.set_pose(name, T_object)
             checker.finger = MAX_OPENING / 2
         if not isinstance(plan, str):
-            return plan
-        if plan.startswith(("already there", "the way is blocked")):
+            plan.waypoint = bool(np.linalg.norm(end[:2] - target[:2]) > 1e-9)
             return plan
         why.append(f"leaning {tilt:.0f} deg: {plan}")
     return "; ".join(why)
+
+
+def _way(
+    P: np.ndarray, centre: np.ndarray, target: np.ndarray, others: list[np.ndarray], table: Any, lane: float
+) -> np.ndarray | str:
+    """Where this push ends: ``target`` where the straight way is clear, else the corner of the first
+    clear L-shaped way (x first, then y first) with the object's footprint on the table there."""
+    blocked = _swept_clear(P, centre, centre, target, others, lane)
+    if not blocked:
+        return target
+    radius = _radius(P, centre[:2])
+    for corner in (np.array([target[0], centre[1], 0.0]), np.array([centre[0], target[1], 0.0])):
+        on_table = (
+            table.xmin + radius <= corner[0] <= table.xmax - radius
+            and table.ymin + radius <= corner[1] <= table.ymax - radius
+        )
+        if (
+            on_table
+            and not _swept_clear(P, centre, centre, corner, others, lane)
+            and not _swept_clear(P, centre, corner, target, others, lane)
+        ):
+            return corner
+    return blocked
 
 
 def _plan(
     checker: CollisionChecker,
     P: np.ndarray,
     table_height: float,
-    T_delta: np.ndarray,
+    centre: np.ndarray,
+    end: np.ndarray,
     T_object: np.ndarray,
     name: str,
     q_start: np.ndarray,
-    others: list[np.ndarray],
     s: PushSettings,
     tilt: float,
 ) -> PushPlan | str:
-    centre = np.array([*round_centre(P), 0.0])
-    target = T_delta[:3, :3] @ centre + T_delta[:3, 3]
-    move = target[:2] - centre[:2]
+    """One straight push of the object's centre from ``centre`` to ``end`` (3,), the hand leaning ``tilt``."""
+    move = end[:2] - centre[:2]
     distance = float(np.linalg.norm(move))
-    if distance < 0.005:
-        return "already there (under 5 mm to push)"
     d = np.array([move[0] / distance, move[1] / distance, 0.0])
-    blocked = _swept_clear(P, centre, target, others, s.lane)
-    if blocked:
-        return blocked
     R = push_pose(d, tilt)
     # the fingertips meet the round back at +-lateral from the push line (pad centres), where it is
     # sqrt(r^2 - lateral^2) behind the centre; the hand opens so that both meet it
@@ -236,7 +269,8 @@ def _plan(
     push, why = cartesian_path(checker, descent[-1], T_end, touch=(TABLE,), margin=0.001)
     if push is None:
         return f"push: {why}"
-    T_final = T_delta @ T_object
+    T_final = np.array(T_object, dtype=np.float64)
+    T_final[:2, 3] += move  # round: where it turns does not matter
     checker.detach(T_final)
     T_back = T_end.copy()
     T_back[:3, 3] -= s.back_off * d
