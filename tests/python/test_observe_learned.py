@@ -19,7 +19,7 @@ from sgbot.observe.learned.config import HEAD_CLASSES, NetConfig, TrainSettings,
 from sgbot.observe.learned.data import build_cache, sample_batch
 from sgbot.observe.learned.features import FEATURES, input_features, resize_frame, scale_intrinsics
 from sgbot.observe.learned.measure import evaluate_segmenter, match_frame
-from sgbot.observe.learned.segmenter import LearnedSegmenter, _group
+from sgbot.observe.learned.segmenter import LearnedSegmenter, _group, split_by_components
 from sgbot.observe.learned.train import train_segmenter
 from sgbot.observe.learned.weights import save_file, shipped_weights
 
@@ -214,6 +214,28 @@ def test_training_is_deterministic_and_resumes_where_it_stopped(tiny_data, tmp_p
 
 
 # ----------------------------------------------------------------------------- grouping
+
+
+def test_an_instance_whose_full_resolution_pixels_fall_apart_is_cut_in_pieces():
+    # one instance at the working resolution: two spoons 2 full-resolution pixels apart, and a
+    # 3-pixel speck of the same instance that stays with the larger piece
+    full = np.zeros((40, 60), dtype=np.int32)
+    full[5:35, 10:14] = 1
+    full[5:35, 16:20] = 1
+    full[2, 40:43] = 1
+    full[20:30, 45:55] = 2  # another instance, whole
+    foreground = full > 0
+    out = split_by_components(full, foreground, min_pixels=20)
+    pieces = {int(out[10, 11]), int(out[10, 17]), int(out[25, 50])}
+    assert len(pieces) == 3 and 0 not in pieces
+    assert (
+        out[2, 40] == out[10, 11] or out[2, 40] == out[10, 17]
+    )  # the speck joins its instance's largest piece
+    assert np.all((out > 0) == foreground)
+    for k in np.unique(out[out > 0]):  # no piece holds two instances
+        assert len(np.unique(full[out == k])) == 1
+    # pixels the full-resolution foreground joins stay one instance
+    assert len(np.unique(split_by_components(full, np.ones_like(foreground), 20)[full == 1])) == 1
 
 
 def test_grouping_splits_touching_objects_by_their_centres():

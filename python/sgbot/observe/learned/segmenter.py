@@ -69,6 +69,8 @@ class LearnedSegmenter:
         edge_threshold: a pixel of the full-resolution mask is an object pixel where the upsampled
             background probability is below this (below one half: training weighs object pixels
             more, which leans the edges outwards).
+        split_full: cut instances where their full-resolution pixels are not connected
+            (:func:`split_by_components`: thin cutlery lying side by side).
 
     Attributes:
         classes: ``("background", <object classes in the head's order>)``.
@@ -91,6 +93,7 @@ class LearnedSegmenter:
         centre_threshold: float = 0.3,
         flip_test: bool = False,
         edge_threshold: float = 0.35,
+        split_full: bool = True,
     ) -> None:
         self.path = shipped_weights() if weights is None else weights
         self.num_threads = as_int(num_threads, "num_threads", minimum=1)
@@ -99,6 +102,7 @@ class LearnedSegmenter:
         self.centre_threshold = _probability(centre_threshold, "centre_threshold")
         self.flip_test = bool(flip_test)
         self.edge_threshold = _probability(edge_threshold, "edge_threshold")
+        self.split_full = bool(split_full)
         doc = load_file(self.path, argument="weights")
         self.meta: dict[str, Any] = dict(doc.get("meta", {}))
         with torch_threads(self.num_threads):
@@ -169,31 +173,60 @@ class LearnedSegmenter:
         filled = np.where(instances > 0, instances, cv2.dilate(instances, np.ones((3, 3), np.uint8)))
         full = cv2.resize(filled, (W, H), interpolation=cv2.INTER_NEAREST)
         full[~fg_full] = 0
-        return self._describe(instances, full, logits.numpy(), background)
+        if self.split_full:
+            full = split_by_components(full, fg_full, self.min_pixels)
+        return self._describe(full, logits.numpy(), background)
 
     def _describe(
-        self, instances: np.ndarray, full: np.ndarray, logits: np.ndarray, background: np.ndarray
+        self, full: np.ndarray, logits: np.ndarray, background: np.ndarray
     ) -> dict[int, tuple[np.ndarray, str, float]]:
-        """Class, confidence and full-resolution mask of every instance; the kept ones, renumbered.
+        """Class, confidence and full-resolution mask of every instance of the (H, W) id image
+        ``full``; the kept ones, renumbered.
 
-        The class is the arg-max of the instance's mean object-class logits (what training's
-        instance loss teaches), the confidence that class's softmax probability times the mean
-        object probability of the instance's pixels."""
+        The class is the arg-max of the mean object-class logits (what training's instance loss
+        teaches) of the working pixels under the instance's full-resolution pixels, the confidence
+        that class's softmax probability times their mean object probability."""
         found = []
-        counts = np.bincount(full.ravel(), minlength=int(instances.max()) + 1)
-        for k in range(1, int(instances.max()) + 1):
-            pixels = instances == k
-            if counts[k] < self.min_pixels or not pixels.any():
+        (H, W), (h, w) = full.shape, logits.shape[1:]
+        ys, xs = np.nonzero(full)
+        ids = full[ys, xs]
+        order = np.argsort(ids, kind="stable")
+        ys, xs, ids = ys[order], xs[order], ids[order]
+        cuts = np.flatnonzero(np.diff(ids)) + 1
+        for y, x in zip(np.split(ys, cuts), np.split(xs, cuts)):
+            if len(y) < self.min_pixels:
                 continue
-            mean = logits[1:, pixels].mean(axis=1)
+            k = int(full[y[0], x[0]])
+            wy, wx = (y * h) // H, (x * w) // W
+            mean = logits[1:, wy, wx].mean(axis=1)
             p = np.exp(mean - mean.max())
             p /= p.sum()
             cls = int(np.argmax(p)) + 1
-            confidence = float(p[cls - 1] * (1.0 - background[pixels].mean()))
+            confidence = float(p[cls - 1] * (1.0 - background[wy, wx].mean()))
             if confidence >= self.score_threshold:
                 found.append((confidence, k, cls))
         found.sort(key=lambda t: (-t[0], t[1]))
         return {i: (full == k, self.classes[c], conf) for i, (conf, k, c) in enumerate(found, start=1)}
+
+
+def split_by_components(full: np.ndarray, foreground: np.ndarray, min_pixels: int) -> np.ndarray:
+    """The (H, W) instance ids ``full`` cut where the full-resolution ``foreground`` is not connected:
+    two pieces of cutlery 2 px apart at the working resolution (one group there) are apart at the
+    frame's. Each (instance, 8-connected component) piece of at least ``min_pixels`` becomes an
+    instance of its own; smaller pieces stay with their instance's largest piece."""
+    count, components = cv2.connectedComponents(foreground.astype(np.uint8), connectivity=8)
+    n = int(full.max()) + 1
+    key = components.astype(np.int64) * n + full
+    pieces, inverse, sizes = np.unique(key.ravel(), return_inverse=True, return_counts=True)
+    owner = pieces % n  # the instance of each piece
+    largest = np.zeros(n, dtype=np.int64)  # each instance's largest piece keeps the small ones
+    for j in np.argsort(sizes, kind="stable"):
+        largest[owner[j]] = j
+    own = (owner > 0) & ((sizes >= min_pixels) | (largest[owner] == np.arange(len(pieces))))
+    label = np.where(own, np.cumsum(own), 0)
+    label = np.where(own | (owner == 0), label, label[largest[owner]])
+    out = label[inverse].reshape(full.shape)
+    return out.astype(np.int32)
 
 
 def _group(foreground: np.ndarray, heat: np.ndarray, offset: np.ndarray, threshold: float) -> np.ndarray:
