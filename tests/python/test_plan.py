@@ -74,10 +74,27 @@ def test_plan_moves_each_object_once_in_the_loops_order_with_places_carried_by_t
 
 def test_an_object_no_grasp_fits_is_reported_and_the_rest_is_planned(table_state):
     observation, goal, _, _ = table_state
-    plan = plan_moves(observation, goal, grasp_planner=top_down)
-    assert plan.unplanned == [{"node": 3, "cls": "plate", "reason": "no grasp fits"}]
-    assert sorted(m.node for m in plan.moves) == [1, 2] and not plan.complete
-    assert any("plate" in line and "no grasp fits" in line for line in plan.log)
+    plan = plan_moves(observation, goal, grasp_planner=lambda *a, **k: top_down(*a, **k, refuse=("cup",)))
+    assert plan.unplanned == [{"node": 2, "cls": "cup", "reason": "no grasp fits"}]
+    assert sorted(m.node for m in plan.moves) == [1, 3] and not plan.complete
+    assert any("cup" in line and "no grasp fits" in line for line in plan.log)
+
+
+def test_a_round_object_no_grasp_fits_is_pushed_in_the_plan(table_state):
+    observation, goal, _, goal_objects = table_state
+    plan = plan_moves(observation, goal, grasp_planner=top_down)  # no grasp for the plate
+    assert plan.unplanned == [] and plan.complete
+    (push,) = [m for m in plan.moves if m.node == 3]
+    assert push.grasp_kind == "push" and push.width == 0.0 and 0.0 < push.opening <= 0.08
+    assert np.allclose(push.pre_grasp[:3, 3], push.grasp[:3, 3] + [0, 0, 0.1], atol=1e-6)
+    assert np.allclose(push.pre_place[:3, 3], push.place[:3, 3] + [0, 0, 0.1], atol=1e-6)
+    assert abs(push.grasp[2, 3] - push.place[2, 3]) < 1e-9  # a straight push along the table
+    # the push carries the plate's centre to its goal (table frame): the hand moves that far and
+    # 2 cm more (it starts 2 cm behind the plate)
+    shift = push.place[:2, 3] - push.grasp[:2, 3]
+    start = observation.objects[3].points
+    travel = np.linalg.norm(goal_objects[3].box[3:5] - np.median(start[:, :2], axis=0))
+    assert abs(np.linalg.norm(shift) - 0.02 - travel) < 0.02
 
 
 def test_plan_json_round_trips_and_is_in_the_table_frame(table_state, tmp_path):
@@ -121,11 +138,11 @@ def test_the_plan_picture_shows_every_move(table_state, tmp_path):
     from sgbot.execute.plan_figure import draw_plan
 
     observation, goal, _, _ = table_state
-    plan = plan_moves(observation, goal, grasp_planner=top_down)
+    plan = plan_moves(observation, goal, grasp_planner=lambda *a, **k: top_down(*a, **k, refuse=("cup",)))
     path = draw_plan(plan, observation, goal, tmp_path / "plan.png")
     image = cv2.imread(str(path))
     assert image is not None and image.shape[0] > 400 and image.shape[1] > 500
-    # the red circle of the plate no grasp fits is drawn
+    # the red circle of the cup no grasp fits is drawn
     red = (image[:, :, 2] > 180) & (image[:, :, 1] < 90) & (image[:, :, 0] < 90)
     assert red.sum() > 100
 

@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -38,6 +38,7 @@ import numpy as np
 from sgbot.base.checks import as_rigid
 from sgbot.execute.config import ExecutionConfig, ParkingArea
 from sgbot.execute.executors.base import MoveOutcome, checked_motion
+from sgbot.execute.executors.push import PUSH_CLASSES, PushSettings, push_poses, push_way
 from sgbot.execute.grasp import Grasp, plan_grasps
 from sgbot.execute.loop import rearrange
 from sgbot.observe.boxes import box_from_points
@@ -283,6 +284,11 @@ class PlanningExecutor:
         usable = [g for g in grasps if (T[:3, :3] @ g.pose[:3, 2])[2] <= 0.2]
         if not usable:
             reason = "no grasp fits" if not grasps else "no grasp keeps its approach at the place pose"
+            if cls in PUSH_CLASSES:  # round: pushed instead
+                pushed = self._push(world, node, cls, kind, T, t0)
+                if isinstance(pushed, MoveOutcome):
+                    return pushed
+                reason += f"; no push either: {pushed}"
             self.unplanned.append({"node": int(node), "cls": cls, "reason": reason})
             return MoveOutcome(
                 False,
@@ -319,6 +325,37 @@ class PlanningExecutor:
         )
         world.move(node, T)
         return MoveOutcome(True, target, target, 0.0, 0.0, 0, time.perf_counter() - t0, f"{g.kind} grasp")
+
+    def _push(
+        self,
+        world: PlanningWorld,
+        node: int,
+        cls: str,
+        kind: str,
+        T: np.ndarray,
+        t0: float,
+    ) -> MoveOutcome | str:
+        """A push move of a round object (``grasp_kind`` ``push``, docs/executors.md), or why not; a
+        push to the corner of an L-shaped way is not the whole move (the loop's next try goes on)."""
+        settings, target, P = PushSettings(), T @ world.pose(node), world.points(node)
+        way = push_way(P, world.table, T, [world.points(n) for n in world.nodes if n != node], settings.lane)
+        if isinstance(way, str):
+            return way
+        centre, end, waypoint = way
+        poses = push_poses(P, world.table.height, centre, end, settings, settings.tilts_deg[0])
+        if isinstance(poses, str):
+            return poses
+        leg = np.eye(4)
+        leg[:2, 3] = poses.move
+        up = poses.end.copy()
+        up[2, 3] += settings.above
+        sentence = f"pushed {100 * poses.distance:.1f} cm" + (" (to a corner)" if waypoint else "")
+        move = PlannedMove(int(node), cls, kind, poses.start, poses.above, 0.0, poses.end, up, "push", 1.0)
+        self.moves.append((replace(move, opening=poses.opening, release_opening=poses.opening), leg))
+        world.move(node, leg)
+        now = world.pose(node)
+        off = float(np.linalg.norm(now[:3, 3] - target[:3, 3]))
+        return MoveOutcome(not waypoint, target, now, off, 0.0, 0, time.perf_counter() - t0, sentence)
 
 
 def plan_moves(

@@ -28,7 +28,18 @@ from sgbot.execute.motion.panda import MAX_OPENING, REST
 from sgbot.execute.motion.planner import plan_joint_path
 from sgbot.observe.boxes import min_area_rectangle
 
-__all__ = ["PUSH_CLASSES", "PushPlan", "PushSettings", "plan_push", "push_pose", "round_centre", "run_push"]
+__all__ = [
+    "PUSH_CLASSES",
+    "PushPlan",
+    "PushPoses",
+    "PushSettings",
+    "plan_push",
+    "push_pose",
+    "push_poses",
+    "push_way",
+    "round_centre",
+    "run_push",
+]
 
 _PAD = 0.0143  # a finger pad's thickness along the closing line (sgbot.execute.grasp.gripper)
 
@@ -174,13 +185,10 @@ def plan_push(
     L-shaped way around (``PushPlan.waypoint``: the rest is another push). The plan, or why not.
     The checker is left with ``name`` among the obstacles at ``T_object``, the fingers open."""
     P = np.asarray(points, float)
-    centre = np.array([*round_centre(P), 0.0])
-    target = np.asarray(T_delta, float)[:3, :3] @ centre + np.asarray(T_delta, float)[:3, 3]
-    if float(np.linalg.norm(target[:2] - centre[:2])) < 0.005:
-        return "already there (under 5 mm to push)"
-    end = _way(P, centre, target, others, table, settings.lane)
-    if isinstance(end, str):
-        return end
+    way = push_way(P, table, T_delta, others, settings.lane)
+    if isinstance(way, str):
+        return way
+    centre, end, waypoint = way
     why: list[str] = []
     for tilt in settings.tilts_deg:  # leaning forward first: the palm stays behind a tall object
         try:
@@ -190,7 +198,7 @@ def plan_push(
             checker.set_pose(name, T_object)
             checker.finger = MAX_OPENING / 2
         if not isinstance(plan, str):
-            plan.waypoint = bool(np.linalg.norm(end[:2] - target[:2]) > 1e-9)
+            plan.waypoint = waypoint
             return plan
         why.append(f"leaning {tilt:.0f} deg: {plan}")
     return "; ".join(why)
@@ -219,19 +227,26 @@ def _way(
     return blocked
 
 
-def _plan(
-    checker: CollisionChecker,
-    P: np.ndarray,
-    table_height: float,
-    centre: np.ndarray,
-    end: np.ndarray,
-    T_object: np.ndarray,
-    name: str,
-    q_start: np.ndarray,
-    s: PushSettings,
-    tilt: float,
-) -> PushPlan | str:
-    """One straight push of the object's centre from ``centre`` to ``end`` (3,), the hand leaning ``tilt``."""
+@dataclass(frozen=True)
+class PushPoses:
+    """The TCP poses (4, 4, world frame) of one straight push: ``above`` the ``start`` (the fingertips
+    ``gap`` behind the object), ``contact`` (they meet it), ``end`` (its centre over the end of the
+    push); ``opening`` metres; ``distance`` metres the object moves; ``move`` (2,) its xy shift."""
+
+    above: np.ndarray
+    start: np.ndarray
+    contact: np.ndarray
+    end: np.ndarray
+    opening: float
+    distance: float
+    move: np.ndarray
+
+
+def push_poses(
+    P: np.ndarray, table_height: float, centre: np.ndarray, end: np.ndarray, s: PushSettings, tilt: float
+) -> PushPoses | str:
+    """The hand's poses pushing a round object (cloud ``P``, its centre ``centre`` (3,)) straight
+    until its centre is at ``end`` (3,), the hand leaning ``tilt`` degrees; or why it cannot."""
     move = end[:2] - centre[:2]
     distance = float(np.linalg.norm(move))
     d = np.array([move[0] / distance, move[1] / distance, 0.0])
@@ -245,8 +260,7 @@ def _plan(
     back = math.sqrt(max(radius**2 - lateral**2, 0.0))
     tcp_z = table_height + s.clearance - float(corners[:, 2].min())
     front = float(np.max(corners @ d))  # the fingertips' lead over the TCP along the push
-    # the TCP where the fingertips' front meets the object's back
-    contact = centre[:2] - d[:2] * (back + front)
+    contact = centre[:2] - d[:2] * (back + front)  # the TCP where the fingertips meet the back
     T_contact = np.eye(4)
     T_contact[:3, :3] = R
     T_contact[:3, 3] = (contact[0], contact[1], tcp_z)
@@ -257,22 +271,59 @@ def _plan(
     T_end[:3, 3] += distance * d
     T_above = T_start.copy()
     T_above[2, 3] += s.above
-    checker.finger = opening / 2
-    ik = solve_ik(checker, T_above, seeds=[q_start, REST], seed=s.seed)
+    return PushPoses(T_above, T_start, T_contact, T_end, opening, distance, move)
+
+
+def push_way(
+    points: np.ndarray, table: Any, T_delta: np.ndarray, others: list[np.ndarray], lane: float
+) -> tuple[np.ndarray, np.ndarray, bool] | str:
+    """``(centre (3,), end (3,), waypoint)`` of the next push of a round object's cloud towards its
+    image under ``T_delta``: straight where the way is clear, else to the corner of an L-shaped way
+    (``waypoint`` True); or why there is none."""
+    P = np.asarray(points, float)
+    centre = np.array([*round_centre(P), 0.0])
+    target = np.asarray(T_delta, float)[:3, :3] @ centre + np.asarray(T_delta, float)[:3, 3]
+    if float(np.linalg.norm(target[:2] - centre[:2])) < 0.005:
+        return "already there (under 5 mm to push)"
+    end = _way(P, centre, target, others, table, lane)
+    if isinstance(end, str):
+        return end
+    return centre, end, bool(np.linalg.norm(end[:2] - target[:2]) > 1e-9)
+
+
+def _plan(
+    checker: CollisionChecker,
+    P: np.ndarray,
+    table_height: float,
+    centre: np.ndarray,
+    end: np.ndarray,
+    T_object: np.ndarray,
+    name: str,
+    q_start: np.ndarray,
+    s: PushSettings,
+    tilt: float,
+) -> PushPlan | str:
+    """One straight push of the object's centre from ``centre`` to ``end`` (3,), the hand leaning ``tilt``."""
+    poses = push_poses(P, table_height, centre, end, s, tilt)
+    if isinstance(poses, str):
+        return poses
+    d = np.array([*poses.move / poses.distance, 0.0])
+    checker.finger = poses.opening / 2
+    ik = solve_ik(checker, poses.above, seeds=[q_start, REST], seed=s.seed)
     if not ik.ok:
         return f"above the push {ik.reason}"
-    descent, why = cartesian_path(checker, ik.q, T_start, touch=(TABLE,), margin=0.001)
+    descent, why = cartesian_path(checker, ik.q, poses.start, touch=(TABLE,), margin=0.001)
     if descent is None:
         return f"descent: {why}"
     # over the push the object goes with the hand (from where the fingertips meet it)
-    checker.attach(name, np.linalg.inv(T_contact) @ T_object)
-    push, why = cartesian_path(checker, descent[-1], T_end, touch=(TABLE,), margin=0.001)
+    checker.attach(name, np.linalg.inv(poses.contact) @ T_object)
+    push, why = cartesian_path(checker, descent[-1], poses.end, touch=(TABLE,), margin=0.001)
     if push is None:
         return f"push: {why}"
     T_final = np.array(T_object, dtype=np.float64)
-    T_final[:2, 3] += move  # round: where it turns does not matter
+    T_final[:2, 3] += poses.move  # round: where it turns does not matter
     checker.detach(T_final)
-    T_back = T_end.copy()
+    T_back = poses.end.copy()
     T_back[:3, 3] -= s.back_off * d
     retreat, why = cartesian_path(checker, push[-1], T_back, ignore=(name,), touch=(TABLE,), margin=0.001)
     if retreat is None:
@@ -293,7 +344,7 @@ def _plan(
     )
     if not r.ok:
         return f"path above the push: {r.reason}"
-    return PushPlan(r.path, descent, push, retreat, up, distance, opening)
+    return PushPlan(r.path, descent, push, retreat, up, poses.distance, poses.opening)
 
 
 def run_push(arm: Any, plan: PushPlan, *, settle_steps: int, max_steps: int) -> None:
