@@ -214,19 +214,21 @@ def split_by_components(full: np.ndarray, foreground: np.ndarray, min_pixels: in
     two pieces of cutlery 2 px apart at the working resolution (one group there) are apart at the
     frame's. Each (instance, 8-connected component) piece of at least ``min_pixels`` becomes an
     instance of its own; smaller pieces stay with their instance's largest piece."""
-    count, components = cv2.connectedComponents(foreground.astype(np.uint8), connectivity=8)
+    _, components = cv2.connectedComponents(foreground.astype(np.uint8), connectivity=8)
     n = int(full.max()) + 1
-    key = components.astype(np.int64) * n + full
-    pieces, inverse, sizes = np.unique(key.ravel(), return_inverse=True, return_counts=True)
+    ys, xs = np.nonzero(full)  # the instances' pixels only (a few per cent of the frame)
+    key = components[ys, xs].astype(np.int64) * n + full[ys, xs]
+    pieces, inverse, sizes = np.unique(key, return_inverse=True, return_counts=True)
     owner = pieces % n  # the instance of each piece
     largest = np.zeros(n, dtype=np.int64)  # each instance's largest piece keeps the small ones
     for j in np.argsort(sizes, kind="stable"):
         largest[owner[j]] = j
-    own = (owner > 0) & ((sizes >= min_pixels) | (largest[owner] == np.arange(len(pieces))))
+    own = (sizes >= min_pixels) | (largest[owner] == np.arange(len(pieces)))
     label = np.where(own, np.cumsum(own), 0)
-    label = np.where(own | (owner == 0), label, label[largest[owner]])
-    out = label[inverse].reshape(full.shape)
-    return out.astype(np.int32)
+    label = np.where(own, label, label[largest[owner]])
+    out = np.zeros(full.shape, dtype=np.int32)
+    out[ys, xs] = label[inverse.ravel()]
+    return out
 
 
 def _group(foreground: np.ndarray, heat: np.ndarray, offset: np.ndarray, threshold: float) -> np.ndarray:
