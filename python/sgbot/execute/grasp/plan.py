@@ -144,7 +144,7 @@ def plan_grasps(
             is ``T_delta @ T_object``): only grasps whose hand at ``T_delta @ pose``, open as on the
             approach and swept back along it, clears ``place_obstacles`` and the table come back --
             at the place, or a few centimetres above it (:data:`RELEASE_DROPS`; the grasp's ``drop``
-            says how high the object is let go, and costs its score as many points).
+            says how high the object is let go; the drop in metres comes off its score).
         place_obstacles: the other objects' clouds around the place (default: ``obstacles``).
         seed: the antipodal sampler's seed (same seed, same grasps).
         num_threads: threads of the C++ checks (1 = the caller's thread only).
