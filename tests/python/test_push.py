@@ -1,7 +1,8 @@
 """What a grasp from behind the table cannot do: a plate pushed to its target by the simulated Panda
 (towards and away from the robot), the push's geometry (the hand's frame, the circle through a partial
 rim), the verdicts where a push cannot be made (a neighbour on the way, a class that is not round),
-and a move out of reach from behind the table made with the base driven to its front."""
+a box wider than the hand pushed onto the parking shelf, and a move out of reach from behind the
+table made with the base driven to its front."""
 
 from __future__ import annotations
 
@@ -161,3 +162,25 @@ def test_a_push_goes_round_a_neighbour_in_two_legs(library, cameras):
         assert second.success and "pushed" in second.message, second.message
         assert np.linalg.norm(world.pose(1)[:2, 3] - goal) < 0.015
         assert np.linalg.norm(world.pose(2)[:3, 3] - can_before[:3, 3]) < 0.005  # not touched
+
+
+def test_an_object_too_wide_for_the_hand_is_pushed_onto_the_parking_shelf(library, cameras):
+    widest = max(library.keys("box"), key=lambda k: min(library.get(k).size[:2]))
+    box = library.get(widest)
+    assert min(box.size[:2]) > 0.09  # the fixture: wider than the opening every way
+    with SimWorld.from_state({1: box}, {1: _pose(box, 0.3, 0.2, 0.3)}, cameras, settle_steps=120) as world:
+        x, y = world.parking.slot(0)
+        here = world.pose(1)
+        obs = world.observe()
+        out = PickPlaceExecutor().move(
+            world, 1, _shift(x - here[0, 3], y - here[1, 3]), kind="park", observation=obs.objects[1]
+        )
+        end = world.pose(1)
+        assert out.success and "onto the shelf" in out.message, out.message
+        x0, x1, y0, y1 = world.parking.extent
+        assert x0 < end[0, 3] < x1 and y0 < end[1, 3] < y1 and end[2, 2] > 0.95  # on the shelf, upright
+    # the same box moved on the table (its yaw has a goal) is not pushed: no grasp, a clear verdict
+    with SimWorld.from_state({1: box}, {1: _pose(box, 0.0, 0.0, 0.3)}, cameras, settle_steps=120) as world:
+        obs = world.observe()
+        out = PickPlaceExecutor().move(world, 1, _shift(0.1, 0.0), observation=obs.objects[1])
+        assert not out.success and "no grasp fits the box" in out.message and not out.retry

@@ -27,7 +27,11 @@ from sgbot.execute.motion.panda import (
 )
 from sgbot.execute.motion.planner import interpolate
 
-__all__ = ["SimArm", "checker_for", "object_name"]
+__all__ = ["PARKING_SHELF", "SimArm", "checker_for", "object_name"]
+
+
+#: The collision model's name of the parking shelf beside the table (where the world has one).
+PARKING_SHELF = "parking shelf"
 
 
 def object_name(node: int) -> str:
@@ -52,7 +56,7 @@ def checker_for(world: Any, base: tuple[float, float, float] | None, *, margin: 
             th = world.table.thickness
             T = np.eye(4)
             T[:3, 3] = ((x0 + x1) / 2, (y0 + y1) / 2, parking.z - th / 2)
-            checker.add_box("parking shelf", ((x1 - x0) / 2, (y1 - y0) / 2, th / 2), T)
+            checker.add_box(PARKING_SHELF, ((x1 - x0) / 2, (y1 - y0) / 2, th / 2), T)
     except Exception:
         checker.close()
         raise

@@ -20,7 +20,6 @@ no grasp takes (a plate, a wide can) is pushed instead (:mod:`~sgbot.execute.exe
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import time
 from typing import Any
@@ -33,7 +32,9 @@ from sgbot.execute.executors.panda import SimArm, checker_for, object_name
 from sgbot.execute.executors.pick_plan import (
     PickPlan,
     PlanSettings,
+    flipped,
     footprint_grasp,
+    other_clouds,
     plan_pick_place,
     run_pick_place,
 )
@@ -49,18 +50,6 @@ __all__ = ["PickPlaceExecutor", "flipped"]
 def _yaw(R: np.ndarray) -> float:
     """Heading of a rotation's x axis on the table plane (no fallback for a vertical x axis)."""
     return math.atan2(R[1, 0], R[0, 0])
-
-
-def flipped(grasp: Grasp) -> Grasp:
-    """The same grasp with the gripper turned half a turn about its approach (z) axis."""
-    F = np.diag([-1.0, -1.0, 1.0, 1.0])
-    return dataclasses.replace(grasp, pose=grasp.pose @ F, pre_grasp=grasp.pre_grasp @ F)
-
-
-def _other_clouds(world: Any, node: int) -> list[np.ndarray]:
-    """The clouds of the world's last observation but ``node``'s (the obstacles of a move)."""
-    last = getattr(world, "last_observation", None)
-    return [o.points for n, o in (last.objects.items() if last is not None else ()) if n != node]
 
 
 class PickPlaceExecutor(SimExecutor):
@@ -205,7 +194,7 @@ class PickPlaceExecutor(SimExecutor):
                 f"{self.max_opening * 100:.0f} cm)"
             )
             return fallback, "" if fallback else why
-        others = _other_clouds(world, node)
+        others = other_clouds(world, node)
         try:
             grasps = list(
                 plan_grasps(points, cls, world.table, obstacles=others, place=T_delta, seed=int(node))
@@ -336,14 +325,17 @@ class PickPlaceExecutor(SimExecutor):
         t0: float,
         why_not_grasped: str,
     ) -> MoveOutcome | None:
-        """Push a round object no grasp could take (:mod:`~sgbot.execute.executors.push`); ``None``
-        where ``pushes`` is off or the class is not round. A push that cannot be planned reports
-        both why no grasp worked and why no push does."""
-        if not self.pushes or cls not in PUSH_CLASSES:
-            return None
+        """Push a round object no grasp could take, or any object to the parking shelf
+        (:mod:`~sgbot.execute.executors.push`); ``None`` where ``pushes`` is off or neither holds. A
+        push that cannot be planned reports why no grasp worked and why no push does."""
         target, t1, here = T_delta @ world.pose(node), time.perf_counter(), world.pose(node)
+        shelf = getattr(getattr(world, "parking", None), "extent", None)
+        x, y = target[:2, 3]
+        park = shelf is not None and shelf[0] <= x <= shelf[1] and shelf[2] <= y <= shelf[3]
+        if not self.pushes or (cls not in PUSH_CLASSES and not park):
+            return None
         where = (world.table, T_delta, here, object_name(node), np.clip(arm.q(), LOWER, UPPER))
-        plan = plan_push(checker, points, *where, _other_clouds(world, node), self.push)
+        plan = plan_push(checker, points, *where, other_clouds(world, node), self.push)
         self.last_timing["motion"] = self.last_timing.get("motion", 0.0) + time.perf_counter() - t1
         if isinstance(plan, str):
             return self._outcome(
@@ -352,11 +344,16 @@ class PickPlaceExecutor(SimExecutor):
         run_push(arm, plan, settle_steps=self.settle_steps, max_steps=self.max_steps)
         done = f"pushed {plan.distance * 100:.1f} cm"
         failure = (
-            f"{done} to the corner of a way round a neighbour; the rest is the next push"
-            if plan.waypoint
-            else ""
+            f"{done} to the corner of a way round a neighbour; the rest is the next push" * plan.waypoint
         )
-        return self._home_and(world, arm, node, target, t0, failure, "" if failure else done, symmetric=True)
+        out = self._home_and(world, arm, node, target, t0, failure, "" if failure else done, symmetric=True)
+        end = world.pose(node)
+        if park and not failure and shelf[0] + 0.01 < end[0, 3] < shelf[1] and end[2, 2] > 0.9:
+            out.success, out.message = (
+                True,
+                f"{done} onto the shelf ({out.position_error * 100:.1f} cm from the slot)",
+            )
+        return out
 
     def _execute(self, world: Any, arm: SimArm, node: int, plan: PickPlan, grasp: Grasp) -> tuple[str, bool]:
         """:func:`~sgbot.execute.executors.pick_plan.run_pick_place` with this executor's settings."""

@@ -19,6 +19,7 @@ pre-grasp or the pre-place is out of reach, a shorter approach or lift is tried
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass
@@ -33,7 +34,16 @@ from sgbot.execute.motion.panda import MAX_OPENING, REST
 from sgbot.execute.motion.planner import plan_joint_path
 from sgbot.observe.boxes import min_area_rectangle
 
-__all__ = ["PlanSettings", "PickPlan", "footprint_grasp", "plan_pick_place", "raised", "run_pick_place"]
+__all__ = [
+    "PlanSettings",
+    "PickPlan",
+    "flipped",
+    "footprint_grasp",
+    "other_clouds",
+    "plan_pick_place",
+    "raised",
+    "run_pick_place",
+]
 
 
 @dataclass(frozen=True)
@@ -315,3 +325,15 @@ def footprint_grasp(points: np.ndarray, table: Any, approach: float = 0.10) -> A
     pre = T.copy()
     pre[2, 3] += approach
     return Grasp(T, pre, float(w), 1.0, "top")
+
+
+def flipped(grasp: Grasp) -> Grasp:
+    """The same grasp with the gripper turned half a turn about its approach (z) axis."""
+    F = np.diag([-1.0, -1.0, 1.0, 1.0])
+    return dataclasses.replace(grasp, pose=grasp.pose @ F, pre_grasp=grasp.pre_grasp @ F)
+
+
+def other_clouds(world: Any, node: int) -> list[np.ndarray]:
+    """The clouds of the world's last observation but ``node``'s (the obstacles of a move)."""
+    last = getattr(world, "last_observation", None)
+    return [o.points for n, o in (last.objects.items() if last is not None else ()) if n != node]

@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from sgbot.execute.executors.panda import PARKING_SHELF
 from sgbot.execute.grasp.fits import fit_circle
 from sgbot.execute.grasp.gripper import PANDA_HAND
 from sgbot.execute.motion.collision import TABLE, CollisionChecker
@@ -41,6 +42,8 @@ __all__ = [
     "run_push",
 ]
 
+# what the fingers and the pushed object slide along: the table and the parking shelf beside it
+_TOUCH = (TABLE, PARKING_SHELF)
 _PAD = 0.0143  # a finger pad's thickness along the closing line (sgbot.execute.grasp.gripper)
 
 #: Classes that may be pushed: round about their vertical axis (the push turns them at random).
@@ -312,12 +315,12 @@ def _plan(
     ik = solve_ik(checker, poses.above, seeds=[q_start, REST], seed=s.seed)
     if not ik.ok:
         return f"above the push {ik.reason}"
-    descent, why = cartesian_path(checker, ik.q, poses.start, touch=(TABLE,), margin=0.001)
+    descent, why = cartesian_path(checker, ik.q, poses.start, touch=_TOUCH, margin=0.001)
     if descent is None:
         return f"descent: {why}"
     # over the push the object goes with the hand (from where the fingertips meet it)
     checker.attach(name, np.linalg.inv(poses.contact) @ T_object)
-    push, why = cartesian_path(checker, descent[-1], poses.end, touch=(TABLE,), margin=0.001)
+    push, why = cartesian_path(checker, descent[-1], poses.end, touch=_TOUCH, margin=0.001)
     if push is None:
         return f"push: {why}"
     T_final = np.array(T_object, dtype=np.float64)
@@ -325,12 +328,12 @@ def _plan(
     checker.detach(T_final)
     T_back = poses.end.copy()
     T_back[:3, 3] -= s.back_off * d
-    retreat, why = cartesian_path(checker, push[-1], T_back, ignore=(name,), touch=(TABLE,), margin=0.001)
+    retreat, why = cartesian_path(checker, push[-1], T_back, ignore=(name,), touch=_TOUCH, margin=0.001)
     if retreat is None:
         return f"back off: {why}"
     T_up = T_back.copy()
     T_up[2, 3] += s.above
-    up, why = cartesian_path(checker, retreat[-1], T_up, touch=(TABLE,), margin=0.001)
+    up, why = cartesian_path(checker, retreat[-1], T_up, touch=_TOUCH, margin=0.001)
     if up is None:
         return f"up: {why}"
     checker.set_pose(name, T_object)
