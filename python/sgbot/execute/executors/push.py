@@ -1,6 +1,7 @@
-"""Pushing a round object across the table with the open hand (:func:`plan_push`): for what no grasp
-fits (a plate 1.4-2.5 cm tall whose rim the fingers cannot get under, a can wider than the 8 cm
-opening) and whose yaw does not matter (round about its vertical axis: only its centre has a goal).
+"""Pushing an object across the table with the open hand (:func:`plan_push`): for what no grasp fits
+(a plate 1.4-2.5 cm tall whose rim the fingers cannot get under, a can wider than the 8 cm opening)
+where its yaw does not matter: a round object (only its centre has a goal), or anything on its way
+to the parking shelf beside the table.
 
 The hand leans forward by a tilt (its approach, z, points down and along the push), open, the
 closing line (y) square to the push: the two fingertips, 8 cm apart, meet the object's back low
@@ -9,7 +10,8 @@ down and cradle it (a round object pushed at two points keeps to the line betwee
 ``gap`` behind the object's back, along the push until the object's centre is over its target,
 back off, up. Everything the arm does is checked in the executor's collision model, with the
 object carried by the hand over the push; the object's swept footprint must stay clear of the
-others' clouds.
+others' clouds, and where the straight way is blocked the push goes to the corner of an L-shaped way
+round (:func:`push_way`), the next push on from there.
 """
 
 from __future__ import annotations
