@@ -15,10 +15,13 @@ to 320 x 240), turned into features (:mod:`~sgbot.observe.learned.features`) and
 
 The masks come back at the frame's resolution: the background probability is upsampled bilinearly
 (sub-pixel edges, thin cutlery), pixels below ``edge_threshold`` are object pixels, and each takes
-the instance of its working pixel (or of a neighbouring one).  ``flip_test`` also runs the mirror
-image and averages the outputs.  Measured (test split, README of ``python/sgbot/weights``):
-overlap F 0.953, class accuracy 0.954, 81 ms per 640 x 480 frame on one core.  Instances smaller than ``min_pixels`` or less confident than
-``score_threshold`` are dropped; ids are 1..K per frame, most confident first, masks disjoint.
+the instance of its working pixel (or of a neighbouring one); with ``split_full`` an instance whose
+full-resolution pixels fall apart is cut into its pieces (two spoons 2 working pixels apart), each
+classed by the working pixels under it (step 4).  ``flip_test`` also runs the mirror image and
+averages the outputs.  Measured (test split, README of ``python/sgbot/weights``): overlap F 0.954,
+class accuracy 0.957 (0.953 and 0.954 without the cut), 81 ms per 640 x 480 frame on one core (the
+cut adds 3).  Instances smaller than ``min_pixels`` or less confident than ``score_threshold`` are
+dropped; ids are 1..K per frame, most confident first, masks disjoint.
 """
 
 from __future__ import annotations
