@@ -18,9 +18,9 @@ The masks come back at the frame's resolution: the background probability is ups
 the instance of its working pixel (or of a neighbouring one); with ``split_full`` an instance whose
 full-resolution pixels fall apart is cut into its pieces (two spoons 2 working pixels apart), each
 classed by the working pixels under it (step 4).  ``flip_test`` also runs the mirror image and
-averages the outputs.  Measured (test split, README of ``python/sgbot/weights``): overlap F 0.954,
-class accuracy 0.957 (0.953 and 0.954 without the cut), 81 ms per 640 x 480 frame on one core (the
-cut adds 3).  Instances smaller than ``min_pixels`` or less confident than ``score_threshold`` are
+averages the outputs.  Measured (test split, README of ``python/sgbot/weights``): overlap F 0.953,
+class accuracy 0.954 (0.954 and 0.957 with the cut), 81 ms per 640 x 480 frame on one core (the cut
+adds 3).  Instances smaller than ``min_pixels`` or less confident than ``score_threshold`` are
 dropped; ids are 1..K per frame, most confident first, masks disjoint.
 """
 
@@ -73,7 +73,8 @@ class LearnedSegmenter:
             background probability is below this (below one half: training weighs object pixels
             more, which leans the edges outwards).
         split_full: cut instances where their full-resolution pixels are not connected
-            (:func:`split_by_components`: thin cutlery lying side by side).
+            (:func:`split_by_components`: thin cutlery lying side by side). Off by default: per frame
+            it helps a little, end to end it did not (README, "Seeing").
 
     Attributes:
         classes: ``("background", <object classes in the head's order>)``.
@@ -96,7 +97,7 @@ class LearnedSegmenter:
         centre_threshold: float = 0.3,
         flip_test: bool = False,
         edge_threshold: float = 0.35,
-        split_full: bool = True,
+        split_full: bool = False,
     ) -> None:
         self.path = shipped_weights() if weights is None else weights
         self.num_threads = as_int(num_threads, "num_threads", minimum=1)
