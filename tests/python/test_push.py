@@ -184,3 +184,21 @@ def test_an_object_too_wide_for_the_hand_is_pushed_onto_the_parking_shelf(librar
         obs = world.observe()
         out = PickPlaceExecutor().move(world, 1, _shift(0.1, 0.0), observation=obs.objects[1])
         assert not out.success and "no grasp fits the box" in out.message and not out.retry
+
+
+def test_grasp_kinds_take_turns_so_a_cup_whose_handle_is_out_of_reach_gets_its_rim_tried():
+    from sgbot.execute.executors.pick_plan import by_kind_in_turn
+    from sgbot.execute.grasp import Grasp
+
+    def grasp(kind, score):
+        return Grasp(np.eye(4), np.eye(4), 0.01, score, kind)
+
+    ranked = [grasp("handle", 0.95 - 0.01 * k) for k in range(8)] + [
+        grasp("rim", 0.8),
+        grasp("rim", 0.7),
+        grasp("side", 0.5),
+    ]
+    turns = by_kind_in_turn(ranked, 6)
+    assert [g.kind for g in turns] == ["handle", "rim", "side", "handle", "rim", "handle"]
+    assert [g.score for g in turns if g.kind == "handle"] == pytest.approx([0.95, 0.94, 0.93])  # best first
+    assert by_kind_in_turn([], 6) == [] and len(by_kind_in_turn(ranked, 50)) == len(ranked)

@@ -32,6 +32,7 @@ from sgbot.execute.executors.panda import SimArm, checker_for, object_name
 from sgbot.execute.executors.pick_plan import (
     PickPlan,
     PlanSettings,
+    by_kind_in_turn,
     flipped,
     footprint_grasp,
     other_clouds,
@@ -189,16 +190,17 @@ class PickPlaceExecutor(SimExecutor):
         too_wide = top.width > self.max_opening - self.width_margin
         fallback = [] if too_wide else [top]
         if plan_grasps is None or cls is None:
-            why = (
-                f"too wide for the gripper ({top.width * 100:.1f} cm across, opening "
-                f"{self.max_opening * 100:.0f} cm)"
-            )
+            why = f"too wide for the gripper ({top.width * 100:.1f} cm across, opening {self.max_opening * 100:.0f} cm)"
             return fallback, "" if fallback else why
-        others = other_clouds(world, node)
+        # more than are tried: the kinds take turns (by_kind_in_turn)
+        ask = {
+            "obstacles": other_clouds(world, node),
+            "place": T_delta,
+            "max_candidates": 40,
+            "seed": int(node),
+        }
         try:
-            grasps = list(
-                plan_grasps(points, cls, world.table, obstacles=others, place=T_delta, seed=int(node))
-            )
+            grasps = list(plan_grasps(points, cls, world.table, **ask))
         except ValueError as error:  # a cloud the planner cannot use: a verdict, not a crash
             grasps, planner_note = [], f"grasp planning failed ({error})"
         else:
@@ -206,7 +208,7 @@ class PickPlaceExecutor(SimExecutor):
                 "" if T_delta is None else " and clears its neighbours at the place"
             )
         # the top-down grasp across the footprint is the last resort (its score: 0)
-        candidates = grasps[: self.max_candidates]
+        candidates = by_kind_in_turn(grasps, self.max_candidates)
         if not too_wide:
             candidates.append(Grasp(top.pose, top.pre_grasp, top.width, 0.0, "top"))
         return candidates, "" if candidates else planner_note + " (nor a top-down grasp)"

@@ -37,6 +37,7 @@ from sgbot.observe.boxes import min_area_rectangle
 __all__ = [
     "PlanSettings",
     "PickPlan",
+    "by_kind_in_turn",
     "flipped",
     "footprint_grasp",
     "other_clouds",
@@ -337,3 +338,19 @@ def other_clouds(world: Any, node: int) -> list[np.ndarray]:
     """The clouds of the world's last observation but ``node``'s (the obstacles of a move)."""
     last = getattr(world, "last_observation", None)
     return [o.points for n, o in (last.objects.items() if last is not None else ()) if n != node]
+
+
+def by_kind_in_turn(grasps: list[Any], limit: int) -> list[Any]:
+    """At most ``limit`` of ``grasps`` (best first), the kinds taking turns: the best of each kind, then
+    the second best of each, ... (kinds in the order of their best). A cup's six best grasps are often
+    all on its handle, which the arm cannot reach from where it stands; its rim then gets a try."""
+    kinds: dict[str, list[Any]] = {}
+    for g in grasps:
+        kinds.setdefault(g.kind, []).append(g)
+    turns = [
+        g
+        for rank in range(max(map(len, kinds.values()), default=0))
+        for ks in kinds.values()
+        for g in ks[rank : rank + 1]
+    ]
+    return turns[:limit]
