@@ -34,20 +34,8 @@ from sgbot.native.kdtree import KDTree
 from sgbot.pipeline import goalscene_from_state
 from sgbot.scene.goal import GoalObject, GoalScene
 from sgbot.scene.table import DEFAULT_TABLE
-from sgbot.sim.camera import table_cameras
-from sgbot.sim.objects import ObjectLibrary
 
 PYTHON_DIR = Path(__file__).resolve().parents[2] / "python"
-
-
-@pytest.fixture(scope="module")
-def library():
-    return ObjectLibrary(4)
-
-
-@pytest.fixture(scope="module")
-def cameras():
-    return table_cameras(np.random.default_rng(5), views=2, width=320, height=240)
 
 
 def _model(library, cls, index=0):

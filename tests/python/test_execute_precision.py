@@ -32,14 +32,8 @@ from sgbot.observe.observation import MaskCrop
 from sgbot.scene.boxes import SQUARE_BOX_TOLERANCE, instance_symmetry
 from sgbot.scene.goal import GoalObject, GoalScene
 from sgbot.sim.camera import table_cameras
-from sgbot.sim.objects import ObjectLibrary
 
 TURN_TOLERANCE = ExecutionConfig().place_tolerance[1]  # 12 degrees
-
-
-@pytest.fixture(scope="module")
-def library():
-    return ObjectLibrary(4)
 
 
 @pytest.fixture(scope="module")

@@ -14,18 +14,6 @@ import pytest
 from sgbot.base.transforms import pose_matrix
 from sgbot.execute import PickPlaceExecutor, SimWorld
 from sgbot.execute.executors.push import PUSH_CLASSES, push_pose, round_centre
-from sgbot.sim.camera import table_cameras
-from sgbot.sim.objects import ObjectLibrary
-
-
-@pytest.fixture(scope="module")
-def library():
-    return ObjectLibrary(4)
-
-
-@pytest.fixture(scope="module")
-def cameras():
-    return table_cameras(np.random.default_rng(5), views=2, width=320, height=240)
 
 
 def _model(library, cls, index=0):
