@@ -1,7 +1,10 @@
 """Shared fixtures: small seeded clouds, rendered registration cases (cached per session), the object
-library and two table cameras of the simulated-table tests, and one torch thread for the tiny models."""
+library and two table cameras of the simulated-table tests, one torch thread for the tiny models, and a
+tiny dataset with a tiny learned segmenter trained on it."""
 
 from __future__ import annotations
+
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -47,3 +50,34 @@ def one_torch_thread():
     previous count comes back after the test.  Use with ``pytest.mark.usefixtures``."""
     with torch_threads(1):
         yield
+
+
+@pytest.fixture(scope="session")
+def tiny_data(tmp_path_factory):
+    """``sgbot dataset generate --scenes 4 --test 1 --width 160 --height 120`` (3 train scenes, 12
+    frames): the learned segmenter's tests (a module may define its own)."""
+    from sgbot.data import generate_dataset, load_records
+    from sgbot.data.generate import GenerationConfig
+
+    root = tmp_path_factory.mktemp("learned") / "data"
+    config = GenerationConfig(
+        scenes=4, test=1, width=160, height=120, instances=2, points=500, settle_steps=300
+    )
+    generate_dataset(root, config, progress=False)
+    train, manifest = load_records(root, "train")
+    test, _ = load_records(root, "test")
+    return SimpleNamespace(root=root, train=list(train), test=list(test), manifest=manifest)
+
+
+@pytest.fixture(scope="session")
+def tiny_weights(tiny_data, tmp_path_factory):
+    """A tiny learned segmenter (both passes) trained on ``tiny_data`` for 3 epochs."""
+    import torch  # the tests of the compiled core alone need no torch
+
+    from sgbot.observe.learned.config import tiny_recipe
+    from sgbot.observe.learned.train import train_segmenter
+
+    out = tmp_path_factory.mktemp("weights") / "tiny.pt"
+    with torch.random.fork_rng():
+        summary = train_segmenter(tiny_data.train, out, recipe=tiny_recipe(epochs=3), threads=1, log=None)
+    return SimpleNamespace(path=out, summary=summary)

@@ -42,6 +42,8 @@ def _train_segmenter(args: argparse.Namespace) -> int:
     if args.seed is not None:
         recipe = replace(recipe, train=replace(recipe.train, seed=args.seed))
     records, manifest = load_records(args.data, "train", allow_incomplete=args.allow_incomplete)
+    if args.refine_only:
+        return _refine_only(args, records, recipe)
     summary = train_segmenter(
         records,
         args.out,
@@ -59,9 +61,33 @@ def _train_segmenter(args: argparse.Namespace) -> int:
         dest = shipped_weights()
         shutil.copy2(summary["path"], dest)
         keys = ("recipe", "data_hash", "code_version", "frames", "steps", "seconds", "cache_seconds")
-        entry = {k: summary[k] for k in (*keys, "final_loss", "final_terms", "bytes")}
+        entry = {k: summary[k] for k in (*keys, "final_loss", "final_terms", "bytes") if k in summary}
+        if "refiner" in summary:
+            entry["refiner"] = summary["refiner"]
         write_recipe_entry(dest.parent / "recipe.json", {**entry, "threads": args.threads})
         print(f"installed {dest} (and its entry in {dest.parent / 'recipe.json'})")
+    return 0
+
+
+def _refine_only(args: argparse.Namespace, records: Any, recipe: Any) -> int:
+    """``--refine-only``: (re)train the second pass on the first pass of OUT, in place."""
+    from sgbot.observe.learned.refine_train import add_refiner  # deferred: loads torch
+    from sgbot.observe.learned.weights import shipped_weights, update_recipe_entry  # deferred: loads torch
+
+    if recipe.refiner is None:
+        raise ValueError("--refine-only: the recipe has no second pass")
+    summary = add_refiner(
+        records, args.out, recipe.refiner, threads=args.threads, log=None if args.quiet else print
+    )
+    print(
+        f"refiner: {summary['steps']} steps, {summary['seconds']} s (+{summary['crop_seconds']} s of crops) -> {args.out}"
+    )
+    if args.install:
+        dest = shipped_weights()
+        shutil.copy2(args.out, dest)
+        entry = {**summary, "recipe": recipe.refiner.to_dict(), "threads": args.threads}
+        update_recipe_entry(dest.parent / "recipe.json", {"refiner": entry})
+        print(f"installed {dest} (and the refiner in {dest.parent / 'recipe.json'})")
     return 0
 
 
@@ -81,6 +107,11 @@ def _add_segmenter(sub: Any, train_out: str) -> None:
     p.add_argument("--restart", action="store_true", help="ignore an existing checkpoint")
     p.add_argument(
         "--install", action="store_true", help="copy the weights into the package (and recipe.json)"
+    )
+    p.add_argument(
+        "--refine-only",
+        action="store_true",
+        help="train only the second pass (full-resolution masks) on the first pass already in OUT",
     )
     p.add_argument(
         "--allow-incomplete",

@@ -13,7 +13,15 @@ from typing import Any
 
 from sgbot.base import vocab
 
-__all__ = ["HEAD_CLASSES", "NetConfig", "TrainSettings", "SegmenterRecipe", "tiny_recipe"]
+__all__ = [
+    "HEAD_CLASSES",
+    "NetConfig",
+    "TrainSettings",
+    "RefinerConfig",
+    "RefinerRecipe",
+    "SegmenterRecipe",
+    "tiny_recipe",
+]
 
 #: The semantic head's classes, index = output channel: the background (floor, sky and the table)
 #: first, then every object class but the table, in vocabulary order.
@@ -164,20 +172,105 @@ class TrainSettings:
 
 
 @dataclass(frozen=True)
+class RefinerConfig:
+    """The second pass's shape (:mod:`~sgbot.observe.learned.refine`): ``width`` channels, one
+    3 x 3 convolution per entry of ``dilations``."""
+
+    width: int = 16
+    dilations: tuple[int, ...] = (1, 2, 4)
+
+    def __post_init__(self) -> None:
+        if int(self.width) < 1 or not self.dilations or any(int(d) < 1 for d in self.dilations):
+            raise ValueError(f"refiner config: width and dilations must be >= 1, got {self!r}")
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"width": int(self.width), "dilations": [int(d) for d in self.dilations]}
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> RefinerConfig:
+        return cls(**_checked(cls, data, "refiner config"))
+
+
+@dataclass(frozen=True)
+class RefinerRecipe:
+    """The second pass's training run (:mod:`~sgbot.observe.learned.refine_train`), on the first
+    pass's outputs for the training frames (the first pass frozen).
+
+    Attributes:
+        config: the network.
+        frames: at most this many training frames (spread evenly over all of them).
+        crops_per_frame: full-resolution crops cut from each.
+        crop: side of a square crop in full-resolution pixels.
+        error_share: share of crops centred on a pixel the first pass gets wrong (the rest on a
+            random object pixel).
+        steps, batch_size, lr, weight_decay: AdamW, cosine from ``lr`` to ``lr / 50``.
+        error_weight: extra loss weight of the pixels the first pass gets wrong; ``object_weight``
+            the same for object pixels.
+        recolour_share, hue_share, grey_share, shuffle_share, no_depth_share: augmentation
+            probabilities (as the first pass's).
+        seed: crops, augmentation and initial weights.
+    """
+
+    config: RefinerConfig = field(default_factory=RefinerConfig)
+    frames: int = 2000
+    crops_per_frame: int = 8
+    crop: int = 96
+    error_share: float = 0.5
+    steps: int = 3000
+    batch_size: int = 16
+    lr: float = 3e-3
+    weight_decay: float = 1e-4
+    error_weight: float = 3.0
+    object_weight: float = 1.0
+    recolour_share: float = 0.5
+    hue_share: float = 0.4
+    grey_share: float = 0.1
+    shuffle_share: float = 0.3
+    no_depth_share: float = 0.05
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        for name in ("frames", "crops_per_frame", "steps", "batch_size"):
+            if int(getattr(self, name)) < 1:
+                raise ValueError(f"{name}: expected an int >= 1, got {getattr(self, name)}")
+        if int(self.crop) < 16:
+            raise ValueError(f"crop: expected >= 16 pixels, got {self.crop}")
+        for name in [f.name for f in fields(self) if f.name.endswith("_share")]:
+            if not 0.0 <= float(getattr(self, name)) <= 1.0:
+                raise ValueError(f"{name}: expected a probability in [0, 1], got {getattr(self, name)}")
+
+    def to_dict(self) -> dict[str, Any]:
+        out = asdict(self)
+        out["config"] = self.config.to_dict()
+        return out
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> RefinerRecipe:
+        d = _checked(cls, data, "refiner recipe")
+        return cls(**{**d, "config": RefinerConfig.from_dict(d.get("config", {}))})
+
+
+@dataclass(frozen=True)
 class SegmenterRecipe:
-    """The network and its training run."""
+    """The network and its training run; ``refiner`` the second pass's (``None``: none)."""
 
     net: NetConfig = field(default_factory=NetConfig)
     train: TrainSettings = field(default_factory=TrainSettings)
+    refiner: RefinerRecipe | None = field(default_factory=RefinerRecipe)
 
     def to_dict(self) -> dict[str, Any]:
-        return {"net": self.net.to_dict(), "train": self.train.to_dict()}
+        refiner = None if self.refiner is None else self.refiner.to_dict()
+        return {"net": self.net.to_dict(), "train": self.train.to_dict(), "refiner": refiner}
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> SegmenterRecipe:
         d = _checked(cls, data, "segmenter recipe")
+        # recipes written before the second pass existed have no "refiner" key: they had none
+        refiner = d.get("refiner")
         return cls(
-            net=NetConfig.from_dict(d.get("net", {})), train=TrainSettings.from_dict(d.get("train", {}))
+            net=NetConfig.from_dict(d.get("net", {})),
+            train=TrainSettings.from_dict(d.get("train", {})),
+            refiner=None if refiner is None else RefinerRecipe.from_dict(refiner),
         )
 
 
@@ -186,4 +279,12 @@ def tiny_recipe(*, epochs: int = 2) -> SegmenterRecipe:
     return SegmenterRecipe(
         net=NetConfig(widths=(8, 8, 16, 16, 16), decoder=8, head=8),
         train=TrainSettings(epochs=epochs, batch_size=4, crop=(64, 64), warmup_steps=2),
+        refiner=RefinerRecipe(
+            config=RefinerConfig(width=4, dilations=(1, 2)),
+            frames=8,
+            crops_per_frame=2,
+            crop=32,
+            steps=3,
+            batch_size=4,
+        ),
     )

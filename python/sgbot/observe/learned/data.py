@@ -28,7 +28,15 @@ from sgbot.base import vocab
 from sgbot.observe.learned.config import NetConfig, TrainSettings
 from sgbot.observe.learned.features import input_features, resize_frame
 
-__all__ = ["FrameCache", "MAX_INSTANCES", "build_cache", "frames_of", "sample_batch"]
+__all__ = [
+    "FrameCache",
+    "MAX_INSTANCES",
+    "build_cache",
+    "frames_of",
+    "sample_batch",
+    "random_colour",
+    "hue_matrix",
+]
 
 _MAX_LABELS = 255
 #: Objects of one crop that the instance-class loss sees (the dataset has at most 8 a scene).
@@ -202,14 +210,14 @@ def _crop_origin(
     return y0, x0
 
 
-def _random_colour(rng: np.random.Generator) -> np.ndarray:
+def random_colour(rng: np.random.Generator) -> np.ndarray:
     """An sRGB colour in 0..255: a grey one time in three, else any hue, saturation and value."""
     if rng.random() < 1 / 3:
         return np.full(3, rng.uniform(40, 245))
     return np.array(colorsys.hsv_to_rgb(rng.random(), rng.uniform(0.15, 1.0), rng.uniform(0.3, 1.0))) * 255.0
 
 
-def _hue_matrix(angle: float) -> np.ndarray:
+def hue_matrix(angle: float) -> np.ndarray:
     """The 3 x 3 rotation of RGB about the grey axis by ``angle`` radians (a hue rotation)."""
     c, s = np.cos(angle), np.sin(angle)
     k = np.full((3, 3), (1 - c) / 3)
@@ -232,10 +240,10 @@ def _colour_augment(
         box = (slice(ys.min(), ys.max() + 1), slice(xs.min(), xs.max() + 1))
         a = alpha[box][..., None]
         mean = (img[box] * a).sum((0, 1)) / a.sum()
-        ratio = _random_colour(rng) / np.maximum(mean, 8.0)
+        ratio = random_colour(rng) / np.maximum(mean, 8.0)
         img[box] *= 1.0 + a * (ratio - 1.0)
     if rng.random() < settings.hue_share:
-        img = img @ _hue_matrix(rng.uniform(0, 2 * np.pi)).T.astype(np.float32)
+        img = img @ hue_matrix(rng.uniform(0, 2 * np.pi)).T.astype(np.float32)
     if rng.random() < settings.grey_share:
         img = np.repeat((img @ np.array([0.299, 0.587, 0.114], dtype=np.float32))[..., None], 3, axis=2)
     if rng.random() < settings.shuffle_share:

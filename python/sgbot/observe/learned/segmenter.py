@@ -34,10 +34,18 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from sgbot.base import vocab
 from sgbot.base.checks import as_int
 from sgbot.base.threads import torch_threads
 from sgbot.observe.learned.features import frame_arrays, input_features, pad_to, resize_frame, working_size
 from sgbot.observe.learned.net import fuse_for_inference
+from sgbot.observe.learned.refine import (
+    assign_to_instances,
+    load_refiner,
+    object_logit,
+    refine_features,
+    refine_region,
+)
 from sgbot.observe.learned.weights import load_file, load_net, shipped_weights
 
 __all__ = ["LearnedSegmenter"]
@@ -98,6 +106,8 @@ class LearnedSegmenter:
         flip_test: bool = False,
         edge_threshold: float = 0.35,
         split_full: bool = False,
+        refine: bool = True,
+        refine_threshold: float = 0.0,
     ) -> None:
         self.path = shipped_weights() if weights is None else weights
         self.num_threads = as_int(num_threads, "num_threads", minimum=1)
@@ -113,6 +123,11 @@ class LearnedSegmenter:
             net = load_net(doc, argument="weights")
             self.config = net.config
             self.net = fuse_for_inference(net).to(memory_format=torch.channels_last)
+            entry = doc.get("refiner") if refine else None
+            self.refiner = None if entry is None else load_refiner(entry, argument="weights")
+            if self.refiner is not None:
+                self.refiner = self.refiner.to(memory_format=torch.channels_last)  # twice as fast
+        self.refine_threshold = float(refine_threshold)
         self.classes: tuple[str, ...] = tuple(self.config.classes)
 
     def __repr__(self) -> str:
@@ -161,6 +176,42 @@ class LearnedSegmenter:
             )[0]
         return np.ascontiguousarray(up.numpy(), dtype=np.float32)
 
+    def object_probability(self, frame: Any) -> np.ndarray:
+        """(H, W) float32: the first pass's object probability (one minus the background's),
+        upsampled bilinearly to the frame's resolution (what the refiner starts from).
+
+        Raises:
+            ValueError: naming the frame's attribute that is missing or malformed.
+        """
+        with torch_threads(self.num_threads):
+            logits, _, _, (H, W) = self._run(frame)
+            return self._upsampled_object(torch.softmax(logits, dim=0), (H, W))
+
+    @staticmethod
+    def _upsampled_object(probs: torch.Tensor, size: tuple[int, int]) -> np.ndarray:
+        up = F.interpolate(probs[None, :1], size=size, mode="bilinear", align_corners=False)
+        return np.ascontiguousarray(1.0 - up[0, 0].numpy(), dtype=np.float32)
+
+    def _foreground(self, frame: Any, object_probability: np.ndarray) -> np.ndarray:
+        """(H, W) bool object pixels at the frame's resolution: the refiner's where there is one,
+        else the upsampled first pass above ``1 - edge_threshold``."""
+        if self.refiner is None:
+            return object_probability > 1.0 - self.edge_threshold
+        out = np.zeros(object_probability.shape, dtype=bool)
+        box = refine_region(object_probability)
+        if box is None:
+            return out
+        y0, y1, x0, x1 = box
+        rgb, depth, _ = frame_arrays(frame)
+        x = refine_features(
+            rgb[y0:y1, x0:x1], depth[y0:y1, x0:x1], object_logit(object_probability[y0:y1, x0:x1])
+        )
+        with torch.no_grad():
+            x = torch.from_numpy(x)[None].contiguous(memory_format=torch.channels_last)
+            refined = self.refiner(x)[0, 0].numpy()
+        out[y0:y1, x0:x1] = refined > self.refine_threshold
+        return out
+
     def segment(self, frame: Any) -> dict[int, tuple[np.ndarray, str, float]]:
         """``{id: (mask (H, W) bool, class, confidence in [0, 1])}``, ids 1..K, masks disjoint.
 
@@ -171,12 +222,24 @@ class LearnedSegmenter:
             logits, heat, offset, (H, W) = self._run(frame)
             probs = torch.softmax(logits, dim=0)
             background = probs[0].numpy()
-            instances = _group(background < 0.5, heat, offset, self.centre_threshold)
-            up = F.interpolate(probs[None, :1], size=(H, W), mode="bilinear", align_corners=False)
-            fg_full = up[0, 0].numpy() < self.edge_threshold
+            fg_full = self._foreground(frame, self._upsampled_object(probs, (H, W)))
+            foreground = background < 0.5
+            if self.refiner is not None:  # a handle the first pass lost joins its head
+                foreground |= (
+                    cv2.resize(
+                        fg_full.astype(np.float32), foreground.shape[::-1], interpolation=cv2.INTER_AREA
+                    )
+                    > 0
+                )
+            instances = _group(foreground, heat, offset, self.centre_threshold)
+            if self.refiner is not None:
+                instances = split_by_class(instances, logits.numpy(), self.classes)
         filled = np.where(instances > 0, instances, cv2.dilate(instances, np.ones((3, 3), np.uint8)))
         full = cv2.resize(filled, (W, H), interpolation=cv2.INTER_NEAREST)
-        full[~fg_full] = 0
+        if self.refiner is None:
+            full[~fg_full] = 0
+        else:
+            full = assign_to_instances(full, fg_full)
         if self.split_full:
             full = split_by_components(full, fg_full, self.min_pixels)
         return self._describe(full, logits.numpy(), background)
@@ -233,6 +296,35 @@ def split_by_components(full: np.ndarray, foreground: np.ndarray, min_pixels: in
     out = np.zeros(full.shape, dtype=np.int32)
     out[ys, xs] = label[inverse.ravel()]
     return out
+
+
+def split_by_class(instances: np.ndarray, logits: np.ndarray, classes: tuple[str, ...]) -> np.ndarray:
+    """The (h, w) instance ids ``instances`` with the pieces of another family cut off: where the
+    pixels of an instance of tableware say cutlery (arg-max of the ``logits`` (C, h, w), channels
+    ``classes``), or those of cutlery say tableware, each 8-connected such piece of at least
+    ``_MIN_PART`` pixels becomes an instance of its own (a fork lying against a plate, which the
+    centre heatmap gave one centre). Classes of one family (a teaspoon's pixels that look like a
+    fork's) never split an instance."""
+    cutlery = np.array([c in vocab.CUTLERY for c in classes])
+    arg = np.argmax(logits, axis=0)
+    family = np.where(arg == 0, -1, cutlery[arg].astype(np.int64))  # -1 background, 1 cutlery, 0 other
+    out = instances.astype(np.int32)
+    next_id = int(out.max()) + 1
+    for k in range(1, int(instances.max()) + 1):
+        mine = instances == k
+        votes = np.bincount(family[mine] + 1, minlength=3)[1:]  # (other, cutlery)
+        if votes.min() < _MIN_PART:
+            continue
+        minority = int(np.argmin(votes))
+        count, pieces = cv2.connectedComponents(
+            (mine & (family == minority)).astype(np.uint8), connectivity=8
+        )
+        for j in range(1, count):
+            piece = pieces == j
+            if int(piece.sum()) >= _MIN_PART:
+                out[piece] = next_id
+                next_id += 1
+    return out.astype(np.uint16)
 
 
 def _group(foreground: np.ndarray, heat: np.ndarray, offset: np.ndarray, threshold: float) -> np.ndarray:

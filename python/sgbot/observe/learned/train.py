@@ -39,6 +39,7 @@ from sgbot.data.loaders import records_hash
 from sgbot.observe.learned.config import SegmenterRecipe
 from sgbot.observe.learned.data import FrameCache, build_cache, sample_batch
 from sgbot.observe.learned.net import SegmenterNet
+from sgbot.observe.learned.refine_train import add_refiner
 from sgbot.observe.learned.weights import load_file, save_file
 
 #: Objects with fewer pixels in a crop are left out of the instance loss (a sliver at its border).
@@ -228,7 +229,9 @@ def train_segmenter(
 
     Returns:
         A summary: ``path``, ``checkpoint``, ``frames``, ``steps``, ``steps_run``, ``seconds``
-        (training), ``cache_seconds``, ``final_loss``, ``final_terms``, ``bytes``, ``data_hash``.
+        (the first pass's training), ``cache_seconds``, ``final_loss``, ``final_terms``, ``bytes``,
+        ``data_hash``, and ``refiner`` (the second pass's :func:`~sgbot.observe.learned.refine_train.add_refiner`
+        summary) when the recipe has one.
 
     Raises:
         ValueError: no frames, or a checkpoint of another recipe or other data.
@@ -259,7 +262,8 @@ def train_segmenter(
 
         _run_steps(net, opt, cache, recipe, state, save, log)
         seconds = state["seconds_before"] + time.perf_counter() - t1
-    meta = {
+    focal_px = cache.focal_px
+    meta: dict[str, Any] = {
         "frames": len(cache),
         "steps": state["step"],
         "seconds": round(seconds, 1),
@@ -270,9 +274,13 @@ def train_segmenter(
         "code_version": code_version(),
         "recipe": recipe.to_dict(),
     }
+    del cache  # the second pass cuts its own crops
     # the scale the frames were learnt at (the recipe's focal length rounded to a whole shrink factor)
-    config = replace(recipe.net, focal_px=round(cache.focal_px, 4))
+    config = replace(recipe.net, focal_px=round(focal_px, 4))
     save_file(out, {"config": config.to_dict(), "model": _state(net), "meta": meta})
+    if recipe.refiner is not None:  # the second pass, on this first pass's outputs
+        refiner = add_refiner(records, out, recipe.refiner, threads=threads, log=log)
+        meta["refiner"] = refiner
     return {
         **meta,
         "path": str(out),

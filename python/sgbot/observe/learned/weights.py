@@ -14,6 +14,7 @@ Every file is written atomically (:func:`sgbot.base.files.atomic_write`).
 from __future__ import annotations
 
 import io
+import json
 import os
 from collections.abc import Mapping
 from pathlib import Path
@@ -35,6 +36,7 @@ __all__ = [
     "load_file",
     "load_net",
     "write_recipe_entry",
+    "update_recipe_entry",
 ]
 
 FORMAT = "sgbot-model"
@@ -107,3 +109,13 @@ def load_net(doc: Mapping[str, Any], *, argument: str = "weights") -> SegmenterN
 def write_recipe_entry(path: str | os.PathLike[str], entry: Mapping[str, Any]) -> Path:
     """Set ``recipe.json``'s ``"segmenter"`` key to ``entry``, keeping every other key."""
     return update_json(path, {RECIPE_KEY: dict(entry)}, argument="recipe")
+
+
+def update_recipe_entry(path: str | os.PathLike[str], fields: Mapping[str, Any]) -> Path:
+    """Set ``fields`` inside ``recipe.json``'s ``"segmenter"`` entry, keeping its other keys and
+    every other entry."""
+    p = Path(path)
+    entry: dict[str, Any] = {}
+    if p.is_file():
+        entry = dict(json.loads(p.read_text()).get(RECIPE_KEY, {}))
+    return write_recipe_entry(p, {**entry, **fields})
