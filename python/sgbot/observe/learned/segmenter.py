@@ -2,26 +2,32 @@
 
 A frame of any resolution is resized to the network's focal length (the dataset's 640 x 480 renders
 to 320 x 240), turned into features (:mod:`~sgbot.observe.learned.features`) and run through
-:class:`~sgbot.observe.learned.net.SegmenterNet`.  Instances are grouped at the working resolution:
+:class:`~sgbot.observe.learned.net.SegmenterNet` (the first pass).  Where the weights hold a second
+pass (:mod:`~sgbot.observe.learned.refine`, the shipped ones do), it decides the object pixels at
+the frame's resolution from the frame's colour and relief and the first pass's upsampled object
+probability: the thin handles of cutlery that the first pass loses at 320 x 240.  Then:
 
-1. object pixels are those whose background probability is below one half;
+1. object pixels (working resolution) are those whose background probability is below one half,
+   and those under a refined object pixel (a handle joins its head);
 2. instance centres are the local maxima (5 x 5) of the centre heatmap above ``centre_threshold``
    on object pixels;
 3. each connected group of object pixels with two or more centres is split by giving each pixel to
    the centre nearest to where its offset points (touching objects), a centre that would win fewer
-   than 12 pixels giving way; a group with one centre or none is one instance;
+   than 12 pixels giving way; a group with one centre or none is one instance; with a second pass,
+   the pieces of an instance whose pixels say cutlery where the rest says tableware (or the other
+   way round) are cut off (:func:`split_by_class`: a fork lying against a plate);
 4. the class of an instance is the arg-max of its pixels' mean object-class logits, its confidence
    that class's softmax probability times the instance's mean object probability.
 
-The masks come back at the frame's resolution: the background probability is upsampled bilinearly
-(sub-pixel edges, thin cutlery), pixels below ``edge_threshold`` are object pixels, and each takes
-the instance of its working pixel (or of a neighbouring one); with ``split_full`` an instance whose
-full-resolution pixels fall apart is cut into its pieces (two spoons 2 working pixels apart), each
-classed by the working pixels under it (step 4).  ``flip_test`` also runs the mirror image and
-averages the outputs.  Measured (test split, README of ``python/sgbot/weights``): overlap F 0.953,
-class accuracy 0.954 (0.954 and 0.957 with the cut), 81 ms per 640 x 480 frame on one core (the cut
-adds 3).  Instances smaller than ``min_pixels`` or less confident than ``score_threshold`` are
-dropped; ids are 1..K per frame, most confident first, masks disjoint.
+The masks come back at the frame's resolution: the refined object pixels, each with the instance
+that reaches it first growing through them (:func:`~sgbot.observe.learned.refine.assign_to_instances`);
+without a second pass, the upsampled background probability below ``edge_threshold``, each pixel
+with the instance of its working pixel (or a neighbouring one).  With ``split_full`` an instance
+whose full-resolution pixels fall apart is cut into its pieces (two spoons 2 working pixels apart),
+each classed by the working pixels under it (step 4).  ``flip_test`` also runs the mirror image and
+averages the first pass's outputs.  Measured on the test split: README of ``python/sgbot/weights``.
+Instances smaller than ``min_pixels`` or less confident than ``score_threshold`` are dropped; ids
+are 1..K per frame, most confident first, masks disjoint.
 """
 
 from __future__ import annotations
@@ -82,7 +88,9 @@ class LearnedSegmenter:
             more, which leans the edges outwards).
         split_full: cut instances where their full-resolution pixels are not connected
             (:func:`split_by_components`: thin cutlery lying side by side). Off by default: per frame
-            it helps a little, end to end it did not (README, "Seeing").
+            it helped the first pass alone a little, end to end it did not (README, "Seeing").
+        refine: run the weights' second pass where they hold one (``False``: the first pass alone).
+        refine_threshold: a pixel is an object pixel where the second pass's logit exceeds this.
 
     Attributes:
         classes: ``("background", <object classes in the head's order>)``.
