@@ -198,7 +198,7 @@ class RefinerRecipe:
 
     Attributes:
         config: the network.
-        frames: at most this many training frames (spread evenly over all of them).
+        frames: at most this many training frames: every k-th, k = the number of frames // this.
         crops_per_frame: full-resolution crops cut from each.
         crop: side of a square crop in full-resolution pixels.
         error_share: share of crops centred on a pixel the first pass gets wrong (the rest on a

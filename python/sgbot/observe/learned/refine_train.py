@@ -67,8 +67,9 @@ def refine_crops(
     Args:
         first_pass: a :class:`~sgbot.observe.learned.segmenter.LearnedSegmenter` (its
             ``object_probability``).
-        frames: ``(view, {node: class})`` pairs (views with rgb, depth, seg and K); every
-            ``len // recipe.frames``-th is used.
+        frames: ``(view, {node: class})`` pairs (views with rgb, depth, seg and K); every k-th
+            is used, k = ``len(frames) // recipe.frames`` (at least 1), at most ``recipe.frames``
+            of them (the dataset's 3,808 training frames and 2,000: the first 2,000).
     """
     frames = list(frames)
     if not frames:

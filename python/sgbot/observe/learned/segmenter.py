@@ -135,7 +135,10 @@ class LearnedSegmenter:
             self.refiner = None if entry is None else load_refiner(entry, argument="weights")
             if self.refiner is not None:
                 self.refiner = self.refiner.to(memory_format=torch.channels_last)  # twice as fast
-        self.refine_threshold = float(refine_threshold)
+        try:
+            self.refine_threshold = float(refine_threshold)
+        except (TypeError, ValueError):
+            raise ValueError(f"refine_threshold: expected a logit (a number), got {refine_threshold!r}") from None
         self.classes: tuple[str, ...] = tuple(self.config.classes)
 
     def __repr__(self) -> str:
