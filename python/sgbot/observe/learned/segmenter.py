@@ -138,7 +138,9 @@ class LearnedSegmenter:
         try:
             self.refine_threshold = float(refine_threshold)
         except (TypeError, ValueError):
-            raise ValueError(f"refine_threshold: expected a logit (a number), got {refine_threshold!r}") from None
+            raise ValueError(
+                f"refine_threshold: expected a logit (a number), got {refine_threshold!r}"
+            ) from None
         self.classes: tuple[str, ...] = tuple(self.config.classes)
 
     def __repr__(self) -> str:
