@@ -119,3 +119,54 @@ def test_observe_rejects_bad_input(generated):
 
     with pytest.raises(ValueError, match="mask"):
         observe(generated.initial.frames, Bad())
+
+
+class _Finder:
+    """A segmenter with class distributions: two instances over (background, cup, pitcher, fork)."""
+
+    classes = ("background", "cup", "pitcher", "fork")
+
+    def __init__(self, distributions):
+        self.distributions = distributions
+
+    def segment_with_probabilities(self, frame):
+        masks = [np.eye(4, dtype=bool), ~np.eye(4, dtype=bool)]
+        return {i + 1: (m, np.asarray(p), 0.9) for i, (m, p) in enumerate(zip(masks, self.distributions))}
+
+    def segment(self, frame):
+        found = self.segment_with_probabilities(frame)
+        return {i: (m, self.classes[int(np.argmax(p)) + 1], c) for i, (m, p, c) in found.items()}
+
+
+class _Namer:
+    """An instance classifier over (pitcher, cup, teapot): its own order and one class the finder lacks."""
+
+    classes = ("pitcher", "cup", "teapot")
+
+    def __init__(self, rows):
+        self.rows = np.asarray(rows, dtype=np.float32)
+
+    def probabilities(self, frame, masks):
+        assert len(masks) == len(self.rows)
+        return self.rows
+
+    def classify(self, frame, masks):
+        return [(self.classes[int(np.argmax(r))], float(r.max())) for r in self.rows]
+
+
+def test_reclassified_classes_combine_both_distributions_by_class_name():
+    from sgbot.observe.segmenters import ReclassifiedSegmenter
+
+    # instance 1: the finder is sure of a cup, the namer leans to a pitcher: the product says cup;
+    # instance 2: no class both find possible (fork vs teapot): the namer decides
+    finder = _Finder([[0.9, 0.1, 0.0], [0.0, 0.0, 1.0]])
+    namer = _Namer([[0.6, 0.4, 0.0], [0.0, 0.1, 0.9]])
+    out = ReclassifiedSegmenter(finder, namer).segment(None)
+    assert out[1][1] == "cup" and out[1][2] == pytest.approx(0.36 / (0.36 + 0.06))
+    assert out[2][1] == "teapot" and out[2][2] == pytest.approx(0.9)
+    assert (out[1][0] == np.eye(4, dtype=bool)).all()
+    plain = ReclassifiedSegmenter(finder, namer, combine=False).segment(None)
+    assert plain[1][1] == "pitcher" and plain[2][1] == "teapot"
+    # a segmenter without distributions: the classifier's classes replace its own
+    names_only = ReclassifiedSegmenter(type("S", (), {"segment": finder.segment})(), namer)
+    assert not names_only.combine and names_only.segment(None)[1][1] == "pitcher"

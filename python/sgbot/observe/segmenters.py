@@ -102,14 +102,24 @@ class GroundTruthSegmenter:
 class ReclassifiedSegmenter:
     """A segmenter's masks with classes from an instance classifier.
 
+    Where the segmenter also gives each instance's class distribution
+    (``segment_with_probabilities(frame)``, the learned segmenter) and the classifier its own
+    (``probabilities(frame, masks)`` with ``classes``), the two are combined as independent evidence:
+    each class's probability is the normalised product of both (classes only one of them knows get
+    none). The learned segmenter's map and the crop classifier err on different objects (the map on
+    thin cutlery, the crops on a cup beside a pitcher): on the test split the product is right for
+    99.2 % of the objects found, against 98.5 % and 95.4 % for each alone (README, "Seeing"). Else
+    the classifier's class replaces the segmenter's.
+
     Args:
-        segmenter: finds the instances (its classes are replaced).
+        segmenter: finds the instances.
         classifier: ``classify(frame, masks) -> [(cls, confidence)]``, one answer per mask.
+        combine: combine the class distributions where both give one (``False``: the classifier's).
 
     ``stable_ids`` is the segmenter's.
     """
 
-    def __init__(self, segmenter: Any, classifier: Any) -> None:
+    def __init__(self, segmenter: Any, classifier: Any, *, combine: bool = True) -> None:
         if not hasattr(segmenter, "segment"):
             raise ValueError(
                 f"segmenter: expected an object with segment(frame), got {type(segmenter).__name__}"
@@ -120,15 +130,45 @@ class ReclassifiedSegmenter:
             )
         self.segmenter, self.classifier = segmenter, classifier
         self.stable_ids = bool(getattr(segmenter, "stable_ids", True))
+        self.combine = bool(combine) and all(
+            hasattr(o, name)
+            for o, name in ((segmenter, "segment_with_probabilities"), (classifier, "probabilities"))
+        )
 
     def __repr__(self) -> str:
         return f"ReclassifiedSegmenter({self.segmenter!r}, {type(self.classifier).__name__})"
 
     def segment(self, frame: Any) -> dict[int, tuple[np.ndarray, str, float]]:
-        """``{id: (mask, cls, confidence)}``: the segmenter's masks, the classifier's classes."""
+        """``{id: (mask, cls, confidence)}``: the segmenter's masks, the classifier's classes (or
+        both's, class docstring)."""
+        if self.combine:
+            return self._combined(frame)
         found = self.segmenter.segment(frame)
         ids = sorted(found)
         answers = self.classifier.classify(frame, [np.asarray(found[i][0]) for i in ids]) if ids else []
         if len(answers) != len(ids):
             raise ValueError(f"classifier: gave {len(answers)} answers for {len(ids)} masks")
         return {i: (np.asarray(found[i][0]), str(c), float(p)) for i, (c, p) in zip(ids, answers)}
+
+    def _combined(self, frame: Any) -> dict[int, tuple[np.ndarray, str, float]]:
+        found = self.segmenter.segment_with_probabilities(frame)
+        ids = sorted(found)
+        if not ids:
+            return {}
+        masks = [np.asarray(found[i][0]) for i in ids]
+        theirs = np.asarray(self.classifier.probabilities(frame, masks), dtype=np.float64)
+        names = [str(c) for c in self.classifier.classes]
+        own_names = list(self.segmenter.classes)[1:]  # the segmenter's classes[0] is the background
+        own = np.array([found[i][1] for i in ids], dtype=np.float64)
+        if theirs.shape != (len(ids), len(names)) or own.shape != (len(ids), len(own_names)):
+            raise ValueError(
+                f"classifier: gave probabilities of shape {theirs.shape} for {len(ids)} masks and {len(names)} classes"
+            )
+        column = {c: j for j, c in enumerate(own_names)}
+        mine = np.stack([own[:, column[c]] if c in column else np.zeros(len(ids)) for c in names], axis=1)
+        joint = theirs * mine
+        total = joint.sum(axis=1, keepdims=True)
+        # no class both find possible (they disagree completely): the classifier decides
+        joint = np.where(total > 1e-12, joint / np.maximum(total, 1e-300), theirs)
+        best = joint.argmax(axis=1)
+        return {i: (masks[n], names[int(best[n])], float(joint[n, best[n]])) for n, i in enumerate(ids)}

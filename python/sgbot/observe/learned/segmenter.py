@@ -231,6 +231,19 @@ class LearnedSegmenter:
         Raises:
             ValueError: naming the frame's attribute that is missing or malformed.
         """
+        return {
+            i: (mask, self.classes[int(np.argmax(p)) + 1], conf)
+            for i, (mask, p, conf) in self.segment_with_probabilities(frame).items()
+        }
+
+    def segment_with_probabilities(self, frame: Any) -> dict[int, tuple[np.ndarray, np.ndarray, float]]:
+        """``{id: (mask (H, W) bool, probabilities (C - 1,) over classes[1:], confidence)}``: what
+        :meth:`segment` gives, with each instance's whole class distribution (what an instance
+        classifier's can be combined with: :class:`~sgbot.observe.segmenters.ReclassifiedSegmenter`).
+
+        Raises:
+            ValueError: naming the frame's attribute that is missing or malformed.
+        """
         with torch_threads(self.num_threads):
             logits, heat, offset, (H, W) = self._run(frame)
             probs = torch.softmax(logits, dim=0)
@@ -259,9 +272,9 @@ class LearnedSegmenter:
 
     def _describe(
         self, full: np.ndarray, logits: np.ndarray, background: np.ndarray
-    ) -> dict[int, tuple[np.ndarray, str, float]]:
-        """Class, confidence and full-resolution mask of every instance of the (H, W) id image
-        ``full``; the kept ones, renumbered.
+    ) -> dict[int, tuple[np.ndarray, np.ndarray, float]]:
+        """Full-resolution mask, class probabilities and confidence of every instance of the (H, W)
+        id image ``full``; the kept ones, renumbered.
 
         The class is the arg-max of the mean object-class logits (what training's instance loss
         teaches) of the working pixels under the instance's full-resolution pixels, the confidence
@@ -284,9 +297,9 @@ class LearnedSegmenter:
             cls = int(np.argmax(p)) + 1
             confidence = float(p[cls - 1] * (1.0 - background[wy, wx].mean()))
             if confidence >= self.score_threshold:
-                found.append((confidence, k, cls))
+                found.append((confidence, k, p.astype(np.float32)))
         found.sort(key=lambda t: (-t[0], t[1]))
-        return {i: (full == k, self.classes[c], conf) for i, (conf, k, c) in enumerate(found, start=1)}
+        return {i: (full == k, p, conf) for i, (conf, k, p) in enumerate(found, start=1)}
 
 
 def split_by_components(full: np.ndarray, foreground: np.ndarray, min_pixels: int) -> np.ndarray:
