@@ -372,6 +372,14 @@ def test_train_segmenter_command(tiny_data, tmp_path, capsys):
     assert out.is_file() and "segmenter: 3 steps" in capsys.readouterr().out
     assert main([*args, "--epochs", "0"]) == 2
     assert "--epochs" in capsys.readouterr().err
+    # the second pass alone, on the first pass already there
+    first = torch.load(out, weights_only=True)
+    assert main([*args, "--refine-only", "--threads", "1", "--quiet"]) == 0
+    assert "refiner: 3 steps" in capsys.readouterr().out
+    again = torch.load(out, weights_only=True)
+    assert all(torch.equal(first["model"][k], again["model"][k]) for k in first["model"])
+    assert main([*args[:-4], "--out", str(tmp_path / "none.pt"), "--refine-only", "--quiet"]) == 2
+    assert "does not exist" in capsys.readouterr().err
 
 
 def test_importing_sgbot_observe_loads_no_torch():
