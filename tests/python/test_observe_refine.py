@@ -21,7 +21,7 @@ from sgbot.observe.learned.refine import (
     assign_to_instances,
     object_logit,
     refine_features,
-    refine_region,
+    refine_boxes,
 )
 from sgbot.observe.learned.refine_train import add_refiner, train_refiner
 from sgbot.observe.learned.segmenter import LearnedSegmenter, split_by_class
@@ -139,12 +139,18 @@ def test_cutlery_lying_against_a_plate_is_cut_off_it_and_a_spoon_is_never_split(
     assert (out[instances == 0] == 0).all()
 
 
-def test_the_region_holds_every_object_pixel_with_a_margin():
-    p = np.zeros((100, 120), np.float32)
-    assert refine_region(p) is None
+def test_the_boxes_hold_every_object_pixel_with_a_margin_one_box_per_group():
+    p = np.zeros((200, 240), np.float32)
+    assert refine_boxes(p) == []
     p[40:50, 60:70] = 0.9
-    y0, y1, x0, x1 = refine_region(p)
-    assert y0 < 40 and y1 > 50 and x0 < 60 and x1 > 70 and y1 <= 100 and x1 <= 120
+    p[150:160, 200:210] = 0.6  # another object, far away: a box of its own
+    p[5:8, 200:203] = 0.3  # a speck no instance can hold: no box
+    boxes = sorted(refine_boxes(p))
+    assert len(boxes) == 2
+    (a0, a1, b0, b1), (c0, c1, d0, d1) = boxes
+    assert a0 < 40 and a1 > 50 and b0 < 60 and b1 > 70
+    assert c0 < 150 and c1 == 184 and d0 < 200 and d1 == 234
+    assert sum((y1 - y0) * (x1 - x0) for y0, y1, x0, x1 in boxes) < 0.5 * p.size
 
 
 def test_tiny_weights_hold_a_refiner_that_can_be_retrained_or_left_out(tiny_weights, tiny_data, tmp_path):

@@ -10,8 +10,8 @@ output is *added* to that logit.  It sees the thin parts the first pass smeared 
 edges it leaned outwards; it does not name or separate objects (the first pass's instances keep
 their ids, :func:`assign_to_instances` spreads them over the refined pixels).
 
-It runs only on the box around the first pass's object pixels (plus a margin), so its cost follows
-the objects' area, not the frame's.  Trained by :mod:`~sgbot.observe.learned.refine_train` on the
+It runs only on boxes around the first pass's object pixels (plus a margin, :func:`refine_boxes`), so
+its cost follows the objects' area, not the frame's.  Trained by :mod:`~sgbot.observe.learned.refine_train` on the
 first pass's outputs for the dataset's training renders (the first pass frozen).
 """
 
@@ -33,7 +33,7 @@ __all__ = [
     "RefinerNet",
     "refine_features",
     "object_logit",
-    "refine_region",
+    "refine_boxes",
     "assign_to_instances",
     "load_refiner",
 ]
@@ -109,18 +109,24 @@ def refine_features(rgb: np.ndarray, depth: np.ndarray, logit: np.ndarray) -> np
     return out.astype(np.float32, copy=False)
 
 
-def refine_region(object_probability: np.ndarray) -> tuple[int, int, int, int] | None:
-    """``(y0, y1, x0, x1)``: the box the refiner runs on, or ``None`` when the first pass saw nothing."""
-    ys, xs = np.nonzero(object_probability > _REGION_PROBABILITY)
-    if ys.size == 0:
-        return None
-    H, W = object_probability.shape
-    return (
-        max(0, int(ys.min()) - _MARGIN),
-        min(H, int(ys.max()) + 1 + _MARGIN),
-        max(0, int(xs.min()) - _MARGIN),
-        min(W, int(xs.max()) + 1 + _MARGIN),
-    )
+def refine_boxes(object_probability: np.ndarray) -> list[tuple[int, int, int, int]]:
+    """``[(y0, y1, x0, x1)]``: the boxes the refiner runs on, one per connected group of the first
+    pass's object pixels (probability above ``_REGION_PROBABILITY``) grown by ``_MARGIN`` pixels
+    (what a lost handle's length and the receptive field need), if the group holds a pixel above
+    one half (else no instance could take what the refiner finds there); none when it saw nothing.
+    Separate boxes, not one around everything: a third of the pixels on the dataset's frames."""
+    seen = (np.asarray(object_probability) > _REGION_PROBABILITY).astype(np.uint8)
+    if not seen.any():
+        return []
+    grown = cv2.dilate(seen, np.ones((2 * _MARGIN + 1, 2 * _MARGIN + 1), np.uint8))
+    count, labels, stats, _ = cv2.connectedComponentsWithStats(grown, connectivity=8)
+    # a group without one pixel the first pass holds for an object makes no instance to join
+    holds = np.bincount(labels[np.asarray(object_probability) > 0.5], minlength=count) > 0
+    return [
+        (int(y), int(y + h), int(x), int(x + w))
+        for k, (x, y, w, h) in enumerate(stats[:count, :4].tolist())
+        if k > 0 and holds[k]
+    ]
 
 
 def assign_to_instances(ids: np.ndarray, foreground: np.ndarray, steps: int = 64) -> np.ndarray:

@@ -60,6 +60,7 @@ def refine_crops(
     frames: Iterable[tuple[Any, Mapping[int, str]]],
     recipe: RefinerRecipe,
     *,
+    total: int | None = None,
     log: Callable[[str], None] | None = print,
 ) -> dict[str, np.ndarray]:
     """Crops for the refiner: ``{"input": (N, 6, c, c) float16, "target": (N, c, c) uint8}``.
@@ -70,15 +71,20 @@ def refine_crops(
         frames: ``(view, {node: class})`` pairs (views with rgb, depth, seg and K); every k-th
             is used, k = ``len(frames) // recipe.frames`` (at least 1), at most ``recipe.frames``
             of them (the dataset's 3,808 training frames and 2,000: the first 2,000).
+        total: how many ``frames`` there are; given, they are read one at a time (a generator
+            will do); ``None``: they are listed first.
     """
-    frames = list(frames)
-    if not frames:
+    if total is None:
+        frames = list(frames)
+        total = len(frames)
+    if total < 1:
         raise ValueError("frames: no training frames")
-    every = max(1, len(frames) // int(recipe.frames))
+    every, wanted = max(1, int(total) // int(recipe.frames)), int(recipe.frames)
     rng = np.random.default_rng(recipe.seed)
     c, inputs, targets = int(recipe.crop), [], []
     t0 = time.perf_counter()
-    chosen = frames[::every][: int(recipe.frames)]
+    # one frame at a time: holding every view would keep its images (6 GB for the dataset)
+    chosen = (f for n, f in enumerate(frames) if n % every == 0 and n // every < wanted)
     for i, (view, classes) in enumerate(chosen):
         rgb, depth, _ = frame_arrays(view)
         target = _object_mask(np.asarray(view.seg), classes)
@@ -94,7 +100,11 @@ def refine_crops(
             inputs.append(x[:, y0 : y0 + c, x0 : x0 + c].astype(np.float16))
             targets.append(target[y0 : y0 + c, x0 : x0 + c].astype(np.uint8))
         if log is not None and (i + 1) % 200 == 0:
-            log(f"refiner crops: {i + 1}/{len(chosen)} frames, {time.perf_counter() - t0:.0f} s")
+            log(
+                f"refiner crops: {i + 1}/{min(wanted, -(-int(total) // every))} frames, {time.perf_counter() - t0:.0f} s"
+            )
+    if not inputs:
+        raise ValueError("frames: no training frames")
     return {"input": np.stack(inputs), "target": np.stack(targets)}
 
 
@@ -190,7 +200,8 @@ def add_refiner(
     with torch_threads(threads, name="threads"):
         first_pass = LearnedSegmenter(weights, num_threads=threads or 1, refine=False)
         t0 = time.perf_counter()
-        crops = refine_crops(first_pass, frames_of(records), recipe, log=log)
+        total = sum(1 for _ in frames_of(records))  # the views load their images lazily
+        crops = refine_crops(first_pass, frames_of(records), recipe, total=total, log=log)
         crop_seconds = round(time.perf_counter() - t0, 1)
         if log is not None:
             log(f"refiner: {len(crops['input'])} crops of {recipe.crop} px in {crop_seconds:.0f} s")

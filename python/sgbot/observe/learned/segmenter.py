@@ -50,7 +50,7 @@ from sgbot.observe.learned.refine import (
     load_refiner,
     object_logit,
     refine_features,
-    refine_region,
+    refine_boxes,
 )
 from sgbot.observe.learned.weights import load_file, load_net, shipped_weights
 
@@ -210,20 +210,18 @@ class LearnedSegmenter:
         else the upsampled first pass above ``1 - edge_threshold``."""
         if self.refiner is None:
             return object_probability > 1.0 - self.edge_threshold
-        out = np.zeros(object_probability.shape, dtype=bool)
-        box = refine_region(object_probability)
-        if box is None:
-            return out
-        y0, y1, x0, x1 = box
+        # where boxes overlap, the larger logit: a pixel near one box's edge is inside the other
+        best = np.full(object_probability.shape, -np.inf, dtype=np.float32)
         rgb, depth, _ = frame_arrays(frame)
-        x = refine_features(
-            rgb[y0:y1, x0:x1], depth[y0:y1, x0:x1], object_logit(object_probability[y0:y1, x0:x1])
-        )
-        with torch.no_grad():
-            x = torch.from_numpy(x)[None].contiguous(memory_format=torch.channels_last)
-            refined = self.refiner(x)[0, 0].numpy()
-        out[y0:y1, x0:x1] = refined > self.refine_threshold
-        return out
+        for y0, y1, x0, x1 in refine_boxes(object_probability):
+            x = refine_features(
+                rgb[y0:y1, x0:x1], depth[y0:y1, x0:x1], object_logit(object_probability[y0:y1, x0:x1])
+            )
+            with torch.no_grad():
+                x = torch.from_numpy(x)[None].contiguous(memory_format=torch.channels_last)
+                refined = self.refiner(x)[0, 0].numpy()
+            np.maximum(best[y0:y1, x0:x1], refined, out=best[y0:y1, x0:x1])
+        return best > self.refine_threshold
 
     def segment(self, frame: Any) -> dict[int, tuple[np.ndarray, str, float]]:
         """``{id: (mask (H, W) bool, class, confidence in [0, 1])}``, ids 1..K, masks disjoint.
