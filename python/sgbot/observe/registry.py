@@ -6,12 +6,13 @@
 ``geometric``      :class:`~sgbot.observe.geometric.GeometricSegmenter`: table plane + clusters
                    (C++/PCL), classes from the instance classifier
 ``learned``        :class:`~sgbot.observe.learned.segmenter.LearnedSegmenter`: the shipped
-                   PyTorch instance segmenter, classes from the instance classifier
+                   PyTorch instance segmenter (two passes), classes from it and the instance classifier
 =================  ==========================================================================
 
 Classes come from :class:`~sgbot.observe.classify.classifier.InstanceClassifier` (a small CNN on each
-instance's full-resolution crop, ``python/sgbot/weights/classifier.pt``) when its weights exist, else
-from the learned segmenter's own class map.
+instance's full-resolution crop, ``python/sgbot/weights/classifier.pt``) when its weights exist (for
+``learned``, combined with the learned segmenter's own class distribution:
+:class:`~sgbot.observe.segmenters.ReclassifiedSegmenter`), else from the learned segmenter's own class map.
 """
 
 from __future__ import annotations
