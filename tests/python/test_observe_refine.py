@@ -20,8 +20,8 @@ from sgbot.observe.learned.refine import (
     RefinerNet,
     assign_to_instances,
     object_logit,
-    refine_features,
     refine_boxes,
+    refine_features,
 )
 from sgbot.observe.learned.refine_train import add_refiner, train_refiner
 from sgbot.observe.learned.segmenter import LearnedSegmenter, split_by_class

@@ -49,8 +49,8 @@ from sgbot.observe.learned.refine import (
     assign_to_instances,
     load_refiner,
     object_logit,
-    refine_features,
     refine_boxes,
+    refine_features,
 )
 from sgbot.observe.learned.weights import load_file, load_net, shipped_weights
 
