@@ -31,22 +31,6 @@ pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 @pytest.fixture(scope="module")
-def tiny_data(tmp_path_factory):
-    """``sgbot dataset generate --scenes 4 --test 1 --width 160 --height 120`` (3 train scenes, 12 frames)."""
-    from sgbot.data import generate_dataset, load_records
-    from sgbot.data.generate import GenerationConfig
-
-    root = tmp_path_factory.mktemp("classify") / "data"
-    config = GenerationConfig(
-        scenes=4, test=1, width=160, height=120, instances=2, points=500, settle_steps=300
-    )
-    generate_dataset(root, config, progress=False)
-    train, manifest = load_records(root, "train")
-    test, _ = load_records(root, "test")
-    return SimpleNamespace(root=root, train=list(train), test=list(test), manifest=manifest)
-
-
-@pytest.fixture(scope="module")
 def tiny_weights(tiny_data, tmp_path_factory):
     folder = tmp_path_factory.mktemp("classifier")
     with torch.random.fork_rng():

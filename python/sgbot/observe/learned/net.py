@@ -20,6 +20,8 @@ norms into the convolutions for the shipped model's speed.
 
 from __future__ import annotations
 
+from typing import TypeVar
+
 import torch
 import torch.nn.functional as F
 from torch import nn
@@ -99,6 +101,9 @@ class SegmenterNet(nn.Module):
         return self.semantic(zs), self.centre(zi), self.offset(zi)
 
 
+_Net = TypeVar("_Net", bound=nn.Module)
+
+
 def _fold(conv: nn.Conv2d, bn: nn.BatchNorm2d) -> nn.Conv2d:
     scale = bn.weight / torch.sqrt(bn.running_var + bn.eps)
     fused = nn.Conv2d(
@@ -118,8 +123,9 @@ def _fold(conv: nn.Conv2d, bn: nn.BatchNorm2d) -> nn.Conv2d:
     return fused
 
 
-def fuse_for_inference(net: SegmenterNet) -> SegmenterNet:
-    """Fold every batch norm into its convolution (in place; eval mode only) and return ``net``."""
+def fuse_for_inference(net: _Net) -> _Net:
+    """Fold every batch norm that follows a convolution in a (conv, batch norm, ReLU) block into
+    that convolution (in place; eval mode only) and return ``net`` (either pass's network)."""
     net.eval()
     for module in net.modules():
         if isinstance(module, nn.Sequential) and len(module) == 3 and isinstance(module[1], nn.BatchNorm2d):
