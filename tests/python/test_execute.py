@@ -322,8 +322,10 @@ def test_pick_place_reports_an_unreachable_goal_and_leaves_the_object(library, c
         library, cameras, "box", 1, (0.0, 0.05, 0.3), (0.0, -1.3, 0.0), grasps="top"
     )
     assert not out.success and out.retry
-    assert out.message.startswith("no grasp could be planned: grasp 1 (top")
-    assert "pre-place out of reach" in out.message and "flipped" in out.message  # every try, with its reason
+    # tried from every side the mobile base drives to, each try with its reason
+    assert out.message.startswith("from behind: no grasp could be planned: grasp 1 (top")
+    assert "; from the front: no grasp" in out.message and "; from the left: no grasp" in out.message
+    assert "pre-place out of reach" in out.message and "flipped" in out.message
     assert np.linalg.norm(final[:2, 3] - np.array([0.0, 0.05])) < 0.01
 
 

@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 from typing import Any, Protocol, runtime_checkable
@@ -10,8 +11,9 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 
 from sgbot.base.checks import as_rigid
+from sgbot.base.transforms import wrap_angle
 
-__all__ = ["Executor", "MoveOutcome", "SimExecutor", "checked_motion"]
+__all__ = ["Executor", "MoveOutcome", "SimExecutor", "checked_motion", "judged"]
 
 
 @dataclass
@@ -110,3 +112,38 @@ class SimExecutor:
         """Move ``node`` by the checked ``T_delta`` (``t0``: when :meth:`move` was called; ``obs``, ``points``:
         its ``observation`` and ``points``)."""
         raise NotImplementedError
+
+
+def _yaw(R: np.ndarray) -> float:
+    """Heading of a rotation's x axis on the table plane (no fallback for a vertical x axis)."""
+    return math.atan2(R[1, 0], R[0, 0])
+
+
+def judged(
+    final: np.ndarray,
+    target: np.ndarray,
+    tolerance: tuple[float, float],
+    seconds: float,
+    steps: int,
+    failure: str,
+    note: str = "",
+    *,
+    symmetric: bool = False,
+) -> MoveOutcome:
+    """How a move that grasps (its hand fixes the object's tilt) went: success when ``failure`` is
+    empty, the object ended within ``tolerance`` ``(metres, radians of yaw)`` of ``target`` (4, 4) and
+    upright within 30 degrees; ``symmetric``: the object is round about its axis (its yaw is not
+    judged). The message is ``failure``, else where it ended (with ``note``), or ``note`` on success."""
+    pe = float(np.linalg.norm(final[:3, 3] - target[:3, 3]))
+    re = 0.0 if symmetric else abs(wrap_angle(_yaw(final[:3, :3]) - _yaw(target[:3, :3])))
+    tilt_ok = final[2, 2] > math.cos(math.radians(30.0))
+    ok = not failure and pe < tolerance[0] and re < tolerance[1] and tilt_ok
+    message = failure
+    if not failure and not ok:
+        message = f"ended {pe * 100:.1f} cm / {math.degrees(re):.0f} deg from the target" + (
+            "" if tilt_ok else " and tipped over"
+        )
+        message += f" ({note})" if note else ""
+    elif ok:
+        message = note
+    return MoveOutcome(ok, target, final, pe, re, steps, seconds, message)

@@ -26,8 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from sgbot.base.transforms import wrap_angle
-from sgbot.execute.executors.base import MoveOutcome, SimExecutor
+from sgbot.execute.executors.base import MoveOutcome, SimExecutor, judged
 from sgbot.execute.executors.panda import SimArm, checker_for, object_name
 from sgbot.execute.executors.pick_plan import (
     PickPlan,
@@ -41,16 +40,19 @@ from sgbot.execute.executors.pick_plan import (
 )
 from sgbot.execute.executors.push import PUSH_CLASSES, PushSettings, plan_push, run_push
 from sgbot.execute.grasp import Grasp
-from sgbot.execute.motion.panda import HOME, LOWER, MAX_OPENING, UPPER, base_pose, stations
+from sgbot.execute.motion.ik import way_out
+from sgbot.execute.motion.panda import HOME, LOWER, MAX_OPENING, UPPER, base_pose, station_name, stations
 from sgbot.execute.motion.planner import plan_joint_path
 from sgbot.scene.table import TableSpec
 
 __all__ = ["PickPlaceExecutor", "flipped"]
 
-
-def _yaw(R: np.ndarray) -> float:
-    """Heading of a rotation's x axis on the table plane (no fallback for a vertical x axis)."""
-    return math.atan2(R[1, 0], R[0, 0])
+_FROM = {
+    "behind": "from behind",
+    "front": "from the front",
+    "left": "from the left",
+    "right": "from the right",
+}
 
 
 class PickPlaceExecutor(SimExecutor):
@@ -158,10 +160,6 @@ class PickPlaceExecutor(SimExecutor):
             self._checker.set_pose(object_name(n), world.pose(n))
         return self._arm, self._checker  # type: ignore[return-value]
 
-    def robot(self, world: Any) -> int:
-        """The robot's body id in the world's physics client (loaded on first use)."""
-        return self._setup(world)[0].body
-
     # -- grasp candidates
     def top_down_grasp(self, points: np.ndarray, table: TableSpec) -> Grasp:
         """:func:`~sgbot.execute.executors.pick_plan.footprint_grasp` with this executor's approach."""
@@ -229,21 +227,33 @@ class PickPlaceExecutor(SimExecutor):
         self.last_timing = {"grasps": time.perf_counter() - t_grasps, "motion": 0.0, "tries": 0}
         if node in self._slipped:  # a round object that slipped out of the hand before: pushed now
             candidates, why = [], "it slipped out of the hand before"
-        places = stations(world.table, self.base, mobile=self.mobile)
-        outcomes: list[MoveOutcome] = []
+        near = (start[:3, 3], target[:3, 3])
+        places = stations(world.table, self.base, mobile=self.mobile, near=near)
+        outcomes: list[tuple[str, MoveOutcome]] = []
         for k, (position, yaw) in enumerate(places):
             if k and not self._drive(arm, checker, position, yaw):
-                break
+                continue
+            self._free(arm, checker)
             arm.steps = 0
-            outcomes.append(self._from_here(world, arm, checker, node, T_delta, t0, P, cls, candidates, why))
-            if outcomes[-1].success or arm.steps or not outcomes[-1].retry:  # the arm moved: observe again
+            out = self._from_here(world, arm, checker, node, T_delta, t0, P, cls, candidates, why)
+            outcomes.append((station_name(world.table, position), out))
+            if out.success or arm.steps or not out.retry:  # the arm moved: observe again
                 break
-        out = outcomes[-1]
-        if len(outcomes) > 1:  # back behind the table, where the cameras expect the arm
+        out = outcomes[-1][1]
+        if not np.allclose(self._station[0], places[0][0]):  # back where the cameras expect the arm
             self._drive(arm, checker, *places[0])
-            behind = "" if out.success else f"{outcomes[0].message}; "
-            out.message = f"{behind}from the front: {out.message or 'placed'}"
+        if len(outcomes) > 1:
+            said = [f"{_FROM[s]}: {o.message or 'placed'}" for s, o in outcomes]
+            out.message = "; ".join(said[-1:] if out.success else said)
         return out
+
+    def _free(self, arm: SimArm, checker: Any) -> bool:
+        """Raise an arm left touching something straight up until it is clear (a path can be planned
+        from there: :func:`~sgbot.execute.motion.ik.way_out`); False where no rise frees it."""
+        path = way_out(checker, np.clip(arm.q(), LOWER, UPPER))
+        if path is not None and len(path) > 1:
+            arm.follow(path, max_steps=self.max_steps)
+        return path is not None
 
     def _drive(self, arm: SimArm, checker: Any, position: np.ndarray, yaw: float) -> bool:
         """Drive the (mobile) base to ``position``, ``yaw``; False (and not moved) where the arm as it
@@ -378,6 +388,7 @@ class PickPlaceExecutor(SimExecutor):
         """Take the arm home along a planned path (the objects where they are now) and report."""
         arm.release(0)
         checker = self._setup(world)[1]
+        self._free(arm, checker)
         r = plan_joint_path(
             checker.is_valid, np.clip(arm.q(), LOWER, UPPER), np.asarray(HOME), seed=self.plan.seed
         )
@@ -401,18 +412,7 @@ class PickPlaceExecutor(SimExecutor):
         *,
         symmetric: bool = False,
     ) -> MoveOutcome:
-        """How the move went; ``symmetric``: the object is round about its axis (its yaw is not judged)."""
+        """How the move went (:func:`~sgbot.execute.executors.base.judged`)."""
+        seconds = time.perf_counter() - t0
         final = world.pose(node)
-        pe = float(np.linalg.norm(final[:3, 3] - target[:3, 3]))
-        re = 0.0 if symmetric else abs(wrap_angle(_yaw(final[:3, :3]) - _yaw(target[:3, :3])))
-        tilt_ok = final[2, 2] > math.cos(math.radians(30.0))
-        ok = not failure and pe < self.tolerance[0] and re < self.tolerance[1] and tilt_ok
-        message = failure
-        if not failure and not ok:
-            message = f"ended {pe * 100:.1f} cm / {math.degrees(re):.0f} deg from the target" + (
-                "" if tilt_ok else " and tipped over"
-            )
-            message += f" ({note})" if note else ""
-        elif ok:
-            message = note
-        return MoveOutcome(ok, target, final, pe, re, steps, time.perf_counter() - t0, message)
+        return judged(final, target, self.tolerance, seconds, steps, failure, note, symmetric=symmetric)

@@ -18,7 +18,7 @@ from sgbot.base.transforms import rotation_angle, rotation_from_quaternion
 from sgbot.execute.motion.collision import CollisionChecker
 from sgbot.execute.motion.panda import LOWER, REST, TCP_LINK, UPPER, pybullet_pose, set_arm
 
-__all__ = ["IKResult", "pose_error", "solve_ik", "cartesian_path"]
+__all__ = ["IKResult", "pose_error", "solve_ik", "cartesian_path", "way_out"]
 
 
 @dataclass(frozen=True)
@@ -241,3 +241,24 @@ def cartesian_path(
             return None, f"the straight line breaks at {s * 100:.0f} %: {r.reason}"
         path.append(r.q)
     return np.stack(path), ""
+
+
+def way_out(
+    checker: CollisionChecker, q: np.ndarray, rises: tuple[float, ...] = (0.02, 0.05, 0.10)
+) -> np.ndarray | None:
+    """A straight rise of the TCP from ``q`` (7,), which is in collision (a hand left touching an
+    object it let go, or the table), to the first of ``rises`` (metres up) where the arm is clear:
+    ``(K, 7)`` waypoints, the obstacles ``q`` touches ignored on the way; ``q[None]`` where ``q`` is
+    clear already; ``None`` where no rise frees it (the planner cannot start from ``q``)."""
+    hits = checker.collisions(q)
+    if not hits:
+        return np.asarray(q, float)[None]
+    touched = {h.split(" / ", 1)[1] for h in hits if not h.split(" / ", 1)[1].startswith("link ")}
+    T = checker.tcp(q)
+    for rise in rises:
+        up = T.copy()
+        up[2, 3] += rise
+        path, _ = cartesian_path(checker, q, up, ignore=touched, margin=0.0)
+        if path is not None and checker.is_valid(path[-1]):
+            return path
+    return None

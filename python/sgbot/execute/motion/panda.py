@@ -32,6 +32,7 @@ __all__ = [
     "MAX_OPENING",
     "base_pose",
     "stations",
+    "station_name",
     "load_panda",
     "move_base",
     "set_arm",
@@ -70,16 +71,43 @@ def base_pose(table: TableSpec, base: tuple[float, float, float] | None = None) 
 
 
 def stations(
-    table: TableSpec, base: tuple[float, float, float] | None = None, *, mobile: bool = True
+    table: TableSpec,
+    base: tuple[float, float, float] | None = None,
+    *,
+    mobile: bool = True,
+    near: Any = None,
 ) -> list[tuple[np.ndarray, float]]:
     """Where the arm's base may stand for a move, in the order tried: ``base`` (:func:`base_pose`)
     and, with ``mobile`` and the default base, 5 cm in front of the middle of the table's front edge
-    too (a base driven round the table: from behind it the arm reaches about 0.8 m, short of the
-    front corners of a 1 m x 0.8 m table). Each is ``(position (3,), yaw)``, facing the table centre."""
+    and 5 cm left of the middle of its left edge too (a base driven round the table: from behind it
+    the arm reaches about 0.8 m, short of the front corners of a 1 m x 0.8 m table; the parking
+    shelf stands at the right edge). With ``near`` ((K, 2 or 3) points: where the move picks and
+    places), the stations after the first come nearest first (by the farther of the points). Each
+    is ``(position (3,), yaw)``, facing the table centre."""
     first = base_pose(table, base)
     if not mobile or base is not None:
         return [first]
-    return [first, base_pose(table, (table.cx, table.ymin - 0.05, table.height))]
+    others = [
+        base_pose(table, (table.cx, table.ymin - 0.05, table.height)),
+        base_pose(table, (table.xmin - 0.05, table.cy, table.height)),
+    ]
+    if near is not None:
+        P = np.asarray(near, dtype=np.float64).reshape(-1, np.shape(near)[-1])[:, :2]
+        others.sort(key=lambda s: float(np.max(np.linalg.norm(P - s[0][:2], axis=1))))
+    return [first, *others]
+
+
+def station_name(table: TableSpec, position: np.ndarray) -> str:
+    """Which side of the table a base at ``position`` (3,) stands by: ``behind``, ``front``,
+    ``left`` or ``right`` (the edge it is farthest outside of)."""
+    x, y = float(position[0]), float(position[1])
+    out = {
+        "behind": y - table.ymax,
+        "front": table.ymin - y,
+        "left": table.xmin - x,
+        "right": x - table.xmax,
+    }
+    return max(out, key=lambda k: out[k])
 
 
 def load_panda(client: int, position: np.ndarray, yaw: float, *, self_collision: bool = False) -> int:
