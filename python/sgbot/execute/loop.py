@@ -158,9 +158,8 @@ class _Run:
             again = (
                 just is not None and just.success and repeated_turn(just.T_delta, matches[n].T, kind, tol[1])
             )
-            ok, moved = in_place(
-                clouds[n], g.points, matches[n].T, tol, config.fit_margin, symmetry=kind, forgive_turn=again
-            )
+            fit = {"symmetry": kind, "forgive_turn": again, "turn_margin": config.turn_fit_margin}
+            ok, moved = in_place(clouds[n], g.points, matches[n].T, tol, config.fit_margin, **fit)
             if self.steps and last == "move" and self.steps[-1].node == n:
                 self.steps[-1].placed = ok
             if ok:

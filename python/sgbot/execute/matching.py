@@ -23,9 +23,10 @@ from typing import Any
 import numpy as np
 
 from sgbot.base import vocab
-from sgbot.base.transforms import rotation_angle, tilt_of
+from sgbot.base.transforms import rotation_angle, tilt_of, wrap_angle
 from sgbot.execute.config import ExecutionConfig
 from sgbot.execute.planar import (
+    PlanarFit,
     choose_fit,
     heading_turns,
     planar_refine,
@@ -225,7 +226,7 @@ def _standing(
     starts.append(_upright(replace(result, T=np.eye(4)), P, goal_bottom, support).T)  # where it stands
     tree = KDTree(Q)
     d = config.max_correspondence_distance
-    seen = None
+    seen, space = None, None
     if views is not None and config.free_space:
         whole, space = thin_points(Q, 300), FreeSpace(*views)
 
@@ -246,10 +247,42 @@ def _standing(
         )
     band = config.ambiguity_band
     tie = max(config.heading_tie, band) if rivals(fits, band) else config.heading_tie
-    f = fits[choose_fit(fits, tie)]
+    k = choose_fit(fits, tie)
+    if space is not None and config.silhouette_band > 0:
+        k = _by_outline(fits, k, Q, space, config.silhouette_band, config.silhouette_margin)
+    f = fits[k]
     if len(dense) > len(P):
         f = planar_refine(dense, tree, f.T, max_distance=d)
     return replace(result, T=f.T, score=f.score, residual=f.residual, inlier_fraction=f.inlier_fraction)
+
+
+def _by_outline(
+    fits: list[PlanarFit], chosen: int, Q: np.ndarray, space: FreeSpace, band: float, margin: float
+) -> int:
+    """The fit to keep where a half-turn twin scores about as well: of the fits at least 90 degrees
+    from the ``chosen`` one's heading and within ``band`` (a share) of the best score, the one whose
+    goal cloud ``Q`` brought back outlines the masks best (:meth:`FreeSpace.silhouette`) replaces the
+    chosen one when its outline is better by more than ``margin`` (intersection over union)."""
+    best = min(f.score for f in fits)
+
+    def heading(f: PlanarFit) -> float:
+        return math.atan2(f.T[1, 0], f.T[0, 0])
+
+    twins = [
+        k
+        for k, f in enumerate(fits)
+        if abs(wrap_angle(heading(f) - heading(fits[chosen]))) >= math.pi / 2
+        and f.score <= best * (1.0 + band)
+    ]
+    if not twins:
+        return chosen
+
+    iou: dict[int, float] = {}
+    for k in (chosen, *twins):
+        back = np.linalg.inv(fits[k].T)  # the whole object where the fit says it stands now
+        iou[k] = space.silhouette(Q @ back[:3, :3].T + back[:3, 3])
+    rival = max(twins, key=iou.__getitem__)
+    return rival if iou[rival] > iou[chosen] + margin else chosen
 
 
 def _upright(result: MatchResult, P: np.ndarray, goal_bottom: float, current_bottom: float) -> MatchResult:
@@ -299,6 +332,7 @@ def in_place(
     *,
     symmetry: str = "none",
     forgive_turn: bool = False,
+    turn_margin: float | None = None,
 ) -> tuple[bool, float]:
     """Whether the cloud P already sits on its goal Q under the match T; also the centroid motion.
 
@@ -310,7 +344,9 @@ def in_place(
     ``forgive_turn`` lets the fit test judge a turn too: for a turn the last move carried out and
     the next view proposes again (:func:`repeated_turn`), which is the view's bias on an imperfect
     goal cloud (an imagined cup's body fits best at one heading relative to the camera), not the
-    object's heading.
+    object's heading; such a turn is judged with ``turn_margin`` (metres, default ``fit_margin``):
+    a move that turned a cup the wrong way also gets proposed again, its true error, and its
+    aligned cloud then fits clearly better (measured: 1.2 mm).
     """
     # the goal cloud is whole, so its centroid lies on any symmetry axis: a turn about that axis
     # (a bowl matched at another angle) does not move it, unlike the centroid of a partial view
@@ -328,6 +364,8 @@ def in_place(
     tree = tree if tree is not None else KDTree(Q)
     d_now = float(tree.query(P)[0].mean())
     d_aligned = float(tree.query(P @ T[:3, :3].T + T[:3, 3])[0].mean())
+    if turn >= tolerance[1] and turn_margin is not None:
+        fit_margin = turn_margin
     return d_now <= d_aligned + fit_margin, moved
 
 

@@ -99,9 +99,11 @@ def world_aabb(box: Any) -> np.ndarray:
 SYMMETRY_KINDS: tuple[str, ...] = ("none", "z", "d2", "d4")
 
 #: A plain box whose length and width differ by at most this (metres) is square (``"d4"``): a
-#: quarter turn moves each side face by at most half of it, 1 mm, which is the depth resolution of
-#: the dataset (16-bit millimetres) and a third of its sensor noise, so no view can tell the turn.
-SQUARE_BOX_TOLERANCE = 0.002
+#: quarter turn moves each side face by at most half of it, 3 mm, the dataset's depth noise (one
+#: sigma), and a 1.5 mm shift halves that. Measured (docs/evaluation.md, "Precise matching"): a
+#: 12.9 x 12.4 cm box fits its quarter turn better than its true pose (9.3 vs 9.6 mm^2), and so does
+#: a 6.1 x 5.8 cm one; with 2 mm both were matched at 90 degrees and counted turned.
+SQUARE_BOX_TOLERANCE = 0.006
 
 
 #: Symmetry kind per class (classes not listed: ``"none"``); the module docstring's table says why.
