@@ -272,6 +272,9 @@ def test_a_turn_proposed_again_after_the_move_is_left_to_the_fit_test(library):
     assert not in_place(P, Q, T, tol, 0.05, symmetry="none")[0]
     assert in_place(P, Q, T, tol, 0.05, symmetry="none", forgive_turn=True)[0]  # fits within 5 cm: yes
     assert not in_place(P, Q, T, tol, 0.0, symmetry="none", forgive_turn=True)[0]  # the aligned fits better
+    # a repeated turn has its own margin: a cup turned the wrong way is proposed its true error again
+    assert not in_place(P, Q, T, tol, 0.05, symmetry="none", forgive_turn=True, turn_margin=0.0)[0]
+    assert in_place(P, Q, T, tol, 0.0, symmetry="none", forgive_turn=True, turn_margin=0.05)[0]
 
 
 def test_symmetric_turns():

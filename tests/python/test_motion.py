@@ -21,7 +21,8 @@ from sgbot.execute.motion import (
     pose_error,
     solve_ik,
 )
-from sgbot.execute.motion.panda import HOME, LOWER, REST, UPPER, base_pose
+from sgbot.execute.motion.ik import way_out
+from sgbot.execute.motion.panda import HOME, LOWER, REST, UPPER, base_pose, station_name, stations
 from sgbot.scene.table import DEFAULT_TABLE
 
 PYTHON_DIR = Path(__file__).resolve().parents[2] / "python"
@@ -79,6 +80,34 @@ def test_ik_skips_solutions_in_collision(checker):
     r = solve_ik(checker, _down(0.1, 0.0, DEFAULT_TABLE.height + 0.003))  # fingertips in the table
     assert not r.ok and "collides" in r.reason
     assert solve_ik(checker, _down(0.1, 0.0, DEFAULT_TABLE.height + 0.003), touch=("table",)).ok
+
+
+def test_an_arm_left_touching_the_table_rises_straight_out(checker):
+    # the fingertips 3 mm above the table are within the checker's 4 mm margin: no planner starts there
+    q = solve_ik(checker, _down(0.1, 0.0, DEFAULT_TABLE.height + 0.003), collision_free=False).q
+    assert not checker.is_valid(q)
+    path = way_out(checker, q)
+    assert path is not None and np.allclose(path[0], q) and checker.is_valid(path[-1])
+    end = checker.tcp(path[-1])[:3, 3]
+    assert abs(end[0] - 0.1) < 0.002 and abs(end[1]) < 0.002
+    assert 0.015 < end[2] - (DEFAULT_TABLE.height + 0.003) < 0.025  # the first rise (2 cm) freed it
+    clear = solve_ik(checker, _down(0.1, 0.0, 0.2)).q
+    assert np.array_equal(way_out(checker, clear), clear[None])
+    with _checker(wall=True) as walled:  # buried in a wall 30 cm tall: no 10 cm rise frees it
+        inside = solve_ik(walled, _down(0.0, -0.02, 0.15), collision_free=False).q
+        assert way_out(walled, inside) is None
+
+
+def test_the_mobile_base_stands_behind_in_front_and_left_nearest_first():
+    table = DEFAULT_TABLE
+    behind, *others = stations(table)
+    assert [station_name(table, s[0]) for s in (behind, *others)] == ["behind", "front", "left"]
+    assert station_name(table, np.array([table.xmax + 0.05, 0.0, 0.0])) == "right"
+    near_left = stations(table, near=[(table.xmin + 0.05, 0.0, 0.0), (table.xmin + 0.1, -0.1, 0.0)])
+    assert station_name(table, near_left[0][0]) == "behind" and station_name(table, near_left[1][0]) == "left"
+    for position, yaw in stations(table):  # facing the table's centre
+        assert np.allclose([math.cos(yaw), math.sin(yaw)], -position[:2] / np.linalg.norm(position[:2]))
+    assert len(stations(table, mobile=False)) == 1 and len(stations(table, (0.0, 0.5, 0.0))) == 1
 
 
 def test_a_straight_tcp_line_stays_straight(checker):

@@ -127,12 +127,6 @@ class ExecutionConfig:
             least such share of the fits are dropped (:mod:`sgbot.execute.visibility`; our
             addition: a view that misses a cup's handle fits every heading, but not every heading
             hides the handle from it).
-        silhouette_band: where a fit at least 90 degrees from the chosen one's heading scores within
-            this share of the best (a knife's half-turn twin: its partial cloud fits the depth
-            about as well), the outline decides: the fit whose whole goal cloud, brought back,
-            covers the object's masks with the higher intersection over union wins, by more than
-            ``silhouette_margin`` (:meth:`~sgbot.execute.visibility.FreeSpace.silhouette`; needs
-            ``free_space``'s views; 0: off).
         place_tolerance: ``(metres, radians)`` within which an object counts as at its goal.
         anchor_tolerance: the same for the anchor (looser: it stays unless its goal differs more).
         fit_margin: a match within the turn tolerance (modulo the symmetry; or a turn the last move
@@ -175,8 +169,6 @@ class ExecutionConfig:
     ambiguity_band: float = 0.1
     free_space: bool = True
     free_space_slack: float = 0.02
-    silhouette_band: float = 0.2
-    silhouette_margin: float = 0.005
     place_tolerance: tuple[float, float] = (0.015, math.radians(12.0))
     anchor_tolerance: tuple[float, float] = (0.03, math.radians(20.0))
     fit_margin: float = 0.0015
@@ -205,11 +197,6 @@ class ExecutionConfig:
             raise ValueError(f"tilt_evidence: expected a share in (0, 1], got {self.tilt_evidence!r}")
         if not (0 <= self.free_space_slack < 1):
             raise ValueError(f"free_space_slack: expected a share in [0, 1), got {self.free_space_slack!r}")
-        if not (self.silhouette_band >= 0 and 0 <= self.silhouette_margin < 1):
-            raise ValueError(
-                "silhouette_band, silhouette_margin: expected a share >= 0 and an IoU in [0, 1), got "
-                f"{self.silhouette_band!r}, {self.silhouette_margin!r}"
-            )
         if not (0 <= self.ambiguity_band < 1):
             raise ValueError(f"ambiguity_band: expected a share in [0, 1), got {self.ambiguity_band!r}")
         if not (0 <= self.heading_tie < 1):

@@ -23,10 +23,9 @@ from typing import Any
 import numpy as np
 
 from sgbot.base import vocab
-from sgbot.base.transforms import rotation_angle, tilt_of, wrap_angle
+from sgbot.base.transforms import rotation_angle, tilt_of
 from sgbot.execute.config import ExecutionConfig
 from sgbot.execute.planar import (
-    PlanarFit,
     choose_fit,
     heading_turns,
     planar_refine,
@@ -226,7 +225,7 @@ def _standing(
     starts.append(_upright(replace(result, T=np.eye(4)), P, goal_bottom, support).T)  # where it stands
     tree = KDTree(Q)
     d = config.max_correspondence_distance
-    seen, space = None, None
+    seen = None
     if views is not None and config.free_space:
         whole, space = thin_points(Q, 300), FreeSpace(*views)
 
@@ -247,42 +246,10 @@ def _standing(
         )
     band = config.ambiguity_band
     tie = max(config.heading_tie, band) if rivals(fits, band) else config.heading_tie
-    k = choose_fit(fits, tie)
-    if space is not None and config.silhouette_band > 0:
-        k = _by_outline(fits, k, Q, space, config.silhouette_band, config.silhouette_margin)
-    f = fits[k]
+    f = fits[choose_fit(fits, tie)]
     if len(dense) > len(P):
         f = planar_refine(dense, tree, f.T, max_distance=d)
     return replace(result, T=f.T, score=f.score, residual=f.residual, inlier_fraction=f.inlier_fraction)
-
-
-def _by_outline(
-    fits: list[PlanarFit], chosen: int, Q: np.ndarray, space: FreeSpace, band: float, margin: float
-) -> int:
-    """The fit to keep where a half-turn twin scores about as well: of the fits at least 90 degrees
-    from the ``chosen`` one's heading and within ``band`` (a share) of the best score, the one whose
-    goal cloud ``Q`` brought back outlines the masks best (:meth:`FreeSpace.silhouette`) replaces the
-    chosen one when its outline is better by more than ``margin`` (intersection over union)."""
-    best = min(f.score for f in fits)
-
-    def heading(f: PlanarFit) -> float:
-        return math.atan2(f.T[1, 0], f.T[0, 0])
-
-    twins = [
-        k
-        for k, f in enumerate(fits)
-        if abs(wrap_angle(heading(f) - heading(fits[chosen]))) >= math.pi / 2
-        and f.score <= best * (1.0 + band)
-    ]
-    if not twins:
-        return chosen
-
-    iou: dict[int, float] = {}
-    for k in (chosen, *twins):
-        back = np.linalg.inv(fits[k].T)  # the whole object where the fit says it stands now
-        iou[k] = space.silhouette(Q @ back[:3, :3].T + back[:3, 3])
-    rival = max(twins, key=iou.__getitem__)
-    return rival if iou[rival] > iou[chosen] + margin else chosen
 
 
 def _upright(result: MatchResult, P: np.ndarray, goal_bottom: float, current_bottom: float) -> MatchResult:

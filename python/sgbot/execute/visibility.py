@@ -20,8 +20,6 @@ import numpy as np
 
 __all__ = ["FreeSpace", "seen_through"]
 
-_SILHOUETTE_PAD = 20  # pixels round a mask in which a hypothesis' outline is compared
-
 
 def _dilated(crop: np.ndarray, pixels: int) -> np.ndarray:
     """A bool crop grown by ``pixels`` on every side (a square neighbourhood), padded to match."""
@@ -48,7 +46,6 @@ class FreeSpace:
     ) -> None:
         self.margin, self.grow = float(margin), int(grow)
         self.views = []
-        self.masks: list[tuple[int, np.ndarray, tuple[int, int]]] = []  # (view, crop, (row, col))
         for view, frame in enumerate(frames):
             T = getattr(frame, "T_world_camera", None)
             if T is None:
@@ -60,53 +57,6 @@ class FreeSpace:
             self.views.append(
                 (T, np.asarray(frame.K, dtype=np.float64), np.asarray(frame.depth), grown, origin)
             )
-            if crop is not None and crop.crop.size:
-                self.masks.append((len(self.views) - 1, crop.crop.astype(bool), (crop.row, crop.col)))
-
-    def _pixels(
-        self, view: int, P: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """``(u, v, z, seen depth, in image)`` of points P (N, 3, world) in view ``view``."""
-        T, K, depth = self.views[view][:3]
-        X = (P - T[:3, 3]) @ T[:3, :3]  # camera coordinates
-        z = X[:, 2]
-        front = z > 1e-3
-        u = np.full(len(P), -1, dtype=np.int64)
-        v = np.full(len(P), -1, dtype=np.int64)
-        u[front] = np.floor(K[0, 0] * X[front, 0] / z[front] + K[0, 2]).astype(np.int64)
-        v[front] = np.floor(K[1, 1] * X[front, 1] / z[front] + K[1, 2]).astype(np.int64)
-        ok = front & (u >= 0) & (u < depth.shape[1]) & (v >= 0) & (v < depth.shape[0])
-        seen = np.zeros(len(P))
-        seen[ok] = depth[v[ok], u[ok]]
-        ok &= np.isfinite(seen) & (seen > 0)
-        return u, v, z, seen, ok
-
-    def silhouette(self, points: np.ndarray) -> float:
-        """How well the hypothesised surface ``points`` (N, 3, world; dense: a few millimetres apart)
-        outlines the object's masks: the intersection over union, summed over the views, of each mask
-        and the pixels the points fall on that nothing nearer hides (grown by one pixel to close the
-        gaps between points), within :data:`_SILHOUETTE_PAD` pixels of the mask. 0 without masks.
-        A flat object's half-turn twin fits the depth about as well as the truth; its outline (a
-        knife's blade against its handle) tells them apart more often (measured: docs/evaluation.md)."""
-        P = np.asarray(points, dtype=np.float64)
-        if P.ndim != 2 or P.shape[1] != 3:
-            raise ValueError(f"points: expected an (N, 3) array, got shape {P.shape}")
-        inter = union = 0
-        pad = _SILHOUETTE_PAD
-        for view, mask, (row, col) in self.masks:
-            u, v, z, seen, ok = self._pixels(view, P)
-            ok &= z <= seen + self.margin  # not hidden behind something nearer
-            h, w = mask.shape[0] + 2 * pad, mask.shape[1] + 2 * pad
-            r, c = v[ok] - row + pad, u[ok] - col + pad
-            inside = (r >= 0) & (r < h) & (c >= 0) & (c < w)
-            dots = np.zeros((h, w), dtype=bool)
-            dots[r[inside], c[inside]] = True
-            outline = _dilated(dots, 1)[1:-1, 1:-1]
-            full = np.zeros((h, w), dtype=bool)
-            full[pad : pad + mask.shape[0], pad : pad + mask.shape[1]] = mask
-            inter += int((outline & full).sum())
-            union += int((outline | full).sum())
-        return inter / union if union else 0.0
 
     def share(self, points: np.ndarray) -> float:
         """The share of the hypothesised surface ``points`` (N, 3, world) that the cameras looked
@@ -115,8 +65,18 @@ class FreeSpace:
         if P.ndim != 2 or P.shape[1] != 3:
             raise ValueError(f"points: expected an (N, 3) array, got shape {P.shape}")
         in_view = through = 0
-        for view, (_, _, _, grown, origin) in enumerate(self.views):
-            u, v, z, seen, ok = self._pixels(view, P)
+        for T, K, depth, grown, origin in self.views:
+            X = (P - T[:3, 3]) @ T[:3, :3]  # camera coordinates
+            z = X[:, 2]
+            front = z > 1e-3
+            u = np.full(len(P), -1, dtype=np.int64)
+            v = np.full(len(P), -1, dtype=np.int64)
+            u[front] = np.floor(K[0, 0] * X[front, 0] / z[front] + K[0, 2]).astype(np.int64)
+            v[front] = np.floor(K[1, 1] * X[front, 1] / z[front] + K[1, 2]).astype(np.int64)
+            ok = front & (u >= 0) & (u < depth.shape[1]) & (v >= 0) & (v < depth.shape[0])
+            seen = np.zeros(len(P))
+            seen[ok] = depth[v[ok], u[ok]]
+            ok &= np.isfinite(seen) & (seen > 0)
             visible = ok & (z <= seen + self.margin)
             beyond = visible & (seen > z + self.margin)
             if grown is not None and beyond.any():
