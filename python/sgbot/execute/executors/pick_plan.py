@@ -35,6 +35,7 @@ from sgbot.execute.motion.planner import plan_joint_path
 from sgbot.observe.boxes import min_area_rectangle
 
 __all__ = [
+    "RELEASE_SLACK",
     "PlanSettings",
     "PickPlan",
     "by_kind_in_turn",
@@ -45,6 +46,13 @@ __all__ = [
     "raised",
     "run_pick_place",
 ]
+
+
+#: The hand lets go opening no more than this (metres) wider than the object it holds: the pads
+#: leave it 6 mm a side. Opened as far as the place's free space allows, a finger beside a
+#: plate's rim ended within the checker's margin of it, and the retreat was refused (the whole-scene
+#: logs: 25 of 90 scenes' "fork left of the plate" failed there).
+RELEASE_SLACK = 0.012
 
 
 @dataclass(frozen=True)
@@ -80,6 +88,7 @@ class PickPlan:
         T_tcp_object: (4, 4) the object in the TCP's frame while it is held.
         seconds: planning wall time. planned: how many segments needed the planner.
         grasp: the :class:`~sgbot.execute.grasp.Grasp` planned for.
+        release: metres the hand opens to let go and retreats with (:data:`RELEASE_SLACK`).
     """
 
     to_pre_grasp: np.ndarray
@@ -93,6 +102,7 @@ class PickPlan:
     seconds: float = 0.0
     planned: int = 0
     grasp: Any = None
+    release: float = MAX_OPENING
 
 
 def raised(T: np.ndarray, dz: float) -> np.ndarray:
@@ -233,7 +243,8 @@ def _plan(
         return transfer
     # 4. let go, opening no wider than the place leaves room for; back off along the approach line
     checker.detach(T_target)
-    checker.finger = min(opening, float(getattr(grasp, "release", opening))) / 2
+    release = min(opening, float(getattr(grasp, "release", opening)), width + RELEASE_SLACK)
+    checker.finger = release / 2
     retreat, why = cartesian_path(
         checker, descent[-1], _backed_off(T_place, approach_distance), ignore=(name,), **fine
     )
@@ -256,6 +267,7 @@ def _plan(
         time.perf_counter() - t0,
         planned,
         grasp,
+        release,
     )
 
 
@@ -304,7 +316,7 @@ def run_pick_place(
     if not carried or not arm.follow(plan.descent, max_steps=budget, tolerance=0.004, settle=120):
         arm.release(settle_steps // 2)
         return "ran out of steps carrying the object", False
-    arm.release(settle_steps // 2, min(opening, grasp.release))
+    arm.release(settle_steps // 2, plan.release)
     arm.follow(plan.retreat, max_steps=budget + 2000)
     return "", False
 
