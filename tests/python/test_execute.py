@@ -104,6 +104,20 @@ def test_matching_an_oracle_goal_recovers_the_true_motion():
 # ----------------------------------------------------------------------------- the planner on hand-made layouts
 
 
+def test_the_first_observation_given_is_the_grasping_executors_obstacles(library, cameras):
+    # the evaluation hands the loop the observation of the dataset's stored frames: the first move's
+    # grasps were planned with no obstacles at all (a spoon set down beside a bowl hit it)
+    can, box = _model(library, "can"), _model(library, "box", 0)
+    models = {1: can, 2: box}
+    start = {1: _pose(can, -0.25, 0.0), 2: _pose(box, 0.1, 0.05, 0.3)}
+    with _world(models, start, cameras) as world:
+        obs = world.observe_frames(world.frames())
+        assert world.last_observation is obs and sorted(obs.objects) == [1, 2]
+        world.last_observation = None  # an observation made elsewhere (sgbot.observe)
+        rearrange(world, _goal(models, start), observation=obs, config=ExecutionConfig(max_moves=0))
+        assert world.last_observation is obs
+
+
 def test_a_blocked_goal_waits_for_its_blocker(library, cameras):
     # the box (13 x 7 cm) is the anchor (the largest object; no graph): it moves last unless it blocks
     can, box = _model(library, "can"), _model(library, "box", 0)

@@ -410,6 +410,8 @@ def rearrange(
         t0 = time.perf_counter()
         observation = world.observe()
         totals["observe"] += time.perf_counter() - t0
+    elif getattr(world, "last_observation", False) is None:  # the grasping executors' obstacles
+        world.last_observation = observation
     check_inputs(observation, goal, config)
     run = _Run(world, goal, ex, config, observation, totals, image_camera)
     while run.step():

@@ -54,7 +54,10 @@ class World(Protocol):
     (:class:`~sgbot.execute.config.ParkingArea`, where obstacles go; default
     ``ParkingArea.beside(observation.table)``) and ``image(camera) -> (H, W, 3) uint8`` RGB (the
     per-step images of ``ExecutionConfig.record_images``). The ``oracle`` executor also lifts a
-    moved object clear of ``shelf_body`` (the parking shelf's PyBullet body id) when there is one.
+    moved object clear of ``shelf_body`` (the parking shelf's PyBullet body id) when there is one;
+    the ``pick_place`` executor takes the other objects' clouds of ``last_observation`` (the latest
+    :class:`~sgbot.observe.observation.Observation`; :func:`~sgbot.execute.loop.rearrange` sets it
+    from the first observation it is given) as the obstacles its grasps must clear.
 
     Attributes:
         table: the table top (:class:`~sgbot.scene.table.TableSpec`).
@@ -136,7 +139,7 @@ class SimWorld:
         self.shadow = bool(shadow)
         self.tracker = None if getattr(self.segmenter, "stable_ids", True) else Tracker()
         self.name_by_overlap = bool(name_by_overlap)
-        self.last_observation: Observation | None = None  # the latest observe(): grasp obstacles
+        self.last_observation: Observation | None = None  # the latest observation: grasp obstacles
         self._add_shelf()
 
     def _add_shelf(self) -> None:
@@ -213,19 +216,20 @@ class SimWorld:
         t1 = time.perf_counter()
         obs = self.observe_frames(frames)
         obs.meta.setdefault("seconds", {})["render"] = t1 - t0
-        self.last_observation = obs
         return obs
 
     def observe_frames(self, frames: Sequence[Any]) -> Observation:
         """:func:`sgbot.observe.observe` of ``frames`` with the world's segmenter, table and
-        settings, then the tracker's ids (a segmenter with per-frame ids; see the class)."""
+        settings, then the tracker's ids (a segmenter with per-frame ids; see the class). It becomes
+        :attr:`last_observation` (the grasping executors' obstacles), stored frames included."""
         obs = observe(frames, self.segmenter, table=self.table, **self.observe_options)
-        if self.tracker is None:
-            return obs
-        if not len(self.tracker):
+        if self.tracker is not None and not len(self.tracker):
             names = names_by_overlap(obs, frames, self.classes()) if self.name_by_overlap else None
-            return self.tracker.first(obs, names)
-        return self.tracker.update(obs)
+            obs = self.tracker.first(obs, names)
+        elif self.tracker is not None:
+            obs = self.tracker.update(obs)
+        self.last_observation = obs
+        return obs
 
     def use_segmenter(self, segmenter: Any) -> None:
         """Observe with ``segmenter`` from now on (a fresh tracker for per-frame ids)."""
