@@ -313,7 +313,7 @@ def in_place(
     goal cloud (an imagined cup's body fits best at one heading relative to the camera), not the
     object's heading; such a turn is judged with ``turn_margin`` (metres, default ``fit_margin``):
     a move that turned a cup the wrong way also gets proposed again, its true error, and its
-    aligned cloud then fits clearly better (measured: 1.2 mm).
+    aligned cloud then fits clearly better (measured: 1.2 mm; imagined cups' biases 0.4-1.1 mm).
     """
     # the goal cloud is whole, so its centroid lies on any symmetry axis: a turn about that axis
     # (a bowl matched at another angle) does not move it, unlike the centroid of a partial view

@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from sgbot.execute.grasp import Grasp
+from sgbot.execute.grasp.plan import RELEASE_SLACK
 from sgbot.execute.motion.collision import TABLE, CollisionChecker
 from sgbot.execute.motion.ik import cartesian_path, solve_ik
 from sgbot.execute.motion.panda import MAX_OPENING, REST
@@ -35,7 +36,6 @@ from sgbot.execute.motion.planner import plan_joint_path
 from sgbot.observe.boxes import min_area_rectangle
 
 __all__ = [
-    "RELEASE_SLACK",
     "PlanSettings",
     "PickPlan",
     "by_kind_in_turn",
@@ -46,13 +46,6 @@ __all__ = [
     "raised",
     "run_pick_place",
 ]
-
-
-#: The hand lets go opening no more than this (metres) wider than the object it holds: the pads
-#: leave it 6 mm a side. Opened as far as the place's free space allows, a finger beside a
-#: plate's rim ended within the checker's margin of it, and the retreat was refused (the whole-scene
-#: logs: 25 of 90 scenes' "fork left of the plate" failed there).
-RELEASE_SLACK = 0.012
 
 
 @dataclass(frozen=True)
@@ -88,7 +81,8 @@ class PickPlan:
         T_tcp_object: (4, 4) the object in the TCP's frame while it is held.
         seconds: planning wall time. planned: how many segments needed the planner.
         grasp: the :class:`~sgbot.execute.grasp.Grasp` planned for.
-        release: metres the hand opens to let go and retreats with (:data:`RELEASE_SLACK`).
+        release: metres the hand opens to let go and retreats with (at most the grasp's width plus
+            :data:`~sgbot.execute.grasp.plan.RELEASE_SLACK`).
     """
 
     to_pre_grasp: np.ndarray
