@@ -29,7 +29,7 @@ from sgbot.execute import (
     match_objects,
     rearrange,
 )
-from sgbot.execute.grasp.plan import RELEASE_SLACK
+from sgbot.execute.executors.pick_plan import RELEASE_SLACK
 from sgbot.execute.sentences import Names
 from sgbot.native.kdtree import KDTree
 from sgbot.pipeline import goalscene_from_state

@@ -9,7 +9,7 @@ import pytest
 
 from sgbot.execute.grasp import GRASP_KINDS, Grasp, plan_grasps
 from sgbot.execute.grasp.gripper import PANDA_HAND
-from sgbot.execute.grasp.plan import RELEASE_SLACK, SURFACE_NOISE
+from sgbot.execute.grasp.plan import SURFACE_NOISE
 from sgbot.native.geometry import voxel_downsample
 from sgbot.scene.table import TableSpec
 from sgbot.sim.shapes import GENERATORS
@@ -212,8 +212,7 @@ def test_a_grasp_must_let_go_clear_of_the_neighbours_at_the_place():
     T_delta = np.eye(4)
     T_delta[:3, 3] = (0.3, 0.1, 0.0)
     free = plan_grasps(P, "fork", TABLE, place=T_delta)
-    # free all round: set down, letting go just wide enough for the pads to leave the fork
-    assert free and all(g.drop == 0.0 and g.release == min(g.opening, g.width + RELEASE_SLACK) for g in free)
+    assert free and all(g.drop == 0.0 and g.release == g.opening for g in free)
     # 3 cm beside a wall 7 cm tall: the palm (4 cm above the fingertips, 10 cm to either side of
     # the closing line) clears it only when the fork is let go a few centimetres up
     wall = wall_beside(P, T_delta, 0.03, 0.07)

@@ -108,6 +108,7 @@ class SimArm:
                 physicsClientId=self.client,
             )
         self.arm_force, self.grip_force = float(arm_force), float(grip_force)
+        self.finger_force = self.grip_force  # newtons per finger now (0: limp, see release)
         self.steps_per_waypoint, self.max_step = int(steps_per_waypoint), float(max_step)
         self.finger = MAX_OPENING / 2
         self.target = np.asarray(HOME, float)
@@ -129,7 +130,8 @@ class SimArm:
         return float(sum(x[0] for x in s))
 
     def hold(self, q: Any, finger: float | None = None, force: float | None = None) -> None:
-        """Command the arm to ``q`` (7 radians) and each finger to ``finger`` metres."""
+        """Command the arm to ``q`` (7 radians) and each finger to ``finger`` metres with ``force``
+        newtons (default: as last commanded)."""
         p, c = self._p, self.client
         self.target = np.asarray(q, float).copy()
         if finger is not None:
@@ -142,7 +144,9 @@ class SimArm:
             forces=[self.arm_force] * 7,
             physicsClientId=c,
         )
-        f = self.grip_force if force is None else float(force)
+        if force is not None:
+            self.finger_force = float(force)
+        f = self.finger_force
         p.setJointMotorControlArray(
             self.body,
             list(FINGER_JOINTS),
@@ -191,11 +195,14 @@ class SimArm:
     def grip(self, steps: int) -> None:
         """Close the fingers with the grip force for ``steps`` steps (they stop on what they hold),
         the arm held at its last target."""
-        self.hold(self.target, 0.0)
+        self.hold(self.target, 0.0, self.grip_force)
         self.step(steps)
 
-    def release(self, steps: int, opening: float = MAX_OPENING) -> None:
+    def release(self, steps: int, opening: float = MAX_OPENING, force: float | None = None) -> None:
         """Open the fingers to ``opening`` metres apart (default fully) for ``steps`` steps, the arm
-        held at its last target."""
-        self.hold(self.target, min(MAX_OPENING, float(opening)) / 2)
+        held at its last target; ``force``: newtons per finger from now on (default the grip force;
+        0 leaves them limp, pushed by what they touch)."""
+        self.hold(
+            self.target, min(MAX_OPENING, float(opening)) / 2, self.grip_force if force is None else force
+        )
         self.step(steps)

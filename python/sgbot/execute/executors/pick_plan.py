@@ -28,7 +28,6 @@ from typing import Any
 import numpy as np
 
 from sgbot.execute.grasp import Grasp
-from sgbot.execute.grasp.plan import RELEASE_SLACK
 from sgbot.execute.motion.collision import TABLE, CollisionChecker
 from sgbot.execute.motion.ik import cartesian_path, solve_ik
 from sgbot.execute.motion.panda import MAX_OPENING, REST
@@ -36,6 +35,7 @@ from sgbot.execute.motion.planner import plan_joint_path
 from sgbot.observe.boxes import min_area_rectangle
 
 __all__ = [
+    "RELEASE_SLACK",
     "PlanSettings",
     "PickPlan",
     "by_kind_in_turn",
@@ -46,6 +46,15 @@ __all__ = [
     "raised",
     "run_pick_place",
 ]
+
+
+#: The hand lets go opening no more than this (metres) wider than the object it holds (the pads
+#: leave it 6 mm a side), nor wider than the room at the place (``Grasp.release``). Opened as far as
+#: that room allowed, a finger beside a plate's rim ended within the motion checker's margin of it
+#: and the retreat was refused (the whole-scene logs: in 25 of the 90 test scenes a "fork left of
+#: the plate" failed there). The plan checks the retreat at the planned width; the hand opens from the
+#: width it closed to (a fork's head held 2.3 cm apart where its cloud said 0.8 cm).
+RELEASE_SLACK = 0.012
 
 
 @dataclass(frozen=True)
@@ -81,8 +90,8 @@ class PickPlan:
         T_tcp_object: (4, 4) the object in the TCP's frame while it is held.
         seconds: planning wall time. planned: how many segments needed the planner.
         grasp: the :class:`~sgbot.execute.grasp.Grasp` planned for.
-        release: metres the hand opens to let go and retreats with (at most the grasp's width plus
-            :data:`~sgbot.execute.grasp.plan.RELEASE_SLACK`).
+        release: metres the hand opens to let go and retreats with, as planned: the room at the
+            place, at most the grasp's width plus :data:`RELEASE_SLACK`.
     """
 
     to_pre_grasp: np.ndarray
@@ -310,7 +319,13 @@ def run_pick_place(
     if not carried or not arm.follow(plan.descent, max_steps=budget, tolerance=0.004, settle=120):
         arm.release(settle_steps // 2)
         return "ran out of steps carrying the object", False
-    arm.release(settle_steps // 2, plan.release)
+    # open from the width the fingers closed to, within the room at the place; but always a little
+    # (the room was measured at the planned width, and a hand that does not open carries it off)
+    held, room = arm.finger_gap(), min(opening, float(getattr(grasp, "release", opening)))
+    wanted = max(min(room, max(plan.release, held + RELEASE_SLACK)), held + 0.004)
+    arm.release(settle_steps // 2, wanted)
+    if arm.finger_gap() < wanted - 0.003:  # a finger is stopped (inside a cup's handle): go limp, or
+        arm.release(settle_steps // 4, arm.finger_gap(), force=0.0)  # the pads' friction lifts it off
     arm.follow(plan.retreat, max_steps=budget + 2000)
     return "", False
 

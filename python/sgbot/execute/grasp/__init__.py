@@ -50,9 +50,8 @@ class Grasp:
             hand has no room lower at the place, see ``plan_grasps(place=...)``).
         release_opening: metres the hand opens to let go (and retreats with); ``None``: ``opening``.
             Less where a neighbour of the place leaves no room (the pick keeps the full opening:
-            a hand pre-shaped narrow closes on a thin spoon's edge and loses it); from
-            :func:`~sgbot.execute.grasp.plan_grasps`, at most ``width`` plus
-            :data:`~sgbot.execute.grasp.plan.RELEASE_SLACK`.
+            a hand pre-shaped narrow closes on a thin spoon's edge and loses it): the room there.
+            The Panda opens less (:data:`~sgbot.execute.executors.pick_plan.RELEASE_SLACK`).
     """
 
     pose: np.ndarray

@@ -46,7 +46,6 @@ __all__ = [
     "FLAT_HEIGHT",
     "PRESHAPE_MARGIN",
     "RELEASE_DROPS",
-    "RELEASE_SLACK",
     "SURFACE_NOISE",
     "TALL_RELEASE_DROPS",
     "plan_grasps",
@@ -87,11 +86,6 @@ _VOXEL = 0.003  # the observed clouds' voxel (sgbot.observe); a shape cloud is b
 RELEASE_DROPS: tuple[float, ...] = (0.0, 0.015, 0.03, 0.045)
 TALL_RELEASE_DROPS: tuple[float, ...] = (0.0, 0.01)
 FLAT_HEIGHT = 0.03
-#: The hand lets go opening no more than this (metres) wider than the object it holds: the pads
-#: leave it 6 mm a side. Opened as far as the place's free space allowed, a finger beside a plate's
-#: rim ended within the motion checker's margin of it and the retreat was refused (the whole-scene
-#: logs: in 25 of the 90 test scenes a "fork left of the plate" failed there).
-RELEASE_SLACK = 0.012
 # where the hand lets go, only what it touches counts: the contacts were judged at the grasp
 _PLACE_COLLISIONS = np.array([VERDICTS.index(v) for v in ("neighbour_between", "table", "obstacle")])
 
@@ -240,7 +234,6 @@ def _checked(
         # the hand lets go opening no wider than either end leaves room for
         opening, release = opening[clear], np.minimum(opening, release)[clear]
         ok, drop = ok[clear], drop[clear]
-    release = np.minimum(release, r["width"][ok] + RELEASE_SLACK)
     prior = np.clip(cand.prior[ok], 0.0, 1.0) * preference
     score = (1 - _PREFERENCE_WEIGHT) * r["score"][ok] + _PREFERENCE_WEIGHT * prior - drop
     return [
