@@ -341,7 +341,8 @@ def test_pick_place_reports_an_unreachable_goal_and_leaves_the_object(library, c
     assert not out.success and out.retry
     # tried from every side the mobile base drives to, each try with its reason
     assert out.message.startswith("from behind: no grasp could be planned: grasp 1 (top")
-    assert "; from the front: no grasp" in out.message and "; from the left: no grasp" in out.message
+    assert out.message.count("; from the front") == 3  # the nearest three of the other stations
+    assert out.message.count(": no grasp could be planned: grasp 1 (top") == 4
     assert "pre-place out of reach" in out.message and "flipped" in out.message
     assert np.linalg.norm(final[:2, 3] - np.array([0.0, 0.05])) < 0.01
 

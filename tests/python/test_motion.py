@@ -22,7 +22,16 @@ from sgbot.execute.motion import (
     solve_ik,
 )
 from sgbot.execute.motion.ik import way_out
-from sgbot.execute.motion.panda import HOME, LOWER, REST, UPPER, base_pose, station_name, stations
+from sgbot.execute.motion.panda import (
+    HOME,
+    LOWER,
+    MAX_STATIONS,
+    REST,
+    UPPER,
+    base_pose,
+    station_name,
+    stations,
+)
 from sgbot.scene.table import DEFAULT_TABLE
 
 PYTHON_DIR = Path(__file__).resolve().parents[2] / "python"
@@ -98,14 +107,36 @@ def test_an_arm_left_touching_the_table_rises_straight_out(checker):
         assert way_out(walled, inside) is None
 
 
-def test_the_mobile_base_stands_behind_in_front_and_left_nearest_first():
+def test_the_mobile_base_stands_round_the_table_nearest_first():
     table = DEFAULT_TABLE
-    behind, *others = stations(table)
-    assert [station_name(table, s[0]) for s in (behind, *others)] == ["behind", "front", "left"]
+    shelf = (table.xmax + 0.02, table.xmax + 0.62, table.ymin, table.ymax)
+    every = stations(table, shelf=shelf, limit=10)
+    names = [station_name(table, s[0]) for s in every]
+    assert names == [
+        "behind",
+        "behind, left",
+        "behind, right",
+        "front",
+        "front, left",
+        "front, right",
+        "left",
+        "behind, beyond the right edge",
+    ]
+    assert len(stations(table)) == 1 + MAX_STATIONS
     assert station_name(table, np.array([table.xmax + 0.05, 0.0, 0.0])) == "right"
-    near_left = stations(table, near=[(table.xmin + 0.05, 0.0, 0.0), (table.xmin + 0.1, -0.1, 0.0)])
-    assert station_name(table, near_left[0][0]) == "behind" and station_name(table, near_left[1][0]) == "left"
-    for position, yaw in stations(table):  # facing the table's centre
+    # a move at the left end: the left edge's station first, then the ends of the back and front edges
+    near = [(table.xmin + 0.05, 0.0, 0.0), (table.xmin + 0.1, -0.1, 0.0)]
+    assert [station_name(table, s[0]) for s in stations(table, near=near)] == [
+        "behind",
+        "left",
+        "front, left",
+        "behind, left",
+    ]
+    # parking in the shelf's far column: behind the shelf is nearest
+    parking = [(0.3, 0.3, 0.0), (table.xmax + 0.435, 0.27, 0.0)]
+    first_other = stations(table, near=parking, shelf=shelf)[1][0]
+    assert station_name(table, first_other) == "behind, beyond the right edge"
+    for position, yaw in every:  # facing the table's centre
         assert np.allclose([math.cos(yaw), math.sin(yaw)], -position[:2] / np.linalg.norm(position[:2]))
     assert len(stations(table, mobile=False)) == 1 and len(stations(table, (0.0, 0.5, 0.0))) == 1
 

@@ -47,13 +47,6 @@ from sgbot.scene.table import TableSpec
 
 __all__ = ["PickPlaceExecutor", "flipped"]
 
-_FROM = {
-    "behind": "from behind",
-    "front": "from the front",
-    "left": "from the left",
-    "right": "from the right",
-}
-
 
 class PickPlaceExecutor(SimExecutor):
     """Pick and place with the Franka Panda from ``pybullet_data`` (module docstring).
@@ -227,8 +220,8 @@ class PickPlaceExecutor(SimExecutor):
         self.last_timing = {"grasps": time.perf_counter() - t_grasps, "motion": 0.0, "tries": 0}
         if node in self._slipped:  # a round object that slipped out of the hand before: pushed now
             candidates, why = [], "it slipped out of the hand before"
-        near = (start[:3, 3], target[:3, 3])
-        places = stations(world.table, self.base, mobile=self.mobile, near=near)
+        near, shelf = (start[:3, 3], target[:3, 3]), getattr(getattr(world, "parking", None), "extent", None)
+        places = stations(world.table, self.base, mobile=self.mobile, near=near, shelf=shelf)
         outcomes: list[tuple[str, MoveOutcome]] = []
         for k, (position, yaw) in enumerate(places):
             if k and not self._drive(arm, checker, position, yaw):
@@ -243,7 +236,7 @@ class PickPlaceExecutor(SimExecutor):
         if not np.allclose(self._station[0], places[0][0]):  # back where the cameras expect the arm
             self._drive(arm, checker, *places[0])
         if len(outcomes) > 1:
-            said = [f"{_FROM[s]}: {o.message or 'placed'}" for s, o in outcomes]
+            said = [f"from {'the ' * (s[:6] != 'behind')}{s}: {o.message or 'placed'}" for s, o in outcomes]
             out.message = "; ".join(said[-1:] if out.success else said)
         return out
 

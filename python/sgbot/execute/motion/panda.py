@@ -31,6 +31,7 @@ __all__ = [
     "REST",
     "MAX_OPENING",
     "base_pose",
+    "MAX_STATIONS",
     "stations",
     "station_name",
     "load_panda",
@@ -70,44 +71,57 @@ def base_pose(table: TableSpec, base: tuple[float, float, float] | None = None) 
     return position, yaw
 
 
+#: Stations a move tries besides the first at most (the nearest to its pick and place first).
+MAX_STATIONS = 3
+
+
 def stations(
     table: TableSpec,
     base: tuple[float, float, float] | None = None,
     *,
     mobile: bool = True,
     near: Any = None,
+    shelf: tuple[float, float, float, float] | None = None,
+    limit: int = MAX_STATIONS,
 ) -> list[tuple[np.ndarray, float]]:
     """Where the arm's base may stand for a move, in the order tried: ``base`` (:func:`base_pose`)
-    and, with ``mobile`` and the default base, 5 cm in front of the middle of the table's front edge
-    and 5 cm left of the middle of its left edge too (a base driven round the table: from behind it
-    the arm reaches about 0.8 m, short of the front corners of a 1 m x 0.8 m table; the parking
-    shelf stands at the right edge). With ``near`` ((K, 2 or 3) points: where the move picks and
-    places), the stations after the first come nearest first (by the farther of the points). Each
-    is ``(position (3,), yaw)``, facing the table centre."""
+    and, with ``mobile`` and the default base, up to ``limit`` more of: 5 cm behind the back edge
+    at a quarter of the table's length either side of its middle, 5 cm in front of the front edge at
+    its middle and at those quarters, 5 cm left of the left edge at its middle, and (given the
+    parking ``shelf``'s extent ``(x0, x1, y0, y1)`` beyond the right edge) 5 cm behind the shelf's
+    middle. A base driven round the table: from one spot the arm reaches about 0.8 m, short of the
+    far corners of a 1 m x 0.8 m table and of the shelf's front slots. With ``near`` ((K, 2 or 3)
+    points: where the move picks and places), the nearest by the farther of the points come first.
+    Each is ``(position (3,), yaw)``, facing the table centre."""
     first = base_pose(table, base)
     if not mobile or base is not None:
         return [first]
-    others = [
-        base_pose(table, (table.cx, table.ymin - 0.05, table.height)),
-        base_pose(table, (table.xmin - 0.05, table.cy, table.height)),
-    ]
+    quarter, z = table.length / 4, table.height
+    spots = [(table.cx + dx, table.ymax + 0.05) for dx in (-quarter, quarter)]
+    spots += [(table.cx + dx, table.ymin - 0.05) for dx in (0.0, -quarter, quarter)]
+    spots.append((table.xmin - 0.05, table.cy))
+    if shelf is not None:
+        spots.append(((shelf[0] + shelf[1]) / 2, shelf[3] + 0.05))
+    others = [base_pose(table, (x, y, z)) for x, y in spots]
     if near is not None:
         P = np.asarray(near, dtype=np.float64).reshape(-1, np.shape(near)[-1])[:, :2]
         others.sort(key=lambda s: float(np.max(np.linalg.norm(P - s[0][:2], axis=1))))
-    return [first, *others]
+    return [first, *others[: max(0, int(limit))]]
 
 
 def station_name(table: TableSpec, position: np.ndarray) -> str:
-    """Which side of the table a base at ``position`` (3,) stands by: ``behind``, ``front``,
-    ``left`` or ``right`` (the edge it is farthest outside of)."""
+    """Where a base at ``position`` (3,) stands: ``behind`` or ``front`` (past the back or front
+    edge), with ``left``/``right`` of the middle by more than an eighth of the length or ``beyond
+    the left``/``right edge``; else ``left`` or ``right`` (past a side edge)."""
     x, y = float(position[0]), float(position[1])
-    out = {
-        "behind": y - table.ymax,
-        "front": table.ymin - y,
-        "left": table.xmin - x,
-        "right": x - table.xmax,
-    }
-    return max(out, key=lambda k: out[k])
+    if table.ymin <= y <= table.ymax:
+        return "left" if x < table.cx else "right"
+    side = "behind" if y > table.ymax else "front"
+    if x > table.xmax or x < table.xmin:
+        return f"{side}, beyond the {'right' if x > table.xmax else 'left'} edge"
+    if abs(x - table.cx) > table.length / 8:
+        return f"{side}, {'right' if x > table.cx else 'left'}"
+    return side
 
 
 def load_panda(client: int, position: np.ndarray, yaw: float, *, self_collision: bool = False) -> int:
