@@ -14,6 +14,7 @@ import pytest
 from sgbot.base.transforms import pose_matrix
 from sgbot.execute import PickPlaceExecutor, SimWorld
 from sgbot.execute.executors.push import PUSH_CLASSES, push_pose, round_centre
+from sgbot.execute.executors.push_geometry import box_outline
 
 
 def _model(library, cls, index=0):
@@ -167,11 +168,24 @@ def test_an_object_too_wide_for_the_hand_is_pushed_onto_the_parking_shelf(librar
         assert out.success and "onto the shelf" in out.message, out.message
         x0, x1, y0, y1 = world.parking.extent
         assert x0 < end[0, 3] < x1 and y0 < end[1, 3] < y1 and end[2, 2] > 0.95  # on the shelf, upright
-    # the same box moved on the table (its yaw has a goal) is not pushed: no grasp, a clear verdict
-    with SimWorld.from_state({1: box}, {1: _pose(box, 0.0, 0.0, 0.3)}, cameras, settle_steps=120) as world:
-        obs = world.observe()
-        out = PickPlaceExecutor().move(world, 1, _shift(0.1, 0.0), observation=obs.objects[1])
-        assert not out.success and "no grasp fits the box" in out.message and not out.retry
+    # the same box moved on the table is pushed for its position (a push cannot set its heading),
+    # along its short side, its long side and towards the arm (which the outline's back decides:
+    # a circle through its corners would start the fingers 1-2 cm too far back, its cloud's rearmost
+    # point 1.3 cm too near, and the descent met the box)
+    for start, shift in (((0.0, 0.0), (0.1, 0.0)), ((0.0, 0.0), (0.0, 0.1)), ((0.0, 0.1), (0.0, -0.12))):
+        yawed = {1: _pose(box, *start, 0.3)}
+        with SimWorld.from_state({1: box}, yawed, cameras, settle_steps=120) as world:
+            obs, here = world.observe(), world.pose(1)
+            out = PickPlaceExecutor().move(world, 1, _shift(*shift), observation=obs.objects[1])
+            end = world.pose(1)
+            assert out.success and "(its heading as it was)" in out.message, out.message
+            assert np.linalg.norm(end[:2, 3] - here[:2, 3] - shift) < 0.03 and end[2, 2] > 0.95
+    # the box's rectangle: grown 3 mm, about its centre
+    P = box.sample_surface(4000, 1)
+    P = P[P[:, 2] > box.size[2] * 0.4]  # the top and the upper sides, as cameras see them
+    centre, outline = box_outline(P)
+    assert np.allclose(centre, 0.0, atol=0.004)
+    assert np.abs(outline).max(axis=0) == pytest.approx(np.asarray(box.size[:2]) / 2 + 0.003, abs=0.004)
 
 
 def test_grasp_kinds_take_turns_so_a_cup_whose_handle_is_out_of_reach_gets_its_rim_tried():

@@ -38,7 +38,7 @@ import numpy as np
 from sgbot.base.checks import as_rigid
 from sgbot.execute.config import ExecutionConfig, ParkingArea
 from sgbot.execute.executors.base import MoveOutcome, checked_motion
-from sgbot.execute.executors.push import PUSH_CLASSES, PushSettings, push_poses, push_way
+from sgbot.execute.executors.push import PUSH_CLASSES, SLIDE_CLASSES, PushSettings, push_poses, push_way
 from sgbot.execute.grasp import Grasp, plan_grasps
 from sgbot.execute.loop import rearrange
 from sgbot.observe.boxes import box_from_points
@@ -284,7 +284,7 @@ class PlanningExecutor:
         usable = [g for g in grasps if (T[:3, :3] @ g.pose[:3, 2])[2] <= 0.2]
         if not usable:
             reason = "no grasp fits" if not grasps else "no grasp keeps its approach at the place pose"
-            if cls in PUSH_CLASSES:  # round: pushed instead
+            if cls in PUSH_CLASSES or cls in SLIDE_CLASSES:  # round, or a wide box: pushed instead
                 pushed = self._push(world, node, cls, kind, T, t0)
                 if isinstance(pushed, MoveOutcome):
                     return pushed
@@ -335,14 +335,16 @@ class PlanningExecutor:
         T: np.ndarray,
         t0: float,
     ) -> MoveOutcome | str:
-        """A push move of a round object (``grasp_kind`` ``push``, docs/executors.md), or why not; a
+        """A push move of a round object or a wide box (``grasp_kind`` ``push``, docs/executors.md;
+        the box's heading stays), or why not; a
         push to the corner of an L-shaped way is not the whole move (the loop's next try goes on)."""
         settings, target, P = PushSettings(), T @ world.pose(node), world.points(node)
-        way = push_way(P, world.table, T, [world.points(n) for n in world.nodes if n != node], settings.lane)
+        others, round_object = [world.points(n) for n in world.nodes if n != node], cls in PUSH_CLASSES
+        way = push_way(P, world.table, T, others, settings.lane, round_object)
         if isinstance(way, str):
             return way
         centre, end, waypoint = way
-        poses = push_poses(P, world.table.height, centre, end, settings, settings.tilts_deg[0])
+        poses = push_poses(P, world.table.height, centre, end, settings, settings.tilts_deg[0], round_object)
         if isinstance(poses, str):
             return poses
         leg = np.eye(4)

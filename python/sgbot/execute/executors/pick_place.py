@@ -38,7 +38,7 @@ from sgbot.execute.executors.pick_plan import (
     plan_pick_place,
     run_pick_place,
 )
-from sgbot.execute.executors.push import PUSH_CLASSES, PushSettings, plan_push, run_push
+from sgbot.execute.executors.push import PUSH_CLASSES, SLIDE_CLASSES, PushSettings, plan_push, run_push
 from sgbot.execute.grasp import Grasp
 from sgbot.execute.motion.ik import way_out
 from sgbot.execute.motion.panda import HOME, LOWER, MAX_OPENING, UPPER, base_pose, station_name, stations
@@ -337,17 +337,18 @@ class PickPlaceExecutor(SimExecutor):
         shelf = getattr(getattr(world, "parking", None), "extent", None)
         x, y = target[:2, 3]
         park = shelf is not None and shelf[0] <= x <= shelf[1] and shelf[2] <= y <= shelf[3]
-        if not self.pushes or (cls not in PUSH_CLASSES and not park):
+        slide = cls in SLIDE_CLASSES and not park  # for its position only: a push cannot turn it
+        if not self.pushes or (cls not in PUSH_CLASSES and not park and not slide):
             return None
         where = (world.table, T_delta, here, object_name(node), np.clip(arm.q(), LOWER, UPPER))
-        plan = plan_push(checker, points, *where, other_clouds(world, node), self.push)
+        plan = plan_push(checker, points, *where, other_clouds(world, node), self.push, cls in PUSH_CLASSES)
         self.last_timing["motion"] = self.last_timing.get("motion", 0.0) + time.perf_counter() - t1
         if isinstance(plan, str):
             return self._outcome(
                 world, node, target, t0, arm.steps, f"{why_not_grasped}; no push either: {plan}"
             )
         run_push(arm, plan, settle_steps=self.settle_steps, max_steps=self.max_steps)
-        done = f"pushed {plan.distance * 100:.1f} cm"
+        done = f"pushed {plan.distance * 100:.1f} cm" + " (its heading as it was)" * slide
         failure = (
             f"{done} to the corner of a way round a neighbour; the rest is the next push" * plan.waypoint
         )

@@ -247,10 +247,8 @@ def _plan(
     # 4. let go, opening no wider than the place leaves room for; back off along the approach line
     checker.detach(T_target)
     release = min(opening, float(getattr(grasp, "release", opening)), width + RELEASE_SLACK)
-    checker.finger = release / 2
-    retreat, why = cartesian_path(
-        checker, descent[-1], _backed_off(T_place, approach_distance), ignore=(name,), **fine
-    )
+    checker.finger, T_back = release / 2, _backed_off(T_place, approach_distance)
+    retreat, why = cartesian_path(checker, descent[-1], T_back, ignore=(name,), **fine)
     if retreat is None:
         return f"retreat: {why}"
     # 5. the way to the pre-grasp, the object back where it stands
