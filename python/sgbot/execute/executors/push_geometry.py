@@ -24,7 +24,7 @@ __all__ = ["PushPoses", "PushSettings", "box_outline", "push_pose", "push_poses"
 
 _PAD = 0.0143  # a finger pad's thickness along the closing line (sgbot.execute.grasp.gripper)
 _FINGER_OUT = 0.0264 - _PAD  # how far a finger's base reaches outward past its pad
-_RISES = (0.0, 0.015, 0.03, 0.045)  # metres a box's push contact may rise up its side
+_RISES = (0.0, 0.015, 0.03, 0.045)  # metres a push's contact may rise up a tall side
 
 
 @dataclass(frozen=True)
@@ -243,10 +243,11 @@ def push_poses(
     contact = centre[:2] - d[:2] * (back + front)  # the TCP where the fingertips meet the back
     T_contact = np.eye(4)
     T_contact[:3, :3] = R
-    # a box may be pushed higher up its side (it slides, a round body may tip): the fingertips rise
-    # until the palm clears its top, 1.5 cm under the top at most
+    # a tall object is pushed higher up its side where the palm would meet its top: the fingertips
+    # rise until the palm clears it, 1.5 cm under the top at most (4.5 cm up a can 9 cm wide tips
+    # it only at a table friction above 1)
     top = float(P[:, 2].max()) - table_height
-    rises = (0.0,) if round_object else tuple(r for r in _RISES if s.clearance + r <= top - 0.015) or (0.0,)
+    rises = tuple(r for r in _RISES if s.clearance + r <= top - 0.015) or (0.0,)
     for rise in rises:
         tcp_z = table_height + s.clearance + rise - float(corners[:, 2].min())
         T_contact[:3, 3] = (contact[0], contact[1], tcp_z)
