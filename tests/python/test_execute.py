@@ -29,7 +29,7 @@ from sgbot.execute import (
     match_objects,
     rearrange,
 )
-from sgbot.execute.executors.pick_plan import RELEASE_SLACK
+from sgbot.execute.executors.pick_plan import RELEASE_MARGIN, RELEASE_SLACK
 from sgbot.execute.sentences import Names
 from sgbot.native.kdtree import KDTree
 from sgbot.pipeline import goalscene_from_state
@@ -311,8 +311,9 @@ def test_pick_place_moves_a_knife_top_down_within_2cm_and_15deg(library, cameras
     assert _within(target, final), (final[:3, 3], target[:3, 3])
     plan = ex.last_plan
     assert plan is not None and plan.width < 0.03
-    # it lets go opening just wide enough for the pads to leave it (a neighbour may be beside it)
-    assert plan.width < plan.release <= plan.width + RELEASE_SLACK + 1e-9
+    # nothing beside it: it lets go opening to within RELEASE_MARGIN of the full opening (where a
+    # neighbour leaves less room, to the knife's width plus RELEASE_SLACK at least)
+    assert plan.release == pytest.approx(max(0.08 - RELEASE_MARGIN, plan.width + RELEASE_SLACK))
     # the plan's segments join up: each starts where the last ended
     segments = [plan.to_pre_grasp, plan.approach, plan.lift, plan.transfer, plan.descent, plan.retreat]
     for a, b in zip(segments[:-1], segments[1:]):
