@@ -144,6 +144,7 @@ def _swept_clear(
         radius = _radius(P, centre[:2]) + lane
         s = np.clip(((O - c) @ seg) / max(length2, 1e-12), 0.0, 1.0)
         dist = np.linalg.norm(O - (c + s[:, None] * seg), axis=1)
+        dist0 = np.linalg.norm(O - c, axis=1)
     else:
         foot = box_outline(P)[1]
         tree = KDTree(np.c_[foot, np.zeros(len(foot))])
@@ -151,10 +152,15 @@ def _swept_clear(
         dist = np.full(len(O), np.inf)
         for t in np.linspace(0.0, 1.0, steps + 1):  # the obstacles in the moving footprint's frame
             X = O - (c + t * seg)
-            dist = np.minimum(dist, tree.query(np.c_[X, np.zeros(len(X))])[0][:, 0])
+            near = tree.query(np.c_[X, np.zeros(len(X))])[0][:, 0]
+            dist0 = near if t == 0.0 else dist0
+            dist = np.minimum(dist, near)
         radius = lane
-    if np.any(dist < radius):
-        gap = float(dist.min()) - (radius - lane)
+    # only what the push comes nearer to is in its way: a neighbour touching the object's back or
+    # side as it stands (a cup against a box) is left behind, or slid along
+    ahead = (dist < radius) & (dist < dist0 - 0.001)
+    if np.any(ahead):
+        gap = float(dist[ahead].min()) - (radius - lane)
         return f"the way is blocked by another object ({100 * gap:.1f} cm from the path)"
     return ""
 
