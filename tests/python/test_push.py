@@ -14,7 +14,8 @@ import pytest
 from sgbot.base.transforms import pose_matrix
 from sgbot.execute import PickPlaceExecutor, SimWorld
 from sgbot.execute.executors.push import PUSH_CLASSES, push_pose, round_centre
-from sgbot.execute.executors.push_geometry import box_outline
+from sgbot.execute.executors.push_geometry import box_outline, push_way
+from sgbot.scene.table import DEFAULT_TABLE
 
 
 def _model(library, cls, index=0):
@@ -186,6 +187,24 @@ def test_an_object_too_wide_for_the_hand_is_pushed_onto_the_parking_shelf(librar
     centre, outline = box_outline(P)
     assert np.allclose(centre, 0.0, atol=0.004)
     assert np.abs(outline).max(axis=0) == pytest.approx(np.asarray(box.size[:2]) / 2 + 0.003, abs=0.004)
+
+
+def test_only_what_a_push_comes_nearer_to_is_in_its_way():
+    # a can (a 4 cm disc, 8 cm tall) pushed 15 cm along +x; a neighbour's wall touching its back
+    # (or its side) as it stands is left behind, one ahead of it blocks the straight way
+    rng = np.random.default_rng(0)
+    a, r = rng.uniform(0, 2 * np.pi, 3000), 0.04 * np.sqrt(rng.uniform(0, 1, 3000))
+    can = np.c_[r * np.cos(a), r * np.sin(a), rng.uniform(0.0, 0.08, 3000)]
+    wall = np.c_[np.zeros(40), np.linspace(-0.05, 0.05, 40), np.full(40, 0.03)]
+    side = np.c_[np.linspace(-0.03, 0.0, 10), np.full(10, 0.043), np.full(10, 0.03)]
+    push = _shift(0.15, 0.0)
+    for kind in (True, False):  # a round body's disc, a box's outline
+        behind = push_way(can, DEFAULT_TABLE, push, [wall + (-0.042, 0.0, 0.0)], 0.005, kind)
+        beside = push_way(can, DEFAULT_TABLE, push, [side], 0.005, kind)
+        assert not isinstance(behind, str) and not behind[2], behind  # straight, not round a corner
+        assert not isinstance(beside, str), beside
+        ahead = push_way(can, DEFAULT_TABLE, push, [wall + (0.1, 0.0, 0.0)], 0.005, kind)
+        assert isinstance(ahead, str) or ahead[2], ahead  # blocked, or round an L-shaped way
 
 
 def test_grasp_kinds_take_turns_so_a_cup_whose_handle_is_out_of_reach_gets_its_rim_tried():

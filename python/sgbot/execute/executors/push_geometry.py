@@ -91,13 +91,19 @@ def box_outline(P: np.ndarray, grow: float = 0.003) -> tuple[np.ndarray, np.ndar
     by ``grow`` metres (a mask's outline loses a few millimetres), the outline's points 5 mm apart,
     relative to the centre. A partial view of a box misses corners (its cloud's rearmost point was
     1.3 cm short of a yawed 12 cm box's); the rectangle of its seen top face does not."""
-    length, width, cx, cy, yaw = min_area_rectangle(P[:, :2])
-    a, b = length / 2 + grow, width / 2 + grow
+    centre, (a, b), R = _rectangle(P, grow)
     u = np.linspace(-1.0, 1.0, max(3, int(2 * max(a, b) / 0.005) + 1))
     local = np.vstack([np.c_[u * a, np.full_like(u, s * b)] for s in (-1, 1)])
     local = np.vstack([local, *[np.c_[np.full_like(u, s * a), u * b] for s in (-1, 1)]])
+    return centre, local @ R.T
+
+
+def _rectangle(P: np.ndarray, grow: float = 0.003) -> tuple[np.ndarray, tuple[float, float], np.ndarray]:
+    """``(centre (2,), (half length, half width), R (2, 2) the rectangle's axes as columns)`` of the
+    cloud's min-area rectangle seen from above, grown by ``grow``."""
+    length, width, cx, cy, yaw = min_area_rectangle(P[:, :2])
     c, sn = math.cos(yaw), math.sin(yaw)
-    return np.array([cx, cy]), local @ np.array([[c, sn], [-sn, c]])
+    return np.array([cx, cy]), (length / 2 + grow, width / 2 + grow), np.array([[c, -sn], [sn, c]])
 
 
 def round_centre(P: np.ndarray) -> np.ndarray:
@@ -140,11 +146,12 @@ def _swept_clear(
     O = np.vstack([o[:, :2] for o in obstacles if len(o)]) if any(len(o) for o in obstacles) else None
     if O is None:
         return ""
+    along = (O - c) @ (seg / max(math.sqrt(length2), 1e-12))  # how far ahead of the centre
     if round_object:
         radius = _radius(P, centre[:2]) + lane
         s = np.clip(((O - c) @ seg) / max(length2, 1e-12), 0.0, 1.0)
         dist = np.linalg.norm(O - (c + s[:, None] * seg), axis=1)
-        dist0 = np.linalg.norm(O - c, axis=1)
+        touching, reach = np.linalg.norm(O - c, axis=1) < radius, radius - lane
     else:
         foot = box_outline(P)[1]
         tree = KDTree(np.c_[foot, np.zeros(len(foot))])
@@ -152,15 +159,16 @@ def _swept_clear(
         dist = np.full(len(O), np.inf)
         for t in np.linspace(0.0, 1.0, steps + 1):  # the obstacles in the moving footprint's frame
             X = O - (c + t * seg)
-            near = tree.query(np.c_[X, np.zeros(len(X))])[0][:, 0]
-            dist0 = near if t == 0.0 else dist0
-            dist = np.minimum(dist, near)
-        radius = lane
-    # only what the push comes nearer to is in its way: a neighbour touching the object's back or
-    # side as it stands (a cup against a box) is left behind, or slid along
-    ahead = (dist < radius) & (dist < dist0 - 0.001)
-    if np.any(ahead):
-        gap = float(dist[ahead].min()) - (radius - lane)
+            dist = np.minimum(dist, tree.query(np.c_[X, np.zeros(len(X))])[0][:, 0])
+        _, (a, b), R = _rectangle(P)
+        local = np.abs((O - c) @ R)
+        touching = (local[:, 0] <= a + lane) & (local[:, 1] <= b + lane)
+        reach, radius = float(np.max(foot @ (seg / max(math.sqrt(length2), 1e-12)))), lane
+    # a neighbour touching the object as it stands (a cup against a box) is in the way only ahead of
+    # it (beyond half its reach along the push): behind it is left, beside it slid along
+    blocking = np.where(touching, along > 0.5 * reach, dist < radius)
+    if np.any(blocking):
+        gap = max(0.0, float(dist[blocking].min()) - (radius - lane))
         return f"the way is blocked by another object ({100 * gap:.1f} cm from the path)"
     return ""
 
