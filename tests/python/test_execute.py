@@ -311,9 +311,9 @@ def test_pick_place_moves_a_knife_top_down_within_2cm_and_15deg(library, cameras
     assert _within(target, final), (final[:3, 3], target[:3, 3])
     plan = ex.last_plan
     assert plan is not None and plan.width < 0.03
-    # nothing beside it: it lets go opening to within RELEASE_MARGIN of the full opening (where a
-    # neighbour leaves less room, to the knife's width plus RELEASE_SLACK at least)
-    assert plan.release == pytest.approx(max(0.08 - RELEASE_MARGIN, plan.width + RELEASE_SLACK))
+    # it lets go opening just wide enough for the pads to leave it (a knife let go from a few
+    # centimetres up, the hand opened wide, tumbled onto a fingertip and was carried off)
+    assert plan.release == pytest.approx(plan.width + RELEASE_SLACK)
     # the plan's segments join up: each starts where the last ended
     segments = [plan.to_pre_grasp, plan.approach, plan.lift, plan.transfer, plan.descent, plan.retreat]
     for a, b in zip(segments[:-1], segments[1:]):
@@ -333,6 +333,9 @@ def test_pick_place_moves_a_rim_and_a_handle_object(library, cameras, cls, start
     assert out.success, out.message
     assert _within(target, final), out.message
     assert ex.last_plan.grasp.kind == kind
+    if kind == "rim":  # it lets go of a rim opening wide (pads 6 mm from the wall drag a bowl up)
+        room = min(ex.last_plan.grasp.opening, ex.last_plan.grasp.release)
+        assert ex.last_plan.release == pytest.approx(room - RELEASE_MARGIN)
 
 
 def test_pick_place_reports_an_unreachable_goal_and_leaves_the_object(library, cameras):

@@ -57,8 +57,9 @@ __all__ = [
 #: the hand opens from the width it closed to (a fork's head held 2.3 cm apart where its cloud said
 #: 0.8 cm: opened to 0.8 + 1.2 cm it carried the fork off).
 RELEASE_SLACK = 0.012
-#: ... but where the room allows, it opens to within this (metres) of the room: a bowl let go by its
-#: rim shifts a few millimetres as it lands, and pads left 6 mm from its wall drag it up the retreat.
+#: ... but a rim grasp opens to within this (metres) of the room: a bowl let go by its rim shifts a
+#: few millimetres as it lands, and pads left 6 mm from its wall dragged it up the retreat. (Opened so
+#: wide, a knife let go from a few centimetres up tumbled onto a fingertip and was carried off.)
 RELEASE_MARGIN = 0.01
 
 
@@ -96,8 +97,8 @@ class PickPlan:
         seconds: planning wall time. planned: how many segments needed the planner.
         grasp: the :class:`~sgbot.execute.grasp.Grasp` planned for.
         release: metres the hand opens to let go and retreats with, as planned: the room at the
-            place less :data:`RELEASE_MARGIN`, or the grasp's width plus :data:`RELEASE_SLACK`
-            where that is wider (never more than the room).
+            place less :data:`RELEASE_MARGIN` for a rim grasp, else the grasp's width plus
+            :data:`RELEASE_SLACK` (whichever is wider; never more than the room).
     """
 
     to_pre_grasp: np.ndarray
@@ -253,7 +254,8 @@ def _plan(
     # 4. let go, opening no wider than the place leaves room for; back off along the approach line
     checker.detach(T_target)
     room = min(opening, float(getattr(grasp, "release", opening)))
-    release = min(room, max(width + RELEASE_SLACK, room - RELEASE_MARGIN))
+    wide = room - RELEASE_MARGIN if getattr(grasp, "kind", "") == "rim" else 0.0
+    release = min(room, max(width + RELEASE_SLACK, wide))
     checker.finger, T_back = release / 2, _backed_off(T_place, approach_distance)
     retreat, why = cartesian_path(checker, descent[-1], T_back, ignore=(name,), **fine)
     if retreat is None:
@@ -327,7 +329,7 @@ def run_pick_place(
     # open from the width the fingers closed to, within the room at the place; but always a little
     # (the room was measured at the planned width, and a hand that does not open carries it off)
     held, room = arm.finger_gap(), min(opening, float(getattr(grasp, "release", opening)))
-    wanted = max(min(room, max(plan.release, held + RELEASE_SLACK, room - RELEASE_MARGIN)), held + 0.004)
+    wanted = max(min(room, max(plan.release, held + RELEASE_SLACK)), held + 0.004)
     arm.release(settle_steps // 2, wanted)
     if arm.finger_gap() < wanted - 0.003:  # a finger is stopped (inside a cup's handle): go limp, or
         arm.release(settle_steps // 4, arm.finger_gap(), force=0.0)  # the pads' friction lifts it off
