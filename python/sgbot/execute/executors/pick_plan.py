@@ -189,6 +189,15 @@ def _line_either_way(
     return back[::-1], ""
 
 
+def _planned_release(grasp: Any, opening: float, width: float) -> float:
+    """Metres the hand opens to let go of a grasp ``width`` wide (``opening``: as it came down): the
+    room at the place less :data:`RELEASE_MARGIN` for a rim grasp, else the width plus
+    :data:`RELEASE_SLACK` (whichever is wider), never more than the room."""
+    room = min(opening, float(getattr(grasp, "release", opening)))
+    wide = room - RELEASE_MARGIN if getattr(grasp, "kind", "") == "rim" else 0.0
+    return min(room, max(width + RELEASE_SLACK, wide))
+
+
 def _plan(
     checker: CollisionChecker,
     grasp: Any,
@@ -253,9 +262,7 @@ def _plan(
         return transfer
     # 4. let go, opening no wider than the place leaves room for; back off along the approach line
     checker.detach(T_target)
-    room = min(opening, float(getattr(grasp, "release", opening)))
-    wide = room - RELEASE_MARGIN if getattr(grasp, "kind", "") == "rim" else 0.0
-    release = min(room, max(width + RELEASE_SLACK, wide))
+    release = _planned_release(grasp, opening, width)
     checker.finger, T_back = release / 2, _backed_off(T_place, approach_distance)
     retreat, why = cartesian_path(checker, descent[-1], T_back, ignore=(name,), **fine)
     if retreat is None:
