@@ -240,13 +240,12 @@ class PickPlaceExecutor(SimExecutor):
             out.message = "; ".join(said[-1:] if out.success else said)
         return out
 
-    def _free(self, arm: SimArm, checker: Any) -> bool:
+    def _free(self, arm: SimArm, checker: Any) -> None:
         """Raise an arm left touching something straight up until it is clear (a path can be planned
-        from there: :func:`~sgbot.execute.motion.ik.way_out`); False where no rise frees it."""
+        from there: :func:`~sgbot.execute.motion.ik.way_out`); where no rise frees it, it stays."""
         path = way_out(checker, np.clip(arm.q(), LOWER, UPPER))
         if path is not None and len(path) > 1:
             arm.follow(path, max_steps=self.max_steps)
-        return path is not None
 
     def _drive(self, arm: SimArm, checker: Any, position: np.ndarray, yaw: float) -> bool:
         """Drive the (mobile) base to ``position``, ``yaw``; False (and not moved) where the arm as it

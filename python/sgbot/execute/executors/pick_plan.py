@@ -193,9 +193,14 @@ def _planned_release(grasp: Any, opening: float, width: float) -> float:
     """Metres the hand opens to let go of a grasp ``width`` wide (``opening``: as it came down): the
     room at the place less :data:`RELEASE_MARGIN` for a rim grasp, else the width plus
     :data:`RELEASE_SLACK` (whichever is wider), never more than the room."""
-    room = min(opening, float(getattr(grasp, "release", opening)))
+    room = _room(grasp, opening)
     wide = room - RELEASE_MARGIN if getattr(grasp, "kind", "") == "rim" else 0.0
     return min(room, max(width + RELEASE_SLACK, wide))
+
+
+def _room(grasp: Any, opening: float) -> float:
+    """Metres the place leaves the hand to open in (``Grasp.release``), at most ``opening``."""
+    return min(opening, float(getattr(grasp, "release", opening)))
 
 
 def _plan(
@@ -335,7 +340,7 @@ def run_pick_place(
         return "ran out of steps carrying the object", False
     # open from the width the fingers closed to, within the room at the place; but always a little
     # (the room was measured at the planned width, and a hand that does not open carries it off)
-    held, room = arm.finger_gap(), min(opening, float(getattr(grasp, "release", opening)))
+    held, room = arm.finger_gap(), _room(grasp, opening)
     wanted = max(min(room, max(plan.release, held + RELEASE_SLACK)), held + 0.004)
     arm.release(settle_steps // 2, wanted)
     if arm.finger_gap() < wanted - 0.003:  # a finger is stopped (inside a cup's handle): go limp, or

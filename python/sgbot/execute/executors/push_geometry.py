@@ -91,11 +91,18 @@ def box_outline(P: np.ndarray, grow: float = 0.003) -> tuple[np.ndarray, np.ndar
     by ``grow`` metres (a mask's outline loses a few millimetres), the outline's points 5 mm apart,
     relative to the centre. A partial view of a box misses corners (its cloud's rearmost point was
     1.3 cm short of a yawed 12 cm box's); the rectangle of its seen top face does not."""
-    centre, (a, b), R = _rectangle(P, grow)
+    centre, half, R = _rectangle(P, grow)
+    return centre, _outline(half, R)
+
+
+def _outline(half: tuple[float, float], R: np.ndarray) -> np.ndarray:
+    """(M, 2) points 5 mm apart round a rectangle of half sides ``half`` and axes ``R`` (2, 2),
+    relative to its centre."""
+    a, b = half
     u = np.linspace(-1.0, 1.0, max(3, int(2 * max(a, b) / 0.005) + 1))
     local = np.vstack([np.c_[u * a, np.full_like(u, s * b)] for s in (-1, 1)])
     local = np.vstack([local, *[np.c_[np.full_like(u, s * a), u * b] for s in (-1, 1)]])
-    return centre, local @ R.T
+    return local @ R.T
 
 
 def _rectangle(P: np.ndarray, grow: float = 0.003) -> tuple[np.ndarray, tuple[float, float], np.ndarray]:
@@ -146,24 +153,25 @@ def _swept_clear(
     O = np.vstack([o[:, :2] for o in obstacles if len(o)]) if any(len(o) for o in obstacles) else None
     if O is None:
         return ""
-    along = (O - c) @ (seg / max(math.sqrt(length2), 1e-12))  # how far ahead of the centre
+    unit = seg / max(math.sqrt(length2), 1e-12)
+    along = (O - c) @ unit  # how far ahead of the centre
     if round_object:
         radius = _radius(P, centre[:2]) + lane
         s = np.clip(((O - c) @ seg) / max(length2, 1e-12), 0.0, 1.0)
         dist = np.linalg.norm(O - (c + s[:, None] * seg), axis=1)
         touching, reach = np.linalg.norm(O - c, axis=1) < radius, radius - lane
     else:
-        foot = box_outline(P)[1]
+        _, (a, b), R = _rectangle(P)
+        foot = _outline((a, b), R)
         tree = KDTree(np.c_[foot, np.zeros(len(foot))])
         steps = max(1, math.ceil(math.sqrt(length2) / max(lane, 1e-3)))
         dist = np.full(len(O), np.inf)
         for t in np.linspace(0.0, 1.0, steps + 1):  # the obstacles in the moving footprint's frame
             X = O - (c + t * seg)
             dist = np.minimum(dist, tree.query(np.c_[X, np.zeros(len(X))])[0][:, 0])
-        _, (a, b), R = _rectangle(P)
         local = np.abs((O - c) @ R)
         touching = (local[:, 0] <= a + lane) & (local[:, 1] <= b + lane)
-        reach, radius = float(np.max(foot @ (seg / max(math.sqrt(length2), 1e-12)))), lane
+        reach, radius = float(np.max(foot @ unit)), lane
     # a neighbour touching the object as it stands (a cup against a box) is in the way only ahead of
     # it (beyond half its reach along the push): behind it is left, beside it slid along
     blocking = np.where(touching, along > 0.5 * reach, dist < radius)
