@@ -401,6 +401,29 @@ def test_a_placed_object_that_is_pushed_away_is_moved_again(library, cameras):
             assert _xy_error(world, n, goals[n]) < 0.015
 
 
+def test_the_executor_is_given_the_imagined_shape_where_the_object_stands(library, cameras):
+    class Recording:
+        name = "recording"
+
+        def __init__(self):
+            self.inner, self.seen = OracleExecutor(), []
+
+        def move(self, world, node, T_delta, **kwargs):
+            self.seen.append((node, world.pose(node), kwargs.get("shape")))
+            return self.inner.move(world, node, T_delta, **kwargs)
+
+    cup = _model(library, "cup")
+    start, goal = {1: _pose(cup, -0.2, -0.1, 0.5)}, {1: _pose(cup, 0.1, 0.15, 2.0)}
+    recording = Recording()
+    with _world({1: cup}, start, cameras) as world:
+        goal_scene = _goal({1: cup}, goal)
+        assert rearrange(world, goal_scene, executor=recording).complete
+    node, pose, shape = recording.seen[0]
+    assert node == 1 and shape is not None and shape.shape == goal_scene.objects[1].points.shape
+    # the goal cloud carried back to the cup where it stood: its centre is the cup's, not the goal's
+    assert np.linalg.norm(shape.mean(axis=0)[:2] - pose[:2, 3]) < 0.02
+
+
 # ----------------------------------------------------------------------------- the package
 
 

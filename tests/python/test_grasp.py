@@ -9,7 +9,7 @@ import pytest
 
 from sgbot.execute.grasp import GRASP_KINDS, Grasp, plan_grasps
 from sgbot.execute.grasp.gripper import PANDA_HAND
-from sgbot.execute.grasp.plan import SURFACE_NOISE
+from sgbot.execute.grasp.plan import SURFACE_NOISE, completed_by
 from sgbot.native.geometry import voxel_downsample
 from sgbot.scene.table import TableSpec
 from sgbot.sim.shapes import GENERATORS
@@ -150,6 +150,22 @@ def test_handle_grasps_hold_the_handle(cls):
     axis_xy = np.median(P[:, :2], axis=0)
     body = params.get("radius", 0.03)
     assert np.all(world[:, 0] - axis_xy[0] > 0.6 * body)
+
+
+def test_a_handle_no_view_shows_is_taken_from_the_imagined_shape():
+    P, params = library_object("teapot", seed=2)
+    # the view from the spout's side: everything beyond the body on +x (the handle) hidden
+    axis_x = np.median(P[:, 0])
+    seen = P[P[:, 0] - axis_x < 0.9 * params.get("radius", 0.05)]
+    assert completed_by(P, "teapot", P) is None  # the cloud shows its handle: nothing to complete
+    assert not [g for g in plan_grasps(seen, "teapot", TABLE) if g.kind == "handle"]
+    shape = P[::4] + (0.002, -0.001, 0.0)  # imagined: sparser and a little off
+    assert np.array_equal(completed_by(seen, "teapot", shape), shape)
+    held = [g for g in plan_grasps(seen, "teapot", TABLE, shape=shape) if g.kind == "handle"]
+    assert held and held[0].pose[0, 3] - axis_x > 0.6 * params.get("radius", 0.05)
+    for cls, shape_without_handle in (("can", P), ("teapot", seen)):  # no handle kind; no handle on it
+        assert completed_by(seen, cls, shape_without_handle) is None
+    assert completed_by(seen, "teapot", None) is None
 
 
 @pytest.mark.parametrize("cls", ["fork", "knife", "tablespoon", "teaspoon"])

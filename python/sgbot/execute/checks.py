@@ -182,10 +182,23 @@ def completed_clouds(
             if s.state == "placed":
                 extra = Q
             elif n in matches and tilt_of(matches[n].T) <= config.upright_max_tilt:
-                Ti = np.linalg.inv(np.asarray(matches[n].T))
-                extra = Q @ Ti[:3, :3].T + Ti[:3, 3]
+                extra = _brought_back(Q, matches[n].T)
         out[n] = P if extra is None else np.vstack([P, extra])
     return out
+
+
+def _brought_back(Q: np.ndarray, T_goal_current: Any) -> np.ndarray:
+    Ti = np.linalg.inv(np.asarray(T_goal_current, dtype=np.float64))
+    return Q @ Ti[:3, :3].T + Ti[:3, 3]
+
+
+def imagined_here(goal: GoalScene, matches: Mapping[int, MatchResult], node: int) -> np.ndarray | None:
+    """Object ``node``'s goal cloud (its imagined shape, world frame) brought back to where it stands
+    now (``T^-1`` of its match), or ``None`` without a match or a goal: what an executor that grasps
+    may complete the observed cloud with."""
+    if node not in matches or node not in goal.objects:
+        return None
+    return _brought_back(goal.objects[node].points, matches[node].T)
 
 
 def check_inputs(observation: Observation, goal: GoalScene, config: ExecutionConfig) -> None:

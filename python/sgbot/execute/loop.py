@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from sgbot.execute.checks import HullCache, check_inputs, completed_clouds
+from sgbot.execute.checks import HullCache, check_inputs, completed_clouds, imagined_here
 from sgbot.execute.config import ExecutionConfig, ParkingArea
 from sgbot.execute.executors import DEFAULT_EXECUTOR, Executor, MoveOutcome, as_executor
 from sgbot.execute.matching import in_place, match_objects, match_summary, mean_distance, repeated_turn
@@ -236,6 +236,7 @@ class _Run:
             kind=decision.kind,
             observation=self.observation.objects.get(node),
             points=clouds.get(node),
+            shape=imagined_here(self.goal, matches, node),
         )
         t_exec = time.perf_counter() - t0
         self.totals["execute"] += t_exec

@@ -40,6 +40,7 @@ from sgbot.execute.config import ExecutionConfig, ParkingArea
 from sgbot.execute.executors.base import MoveOutcome, checked_motion
 from sgbot.execute.executors.push import PUSH_CLASSES, SLIDE_CLASSES, PushSettings, push_poses, push_way
 from sgbot.execute.grasp import Grasp, plan_grasps
+from sgbot.execute.grasp.plan import completed_by
 from sgbot.execute.loop import rearrange
 from sgbot.observe.boxes import box_from_points
 from sgbot.observe.observation import ObjectObservation, Observation
@@ -233,8 +234,9 @@ class PlanningExecutor:
 
     Args:
         grasp_planner: ``plan_grasps``-like: ``(points, cls, table, *, obstacles, place, seed,
-            num_threads) -> [Grasp]`` best first (default :func:`sgbot.execute.grasp.plan_grasps`;
-            ``place`` is the move ``T_delta``: grasps that cannot let go there are left out).
+            num_threads[, shape]) -> [Grasp]`` best first (default :func:`sgbot.execute.grasp.plan_grasps`;
+            ``place`` is the move ``T_delta``: grasps that cannot let go there are left out; ``shape``,
+            the imagined shape, only where the cloud alone gives none and lacks a handle).
         seed, num_threads: passed to the planner.
     """
 
@@ -261,6 +263,7 @@ class PlanningExecutor:
         kind: str = "move",
         observation: Any = None,
         points: np.ndarray | None = None,
+        shape: np.ndarray | None = None,
     ) -> MoveOutcome:
         t0 = time.perf_counter()
         T = checked_motion(T_delta)
@@ -268,17 +271,10 @@ class PlanningExecutor:
         cls = observation.cls if observation is not None else world.cls(node)
         P = world.points(node)
         obstacles = [world.points(n) for n in world.nodes if n != node]
-        grasps = list(
-            self.grasp_planner(
-                P,
-                cls,
-                world.table,
-                obstacles=obstacles,
-                place=T,
-                seed=self.seed,
-                num_threads=self.num_threads,
-            )
-        )
+        ask = dict(obstacles=obstacles, place=T, seed=self.seed, num_threads=self.num_threads)
+        grasps = list(self.grasp_planner(P, cls, world.table, **ask))
+        if not grasps and completed_by(P, cls, shape) is not None:  # a handle no view shows
+            grasps = list(self.grasp_planner(P, cls, world.table, shape=shape, **ask))
         # the object is carried upright: keep the grasps whose approach still points down (or
         # sideways) at the place pose
         usable = [g for g in grasps if (T[:3, :3] @ g.pose[:3, 2])[2] <= 0.2]

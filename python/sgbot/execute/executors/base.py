@@ -51,7 +51,9 @@ class Executor(Protocol):
     e.g. a :class:`~sgbot.execute.world.SimWorld`) by the world-frame motion ``T_delta`` (its pose becomes ``T_delta @ T_world_object``) and say how
     it went. ``kind`` is the decision's kind (``move``, ``park``, ``temporary``); ``observation`` is
     the object's last :class:`~sgbot.observe.observation.ObjectObservation` and ``points`` its
-    current cloud (world frame), for executors that grasp from what they see."""
+    current cloud (world frame), for executors that grasp from what they see; ``shape`` (M, 3) is its
+    imagined goal shape brought back to where it stands now (world frame, ``None`` without a match),
+    for the parts no view shows (a teapot's handle turned away from the cameras)."""
 
     name: str
 
@@ -64,6 +66,7 @@ class Executor(Protocol):
         kind: str = "move",
         observation: Any = None,
         points: np.ndarray | None = None,
+        shape: np.ndarray | None = None,
     ) -> MoveOutcome: ...
 
 
@@ -87,6 +90,7 @@ class SimExecutor:
         kind: str = "move",
         observation: Any = None,
         points: np.ndarray | None = None,
+        shape: np.ndarray | None = None,
     ) -> MoveOutcome:
         t0 = time.perf_counter()
         T = checked_motion(T_delta)
@@ -104,13 +108,21 @@ class SimExecutor:
                 f"no object {node} in the simulated world (a segmenter's false positive?); nothing to move",
                 retry=False,
             )
-        return self._carry_out(world, node, T, t0, observation, points)
+        return self._carry_out(world, node, T, t0, observation, points, shape=shape)
 
     def _carry_out(
-        self, world: Any, node: int, T_delta: np.ndarray, t0: float, obs: Any, points: np.ndarray | None
+        self,
+        world: Any,
+        node: int,
+        T_delta: np.ndarray,
+        t0: float,
+        obs: Any,
+        points: np.ndarray | None,
+        *,
+        shape: np.ndarray | None = None,
     ) -> MoveOutcome:
-        """Move ``node`` by the checked ``T_delta`` (``t0``: when :meth:`move` was called; ``obs``, ``points``:
-        its ``observation`` and ``points``)."""
+        """Move ``node`` by the checked ``T_delta`` (``t0``: when :meth:`move` was called; ``obs``,
+        ``points``, ``shape``: its ``observation``, ``points`` and imagined ``shape``)."""
         raise NotImplementedError
 
 

@@ -95,7 +95,15 @@ class OracleExecutor(SimExecutor):
         return f"OracleExecutor(lift={self.lift}, steps={self.steps}, timestep={self.timestep:.6g})"
 
     def _carry_out(
-        self, world: Any, node: int, T_delta: np.ndarray, t0: float, obs: Any, points: np.ndarray | None
+        self,
+        world: Any,
+        node: int,
+        T_delta: np.ndarray,
+        t0: float,
+        obs: Any,
+        points: np.ndarray | None,
+        *,
+        shape: np.ndarray | None = None,  # the oracle grasps nothing: unused
     ) -> MoveOutcome:
         import pybullet as p  # deferred: loads pybullet
 

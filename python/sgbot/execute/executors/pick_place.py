@@ -165,16 +165,18 @@ class PickPlaceExecutor(SimExecutor):
         points: np.ndarray,
         cls: str | None,
         T_delta: np.ndarray | None = None,
+        shape: np.ndarray | None = None,
     ) -> tuple[list[Grasp], str]:
         """``(candidates best first, why there are none)`` for object ``node``'s cloud (world frame):
         :func:`~sgbot.execute.grasp.plan_grasps`'s best ``max_candidates`` (class ``cls``, the other
         observed objects' clouds as obstacles; with the move ``T_delta``, only grasps whose hand also
         clears them where it lets go), then the top-down grasp when the object fits the gripper;
-        only the top-down grasp with ``grasps="top"``, no class, or no grasp planner."""
+        only the top-down grasp with ``grasps="top"``, no class, or no grasp planner. Where none fits,
+        the cloud completed by the imagined ``shape`` (:func:`~sgbot.execute.grasp.plan.completed_by`)."""
         plan_grasps = None
         if self.grasps == "auto":
             try:
-                from sgbot.execute.grasp import plan_grasps  # the grasp planner, where installed
+                from sgbot.execute.grasp.plan import completed_by, plan_grasps  # where installed
             except ImportError:
                 plan_grasps = None
         top = self.top_down_grasp(points, world.table)
@@ -192,6 +194,8 @@ class PickPlaceExecutor(SimExecutor):
         }
         try:
             grasps = list(plan_grasps(points, cls, world.table, **ask))
+            if not grasps and completed_by(points, cls, shape) is not None:
+                grasps = list(plan_grasps(points, cls, world.table, shape=shape, **ask))
         except ValueError as error:  # a cloud the planner cannot use: a verdict, not a crash
             grasps, planner_note = [], f"grasp planning failed ({error})"
         else:
@@ -206,7 +210,7 @@ class PickPlaceExecutor(SimExecutor):
 
     # -- the move
     def _carry_out(
-        self, world: Any, node: int, T_delta: np.ndarray, t0: float, obs: Any, points: np.ndarray | None
+        self, world: Any, node: int, T_delta: Any, t0: float, obs: Any, points: Any, *, shape: Any = None
     ) -> MoveOutcome:
         start = world.pose(node)
         target = T_delta @ start
@@ -216,7 +220,7 @@ class PickPlaceExecutor(SimExecutor):
         cls = getattr(obs, "cls", None) or (world.classes().get(node) if hasattr(world, "classes") else None)
         arm, checker = self._setup(world)
         t_grasps = time.perf_counter()
-        candidates, why = self.grasp_candidates(world, node, np.asarray(P, float), cls, T_delta)
+        candidates, why = self.grasp_candidates(world, node, np.asarray(P, float), cls, T_delta, shape)
         self.last_timing = {"grasps": time.perf_counter() - t_grasps, "motion": 0.0, "tries": 0}
         if node in self._slipped:  # a round object that slipped out of the hand before: pushed now
             candidates, why = [], "it slipped out of the hand before"

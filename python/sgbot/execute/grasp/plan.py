@@ -28,6 +28,7 @@ import numpy as np
 from sgbot.base.checks import as_int, as_points, as_threads
 from sgbot.base.vocab import OBJECT_CLASSES, SUPPORT_CLASS
 from sgbot.execute.grasp import Grasp
+from sgbot.execute.grasp.fits import find_handle
 from sgbot.execute.grasp.gripper import PANDA_HAND, PandaHand
 from sgbot.execute.grasp.kinds import (
     Candidates,
@@ -48,6 +49,7 @@ __all__ = [
     "RELEASE_DROPS",
     "SURFACE_NOISE",
     "TALL_RELEASE_DROPS",
+    "completed_by",
     "plan_grasps",
 ]
 
@@ -115,6 +117,18 @@ def _candidates(
     if kind == "outline":
         return outline_candidates(P, table_height, hand)
     return side_candidates(P, normals, table_height, hand, seed=seed, num_threads=num_threads)
+
+
+def completed_by(points: np.ndarray, cls: str, shape: np.ndarray | None) -> np.ndarray | None:
+    """``shape`` (M, 3), an object's imagined shape where it stands, when it shows a part of it that
+    a class's grasps hold and its observed ``points`` (N, 3) lack: the handle of a class grasped by
+    its handle (:data:`CLASS_KINDS`) that no view shows (turned away from the cameras); else
+    ``None``. The shape is only as right as its match (a cup's body fits at any turn), so callers
+    complete a cloud with it only where the cloud alone gives no grasp."""
+    if shape is None or "handle" not in CLASS_KINDS.get(cls, {}) or find_handle(points) is not None:
+        return None
+    S = as_points(shape, "shape", min_points=3)
+    return S if find_handle(_merged(points, S)) is not None else None
 
 
 def plan_grasps(
