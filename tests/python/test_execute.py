@@ -7,6 +7,7 @@ import os
 import subprocess
 import sys
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -29,7 +30,10 @@ from sgbot.execute import (
     match_objects,
     rearrange,
 )
+from sgbot.execute.executors import MoveOutcome
 from sgbot.execute.executors.pick_plan import RELEASE_MARGIN, RELEASE_SLACK
+from sgbot.execute.outcomes import Bookkeeping, after_move
+from sgbot.execute.records import Decision, ObjectStatus
 from sgbot.execute.sentences import Names
 from sgbot.native.kdtree import KDTree
 from sgbot.pipeline import goalscene_from_state
@@ -401,6 +405,76 @@ def test_a_placed_object_that_is_pushed_away_is_moved_again(library, cameras):
             assert _xy_error(world, n, goals[n]) < 0.015
 
 
+def test_an_object_whose_move_could_not_be_planned_waits_until_another_has_moved(library, cameras):
+    class FirstTryUnplanned:
+        """The oracle, but the first move it is asked for cannot be planned (nothing moves)."""
+
+        name = "first-try-unplanned"
+
+        def __init__(self):
+            self.inner, self.calls = OracleExecutor(), []
+
+        def move(self, world, node, T_delta, **kwargs):
+            self.calls.append(node)
+            if len(self.calls) == 1:
+                here = world.pose(node)
+                return MoveOutcome(False, T_delta @ here, here, 0.1, 0.0, 0, 0.0, "no grasp could be planned")
+            return self.inner.move(world, node, T_delta, **kwargs)
+
+    can, box = _model(library, "can"), _model(library, "box", 1)
+    models = {1: can, 2: box}
+    start = {1: _pose(can, -0.3, -0.1), 2: _pose(box, 0.3, 0.2)}
+    goals = {1: _pose(can, -0.1, 0.1), 2: _pose(box, 0.1, -0.15)}
+    executor = FirstTryUnplanned()
+    with _world(models, start, cameras) as world:
+        result = rearrange(world, _goal(models, goals), executor=executor)
+    first, *rest = executor.calls
+    # the other object goes next (the scene as it stood would fail the same way), then the first again
+    assert result.complete and rest == [3 - first, first], (executor.calls, result.log)
+    assert result.status[first].attempts == 1
+
+
+def test_an_object_that_only_its_neighbours_leave_no_grasp_is_tried_again_later(library, cameras):
+    teapot = _model(library, "teapot", 2)  # its handle on +x, seen by the two cameras
+    executor = PickPlaceExecutor()
+    with _world({1: teapot}, {1: _pose(teapot, -0.1, 0.0)}, cameras) as world:
+        obs = world.observe()
+        P = obs.objects[1].points
+        grasps, _ = executor.grasp_candidates(world, 1, P, "teapot")
+        assert grasps and {g.kind for g in grasps} == {"handle"} and not executor.last_crowded
+        # a neighbour's wall 1.5 cm beyond the handle, taller than the hand can pass over
+        rng = np.random.default_rng(0)
+        u = rng.uniform(size=(3000, 3))
+        wall = np.column_stack(
+            [P[:, 0].max() + 0.015 + 0.02 * u[:, 0], 0.24 * u[:, 1] - 0.12, 0.25 * u[:, 2]]
+        )
+        world.last_observation = SimpleNamespace(objects={1: obs.objects[1], 2: SimpleNamespace(points=wall)})
+        grasps, why = executor.grasp_candidates(world, 1, P, "teapot")
+        assert not grasps and "no grasp fits" in why and executor.last_crowded
+        far = P.max(axis=0) + 0.3  # a wide object nothing can take: not for its neighbours
+        assert not executor.grasp_candidates(world, 1, np.vstack([P, far, far - 0.01]), "teapot")[0]
+        assert not executor.last_crowded
+
+
+def test_after_move_gives_up_what_cannot_be_retried_and_lets_the_rest_wait():
+    config, here = ExecutionConfig(), np.eye(4)
+    for retry, steps, state, waits in (
+        (False, 0, "failed", False),
+        (True, 0, "pending", True),
+        (True, 50, "pending", False),
+    ):
+        book, s = Bookkeeping(waiting={9: "before"}), ObjectStatus(1, "cup", "goal")
+        out = MoveOutcome(False, here, here, 0.1, 0.0, steps, 0.0, "no grasp", retry=retry)
+        after_move(Decision("move", 1, here), s, out, False, config, book)
+        assert s.state == state and (1 in book.waiting) == waits
+        assert (9 in book.waiting) == (steps == 0), "whatever waited may fit once something moved"
+    book, s = Bookkeeping(waiting={9: "before"}), ObjectStatus(1, "cup", "goal")
+    after_move(
+        Decision("move", 1, here), s, MoveOutcome(True, here, here, 0.0, 0.0, 0, 0.0), False, config, book
+    )
+    assert not book.waiting and book.pending_after == {1: "move"}
+
+
 def test_the_executor_is_given_the_imagined_shape_where_the_object_stands(library, cameras):
     class Recording:
         name = "recording"
@@ -485,7 +559,6 @@ def test_angle_helpers_and_names():
 
 
 def test_an_executor_refuses_a_node_the_simulation_does_not_hold():
-    from types import SimpleNamespace
 
     from sgbot.execute.executors import OracleExecutor
 

@@ -16,8 +16,9 @@ from sgbot.execute.checks import HullCache, check_inputs, completed_clouds, imag
 from sgbot.execute.config import ExecutionConfig, ParkingArea
 from sgbot.execute.executors import DEFAULT_EXECUTOR, Executor, MoveOutcome, as_executor
 from sgbot.execute.matching import in_place, match_objects, match_summary, mean_distance, repeated_turn
+from sgbot.execute.outcomes import Bookkeeping, after_move
 from sgbot.execute.policy import anchor_of, decide
-from sgbot.execute.records import Decision, ExecutionResult, ObjectStatus, StepRecord, Verdict, initial_status
+from sgbot.execute.records import Decision, ExecutionResult, StepRecord, Verdict, initial_status
 from sgbot.execute.sentences import Names
 from sgbot.native.kdtree import KDTree
 from sgbot.native.match import MatchResult
@@ -54,7 +55,7 @@ class _Run:
             self.status[anchor].anchor = True
         self.hulls = HullCache(observation.table)
         self.parking: ParkingArea = getattr(world, "parking", None) or ParkingArea.beside(observation.table)
-        self.used_slots: set[int] = set()
+        self.book = Bookkeeping()  # parking slots used, moves to check, objects waiting
         self.memory = {n: o.points for n, o in observation.objects.items()}  # last seen (or moved) clouds
         self.sampled: dict[int, np.ndarray] = {}  # thinned goal clouds
         self.trees: dict[int, KDTree] = {}  # KD-trees of goal clouds
@@ -64,7 +65,6 @@ class _Run:
         self.blocked: dict[int, tuple[int, ...]] = {}
         self.last_verdict_reason: dict[int, str] = {}
         self.moves = 0
-        self.pending_after: dict[int, str] = {}  # node -> action of its last move, checked at the next look
         self.learned: dict[int, set[int]] = {}  # node -> objects the executor found in the way of its goal
         self.estimates: dict[int, np.ndarray] = {}  # node -> T_goal_current (last match, moved since)
         self.recheck: set[int] = set()  # nodes whose last move failed: they may lie on their side now
@@ -104,7 +104,8 @@ class _Run:
             self.status,
             self.config,
             parking=self.parking,
-            used_slots=self.used_slots,
+            used_slots=self.book.used_slots,
+            waiting=self.book.waiting,
             hulls=self.hulls,
             clouds=shapes,
             learned=self.learned,
@@ -153,7 +154,7 @@ class _Run:
             tol = config.anchor_tolerance if s.anchor else config.place_tolerance
             g = self.goal.objects[n]
             kind = instance_symmetry(g.cls, g.box[:3])
-            last = self.pending_after.pop(n, None)
+            last = self.book.pending_after.pop(n, None)
             just = self.steps[-1] if last == "move" and self.steps and self.steps[-1].node == n else None
             again = (
                 just is not None and just.success and repeated_turn(just.T_delta, matches[n].T, kind, tol[1])
@@ -182,8 +183,8 @@ class _Run:
                     log.append(f"{off}; giving up on it")
                 else:
                     log.append(f"{off}; it will be retried")
-        if self.steps and self.steps[-1].node in self.pending_after:
-            self.pending_after.pop(self.steps[-1].node, None)
+        if self.steps and self.steps[-1].node in self.book.pending_after:
+            self.book.pending_after.pop(self.steps[-1].node, None)
 
     def _new_reasons(self, skipped: list[Verdict]) -> list[str]:
         """The reasons of the skipped candidates that the log has not given yet."""
@@ -248,7 +249,9 @@ class _Run:
         if node in self.memory and not refused:
             T = decision.T_delta
             self.memory[node] = self.memory[node] @ T[:3, :3].T + T[:3, 3]
-        self._update_status(decision, s, outcome, refused)
+        after_move(decision, s, outcome, refused, self.config, self.book)
+        if decision.kind == "move" and not refused:
+            self.last_verdict_reason.pop(node, None)
         if not refused and outcome.success and node in self.estimates:
             self.estimates[node] = self.estimates[node] @ np.linalg.inv(decision.T_delta)
         elif not refused:  # it went somewhere unexpected: no prior, and look for it lying down
@@ -265,7 +268,7 @@ class _Run:
         self.totals["observe"] += t_obs
         # a temporarily parked object leaves its slot when it moves again
         if decision.kind == "move" and not refused and s.note.startswith("parked for now in slot"):
-            self.used_slots.discard(int(s.note.rsplit(" ", 1)[-1]) - 1)
+            self.book.used_slots.discard(int(s.note.rsplit(" ", 1)[-1]) - 1)
             s.note = ""
         image, t_img = None, 0.0
         if self.config.record_images and hasattr(self.world, "image"):
@@ -329,32 +332,6 @@ class _Run:
             self.learned[a].discard(node)
             if not self.learned[a]:
                 del self.learned[a]
-
-    def _update_status(
-        self, decision: Decision, s: ObjectStatus, outcome: MoveOutcome, refused: bool
-    ) -> None:
-        config = self.config
-        if decision.kind == "park":
-            if outcome.success:
-                s.state = "parked"
-                self.used_slots.add(int(decision.slot))  # type: ignore[arg-type]
-            else:
-                s.attempts += 1
-                if s.attempts >= config.max_attempts:
-                    s.state = "failed"
-                    s.note = f"could not be parked: {outcome.message}"
-        elif decision.kind == "temporary":
-            s.temporary += 1
-            if decision.slot is not None and outcome.success:
-                self.used_slots.add(int(decision.slot))
-                s.note = f"parked for now in slot {decision.slot + 1}"
-        elif not refused:
-            self.pending_after[s.node] = "move"
-            self.last_verdict_reason.pop(s.node, None)
-        if not outcome.success and not refused and not getattr(outcome, "retry", True):
-            s.state = "failed"  # trying again cannot help
-            s.note = outcome.message
-            self.pending_after.pop(s.node, None)
 
     def result(self, t_start: float) -> ExecutionResult:
         complete = all(s.state in ("placed", "parked", "ignored") for s in self.status.values())

@@ -10,7 +10,7 @@ parking shelf; otherwise the decision is ``"stuck"``.
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping
+from collections.abc import Collection, Iterable, Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -127,6 +127,7 @@ def decide(
     hulls: HullCache | None = None,
     clouds: Mapping[int, np.ndarray] | None = None,
     learned: Mapping[int, Iterable[int]] | None = None,
+    waiting: Collection[int] = (),
 ) -> Decision:
     """Choose the next move from the current observation (module docstring).
 
@@ -141,6 +142,9 @@ def decide(
         clouds: current clouds per node (default: the observation's).
         learned: ``{node: blocker nodes}`` the executor reported in the way of the node's goal
             (a refused move); they block it until they move.
+        waiting: objects whose last move failed with nothing moved (no grasp or push could be
+            planned): they come after every other candidate, since while nothing else moves they
+            would most likely fail again the same way.
 
     Returns:
         A :class:`~sgbot.execute.records.Decision`; ``kind`` ``"done"`` when no object is pending,
@@ -157,7 +161,7 @@ def decide(
     scene = _Scene(goal, status, config, parking, used_slots, table, names, cur, others, pending)
     movable = set(pending)
     skipped: list[Verdict] = []
-    for n in sorted(pending, key=scene.priority):
+    for n in sorted(pending, key=lambda n: (n in waiting, scene.priority(n))):
         s = status[n]
         if n not in cur:
             skipped.append(Verdict(n, False, reason=f"{names(n)} is not visible"))

@@ -128,6 +128,7 @@ class PickPlaceExecutor(SimExecutor):
         #: seconds of the last move's grasp planning (``grasps``) and motion planning, all tries
         #: (``motion``), and the number of candidates planned (``tries``)
         self.last_timing: dict[str, float] = {}
+        self.last_crowded = False  # the last grasp_candidates found none only for the neighbours
 
     def __repr__(self) -> str:
         return f"PickPlaceExecutor(base={self.base}, grip_force={self.grip_force})"
@@ -186,16 +187,15 @@ class PickPlaceExecutor(SimExecutor):
             why = f"too wide for the gripper ({top.width * 100:.1f} cm across, opening {self.max_opening * 100:.0f} cm)"
             return fallback, "" if fallback else why
         # more than are tried: the kinds take turns (by_kind_in_turn)
-        ask = {
-            "obstacles": other_clouds(world, node),
-            "place": T_delta,
-            "max_candidates": 40,
-            "seed": int(node),
-        }
+        ask = dict(obstacles=other_clouds(world, node), place=T_delta, max_candidates=40, seed=int(node))
+        crowded = False
         try:
             grasps = list(plan_grasps(points, cls, world.table, **ask))
             if not grasps and completed_by(points, cls, shape) is not None:
-                grasps = list(plan_grasps(points, cls, world.table, shape=shape, **ask))
+                ask["shape"] = shape
+                grasps = list(plan_grasps(points, cls, world.table, **ask))
+            # none among the neighbours, but the object alone has grasps: once they move, it may
+            crowded = not grasps and bool(plan_grasps(points, cls, world.table, shape=ask.get("shape")))
         except ValueError as error:  # a cloud the planner cannot use: a verdict, not a crash
             grasps, planner_note = [], f"grasp planning failed ({error})"
         else:
@@ -206,6 +206,7 @@ class PickPlaceExecutor(SimExecutor):
         candidates = by_kind_in_turn(grasps, self.max_candidates)
         if not too_wide:
             candidates.append(Grasp(top.pose, top.pre_grasp, top.width, 0.0, "top"))
+        self.last_crowded = crowded and not candidates
         return candidates, "" if candidates else planner_note + " (nor a top-down grasp)"
 
     # -- the move
@@ -282,7 +283,7 @@ class PickPlaceExecutor(SimExecutor):
             if pushed is not None:
                 return pushed
             out = self._outcome(world, node, target, t0, 0, why)
-            out.retry = False
+            out.retry = self.last_crowded  # the loop tries it again once something else has moved
             return out
         tries: list[str] = []
         touched = 0  # candidates that were tried with the arm and backed off
