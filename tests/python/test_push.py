@@ -223,3 +223,11 @@ def test_grasp_kinds_take_turns_so_a_cup_whose_handle_is_out_of_reach_gets_its_r
     assert [g.kind for g in turns] == ["handle", "rim", "side", "handle", "rim", "handle"]
     assert [g.score for g in turns if g.kind == "handle"] == pytest.approx([0.95, 0.94, 0.93])  # best first
     assert by_kind_in_turn([], 6) == [] and len(by_kind_in_turn(ranked, 50)) == len(ranked)
+    # one approach at five heights, then from above: the one from above comes second
+    tilted = [
+        Grasp(pose_matrix(0, 0, 0.01 * k, 0.0), np.eye(4), 0.01, 0.9 - 0.01 * k, "handle") for k in range(5)
+    ]
+    above = np.eye(4)
+    above[:3, :3] = np.array([[1.0, 0, 0], [0, 0, -1], [0, 1, 0]])  # the approach (z) turned 90 deg
+    ranked = [*tilted, Grasp(above, np.eye(4), 0.01, 0.5, "handle")]
+    assert [g.score for g in by_kind_in_turn(ranked, 3)] == pytest.approx([0.9, 0.5, 0.89])

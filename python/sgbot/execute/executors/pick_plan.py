@@ -380,13 +380,23 @@ def other_clouds(world: Any, node: int) -> list[np.ndarray]:
     return [o.points for n, o in (last.objects.items() if last is not None else ()) if n != node]
 
 
-def by_kind_in_turn(grasps: list[Any], limit: int) -> list[Any]:
+def by_kind_in_turn(grasps: list[Any], limit: int, *, spread_deg: float = 25.0) -> list[Any]:
     """At most ``limit`` of ``grasps`` (best first), the kinds taking turns: the best of each kind, then
     the second best of each, ... (kinds in the order of their best). A cup's six best grasps are often
-    all on its handle, which the arm cannot reach from where it stands; its rim then gets a try."""
+    all on its handle, which the arm cannot reach from where it stands; its rim then gets a try.
+    Within a kind, grasps whose approach differs by more than ``spread_deg`` from every better one
+    come first: the arm fails alike on one approach at five heights (a pitcher's handle facing away,
+    only reachable from above)."""
     kinds: dict[str, list[Any]] = {}
     for g in grasps:
         kinds.setdefault(g.kind, []).append(g)
+    cos_spread = np.cos(np.radians(spread_deg))
+    for kind, ranked in kinds.items():
+        first: list[Any] = []
+        for g in ranked:
+            if all(float(g.pose[:3, 2] @ f.pose[:3, 2]) < cos_spread for f in first):
+                first.append(g)
+        kinds[kind] = first + [g for g in ranked if not any(g is f for f in first)]
     turns = [
         g
         for rank in range(max(map(len, kinds.values()), default=0))
