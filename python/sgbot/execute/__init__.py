@@ -58,9 +58,11 @@ Given a :class:`~sgbot.scene.goal.GoalScene` and a world to act on (a :class:`Wo
 5. **Execute** the move with an :class:`Executor` (``oracle`` by default) and go back to 1: every
    decision is re-made from the new observation. An executor may refuse a move whose target would
    sink into another object (``MoveOutcome.blocked_by``): the object then waits for those objects to
-   move. A move that does not end at the goal is retried up to ``max_attempts`` times; a placed
-   object found pushed away later is moved again; an object that is not visible after its move is
-   not trusted to be anywhere.
+   move. A move that does not end at the goal is retried up to ``max_attempts`` times; one that
+   failed with nothing moved (no grasp or path planned) waits: every other object is tried first,
+   until anything has moved (:mod:`~sgbot.execute.outcomes`). A placed object found pushed away
+   later is moved again; an object that is not visible after its move is not trusted to be
+   anywhere.
 
 Every step is a :class:`StepRecord`: the object, the commanded motion and target pose, the
 occupancy and collision verdicts of the chosen and of the skipped objects, a sentence for the
