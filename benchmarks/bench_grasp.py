@@ -7,7 +7,10 @@ pose turned by up to ±90° about world z and shifted 5-15 cm, its footprint on 
 least 1.5 cm from every other object's footprint (up to 50 draws, else the pair is skipped). A try
 succeeds when the object ends within 2 cm and 15° of the target (the yaw ignored for the classes
 symmetric about z: plate, bowl, can) and no other object moved by more than 1 cm. Printed: per-class
-success, grasp-planning and motion-planning seconds per move, and the failure reasons.
+success, grasp-planning and motion-planning seconds per move, and the failure reasons. The executor
+sees only the observed clouds; with ``--shape true`` it is also given the object's true shape where it
+stands (2048 points of its mesh), as the loop gives it the goal shape brought back (with the
+``oracle-goal`` method, the true one): the handles no view shows.
 
     PYTHONPATH=python nice .venv/bin/python benchmarks/bench_grasp.py --data /work/data/sgbot [--tries 10]
 """
@@ -102,6 +105,9 @@ def main() -> None:
         "--pad-torque", type=float, default=0.01, help="the finger pads' spinning/rolling friction"
     )
     ap.add_argument("--verbose", action="store_true", help="print every failed try's message")
+    ap.add_argument(
+        "--shape", default="none", choices=("none", "true"), help="give the executor the true shape"
+    )
     args = ap.parse_args()
     ds = load_dataset(args.data)
     rng = np.random.default_rng(args.seed)
@@ -130,8 +136,18 @@ def main() -> None:
                 before = {n: world.pose(n) for n in world.scene.objects if n != node}
                 target = T @ world.pose(node)
                 t0 = time.perf_counter()
+                shape = None
+                if args.shape == "true":
+                    pose = world.pose(node)
+                    S = world.scene.objects[node].model.sample_surface(2048, node)
+                    shape = S @ pose[:3, :3].T + pose[:3, 3]
                 out = executor.move(
-                    world, node, T, observation=obs.objects[node], points=obs.objects[node].points
+                    world,
+                    node,
+                    T,
+                    observation=obs.objects[node],
+                    points=obs.objects[node].points,
+                    shape=shape,
                 )
                 t_move.append(time.perf_counter() - t0)
                 final = world.pose(node)
