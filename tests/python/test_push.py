@@ -11,10 +11,10 @@ import math
 import numpy as np
 import pytest
 
-from sgbot.base.transforms import pose_matrix
+from sgbot.base.transforms import pose_matrix, yaw_of
 from sgbot.execute import PickPlaceExecutor, SimWorld
 from sgbot.execute.executors.push import PUSH_CLASSES, push_pose, round_centre
-from sgbot.execute.executors.push_geometry import box_outline, push_way
+from sgbot.execute.executors.push_geometry import box_outline, fence_for, push_way
 from sgbot.scene.table import DEFAULT_TABLE
 
 
@@ -169,7 +169,7 @@ def test_an_object_too_wide_for_the_hand_is_pushed_onto_the_parking_shelf(librar
         assert out.success and "onto the shelf" in out.message, out.message
         x0, x1, y0, y1 = world.parking.extent
         assert x0 < end[0, 3] < x1 and y0 < end[1, 3] < y1 and end[2, 2] > 0.95  # on the shelf, upright
-    # the same box moved on the table is pushed for its position (a push cannot set its heading),
+    # the same box moved on the table is pushed to its position, its heading kept,
     # along its short side, its long side and towards the arm (which the outline's back decides:
     # a circle through its corners would start the fingers 1-2 cm too far back, its cloud's rearmost
     # point 1.3 cm too near, and the descent met the box)
@@ -179,8 +179,26 @@ def test_an_object_too_wide_for_the_hand_is_pushed_onto_the_parking_shelf(librar
             obs, here = world.observe(), world.pose(1)
             out = PickPlaceExecutor().move(world, 1, _shift(*shift), observation=obs.objects[1])
             end = world.pose(1)
-            assert out.success and "(its heading as it was)" in out.message, out.message
+            assert out.success and "(turned towards its heading)" in out.message, out.message
             assert np.linalg.norm(end[:2, 3] - here[:2, 3] - shift) < 0.03 and end[2, 2] > 0.95
+    # turned 20 deg on its way: the fingertips along its target's back face, square to it, then a
+    # look and a push for what is left (scene-free: the same box alone)
+    with SimWorld.from_state({1: box}, {1: _pose(box, 0.0, 0.05, 0.3)}, cameras, settle_steps=120) as world:
+        obs, here = world.observe(), world.pose(1)
+        T = pose_matrix(0.0, 0.0, 0.0, math.radians(20.0))
+        T[:3, 3] = here[:3, 3] + (0.1, 0.0, 0.0) - T[:3, :3] @ here[:3, 3]
+        out = PickPlaceExecutor().move(world, 1, T, observation=obs.objects[1])
+        end, target = world.pose(1), T @ here
+        turn = (yaw_of(end[:3, :3]) - yaw_of(target[:3, :3]) + math.pi / 4) % (math.pi / 2) - math.pi / 4
+        assert "then 1 more" in out.message or "then 2 more" in out.message, out.message
+        assert np.linalg.norm(end[:2, 3] - target[:2, 3]) < 0.02 and abs(math.degrees(turn)) < 6.0
+        # the fence turns at most 25 deg from the face as it stands
+        d = np.array([1.0, 0.0, 0.0])
+        for want, got in ((20.0, 20.0), (40.0, 25.0), (-35.0, -25.0)):
+            R = pose_matrix(0.0, 0.0, 0.0, math.radians(want))
+            fence = fence_for(obs.objects[1].points, R, d)
+            face = math.degrees(math.atan2(fence[1], fence[0])) - math.degrees(0.3) - 90.0
+            assert abs((face - got + 45.0) % 90.0 - 45.0) < 2.0, (want, face)
     # the box's rectangle: grown 3 mm, about its centre
     P = box.sample_surface(4000, 1)
     P = P[P[:, 2] > box.size[2] * 0.4]  # the top and the upper sides, as cameras see them

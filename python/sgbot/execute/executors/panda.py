@@ -14,12 +14,15 @@ from typing import Any
 import numpy as np
 
 from sgbot.execute.motion.collision import CollisionChecker
+from sgbot.execute.motion.ik import way_out
 from sgbot.execute.motion.panda import (
     ARM_JOINTS,
     FINGER_JOINTS,
     HOME,
+    LOWER,
     MAX_OPENING,
     TCP_LINK,
+    UPPER,
     base_pose,
     link_pose,
     load_panda,
@@ -197,6 +200,14 @@ class SimArm:
         the arm held at its last target."""
         self.hold(self.target, 0.0, self.grip_force)
         self.step(steps)
+
+    def free(self, checker: CollisionChecker, max_steps: int) -> None:
+        """Raise an arm left touching something straight up until it is clear (a path can be planned
+        from there: :func:`~sgbot.execute.motion.ik.way_out`; ``checker`` mirrors the world); where
+        no rise frees it, it stays."""
+        path = way_out(checker, np.clip(self.q(), LOWER, UPPER))
+        if path is not None and len(path) > 1:
+            self.follow(path, max_steps=max_steps)
 
     def release(self, steps: int, opening: float = MAX_OPENING, force: float | None = None) -> None:
         """Open the fingers to ``opening`` metres apart (default fully) for ``steps`` steps, the arm

@@ -38,9 +38,15 @@ from sgbot.execute.executors.pick_plan import (
     plan_pick_place,
     run_pick_place,
 )
-from sgbot.execute.executors.push import PUSH_CLASSES, SLIDE_CLASSES, PushSettings, plan_push, run_push
+from sgbot.execute.executors.push import (
+    PUSH_CLASSES,
+    SLIDE_CLASSES,
+    PushSettings,
+    plan_push,
+    push_rest,
+    run_push,
+)
 from sgbot.execute.grasp import Grasp
-from sgbot.execute.motion.ik import way_out
 from sgbot.execute.motion.panda import HOME, LOWER, MAX_OPENING, UPPER, base_pose, station_name, stations
 from sgbot.execute.motion.planner import plan_joint_path
 from sgbot.scene.table import TableSpec
@@ -107,9 +113,7 @@ class PickPlaceExecutor(SimExecutor):
     ) -> None:
         if grasps not in ("auto", "top"):
             raise ValueError(f"grasps: expected 'auto' or 'top', got {grasps!r}")
-        self.grasps = grasps
-        self.base = base
-        self.max_opening = MAX_OPENING
+        self.grasps, self.base, self.max_opening = grasps, base, MAX_OPENING
         self.grip_force, self.finger_friction = float(grip_force), float(finger_friction)
         self.pad_torque, self.settle_steps = float(pad_torque), int(settle_steps)
         self.tolerance = (float(tolerance[0]), float(tolerance[1]))
@@ -117,9 +121,8 @@ class PickPlaceExecutor(SimExecutor):
         self.max_candidates, self.margin = int(max_candidates), float(margin)
         self.plan = plan if plan is not None else PlanSettings()
         self.approach, self.max_touches = float(approach), int(max_touches)
-        self.blocked_distance = float(blocked_distance)
+        self.blocked_distance, self.mobile = float(blocked_distance), bool(mobile)
         self.pushes, self.push = bool(pushes), (push if push is not None else PushSettings())
-        self.mobile = bool(mobile)
         self._scene: Any = None  # the scene the arm and the collision model below belong to
         self._arm: SimArm | None = None
         self._checker: Any = None
@@ -231,7 +234,7 @@ class PickPlaceExecutor(SimExecutor):
         for k, (position, yaw) in enumerate(places):
             if k and not self._drive(arm, checker, position, yaw):
                 continue
-            self._free(arm, checker)
+            arm.free(checker, self.max_steps)
             arm.steps = 0
             out = self._from_here(world, arm, checker, node, T_delta, t0, P, cls, candidates, why)
             outcomes.append((station_name(world.table, position), out))
@@ -244,13 +247,6 @@ class PickPlaceExecutor(SimExecutor):
             said = [f"from {'the ' * (s[:6] != 'behind')}{s}: {o.message or 'placed'}" for s, o in outcomes]
             out.message = "; ".join(said[-1:] if out.success else said)
         return out
-
-    def _free(self, arm: SimArm, checker: Any) -> None:
-        """Raise an arm left touching something straight up until it is clear (a path can be planned
-        from there: :func:`~sgbot.execute.motion.ik.way_out`); where no rise frees it, it stays."""
-        path = way_out(checker, np.clip(arm.q(), LOWER, UPPER))
-        if path is not None and len(path) > 1:
-            arm.follow(path, max_steps=self.max_steps)
 
     def _drive(self, arm: SimArm, checker: Any, position: np.ndarray, yaw: float) -> bool:
         """Drive the (mobile) base to ``position``, ``yaw``; False (and not moved) where the arm as it
@@ -341,18 +337,26 @@ class PickPlaceExecutor(SimExecutor):
         shelf = getattr(getattr(world, "parking", None), "extent", None)
         x, y = target[:2, 3]
         park = shelf is not None and shelf[0] <= x <= shelf[1] and shelf[2] <= y <= shelf[3]
-        slide = cls in SLIDE_CLASSES and not park  # for its position only: a push cannot turn it
+        slide = cls in SLIDE_CLASSES and not park  # a wide box: pushed, turned as it goes
         if not self.pushes or (cls not in PUSH_CLASSES and not park and not slide):
             return None
         where = (world.table, T_delta, here, object_name(node), np.clip(arm.q(), LOWER, UPPER))
-        plan = plan_push(checker, points, *where, other_clouds(world, node), self.push, cls in PUSH_CLASSES)
+        plan = plan_push(
+            checker, points, *where, other_clouds(world, node), self.push, cls in PUSH_CLASSES, slide
+        )
         self.last_timing["motion"] = self.last_timing.get("motion", 0.0) + time.perf_counter() - t1
         if isinstance(plan, str):
             return self._outcome(
                 world, node, target, t0, arm.steps, f"{why_not_grasped}; no push either: {plan}"
             )
         run_push(arm, plan, settle_steps=self.settle_steps, max_steps=self.max_steps)
-        done = f"pushed {plan.distance * 100:.1f} cm" + " (its heading as it was)" * slide
+        more = 0
+        if slide and not plan.waypoint:  # look again and push what is left (a turn costs some way)
+            steps = {"settle_steps": self.settle_steps, "max_steps": self.max_steps}
+            ctx = (node, object_name(node), points, T_delta, other_clouds(world, node), self.push)
+            more = push_rest(world, lambda: self._setup(world), *ctx, **steps)
+        done = f"pushed {plan.distance * 100:.1f} cm" + " (turned towards its heading)" * slide
+        done += f", then {more} more" * bool(more)
         failure = (
             f"{done} to the corner of a way round a neighbour; the rest is the next push" * plan.waypoint
         )
@@ -386,7 +390,7 @@ class PickPlaceExecutor(SimExecutor):
         """Take the arm home along a planned path (the objects where they are now) and report."""
         arm.release(0)
         checker = self._setup(world)[1]
-        self._free(arm, checker)
+        arm.free(checker, self.max_steps)
         r = plan_joint_path(
             checker.is_valid, np.clip(arm.q(), LOWER, UPPER), np.asarray(HOME), seed=self.plan.seed
         )

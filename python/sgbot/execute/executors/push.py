@@ -17,6 +17,7 @@ round (:func:`push_way`), the next push on from there.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -26,6 +27,7 @@ from sgbot.execute.executors.panda import PARKING_SHELF
 from sgbot.execute.executors.push_geometry import (
     PushPoses,
     PushSettings,
+    fence_for,
     push_pose,
     push_poses,
     push_way,
@@ -33,8 +35,9 @@ from sgbot.execute.executors.push_geometry import (
 )
 from sgbot.execute.motion.collision import TABLE, CollisionChecker
 from sgbot.execute.motion.ik import cartesian_path, solve_ik
-from sgbot.execute.motion.panda import MAX_OPENING, REST
+from sgbot.execute.motion.panda import LOWER, MAX_OPENING, REST, UPPER
 from sgbot.execute.motion.planner import plan_joint_path
+from sgbot.observe.boxes import min_area_rectangle
 
 __all__ = [
     "PUSH_CLASSES",
@@ -45,6 +48,7 @@ __all__ = [
     "plan_push",
     "push_pose",
     "push_poses",
+    "push_rest",
     "push_way",
     "round_centre",
     "run_push",
@@ -88,24 +92,40 @@ def plan_push(
     others: list[np.ndarray],
     settings: PushSettings | None = None,
     round_object: bool = True,
+    turn: bool = False,
 ) -> PushPlan | str:
     """Plan pushing object ``name`` (the checker's obstacle, at ``T_object`` (4, 4) now, observed as
     ``points`` (N, 3), world frame) on ``table`` (a :class:`~sgbot.scene.table.TableSpec`) so that its
     centre ends at ``T_delta``'s image of it, from arm configuration ``q_start`` (7,); ``others``: the
     other objects' clouds. Where the straight way is blocked, the push goes to the corner of an
     L-shaped way around (``PushPlan.waypoint``: the rest is another push); ``round_object``: see
-    :func:`push_poses`. The plan, or why not.
-    The checker is left with ``name`` among the obstacles at ``T_object``, the fingers open."""
+    :func:`push_poses`; ``turn``: a box is also turned towards its heading under ``T_delta``: the
+    fingertips lie along its target's back face (:func:`fence_for`) and push square to it, as far
+    as the move goes that way (what is left across is the next push's, on another face). The plan,
+    or why not. The checker is left with ``name`` among the obstacles at ``T_object``, the fingers
+    open."""
     settings = settings if settings is not None else PushSettings()
     P = np.asarray(points, float)
     way = push_way(P, table, T_delta, others, settings.lane, round_object)
+    fence = None
+    if turn and not round_object and not isinstance(way, str):
+        centre, target = (
+            way[0],
+            np.asarray(T_delta, float)[:3, :3] @ way[0] + np.asarray(T_delta, float)[:3, 3],
+        )
+        fence = fence_for(P, np.asarray(T_delta, float), (target - centre) / np.linalg.norm(target - centre))
+        u = np.array([fence[1], -fence[0], 0.0])
+        u *= np.sign(u @ (target - centre)) or 1.0
+        T_square = np.eye(4)
+        T_square[:3, 3] = u * max(float(u @ (target - centre)), 0.01)
+        way = push_way(P, table, T_square, others, settings.lane, round_object)
     if isinstance(way, str):
         return way
     centre, end, waypoint = way
     why: list[str] = []
     for tilt in settings.tilts_deg:  # leaning forward first: the palm stays behind a tall object
         try:
-            where = (T_object, name, q_start, settings, tilt, round_object)
+            where = (T_object, name, q_start, settings, tilt, round_object, fence)
             plan = _plan(checker, P, table.height, centre, end, *where)
         finally:
             checker.detach(T_object)
@@ -130,9 +150,10 @@ def _plan(
     s: PushSettings,
     tilt: float,
     round_object: bool = True,
+    fence: np.ndarray | None = None,
 ) -> PushPlan | str:
     """One straight push of the object's centre from ``centre`` to ``end`` (3,), the hand leaning ``tilt``."""
-    poses = push_poses(P, table_height, centre, end, s, tilt, round_object)
+    poses = push_poses(P, table_height, centre, end, s, tilt, round_object, fence)
     if isinstance(poses, str):
         return poses
     d = np.array([*poses.move / poses.distance, 0.0])
@@ -185,3 +206,52 @@ def run_push(arm: Any, plan: PushPlan, *, settle_steps: int, max_steps: int) -> 
     arm.follow(plan.push, max_steps=max_steps + 4000, tolerance=0.004, settle=120, steps_per_waypoint=24)
     for path in (plan.back_off, plan.up):
         arm.follow(path, max_steps=max_steps + 4000)
+
+
+def push_rest(
+    world: Any,
+    setup: Any,
+    node: int,
+    name: str,
+    points: np.ndarray,
+    T_delta: np.ndarray,
+    others: list[np.ndarray],
+    settings: PushSettings,
+    *,
+    settle_steps: int,
+    max_steps: int,
+    rounds: int = 2,
+    tolerance: tuple[float, float] = (0.008, math.radians(6.0)),
+) -> int:
+    """The closed loop after a box's push: look again (``world.observe()``), and while the box's
+    outline (its min-area rectangle) is more than ``tolerance`` ``(metres, radians)`` from that of
+    its cloud before the move, ``points``, carried by ``T_delta`` (the heading modulo a quarter turn:
+    the fence takes whichever face meets it), push what is left, at most ``rounds`` times;
+    ``setup()`` gives ``(arm, checker)`` for the world as it is now. Returns the pushes made. A push that turns a box gives away 2-3 cm of its way to the turn
+    (a 12 cm box turned 20-30 deg, ``benchmarks/bench_grasp.py``): the next push makes it up."""
+    *_, x0, y0, yaw0 = min_area_rectangle(np.asarray(points)[:, :2])
+    T_delta = np.asarray(T_delta, float)
+    target = (T_delta[:2, :2] @ (x0, y0) + T_delta[:2, 3], yaw0 + math.atan2(T_delta[1, 0], T_delta[0, 0]))
+    made = 0
+    for _ in range(rounds):
+        seen = world.observe().objects.get(node)
+        if seen is None or len(seen.points) < 3:
+            break
+        length, width, cx, cy, yaw = min_area_rectangle(np.asarray(seen.points)[:, :2])
+        turn = (target[1] - yaw + math.pi / 4) % (math.pi / 2) - math.pi / 4
+        shift = np.asarray(target[0]) - (cx, cy)
+        if float(np.linalg.norm(shift)) < tolerance[0] and abs(turn) < tolerance[1]:
+            break
+        c, sn = math.cos(turn), math.sin(turn)
+        T = np.eye(4)
+        T[:2, :2] = [[c, -sn], [sn, c]]
+        T[:2, 3] = np.asarray(target[0]) - T[:2, :2] @ (cx, cy)
+        arm, checker = setup()
+        where = (world.table, T, world.pose(node), name, np.clip(arm.q(), LOWER, UPPER))
+        plan = plan_push(checker, seen.points, *where, others, settings, False, True)
+        if isinstance(plan, str):
+            break
+        run_push(arm, plan, settle_steps=settle_steps, max_steps=max_steps)
+        world.scene.settle(240)
+        made += 1
+    return made
