@@ -1,7 +1,7 @@
 """Pushing an object across the table with the open hand (:func:`plan_push`): for what no grasp fits
-(a plate 1.4-2.5 cm tall whose rim the fingers cannot get under, a can wider than the 8 cm opening)
-where its yaw does not matter: a round object (only its centre has a goal), a box for its position
-alone (:data:`SLIDE_CLASSES`), or anything on its way to the parking shelf beside the table. The
+(a plate 1.4-2.5 cm tall whose rim the fingers cannot get under, a can wider than the 8 cm opening):
+a round object (only its centre has a goal), a box (:data:`SLIDE_CLASSES`: turned towards its heading
+as it goes, then pushed again for what is left, :func:`push_rest`), or anything on its way to the parking shelf beside the table. The
 geometry (poses, the way across the table) is :mod:`sgbot.execute.executors.push_geometry`.
 
 The hand leans forward by a tilt (its approach, z, points down and along the push), open, the
@@ -59,9 +59,9 @@ _TOUCH = (TABLE, PARKING_SHELF)
 
 #: Classes that may be pushed: round about their vertical axis (the push turns them at random).
 PUSH_CLASSES = frozenset({"plate", "can", "bowl"})
-#: Classes pushed for their position alone where no grasp takes them (a box wider than the 8 cm
-#: opening every way): flat-bottomed and stable, they slide without tipping; their heading stays
-#: about as it was (a push cannot set it), so the loop does not count them placed when it differs.
+#: Classes pushed where no grasp takes them (a box wider than the 8 cm opening every way): flat-bottomed
+#: and stable, they slide without tipping; the fingertips along the target's back face turn them as
+#: they go (``plan_push(turn=True)``, :func:`push_rest`).
 SLIDE_CLASSES = frozenset({"box"})
 
 
