@@ -1,8 +1,9 @@
 """Pushing an object across the table with the open hand (:func:`plan_push`): for what no grasp fits
 (a plate 1.4-2.5 cm tall whose rim the fingers cannot get under, a can wider than the 8 cm opening):
 a round object (only its centre has a goal), a box (:data:`SLIDE_CLASSES`: turned towards its heading
-as it goes, then pushed again for what is left, :func:`push_rest`), or anything on its way to the parking shelf beside the table. The
-geometry (poses, the way across the table) is :mod:`sgbot.execute.executors.push_geometry`.
+as it goes, then pushed again for what is left, :func:`push_rest`), or anything on its way to the
+parking shelf beside the table. The geometry (poses, the way across the table) is
+:mod:`sgbot.execute.executors.push_geometry`.
 
 The hand leans forward by a tilt (its approach, z, points down and along the push), open, the
 closing line (y) square to the push: the two fingertips, 8 cm apart, meet the object's back low
@@ -227,8 +228,9 @@ def push_rest(
     outline (its min-area rectangle) is more than ``tolerance`` ``(metres, radians)`` from that of
     its cloud before the move, ``points``, carried by ``T_delta`` (the heading modulo a quarter turn:
     the fence takes whichever face meets it), push what is left, at most ``rounds`` times;
-    ``setup()`` gives ``(arm, checker)`` for the world as it is now. Returns the pushes made. A push that turns a box gives away 2-3 cm of its way to the turn
-    (a 12 cm box turned 20-30 deg, ``benchmarks/bench_grasp.py``): the next push makes it up."""
+    ``setup()`` gives ``(arm, checker)`` for the world as it is now. Returns the pushes made. A push
+    square to a face moves the box only as far as the move goes that way, and one that turns it
+    gives away 2-3 cm to the turn (a 12 cm box turned 20-30 deg): the next push makes it up."""
     *_, x0, y0, yaw0 = min_area_rectangle(np.asarray(points)[:, :2])
     T_delta = np.asarray(T_delta, float)
     target = (T_delta[:2, :2] @ (x0, y0) + T_delta[:2, 3], yaw0 + math.atan2(T_delta[1, 0], T_delta[0, 0]))
