@@ -102,40 +102,41 @@ def plan_push(
     L-shaped way around (``PushPlan.waypoint``: the rest is another push); ``round_object``: see
     :func:`push_poses`; ``turn``: a box is also turned towards its heading under ``T_delta``: the
     fingertips lie along its target's back face (:func:`fence_for`) and push square to it, as far
-    as the move goes that way (what is left across is the next push's, on another face). The plan,
-    or why not. The checker is left with ``name`` among the obstacles at ``T_object``, the fingers
-    open."""
+    as the move goes that way (what is left across is the next push's, on another face); where that
+    way is blocked or the turned push cannot be planned, the push goes to the target as without
+    ``turn``. The plan, or why not. The checker is left with ``name`` among the obstacles at
+    ``T_object``, the fingers open."""
     settings = settings if settings is not None else PushSettings()
     P = np.asarray(points, float)
     way = push_way(P, table, T_delta, others, settings.lane, round_object)
-    fence = None
-    if turn and not round_object and not isinstance(way, str):
-        centre, target = (
-            way[0],
-            np.asarray(T_delta, float)[:3, :3] @ way[0] + np.asarray(T_delta, float)[:3, 3],
-        )
-        fence = fence_for(P, np.asarray(T_delta, float), (target - centre) / np.linalg.norm(target - centre))
+    if isinstance(way, str):
+        return way
+    tries: list[tuple[Any, np.ndarray | None]] = [(way, None)]
+    if turn and not round_object:
+        T = np.asarray(T_delta, float)
+        centre, target = way[0], T[:3, :3] @ way[0] + T[:3, 3]
+        fence = fence_for(P, T, (target - centre) / np.linalg.norm(target - centre))
         u = np.array([fence[1], -fence[0], 0.0])
         u *= np.sign(u @ (target - centre)) or 1.0
         T_square = np.eye(4)
         T_square[:3, 3] = u * max(float(u @ (target - centre)), 0.01)
-        way = push_way(P, table, T_square, others, settings.lane, round_object)
-    if isinstance(way, str):
-        return way
-    centre, end, waypoint = way
+        square = push_way(P, table, T_square, others, settings.lane, round_object)
+        if not isinstance(square, str):  # else that way is blocked: the push as without ``turn``
+            tries.insert(0, (square, fence))
     why: list[str] = []
-    for tilt in settings.tilts_deg:  # leaning forward first: the palm stays behind a tall object
-        try:
-            where = (T_object, name, q_start, settings, tilt, round_object, fence)
-            plan = _plan(checker, P, table.height, centre, end, *where)
-        finally:
-            checker.detach(T_object)
-            checker.set_pose(name, T_object)
-            checker.finger = MAX_OPENING / 2
-        if not isinstance(plan, str):
-            plan.waypoint = waypoint
-            return plan
-        why.append(f"leaning {tilt:.0f} deg: {plan}")
+    for (centre, end, waypoint), fence in tries:
+        for tilt in settings.tilts_deg:  # leaning forward first: the palm stays behind a tall object
+            try:
+                where = (T_object, name, q_start, settings, tilt, round_object, fence)
+                plan = _plan(checker, P, table.height, centre, end, *where)
+            finally:
+                checker.detach(T_object)
+                checker.set_pose(name, T_object)
+                checker.finger = MAX_OPENING / 2
+            if not isinstance(plan, str):
+                plan.waypoint = waypoint
+                return plan
+            why.append(f"{'turning, ' * (fence is not None)}leaning {tilt:.0f} deg: {plan}")
     return "; ".join(why)
 
 
