@@ -111,7 +111,7 @@ def plan_push(
     way = push_way(P, table, T_delta, others, settings.lane, round_object)
     if isinstance(way, str):
         return way
-    tries: list[tuple[Any, np.ndarray | None]] = [(way, None)]
+    tries: list[tuple[Any, bool]] = [(way, False)]
     if turn and not round_object:
         T = np.asarray(T_delta, float)
         centre, target = way[0], T[:3, :3] @ way[0] + T[:3, 3]
@@ -122,12 +122,12 @@ def plan_push(
         T_square[:3, 3] = u * max(float(u @ (target - centre)), 0.01)
         square = push_way(P, table, T_square, others, settings.lane, round_object)
         if not isinstance(square, str):  # else that way is blocked: the push as without ``turn``
-            tries.insert(0, (square, fence))
+            tries.insert(0, (square, True))
     why: list[str] = []
-    for (centre, end, waypoint), fence in tries:
+    for (centre, end, waypoint), turned in tries:
         for tilt in settings.tilts_deg:  # leaning forward first: the palm stays behind a tall object
             try:
-                where = (T_object, name, q_start, settings, tilt, round_object, fence)
+                where = (T_object, name, q_start, settings, tilt, round_object)
                 plan = _plan(checker, P, table.height, centre, end, *where)
             finally:
                 checker.detach(T_object)
@@ -136,7 +136,7 @@ def plan_push(
             if not isinstance(plan, str):
                 plan.waypoint = waypoint
                 return plan
-            why.append(f"{'turning, ' * (fence is not None)}leaning {tilt:.0f} deg: {plan}")
+            why.append(f"{'turning, ' * turned}leaning {tilt:.0f} deg: {plan}")
     return "; ".join(why)
 
 
@@ -152,10 +152,9 @@ def _plan(
     s: PushSettings,
     tilt: float,
     round_object: bool = True,
-    fence: np.ndarray | None = None,
 ) -> PushPlan | str:
     """One straight push of the object's centre from ``centre`` to ``end`` (3,), the hand leaning ``tilt``."""
-    poses = push_poses(P, table_height, centre, end, s, tilt, round_object, fence)
+    poses = push_poses(P, table_height, centre, end, s, tilt, round_object)
     if isinstance(poses, str):
         return poses
     d = np.array([*poses.move / poses.distance, 0.0])

@@ -249,8 +249,9 @@ def fence_for(P: np.ndarray, T_delta: np.ndarray, d: np.ndarray, max_turn_deg: f
     """(2,) the closing line that turns a box (cloud ``P``) towards its heading under ``T_delta`` while
     the open hand pushes it along ``d``: parallel to the face of the box *at its target* whose outward
     normal is the most opposed to ``d``, but turned at most ``max_turn_deg`` from the box's face as
-    it stands (turned 34 deg at once, a 12 cm box pivoted the other way). Pushed by two fingertips
-    8 cm apart, a box turns until its back face lies flush with them (a flat pusher)."""
+    it stands (turned 34 deg at once, a 12 cm box pivoted the other way). Pushed square to that
+    line by two fingertips 8 cm apart (the hand's closing line lies across every push), a box turns
+    until its back face lies flush with them (a flat pusher)."""
     _, _, R = _rectangle(P)
     yaw = math.atan2(T_delta[1, 0], T_delta[0, 0])
     c, sn = math.cos(yaw), math.sin(yaw)
@@ -265,35 +266,6 @@ def fence_for(P: np.ndarray, T_delta: np.ndarray, d: np.ndarray, max_turn_deg: f
     return np.array([-n[1], n[0]])
 
 
-def _turned(R: np.ndarray, d: np.ndarray, fence: np.ndarray) -> np.ndarray:
-    """``R`` (a push pose along ``d``) turned about the vertical so that its closing line (y) lies
-    along the line ``fence`` (2,)."""
-    y = np.array([-d[1], d[0]])
-    phi = math.atan2(y[0] * fence[1] - y[1] * fence[0], y @ fence)
-    phi = (phi + math.pi / 2) % math.pi - math.pi / 2  # a line: its sign does not matter
-    c, sn = math.cos(phi), math.sin(phi)
-    return np.array([[c, -sn, 0.0], [sn, c, 0.0], [0.0, 0.0, 1.0]]) @ R
-
-
-def _first_touch(outline: np.ndarray, R: np.ndarray, opening: float, d: np.ndarray) -> float:
-    """How far behind a box's centre along ``d`` the TCP is when the first finger (hand ``R``, open
-    ``opening``) meets the box's outline (M, 2, relative to its centre), each finger sweeping its own
-    band across the push."""
-    fingers = PANDA_HAND.boxes()[1]
-    corners, signs = _finger_corners(R, opening), np.repeat(fingers[fingers != 0], 8)
-    across_d = np.array([-d[1], d[0]])
-    along, across = outline @ d[:2], outline @ across_d
-    best = None
-    for sign in (1, -1):
-        C = corners[signs == sign, :2]
-        lo, hi = float((C @ across_d).min()), float((C @ across_d).max())
-        band = (across >= lo) & (across <= hi)
-        if band.any():
-            s = float((C @ d[:2]).max() - along[band].min())
-            best = s if best is None else max(best, s)
-    return best if best is not None else float((corners[:, :2] @ d[:2]).max() - along.min())
-
-
 def push_poses(
     P: np.ndarray,
     table_height: float,
@@ -302,14 +274,12 @@ def push_poses(
     s: PushSettings,
     tilt: float,
     round_object: bool = True,
-    fence: np.ndarray | None = None,
 ) -> PushPoses | str:
     """The hand's poses pushing an object (cloud ``P``, its centre ``centre`` (3,)) straight until its
     centre is at ``end`` (3,), the hand leaning ``tilt`` degrees; or why it cannot. Where the
     fingertips meet it: on a round body's circle, or (``round_object`` False: a box, ``centre`` its
     outline's) on its outline (:func:`_back`; a circle through a box's corners puts its back 1-2 cm
-    too far behind, and the push overshoots by that). ``fence`` (2,): the hand turned so that its
-    fingertips lie along this line (:func:`fence_for`: a box turned as it is pushed)."""
+    too far behind, and the push overshoots by that)."""
     move = end[:2] - centre[:2]
     distance = float(np.linalg.norm(move))
     d = np.array([move[0] / distance, move[1] / distance, 0.0])
@@ -319,15 +289,10 @@ def push_poses(
     radius = _radius(P, centre[:2])
     lateral = min(MAX_OPENING / 2 + _PAD / 2, 0.6 * radius)
     opening = max(0.0, 2 * lateral - _PAD)
-    if fence is not None and not round_object:
-        R = _turned(R, d, fence)
-        corners = _finger_corners(R, opening)
-        contact = centre[:2] - d[:2] * _first_touch(box_outline(P)[1], R, opening, d)
-    else:
-        corners = _finger_corners(R, opening)
-        back = math.sqrt(max(radius**2 - lateral**2, 0.0)) if round_object else _back(P, d, lateral)
-        front = float(np.max(corners @ d))  # the fingertips' lead over the TCP along the push
-        contact = centre[:2] - d[:2] * (back + front)  # the TCP where the fingertips meet the back
+    corners = _finger_corners(R, opening)
+    back = math.sqrt(max(radius**2 - lateral**2, 0.0)) if round_object else _back(P, d, lateral)
+    front = float(np.max(corners @ d))  # the fingertips' lead over the TCP along the push
+    contact = centre[:2] - d[:2] * (back + front)  # the TCP where the fingertips meet the back
     T_contact = np.eye(4)
     T_contact[:3, :3] = R
     # a tall object is pushed higher up its side where the palm would meet its top: the fingertips
