@@ -142,14 +142,11 @@ def test_a_push_goes_round_a_neighbour_in_two_legs(library, cameras):
     with SimWorld.from_state({1: plate, 2: can}, poses, cameras, settle_steps=120) as world:
         can_before = world.pose(2)
         ex = PickPlaceExecutor(grasps="top")  # no grasp fits the plate: pushed
-        outcomes = []
-        for _ in range(2):
-            here = world.pose(1)
-            obs = world.observe()
-            outcomes.append(ex.move(world, 1, _shift(*(goal - here[:2, 3])), observation=obs.objects[1]))
-        first, second = outcomes
-        assert not first.success and first.retry and "corner of a way round" in first.message, first.message
-        assert second.success and "pushed" in second.message, second.message
+        here = world.pose(1)
+        obs = world.observe()
+        out = ex.move(world, 1, _shift(*(goal - here[:2, 3])), observation=obs.objects[1])
+        # the corner first, then (looking again) the rest, in one move
+        assert out.success and "corner of a way round a neighbour, then" in out.message, out.message
         assert np.linalg.norm(world.pose(1)[:2, 3] - goal) < 0.015
         assert np.linalg.norm(world.pose(2)[:3, 3] - can_before[:3, 3]) < 0.005  # not touched
 

@@ -351,18 +351,18 @@ class PickPlaceExecutor(SimExecutor):
             )
         run_push(arm, plan, settle_steps=self.settle_steps, max_steps=self.max_steps)
         more = 0
-        if slide and not plan.waypoint:  # look again and push what is left (a turn costs some way)
-            steps = {"settle_steps": self.settle_steps, "max_steps": self.max_steps}
+        if slide or plan.waypoint:  # look again and push what is left (a turn costs some way; a way round
+            steps = {"settle_steps": self.settle_steps, "max_steps": self.max_steps}  # has corners)
             ctx = (node, object_name(node), points, T_delta, other_clouds(world, node), self.push)
-            more = push_rest(world, lambda: self._setup(world), *ctx, **steps)
+            kind = {"rounds": 2 + 2 * plan.waypoint, "round_object": cls in PUSH_CLASSES, "turn": slide}
+            more = push_rest(world, lambda: self._setup(world), *ctx, **steps, **kind)
         done = f"pushed {plan.distance * 100:.1f} cm" + " (turned towards its heading)" * slide
-        done += f", then {more} more" * bool(more)
-        failure = (
-            f"{done} to the corner of a way round a neighbour; the rest is the next push" * plan.waypoint
+        done += " to the corner of a way round a neighbour" * plan.waypoint + f", then {more} more" * bool(
+            more
         )
-        out = self._home_and(world, arm, node, target, t0, failure, "" if failure else done, symmetric=True)
+        out = self._home_and(world, arm, node, target, t0, "", done, symmetric=True)
         end = world.pose(node)
-        if park and not failure and shelf[0] + 0.01 < end[0, 3] < shelf[1] and end[2, 2] > 0.9:
+        if park and shelf[0] + 0.01 < end[0, 3] < shelf[1] and end[2, 2] > 0.9:
             out.success, out.message = (
                 True,
                 f"{done} onto the shelf ({out.position_error * 100:.1f} cm from the slot)",

@@ -223,37 +223,51 @@ def push_rest(
     max_steps: int,
     rounds: int = 2,
     tolerance: tuple[float, float] = (0.008, math.radians(6.0)),
+    round_object: bool = False,
+    turn: bool = True,
 ) -> int:
-    """The closed loop after a box's push: look again (``world.observe()``), and while the box's
-    outline (its min-area rectangle) is more than ``tolerance`` ``(metres, radians)`` from that of
-    its cloud before the move, ``points``, carried by ``T_delta`` (the heading modulo a quarter turn:
-    the fence takes whichever face meets it), push what is left, at most ``rounds`` times;
-    ``setup()`` gives ``(arm, checker)`` for the world as it is now. Returns the pushes made. A push
-    square to a face moves the box only as far as the move goes that way, and one that turns it
-    gives away 2-3 cm to the turn (a 12 cm box turned 20-30 deg): the next push makes it up."""
-    *_, x0, y0, yaw0 = min_area_rectangle(np.asarray(points)[:, :2])
-    T_delta = np.asarray(T_delta, float)
-    target = (T_delta[:2, :2] @ (x0, y0) + T_delta[:2, 3], yaw0 + math.atan2(T_delta[1, 0], T_delta[0, 0]))
+    """The closed loop after a push: look again (``world.observe()``), and while the object is more
+    than ``tolerance`` ``(metres, radians)`` from where its cloud before the move, ``points``, is
+    carried by ``T_delta``, push what is left, at most ``rounds`` times (on round a way, each push to
+    its next corner); ``setup()`` gives ``(arm, checker)`` for the world as it is now. Returns the
+    pushes made. A box (``turn``) is judged by its outline (its min-area rectangle; the heading modulo a
+    quarter turn: the fence takes whichever face meets it) and turned as it goes: a push square to a
+    face moves it only as far as the move goes that way, and one that turns it gives away 2-3 cm to
+    the turn (a 12 cm box turned 20-30 deg): the next push makes it up. Anything else is judged by
+    its centre alone (:func:`round_centre` for a ``round_object``, else its outline's)."""
     made = 0
+    target = _pose_2d(np.asarray(points), round_object)
+    T_delta = np.asarray(T_delta, float)
+    target = (
+        T_delta[:2, :2] @ target[0] + T_delta[:2, 3],
+        target[1] + math.atan2(T_delta[1, 0], T_delta[0, 0]),
+    )
     for _ in range(rounds):
         seen = world.observe().objects.get(node)
         if seen is None or len(seen.points) < 3:
             break
-        length, width, cx, cy, yaw = min_area_rectangle(np.asarray(seen.points)[:, :2])
-        turn = (target[1] - yaw + math.pi / 4) % (math.pi / 2) - math.pi / 4
-        shift = np.asarray(target[0]) - (cx, cy)
-        if float(np.linalg.norm(shift)) < tolerance[0] and abs(turn) < tolerance[1]:
+        centre, yaw = _pose_2d(np.asarray(seen.points), round_object)
+        turn_by = (target[1] - yaw + math.pi / 4) % (math.pi / 2) - math.pi / 4 if turn else 0.0
+        shift = np.asarray(target[0]) - centre
+        if float(np.linalg.norm(shift)) < tolerance[0] and abs(turn_by) < tolerance[1]:
             break
-        c, sn = math.cos(turn), math.sin(turn)
+        c, sn = math.cos(turn_by), math.sin(turn_by)
         T = np.eye(4)
         T[:2, :2] = [[c, -sn], [sn, c]]
-        T[:2, 3] = np.asarray(target[0]) - T[:2, :2] @ (cx, cy)
+        T[:2, 3] = np.asarray(target[0]) - T[:2, :2] @ centre
         arm, checker = setup()
         where = (world.table, T, world.pose(node), name, np.clip(arm.q(), LOWER, UPPER))
-        plan = plan_push(checker, seen.points, *where, others, settings, False, True)
+        plan = plan_push(checker, seen.points, *where, others, settings, round_object, turn)
         if isinstance(plan, str):
             break
         run_push(arm, plan, settle_steps=settle_steps, max_steps=max_steps)
         world.scene.settle(240)
         made += 1
     return made
+
+
+def _pose_2d(P: np.ndarray, round_object: bool) -> tuple[np.ndarray, float]:
+    """``(centre (2,), yaw)`` of a cloud seen from above: its min-area rectangle's, a round object's
+    centre from :func:`round_centre` (its yaw is of no account)."""
+    *_, x, y, yaw = min_area_rectangle(P[:, :2])
+    return (round_centre(P) if round_object else np.array([x, y])), yaw

@@ -1,7 +1,8 @@
 """The geometry of a push with the open hand (:mod:`sgbot.execute.executors.push` plans and runs it):
 the hand's lean (:func:`push_pose`), where the fingertips meet the object (:func:`push_poses`), the
 object's centre (:func:`round_centre`) and its way across the table past the other clouds
-(:func:`push_way`: straight, else to the corner of an L-shaped way round).
+(:func:`push_way`: straight, else to the corner of an L-shaped way round, else to the first corner
+of a way round found on a grid, :mod:`~sgbot.execute.executors.push_route`).
 
 Frames and units: world frame, z up, metres; a push moves the object's centre along the table.
 """
@@ -14,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from sgbot.execute.executors.push_route import route_corner
 from sgbot.execute.grasp.fits import fit_circle
 from sgbot.execute.grasp.gripper import PANDA_HAND
 from sgbot.execute.motion.panda import MAX_OPENING
@@ -198,9 +200,12 @@ def _way(
     table: Any,
     lane: float,
     round_object: bool = True,
+    near: float = 0.04,
 ) -> np.ndarray | str:
     """Where this push ends: ``target`` where the straight way is clear, else the corner of the first
-    clear L-shaped way (x first, then y first) with the object's footprint on the table there."""
+    clear L-shaped way (x first, then y first) with the object's footprint on the table there, else
+    the first corner of a way round found on a grid (:func:`route_corner`; to the reachable point
+    nearest the target within ``near`` metres where a neighbour crowds the target itself)."""
     blocked = _swept_clear(P, centre, centre, target, others, lane, round_object)
     if not blocked:
         return target
@@ -216,7 +221,26 @@ def _way(
             and not _swept_clear(P, centre, corner, target, others, lane, round_object)
         ):
             return corner
-    return blocked
+    # round the neighbours on a grid of the centre (the footprint keeps its heading while pushed)
+    axes = None
+    if round_object:
+        foot = radius * np.c_[np.cos(np.linspace(0, 2 * np.pi, 33)), np.sin(np.linspace(0, 2 * np.pi, 33))]
+    else:
+        _, half, axes = _rectangle(P)
+        foot = _outline(half, axes)
+    top = float(P[:, 2].max())
+    low = [O[O[:, 2] < top + 0.02][:, :2] for O in others]
+    lo, hi = foot.min(axis=0), foot.max(axis=0)
+    bounds = (table.xmin - lo[0], table.xmax - hi[0], table.ymin - lo[1], table.ymax - hi[1])
+
+    def clear(a: np.ndarray, b: np.ndarray) -> bool:
+        return not _swept_clear(
+            P, centre, np.array([*a, 0.0]), np.array([*b, 0.0]), others, lane, round_object
+        )
+
+    obstacles = np.vstack(low) if low else np.zeros((0, 2))
+    route = route_corner(centre[:2], target[:2], obstacles, foot, bounds, lane, clear, axes=axes, near=near)
+    return blocked if route is None else np.array([route[0][0], route[0][1], 0.0])
 
 
 @dataclass(frozen=True)
