@@ -102,6 +102,19 @@ def _line_free(free: np.ndarray, a: tuple[int, int], b: tuple[int, int]) -> bool
     return bool(np.all(free[i, j]))
 
 
+def _lines_free(free: np.ndarray, rows: np.ndarray, cols: np.ndarray, t: tuple[int, int]) -> np.ndarray:
+    """(N,) bool: :func:`_line_free` from each cell ``(rows[k], cols[k])`` to the cell ``t``."""
+    n = 2 * max(free.shape) + 1
+    u = np.linspace(0.0, 1.0, n)
+    out = np.ones(len(rows), bool)
+    for k in range(0, len(rows), 512):
+        r, c = rows[k : k + 512, None], cols[k : k + 512, None]
+        i = np.round(r + u * (t[0] - r)).astype(int)
+        j = np.round(c + u * (t[1] - c)).astype(int)
+        out[k : k + 512] = np.all(free[i, j], axis=1)
+    return out
+
+
 def _grid(
     start: np.ndarray,
     obstacles: np.ndarray,
@@ -156,6 +169,7 @@ def route_corner(
     turn_cost: float = 5.0,
     min_step: float = 0.03,
     max_checks: int = 40,
+    square_deg: float = 10.0,
 ) -> tuple[np.ndarray, np.ndarray] | None:
     """``(corner (2,), end (2,))``: where the next straight push of an object from ``start`` (2,)
     towards ``target`` (2,) should end, round the ``obstacles`` (M, 2) (the other objects' points),
@@ -167,8 +181,8 @@ def route_corner(
     clear; ``axes``: (2, 2) a box's axes as columns (its way keeps to them), else any of 8 headings.
     The way's end cell is the cheapest (way so far plus the straight rest) of those whose straight
     rest to ``target`` is clear (at most ``max_checks`` tried); the corner is the farthest cell along
-    the way reached straight from ``start`` (a box's: the end of the way's first stretch), at least
-    ``min_step`` from it."""
+    the way reached straight from ``start`` (a box's: within ``square_deg`` of one of its axes), at
+    least ``min_step`` from it."""
     R = np.eye(2) if axes is None else np.asarray(axes, float)
     start_w, target_w = np.asarray(start, float)[:2], np.asarray(target, float)[:2]
     start, target = start_w @ R, target_w @ R
@@ -193,10 +207,11 @@ def route_corner(
     t = tuple(np.round((target - origin) / cell).astype(int)[::-1])
     inside = 0 <= t[0] < free.shape[0] and 0 <= t[1] < free.shape[1]
     goal, end = None, target
-    for k in np.argsort(best[rows, cols] * cell + rest)[: max_checks * 8]:
+    order = np.argsort(best[rows, cols] * cell + rest)
+    if inside:  # cheap: where the grid says the rest is blocked, it is
+        order = order[_lines_free(free, rows[order], cols[order], t)]
+    for k in order:
         ij = (int(rows[k]), int(cols[k]))
-        if inside and not _line_free(free, ij, t):
-            continue  # cheap: the grid says the rest is blocked
         max_checks -= 1
         if clear(xy[k] @ R.T, target_w):
             goal = ij
@@ -210,10 +225,15 @@ def route_corner(
     if goal is None:
         return None
     path = _path(parent, goal, int(np.argmin(cost[goal])), len(steps))
-    if axes is not None:  # the end of the first stretch
-        far = next((k - 1 for k in range(2, len(path)) if path[k][2] != path[1][2]), len(path) - 1)
-    else:  # the farthest cell straight from the start on the grid
-        far = max(k for k in range(len(path)) if _line_free(free, s, path[k][:2]))
+
+    # the farthest cell straight from the start on the grid (a box's: within ``square_deg`` of a face's
+    # normal; a jog of a cell or two across its way is pushed askew)
+    def fits(k: int) -> bool:
+        di, dj = abs(path[k][0] - s[0]), abs(path[k][1] - s[1])
+        square = axes is None or min(di, dj) <= math.tan(math.radians(square_deg)) * max(di, dj)
+        return square and _line_free(free, s, path[k][:2])
+
+    far = max(k for k in range(len(path)) if fits(k))
     for k in range(far, 0, -max(1, far // 6)):  # back along the way until the exact check passes
         corner = (origin + cell * np.array(path[k][1::-1], float)) @ R.T
         if np.linalg.norm(corner - start_w) < min_step:
