@@ -87,7 +87,7 @@ def test_only_round_objects_are_pushed():
     assert not {"box", "knife", "teapot", "cup"} & PUSH_CLASSES  # their yaw has a goal
 
 
-def test_a_round_object_that_slipped_out_of_a_grasp_is_pushed_next_time(library, cameras):
+def test_a_round_object_that_slipped_out_of_a_grasp_is_pushed_at_once_and_after(library, cameras):
     can = _model(library, "can")
     with SimWorld.from_state({1: can}, {1: _pose(can, 0.0, 0.05)}, cameras, settle_steps=120) as world:
         ex = PickPlaceExecutor()
@@ -98,15 +98,18 @@ def test_a_round_object_that_slipped_out_of_a_grasp_is_pushed_next_time(library,
             return "the object slipped (lifted 0.0 cm)", False
 
         ex._execute = slipping
-        obs = world.observe()
-        first = ex.move(world, 1, _shift(0.08, 0.0), observation=obs.objects[1])
-        assert slips and not first.success and "slipped" in first.message
         start = world.pose(1)
         obs = world.observe()
-        second = ex.move(world, 1, _shift(0.08, 0.0), observation=obs.objects[1])
+        first = ex.move(world, 1, _shift(0.08, 0.0), observation=obs.objects[1])
+        assert slips and first.success, first.message
+        assert "slipped" in first.message and "pushed instead (1 push)" in first.message, first.message
+        assert np.linalg.norm(world.pose(1)[:2, 3] - (start[:2, 3] + (0.08, 0.0))) < 0.015
+        start = world.pose(1)
+        obs = world.observe()
+        second = ex.move(world, 1, _shift(-0.08, 0.0), observation=obs.objects[1])
         assert len(slips) == 1, "no grasp is tried again"
         assert second.success and "pushed" in second.message, second.message
-        assert np.linalg.norm(world.pose(1)[:2, 3] - (start[:2, 3] + (0.08, 0.0))) < 0.015
+        assert np.linalg.norm(world.pose(1)[:2, 3] - (start[:2, 3] + (-0.08, 0.0))) < 0.015
 
 
 def test_a_move_out_of_reach_from_behind_the_table_is_made_from_its_front(library, cameras):

@@ -27,11 +27,11 @@ from typing import Any
 import numpy as np
 
 from sgbot.execute.executors.base import MoveOutcome, SimExecutor, judged
+from sgbot.execute.executors.candidates import grasp_candidates
 from sgbot.execute.executors.panda import SimArm, checker_for, object_name
 from sgbot.execute.executors.pick_plan import (
     PickPlan,
     PlanSettings,
-    by_kind_in_turn,
     flipped,
     footprint_grasp,
     other_clouds,
@@ -177,40 +177,21 @@ class PickPlaceExecutor(SimExecutor):
         clears them where it lets go), then the top-down grasp when the object fits the gripper;
         only the top-down grasp with ``grasps="top"``, no class, or no grasp planner. Where none fits,
         the cloud completed by the imagined ``shape`` (:func:`~sgbot.execute.grasp.plan.completed_by`)."""
-        plan_grasps = None
-        if self.grasps == "auto":
-            try:
-                from sgbot.execute.grasp.plan import completed_by, plan_grasps  # where installed
-            except ImportError:
-                plan_grasps = None
+        kw = {"max_opening": self.max_opening, "width_margin": self.width_margin}
         top = self.top_down_grasp(points, world.table)
-        too_wide = top.width > self.max_opening - self.width_margin
-        fallback = [] if too_wide else [top]
-        if plan_grasps is None or cls is None:
-            why = f"too wide for the gripper ({top.width * 100:.1f} cm across, opening {self.max_opening * 100:.0f} cm)"
-            return fallback, "" if fallback else why
-        # more than are tried: the kinds take turns (by_kind_in_turn)
-        ask = dict(obstacles=other_clouds(world, node), place=T_delta, max_candidates=40, seed=int(node))
-        crowded = False
-        try:
-            grasps = list(plan_grasps(points, cls, world.table, **ask))
-            if not grasps and completed_by(points, cls, shape) is not None:
-                ask["shape"] = shape
-                grasps = list(plan_grasps(points, cls, world.table, **ask))
-            # none among the neighbours, but the object alone has grasps: once they move, it may
-            crowded = not grasps and bool(plan_grasps(points, cls, world.table, shape=ask.get("shape")))
-        except ValueError as error:  # a cloud the planner cannot use: a verdict, not a crash
-            grasps, planner_note = [], f"grasp planning failed ({error})"
-        else:
-            planner_note = f"no grasp fits the {cls}'s observed cloud" + (
-                "" if T_delta is None else " and clears its neighbours at the place"
-            )
-        # the top-down grasp across the footprint is the last resort (its score: 0)
-        candidates = by_kind_in_turn(grasps, self.max_candidates)
-        if not too_wide:
-            candidates.append(Grasp(top.pose, top.pre_grasp, top.width, 0.0, "top"))
-        self.last_crowded = crowded and not candidates
-        return candidates, "" if candidates else planner_note + " (nor a top-down grasp)"
+        candidates, why, self.last_crowded = grasp_candidates(
+            world,
+            node,
+            points,
+            cls,
+            top,
+            T_delta=T_delta,
+            shape=shape,
+            planner=self.grasps == "auto",
+            max_candidates=self.max_candidates,
+            **kw,
+        )
+        return candidates, why
 
     # -- the move
     def _carry_out(
@@ -304,10 +285,10 @@ class PickPlaceExecutor(SimExecutor):
                     break  # its twin would meet the same obstacle: on to the next grasp
                 notes = "; ".join(tries)
                 if failure:
-                    if failure.startswith("the object slipped") and cls in PUSH_CLASSES and self.pushes:
-                        self._slipped.add(node)
+                    slipped = failure.startswith("the object slipped") and cls in PUSH_CLASSES and self.pushes
                     failure = f"{label}: {failure}" + (f" (before it: {notes})" if notes else "")
-                    return self._home_and(world, arm, node, target, t0, failure)
+                    out = self._home_and(world, arm, node, target, t0, failure)
+                    return self._push_after_slip(world, node, P, T_delta, target, t0, out) if slipped else out
                 note = f"{label} after {len(tries)} failed: {notes}" if tries else ""
                 return self._home_and(world, arm, node, target, t0, "", note)
         failure = ("no grasp worked: " if touched else "no grasp could be planned: ") + "; ".join(tries)
@@ -368,6 +349,21 @@ class PickPlaceExecutor(SimExecutor):
                 f"{done} onto the shelf ({out.position_error * 100:.1f} cm from the slot)",
             )
         return out
+
+    def _push_after_slip(
+        self, world: Any, node: int, P: np.ndarray, T_delta: Any, target: Any, t0: float, out: MoveOutcome
+    ) -> MoveOutcome:
+        """A round object that slipped out of the hand (``out``: that failure) is pushed at once, and
+        from then on (a plate's rim gives the pads 1.4-2.5 cm, and a grasp that slipped once mostly
+        slips again)."""
+        self._slipped.add(node)
+        steps = {"settle_steps": self.settle_steps, "max_steps": self.max_steps, "rounds": 3}
+        ctx = (node, object_name(node), P, T_delta, other_clouds(world, node), self.push)
+        made = push_rest(world, lambda: self._setup(world), *ctx, **steps, round_object=True, turn=False)
+        if not made:
+            return out
+        note = f"{out.message}; pushed instead ({made} push{'es' * (made > 1)})"
+        return self._home_and(world, self._setup(world)[0], node, target, t0, "", note, symmetric=True)
 
     def _execute(self, world: Any, arm: SimArm, node: int, plan: PickPlan, grasp: Grasp) -> tuple[str, bool]:
         """:func:`~sgbot.execute.executors.pick_plan.run_pick_place` with this executor's settings."""
