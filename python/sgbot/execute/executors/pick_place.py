@@ -34,18 +34,14 @@ from sgbot.execute.executors.pick_plan import (
     PlanSettings,
     flipped,
     footprint_grasp,
-    other_clouds,
     plan_pick_place,
     run_pick_place,
 )
 from sgbot.execute.executors.push import (
     PUSH_CLASSES,
-    SLIDE_CLASSES,
     PushSettings,
-    plan_push,
-    push_rest,
-    run_push,
 )
+from sgbot.execute.executors.push_moves import PushMoves
 from sgbot.execute.grasp import Grasp
 from sgbot.execute.motion.panda import HOME, LOWER, MAX_OPENING, UPPER, base_pose, station_name, stations
 from sgbot.execute.motion.planner import plan_joint_path
@@ -54,7 +50,7 @@ from sgbot.scene.table import TableSpec
 __all__ = ["PickPlaceExecutor", "flipped"]
 
 
-class PickPlaceExecutor(SimExecutor):
+class PickPlaceExecutor(PushMoves, SimExecutor):
     """Pick and place with the Franka Panda from ``pybullet_data`` (module docstring).
 
     Args:
@@ -212,14 +208,23 @@ class PickPlaceExecutor(SimExecutor):
         near, shelf = (start[:3, 3], target[:3, 3]), getattr(getattr(world, "parking", None), "extent", None)
         places = stations(world.table, self.base, mobile=self.mobile, near=near, shelf=shelf)
         outcomes: list[tuple[str, MoveOutcome]] = []
-        for k, (position, yaw) in enumerate(places):
-            if k and not self._drive(arm, checker, position, yaw):
-                continue
-            arm.free(checker, self.max_steps)
-            arm.steps = 0
-            out = self._from_here(world, arm, checker, node, T_delta, t0, P, cls, candidates, why)
-            outcomes.append((station_name(world.table, position), out))
-            if out.success or arm.steps or not out.retry:  # the arm moved: observe again
+        # any grasp or straight push from any station first; a push round the others (a long way,
+        # which a grasp from the front of the table would spare) last
+        self.way_blocked = False
+        for route in (False, True):
+            if route and not self.way_blocked:
+                break
+            for k, (position, yaw) in enumerate(places):
+                if (k or route) and not self._drive(arm, checker, position, yaw):
+                    continue
+                arm.free(checker, self.max_steps)
+                arm.steps = 0
+                tried = (candidates, why) if not route else ([], "no grasp from any station")
+                out = self._from_here(world, arm, checker, node, T_delta, t0, P, cls, *tried, route=route)
+                outcomes.append((station_name(world.table, position), out))
+                if out.success or arm.steps or not out.retry:  # the arm moved: observe again
+                    break
+            if out.success or arm.steps or not out.retry:
                 break
         out = outcomes[-1][1]
         if not np.allclose(self._station[0], places[0][0]):  # back where the cameras expect the arm
@@ -252,11 +257,14 @@ class PickPlaceExecutor(SimExecutor):
         cls: str | None,
         candidates: list[Grasp],
         why: str,
+        *,
+        route: bool = False,
     ) -> MoveOutcome:
-        """The move with the arm's base where it stands: the candidates best first, then a push."""
+        """The move with the arm's base where it stands: the candidates best first, then a push
+        (``route``: also round the others on a grid)."""
         target = T_delta @ world.pose(node)
         if not candidates:
-            pushed = self._push(world, arm, checker, node, T_delta, P, cls, t0, why)
+            pushed = self._push(world, arm, checker, node, T_delta, P, cls, t0, why, route)
             if pushed is not None:
                 return pushed
             out = self._outcome(world, node, target, t0, 0, why)
@@ -294,76 +302,10 @@ class PickPlaceExecutor(SimExecutor):
         failure = ("no grasp worked: " if touched else "no grasp could be planned: ") + "; ".join(tries)
         if touched:  # the arm tried and backed off: take it home
             return self._home_and(world, arm, node, target, t0, failure)
-        pushed = self._push(world, arm, checker, node, T_delta, P, cls, t0, failure)
+        pushed = self._push(world, arm, checker, node, T_delta, P, cls, t0, failure, route)
         if pushed is not None:
             return pushed
         return self._outcome(world, node, target, t0, arm.steps, failure)
-
-    def _push(
-        self,
-        world: Any,
-        arm: SimArm,
-        checker: Any,
-        node: int,
-        T_delta: np.ndarray,
-        points: np.ndarray,
-        cls: str | None,
-        t0: float,
-        why_not_grasped: str,
-    ) -> MoveOutcome | None:
-        """Push a round object no grasp could take, or any object to the parking shelf
-        (:mod:`~sgbot.execute.executors.push`); ``None`` where ``pushes`` is off or neither holds. A
-        push that cannot be planned reports why no grasp worked and why no push does."""
-        target, t1, here = T_delta @ world.pose(node), time.perf_counter(), world.pose(node)
-        shelf = getattr(getattr(world, "parking", None), "extent", None)
-        x, y = target[:2, 3]
-        park = shelf is not None and shelf[0] <= x <= shelf[1] and shelf[2] <= y <= shelf[3]
-        slide = cls in SLIDE_CLASSES and not park  # a wide box: pushed, turned as it goes
-        if not self.pushes or (cls not in PUSH_CLASSES and not park and not slide):
-            return None
-        where = (world.table, T_delta, here, object_name(node), np.clip(arm.q(), LOWER, UPPER))
-        plan = plan_push(
-            checker, points, *where, other_clouds(world, node), self.push, cls in PUSH_CLASSES, slide
-        )
-        self.last_timing["motion"] = self.last_timing.get("motion", 0.0) + time.perf_counter() - t1
-        if isinstance(plan, str):
-            return self._outcome(
-                world, node, target, t0, arm.steps, f"{why_not_grasped}; no push either: {plan}"
-            )
-        run_push(arm, plan, settle_steps=self.settle_steps, max_steps=self.max_steps)
-        more = 0
-        if slide or plan.waypoint:  # look again and push what is left (a turn costs some way; a way round
-            steps = {"settle_steps": self.settle_steps, "max_steps": self.max_steps}  # has corners)
-            ctx = (node, object_name(node), points, T_delta, other_clouds(world, node), self.push)
-            kind = {"rounds": 2 + 2 * plan.waypoint, "round_object": cls in PUSH_CLASSES, "turn": slide}
-            more = push_rest(world, lambda: self._setup(world), *ctx, **steps, **kind)
-        done = f"pushed {plan.distance * 100:.1f} cm" + " (turned towards its heading)" * slide
-        done += " to the corner of a way round a neighbour" * plan.waypoint + f", then {more} more" * bool(
-            more
-        )
-        out = self._home_and(world, arm, node, target, t0, "", done, symmetric=True)
-        end = world.pose(node)
-        if park and shelf[0] + 0.01 < end[0, 3] < shelf[1] and end[2, 2] > 0.9:
-            out.success, out.message = (
-                True,
-                f"{done} onto the shelf ({out.position_error * 100:.1f} cm from the slot)",
-            )
-        return out
-
-    def _push_after_slip(
-        self, world: Any, node: int, P: np.ndarray, T_delta: Any, target: Any, t0: float, out: MoveOutcome
-    ) -> MoveOutcome:
-        """A round object that slipped out of the hand (``out``: that failure) is pushed at once, and
-        from then on (a plate's rim gives the pads 1.4-2.5 cm, and a grasp that slipped once mostly
-        slips again)."""
-        self._slipped.add(node)
-        steps = {"settle_steps": self.settle_steps, "max_steps": self.max_steps, "rounds": 3}
-        ctx = (node, object_name(node), P, T_delta, other_clouds(world, node), self.push)
-        made = push_rest(world, lambda: self._setup(world), *ctx, **steps, round_object=True, turn=False)
-        if not made:
-            return out
-        note = f"{out.message}; pushed instead ({made} push{'es' * (made > 1)})"
-        return self._home_and(world, self._setup(world)[0], node, target, t0, "", note, symmetric=True)
 
     def _execute(self, world: Any, arm: SimArm, node: int, plan: PickPlan, grasp: Grasp) -> tuple[str, bool]:
         """:func:`~sgbot.execute.executors.pick_plan.run_pick_place` with this executor's settings."""

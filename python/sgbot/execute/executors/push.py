@@ -94,21 +94,22 @@ def plan_push(
     settings: PushSettings | None = None,
     round_object: bool = True,
     turn: bool = False,
+    route: bool = True,
 ) -> PushPlan | str:
     """Plan pushing object ``name`` (the checker's obstacle, at ``T_object`` (4, 4) now, observed as
     ``points`` (N, 3), world frame) on ``table`` (a :class:`~sgbot.scene.table.TableSpec`) so that its
     centre ends at ``T_delta``'s image of it, from arm configuration ``q_start`` (7,); ``others``: the
     other objects' clouds. Where the straight way is blocked, the push goes to the corner of an
-    L-shaped way around (``PushPlan.waypoint``: the rest is another push); ``round_object``: see
-    :func:`push_poses`; ``turn``: a box is also turned towards its heading under ``T_delta``: the
-    fingertips lie along its target's back face (:func:`fence_for`) and push square to it, as far
-    as the move goes that way (what is left across is the next push's, on another face); where that
-    way is blocked or the turned push cannot be planned, the push goes to the target as without
-    ``turn``. The plan, or why not. The checker is left with ``name`` among the obstacles at
-    ``T_object``, the fingers open."""
+    L-shaped way around, or (``route``) of a way round found on a grid (:func:`push_way`;
+    ``PushPlan.waypoint``: the rest is another push); ``round_object``: see :func:`push_poses`;
+    ``turn``: a box is also turned towards its heading under ``T_delta``: the fingertips lie along
+    its target's back face (:func:`fence_for`) and push square to it, as far as the move goes that
+    way (what is left across is the next push's, on another face); where that way is blocked or the
+    turned push cannot be planned, the push goes to the target as without ``turn``. The plan, or why
+    not. The checker is left with ``name`` among the obstacles at ``T_object``, the fingers open."""
     settings = settings if settings is not None else PushSettings()
     P = np.asarray(points, float)
-    way = push_way(P, table, T_delta, others, settings.lane, round_object)
+    way = push_way(P, table, T_delta, others, settings.lane, round_object, route)
     if isinstance(way, str):
         return way
     tries: list[tuple[Any, bool]] = [(way, False)]
@@ -120,7 +121,7 @@ def plan_push(
         u *= np.sign(u @ (target - centre)) or 1.0
         T_square = np.eye(4)
         T_square[:3, 3] = u * max(float(u @ (target - centre)), 0.01)
-        square = push_way(P, table, T_square, others, settings.lane, round_object)
+        square = push_way(P, table, T_square, others, settings.lane, round_object, route)
         if not isinstance(square, str):  # else that way is blocked: the push as without ``turn``
             tries.insert(0, (square, True))
     why: list[str] = []

@@ -23,6 +23,7 @@ from sgbot.native.kdtree import KDTree
 from sgbot.observe.boxes import min_area_rectangle
 
 __all__ = [
+    "BLOCKED",
     "PushPoses",
     "PushSettings",
     "box_outline",
@@ -33,6 +34,8 @@ __all__ = [
     "round_centre",
 ]
 
+#: How a push whose way another object blocks begins its verdict.
+BLOCKED = "the way is blocked by another object"
 _PAD = 0.0143  # a finger pad's thickness along the closing line (sgbot.execute.grasp.gripper)
 _FINGER_OUT = 0.0264 - _PAD  # how far a finger's base reaches outward past its pad
 _RISES = (0.0, 0.015, 0.03, 0.045)  # metres a push's contact may rise up a tall side
@@ -188,7 +191,7 @@ def _swept_clear(
     blocking = np.where(touching, along > 0.5 * reach, dist < radius)
     if np.any(blocking):
         gap = max(0.0, float(dist[blocking].min()) - (radius - lane))
-        return f"the way is blocked by another object ({100 * gap:.1f} cm from the path)"
+        return f"{BLOCKED} ({100 * gap:.1f} cm from the path)"
     return ""
 
 
@@ -201,11 +204,13 @@ def _way(
     lane: float,
     round_object: bool = True,
     near: float = 0.04,
+    route: bool = True,
 ) -> np.ndarray | str:
     """Where this push ends: ``target`` where the straight way is clear, else the corner of the first
     clear L-shaped way (x first, then y first) with the object's footprint on the table there, else
     the first corner of a way round found on a grid (:func:`route_corner`; to the reachable point
-    nearest the target within ``near`` metres where a neighbour crowds the target itself)."""
+    nearest the target within ``near`` metres where a neighbour crowds the target itself; not with
+    ``route`` False)."""
     blocked = _swept_clear(P, centre, centre, target, others, lane, round_object)
     if not blocked:
         return target
@@ -221,6 +226,8 @@ def _way(
             and not _swept_clear(P, centre, corner, target, others, lane, round_object)
         ):
             return corner
+    if not route:
+        return blocked
     # round the neighbours on a grid of the centre (the footprint keeps its heading while pushed)
     axes = None
     if round_object:
@@ -346,16 +353,17 @@ def push_way(
     others: list[np.ndarray],
     lane: float,
     round_object: bool = True,
+    route: bool = True,
 ) -> tuple[np.ndarray, np.ndarray, bool] | str:
     """``(centre (3,), end (3,), waypoint)`` of the next push of a round object's cloud towards its
     image under ``T_delta``: straight where the way is clear, else to the corner of an L-shaped way
-    (``waypoint`` True); or why there is none."""
+    or (``route``) of a way round on a grid (:func:`_way`; ``waypoint`` True); or why there is none."""
     P = np.asarray(points, float)
     centre = np.array([*(round_centre(P) if round_object else box_outline(P)[0]), 0.0])
     target = np.asarray(T_delta, float)[:3, :3] @ centre + np.asarray(T_delta, float)[:3, 3]
     if float(np.linalg.norm(target[:2] - centre[:2])) < 0.005:
         return "already there (under 5 mm to push)"
-    end = _way(P, centre, target, others, table, lane, round_object)
+    end = _way(P, centre, target, others, table, lane, round_object, route=route)
     if isinstance(end, str):
         return end
     return centre, end, bool(np.linalg.norm(end[:2] - target[:2]) > 1e-9)
