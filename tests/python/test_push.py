@@ -13,7 +13,7 @@ import pytest
 
 from sgbot.base.transforms import pose_matrix, yaw_of
 from sgbot.execute import PickPlaceExecutor, SimWorld
-from sgbot.execute.executors.push import PUSH_CLASSES, push_pose, round_centre
+from sgbot.execute.executors.push import PUSH_CLASSES, PushSettings, _legs, push_pose, round_centre
 from sgbot.execute.executors.push_geometry import box_outline, fence_for, push_way
 from sgbot.scene.table import DEFAULT_TABLE
 
@@ -249,3 +249,36 @@ def test_grasp_kinds_take_turns_so_a_cup_whose_handle_is_out_of_reach_gets_its_r
     above[:3, :3] = np.array([[1.0, 0, 0], [0, 0, -1], [0, 1, 0]])  # the approach (z) turned 90 deg
     ranked = [*tilted, Grasp(above, np.eye(4), 0.01, 0.5, "handle")]
     assert [g.score for g in by_kind_in_turn(ranked, 3)] == pytest.approx([0.9, 0.5, 0.89])
+
+
+def test_a_box_move_splits_into_legs_along_its_faces_the_longer_first():
+    rng = np.random.default_rng(3)
+    yaw = math.radians(30.0)
+    R = np.array([[math.cos(yaw), -math.sin(yaw)], [math.sin(yaw), math.cos(yaw)]])
+    local = rng.uniform((-0.07, -0.05), (0.07, 0.05), (800, 2))
+    P = np.c_[local @ R.T + (0.0, 0.05), rng.uniform(0.06, 0.07, 800)]  # the top face of a yawed box
+    centre = np.array([*box_outline(P)[0], 0.0])
+    move = 0.12 * R[:, 0] - 0.05 * R[:, 1]
+    legs = _legs(P, DEFAULT_TABLE, centre, centre + [*move, 0.0], [], PushSettings(), True)
+    assert len(legs) == 2
+    shifts = [leg[1][:2] - leg[0][:2] for leg in legs]
+    # along the faces (the rectangle's axes, fitted to the cloud), the longer first; together, the move
+    assert np.allclose(shifts[0], 0.12 * R[:, 0], atol=0.003) and np.allclose(
+        shifts[1], -0.05 * R[:, 1], atol=0.003
+    )
+    assert abs(float(shifts[0] @ shifts[1])) < 1e-9 and np.allclose(shifts[0] + shifts[1], move, atol=1e-9)
+    # a leg of 1 cm or less is none
+    assert (
+        len(
+            _legs(
+                P,
+                DEFAULT_TABLE,
+                centre,
+                centre + [*(0.12 * R[:, 0] + 0.005 * R[:, 1]), 0.0],
+                [],
+                PushSettings(),
+                True,
+            )
+        )
+        == 1
+    )

@@ -112,7 +112,7 @@ def plan_push(
     way = push_way(P, table, T_delta, others, settings.lane, round_object, route)
     if isinstance(way, str):
         return way
-    tries: list[tuple[Any, bool]] = [(way, False)]
+    tries: list[tuple[Any, str]] = [(way, "")]
     if turn and not round_object:
         T = np.asarray(T_delta, float)
         centre, target = way[0], T[:3, :3] @ way[0] + T[:3, 3]
@@ -123,9 +123,12 @@ def plan_push(
         T_square[:3, 3] = u * max(float(u @ (target - centre)), 0.01)
         square = push_way(P, table, T_square, others, settings.lane, round_object, route)
         if not isinstance(square, str):  # else that way is blocked: the push as without ``turn``
-            tries.insert(0, (square, True))
+            tries.insert(0, (square, "turning, "))
+        tries += [
+            (leg, "along one face, ") for leg in _legs(P, table, centre, target, others, settings, route)
+        ]
     why: list[str] = []
-    for (centre, end, waypoint), turned in tries:
+    for (centre, end, waypoint), label in tries:
         for tilt in settings.tilts_deg:  # leaning forward first: the palm stays behind a tall object
             try:
                 where = (T_object, name, q_start, settings, tilt, round_object)
@@ -135,10 +138,38 @@ def plan_push(
                 checker.set_pose(name, T_object)
                 checker.finger = MAX_OPENING / 2
             if not isinstance(plan, str):
-                plan.waypoint = waypoint
+                plan.waypoint = waypoint or label == "along one face, "  # the rest is another push
                 return plan
-            why.append(f"{'turning, ' * turned}leaning {tilt:.0f} deg: {plan}")
+            why.append(f"{label}leaning {tilt:.0f} deg: {plan}")
     return "; ".join(why)
+
+
+def _legs(
+    P: np.ndarray,
+    table: Any,
+    centre: np.ndarray,
+    target: np.ndarray,
+    others: list[np.ndarray],
+    s: PushSettings,
+    route: bool,
+) -> list[tuple[np.ndarray, np.ndarray, bool]]:
+    """The ways (:func:`push_way`) of a box's move from ``centre`` to ``target`` (3,) along one of its
+    faces' normals at a time, the longer first, each more than 1 cm: the hand comes down behind
+    another face (a neighbour close behind the box can leave no room behind the one the move faces)."""
+    *_, yaw = min_area_rectangle(P[:, :2])
+    out = []
+    for a in sorted(
+        (np.array([math.cos(yaw), math.sin(yaw), 0.0]), np.array([-math.sin(yaw), math.cos(yaw), 0.0])),
+        key=lambda a: -abs(float(a @ (target - centre))),
+    ):
+        along = float(a @ (target - centre))
+        if abs(along) > 0.01:
+            T_leg = np.eye(4)
+            T_leg[:3, 3] = along * a
+            leg = push_way(P, table, T_leg, others, s.lane, False, route)
+            if not isinstance(leg, str):
+                out.append(leg)
+    return out
 
 
 def _plan(
