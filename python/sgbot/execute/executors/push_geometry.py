@@ -180,9 +180,14 @@ def _swept_clear(
         tree = KDTree(np.c_[foot, np.zeros(len(foot))])
         steps = max(1, math.ceil(math.sqrt(length2) / max(lane, 1e-3)))
         dist = np.full(len(O), np.inf)
+        # only points within the footprint's reach of the centre's way can come within the lane
+        s = np.clip(((O - c) @ seg) / max(length2, 1e-12), 0.0, 1.0)
+        near = np.flatnonzero(
+            np.linalg.norm(O - (c + s[:, None] * seg), axis=1) <= math.hypot(a, b) + 2 * lane
+        )
         for t in np.linspace(0.0, 1.0, steps + 1):  # the obstacles in the moving footprint's frame
-            X = O - (c + t * seg)
-            dist = np.minimum(dist, tree.query(np.c_[X, np.zeros(len(X))])[0][:, 0])
+            X = O[near] - (c + t * seg)
+            dist[near] = np.minimum(dist[near], tree.query(np.c_[X, np.zeros(len(X))])[0][:, 0])
         local = np.abs((O - c) @ R)
         touching = (local[:, 0] <= a + lane) & (local[:, 1] <= b + lane)
         reach, radius = float(np.max(foot @ unit)), lane
