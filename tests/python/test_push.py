@@ -152,6 +152,7 @@ def test_a_push_goes_round_a_neighbour_in_two_legs(library, cameras):
         assert out.success and "corner of a way round a neighbour, then" in out.message, out.message
         assert np.linalg.norm(world.pose(1)[:2, 3] - goal) < 0.015
         assert np.linalg.norm(world.pose(2)[:3, 3] - can_before[:3, 3]) < 0.005  # not touched
+        assert ex._push_only == {1}  # pushed once, pushed on: no grasp is tried on it again
 
 
 def test_an_object_too_wide_for_the_hand_is_pushed_onto_the_parking_shelf(library, cameras):

@@ -122,7 +122,7 @@ class PickPlaceExecutor(PushMoves, SimExecutor):
         self._scene: Any = None  # the scene the arm and the collision model below belong to
         self._arm: SimArm | None = None
         self._checker: Any = None
-        self._slipped: set[int] = set()  # nodes of this scene that slipped out of a grasp
+        self._push_only: set[int] = set()  # round objects of this scene pushed from now on
         self.last_plan: PickPlan | None = None  # the plan of the last move executed (for tests, plots)
         #: seconds of the last move's grasp planning (``grasps``) and motion planning, all tries
         #: (``motion``), and the number of candidates planned (``tries``)
@@ -147,7 +147,7 @@ class PickPlaceExecutor(PushMoves, SimExecutor):
                 pad_torque=self.pad_torque,
             )
             self._checker = checker_for(world, self.base, margin=self.margin)
-            self._scene, self._slipped = world.scene, set()
+            self._scene, self._push_only = world.scene, set()
             self._station = base_pose(world.table, self.base)
         for n in world.scene.objects:
             self._checker.set_pose(object_name(n), world.pose(n))
@@ -203,8 +203,8 @@ class PickPlaceExecutor(PushMoves, SimExecutor):
         t_grasps = time.perf_counter()
         candidates, why = self.grasp_candidates(world, node, np.asarray(P, float), cls, T_delta, shape)
         self.last_timing = {"grasps": time.perf_counter() - t_grasps, "motion": 0.0, "tries": 0}
-        if node in self._slipped:  # a round object that slipped out of the hand before: pushed now
-            candidates, why = [], "it slipped out of the hand before"
+        if node in self._push_only:  # a round object that slipped out of the hand or was pushed before
+            candidates, why = [], "it slipped out of the hand or was pushed before"
         near, shelf = (start[:3, 3], target[:3, 3]), getattr(getattr(world, "parking", None), "extent", None)
         places = stations(world.table, self.base, mobile=self.mobile, near=near, shelf=shelf)
         outcomes: list[tuple[str, MoveOutcome]] = []

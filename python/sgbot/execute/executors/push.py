@@ -154,7 +154,8 @@ def _legs(
     route: bool,
 ) -> list[tuple[np.ndarray, np.ndarray, bool]]:
     """The ways (:func:`push_way`) of a box's move from ``centre`` to ``target`` (3,) along one of its
-    faces' normals at a time, the longer first, each more than 1 cm: the hand comes down behind
+    faces' normals at a time, the longer first, each more than 1 cm and ending on the ``table``
+    (a :class:`~sgbot.scene.table.TableSpec`): the hand comes down behind
     another face (a neighbour close behind the box can leave no room behind the one the move faces)."""
     *_, yaw = min_area_rectangle(P[:, :2])
     out = []
@@ -163,7 +164,8 @@ def _legs(
         key=lambda a: -abs(float(a @ (target - centre))),
     ):
         along = float(a @ (target - centre))
-        if abs(along) > 0.01:
+        x, y = (centre + along * a)[:2]
+        if abs(along) > 0.01 and table.xmin <= x <= table.xmax and table.ymin <= y <= table.ymax:
             T_leg = np.eye(4)
             T_leg[:3, 3] = along * a
             leg = push_way(P, table, T_leg, others, s.lane, False, route)

@@ -25,7 +25,7 @@ __all__ = ["PushMoves"]
 
 class PushMoves:
     """Pushing moves for an executor that has ``push`` (:class:`~sgbot.execute.executors.push.PushSettings`),
-    ``pushes``, ``settle_steps``, ``max_steps``, ``last_timing``, ``_slipped`` and the methods
+    ``pushes``, ``settle_steps``, ``max_steps``, ``last_timing``, ``_push_only`` and the methods
     ``_setup(world) -> (arm, checker)``, ``_home_and(...)`` and ``_outcome(...)`` of
     :class:`~sgbot.execute.executors.pick_place.PickPlaceExecutor`."""
 
@@ -34,7 +34,7 @@ class PushMoves:
     settle_steps: int
     max_steps: int
     last_timing: dict[str, float]
-    _slipped: set[int]
+    _push_only: set[int]
     #: a push of this move found its way blocked (and did not look for a way round on a grid)
     way_blocked: bool = False
 
@@ -74,6 +74,16 @@ class PushMoves:
         if kind is None:
             return None
         park, slide = kind
+        t = world.table
+        if not park and not (t.xmin <= target[0, 3] <= t.xmax and t.ymin <= target[1, 3] <= t.ymax):
+            return self._outcome(
+                world,
+                node,
+                target,
+                t0,
+                arm.steps,
+                f"{why_not_grasped}; no push either: its target is off the table",
+            )
         where = (world.table, T_delta, here, object_name(node), np.clip(arm.q(), LOWER, UPPER))
         others = other_clouds(world, node)
         plan = plan_push(checker, points, *where, others, self.push, cls in PUSH_CLASSES, slide, route)
@@ -84,6 +94,8 @@ class PushMoves:
                 world, node, target, t0, arm.steps, f"{why_not_grasped}; no push either: {plan}"
             )
         run_push(arm, plan, settle_steps=self.settle_steps, max_steps=self.max_steps)
+        if cls in PUSH_CLASSES:  # pushed once, pushed on: no grasp fitted it among the neighbours, and one
+            self._push_only.add(node)  # tried later tipped a can 7.9 cm wide off the table (scene_00585)
         more = 0
         if slide or plan.waypoint:  # look again and push what is left (a turn costs some way; a way round
             steps = {"settle_steps": self.settle_steps, "max_steps": self.max_steps}  # has corners)
@@ -110,7 +122,7 @@ class PushMoves:
         """A round object that slipped out of the hand (``out``: that failure) is pushed at once, and
         from then on (a plate's rim gives the pads 1.4-2.5 cm, and a grasp that slipped once mostly
         slips again)."""
-        self._slipped.add(node)
+        self._push_only.add(node)
         steps = {"settle_steps": self.settle_steps, "max_steps": self.max_steps, "rounds": 3}
         ctx = (node, object_name(node), P, T_delta, other_clouds(world, node), self.push)
         made = push_rest(world, lambda: self._setup(world), *ctx, **steps, round_object=True, turn=False)
