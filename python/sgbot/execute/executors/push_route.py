@@ -8,8 +8,9 @@ which the straight way to the target is clear is found (Dijkstra, a turn costing
 cells: every straight stretch is one push), and the push goes to the farthest cell along it that it
 reaches in a straight line. A box's grid lies along its faces and its way keeps to them (each push
 square to a face: pushed along a diagonal, its corner pokes between the fingertips and meets the
-palm). Every straight stretch is checked by the caller's exact sweep (``clear``), the grid only
-proposes.
+palm). Where no cell's rest is clear (a neighbour's points crowd the target itself: an imagined goal
+a few millimetres too close), the way may end at the reachable cell nearest the target (``near``).
+Every straight stretch is checked by the caller's exact sweep (``clear``), the grid only proposes.
 
 Frames and units: world frame, xy on the table, metres.
 """
