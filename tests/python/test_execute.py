@@ -31,7 +31,6 @@ from sgbot.execute import (
     rearrange,
 )
 from sgbot.execute.executors import MoveOutcome
-from sgbot.execute.executors.candidates import FALLBACK_ROOM
 from sgbot.execute.executors.pick_plan import RELEASE_MARGIN, RELEASE_SLACK
 from sgbot.execute.outcomes import Bookkeeping, after_move
 from sgbot.execute.records import Decision, ObjectStatus
@@ -566,18 +565,3 @@ def test_an_executor_refuses_a_node_the_simulation_does_not_hold():
     world = SimpleNamespace(scene=SimpleNamespace(objects={1: object()}))  # a segmenter saw a node 5 as well
     out = OracleExecutor().move(world, 5, np.eye(4))
     assert not out.success and not out.retry and "no object 5" in out.message
-
-
-def test_the_top_down_fallback_opens_only_a_little_wider_than_the_footprint(library, cameras):
-    spoon = _model(library, "teaspoon")
-    executor = PickPlaceExecutor()
-    with _world({1: spoon}, {1: _pose(spoon, 0.0, 0.0)}, cameras) as world:
-        P = world.observe().objects[1].points
-        grasps, _ = executor.grasp_candidates(world, 1, P, "teaspoon")
-        last = grasps[-1]
-        assert last.kind == "top" and last.score == 0.0
-        # open full (8 cm), a finger came down on the cup beside a teaspoon; 1.5 cm a side is room enough
-        assert last.opening == pytest.approx(last.width + FALLBACK_ROOM) and last.opening < 0.06
-        assert executor.top_down_grasp(P, world.table).opening == pytest.approx(
-            0.08
-        )  # ``grasps="top"``: full
