@@ -14,10 +14,7 @@ import numpy as np
 from sgbot.execute.executors.pick_plan import by_kind_in_turn, other_clouds
 from sgbot.execute.grasp import Grasp
 
-__all__ = ["FALLBACK_ROOM", "grasp_candidates"]
-
-#: Metres the hand opens wider than the footprint for the top-down fallback grasp (1.5 cm a side).
-FALLBACK_ROOM = 0.03
+__all__ = ["grasp_candidates"]
 
 
 def grasp_candidates(
@@ -71,13 +68,10 @@ def grasp_candidates(
         planner_note = f"no grasp fits the {cls}'s observed cloud" + (
             "" if T_delta is None else " and clears its neighbours at the place"
         )
-    # the top-down grasp across the footprint is the last resort (its score: 0), the hand open
-    # ``FALLBACK_ROOM`` wider than the footprint: open full, a finger met a neighbour on 19 of the
-    # failed moves at 4d6f2d9 (8 teaspoons beside cups)
+    # the top-down grasp across the footprint is the last resort (its score: 0)
     candidates = by_kind_in_turn(grasps, max_candidates)
     if not too_wide:
-        opening = min(max_opening, top.width + FALLBACK_ROOM)
-        candidates.append(Grasp(top.pose, top.pre_grasp, top.width, 0.0, "top", opening))
+        candidates.append(Grasp(top.pose, top.pre_grasp, top.width, 0.0, "top"))
     return (
         candidates,
         "" if candidates else planner_note + " (nor a top-down grasp)",
