@@ -153,6 +153,7 @@ def _swept_clear(
     others: list[np.ndarray],
     lane: float,
     round_object: bool = True,
+    rect: tuple[np.ndarray, tuple[float, float], np.ndarray] | None = None,
 ) -> str:
     """'' when the footprint of ``P`` with its centre moved from ``start`` to ``end`` (xy) keeps
     ``lane`` from every other cloud's points below its top, else which one is in the way. A round
@@ -175,7 +176,7 @@ def _swept_clear(
         dist = np.linalg.norm(O - (c + s[:, None] * seg), axis=1)
         touching, reach = np.linalg.norm(O - c, axis=1) < radius, radius - lane
     else:
-        _, (a, b), R = _rectangle(P)
+        _, (a, b), R = rect if rect is not None else _rectangle(P)  # the caller's, where it has it
         foot = _outline((a, b), R)
         tree = KDTree(np.c_[foot, np.zeros(len(foot))])
         steps = max(1, math.ceil(math.sqrt(length2) / max(lane, 1e-3)))
@@ -216,7 +217,12 @@ def _way(
     the first corner of a way round found on a grid (:func:`route_corner`; to the reachable point
     nearest the target within ``near`` metres where a neighbour crowds the target itself; not with
     ``route`` False)."""
-    blocked = _swept_clear(P, centre, centre, target, others, lane, round_object)
+    rect = None if round_object else _rectangle(P)  # a box's, once: every sweep below needs it
+
+    def swept(a: np.ndarray, b: np.ndarray) -> str:
+        return _swept_clear(P, centre, a, b, others, lane, round_object, rect)
+
+    blocked = swept(centre, target)
     if not blocked:
         return target
     radius = _radius(P, centre[:2])
@@ -225,11 +231,7 @@ def _way(
             table.xmin + radius <= corner[0] <= table.xmax - radius
             and table.ymin + radius <= corner[1] <= table.ymax - radius
         )
-        if (
-            on_table
-            and not _swept_clear(P, centre, centre, corner, others, lane, round_object)
-            and not _swept_clear(P, centre, corner, target, others, lane, round_object)
-        ):
+        if on_table and not swept(centre, corner) and not swept(corner, target):
             return corner
     if not route:
         return blocked
@@ -238,7 +240,7 @@ def _way(
     if round_object:
         foot = radius * np.c_[np.cos(np.linspace(0, 2 * np.pi, 33)), np.sin(np.linspace(0, 2 * np.pi, 33))]
     else:
-        _, half, axes = _rectangle(P)
+        _, half, axes = rect  # type: ignore[misc]
         foot = _outline(half, axes)
     top = float(P[:, 2].max())
     low = [O[O[:, 2] < top + 0.02][:, :2] for O in others]
@@ -246,13 +248,11 @@ def _way(
     bounds = (table.xmin - lo[0], table.xmax - hi[0], table.ymin - lo[1], table.ymax - hi[1])
 
     def clear(a: np.ndarray, b: np.ndarray) -> bool:
-        return not _swept_clear(
-            P, centre, np.array([*a, 0.0]), np.array([*b, 0.0]), others, lane, round_object
-        )
+        return not swept(np.array([*a, 0.0]), np.array([*b, 0.0]))
 
     obstacles = np.vstack(low) if low else np.zeros((0, 2))
-    route = route_corner(centre[:2], target[:2], obstacles, foot, bounds, lane, clear, axes=axes, near=near)
-    return blocked if route is None else np.array([route[0][0], route[0][1], 0.0])
+    found = route_corner(centre[:2], target[:2], obstacles, foot, bounds, lane, clear, axes=axes, near=near)
+    return blocked if found is None else np.array([found[0][0], found[0][1], 0.0])
 
 
 @dataclass(frozen=True)
